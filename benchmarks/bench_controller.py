@@ -20,8 +20,8 @@ import time
 
 from study_app.robot.controller import Controller
 from study_app.robot.params import RobotParams
-from study_app.robot.pedestrian import PedestrianSpec
-from study_app.robot.simulator import simulate_crossing
+from study_app.robot.sim.pedestrian import PedestrianSpec
+from study_app.robot.sim.simulator import simulate_crossing
 from study_app.robot.types import Condition
 from study_app.robot.world import load_world
 

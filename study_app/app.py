@@ -13,7 +13,7 @@ from study_app import __version__
 from study_app.api import api_router
 from study_app.api.auth import install_sessions
 from study_app.db import make_engine
-from study_app.robot.interface import RobotClient
+from study_app.robot.link.interface import RobotClient
 from study_app.services.robot_link import RobotLink, build_robot_client
 from study_app.settings import Settings, get_settings
 

@@ -41,7 +41,8 @@ def robot(
     import signal
 
     from study_app.protocol import ProtocolError, load_protocol
-    from study_app.robot.server import ControllerConfig, ControllerServer, SimulatedController
+    from study_app.robot.link.server import ControllerServer
+    from study_app.robot.sim.controller import ControllerConfig, SimulatedController
     from study_app.robot.world import load_world
     from study_app.settings import get_settings
 

@@ -84,9 +84,9 @@ def simulate(
     from pydantic import ValidationError
 
     from study_app.robot.params import PerceptionParams, RobotParams
-    from study_app.robot.pedestrian import PedestrianSpec
     from study_app.robot.perception import SensorFaults
-    from study_app.robot.simulator import simulate_crossing
+    from study_app.robot.sim.pedestrian import PedestrianSpec
+    from study_app.robot.sim.simulator import simulate_crossing
     from study_app.robot.types import Condition
     from study_app.robot.world import load_world
 

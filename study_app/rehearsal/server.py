@@ -11,7 +11,7 @@ from contextlib import contextmanager
 import uvicorn
 
 from study_app.app import create_app
-from study_app.robot.interface import RobotClient
+from study_app.robot.link.interface import RobotClient
 from study_app.settings import Settings
 
 

@@ -31,7 +31,7 @@ from sqlalchemy.engine import Engine
 from sqlmodel import Session
 
 from study_app.models import RobotCommand, utcnow
-from study_app.robot.interface import RobotClient, RobotError, RobotEvent
+from study_app.robot.link.interface import RobotClient, RobotError, RobotEvent
 
 logger = logging.getLogger(__name__)
 
@@ -302,7 +302,7 @@ def build_robot_client(*, settings: Any, engine: Engine, realtime: bool = True) 
     current study's map with its protocol's robot parameters (the default protocol's if the
     database has no study yet)."""
     from study_app.protocol import load_protocol
-    from study_app.robot.client import make_robot_client
+    from study_app.robot.link.client import make_robot_client
     from study_app.robot.world import load_world
     from study_app.services.studies import current_study, protocol_of
 

@@ -41,7 +41,7 @@ from study_app.models import (
     utcnow,
 )
 from study_app.protocol import Protocol
-from study_app.robot.interface import RobotEvent, TaskSpec
+from study_app.robot.link.interface import RobotEvent, TaskSpec
 from study_app.robot.types import Condition
 from study_app.services import audit, participants
 from study_app.services import questionnaire as questionnaires

@@ -60,7 +60,7 @@ def fast_client(app_settings: Settings, users: None) -> Iterator[Any]:
 
 
 def fast_robot(seed: int = 0) -> Any:
-    from study_app.robot.client import InProcessRobot
+    from study_app.robot.link.client import InProcessRobot
     from study_app.robot.params import RobotParams
     from study_app.robot.world import load_world
 

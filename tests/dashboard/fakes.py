@@ -6,7 +6,7 @@ import asyncio
 from collections.abc import AsyncIterator
 from typing import Any
 
-from study_app.robot.interface import RobotClient, RobotError, RobotEvent, TaskSpec
+from study_app.robot.link.interface import RobotClient, RobotError, RobotEvent, TaskSpec
 from study_app.robot.types import Condition
 
 _CLOSED = object()

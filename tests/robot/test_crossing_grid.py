@@ -10,8 +10,8 @@ import itertools
 
 import pytest
 
-from study_app.robot.pedestrian import PedestrianSpec
-from study_app.robot.simulator import CrossingResult, simulate_crossing
+from study_app.robot.sim.pedestrian import PedestrianSpec
+from study_app.robot.sim.simulator import CrossingResult, simulate_crossing
 from study_app.robot.types import Condition
 
 CONDITIONS = [

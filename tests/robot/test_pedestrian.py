@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from study_app.robot.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
+from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
 
 RADIUS = 0.27
 

@@ -7,9 +7,9 @@ import json
 import pytest
 
 from study_app.robot.metrics import crossing_metrics
-from study_app.robot.pedestrian import PedestrianSpec
 from study_app.robot.perception import SensorFaults
-from study_app.robot.simulator import StoreSimulation, simulate_crossing
+from study_app.robot.sim.pedestrian import PedestrianSpec
+from study_app.robot.sim.simulator import StoreSimulation, simulate_crossing
 from study_app.robot.types import Condition, TelemetrySample
 
 

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from study_app.robot.interface import RobotEvent
+from study_app.robot.link.interface import RobotEvent
 
 READY = re.compile(r"listening on ws://([\d.]+):(\d+)")
 

@@ -9,7 +9,7 @@ import pytest
 
 from study_app.robot.condition_check import ConditionCheckConfig, check_condition
 from study_app.robot.metrics import crossing_metrics
-from study_app.robot.simulator import PedestrianSpec, SensorFaults, simulate_crossing
+from study_app.robot.sim.simulator import PedestrianSpec, SensorFaults, simulate_crossing
 from study_app.robot.types import Condition
 from study_app.robot.world import load_world
 

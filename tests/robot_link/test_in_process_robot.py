@@ -7,9 +7,9 @@ import time
 
 import pytest
 
-from study_app.robot.client import InProcessRobot, RemoteRobot, make_robot_client
 from study_app.robot.condition_check import check_condition
-from study_app.robot.interface import RobotError, RobotEvent, TaskSpec
+from study_app.robot.link.client import InProcessRobot, RemoteRobot, make_robot_client
+from study_app.robot.link.interface import RobotError, RobotEvent, TaskSpec
 from study_app.robot.params import RobotParams
 from study_app.robot.types import Condition, CrossingMetrics, TelemetrySample
 from study_app.robot.world import load_world

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from study_app.robot import messages as m
-from study_app.robot.interface import TaskSpec
+from study_app.robot.link import messages as m
+from study_app.robot.link.interface import TaskSpec
 
 
 def test_every_command_type_parses_into_its_model() -> None:

@@ -14,9 +14,9 @@ from typing import Any
 import pytest
 from websockets.asyncio.client import connect
 
-from study_app.robot.client import RemoteRobot
 from study_app.robot.condition_check import check_condition
-from study_app.robot.interface import RobotError, RobotEvent, TaskSpec
+from study_app.robot.link.client import RemoteRobot
+from study_app.robot.link.interface import RobotError, RobotEvent, TaskSpec
 from study_app.robot.types import Condition, CrossingMetrics, TelemetrySample
 from tests.robot_link._harness import FlakyProxy, RobotServerProcess, next_event, run
 

@@ -1,6 +1,6 @@
 """The two robots the app can command: simulated in-process, or a remote controller.
 
-Both implement `study_app.robot.interface.RobotClient`:
+Both implement `study_app.robot.link.interface.RobotClient`:
 
 - `InProcessRobot` runs the simulated store robot (`server.SimulatedController`) inside the
   app's event loop, in real time for the dashboard's live view or as fast as possible
@@ -25,10 +25,10 @@ from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Any
 
-from study_app.robot import messages as m
-from study_app.robot.interface import RobotClient, RobotError, RobotEvent, TaskSpec
+from study_app.robot.link import messages as m
+from study_app.robot.link.interface import RobotClient, RobotError, RobotEvent, TaskSpec
 from study_app.robot.params import RobotParams
-from study_app.robot.server import ControllerConfig, SimulatedController
+from study_app.robot.sim.controller import ControllerConfig, SimulatedController
 from study_app.robot.types import Condition
 from study_app.robot.world import World
 

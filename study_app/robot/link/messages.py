@@ -31,7 +31,7 @@ from pydantic import (
     ValidationError,
 )
 
-from study_app.robot.interface import EventKind, TaskSpec
+from study_app.robot.link.interface import EventKind, TaskSpec
 from study_app.robot.types import Condition
 
 PROTOCOL_NAME = "study-app-robot"

@@ -73,7 +73,6 @@ from study_app.robot.geometry import ellipse_circle_clearance
 from study_app.robot.metrics import crossing_metrics
 from study_app.robot.navigator import Contact
 from study_app.robot.params import RobotParams
-from study_app.robot.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
 from study_app.robot.perception import (
     Detection,
     JumpDetector,
@@ -84,6 +83,7 @@ from study_app.robot.perception import (
 )
 from study_app.robot.planner import Phase
 from study_app.robot.robot_model import RobotState, step_robot
+from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
 from study_app.robot.types import (
     Condition,
     CrossingMetrics,
