@@ -13,7 +13,12 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-EFFECT_COLUMNS = ("effect", "F", "df1", "df2", "p", "eta_p2", "eta_g2", "n")
+EFFECT_COLUMNS = (
+    "effect", "F", "df1", "df2", "p", "eta_p2", "eta_g2", "n",
+    "eta_p2_ci_low", "eta_p2_ci_high", "omega_p2", "undefined",
+)  # fmt: skip
+# Level of the eta_p^2 interval: 90% two-sided goes with a test at alpha = .05.
+ETA_CI_LEVEL = 0.90
 SPHERICITY_COLUMNS = ("eps_gg", "df1_gg", "df2_gg", "p_gg", "W_mauchly", "p_mauchly", "sphericity")
 
 
@@ -105,7 +110,11 @@ def rm_anova(
         One row per effect (main effects in the order of ``within``, then the interaction
         ``"a:b"``) with the columns ``effect``, ``F``, ``df1``, ``df2``, ``p`` (uncorrected),
         ``eta_p2`` (partial eta squared), ``eta_g2`` (generalised eta squared, Bakeman 2005) and
-        ``n`` (participants analysed). When a factor has more than two levels, also ``eps_gg``
+        ``n`` (participants analysed), ``eta_p2_ci_low`` / ``eta_p2_ci_high`` (two-sided 90% CI
+        from the noncentral F, as ``effectsize::F_to_eta2``), ``omega_p2`` (partial omega
+        squared) and ``undefined`` (True when the effect's error variance is zero or
+        floating-point noise: F, p and the partial effect sizes are NaN then, since no test
+        exists; see :func:`error_sums_of_squares`). When a factor has more than two levels, also ``eps_gg``
         (Greenhouse-Geisser epsilon), ``df1_gg``, ``df2_gg``, ``p_gg`` (corrected p),
         ``W_mauchly``, ``p_mauchly`` and ``sphericity`` (Mauchly p > .05); effects with one
         degree of freedom have ``eps_gg`` = 1 and no Mauchly test. ``attrs`` holds
@@ -195,6 +204,8 @@ def rm_anova(
             "n": n_subjects,
         }
     )
+    _mark_undefined(result, complete, dv=dv, factors=factors, subject=subject)
+    _add_effect_sizes(result)
     if any(complete[f].nunique() > 2 for f in factors):
         one_df = result["df1"].to_numpy() <= 1
         eps = np.where(one_df, 1.0, _column(by_np2, "eps", len(result), 1.0))
@@ -214,9 +225,93 @@ def rm_anova(
             True if single else bool(p > 0.05)
             for single, p in zip(one_df, result["p_mauchly"], strict=True)
         ]
+        result.loc[result["undefined"], ["p_gg", "W_mauchly", "p_mauchly"]] = np.nan
     result.attrs["dv"] = dv
     result.attrs["dropped_participants"] = dropped
     return result
+
+
+def error_sums_of_squares(
+    data: pd.DataFrame, *, dv: str, factors: Sequence[str], subject: str
+) -> dict[str, tuple[float, float]]:
+    """Effect -> (SS of the effect, SS of its error term) from orthonormal contrasts.
+
+    For complete data the univariate repeated-measures ANOVA's sums of squares equal those of the
+    per-participant orthonormal contrasts of each effect: SS_effect = n * |mean contrast|^2 and
+    SS_error = the contrasts' squared deviations from their mean.
+    """
+    factors = list(factors)
+    levels = [list(pd.unique(data[f])) for f in factors]
+    wide = data.pivot_table(index=subject, columns=factors, values=dv, aggfunc="first")
+    columns = pd.MultiIndex.from_product(levels, names=factors) if len(factors) > 1 else levels[0]
+    y = wide.reindex(columns=columns).to_numpy(dtype=float)
+    n = y.shape[0]
+    contrasts = [_orthonormal_contrasts(len(lv)) for lv in levels]
+    averages = [np.full((1, len(lv)), 1 / np.sqrt(len(lv))) for lv in levels]
+    if len(factors) == 1:
+        matrices = {factors[0]: contrasts[0]}
+    else:
+        matrices = {
+            factors[0]: np.kron(contrasts[0], averages[1]),
+            factors[1]: np.kron(averages[0], contrasts[1]),
+            effect_name(factors): np.kron(contrasts[0], contrasts[1]),
+        }
+    result = {}
+    for effect, matrix in matrices.items():
+        scores = y @ matrix.T
+        mean = scores.mean(axis=0)
+        result[effect] = (
+            float(n * (mean**2).sum()),
+            float(((scores - mean) ** 2).sum()),
+        )
+    return result
+
+
+def _orthonormal_contrasts(k: int) -> np.ndarray:
+    """``(k - 1) x k`` orthonormal contrasts (normalised Helmert)."""
+    rows = []
+    for j in range(1, k):
+        row = np.zeros(k)
+        row[:j] = 1.0
+        row[j] = -float(j)
+        rows.append(row / np.linalg.norm(row))
+    return np.array(rows)
+
+
+# An error SS below this share of the data's sum of squares is rounding noise, not variance:
+# scores are means of a few integer answers, so a real error SS is never 1e-20 of it.
+NOISE_SHARE = 1e-20
+
+
+def _mark_undefined(
+    result: pd.DataFrame,
+    complete: pd.DataFrame,
+    *,
+    dv: str,
+    factors: Sequence[str],
+    subject: str,
+) -> None:
+    sums = error_sums_of_squares(complete, dv=dv, factors=factors, subject=subject)
+    values = complete[dv].to_numpy(dtype=float)
+    scale = float(np.sum(values**2))
+    undefined = [sums[e][1] <= NOISE_SHARE * max(scale, 1.0) for e in result["effect"]]
+    result["undefined"] = undefined
+    result.loc[result["undefined"], ["F", "p", "eta_p2"]] = np.nan
+
+
+def _add_effect_sizes(result: pd.DataFrame) -> None:
+    from analysis.effect_sizes import eta_p2_ci, omega_p2
+
+    bounds = [
+        eta_p2_ci(f, d1, d2, level=ETA_CI_LEVEL)
+        for f, d1, d2 in zip(result["F"], result["df1"], result["df2"], strict=True)
+    ]
+    result["eta_p2_ci_low"] = [b[0] for b in bounds]
+    result["eta_p2_ci_high"] = [b[1] for b in bounds]
+    result["omega_p2"] = [
+        omega_p2(f, d1, d2)
+        for f, d1, d2 in zip(result["F"], result["df1"], result["df2"], strict=True)
+    ]
 
 
 def _column(table: pd.DataFrame, name: str, length: int, default: float) -> np.ndarray:

@@ -25,6 +25,11 @@ notes
     ``text``.
 excluded
     ``participant``, ``reason``: recruited participants left out of the analysis.
+sessions
+    ``participant``, ``session_position`` (1-based), ``condition``: when each participant had
+    each condition (the counterbalanced order), for the order / period check. Optional: from the
+    database, or a CSV's ``session_position`` column; :meth:`StudyDataset.session_order` falls
+    back on the items' positions.
 item_texts
     ``instrument``, ``subscale``, ``item_id``, ``text``, ``reverse_keyed`` and optionally
     ``low_anchor``, ``high_anchor``: the wording of every item, for the codebook.
@@ -61,6 +66,9 @@ CROSSING_KEY_COLUMNS = ("participant", "session", "condition", "task", "aisle")
 NOTE_COLUMNS = ("participant", "session", "text")
 EXCLUDED_COLUMNS = ("participant", "reason")
 ITEM_TEXT_COLUMNS = ("instrument", "subscale", "item_id", "text", "reverse_keyed")
+SESSION_COLUMNS = ("participant", "session_position", "condition")
+# Optional CSV column: the position of the participant's session in their order (1 = first).
+POSITION_COLUMN = "session_position"
 
 # Cells read as a missing score (as R and most statistics packages write them).
 MISSING_TOKENS = frozenset({"", "NA", "NaN", "nan", "."})
@@ -90,6 +98,11 @@ def empty_notes() -> pd.DataFrame:
 def empty_excluded() -> pd.DataFrame:
     """An excluded-participants table with its columns and no rows."""
     return _empty(EXCLUDED_COLUMNS)
+
+
+def empty_sessions() -> pd.DataFrame:
+    """A sessions table with its columns and no rows."""
+    return _empty(SESSION_COLUMNS)
 
 
 def empty_item_texts() -> pd.DataFrame:
@@ -161,6 +174,7 @@ class StudyDataset:
     item_texts: pd.DataFrame = field(default_factory=empty_item_texts)
     measure_labels: Mapping[str, str] = field(default_factory=dict)
     source: str = ""
+    sessions: pd.DataFrame = field(default_factory=empty_sessions)
 
     def __post_init__(self) -> None:
         if not self.factors:
@@ -184,6 +198,7 @@ class StudyDataset:
         _require_columns(self.notes, NOTE_COLUMNS, table_name="notes")
         _require_columns(self.excluded, EXCLUDED_COLUMNS, table_name="excluded")
         _require_columns(self.item_texts, ITEM_TEXT_COLUMNS, table_name="item_texts")
+        _require_columns(self.sessions, SESSION_COLUMNS, table_name="sessions")
 
     # ----------------------------------------------------------------- views
     @property
@@ -206,6 +221,20 @@ class StudyDataset:
         """Every condition as a mapping factor -> level, the first factor varying slowest."""
         return condition_grid(self.factors)
 
+    def session_order(self) -> pd.DataFrame:
+        """``participant``, ``session_position``, ``condition``: the sessions table, or the
+        positions stored with the item answers; empty when neither is known."""
+        if not self.sessions.empty:
+            table = self.sessions[list(SESSION_COLUMNS)]
+        elif not self.items.empty:
+            table = self.items[list(SESSION_COLUMNS)].drop_duplicates()
+        else:
+            return empty_sessions()
+        table = table.dropna().drop_duplicates(subset=["participant", "condition"])
+        return table.astype({"participant": str, "condition": str}).assign(
+            session_position=lambda t: t["session_position"].astype(int)
+        ).reset_index(drop=True)
+
     def measure_label(self, measure: str) -> str:
         """Display name of ``measure`` (its code capitalised when no label was given)."""
         return self.measure_labels.get(measure, measure.replace("_", " ").capitalize())
@@ -219,10 +248,21 @@ class StudyDataset:
     def wide_by_measure(self) -> pd.DataFrame:
         """One row per participant x condition, one column per measure (the CSV layout)."""
         index = [SUBJECT_COLUMN, *self.factor_names]
-        table = self.scores.pivot_table(
-            index=index, columns=MEASURE_COLUMN, values=SCORE_COLUMN, aggfunc="first", sort=False
-        )
-        table = table.reindex(columns=self.measures).reset_index()
+        # Not pivot_table: it drops a row whose measures are all missing, and such a row (a
+        # participant x condition without any score) must stay, as in the long and wide files.
+        keys = self.scores[index].astype(str).drop_duplicates()
+        table = keys.reset_index(drop=True)
+        for measure in self.measures:
+            rows = self.scores[self.scores[MEASURE_COLUMN] == measure]
+            values = rows.assign(**{c: rows[c].astype(str) for c in index}).drop_duplicates(
+                subset=index
+            )
+            table = table.merge(
+                values[[*index, SCORE_COLUMN]].rename(columns={SCORE_COLUMN: measure}),
+                on=index,
+                how="left",
+            )
+        table[self.measures] = table[self.measures].astype(float)
         table.columns.name = None
         return table
 
@@ -282,10 +322,14 @@ class StudyDataset:
             raise ValueError(f"{path.name} is not a readable CSV file: {exc}") from exc
         table.columns = [str(c).strip() for c in table.columns]
         table = table.apply(lambda column: column.str.strip())
+        sessions = _csv_sessions(table, factor_levels=factor_levels, file_name=path.name)
+        if POSITION_COLUMN in table.columns:
+            table = table.drop(columns=POSITION_COLUMN)
         scores = _validated_long_scores(
             table, factor_levels=factor_levels, measures=measures, file_name=path.name
         )
         return cls(
+            sessions=sessions,
             scores=scores,
             factors=factor_levels,
             protocol_hash="sha256:" + hashlib.sha256(raw_bytes).hexdigest(),
@@ -293,6 +337,36 @@ class StudyDataset:
             scale_points=scale_points,
             source=str(path),
         )
+
+
+def _csv_sessions(
+    table: pd.DataFrame, *, factor_levels: Mapping[str, Sequence[str]], file_name: str
+) -> pd.DataFrame:
+    """The sessions table from a CSV's optional ``session_position`` column."""
+    if POSITION_COLUMN not in table.columns:
+        return empty_sessions()
+    positions = pd.to_numeric(table[POSITION_COLUMN], errors="coerce")
+    bad = positions.isna() | (positions < 1) | (positions % 1 != 0)
+    if bad.any():
+        first = table.loc[bad].iloc[0]
+        raise ValueError(
+            f"{file_name}: column {POSITION_COLUMN!r} has {first[POSITION_COLUMN]!r} for "
+            f"participant {first[SUBJECT_COLUMN]}; expected a session number 1, 2, ..."
+        )
+    names = list(factor_levels)
+    canonical = {
+        f: {str(level).lower(): str(level) for level in levels} for f, levels in factor_levels.items()
+    }
+    return pd.DataFrame(
+        {
+            "participant": table[SUBJECT_COLUMN].astype(str),
+            "session_position": positions.astype(int),
+            "condition": [
+                condition_label({f: canonical[f].get(str(v).lower(), str(v)) for f, v in zip(names, r, strict=True)})
+                for r in table[names].itertuples(index=False)
+            ],
+        }
+    )
 
 
 def _validated_long_scores(

@@ -10,7 +10,7 @@ Files written by :func:`export_dataset` (all UTF-8; CSV with a header row, ``.``
     ANOVA. The ``.sav`` carries variable labels.
 ``scores_by_condition.csv`` / ``scores_by_condition.sav``
     One row per participant x condition, one column per measure, factors as numeric codes
-    1..k with value labels (``1 = off``, ``2 = on``) in the ``.sav``.
+    1..k with value labels in the ``.sav`` (``1 = on``, ``2 = off`` for a switch, from any source).
 ``items.csv`` (and ``items_wide.sav`` with the answer-scale anchors as value labels),
 ``crossings.csv``, ``notes.csv``, ``excluded.csv``
     The other tables of the :class:`~analysis.dataset.StudyDataset`, as they are.
@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -112,10 +112,21 @@ def _write_sav(
 
 
 def _factor_codes(dataset: StudyDataset) -> dict[str, dict[str, int]]:
-    return {
-        factor: {level: code for code, level in enumerate(levels, start=1)}
-        for factor, levels in dataset.factors.items()
-    }
+    return {factor: factor_level_codes(levels) for factor, levels in dataset.factors.items()}
+
+
+def factor_level_codes(levels: Sequence[str]) -> dict[str, int]:
+    """Numeric codes of a factor's levels in the .sav: ``on`` = 1, ``off`` = 2 for a switch,
+    whatever order the source lists them in (the protocol says on, off; a CSV off, on);
+    other factors 1..k in their listed order.
+
+    Examples
+    --------
+    >>> factor_level_codes(["off", "on"])
+    {'on': 1, 'off': 2}
+    """
+    ordered = ["on", "off"] if set(levels) == {"on", "off"} else list(levels)
+    return {level: code for code, level in enumerate(ordered, start=1)}
 
 
 def _items_wide(dataset: StudyDataset) -> tuple[pd.DataFrame, dict[str, str]]:

@@ -16,23 +16,81 @@ from scipy import special
 EFFECTS_2X2 = ("a", "b", "a:b")
 
 
+# Cells in the order of ``y.reshape(..., 4)``: (a0 b0, a0 b1, a1 b0, a1 b1). Columns: the main
+# effect of a (mean of a1 minus mean of a0), of b, the interaction (difference of differences),
+# and the participant's mean.
+_WEIGHTS = np.array(
+    [
+        [-0.5, -0.5, 0.5, 0.5],
+        [-0.5, 0.5, -0.5, 0.5],
+        [1.0, -1.0, -1.0, 1.0],
+        [0.25, 0.25, 0.25, 0.25],
+    ]
+).T.copy()
+# Sums of squares of the ANOVA in contrast units: a main-effect contrast is a difference of
+# two-cell means (SS = n * mean^2), the interaction contrast spans all four cells (/4).
+_SS_SCALE = np.array([1.0, 1.0, 0.25])
+# An error SS below this share of the contrast's raw sum of squares is rounding noise, not
+# variance (such a "F" of 1e16 means no error variance at all): the effect is undefined.
+NOISE_SHARE = 1e-12
+
+
 @dataclass(frozen=True)
 class FastAnova2x2:
     """ANOVA of many 2 x 2 studies; every array has shape ``(n_sims, 3)``.
 
-    The columns are the effects ``a`` (first factor), ``b`` (second factor) and ``a:b``.
+    The columns are the effects ``a`` (first factor), ``b`` (second factor) and ``a:b``. An effect
+    whose error variance is zero (or floating-point noise) has F, p and eta_p2 NaN:
+    no test exists, and :meth:`significant` counts it as not significant.
     """
 
     F: np.ndarray
-    p: np.ndarray
     eta_p2: np.ndarray
     eta_g2: np.ndarray
     df1: int
     df2: int
 
+    @property
+    def p(self) -> np.ndarray:
+        """p values (computed on first use: the regularised incomplete beta costs more than the
+        whole ANOVA, and a power analysis needs only :meth:`significant`)."""
+        cached = self.__dict__.get("_p")
+        if cached is None:
+            cached = special.fdtrc(self.df1, self.df2, self.F)
+            object.__setattr__(self, "_p", cached)
+        return cached
+
     def significant(self, alpha: float = 0.05) -> np.ndarray:
-        """Boolean array ``(n_sims, 3)``: is the effect significant at ``alpha``."""
-        return self.p < alpha
+        """Boolean array ``(n_sims, 3)``: is the effect significant at ``alpha``.
+
+        Compares F with the critical F (the same as ``p < alpha``, without computing p).
+        """
+        critical = float(special.fdtri(self.df1, self.df2, 1.0 - alpha))
+        with np.errstate(invalid="ignore"):
+            return self.F > critical
+
+
+def _contrast_sums(cells: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per study, the sums and the sums of squares of the participants' contrasts and means.
+
+    ``cells`` is ``(n_sims * n, 4)``. Products run on one BLAS thread: they are memory-bound
+    (4 x 4 per row), and BLAS threads fighting over two busy cores made them 5-10 times slower.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn / pingouin
+        return _sums(cells, n)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _sums(cells, n)
+
+
+def _sums(cells: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    d = cells @ _WEIGHTS
+    stacked = d.reshape(-1, n, 4)
+    ones = np.ones(n)
+    sums = ones @ stacked  # a batched product: faster than a strided sum over axis 1
+    d *= d
+    return sums, ones @ stacked
 
 
 def contrasts_2x2(y: np.ndarray) -> np.ndarray:
@@ -52,10 +110,8 @@ def contrasts_2x2(y: np.ndarray) -> np.ndarray:
     y = np.asarray(y, dtype=float)
     if y.ndim < 3 or y.shape[-2:] != (2, 2):
         raise ValueError(f"expected scores of shape (..., n, 2, 2), got {y.shape}")
-    a = 0.5 * (y[..., 1, 0] + y[..., 1, 1] - y[..., 0, 0] - y[..., 0, 1])
-    b = 0.5 * (y[..., 0, 1] + y[..., 1, 1] - y[..., 0, 0] - y[..., 1, 0])
-    ab = y[..., 1, 1] - y[..., 1, 0] - y[..., 0, 1] + y[..., 0, 0]
-    return np.stack([a, b, ab], axis=-1)
+    flat = y.reshape(-1, 4) @ _WEIGHTS[:, :3]
+    return flat.reshape(*y.shape[:-2], 3)
 
 
 def rm_anova_2x2(y: np.ndarray) -> FastAnova2x2:
@@ -73,6 +129,11 @@ def rm_anova_2x2(y: np.ndarray) -> FastAnova2x2:
         F, p, partial and generalised eta squared per study and effect; identical (to rounding)
         to :func:`pingouin.rm_anova` with ``within=[a, b]``.
 
+    Notes
+    -----
+    One matrix product gives every participant's three contrasts and mean; the sums of squares
+    follow from their sums and sums of squares (two reductions), so the data are read twice.
+
     Examples
     --------
     >>> import numpy as np
@@ -86,29 +147,25 @@ def rm_anova_2x2(y: np.ndarray) -> FastAnova2x2:
         y = y[np.newaxis]
     if y.ndim != 4 or y.shape[-2:] != (2, 2):
         raise ValueError(f"expected scores of shape (n_sims, n, 2, 2), got {y.shape}")
-    n = y.shape[1]
+    n_sims, n = y.shape[:2]
     if n < 2:
         raise ValueError(f"need at least two participants, got {n}")
-    if not np.all(np.isfinite(y)):
-        raise ValueError("scores contain NaN or infinite values")
 
-    d = contrasts_2x2(y)  # (n_sims, n, 3)
-    mean_d = d.mean(axis=1)
-    ss_error = ((d - mean_d[:, np.newaxis, :]) ** 2).sum(axis=1)
-    # Sums of squares of the ANOVA in contrast units: a main-effect contrast is a difference of
-    # two-cell means (SS = n * mean^2), the interaction contrast spans all four cells (/4).
-    scale = np.array([1.0, 1.0, 0.25])
-    ss_effect = n * mean_d**2 * scale
-    ss_error = ss_error * scale
+    sums, squares = _contrast_sums(np.ascontiguousarray(y).reshape(n_sims * n, 4), n)
+    if not (np.all(np.isfinite(sums)) and np.all(np.isfinite(squares))):
+        raise ValueError("scores contain NaN or infinite values")
+    mean = sums / n
+    deviations = np.maximum(squares - n * mean * mean, 0.0)
+    ss_effect = n * mean[:, :3] ** 2 * _SS_SCALE
+    ss_error = deviations[:, :3] * _SS_SCALE
+    undefined = deviations[:, :3] <= NOISE_SHARE * squares[:, :3]
     df2 = n - 1
     with np.errstate(divide="ignore", invalid="ignore"):
         f_stat = ss_effect / (ss_error / df2)
         eta_p2 = ss_effect / (ss_effect + ss_error)
-        subject_means = y.mean(axis=(2, 3))
-        ss_subjects = 4.0 * ((subject_means - subject_means.mean(axis=1, keepdims=True)) ** 2).sum(
-            axis=1
-        )
+        ss_subjects = 4.0 * deviations[:, 3]
         all_error = ss_subjects + ss_error.sum(axis=1)
         eta_g2 = ss_effect / (ss_effect + all_error[:, np.newaxis])
-    p = special.fdtrc(1, df2, f_stat)  # survival function of F(1, df2), no per-call overhead
-    return FastAnova2x2(F=f_stat, p=p, eta_p2=eta_p2, eta_g2=eta_g2, df1=1, df2=df2)
+    f_stat[undefined] = np.nan
+    eta_p2[undefined] = np.nan
+    return FastAnova2x2(F=f_stat, eta_p2=eta_p2, eta_g2=eta_g2, df1=1, df2=df2)

@@ -20,6 +20,26 @@ From a pilot data set, studies are instead simulated by resampling the pilot's p
 (their four scores together) with replacement.
 
 The simulated ANOVAs are vectorised (:mod:`analysis.fast_anova`).
+
+Default effects
+---------------
+The paper's observed eta_p^2 are optimistic estimates of the population values (taking them as
+population values is "post-hoc power"). By default the effects are the paper's F values turned
+into partial omega squared, ``max(0, (F - 1) / (F + df2 + 1))`` (:data:`EffectEstimate.OMEGA`,
+``effectsize::F_to_omega2``): slide .126 instead of .168. :data:`EffectEstimate.OBSERVED` keeps
+the printed eta_p^2.
+
+The N needed
+------------
+The analytic N (noncentral F) brackets the search: where it is beyond ``n_max`` nothing is
+simulated. Otherwise the simulation at the analytic N calibrates an effective effect size (the
+one whose analytic power equals the simulated power there: the Likert items' rounding and
+clipping cost a little), the calibrated curve proposes the N, and a few simulations next to it
+settle the smallest N whose simulated power reaches the target. Its Monte Carlo standard error
+is the power's standard error divided by the slope of the power curve at that N.
+
+Only numpy and ``scipy.special`` are imported (no pandas, no ``scipy.stats``), so that
+``study-app power`` starts fast; :func:`power_analysis` imports pandas for its table.
 """
 
 from __future__ import annotations
@@ -27,12 +47,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
-from scipy import stats
+from scipy import special
 
 from analysis.fast_anova import rm_anova_2x2
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 ProgressCallback = Callable[[int, int], None]
 EFFECT_KEYS = ("a", "b", "a:b")
@@ -88,20 +112,61 @@ class MeasureSpec:
     model: LikertModel = field(default_factory=LikertModel)
 
 
-# The paper's results (Sec. 6.2); the answer models are ours (the paper gives no means or SDs).
-# Likeability's interaction was reported as "< .001"; .0005 stands for it.
-PAPER_MEASURES = (
-    MeasureSpec(
-        name="warmth",
-        effects={"rotation": 0.598, "slide": 0.168, "rotation:slide": 0.033},
-        model=LikertModel(n_items=6, grand_mean=3.4, condition_sd=1.1),
-    ),
-    MeasureSpec(
-        name="likeability",
-        effects={"rotation": 0.244, "slide": 0.002, "rotation:slide": 0.0005},
-        model=LikertModel(n_items=5, grand_mean=4.6, condition_sd=0.9),
-    ),
-)
+class EffectEstimate(StrEnum):
+    """Which population effect sizes the paper's results stand for."""
+
+    OMEGA = "omega"  # partial omega squared from the paper's F: bias-adjusted (default)
+    OBSERVED = "observed"  # the printed partial eta squared: optimistic ("post-hoc power")
+
+
+EFFECT_ESTIMATE_TEXT = {
+    EffectEstimate.OMEGA: "the paper's F values as partial omega squared (bias-adjusted)",
+    EffectEstimate.OBSERVED: "the paper's observed partial eta squared (optimistic: post-hoc)",
+}
+
+# The paper's results (Sec. 6.2): F(1, 22) and partial eta squared per effect. Likeability's
+# interaction eta was reported as "< .001"; .0005 stands for it.
+PAPER_DF2 = 22
+PAPER_F = {
+    "warmth": {"rotation": 32.76, "slide": 4.46, "rotation:slide": 0.74},
+    "likeability": {"rotation": 7.12, "slide": 0.04, "rotation:slide": 0.01},
+}
+PAPER_ETA_P2 = {
+    "warmth": {"rotation": 0.598, "slide": 0.168, "rotation:slide": 0.033},
+    "likeability": {"rotation": 0.244, "slide": 0.002, "rotation:slide": 0.0005},
+}
+# The answer models are ours (the paper gives no means or SDs).
+PAPER_MODELS = {
+    "warmth": LikertModel(n_items=6, grand_mean=3.4, condition_sd=1.1),
+    "likeability": LikertModel(n_items=5, grand_mean=4.6, condition_sd=0.9),
+}
+
+
+def omega_p2_from_f(f_value: float, df1: float, df2: float) -> float:
+    """Partial omega squared ``max(0, (F - 1) df1 / (F df1 + df2 + 1))``.
+
+    Examples
+    --------
+    >>> round(omega_p2_from_f(4.46, 1, 22), 4)
+    0.126
+    """
+    return max(0.0, (f_value - 1) * df1 / (f_value * df1 + df2 + 1))
+
+
+def paper_measures(estimate: EffectEstimate | str = EffectEstimate.OMEGA) -> tuple[MeasureSpec, ...]:
+    """The paper's two measures with effects of the kind ``estimate`` names."""
+    estimate = EffectEstimate(estimate)
+    specs = []
+    for name, model in PAPER_MODELS.items():
+        if estimate is EffectEstimate.OMEGA:
+            effects = {e: omega_p2_from_f(f, 1, PAPER_DF2) for e, f in PAPER_F[name].items()}
+        else:
+            effects = dict(PAPER_ETA_P2[name])
+        specs.append(MeasureSpec(name=name, effects=effects, model=model))
+    return tuple(specs)
+
+
+PAPER_MEASURES = paper_measures(EffectEstimate.OMEGA)
 
 
 def dz_from_eta_p2(eta_p2: float) -> float:
@@ -121,12 +186,19 @@ def analytic_power(*, eta_p2: float, n_participants: int, alpha: float = 0.05) -
     """
     if n_participants < 2:
         raise ValueError("need at least two participants")
+    return power_from_dz(
+        dz=dz_from_eta_p2(eta_p2), n_participants=n_participants, alpha=alpha
+    )
+
+
+def power_from_dz(*, dz: float, n_participants: int, alpha: float = 0.05) -> float:
+    """Analytic power of a one-df within effect of Cohen's ``dz`` with N participants."""
     df2 = n_participants - 1
-    critical = stats.f.isf(alpha, 1, df2)
-    noncentrality = n_participants * dz_from_eta_p2(eta_p2) ** 2
-    if noncentrality == 0:  # scipy's ncf is wrong at exactly 0 (negative survival)
-        return float(stats.f.sf(critical, 1, df2))
-    return float(stats.ncf.sf(critical, 1, df2, noncentrality))
+    critical = float(special.fdtri(1, df2, 1 - alpha))
+    noncentrality = n_participants * dz**2
+    if noncentrality == 0:
+        return float(special.fdtrc(1, df2, critical))
+    return float(1.0 - special.ncfdtr(1, df2, noncentrality, critical))
 
 
 def analytic_n_for_power(
@@ -135,18 +207,52 @@ def analytic_n_for_power(
     """Smallest N with analytic power >= ``target`` (None if above ``n_max`` or eta is 0)."""
     if eta_p2 <= 0:
         return None
+    return n_for_dz(dz=dz_from_eta_p2(eta_p2), target=target, alpha=alpha, n_max=n_max)
+
+
+def n_for_dz(*, dz: float, target: float, alpha: float = 0.05, n_max: int = 100_000) -> int | None:
+    """Smallest N (>= 2) whose analytic power for Cohen's ``dz`` reaches ``target``."""
+    if dz <= 0:
+        return None
+
+    def reaches(n: int) -> bool:
+        return power_from_dz(dz=dz, n_participants=n, alpha=alpha) >= target
+
     low, high = 2, 2
-    while analytic_power(eta_p2=eta_p2, n_participants=high, alpha=alpha) < target:
+    while not reaches(high):
         low, high = high, high * 2
         if high > n_max:
+            if reaches(n_max):
+                high = n_max
+                break
             return None
+    if high == 2:
+        return 2
     while high - low > 1:
         middle = (low + high) // 2
-        if analytic_power(eta_p2=eta_p2, n_participants=middle, alpha=alpha) >= target:
+        if reaches(middle):
             high = middle
         else:
             low = middle
     return high
+
+
+def dz_for_power(*, power: float, n_participants: int, alpha: float = 0.05) -> float | None:
+    """The ``dz`` whose analytic power at N equals ``power`` (None outside (alpha, 1))."""
+    if not alpha < power < 1.0:
+        return None
+    low, high = 0.0, 1.0
+    while power_from_dz(dz=high, n_participants=n_participants, alpha=alpha) < power:
+        high *= 2.0
+        if high > 1e3:
+            return None
+    for _ in range(60):  # bisection to ~1e-18 relative: exact for our purpose, no scipy.optimize
+        middle = 0.5 * (low + high)
+        if power_from_dz(dz=middle, n_participants=n_participants, alpha=alpha) < power:
+            low = middle
+        else:
+            high = middle
+    return 0.5 * (low + high)
 
 
 def _effect_vector(effects: Mapping[str, float], factor_names: Sequence[str]) -> np.ndarray:
@@ -211,14 +317,19 @@ def simulate_likert_scores(
     )
     if not likert:
         return cells
-    offsets = model.item_offset_sd * rng.standard_normal((n_sims, 1, 1, 1, model.n_items))
-    answers = rng.standard_normal((*cells.shape, model.n_items))
-    answers *= model.item_noise_sd
-    answers += cells[..., None]
-    answers += offsets
+    # Item answers in float32: they are small integers after rounding (exact in float32), and
+    # generating and rounding millions of them is most of a power analysis's time; every step
+    # works in place on one array.
+    k = model.n_items
+    answers = rng.standard_normal((n_sims, n_participants * 4, k), dtype=np.float32)
+    answers *= np.float32(model.item_noise_sd)
+    answers += cells.reshape(n_sims, n_participants * 4, 1).astype(np.float32)
+    offsets = model.item_offset_sd * rng.standard_normal((n_sims, 1, k))
+    answers += offsets.astype(np.float32)
     np.rint(answers, out=answers)
     np.clip(answers, 1, model.scale_points, out=answers)
-    return answers.mean(axis=-1)
+    totals = answers.reshape(-1, k) @ np.ones(k, dtype=np.float32)  # exact: small integers
+    return totals.reshape(n_sims, n_participants, 2, 2).astype(np.float64) / k
 
 
 def _chunks(n_sims: int, values_per_sim: int) -> list[int]:
@@ -262,10 +373,9 @@ def simulated_rejections(
 
 
 def _significant(scores: np.ndarray, alpha: float) -> np.ndarray:
-    result = rm_anova_2x2(scores)
     # A study whose contrast has no variance at all (possible with few items at a ceiling) has no
-    # defined F; it counts as not significant.
-    return np.nan_to_num(result.p, nan=1.0) < alpha
+    # defined F (NaN); it counts as not significant.
+    return rm_anova_2x2(scores).significant(alpha)
 
 
 def resampled_rejections(
@@ -310,6 +420,8 @@ def pilot_array(
     ``scores`` is a long table like ``StudyDataset.scores``; participants with a missing cell
     are left out.
     """
+    import pandas as pd
+
     names = list(factors)
     if len(names) != 2 or any(len(factors[f]) != 2 for f in names):
         raise ValueError("power simulation needs a 2 x 2 design")
@@ -354,44 +466,107 @@ class _Simulator:
             self._cache[key] = self._run(n, sims, rng)
         return self._cache[key]
 
+    @property
+    def designs_simulated(self) -> int:
+        """How many (N, number of studies) designs were simulated so far."""
+        return len(self._cache)
 
-def _search_n(
-    simulator: _Simulator, *, effect: int, target: float, start: int, sims: int, n_max: int
-) -> int | None:
-    """Smallest N (3..n_max) whose simulated power reaches ``target``, to within 2%.
 
-    Brackets from ``start`` (the analytic N) by steps of 20-25%, then bisects; ``low`` always
-    misses the target and ``high`` reaches it (N = 2 counts as missing without a simulation).
+@dataclass(frozen=True)
+class NeededN:
+    """The N needed for a target power, simulated, with its Monte Carlo standard error.
+
+    ``n`` is None when the analytic N is beyond ``n_max`` (then nothing is simulated), when the
+    effect is zero, or when the simulated N is beyond ``n_max``; ``reason`` says which.
     """
 
-    def reaches(n: int) -> bool:
-        return bool(simulator.power(n, sims)[effect] >= target)
+    n: int | None
+    mc_se: float | None
+    reason: str = ""
 
-    n = int(min(max(start, 3), n_max))
-    if reaches(n):
-        high = low = n
-        while True:
-            low = max(2, int(low * 0.8))
-            if low <= 2 or not reaches(low):
-                break
-            high = low
-    else:
-        low = n
-        while True:
-            high = min(n_max, max(low + 1, math.ceil(low * 1.25)))
-            if reaches(high):
-                break
-            if high >= n_max:
-                return None
-            low = high
-    # Monte Carlo noise makes N uncertain by a few percent anyway: stop within 2%.
-    while high - low > max(1, math.ceil(0.02 * high)):
-        middle = (low + high) // 2
-        if reaches(middle):
-            high = middle
-        else:
-            low = middle
-    return high
+
+# Proposals tried per target: a proposal simulated and re-calibrated to itself ends the search.
+_PROPOSALS = 4
+
+
+def _search_n(
+    simulator: _Simulator,
+    *,
+    effect: int,
+    target: float,
+    analytic_n: int | None,
+    sims: int,
+    n_max: int,
+    alpha: float,
+    dz_hint: float | None = None,
+) -> tuple[NeededN, float | None]:
+    """The N whose simulated power reaches ``target``, from a power curve calibrated next to it.
+
+    The power curve is the noncentral F's with an effective dz (:func:`dz_for_power`: the one
+    whose analytic power equals the simulated power at a design). Starting from ``dz_hint`` (a
+    calibration at another N) or the analytic N, each step proposes the N where the calibrated
+    curve reaches the target, simulates it and re-calibrates there; when the new proposal is
+    within twice the Monte Carlo SE of N (or one participant) of the design simulated, it is the
+    answer. Only designs next to the answer are simulated (usually one per target).
+
+    Returns the N (with its Monte Carlo SE) and the last calibrated dz, to start the next target.
+    """
+    if analytic_n is None:
+        return NeededN(None, None, "no effect to detect"), dz_hint
+    if analytic_n > n_max:
+        return NeededN(None, None, f"analytic N {analytic_n} > max N {n_max}: not simulated"), dz_hint
+
+    def propose(dz: float | None) -> int | None:
+        if dz is None:
+            return max(3, analytic_n)
+        found = n_for_dz(dz=dz, target=target, alpha=alpha, n_max=100 * n_max)
+        return None if found is None else max(3, found)
+
+    dz = dz_hint
+    n = propose(dz)
+    for _ in range(_PROPOSALS):
+        if n is None or n > n_max:
+            # Confirm at n_max that the target is out of reach before saying so.
+            if float(simulator.power(n_max, sims)[effect]) < target:
+                return NeededN(None, None, f"simulated N > max N {n_max}"), dz
+            n = n_max
+        calibrated = dz_for_power(
+            power=float(simulator.power(n, sims)[effect]), n_participants=n, alpha=alpha
+        )
+        if calibrated is None:  # power 1 (or at most alpha) there: not informative
+            break
+        dz = calibrated
+        proposal = propose(dz)
+        if proposal is None:
+            n = None
+            break
+        # Within twice the Monte Carlo SE of N (or one participant) of the design just
+        # simulated, another simulation would only trade one noisy calibration for another.
+        se_n = _n_standard_error(n, dz=dz, target=target, sims=sims, alpha=alpha) or 0.0
+        tolerance = max(1.0, 2.0 * se_n)
+        settled = abs(proposal - n) <= tolerance
+        n = proposal
+        if settled:
+            break
+    if n is None or n > n_max:
+        return NeededN(None, None, f"simulated N > max N {n_max}"), dz
+    return NeededN(n, _n_standard_error(n, dz=dz, target=target, sims=sims, alpha=alpha)), dz
+
+
+def _n_standard_error(
+    n: int, *, dz: float | None, target: float, sims: int, alpha: float
+) -> float | None:
+    """Monte Carlo SE of the N found: SE of the power at N over the slope of the power curve."""
+    if dz is None or dz <= 0:
+        return None
+    se_power = math.sqrt(target * (1 - target) / sims)
+    slope = (
+        power_from_dz(dz=dz, n_participants=n + 1, alpha=alpha)
+        - power_from_dz(dz=dz, n_participants=max(2, n - 1), alpha=alpha)
+    ) / (n + 1 - max(2, n - 1))
+    if slope <= 0:
+        return None
+    return se_power / slope
 
 
 def power_analysis(
@@ -404,11 +579,45 @@ def power_analysis(
 ) -> pd.DataFrame:
     """Power per measure and effect at N, and the N needed for each target power.
 
+    The rows of :func:`power_rows` as a table (imports pandas).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per measure x effect: ``measure``, ``effect``, ``eta_p2``, ``n``, ``power``
+        (simulated), ``mc_se`` (its Monte Carlo standard error), ``power_analytic``
+        (noncentral F), and per target ``t``: ``n_for_<t>`` (simulated, None when not found up
+        to ``n_max``), ``n_for_<t>_mc_se`` (its Monte Carlo standard error), ``n_for_<t>_note``
+        (why there is no N) and ``n_for_<t>_analytic``. ``attrs["simulators"]`` keeps the
+        random streams for :func:`power_curve`; ``attrs["designs_simulated"]`` counts the
+        designs simulated.
+    """
+    import pandas as pd
+
+    rows, simulators = power_rows(
+        measures, settings=settings, seed=seed, pilot=pilot, progress=progress
+    )
+    table = pd.DataFrame(rows)
+    table.attrs["simulators"] = simulators
+    table.attrs["designs_simulated"] = sum(s.designs_simulated for s in simulators.values())
+    return table
+
+
+def power_rows(
+    measures: Sequence[MeasureSpec] | None = None,
+    *,
+    settings: PowerSettings | None = None,
+    seed: int = 0,
+    pilot: Mapping[str, np.ndarray] | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, _Simulator]]:
+    """Power per measure and effect at N, and the N needed for each target power.
+
     Parameters
     ----------
     measures : sequence of MeasureSpec, optional
-        Effects (partial eta squared) and answer models; the paper's two measures by default.
-        Ignored for measures given in ``pilot``.
+        Effects (partial eta squared) and answer models; the paper's two measures with
+        bias-adjusted effects (:data:`PAPER_MEASURES`) by default. Ignored with ``pilot``.
     settings : PowerSettings, optional
         N, number of simulated studies, alpha, targets, search budget.
     seed : int
@@ -421,11 +630,10 @@ def power_analysis(
 
     Returns
     -------
-    pandas.DataFrame
-        One row per measure x effect: ``measure``, ``effect``, ``eta_p2``, ``n``, ``power``
-        (simulated), ``mc_se`` (its Monte Carlo standard error), ``power_analytic``
-        (noncentral F), and per target ``t``: ``n_for_<t>`` (simulated, None above ``n_max``)
-        and ``n_for_<t>_analytic``.
+    rows : list of dict
+        The columns of :func:`power_analysis`, one dict per measure x effect.
+    simulators : dict
+        Measure -> its cached simulator.
     """
     settings = settings or PowerSettings()
     a, b = settings.factor_names
@@ -434,9 +642,9 @@ def power_analysis(
     if pilot:
         for index, (name, scores) in enumerate(pilot.items()):
             observed = rm_anova_2x2(np.asarray(scores, dtype=float))
-            eta = observed.eta_p2[0]
+            eta = np.nan_to_num(observed.eta_p2[0], nan=0.0)
 
-            def run(n, sims, rng, scores=scores, name=name):
+            def run(n, sims, rng, scores=scores, name=name):  # type: ignore[no-untyped-def]
                 return resampled_rejections(
                     scores,
                     n_participants=n,
@@ -451,7 +659,7 @@ def power_analysis(
         for index, spec in enumerate(measures or PAPER_MEASURES):
             eta = _effect_vector(spec.effects, settings.factor_names)
 
-            def run(n, sims, rng, spec=spec, eta=eta):
+            def run(n, sims, rng, spec=spec, eta=eta):  # type: ignore[no-untyped-def]
                 return simulated_rejections(
                     n_participants=n,
                     n_sims=sims,
@@ -470,7 +678,7 @@ def power_analysis(
     for name, eta, simulator in runs:
         power = simulator.power(n, settings.n_sims)
         for effect in range(3):
-            row = {
+            row: dict[str, Any] = {
                 "measure": name,
                 "effect": effect_names[effect],
                 "eta_p2": float(eta[effect]),
@@ -481,27 +689,30 @@ def power_analysis(
                     eta_p2=float(eta[effect]), n_participants=n, alpha=settings.alpha
                 ),
             }
+            # The simulation at N calibrates the first proposal when its power is informative.
+            dz = dz_for_power(power=float(power[effect]), n_participants=n, alpha=settings.alpha)
+            if dz is not None and not settings.alpha * 2 < power[effect] < 0.99:
+                dz = None
             for target in settings.targets:
                 analytic_n = analytic_n_for_power(
                     eta_p2=float(eta[effect]), target=target, alpha=settings.alpha
                 )
-                row[f"n_for_{target:g}_analytic"] = analytic_n
-                row[f"n_for_{target:g}"] = (
-                    None
-                    if analytic_n is None
-                    else _search_n(
-                        simulator,
-                        effect=effect,
-                        target=target,
-                        start=analytic_n,
-                        sims=settings.search_sims,
-                        n_max=settings.n_max,
-                    )
+                needed, dz = _search_n(
+                    simulator,
+                    effect=effect,
+                    target=target,
+                    analytic_n=analytic_n,
+                    sims=settings.search_sims,
+                    n_max=settings.n_max,
+                    alpha=settings.alpha,
+                    dz_hint=dz,
                 )
+                row[f"n_for_{target:g}_analytic"] = analytic_n
+                row[f"n_for_{target:g}"] = needed.n
+                row[f"n_for_{target:g}_mc_se"] = needed.mc_se
+                row[f"n_for_{target:g}_note"] = needed.reason
             rows.append(row)
-    table = pd.DataFrame(rows)
-    table.attrs["simulators"] = {name: sim for name, _, sim in runs}
-    return table
+    return rows, {name: sim for name, _, sim in runs}
 
 
 def _stage(progress: Callable[[str, int, int], None] | None, stage: str) -> ProgressCallback | None:
@@ -524,6 +735,8 @@ def power_curve(
         ``label`` ("measure: effect"), ``measure``, ``effect``, ``n``, ``power_simulated``,
         ``power_analytic``.
     """
+    import pandas as pd
+
     simulators: dict[str, _Simulator] = table.attrs["simulators"]
     rows = []
     for measure, block in table.groupby("measure", sort=False):
@@ -556,6 +769,8 @@ def analytic_curve(
     pandas.DataFrame
         ``label`` ("measure: effect"), ``n``, ``power_analytic``.
     """
+    import pandas as pd
+
     rows = []
     for row in table.to_dict("records"):
         for n in n_values:

@@ -74,9 +74,16 @@ def power_command(
     effects: str | None = typer.Option(
         None,
         "--effects",
-        help="Partial eta squared per effect, e.g. 'rotation=.598,slide=.168,rotation:slide=.033' "
-        "(population values; an effect left out is 0). Default: the paper's warmth and "
-        "likeability results.",
+        help="Population partial eta squared per effect, e.g. 'rotation=.57,slide=.126' (an "
+        "effect left out is 0). Default: the paper's warmth and likeability results, as "
+        "--paper-effects says.",
+    ),
+    paper_effects: str = typer.Option(
+        "omega",
+        "--paper-effects",
+        help="Without --effects/--pilot: 'omega' (default) takes the paper's F values as "
+        "partial omega squared, bias-adjusted (slide .126); 'observed' takes its printed "
+        "eta_p^2 (slide .168) as population values, which is post-hoc power and optimistic.",
     ),
     pilot: Path | None = typer.Option(
         None,
@@ -132,18 +139,27 @@ def power_command(
     effects are real), from effects given as partial eta squared (default: the paper's) or by
     resampling a pilot data set, and runs each study's ANOVA vectorised. Reports the power per
     effect (with its Monte Carlo standard error), the analytic power of the noncentral F as a
-    check, and the N needed for 80/90/95% power (simulated, to within 2%, and analytic).
+    check, and the N needed for 80/90/95% power: simulated (from a power curve calibrated by a
+    simulation next to the answer, with its Monte Carlo standard error) and analytic. The
+    paper's effects are bias-adjusted by default (partial omega squared from its F values).
     """
     from analysis.power import (
-        PAPER_MEASURES,
+        EFFECT_ESTIMATE_TEXT,
+        EffectEstimate,
         LikertModel,
         MeasureSpec,
         PowerSettings,
         analytic_curve,
+        paper_measures,
         pilot_array,
-        power_analysis,
         power_curve,
+        power_rows,
     )
+
+    try:
+        estimate = EffectEstimate(paper_effects)
+    except ValueError:
+        fail(f"--paper-effects must be 'omega' or 'observed', got {paper_effects!r}")
 
     factor_names = ("rotation", "slide")
     settings = PowerSettings(
@@ -157,7 +173,7 @@ def power_command(
     )
     measures: list[MeasureSpec] | None = None
     pilot_scores = None
-    source = "paper"
+    source = f"paper: {EFFECT_ESTIMATE_TEXT[estimate]}"
     if pilot is not None:
         if effects is not None:
             fail("give either --effects or --pilot, not both")
@@ -191,22 +207,26 @@ def power_command(
                 name="dv", effects=parse_effects(effects, factor_names=factor_names), model=model
             )
         ]
-        source = "effects"
+        source = "effects given with --effects"
     else:
-        measures = list(PAPER_MEASURES)
+        measures = list(paper_measures(estimate))
 
     bar = _ProgressBar(enabled=sys.stderr.isatty() if progress is None else progress)
     started = time.perf_counter()
     try:
-        table = power_analysis(
+        rows, simulators = power_rows(
             measures, settings=settings, seed=seed, pilot=pilot_scores, progress=bar
         )
         curve = None
         if plot is not None:
+            import pandas as pd
+
+            table = pd.DataFrame(rows)
+            table.attrs["simulators"] = simulators
             finite = [
                 v
                 for column in table.columns
-                if column.startswith("n_for_") and not column.endswith("_analytic")
+                if column.startswith("n_for_") and column.count("_") == 2
                 for v in table[column]
                 if _n_value(v) is not None
             ]
@@ -230,7 +250,10 @@ def power_command(
         except (OSError, ValueError) as exc:
             fail(f"cannot write the plot {plot}: {exc}", code=EXIT_FAILURE)
 
-    payload = _payload(table, settings=settings, seed=seed, source=source, elapsed_s=elapsed)
+    designs = sum(sim.designs_simulated for sim in simulators.values())
+    payload = _payload(
+        rows, settings=settings, seed=seed, source=source, elapsed_s=elapsed, designs=designs
+    )
     if plot is not None:
         payload["plot"] = str(plot)
     if as_json:
@@ -249,10 +272,16 @@ def _grid(low: int, high: int, count: int) -> list[int]:
 
 
 def _payload(
-    table: Any, *, settings: Any, seed: int, source: str, elapsed_s: float
+    rows: list[dict[str, Any]],
+    *,
+    settings: Any,
+    seed: int,
+    source: str,
+    elapsed_s: float,
+    designs: int,
 ) -> dict[str, Any]:
     measures: dict[str, Any] = {}
-    for row in table.to_dict(orient="records"):
+    for row in rows:
         entry = {
             "eta_p2": row["eta_p2"],
             "power": row["power"],
@@ -261,7 +290,9 @@ def _payload(
             "n_for_power": {
                 f"{t:g}": {
                     "simulated": _n_value(row[f"n_for_{t:g}"]),
+                    "mc_se": row[f"n_for_{t:g}_mc_se"],
                     "analytic": _n_value(row[f"n_for_{t:g}_analytic"]),
+                    "note": row[f"n_for_{t:g}_note"],
                 }
                 for t in settings.targets
             },
@@ -277,28 +308,36 @@ def _payload(
         "source": source,
         "max_n": settings.n_max,
         "measures": measures,
+        "designs_simulated": designs,
         "elapsed_s": elapsed_s,
     }
+
+
+def _n_text(entry: dict[str, Any], max_n: int) -> str:
+    simulated, analytic = entry["simulated"], entry["analytic"]
+    if simulated is None:
+        text = "-" if analytic is None else f">{max_n}"
+    elif entry["mc_se"] is not None:
+        text = f"{simulated}±{entry['mc_se']:.0f}" if entry["mc_se"] >= 1 else f"{simulated}"
+    else:
+        text = str(simulated)
+    return f"{text} ({analytic if analytic is not None else '-'})"
 
 
 def _text(payload: dict[str, Any]) -> str:
     targets = list(next(iter(next(iter(payload["measures"].values())).values()))["n_for_power"])
     lines = [
         f"Power of the 2 x 2 within ANOVA at N = {payload['n']} ({payload['sims']} simulated "
-        f"studies, alpha = {payload['alpha']:g}, source: {payload['source']}, "
+        f"studies, alpha = {payload['alpha']:g}, "
         f"{'Likert items' if payload['likert_items'] else 'continuous scores'})",
+        f"Effects: {payload['source']}",
         "",
         f"{'measure':<12} {'effect':<15} {'eta_p2':>7} {'power':>13} {'analytic':>9}  "
-        + "  ".join(f"{'N ' + str(round(float(t) * 100)) + '%':>13}" for t in targets),
+        + "  ".join(f"{'N ' + str(round(float(t) * 100)) + '%':>14}" for t in targets),
     ]
     for measure, effects in payload["measures"].items():
         for effect, entry in effects.items():
-            cells = []
-            for t in targets:
-                sim = entry["n_for_power"][t]["simulated"]
-                ana = entry["n_for_power"][t]["analytic"]
-                sim_text = f">{payload['max_n']}" if sim is None else str(sim)
-                cells.append(f"{sim_text + ' (' + (str(ana) if ana else '-') + ')':>13}")
+            cells = [f"{_n_text(entry['n_for_power'][t], payload['max_n']):>14}" for t in targets]
             lines.append(
                 f"{measure:<12} {effect:<15} {entry['eta_p2']:>7.4f} "
                 f"{entry['power']:>7.3f}±{entry['mc_se']:.3f} {entry['power_analytic']:>9.3f}  "
@@ -306,8 +345,10 @@ def _text(payload: dict[str, Any]) -> str:
             )
     lines += [
         "",
-        "N columns: simulated (analytic noncentral F). Power ± its Monte Carlo standard error.",
-        f"elapsed {payload['elapsed_s']:.1f} s",
+        "Power ± its Monte Carlo SE. N columns: simulated ± its Monte Carlo SE (analytic "
+        "noncentral F); '-' no effect to detect; '>max' beyond --max-n (not simulated when the "
+        "analytic N is beyond it).",
+        f"{payload['designs_simulated']} designs simulated; elapsed {payload['elapsed_s']:.1f} s",
     ]
     return "\n".join(lines)
 

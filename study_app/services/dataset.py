@@ -19,6 +19,7 @@ from analysis.dataset import (
     ITEM_COLUMNS,
     ITEM_TEXT_COLUMNS,
     NOTE_COLUMNS,
+    SESSION_COLUMNS,
     StudyDataset,
     condition_label,
 )
@@ -70,6 +71,21 @@ def _item_texts(study: Study) -> pd.DataFrame:
                 }
             )
     return _frame(rows, ITEM_TEXT_COLUMNS)
+
+
+def _session_rows(
+    sessions: list[StudySession], included: dict[Any, Participant], factor_ids: list[str]
+) -> pd.DataFrame:
+    """When each included participant had each condition (for the order / period check)."""
+    rows = [
+        {
+            "participant": included[s.participant_id].code,
+            "session_position": s.position,
+            "condition": condition_label({f: s.condition_levels[f] for f in factor_ids}),
+        }
+        for s in sessions
+    ]
+    return _frame(rows, SESSION_COLUMNS)
 
 
 def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
@@ -227,4 +243,5 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
         item_texts=_item_texts(study),
         measure_labels={"warmth": "Warmth (RoSAS)", "likeability": "Likeability (Godspeed)"},
         source=f"database study '{study.name}'",
+        sessions=_session_rows(sessions, included, factor_ids),
     )
