@@ -59,7 +59,7 @@ def eta_p2_ci(
     --------
     >>> low, high = eta_p2_ci(4.463, 1, 22)
     >>> round(low, 4), round(high, 4)
-    (0.0023, 0.4004)
+    (0.0017, 0.3982)
     """
     if not 0 < level < 1:
         raise ValueError(f"level must be between 0 and 1, got {level}")
@@ -120,7 +120,7 @@ def paired_difference(diff: np.ndarray, *, level: float = 0.95) -> dict[str, flo
     --------
     >>> result = paired_difference(np.array([1.0, 0.0, 2.0, 1.0, 3.0, 2.0, 2.0]))
     >>> round(result["mean_diff"], 3), round(result["t"], 3)
-    (1.571, 4.333)
+    (1.571, 4.26)
     """
     values = np.asarray(diff, dtype=float)
     values = values[np.isfinite(values)]

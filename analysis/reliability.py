@@ -1,9 +1,14 @@
-"""Internal consistency (Cronbach's alpha) of each questionnaire subscale.
+"""Internal consistency (Cronbach's alpha, McDonald's omega) of each questionnaire subscale.
 
 Alpha is computed per subscale and condition (each participant answered every subscale once per
 session), and over all sessions pooled, with the Feldt 95% confidence interval that
 :func:`pingouin.cronbach_alpha` reports. Reverse-keyed items are reversed first
 (``scale_points + 1 - value``).
+
+McDonald's omega (total) comes from a one-factor maximum-likelihood factor analysis of the items'
+correlations (statsmodels ``Factor(method="ml")``, the model of R's ``factanal``):
+``omega = (sum of loadings)^2 / ((sum of loadings)^2 + sum of uniquenesses)``. Unlike alpha it
+does not assume every item measures the factor equally well (tau-equivalence).
 """
 
 from __future__ import annotations
@@ -49,6 +54,42 @@ def cronbach_alpha(answers: pd.DataFrame) -> tuple[float, float, float]:
     return (float(alpha), float(ci[0]), float(ci[1]))
 
 
+def mcdonald_omega(answers: pd.DataFrame) -> float:
+    """McDonald's omega (total) of a respondents x items table (one-factor ML model).
+
+    NaN with fewer than three items (a one-factor model is not identified from two) or
+    fewer rows than items + 1, or when the fit fails.
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> rng = np.random.default_rng(0)
+    >>> factor = rng.normal(size=(200, 1))
+    >>> items = pd.DataFrame(factor * [0.8, 0.7, 0.6, 0.5] + rng.normal(size=(200, 4)) * 0.6)
+    >>> 0.7 < mcdonald_omega(items) < 0.9
+    True
+    """
+    from statsmodels.multivariate.factor import Factor
+
+    complete = answers.dropna().astype(float)
+    complete = complete.loc[:, complete.var(ddof=1) > 0]
+    n_rows, n_items = complete.shape
+    if n_items < 3 or n_rows <= n_items:
+        return float("nan")
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        try:
+            fit = Factor(complete.to_numpy(), n_factor=1, method="ml").fit()
+        except (np.linalg.LinAlgError, ValueError):
+            return float("nan")
+    loadings = np.asarray(fit.loadings, dtype=float).ravel()
+    uniqueness = np.asarray(fit.uniqueness, dtype=float).ravel()
+    if not (np.all(np.isfinite(loadings)) and np.all(np.isfinite(uniqueness))):
+        return float("nan")
+    common = float(np.sum(loadings)) ** 2
+    return common / (common + float(np.sum(uniqueness)))
+
+
 def keyed_values(items: pd.DataFrame, *, scale_points: int) -> pd.Series:
     """Answers with reverse-keyed items reversed (``scale_points + 1 - value``)."""
     values = pd.to_numeric(items["value"], errors="coerce").astype(float)
@@ -72,7 +113,8 @@ def alpha_by_subscale(items: pd.DataFrame, *, scale_points: int) -> pd.DataFrame
     pandas.DataFrame
         One row per instrument x subscale x condition, plus a row with condition ``"all"``
         (every participant x session as a row): ``instrument``, ``subscale``, ``condition``,
-        ``n_items``, ``n_rows``, ``alpha``, ``ci_low``, ``ci_high``. Empty if ``items`` is.
+        ``n_items``, ``n_rows``, ``alpha``, ``ci_low``, ``ci_high``, ``omega`` (McDonald's).
+        Empty if ``items`` is.
     """
     columns = [
         "instrument",
@@ -83,6 +125,7 @@ def alpha_by_subscale(items: pd.DataFrame, *, scale_points: int) -> pd.DataFrame
         "alpha",
         "ci_low",
         "ci_high",
+        "omega",
     ]
     if items.empty:
         return pd.DataFrame(columns=columns)
@@ -110,6 +153,7 @@ def alpha_by_subscale(items: pd.DataFrame, *, scale_points: int) -> pd.DataFrame
                     "alpha": alpha,
                     "ci_low": low,
                     "ci_high": high,
+                    "omega": mcdonald_omega(answers),
                 }
             )
     return pd.DataFrame(rows, columns=columns)
