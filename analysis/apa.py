@@ -15,7 +15,11 @@ from typing import Literal
 Markup = Literal["text", "markdown", "html"]
 
 _SYMBOLS: dict[str, dict[str, str]] = {
-    "text": {"F": "F", "p": "p", "eta_p2": "eta_p^2", "eta_g2": "eta_G^2", "M": "M", "SD": "SD"},
+    "text": {
+        "F": "F", "p": "p", "eta_p2": "eta_p^2", "eta_g2": "eta_G^2", "M": "M", "SD": "SD",
+        "omega_p2": "omega_p^2", "d_z": "d_z", "t": "t", "BF10": "BF10", "BF01": "BF01",
+        "p_holm": "p_Holm", "p_bonferroni": "p_Bonferroni", "M_diff": "M_diff",
+    },
     "markdown": {
         "F": "*F*",
         "p": "*p*",
@@ -23,6 +27,14 @@ _SYMBOLS: dict[str, dict[str, str]] = {
         "eta_g2": "*η*²<sub>G</sub>",
         "M": "*M*",
         "SD": "*SD*",
+        "omega_p2": "*ω*²<sub>p</sub>",
+        "d_z": "*d*<sub>z</sub>",
+        "t": "*t*",
+        "BF10": "BF<sub>10</sub>",
+        "BF01": "BF<sub>01</sub>",
+        "p_holm": "*p*<sub>Holm</sub>",
+        "p_bonferroni": "*p*<sub>Bonferroni</sub>",
+        "M_diff": "*M*<sub>diff</sub>",
     },
     "html": {
         "F": "<i>F</i>",
@@ -31,8 +43,21 @@ _SYMBOLS: dict[str, dict[str, str]] = {
         "eta_g2": "<i>η</i><sup>2</sup><sub>G</sub>",
         "M": "<i>M</i>",
         "SD": "<i>SD</i>",
+        "omega_p2": "<i>ω</i><sup>2</sup><sub>p</sub>",
+        "d_z": "<i>d</i><sub>z</sub>",
+        "t": "<i>t</i>",
+        "BF10": "BF<sub>10</sub>",
+        "BF01": "BF<sub>01</sub>",
+        "p_holm": "<i>p</i><sub>Holm</sub>",
+        "p_bonferroni": "<i>p</i><sub>Bonferroni</sub>",
+        "M_diff": "<i>M</i><sub>diff</sub>",
     },
-}
+}  # fmt: skip
+
+
+def symbol(name: str, markup: Markup = "text") -> str:
+    """The symbol of a statistic in ``markup``: ``symbol("eta_p2", "html")``."""
+    return _check_markup(markup)[name]
 
 
 def _check_markup(markup: str) -> dict[str, str]:
@@ -148,6 +173,9 @@ def format_f_test(
     eta_g2: float | None = None,
     markup: Markup = "text",
     alpha: float = 0.05,
+    eta_p2_ci: tuple[float, float] | None = None,
+    ci_level: float = 0.90,
+    p_corrected: tuple[str, float] | None = None,
 ) -> str:
     """One ANOVA effect in the paper's style.
 
@@ -161,21 +189,45 @@ def format_f_test(
         Plain text (``eta_p^2``), Markdown or HTML with italics and Greek letters.
     alpha : float
         Significance level (only used to keep p from rounding up to it).
+    eta_p2_ci : tuple of float, optional
+        Confidence interval of eta_p^2, appended after it (``90% CI [.002, .398]``).
+    ci_level : float
+        Its level.
+    p_corrected : tuple of (str, float), optional
+        A corrected p after the uncorrected one: ``("p_holm", 0.092)`` -> ``p_Holm = .092``.
+
+    An undefined test (F NaN: no error variance) reads ``F(1,22) undefined (no error
+    variance)``.
 
     Examples
     --------
+    >>> format_f_test(4.463, 1, 22, 0.0462, eta_p2=0.1687, eta_p2_ci=(0.0017, 0.3982),
+    ...               p_corrected=("p_holm", 0.0924))
+    'F(1,22) = 4.46, p = .046, p_Holm = .092, eta_p^2 = .169, 90% CI [.002, .398]'
     >>> format_f_test(32.757, 1, 22, 0.00001, eta_p2=0.5983)
     'F(1,22) = 32.76, p < .001, eta_p^2 = .598'
     >>> format_f_test(0.0061, 1, 22, 0.938, eta_p2=0.0003)
     'F(1,22) = 0.01, p = .938, eta_p^2 < .001'
     """
     symbols = _check_markup(markup)
+    head = f"{symbols['F']}({format_df(df1)},{format_df(df2)})"
+    if f_value is None or not math.isfinite(f_value):
+        parts = [f"{head} undefined (no error variance)"]
+        if eta_g2 is not None:
+            parts.append(f"{symbols['eta_g2']} {format_effect_size(eta_g2, markup=markup)}")
+        return ", ".join(parts)
     parts = [
-        f"{symbols['F']}({format_df(df1)},{format_df(df2)}) = {format_number(f_value, decimals=2)}",
+        f"{head} = {format_number(f_value, decimals=2)}",
         f"{symbols['p']} {format_p_value(p, markup=markup, alpha=alpha)}",
     ]
+    if p_corrected is not None:
+        name, value = p_corrected
+        parts.append(f"{symbols[name]} {format_p_value(value, markup=markup, alpha=alpha)}")
     if eta_p2 is not None:
-        parts.append(f"{symbols['eta_p2']} {format_effect_size(eta_p2, markup=markup)}")
+        text = f"{symbols['eta_p2']} {format_effect_size(eta_p2, markup=markup)}"
+        if eta_p2_ci is not None:
+            text += f", {format_interval(*eta_p2_ci, confidence=ci_level, proportion=True)}"
+        parts.append(text)
     if eta_g2 is not None:
         parts.append(f"{symbols['eta_g2']} {format_effect_size(eta_g2, markup=markup)}")
     return ", ".join(parts)
@@ -190,3 +242,43 @@ def format_mean_sd(mean: float, sd: float, *, markup: Markup = "text") -> str:
 def format_ci(low: float, high: float, *, confidence: float = 0.95) -> str:
     """``"95% CI [3.95, 5.09]"``."""
     return f"{round(confidence * 100):d}% CI [{format_number(low)}, {format_number(high)}]"
+
+
+def format_interval(
+    low: float, high: float, *, confidence: float = 0.95, proportion: bool = False
+) -> str:
+    """``"90% CI [.002, .398]"`` for a proportion (three decimals, no leading zero), else as
+    :func:`format_ci`."""
+    if not proportion:
+        return format_ci(low, high, confidence=confidence)
+    return (
+        f"{round(confidence * 100):d}% CI [{format_number(low, decimals=3, leading_zero=False)}, "
+        f"{format_number(high, decimals=3, leading_zero=False)}]"
+    )
+
+
+def format_t_test(
+    t_value: float,
+    df: float,
+    p: float,
+    *,
+    markup: Markup = "text",
+    alpha: float = 0.05,
+) -> str:
+    """``"t(22) = 2.11, p = .046"``; ``"t(22) undefined (no variance)"`` when t is NaN."""
+    symbols = _check_markup(markup)
+    if t_value is None or not math.isfinite(t_value):
+        return f"{symbols['t']}({format_df(df)}) undefined (no variance)"
+    return (
+        f"{symbols['t']}({format_df(df)}) = {format_number(t_value)}, "
+        f"{symbols['p']} {format_p_value(p, markup=markup, alpha=alpha)}"
+    )
+
+
+def format_bayes_factor(value: float) -> str:
+    """A Bayes factor: two decimals below 100, ``"> 100"`` above (as JASP), ``"n/a"``."""
+    if value is None or not math.isfinite(value):
+        return "n/a"
+    if value > 100:
+        return "> 100"
+    return format_number(value)

@@ -160,6 +160,15 @@ class StudyDataset:
         where none is given.
     source : str
         Where the data came from (a file path, ``"database"``), for the report's provenance line.
+    sessions : pandas.DataFrame
+        When each participant had each condition (optional; see the module docstring).
+    predictions : tuple, optional
+        The protocol's predictions (objects or mappings with ``id``, ``dv``, ``effect``,
+        ``direction``, ``text``); None when the data did not come with a protocol (the report
+        then tests the paper's P1-P4).
+    correction : str
+        How the report corrects p across the measures per effect (the protocol's
+        ``[analysis] correction``): ``"holm"`` (default), ``"bonferroni"`` or ``"none"``.
     """
 
     scores: pd.DataFrame
@@ -175,6 +184,8 @@ class StudyDataset:
     measure_labels: Mapping[str, str] = field(default_factory=dict)
     source: str = ""
     sessions: pd.DataFrame = field(default_factory=empty_sessions)
+    predictions: tuple[object, ...] | None = None
+    correction: str = "holm"
 
     def __post_init__(self) -> None:
         if not self.factors:

@@ -39,6 +39,9 @@ def plot_condition_means(
     y_range: tuple[float, float] | None = None,
     kind: Literal["bar", "point"] = "bar",
     ci_caption: str | None = None,
+    points: pd.DataFrame | None = None,
+    subject: str = "participant",
+    dv: str = "score",
 ) -> Figure:
     """Means per condition with their confidence interval as error bars.
 
@@ -60,6 +63,12 @@ def plot_condition_means(
         Grouped bars, or points joined per level of the other factors (an interaction plot).
     ci_caption : str, optional
         Caption under the plot; says which interval the bars show by default.
+    points : pandas.DataFrame, optional
+        The long table behind the means (``subject``, the factor columns, ``dv``): each
+        participant's scores are drawn as small grey points, joined by a thin line within each
+        group of the x axis (one person's conditions), under the means and their intervals.
+    subject, dv : str
+        Columns of ``points``.
 
     Returns
     -------
@@ -95,6 +104,7 @@ def plot_condition_means(
                 linewidth=0.6,
                 label=label,
                 zorder=2,
+                alpha=0.45 if points is not None else 1.0,
             )
             ax.errorbar(
                 centres + offset,
@@ -120,6 +130,19 @@ def plot_condition_means(
             )
         else:
             raise ValueError(f"kind must be 'bar' or 'point', got {kind!r}")
+    if points is not None:
+        _draw_individuals(
+            ax,
+            points,
+            x_factor=x_factor,
+            x_levels=x_levels,
+            hue_factors=hue_factors,
+            hue_levels=hue_levels,
+            width=width,
+            subject=subject,
+            dv=dv,
+            squeeze=0.4 if kind == "point" else 1.0,
+        )
     ax.set_xticks(centres, [f"{x_factor} {level}" for level in x_levels])
     ax.set_ylabel(y_label)
     ax.set_title(title)
@@ -137,8 +160,78 @@ def plot_condition_means(
     kind_of_ci = str(descriptives["ci"].iloc[0]) if "ci" in descriptives else "ordinary"
     caption = ci_caption or (
         f"Bars: {CI_NAMES.get(kind_of_ci, kind_of_ci)} (N = {', '.join(map(str, n_values))})."
+        + (" Grey: each participant, lines join a person's conditions." if points is not None else "")
     )
     figure.supxlabel(caption, fontsize="x-small", color="#444444")
+    return figure
+
+
+def _draw_individuals(
+    ax: object,
+    points: pd.DataFrame,
+    *,
+    x_factor: str,
+    x_levels: Sequence[str],
+    hue_factors: Sequence[str],
+    hue_levels: Sequence[tuple[str, ...]],
+    width: float,
+    subject: str,
+    dv: str,
+    squeeze: float,
+) -> None:
+    """Each participant's scores as grey points (slightly jittered so ties stay visible), joined
+    by a line within each x group, drawn under the means (zorder 2.5 between bars and CIs)."""
+    table = points.assign(
+        **{f: points[f].astype(str) for f in [x_factor, *hue_factors]}
+    ).dropna(subset=[dv])
+    participants = list(pd.unique(table[subject]))
+    # Deterministic jitter per participant: the same person sits at the same offset everywhere.
+    jitter = {p: (i / max(len(participants) - 1, 1) - 0.5) * width * 0.5
+              for i, p in enumerate(participants)}  # fmt: skip
+    for x_index, x_level in enumerate(x_levels):
+        block = table[table[x_factor] == x_level]
+        for participant, rows in block.groupby(subject, sort=False):
+            xs, ys = [], []
+            for position, hue in enumerate(hue_levels):
+                match = rows
+                for factor, level in zip(hue_factors, hue, strict=True):
+                    match = match[match[factor] == level]
+                if match.empty:
+                    continue
+                offset = (position - (len(hue_levels) - 1) / 2) * width * squeeze
+                xs.append(x_index + offset + jitter[participant])
+                ys.append(float(match[dv].iloc[0]))
+            ax.plot(xs, ys, "-", color="#888888", linewidth=0.5, alpha=0.5, zorder=2.5)  # type: ignore[attr-defined]
+            ax.plot(xs, ys, "o", color="#555555", markersize=2.2, alpha=0.7, zorder=2.6)  # type: ignore[attr-defined]
+
+
+def plot_qq(residuals: Sequence[float], *, title: str) -> Figure:
+    """Normal Q-Q plot of residuals: sample quantiles against standard normal quantiles, with
+    the line through the quartiles (as R's ``qqnorm`` + ``qqline``)."""
+    from scipy import stats
+
+    values = np.sort(np.asarray(residuals, dtype=float))
+    values = values[np.isfinite(values)]
+    figure = new_figure(width_in=3.6, height_in=3.2)
+    ax = figure.add_subplot()
+    n = values.size
+    if n >= 2:
+        # Blom's plotting positions, as R's ppoints for n > 10 (a = 3/8).
+        probabilities = (np.arange(1, n + 1) - 0.375) / (n + 0.25)
+        theoretical = stats.norm.ppf(probabilities)
+        ax.plot(theoretical, values, "o", color=PALETTE[0], markersize=3)
+        q_sample = np.percentile(values, [25, 75])
+        q_norm = stats.norm.ppf([0.25, 0.75])
+        slope = (q_sample[1] - q_sample[0]) / (q_norm[1] - q_norm[0])
+        intercept = q_sample[0] - slope * q_norm[0]
+        span = np.array([theoretical[0], theoretical[-1]])
+        ax.plot(span, intercept + slope * span, color="#444444", linewidth=0.8)
+    ax.set_xlabel("Normal quantiles")
+    ax.set_ylabel("Residual")
+    ax.set_title(title, fontsize="medium")
+    ax.grid(color="#eeeeee", linewidth=0.6)
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
     return figure
 
 

@@ -22,11 +22,21 @@ from typing import Any
 import pandas as pd
 
 from analysis import apa
-from analysis.anova import IncompleteDataWarning, complete_cases, rm_anova
-from analysis.assumptions import normality_checks, outliers
+from analysis.anova import ETA_CI_LEVEL, IncompleteDataWarning, complete_cases, rm_anova
+from analysis.assumptions import normality_checks, outliers, residuals
+from analysis.contrasts import effect_contrasts, simple_effects
+from analysis.corrections import Correction, adjust_p
 from analysis.dataset import StudyDataset, condition_label
 from analysis.descriptives import CiKind, describe_conditions
 from analysis.reliability import alpha_by_subscale
+from analysis.robustness import (
+    FLOOR_CEILING_SHARE,
+    bayes_factors,
+    evidence_label,
+    floor_ceiling,
+    item_mixed_model,
+    order_effects,
+)
 
 _DIRECTION = re.compile(
     r"^\s*(?:(?P<factor>[A-Za-z0-9_]+)\s+)?(?P<high>\S+)\s*(?P<op>[<>])\s*(?P<low>\S+)\s*$"
@@ -129,11 +139,24 @@ class MeasureResult:
     outliers: pd.DataFrame
     dropped: Mapping[str, list[str]]
     n: int
+    contrasts: pd.DataFrame = field(default_factory=pd.DataFrame)
+    simple_effects: pd.DataFrame = field(default_factory=pd.DataFrame)
+    floor_ceiling: pd.DataFrame = field(default_factory=pd.DataFrame)
+    residuals: pd.Series = field(default_factory=lambda: pd.Series(dtype=float))
+    complete: pd.DataFrame = field(default_factory=pd.DataFrame)
+    bayes: pd.DataFrame = field(default_factory=pd.DataFrame)
+    mixed: pd.DataFrame = field(default_factory=pd.DataFrame)
+    order: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
 class AnalysisReport:
-    """The computed report, before rendering."""
+    """The computed report, before rendering.
+
+    ``correction`` is the method of the corrected reading (each ANOVA table carries both
+    ``p_holm`` and ``p_bonferroni``); ``robustness`` says whether the mixed models, Bayes
+    factors and order checks were computed.
+    """
 
     dataset: StudyDataset
     measures: list[MeasureResult]
@@ -143,6 +166,8 @@ class AnalysisReport:
     alpha: float
     confidence: float
     display_factors: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    correction: str = "holm"
+    robustness: bool = True
 
     def anova_table(self) -> pd.DataFrame:
         """Every measure's ANOVA stacked, with a leading ``measure`` column."""
@@ -159,6 +184,7 @@ class AnalysisReport:
                 "source": self.dataset.source,
                 "ci": self.ci,
                 "alpha": self.alpha,
+                "correction": self.correction,
                 "excluded": self.dataset.excluded.astype(object).to_dict("records"),
                 "measures": {
                     m.measure: {
@@ -166,9 +192,19 @@ class AnalysisReport:
                         "n": m.n,
                         "dropped_participants": dict(m.dropped),
                         "anova": m.anova.to_dict("records"),
+                        "contrasts": m.contrasts.to_dict("records"),
+                        "simple_effects": m.simple_effects.to_dict("records"),
                         "descriptives": m.descriptives.to_dict("records"),
                         "normality": m.normality.to_dict("records"),
                         "outliers": m.outliers.to_dict("records"),
+                        "floor_ceiling": m.floor_ceiling.to_dict("records"),
+                        "bayes_factors": m.bayes.to_dict("records"),
+                        "mixed_model": {
+                            "effects": m.mixed.to_dict("records"),
+                            "variance_components": m.mixed.attrs.get("variance_components", {}),
+                            "converged": m.mixed.attrs.get("converged"),
+                        },
+                        "order": dict(m.order),
                     }
                     for m in self.measures
                 },
@@ -205,6 +241,8 @@ def build_report(
     ci: CiKind = "ordinary",
     alpha: float = 0.05,
     confidence: float = 0.95,
+    correction: str | None = None,
+    robustness: bool = True,
 ) -> AnalysisReport:
     """Run every analysis of the report on ``dataset``.
 
@@ -214,13 +252,20 @@ def build_report(
         The study's tables.
     predictions : sequence, optional
         Predictions as :class:`Prediction`, mappings or objects with ``id``, ``dv``, ``effect``,
-        ``direction`` (and ``text``); the paper's P1-P4 by default.
+        ``direction`` (and ``text``); the dataset's (its protocol's) by default, else the
+        paper's P1-P4.
     ci : {"ordinary", "within"}
         Interval of the descriptives and figures (the paper shows ordinary 95% CIs).
     alpha : float
         Significance level of the tests and of "supported".
     confidence : float
-        Level of the confidence intervals.
+        Level of the confidence intervals of means and differences (eta_p^2 has a 90% interval,
+        the two-sided match of a test at alpha = .05).
+    correction : {"holm", "bonferroni", "none"}, optional
+        The corrected reading's method across the measures, per effect; the dataset's (its
+        protocol's ``[analysis] correction``) by default.
+    robustness : bool
+        Compute the item-level mixed models, Bayes factors and order checks (the slow part).
 
     Returns
     -------
@@ -228,8 +273,10 @@ def build_report(
         Participants dropped listwise are named in each measure's ``dropped`` and in the
         sentences, not warned about (call :func:`analysis.anova.rm_anova` for the warning).
     """
+    method = Correction(correction if correction is not None else dataset.correction)
     factors = {f: display_levels(levels) for f, levels in dataset.factors.items()}
     within = list(factors)
+    sessions = dataset.session_order() if robustness else None
     results = []
     for measure in dataset.measures:
         rows = dataset.scores_of(measure)
@@ -239,6 +286,27 @@ def build_report(
             table = rm_anova(rows, dv="score", within=within, subject="participant", label=measure)
         complete, dropped = complete_cases(rows, dv="score", within=within, subject="participant")
         ordered = _order_cells(complete, factors)
+        contrasts = effect_contrasts(
+            complete, dv="score", within=within, subject="participant",
+            levels=dataset.factors, confidence=confidence,
+        )  # fmt: skip
+        simple = (
+            simple_effects(
+                complete, dv="score", within=within, subject="participant",
+                levels=dataset.factors, confidence=confidence,
+            )  # fmt: skip
+            if len(within) == 2 or any(len(v) > 2 for v in factors.values())
+            else pd.DataFrame()
+        )
+        extra: dict[str, Any] = {}
+        if robustness:
+            extra["bayes"] = bayes_factors(contrasts)
+            extra["mixed"] = item_mixed_model(
+                dataset.items, measure=measure, factors=dataset.factors,
+                scale_points=dataset.scale_points,
+            )  # fmt: skip
+            assert sessions is not None
+            extra["order"] = order_effects(rows, sessions, measure=measure)
         results.append(
             MeasureResult(
                 measure=measure,
@@ -258,21 +326,62 @@ def build_report(
                 outliers=outliers(complete, dv="score", within=within, subject="participant"),
                 dropped=dropped,
                 n=int(complete["participant"].nunique()),
+                contrasts=contrasts,
+                simple_effects=simple,
+                floor_ceiling=floor_ceiling(
+                    ordered, within=within, scale_points=dataset.scale_points
+                ),
+                residuals=residuals(complete, dv="score", within=within, subject="participant"),
+                complete=ordered,
+                **extra,
             )
         )
-    specs = [
-        Prediction.coerce(p) for p in (PAPER_PREDICTIONS if predictions is None else predictions)
-    ]
+    _add_corrections(results)
+    if predictions is None:
+        predictions = (
+            dataset.predictions if dataset.predictions is not None else PAPER_PREDICTIONS
+        )
+    specs = [Prediction.coerce(p) for p in predictions]
     return AnalysisReport(
         dataset=dataset,
         measures=results,
-        predictions=_evaluate_predictions(specs, results, dataset=dataset, alpha=alpha),
+        predictions=_evaluate_predictions(
+            specs, results, dataset=dataset, alpha=alpha, correction=method
+        ),
         reliability=alpha_by_subscale(dataset.items, scale_points=dataset.scale_points),
         ci=ci,
         alpha=alpha,
         confidence=confidence,
         display_factors=factors,
+        correction=str(method),
+        robustness=robustness,
     )
+
+
+def _add_corrections(results: Sequence[MeasureResult]) -> None:
+    """``p_holm`` and ``p_bonferroni`` per effect across the measures (the p used: corrected
+    for sphericity where the report uses that one)."""
+    effects = list(dict.fromkeys(e for r in results for e in r.anova["effect"]))
+    for result in results:
+        result.anova["p_holm"] = float("nan")
+        result.anova["p_bonferroni"] = float("nan")
+    for effect in effects:
+        members = []
+        for result in results:
+            index = result.anova.index[result.anova["effect"] == effect]
+            if len(index):
+                members.append((result, index[0], _p_used(result.anova.loc[index[0]])))
+        ps = [p for _, _, p in members]
+        for name in ("holm", "bonferroni"):
+            for (result, index, _), adjusted in zip(members, adjust_p(ps, name), strict=True):
+                result.anova.loc[index, f"p_{name}"] = float(adjusted)
+
+
+def p_corrected(row: Mapping[str, Any] | pd.Series, correction: str) -> float:
+    """The corrected p of an ANOVA row (the uncorrected one for ``"none"``)."""
+    if correction == Correction.NONE:
+        return _p_used(pd.Series(dict(row)))
+    return float(row[f"p_{correction}"])
 
 
 def _order_cells(data: pd.DataFrame, factors: Mapping[str, Sequence[str]]) -> pd.DataFrame:
@@ -283,13 +392,32 @@ def _order_cells(data: pd.DataFrame, factors: Mapping[str, Sequence[str]]) -> pd
     return data.assign(_order=order).sort_values("_order", kind="stable").drop(columns="_order")
 
 
+PREDICTION_COLUMNS = (
+    "id", "dv", "effect", "direction", "text", "status", "supported", "evidence",
+    "F", "df1", "df2", "p", "eta_p2", "correction", "p_corrected", "status_corrected",
+    "supported_corrected",
+)  # fmt: skip
+
+
+def _reading(significant: bool, direction_ok: bool) -> tuple[bool, str]:
+    supported = significant and direction_ok
+    if supported:
+        return True, "significant, in the predicted direction"
+    if significant:
+        return False, "significant, but opposite to the predicted direction"
+    return False, "not significant"
+
+
 def _evaluate_predictions(
     specs: Sequence[Prediction],
     results: Sequence[MeasureResult],
     *,
     dataset: StudyDataset,
     alpha: float,
+    correction: Correction = Correction.HOLM,
 ) -> pd.DataFrame:
+    """Each prediction's uncorrected reading (``status``, the paper's) and its reading with p
+    corrected across the measures (``status_corrected``)."""
     by_measure = {r.measure: r for r in results}
     rows = []
     for spec in specs:
@@ -299,6 +427,7 @@ def _evaluate_predictions(
             "effect": spec.effect,
             "direction": spec.direction,
             "text": spec.text,
+            "correction": str(correction),
         }
         result = by_measure.get(spec.dv)
         effect_rows = (
@@ -313,19 +442,42 @@ def _evaluate_predictions(
                     "evidence": (
                         f"no {spec.dv!r} scores" if result is None else f"no effect {spec.effect!r}"
                     ),
-                    "F": None,
-                    "df1": None,
-                    "df2": None,
-                    "p": None,
-                    "eta_p2": None,
+                    "status_corrected": "not tested",
+                    "supported_corrected": None,
                 }
             )
             continue
         test = effect_rows.iloc[0]
+        numbers = {
+            "F": float(test["F"]),
+            "df1": float(test["df1"]),
+            "df2": float(test["df2"]),
+            "p": float(test["p"]),
+            "eta_p2": float(test["eta_p2"]),
+        }
+        if bool(test.get("undefined", False)):
+            text = apa.format_f_test(test["F"], test["df1"], test["df2"], test["p"])
+            rows.append(
+                {
+                    **row,
+                    **numbers,
+                    "status": "undefined",
+                    "supported": None,
+                    "evidence": f"{text}: every participant shows the same difference, so "
+                    "there is no test",
+                    "status_corrected": "undefined",
+                    "supported_corrected": None,
+                    "p_corrected": None,
+                }
+            )
+            continue
+        corrected = p_corrected(test, correction)
+        correction_name = None if correction is Correction.NONE else f"p_{correction}"
         test_text = apa.format_f_test(
-            test["F"], test["df1"], test["df2"], test["p"], eta_p2=test["eta_p2"], alpha=alpha
-        )
-        significant = bool(test["p"] < alpha)
+            test["F"], test["df1"], test["df2"], _p_used(test), eta_p2=test["eta_p2"],
+            alpha=alpha,
+            p_corrected=(correction_name, corrected) if correction_name else None,
+        )  # fmt: skip
         direction_ok = True
         means_text = ""
         if ":" not in spec.effect:
@@ -346,33 +498,31 @@ def _evaluate_predictions(
                 f"; {spec.effect} {high} M = {apa.format_number(marginal[high])} {relation} "
                 f"{low} M = {apa.format_number(marginal[low])}"
             )
-        supported = significant and direction_ok
-        if supported:
-            reason = "significant, in the predicted direction"
-        elif significant:
-            reason = "significant, but opposite to the predicted direction"
-        else:
-            reason = "not significant"
+        supported, reason = _reading(_p_used(test) < alpha, direction_ok)
+        supported_corrected, reason_corrected = _reading(corrected < alpha, direction_ok)
+        evidence = f"{test_text}{means_text} ({reason}"
+        if correction is not Correction.NONE:
+            evidence += f"; after {_CORRECTION_NAMES[correction]}: {reason_corrected}"
         rows.append(
             {
                 **row,
+                **numbers,
                 "status": "supported" if supported else "not supported",
                 "supported": supported,
-                "evidence": f"{test_text}{means_text} ({reason})",
-                "F": float(test["F"]),
-                "df1": float(test["df1"]),
-                "df2": float(test["df2"]),
-                "p": float(test["p"]),
-                "eta_p2": float(test["eta_p2"]),
+                "evidence": evidence + ")",
+                "p_corrected": corrected,
+                "status_corrected": "supported" if supported_corrected else "not supported",
+                "supported_corrected": supported_corrected,
             }
         )
-    return pd.DataFrame(
-        rows,
-        columns=[
-            "id", "dv", "effect", "direction", "text", "status", "supported", "evidence",
-            "F", "df1", "df2", "p", "eta_p2",
-        ],
-    )  # fmt: skip
+    return pd.DataFrame(rows, columns=list(PREDICTION_COLUMNS))
+
+
+_CORRECTION_NAMES = {
+    Correction.HOLM: "Holm's correction",
+    Correction.BONFERRONI: "Bonferroni's correction",
+    Correction.NONE: "no correction",
+}
 
 
 # ----------------------------------------------------------------------------- sentences
@@ -382,18 +532,26 @@ def _effect_phrase(effect: str) -> str:
     return " x ".join(effect.split(":"))
 
 
-def _test_text(row: pd.Series, *, markup: apa.Markup, alpha: float) -> str:
-    """The test of one effect, Greenhouse-Geisser corrected when sphericity is violated."""
+def _test_text(
+    row: pd.Series, *, markup: apa.Markup, alpha: float, correction: str | None = None
+) -> str:
+    """The test of one effect, Greenhouse-Geisser corrected when sphericity is violated; with
+    the 90% CI of eta_p^2 and, given a ``correction``, the p corrected across the measures."""
+    corrected = None
+    if correction not in (None, Correction.NONE) and f"p_{correction}" in row:
+        corrected = (f"p_{correction}", float(row[f"p_{correction}"]))
+    interval = None
+    if "eta_p2_ci_low" in row and math.isfinite(row["eta_p2_ci_low"]):
+        interval = (float(row["eta_p2_ci_low"]), float(row["eta_p2_ci_high"]))
+    common = {
+        "eta_p2": row["eta_p2"], "markup": markup, "alpha": alpha, "eta_p2_ci": interval,
+        "ci_level": ETA_CI_LEVEL, "p_corrected": corrected,
+    }  # fmt: skip
     if "eps_gg" in row and row["df1"] > 1 and not bool(row["sphericity"]):
-        text = apa.format_f_test(
-            row["F"], row["df1_gg"], row["df2_gg"], row["p_gg"], eta_p2=row["eta_p2"],
-            markup=markup, alpha=alpha,
-        )  # fmt: skip
+        text = apa.format_f_test(row["F"], row["df1_gg"], row["df2_gg"], row["p_gg"], **common)
         epsilon = apa.format_number(row["eps_gg"], decimals=3, leading_zero=False)
         return f"{text}, Greenhouse-Geisser corrected, epsilon = {epsilon}"
-    return apa.format_f_test(
-        row["F"], row["df1"], row["df2"], row["p"], eta_p2=row["eta_p2"], markup=markup, alpha=alpha
-    )
+    return apa.format_f_test(row["F"], row["df1"], row["df2"], row["p"], **common)
 
 
 def _p_used(row: pd.Series) -> float:
@@ -403,19 +561,33 @@ def _p_used(row: pd.Series) -> float:
 
 
 def result_sentences(
-    result: MeasureResult, *, markup: apa.Markup = "text", alpha: float = 0.05
+    result: MeasureResult,
+    *,
+    markup: apa.Markup = "text",
+    alpha: float = 0.05,
+    correction: str | None = None,
 ) -> str:
     """The paper-style paragraph of one measure's ANOVA.
 
     Example: "Repeated-measures ANOVA of warmth shows a significant effect of rotation
-    (F(1,22) = 32.76, p < .001, eta_p^2 = .598) and of slide (...). The interaction
-    rotation x slide is not significant (F(1,22) = 0.74, p = .398, eta_p^2 = .033)."
+    (F(1,22) = 32.76, p < .001, eta_p^2 = .598, 90% CI [.359, .737]) and of slide (...). The
+    interaction rotation x slide is not significant (F(1,22) = 0.74, p = .398, ...)." With a
+    ``correction`` ("holm", "bonferroni") each test also gives its p corrected across the
+    measures. An effect without error variance is said to have no test.
     """
     significant: list[tuple[str, str, str]] = []
     other: list[tuple[str, str, str]] = []
+    undefined: list[str] = []
     for _, row in result.anova.iterrows():
         phrase = _effect_phrase(row["effect"])
-        entry = (row["effect"], phrase, _test_text(row, markup=markup, alpha=alpha))
+        if bool(row.get("undefined", False)):
+            undefined.append(phrase)
+            continue
+        entry = (
+            row["effect"],
+            phrase,
+            _test_text(row, markup=markup, alpha=alpha, correction=correction),
+        )
         (significant if _p_used(row) < alpha else other).append(entry)
     # "Warmth (RoSAS)" -> "warmth (RoSAS)": lower the sentence's noun, keep the acronym.
     name = result.label[:1].lower() + result.label[1:]
@@ -445,6 +617,12 @@ def result_sentences(
         sentences.append(f"The interaction {phrase} is significant ({test}).")
     for _, phrase, test in inter_other:
         sentences.append(f"The interaction {phrase} is not significant ({test}).")
+    if undefined:
+        verb = "has" if len(undefined) == 1 else "have"
+        sentences.append(
+            f"{_join(undefined).capitalize()} {verb} no test: the error variance is zero "
+            "(every participant shows the same difference), so F, p and eta_p^2 are undefined."
+        )
     if result.dropped:
         sentences.append(
             f"{len(result.dropped)} participant(s) with missing cells were left out "
@@ -453,17 +631,73 @@ def result_sentences(
     return " ".join(sentences)
 
 
+def contrast_sentence(
+    result: MeasureResult, *, markup: apa.Markup = "text", confidence: float = 0.95
+) -> str:
+    """The effects as raw mean differences with CIs and d_z: "In scale points (95% CI): rotation
+    on - off M_diff = 0.87 [0.55, 1.18], d_z = 1.19 [0.65, 1.72]; ..."."""
+    if result.contrasts.empty:
+        return ""
+    diff, dz = apa.symbol("M_diff", markup), apa.symbol("d_z", markup)
+    parts = []
+    for row in result.contrasts.itertuples():
+        text = (
+            f"{_effect_phrase(row.effect)} {row.contrast if ':' not in row.effect else ''}".strip()
+            + f" {diff} = {apa.format_number(row.mean_diff)} "
+            f"[{apa.format_number(row.ci_low)}, {apa.format_number(row.ci_high)}]"
+        )
+        if math.isfinite(row.d_z):
+            text += (
+                f", {dz} = {apa.format_number(row.d_z)} "
+                f"[{apa.format_number(row.d_z_ci_low)}, {apa.format_number(row.d_z_ci_high)}]"
+            )
+        parts.append(text)
+    level = round(confidence * 100)
+    return f"As mean differences in scale points ({level}% CI): " + "; ".join(parts) + "."
+
+
+def simple_effects_sentence(
+    result: MeasureResult, *, markup: apa.Markup = "text", alpha: float = 0.05
+) -> str:
+    """Simple effects, said when an interaction is significant (else empty)."""
+    if result.simple_effects.empty:
+        return ""
+    interactions = result.anova[result.anova["effect"].str.contains(":")]
+    if interactions.empty or not any(_p_used(r) < alpha for _, r in interactions.iterrows()):
+        return ""
+    diff = apa.symbol("M_diff", markup)
+    parts = []
+    for row in result.simple_effects.itertuples():
+        at = ", ".join(f"{f} {lv}" for f, lv in row.at.items())
+        text = (
+            f"{row.effect} {row.contrast}{' with ' + at if at else ''}: "
+            f"{diff} = {apa.format_number(row.mean_diff)}, "
+            + apa.format_t_test(row.t, row.df, row.p, markup=markup, alpha=alpha)
+        )
+        if row.p_holm != row.p and math.isfinite(row.p_holm):
+            text += f", {apa.symbol('p_holm', markup)} {apa.format_p_value(row.p_holm, markup=markup)}"
+        parts.append(text)
+    return "The interaction is significant; simple effects (paired t tests): " + "; ".join(parts) + "."
+
+
 def _join(parts: Sequence[str], *, last: str = " and ") -> str:
     if len(parts) <= 1:
         return "".join(parts)
     return ", ".join(parts[:-1]) + last + parts[-1]
 
 
-def predictions_sentence(predictions: pd.DataFrame) -> str:
-    """E.g. "Predictions P1, P2 and P3 are supported; P4 is not supported."."""
-    supported = list(predictions.loc[predictions["status"] == "supported", "id"])
-    rejected = list(predictions.loc[predictions["status"] == "not supported", "id"])
-    untested = list(predictions.loc[predictions["status"] == "not tested", "id"])
+def predictions_sentence(predictions: pd.DataFrame, *, corrected: bool = False) -> str:
+    """E.g. "Predictions P1, P2 and P3 are supported; P4 is not supported."
+
+    ``corrected`` reads ``status_corrected`` (p corrected across the measures) instead.
+    """
+    column = "status_corrected" if corrected else "status"
+    if column not in predictions:
+        column = "status"
+    supported = list(predictions.loc[predictions[column] == "supported", "id"])
+    rejected = list(predictions.loc[predictions[column] == "not supported", "id"])
+    untested = list(predictions.loc[predictions[column] == "not tested", "id"])
+    undefined = list(predictions.loc[predictions[column] == "undefined", "id"])
     parts = []
     if supported:
         verb = "is" if len(supported) == 1 else "are"
@@ -474,7 +708,29 @@ def predictions_sentence(predictions: pd.DataFrame) -> str:
     if untested:
         verb = "was" if len(untested) == 1 else "were"
         parts.append(f"{_join(untested)} {verb} not tested (no data)")
+    if undefined:
+        verb = "has" if len(undefined) == 1 else "have"
+        parts.append(f"{_join(undefined)} {verb} no test (zero error variance)")
     return ("; ".join(parts) + ".") if parts else "No predictions."
+
+
+def predictions_readings(report: AnalysisReport) -> list[str]:
+    """The uncorrected (the paper's) and the corrected reading of the predictions, as
+    sentences, saying which correction the protocol chose."""
+    table = report.predictions
+    if table.empty:
+        return ["No predictions."]
+    n_measures = len(report.measures)
+    lines = [f"Uncorrected, as the paper reads them: {predictions_sentence(table)}"]
+    if report.correction == Correction.NONE:
+        lines.append("No correction across the measures (the protocol's choice).")
+    else:
+        name = _CORRECTION_NAMES[Correction(report.correction)]
+        lines.append(
+            f"With {name} across the {n_measures} measures, per effect (the protocol's choice): "
+            f"{predictions_sentence(table, corrected=True)}"
+        )
+    return lines
 
 
 def _plural(word: str, items: Sequence[str]) -> str:
@@ -485,7 +741,8 @@ def _plural(word: str, items: Sequence[str]) -> str:
 
 
 def make_figures(report: AnalysisReport) -> dict[str, Any]:
-    """One condition-means figure per measure (matplotlib Figures)."""
+    """One condition-means figure per measure (matplotlib Figures), with each participant's
+    scores drawn under the means."""
     from analysis.plots import plot_condition_means
 
     figures = {}
@@ -500,8 +757,20 @@ def make_figures(report: AnalysisReport) -> dict[str, Any]:
             # The answer scale when the scores are on it, else let matplotlib choose.
             y_label=f"Mean rating (1-{points})" if on_scale else "Mean",
             y_range=(1, points) if on_scale else None,
+            points=result.complete if not result.complete.empty else None,
         )
     return figures
+
+
+def make_qq_figures(report: AnalysisReport) -> dict[str, Any]:
+    """A normal Q-Q plot of each measure's ANOVA residuals."""
+    from analysis.plots import plot_qq
+
+    return {
+        result.measure: plot_qq(result.residuals.to_numpy(), title=f"{result.label}: residuals")
+        for result in report.measures
+        if not result.residuals.empty
+    }
 
 
 def figure_stem(measure: str) -> str:
@@ -518,18 +787,87 @@ def _svg_text(figure: Any) -> str:
 
 # ----------------------------------------------------------------------------- tables
 
+# Column headers with Greek letters: plain-text name -> (Markdown, HTML).
+_HEADERS = {
+    "eta_p^2": ("η²p", "<i>η</i><sup>2</sup><sub>p</sub>"),
+    "eta_p^2 [90% CI]": ("η²p [90% CI]", "<i>η</i><sup>2</sup><sub>p</sub> [90% CI]"),
+    "eta_G^2": ("η²G", "<i>η</i><sup>2</sup><sub>G</sub>"),
+    "omega_p^2": ("ω²p", "<i>ω</i><sup>2</sup><sub>p</sub>"),
+    "d_z": ("dz", "<i>d</i><sub>z</sub>"),
+    "d_z [95% CI]": ("dz [95% CI]", "<i>d</i><sub>z</sub> [95% CI]"),
+    "p": ("p", "<i>p</i>"),
+    "F": ("F", "<i>F</i>"),
+    "t": ("t", "<i>t</i>"),
+    "z": ("z", "<i>z</i>"),
+    "M": ("M", "<i>M</i>"),
+    "SD": ("SD", "<i>SD</i>"),
+    "SE": ("SE", "<i>SE</i>"),
+    "n": ("n", "<i>n</i>"),
+    "W": ("W", "<i>W</i>"),
+    "M_diff": ("Mdiff", "<i>M</i><sub>diff</sub>"),
+    "p_Holm": ("p (Holm)", "<i>p</i><sub>Holm</sub>"),
+    "p_Bonferroni": ("p (Bonferroni)", "<i>p</i><sub>Bonferroni</sub>"),
+    "BF10": ("BF10", "BF<sub>10</sub>"),
+    "BF01": ("BF01", "BF<sub>01</sub>"),
+    "alpha": ("α", "<i>α</i>"),
+    "omega": ("ω", "<i>ω</i>"),
+    "Mauchly W": ("Mauchly W", "Mauchly <i>W</i>"),
+    "p (Mauchly)": ("p (Mauchly)", "<i>p</i> (Mauchly)"),
+    "GG epsilon": ("GG epsilon", "GG <i>ε</i>"),
+    "p (GG)": ("p (GG)", "<i>p</i> (GG)"),
+}
 
-def _anova_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
+
+def _header(name: str, markup: str) -> str:
+    if name not in _HEADERS or markup == "text":
+        return html.escape(name) if markup == "html" else name
+    md, tag = _HEADERS[name]
+    return tag if markup == "html" else md
+
+
+def _p_cell(value: float, alpha: float) -> str:
+    return apa.format_p_value(value, alpha=alpha).removeprefix("= ")
+
+
+def _es_cell(value: float) -> str:
+    return apa.format_effect_size(value).removeprefix("= ")
+
+
+def _prop(value: float) -> str:
+    return apa.format_number(value, decimals=3, leading_zero=False)
+
+
+def _correction_column(report: AnalysisReport) -> str | None:
+    if report.correction == Correction.NONE or len(report.measures) < 2:
+        return None
+    return f"p_{report.correction}"
+
+
+def _anova_rows(
+    result: MeasureResult, *, alpha: float, corrected: str | None = None
+) -> list[list[str]]:
     rows = []
     has_gg = "eps_gg" in result.anova.columns
     for _, row in result.anova.iterrows():
+        undefined = bool(row.get("undefined", False))
+        interval = (
+            f"{_es_cell(row['eta_p2'])} [{_prop(row['eta_p2_ci_low'])}, "
+            f"{_prop(row['eta_p2_ci_high'])}]"
+            if not undefined and "eta_p2_ci_low" in row
+            else "n/a"
+        )
         cells = [
             _effect_phrase(row["effect"]),
             f"{apa.format_df(row['df1'])}, {apa.format_df(row['df2'])}",
-            apa.format_number(row["F"]),
-            apa.format_p_value(row["p"], alpha=alpha).removeprefix("= "),
-            apa.format_effect_size(row["eta_p2"]).removeprefix("= "),
-            apa.format_effect_size(row["eta_g2"]).removeprefix("= "),
+            "undefined" if undefined else apa.format_number(row["F"]),
+            "n/a" if undefined else _p_cell(row["p"], alpha),
+        ]
+        if corrected is not None:
+            cells.append("n/a" if undefined else _p_cell(row[corrected], alpha))
+        cells += [
+            interval,
+            "n/a" if undefined else _es_cell(row.get("omega_p2", float("nan"))),
+            _es_cell(row["eta_g2"]),
         ]
         if has_gg:
             one_df = row["df1"] <= 1
@@ -539,17 +877,66 @@ def _anova_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
                 else apa.format_number(row["W_mauchly"], decimals=3, leading_zero=False),
                 "" if one_df else apa.format_p_value(row["p_mauchly"]).removeprefix("= "),
                 "" if one_df else apa.format_number(row["eps_gg"], decimals=3, leading_zero=False),
-                "" if one_df else apa.format_p_value(row["p_gg"], alpha=alpha).removeprefix("= "),
+                "" if one_df else _p_cell(row["p_gg"], alpha),
             ]
         rows.append(cells)
     return rows
 
 
-def _anova_header(result: MeasureResult) -> list[str]:
-    header = ["effect", "df", "F", "p", "eta_p^2", "eta_G^2"]
+def _anova_header(result: MeasureResult, corrected: str | None = None) -> list[str]:
+    header = ["effect", "df", "F", "p"]
+    if corrected is not None:
+        header.append("p_Holm" if corrected == "p_holm" else "p_Bonferroni")
+    header += ["eta_p^2 [90% CI]", "omega_p^2", "eta_G^2"]
     if "eps_gg" in result.anova.columns:
         header += ["Mauchly W", "p (Mauchly)", "GG epsilon", "p (GG)"]
     return header
+
+
+def _interval(low: float, high: float) -> str:
+    return f"[{apa.format_number(low)}, {apa.format_number(high)}]"
+
+
+def _contrast_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
+    return [
+        [
+            _effect_phrase(row.effect),
+            row.contrast,
+            apa.format_number(row.mean_diff),
+            _interval(row.ci_low, row.ci_high),
+            apa.format_number(row.t) if math.isfinite(row.t) else "undefined",
+            apa.format_df(row.df),
+            _p_cell(row.p, alpha) if math.isfinite(row.p) else "n/a",
+            f"{apa.format_number(row.d_z)} {_interval(row.d_z_ci_low, row.d_z_ci_high)}"
+            if math.isfinite(row.d_z)
+            else "n/a",
+        ]
+        for row in result.contrasts.itertuples()
+    ]
+
+
+_CONTRAST_HEADER = ["effect", "contrast", "M_diff", "95% CI", "t", "df", "p", "d_z [95% CI]"]
+
+
+def _simple_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
+    return [
+        [
+            row.effect,
+            ", ".join(f"{f} {lv}" for f, lv in row.at.items()) or "-",
+            row.contrast,
+            apa.format_number(row.mean_diff),
+            _interval(row.ci_low, row.ci_high),
+            apa.format_number(row.t) if math.isfinite(row.t) else "undefined",
+            apa.format_df(row.df),
+            _p_cell(row.p, alpha) if math.isfinite(row.p) else "n/a",
+            _p_cell(row.p_holm, alpha) if math.isfinite(row.p_holm) else "n/a",
+            apa.format_number(row.d_z),
+        ]
+        for row in result.simple_effects.itertuples()
+    ]
+
+
+_SIMPLE_HEADER = ["effect", "at", "contrast", "M_diff", "95% CI", "t", "df", "p", "p_Holm", "d_z"]
 
 
 def _descriptive_rows(
@@ -598,9 +985,63 @@ def _reliability_rows(reliability: pd.DataFrame) -> list[list[str]]:
             apa.format_number(row["alpha"], decimals=2, leading_zero=False),
             f"[{apa.format_number(row['ci_low'], decimals=2, leading_zero=False)}, "
             f"{apa.format_number(row['ci_high'], decimals=2, leading_zero=False)}]",
+            apa.format_number(row.get("omega", float("nan")), decimals=2, leading_zero=False),
         ]
         for _, row in reliability.iterrows()
     ]
+
+
+_RELIABILITY_HEADER = [
+    "instrument", "subscale", "condition", "items", "responses", "alpha", "95% CI", "omega",
+]  # fmt: skip
+
+
+def _floor_rows(result: MeasureResult, factors: Sequence[str]) -> list[list[str]]:
+    return [
+        [
+            condition_label({f: str(getattr(row, f)) for f in factors}),
+            str(int(row.n)),
+            f"{100 * row.floor_share:.0f}%",
+            f"{100 * row.ceiling_share:.0f}%",
+            row.flag or "-",
+        ]
+        for row in result.floor_ceiling.itertuples()
+    ]
+
+
+_FLOOR_HEADER = ["condition", "n", "at 1 (floor)", "at the top (ceiling)", "flag"]
+
+
+def _mixed_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
+    return [
+        [
+            _effect_phrase(row.effect),
+            apa.format_number(row.estimate),
+            apa.format_number(row.se, decimals=3),
+            apa.format_number(row.z),
+            _p_cell(row.p, alpha),
+            _interval(row.ci_low, row.ci_high),
+        ]
+        for row in result.mixed.itertuples()
+    ]
+
+
+_MIXED_HEADER = ["effect", "estimate (on - off)", "SE", "z", "p", "95% CI"]
+
+
+def _bayes_rows(result: MeasureResult) -> list[list[str]]:
+    return [
+        [
+            _effect_phrase(row.effect),
+            apa.format_bayes_factor(row.bf10),
+            apa.format_bayes_factor(row.bf01),
+            evidence_label(row.bf10),
+        ]
+        for row in result.bayes.itertuples()
+    ]
+
+
+_BAYES_HEADER = ["effect", "BF10", "BF01", "evidence"]
 
 
 def _outlier_text(result: MeasureResult, factors: Sequence[str]) -> str:
@@ -614,13 +1055,93 @@ def _outlier_text(result: MeasureResult, factors: Sequence[str]) -> str:
     return "Boxplot-rule outliers: " + "; ".join(parts) + "."
 
 
+def _mixed_text(result: MeasureResult, *, alpha: float) -> str:
+    if result.mixed.empty:
+        if result.mixed.attrs.get("reason"):
+            return f"No mixed model: {result.mixed.attrs['reason']}."
+        return "No mixed model."
+    answers = int(result.mixed["n_answers"].iloc[0])
+    people = int(result.mixed["n"].iloc[0])
+    anova = result.anova.set_index("effect")
+    differs = []
+    for row in result.mixed.itertuples():
+        if row.effect in anova.index and not bool(anova.loc[row.effect].get("undefined", False)):
+            if (row.p < alpha) != (_p_used(anova.loc[row.effect]) < alpha):
+                differs.append(_effect_phrase(row.effect))
+    verdict = (
+        "It agrees with the ANOVA on the significance of every effect."
+        if not differs
+        else f"It differs from the ANOVA on the significance of {_join(differs)}."
+    )
+    converged = "" if result.mixed.attrs.get("converged", True) else " (did not converge)"
+    return (
+        f"Linear mixed model of the {answers} item answers of {people} participants (REML; "
+        "random intercepts for participant, participant x session and item; effects coded "
+        f"-1/2, +1/2; Wald z){converged}. Nobody is dropped listwise. {verdict}"
+    )
+
+
+def _order_text(result: MeasureResult, *, alpha: float) -> str:
+    order = result.order
+    if not order:
+        return ""
+    if not order.get("available"):
+        return f"Order and period: not checked ({order.get('reason', 'no session positions')})."
+    period = order["period"]
+    test = apa.format_f_test(
+        period["F"], period["df1"], period["df2"], period["p"], eta_p2=period["eta_p2"], alpha=alpha
+    )
+    means = ", ".join(f"{k}: {apa.format_number(v)}" for k, v in period["means"].items())
+    gg = ", Greenhouse-Geisser corrected" if period.get("greenhouse_geisser") else ""
+    verdict = "an effect" if period["p"] < alpha else "no effect"
+    text = (
+        f"Session position (period) has {verdict} on the scores ({test}{gg}; mean by position "
+        f"{means})."
+    )
+    groups = order.get("order", {})
+    if "reason" in groups:
+        text += f" Order groups not compared: {groups['reason']}."
+    else:
+        for key in ("order", "condition x order"):
+            if key in groups:
+                g = groups[key]
+                part = apa.format_f_test(g["F"], g["df1"], g["df2"], g["p"], eta_p2=g["eta_p2"], alpha=alpha)
+                label = "Order group (between)" if key == "order" else "Condition x order (carry-over)"
+                text += f" {label}: {part}."
+    return text
+
+
+def _floor_text(result: MeasureResult) -> str:
+    flagged = result.floor_ceiling[result.floor_ceiling["flag"] != ""]
+    share = round(FLOOR_CEILING_SHARE * 100)
+    if flagged.empty:
+        return f"No condition has more than {share}% of its scores at an end of the scale."
+    return (
+        f"{len(flagged)} condition(s) have more than {share}% of scores at an end of the scale "
+        "(floor or ceiling): effects there are compressed."
+    )
+
+
 # ----------------------------------------------------------------------------- Markdown
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    head = [_header(h, "markdown") for h in header]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in rows]
     return lines
+
+
+def _analysed_text(report: AnalysisReport) -> str:
+    counts = {r.label: r.n for r in report.measures}
+    with_scores = len(report.dataset.participants)
+    if counts and len(set(counts.values())) == 1 and next(iter(counts.values())) == with_scores:
+        return f"Participants analysed: {with_scores} (every measure)"
+    per_measure = ", ".join(f"{label} {n}" for label, n in counts.items())
+    return (
+        f"Participants analysed: {per_measure} (of {with_scores} with any score; a participant "
+        "missing a condition of a measure is left out of that measure)"
+    )
 
 
 def _provenance(report: AnalysisReport) -> list[str]:
@@ -628,7 +1149,7 @@ def _provenance(report: AnalysisReport) -> list[str]:
     lines = [
         f"- Data: {ds.source or 'n/a'}",
         f"- Protocol: {ds.protocol_name} (`{ds.protocol_hash}`)",
-        f"- Participants analysed: {len(ds.participants)}",
+        f"- {_analysed_text(report)}",
     ]
     if not ds.excluded.empty:
         excluded = "; ".join(f"{r.participant}: {r.reason}" for r in ds.excluded.itertuples())
@@ -638,8 +1159,15 @@ def _provenance(report: AnalysisReport) -> list[str]:
     kind = "within-subject (Cousineau-Morey)" if report.ci == "within" else "ordinary"
     lines.append(
         f"- Significance level {apa.format_number(report.alpha, decimals=2, leading_zero=False)}; "
-        f"{round(report.confidence * 100)}% confidence intervals: {kind}"
+        f"{round(report.confidence * 100)}% confidence intervals: {kind}; eta_p^2 with its 90% "
+        "CI (noncentral F)"
     )
+    if len(report.measures) > 1:
+        lines.append(
+            f"- Correction across the {len(report.measures)} measures, per effect: "
+            f"{_CORRECTION_NAMES[Correction(report.correction)]} (protocol key "
+            "`[analysis] correction`); uncorrected p given too"
+        )
     return lines
 
 
@@ -647,39 +1175,76 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
     """The report as Markdown; figures referenced as ``<figure_dir>/<measure>.png``."""
     ds = report.dataset
     factors = list(report.display_factors)
+    corrected = _correction_column(report)
     lines = [f"# Analysis report: {ds.protocol_name}", "", *_provenance(report), ""]
     lines += ["## Results", ""]
     for result in report.measures:
-        lines += [f"### {result.label}", "", result_sentences(result, alpha=report.alpha), ""]
+        paragraph = result_sentences(result, alpha=report.alpha, correction=report.correction if corrected else None)
+        extra = " ".join(
+            t for t in (
+                contrast_sentence(result, confidence=report.confidence),
+                simple_effects_sentence(result, alpha=report.alpha),
+            ) if t
+        )  # fmt: skip
+        lines += [f"### {result.label}", "", paragraph, ""]
+        if extra:
+            lines += [extra, ""]
         if figure_dir is not None:
             image = f"{figure_dir}/{figure_stem(result.measure)}.png"
-            lines += [
-                f"![{result.label}: means per condition]({image})",
-                "",
-            ]
-        lines += _md_table(_anova_header(result), _anova_rows(result, alpha=report.alpha))
+            lines += [f"![{result.label}: means per condition]({image})", ""]
+        lines += _md_table(
+            _anova_header(result, corrected), _anova_rows(result, alpha=report.alpha, corrected=corrected)
+        )
         lines += [""]
+        if not result.contrasts.empty:
+            lines += _md_table(_CONTRAST_HEADER, _contrast_rows(result, alpha=report.alpha))
+            lines += [""]
+        if not result.simple_effects.empty:
+            lines += ["Simple effects (paired t tests; Holm within each factor at each level):", ""]
+            lines += _md_table(_SIMPLE_HEADER, _simple_rows(result, alpha=report.alpha))
+            lines += [""]
         lines += _md_table(
             _descriptive_header(report.confidence, report.ci),
             _descriptive_rows(result, factors, report.confidence),
         )
         lines += [""]
-    lines += ["## Predictions", "", predictions_sentence(report.predictions), ""]
+    lines += ["## Predictions", ""]
+    for sentence in predictions_readings(report):
+        lines += [sentence, ""]
     lines += _md_table(
-        ["id", "prediction", "measure", "effect", "direction", "result", "evidence"],
+        ["id", "prediction", "measure", "effect", "direction", "uncorrected", "corrected", "evidence"],
         [
-            [str(v) for v in (r.id, r.text, r.dv, r.effect, r.direction, r.status, r.evidence)]
+            [str(v) for v in (r.id, r.text, r.dv, r.effect, r.direction, r.status,
+                              r.status_corrected, r.evidence)]
             for r in report.predictions.itertuples()
         ],
-    )
-    lines += ["", "## Reliability (Cronbach's alpha)", ""]
+    )  # fmt: skip
+    lines += ["", "## Robustness", ""]
+    for result in report.measures:
+        lines += [f"### {result.label}", ""]
+        if report.robustness:
+            lines += [_mixed_text(result, alpha=report.alpha), ""]
+            if not result.mixed.empty:
+                lines += _md_table(_MIXED_HEADER, _mixed_rows(result, alpha=report.alpha)) + [""]
+            if not result.bayes.empty:
+                lines += [
+                    "JZS Bayes factors of the paired contrasts (Cauchy prior, r = .707):",
+                    "",
+                ]
+                lines += _md_table(_BAYES_HEADER, _bayes_rows(result)) + [""]
+            order = _order_text(result, alpha=report.alpha)
+            if order:
+                lines += [order, ""]
+        lines += [_floor_text(result), ""]
+        lines += _md_table(_FLOOR_HEADER, _floor_rows(result, factors)) + [""]
+        if figure_dir is not None:
+            image = f"{figure_dir}/{figure_stem(result.measure)}_qq.png"
+            lines += [f"![{result.label}: normal Q-Q plot of the residuals]({image})", ""]
+    lines += ["## Reliability (Cronbach's alpha, McDonald's omega)", ""]
     if report.reliability.empty:
         lines.append("No item-level answers in this dataset (scores only), so no alpha.")
     else:
-        lines += _md_table(
-            ["instrument", "subscale", "condition", "items", "responses", "alpha", "95% CI"],
-            _reliability_rows(report.reliability),
-        )
+        lines += _md_table(_RELIABILITY_HEADER, _reliability_rows(report.reliability))
     lines += ["", "## Assumption checks", ""]
     for result in report.measures:
         lines += [f"### {result.label}", ""]
@@ -705,6 +1270,7 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; }
 .supported { color: #0a6b2d; font-weight: 600; }
 .not-supported { color: #a33; font-weight: 600; }
 figure { margin: 1rem 0; max-width: 32rem; }
+figure.qq { max-width: 22rem; }
 figure img, figure svg { width: 100%; height: auto; }
 .provenance { color: #444; font-size: 0.92rem; }
 code { font-size: 0.85rem; }
@@ -714,7 +1280,7 @@ code { font-size: 0.85rem; }
 def _html_table(
     header: Sequence[str], rows: Sequence[Sequence[str]], *, numeric_from: int = 1
 ) -> str:
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    head = "".join(f"<th>{_header(h, 'html')}</th>" for h in header)
     body = []
     for row in rows:
         cells = []
@@ -730,10 +1296,28 @@ def _md_inline_to_html(line: str) -> str:
     return re.sub(r"`([^`]+)`", r"<code>\1</code>", text)
 
 
+def _html_figure(content: str | None, *, alt: str, caption: str, css: str = "") -> str:
+    if not content:
+        return ""
+    body = (
+        content
+        if content.lstrip().startswith("<svg")
+        else f'<img src="{html.escape(content)}" alt="{html.escape(alt)}">'
+    )
+    klass = f' class="{css}"' if css else ""
+    return f"<figure{klass}>{body}<figcaption>{html.escape(caption)}</figcaption></figure>"
+
+
+def _status_cell(status: str) -> str:
+    css = "supported" if status == "supported" else "not-supported"
+    return f'<td class="{css}">{html.escape(status)}</td>'
+
+
 def render_html(
     report: AnalysisReport,
     *,
     figures: Mapping[str, str] | None = None,
+    qq_figures: Mapping[str, str] | None = None,
     standalone: bool = True,
 ) -> str:
     """The report as HTML.
@@ -741,13 +1325,14 @@ def render_html(
     Parameters
     ----------
     report : AnalysisReport
-    figures : mapping, optional
+    figures, qq_figures : mapping, optional
         Measure -> either a relative image path (``"figures/warmth.svg"``) or inline SVG text
-        (starting with ``<svg``). No figures when None.
+        (starting with ``<svg``): the means figure and the residuals' Q-Q plot. None: no figures.
     standalone : bool
         A whole document with its stylesheet (True) or the body fragment only (for the dashboard).
     """
     factors = list(report.display_factors)
+    corrected = _correction_column(report)
     parts = [f"<h1>Analysis report: {html.escape(report.dataset.protocol_name)}</h1>"]
     parts.append(
         '<ul class="provenance">'
@@ -757,22 +1342,48 @@ def render_html(
     parts.append("<h2>Results</h2>")
     for result in report.measures:
         parts.append(f"<h3>{html.escape(result.label)}</h3>")
-        parts.append(f"<p>{result_sentences(result, markup='html', alpha=report.alpha)}</p>")
-        figure = (figures or {}).get(result.measure)
-        if figure:
-            caption = html.escape(
-                f"{result.label}: means per condition; bars are "
+        parts.append(
+            "<p>"
+            + result_sentences(
+                result, markup="html", alpha=report.alpha,
+                correction=report.correction if corrected else None,
+            )  # fmt: skip
+            + "</p>"
+        )
+        for text in (
+            contrast_sentence(result, markup="html", confidence=report.confidence),
+            simple_effects_sentence(result, markup="html", alpha=report.alpha),
+        ):
+            if text:
+                parts.append(f"<p>{text}</p>")
+        parts.append(
+            _html_figure(
+                (figures or {}).get(result.measure),
+                alt=result.label,
+                caption=f"{result.label}: means per condition; bars are "
                 + ("within-subject (Cousineau-Morey) " if report.ci == "within" else "")
                 + f"{round(report.confidence * 100)}% confidence intervals of the mean "
-                f"(N = {result.n})."
+                f"(N = {result.n}); grey points and lines: each participant's conditions.",
             )
-            content = (
-                figure
-                if figure.lstrip().startswith("<svg")
-                else (f'<img src="{html.escape(figure)}" alt="{html.escape(result.label)}">')
+        )
+        parts.append(
+            _html_table(
+                _anova_header(result, corrected),
+                _anova_rows(result, alpha=report.alpha, corrected=corrected),
             )
-            parts.append(f"<figure>{content}<figcaption>{caption}</figcaption></figure>")
-        parts.append(_html_table(_anova_header(result), _anova_rows(result, alpha=report.alpha)))
+        )
+        if not result.contrasts.empty:
+            parts.append(
+                _html_table(_CONTRAST_HEADER, _contrast_rows(result, alpha=report.alpha), numeric_from=2)
+            )
+        if not result.simple_effects.empty:
+            parts.append(
+                "<p>Simple effects (paired <i>t</i> tests; Holm within each factor at each "
+                "level):</p>"
+            )
+            parts.append(
+                _html_table(_SIMPLE_HEADER, _simple_rows(result, alpha=report.alpha), numeric_from=3)
+            )
         parts.append(
             _html_table(
                 _descriptive_header(report.confidence, report.ci),
@@ -780,32 +1391,56 @@ def render_html(
             )
         )
     parts.append("<h2>Predictions</h2>")
-    parts.append(f"<p>{html.escape(predictions_sentence(report.predictions))}</p>")
+    parts += [f"<p>{html.escape(line)}</p>" for line in predictions_readings(report)]
     rows = []
     for record in report.predictions.to_dict("records"):
         r = {key: html.escape(str(value)) for key, value in record.items()}
-        css = "supported" if record["status"] == "supported" else "not-supported"
         rows.append(
             "<tr>"
             f"<td>{r['id']}</td><td>{r['text']}</td><td>{r['dv']}</td><td>{r['effect']}</td>"
-            f'<td>{r["direction"]}</td><td class="{css}">{r["status"]}</td>'
-            f"<td>{r['evidence']}</td></tr>"
+            f"<td>{r['direction']}</td>{_status_cell(str(record['status']))}"
+            f"{_status_cell(str(record['status_corrected']))}<td>{r['evidence']}</td></tr>"
         )
     header = "".join(
         f"<th>{h}</th>"
-        for h in ("id", "prediction", "measure", "effect", "direction", "result", "evidence")
-    )
+        for h in (
+            "id", "prediction", "measure", "effect", "direction", "uncorrected", "corrected",
+            "evidence",
+        )
+    )  # fmt: skip
     parts.append(f"<table><thead><tr>{header}</tr></thead><tbody>{''.join(rows)}</tbody></table>")
-    parts.append("<h2>Reliability (Cronbach's alpha)</h2>")
+    parts.append("<h2>Robustness</h2>")
+    for result in report.measures:
+        parts.append(f"<h3>{html.escape(result.label)}</h3>")
+        if report.robustness:
+            parts.append(f"<p>{html.escape(_mixed_text(result, alpha=report.alpha))}</p>")
+            if not result.mixed.empty:
+                parts.append(_html_table(_MIXED_HEADER, _mixed_rows(result, alpha=report.alpha)))
+            if not result.bayes.empty:
+                parts.append(
+                    "<p>JZS Bayes factors of the paired contrasts (Cauchy prior, "
+                    "<i>r</i> = .707):</p>"
+                )
+                parts.append(_html_table(_BAYES_HEADER, _bayes_rows(result)))
+            order = _order_text(result, alpha=report.alpha)
+            if order:
+                parts.append(f"<p>{html.escape(order)}</p>")
+        parts.append(f"<p>{html.escape(_floor_text(result))}</p>")
+        parts.append(_html_table(_FLOOR_HEADER, _floor_rows(result, factors)))
+        parts.append(
+            _html_figure(
+                (qq_figures or {}).get(result.measure),
+                alt=f"{result.label}: Q-Q plot",
+                caption=f"{result.label}: normal Q-Q plot of the ANOVA residuals.",
+                css="qq",
+            )
+        )
+    parts.append("<h2>Reliability (Cronbach's alpha, McDonald's omega)</h2>")
     if report.reliability.empty:
         parts.append("<p>No item-level answers in this dataset (scores only), so no alpha.</p>")
     else:
         parts.append(
-            _html_table(
-                ["instrument", "subscale", "condition", "items", "responses", "alpha", "95% CI"],
-                _reliability_rows(report.reliability),
-                numeric_from=3,
-            )
+            _html_table(_RELIABILITY_HEADER, _reliability_rows(report.reliability), numeric_from=3)
         )
     parts.append("<h2>Assumption checks</h2>")
     for result in report.measures:
@@ -814,7 +1449,7 @@ def render_html(
             _html_table(["Shapiro-Wilk on", "n", "W", "p", "normal"], _normality_rows(result))
         )
         parts.append(f"<p>{html.escape(_outlier_text(result, factors))}</p>")
-    body = "\n".join(parts)
+    body = "\n".join(part for part in parts if part)
     if not standalone:
         return f'<section class="analysis-report">\n{body}\n</section>'
     title = html.escape(f"Analysis report: {report.dataset.protocol_name}")
@@ -825,12 +1460,17 @@ def render_html(
 
 
 def report_html_fragment(
-    dataset: StudyDataset, *, ci: CiKind = "ordinary", predictions: Sequence[Any] | None = None
+    dataset: StudyDataset,
+    *,
+    ci: CiKind = "ordinary",
+    predictions: Sequence[Any] | None = None,
+    robustness: bool = True,
 ) -> str:
     """The report body with inline SVG figures, ready to embed in a dashboard page."""
-    report = build_report(dataset, ci=ci, predictions=predictions)
+    report = build_report(dataset, ci=ci, predictions=predictions, robustness=robustness)
     figures = {name: _svg_text(figure) for name, figure in make_figures(report).items()}
-    return render_html(report, figures=figures, standalone=False)
+    qq = {name: _svg_text(figure) for name, figure in make_qq_figures(report).items()}
+    return render_html(report, figures=figures, qq_figures=qq, standalone=False)
 
 
 def write_report(
@@ -853,22 +1493,25 @@ def save_report(report: AnalysisReport, *, out_dir: str | Path) -> dict[str, Pat
     -------
     dict
         Name -> path of every file written (``report.md``, ``report.html``, ``results.json``,
-        ``figures/<measure>.png``, ``figures/<measure>.svg``).
+        ``figures/<measure>.png|svg``, ``figures/<measure>_qq.png|svg``).
     """
     from analysis.plots import save_figure
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
-    figure_refs = {}
-    for measure, figure in make_figures(report).items():
-        stem = figure_stem(measure)
-        for path in save_figure(figure, out / "figures" / stem):
-            written[f"figures/{path.name}"] = path
-        figure_refs[measure] = f"figures/{stem}.svg"
+    refs: dict[str, dict[str, str]] = {"means": {}, "qq": {}}
+    for kind, made in (("means", make_figures(report)), ("qq", make_qq_figures(report))):
+        for measure, figure in made.items():
+            stem = figure_stem(measure) + ("_qq" if kind == "qq" else "")
+            for path in save_figure(figure, out / "figures" / stem):
+                written[f"figures/{path.name}"] = path
+            refs[kind][measure] = f"figures/{stem}.svg"
     (out / "report.md").write_text(render_markdown(report))
     written["report.md"] = out / "report.md"
-    (out / "report.html").write_text(render_html(report, figures=figure_refs))
+    (out / "report.html").write_text(
+        render_html(report, figures=refs["means"], qq_figures=refs["qq"])
+    )
     written["report.html"] = out / "report.html"
     (out / "results.json").write_text(
         json.dumps(report.to_json_dict(), indent=2, allow_nan=False) + "\n"

@@ -88,7 +88,13 @@ def item_mixed_model(
     names = list(factors)
     rows = items[items["subscale"].astype(str) == measure]
     if rows.empty or any(len(levels) != 2 for levels in factors.values()):
-        return pd.DataFrame(columns=list(MIXED_COLUMNS))
+        empty = pd.DataFrame(columns=list(MIXED_COLUMNS))
+        empty.attrs["reason"] = (
+            "no item-level answers for this measure (scores only)"
+            if rows.empty
+            else "a factor has more than two levels"
+        )
+        return empty
     by_label = {
         condition_label(dict(zip(names, combo, strict=True))): combo
         for combo in _product([list(map(str, factors[f])) for f in names])

@@ -134,6 +134,14 @@ class Prediction(_Frozen):
     text: str = ""
 
 
+class AnalysisPlan(_Frozen):
+    correction: Literal["holm", "bonferroni", "none"] = Field(
+        "holm",
+        description="correction of p across the measures, per effect, for the report's "
+        "corrected reading of the predictions (the uncorrected reading is always shown too)",
+    )
+
+
 class RobotSection(_Frozen):
     map: str = Field("senft2020_store", description="bundled map name or path to a map TOML")
     body: RobotBodyParams = RobotBodyParams()
@@ -161,6 +169,7 @@ class Protocol(_Frozen):
     interviews: Interviews
     counterbalancing: Counterbalancing = Counterbalancing()
     predictions: tuple[Prediction, ...] = ()
+    analysis: AnalysisPlan = AnalysisPlan()
     robot: RobotSection = RobotSection()
 
     @model_validator(mode="after")

@@ -244,4 +244,6 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
         measure_labels={"warmth": "Warmth (RoSAS)", "likeability": "Likeability (Godspeed)"},
         source=f"database study '{study.name}'",
         sessions=_session_rows(sessions, included, factor_ids),
+        predictions=tuple(protocol.predictions),
+        correction=protocol.analysis.correction,
     )
