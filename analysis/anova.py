@@ -114,7 +114,8 @@ def rm_anova(
         from the noncentral F, as ``effectsize::F_to_eta2``), ``omega_p2`` (partial omega
         squared) and ``undefined`` (True when the effect's error variance is zero or
         floating-point noise: F, p and the partial effect sizes are NaN then, since no test
-        exists; see :func:`error_sums_of_squares`). When a factor has more than two levels, also ``eps_gg``
+        exists; see :func:`error_sums_of_squares`). When a factor has more than two levels,
+        also ``eps_gg``
         (Greenhouse-Geisser epsilon), ``df1_gg``, ``df2_gg``, ``p_gg`` (corrected p),
         ``W_mauchly``, ``p_mauchly`` and ``sphericity`` (Mauchly p > .05); effects with one
         degree of freedom have ``eps_gg`` = 1 and no Mauchly test. ``attrs`` holds

@@ -55,9 +55,7 @@ def ordered_pair(levels: Sequence[str]) -> tuple[str, str]:
     return (levels[0], levels[1])
 
 
-def _wide(
-    data: pd.DataFrame, *, dv: str, within: Sequence[str], subject: str
-) -> pd.DataFrame:
+def _wide(data: pd.DataFrame, *, dv: str, within: Sequence[str], subject: str) -> pd.DataFrame:
     table = data.assign(**{f: data[f].astype(str) for f in within})
     wide = table.pivot_table(index=subject, columns=list(within), values=dv, aggfunc="first")
     return wide.dropna()

@@ -242,9 +242,11 @@ class StudyDataset:
         else:
             return empty_sessions()
         table = table.dropna().drop_duplicates(subset=["participant", "condition"])
-        return table.astype({"participant": str, "condition": str}).assign(
-            session_position=lambda t: t["session_position"].astype(int)
-        ).reset_index(drop=True)
+        return (
+            table.astype({"participant": str, "condition": str})
+            .assign(session_position=lambda t: t["session_position"].astype(int))
+            .reset_index(drop=True)
+        )
 
     def measure_label(self, measure: str) -> str:
         """Display name of ``measure`` (its code capitalised when no label was given)."""
@@ -366,14 +368,20 @@ def _csv_sessions(
         )
     names = list(factor_levels)
     canonical = {
-        f: {str(level).lower(): str(level) for level in levels} for f, levels in factor_levels.items()
+        f: {str(level).lower(): str(level) for level in levels}
+        for f, levels in factor_levels.items()
     }
     return pd.DataFrame(
         {
             "participant": table[SUBJECT_COLUMN].astype(str),
             "session_position": positions.astype(int),
             "condition": [
-                condition_label({f: canonical[f].get(str(v).lower(), str(v)) for f, v in zip(names, r, strict=True)})
+                condition_label(
+                    {
+                        f: canonical[f].get(str(v).lower(), str(v))
+                        for f, v in zip(names, r, strict=True)
+                    }
+                )
                 for r in table[names].itertuples(index=False)
             ],
         }

@@ -69,7 +69,10 @@ def eta_p2_ci(
     tail = (1 - level) / 2
     low_ncp = _ncp_bound(f_value, df1, df2, 1 - tail)
     high_ncp = _ncp_bound(f_value, df1, df2, tail)
-    return (low_ncp / (low_ncp + df2), high_ncp / (high_ncp + df2) if math.isfinite(high_ncp) else 1.0)
+    return (
+        low_ncp / (low_ncp + df2),
+        high_ncp / (high_ncp + df2) if math.isfinite(high_ncp) else 1.0,
+    )
 
 
 def omega_p2(f_value: float, df1: float, df2: float) -> float:

@@ -67,7 +67,7 @@ class FastAnova2x2:
         """
         critical = float(special.fdtri(self.df1, self.df2, 1.0 - alpha))
         with np.errstate(invalid="ignore"):
-            return self.F > critical
+            return critical < self.F
 
 
 def _contrast_sums(cells: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -76,12 +76,19 @@ def _contrast_sums(cells: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     ``cells`` is ``(n_sims * n, 4)``. Products run on one BLAS thread: they are memory-bound
     (4 x 4 per row), and BLAS threads fighting over two busy cores made them 5-10 times slower.
     """
+    if cells.shape[0] < _SMALL_ROWS:  # setting the thread limit costs more than it saves
+        return _sums(cells, n)
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn / pingouin
         return _sums(cells, n)
     with threadpool_limits(limits=1, user_api="blas"):
         return _sums(cells, n)
+
+
+# Below this many participant rows one study's product is cheap; limiting BLAS threads (~0.5 ms)
+# would cost more than it saves.
+_SMALL_ROWS = 50_000
 
 
 def _sums(cells: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -160,7 +160,11 @@ def plot_condition_means(
     kind_of_ci = str(descriptives["ci"].iloc[0]) if "ci" in descriptives else "ordinary"
     caption = ci_caption or (
         f"Bars: {CI_NAMES.get(kind_of_ci, kind_of_ci)} (N = {', '.join(map(str, n_values))})."
-        + (" Grey: each participant, lines join a person's conditions." if points is not None else "")
+        + (
+            " Grey: each participant, lines join a person's conditions."
+            if points is not None
+            else ""
+        )
     )
     figure.supxlabel(caption, fontsize="x-small", color="#444444")
     return figure
@@ -181,9 +185,9 @@ def _draw_individuals(
 ) -> None:
     """Each participant's scores as grey points (slightly jittered so ties stay visible), joined
     by a line within each x group, drawn under the means (zorder 2.5 between bars and CIs)."""
-    table = points.assign(
-        **{f: points[f].astype(str) for f in [x_factor, *hue_factors]}
-    ).dropna(subset=[dv])
+    table = points.assign(**{f: points[f].astype(str) for f in [x_factor, *hue_factors]}).dropna(
+        subset=[dv]
+    )
     participants = list(pd.unique(table[subject]))
     # Deterministic jitter per participant: the same person sits at the same offset everywhere.
     jitter = {p: (i / max(len(participants) - 1, 1) - 0.5) * width * 0.5

@@ -153,7 +153,9 @@ def omega_p2_from_f(f_value: float, df1: float, df2: float) -> float:
     return max(0.0, (f_value - 1) * df1 / (f_value * df1 + df2 + 1))
 
 
-def paper_measures(estimate: EffectEstimate | str = EffectEstimate.OMEGA) -> tuple[MeasureSpec, ...]:
+def paper_measures(
+    estimate: EffectEstimate | str = EffectEstimate.OMEGA,
+) -> tuple[MeasureSpec, ...]:
     """The paper's two measures with effects of the kind ``estimate`` names."""
     estimate = EffectEstimate(estimate)
     specs = []
@@ -186,9 +188,7 @@ def analytic_power(*, eta_p2: float, n_participants: int, alpha: float = 0.05) -
     """
     if n_participants < 2:
         raise ValueError("need at least two participants")
-    return power_from_dz(
-        dz=dz_from_eta_p2(eta_p2), n_participants=n_participants, alpha=alpha
-    )
+    return power_from_dz(dz=dz_from_eta_p2(eta_p2), n_participants=n_participants, alpha=alpha)
 
 
 def power_from_dz(*, dz: float, n_participants: int, alpha: float = 0.05) -> float:
@@ -514,7 +514,9 @@ def _search_n(
     if analytic_n is None:
         return NeededN(None, None, "no effect to detect"), dz_hint
     if analytic_n > n_max:
-        return NeededN(None, None, f"analytic N {analytic_n} > max N {n_max}: not simulated"), dz_hint
+        return NeededN(
+            None, None, f"analytic N {analytic_n} > max N {n_max}: not simulated"
+        ), dz_hint
 
     def propose(dz: float | None) -> int | None:
         if dz is None:

@@ -292,8 +292,12 @@ def build_report(
         )  # fmt: skip
         simple = (
             simple_effects(
-                complete, dv="score", within=within, subject="participant",
-                levels=dataset.factors, confidence=confidence,
+                complete,
+                dv="score",
+                within=within,
+                subject="participant",
+                levels=dataset.factors,
+                confidence=confidence,
             )  # fmt: skip
             if len(within) == 2 or any(len(v) > 2 for v in factors.values())
             else pd.DataFrame()
@@ -338,9 +342,7 @@ def build_report(
         )
     _add_corrections(results)
     if predictions is None:
-        predictions = (
-            dataset.predictions if dataset.predictions is not None else PAPER_PREDICTIONS
-        )
+        predictions = dataset.predictions if dataset.predictions is not None else PAPER_PREDICTIONS
     specs = [Prediction.coerce(p) for p in predictions]
     return AnalysisReport(
         dataset=dataset,
@@ -675,9 +677,13 @@ def simple_effects_sentence(
             + apa.format_t_test(row.t, row.df, row.p, markup=markup, alpha=alpha)
         )
         if row.p_holm != row.p and math.isfinite(row.p_holm):
-            text += f", {apa.symbol('p_holm', markup)} {apa.format_p_value(row.p_holm, markup=markup)}"
+            text += (
+                f", {apa.symbol('p_holm', markup)} {apa.format_p_value(row.p_holm, markup=markup)}"
+            )
         parts.append(text)
-    return "The interaction is significant; simple effects (paired t tests): " + "; ".join(parts) + "."
+    return (
+        "The interaction is significant; simple effects (paired t tests): " + "; ".join(parts) + "."
+    )
 
 
 def _join(parts: Sequence[str], *, last: str = " and ") -> str:
@@ -1065,9 +1071,10 @@ def _mixed_text(result: MeasureResult, *, alpha: float) -> str:
     anova = result.anova.set_index("effect")
     differs = []
     for row in result.mixed.itertuples():
-        if row.effect in anova.index and not bool(anova.loc[row.effect].get("undefined", False)):
-            if (row.p < alpha) != (_p_used(anova.loc[row.effect]) < alpha):
-                differs.append(_effect_phrase(row.effect))
+        if row.effect not in anova.index or bool(anova.loc[row.effect].get("undefined", False)):
+            continue
+        if (row.p < alpha) != (_p_used(anova.loc[row.effect]) < alpha):
+            differs.append(_effect_phrase(row.effect))
     verdict = (
         "It agrees with the ANOVA on the significance of every effect."
         if not differs
@@ -1105,8 +1112,12 @@ def _order_text(result: MeasureResult, *, alpha: float) -> str:
         for key in ("order", "condition x order"):
             if key in groups:
                 g = groups[key]
-                part = apa.format_f_test(g["F"], g["df1"], g["df2"], g["p"], eta_p2=g["eta_p2"], alpha=alpha)
-                label = "Order group (between)" if key == "order" else "Condition x order (carry-over)"
+                part = apa.format_f_test(
+                    g["F"], g["df1"], g["df2"], g["p"], eta_p2=g["eta_p2"], alpha=alpha
+                )
+                label = (
+                    "Order group (between)" if key == "order" else "Condition x order (carry-over)"
+                )
                 text += f" {label}: {part}."
     return text
 
@@ -1179,7 +1190,9 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
     lines = [f"# Analysis report: {ds.protocol_name}", "", *_provenance(report), ""]
     lines += ["## Results", ""]
     for result in report.measures:
-        paragraph = result_sentences(result, alpha=report.alpha, correction=report.correction if corrected else None)
+        paragraph = result_sentences(
+            result, alpha=report.alpha, correction=report.correction if corrected else None
+        )
         extra = " ".join(
             t for t in (
                 contrast_sentence(result, confidence=report.confidence),
@@ -1193,7 +1206,8 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
             image = f"{figure_dir}/{figure_stem(result.measure)}.png"
             lines += [f"![{result.label}: means per condition]({image})", ""]
         lines += _md_table(
-            _anova_header(result, corrected), _anova_rows(result, alpha=report.alpha, corrected=corrected)
+            _anova_header(result, corrected),
+            _anova_rows(result, alpha=report.alpha, corrected=corrected),
         )
         lines += [""]
         if not result.contrasts.empty:
@@ -1212,7 +1226,8 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
     for sentence in predictions_readings(report):
         lines += [sentence, ""]
     lines += _md_table(
-        ["id", "prediction", "measure", "effect", "direction", "uncorrected", "corrected", "evidence"],
+        ["id", "prediction", "measure", "effect", "direction", "uncorrected", "corrected",
+         "evidence"],
         [
             [str(v) for v in (r.id, r.text, r.dv, r.effect, r.direction, r.status,
                               r.status_corrected, r.evidence)]
@@ -1345,7 +1360,9 @@ def render_html(
         parts.append(
             "<p>"
             + result_sentences(
-                result, markup="html", alpha=report.alpha,
+                result,
+                markup="html",
+                alpha=report.alpha,
                 correction=report.correction if corrected else None,
             )  # fmt: skip
             + "</p>"
@@ -1374,7 +1391,9 @@ def render_html(
         )
         if not result.contrasts.empty:
             parts.append(
-                _html_table(_CONTRAST_HEADER, _contrast_rows(result, alpha=report.alpha), numeric_from=2)
+                _html_table(
+                    _CONTRAST_HEADER, _contrast_rows(result, alpha=report.alpha), numeric_from=2
+                )
             )
         if not result.simple_effects.empty:
             parts.append(
@@ -1382,7 +1401,9 @@ def render_html(
                 "level):</p>"
             )
             parts.append(
-                _html_table(_SIMPLE_HEADER, _simple_rows(result, alpha=report.alpha), numeric_from=3)
+                _html_table(
+                    _SIMPLE_HEADER, _simple_rows(result, alpha=report.alpha), numeric_from=3
+                )
             )
         parts.append(
             _html_table(

@@ -178,9 +178,7 @@ def bayes_factors(contrasts: pd.DataFrame, *, r: float = 0.707) -> pd.DataFrame:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 bf10 = float(pg.bayesfactor_ttest(float(row.t), int(row.n), paired=True, r=r))
-        rows.append(
-            {"effect": row.effect, "bf10": bf10, "bf01": 1 / bf10 if bf10 else math.nan}
-        )
+        rows.append({"effect": row.effect, "bf10": bf10, "bf01": 1 / bf10 if bf10 else math.nan})
     return pd.DataFrame(rows, columns=["effect", "bf10", "bf01"])
 
 
@@ -201,9 +199,7 @@ def evidence_label(bf10: float) -> str:
     return f"extreme evidence for {side}"
 
 
-def order_effects(
-    scores: pd.DataFrame, sessions: pd.DataFrame, *, measure: str
-) -> dict[str, Any]:
+def order_effects(scores: pd.DataFrame, sessions: pd.DataFrame, *, measure: str) -> dict[str, Any]:
     """Period (session position) and order (sequence group) effects on one measure.
 
     Parameters
@@ -242,7 +238,8 @@ def order_effects(
     if len(complete) < 3:
         return {
             "available": False,
-            "reason": f"fewer than three participants with every session's position ({len(complete)})",
+            "reason": "fewer than three participants with every session's position "
+            f"({len(complete)})",
         }
     if merged.groupby("participant")["session_position"].nunique().min() < n_conditions:
         return {"available": False, "reason": "a participant has two conditions in one position"}

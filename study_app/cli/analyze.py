@@ -102,19 +102,60 @@ def _number(value: Any) -> Any:
     return int(value) if value.is_integer() else value
 
 
-def anova_json(table: Any) -> dict[str, dict[str, dict[str, Any]]]:
-    """``{measure: {effect: {"F", "df1", "df2", "p", "eta_p2"}}}`` at full precision.
+def anova_json(report: Any) -> dict[str, dict[str, Any]]:
+    """``{measure: {effect: {...}, "simple_effects": [...]}}`` at full precision.
 
-    Effects of factors with more than two levels also carry ``eps_gg``, ``p_gg`` and
-    ``p_mauchly``.
+    Each effect: ``F``, ``df1``, ``df2``, ``p``, ``eta_p2``, ``eta_p2_ci90`` ([low, high]),
+    ``eta_g2``, ``omega_p2``, ``p_holm`` (Holm over the measures analysed, for this effect),
+    ``undefined`` (no error variance: F, p and eta_p2 are null); a one-df effect of two-level
+    factors also ``mean_diff``, ``mean_diff_ci95``, ``d_z``, ``d_z_ci95`` (on - off); effects of
+    factors with more than two levels also ``eps_gg``, ``p_gg`` and ``p_mauchly``. Each
+    measure's ``simple_effects``: ``{"effect", "at", "contrast", "mean_diff", "ci95", "t",
+    "df", "p", "p_holm", "d_z"}`` per comparison.
     """
-    payload: dict[str, dict[str, dict[str, Any]]] = {}
-    for row in table.to_dict(orient="records"):
-        entry = {key: _number(row[key]) for key in ("F", "df1", "df2", "p", "eta_p2")}
-        if "eps_gg" in row:
-            for key in ("eps_gg", "p_gg", "p_mauchly"):
-                entry[key] = _number(row[key])
-        payload.setdefault(str(row["measure"]), {})[str(row["effect"])] = entry
+    payload: dict[str, dict[str, Any]] = {}
+    for result in report.measures:
+        entries: dict[str, Any] = {}
+        contrasts = {row["effect"]: row for row in result.contrasts.to_dict(orient="records")}
+        for row in result.anova.to_dict(orient="records"):
+            entry = {key: _number(row[key]) for key in ("F", "df1", "df2", "p", "eta_p2")}
+            entry["eta_p2_ci90"] = [_number(row["eta_p2_ci_low"]), _number(row["eta_p2_ci_high"])]
+            entry["eta_g2"] = _number(row["eta_g2"])
+            entry["omega_p2"] = _number(row["omega_p2"])
+            entry["p_holm"] = _number(row["p_holm"])
+            entry["undefined"] = bool(row["undefined"])
+            contrast = contrasts.get(row["effect"])
+            if contrast is not None:
+                entry["mean_diff"] = _number(contrast["mean_diff"])
+                entry["mean_diff_ci95"] = [
+                    _number(contrast["ci_low"]),
+                    _number(contrast["ci_high"]),
+                ]
+                entry["d_z"] = _number(contrast["d_z"])
+                entry["d_z_ci95"] = [
+                    _number(contrast["d_z_ci_low"]),
+                    _number(contrast["d_z_ci_high"]),
+                ]
+            if "eps_gg" in row:
+                for key in ("eps_gg", "p_gg", "p_mauchly"):
+                    entry[key] = _number(row[key])
+            entries[str(row["effect"])] = entry
+        entries["simple_effects"] = [
+            {
+                "effect": row["effect"],
+                "at": dict(row["at"]),
+                "contrast": row["contrast"],
+                "mean_diff": _number(row["mean_diff"]),
+                "ci95": [_number(row["ci_low"]), _number(row["ci_high"])],
+                "t": _number(row["t"]),
+                "df": _number(row["df"]),
+                "p": _number(row["p"]),
+                "p_holm": _number(row["p_holm"]),
+                "d_z": _number(row["d_z"]),
+            }
+            for row in result.simple_effects.to_dict(orient="records")
+        ]
+        payload[result.measure] = entries
     return payload
 
 
@@ -132,8 +173,10 @@ def analyze_command(
     as_json: bool = typer.Option(
         False,
         "--json",
-        help='Print one JSON object {"<dv>": {"rotation": {"F", "df1", "df2", "p", "eta_p2"}, '
-        '"slide": {...}, "rotation:slide": {...}}, ...} with full-precision numbers.',
+        help='Print one JSON object {"<dv>": {"rotation": {"F", "df1", "df2", "p", "eta_p2", '
+        '"eta_p2_ci90", "eta_g2", "omega_p2", "p_holm", ...}, "slide": {...}, '
+        '"rotation:slide": {...}, "simple_effects": [...]}, ...} with full-precision numbers '
+        "(docs/analysis.md lists every key).",
     ),
     report: Path | None = typer.Option(
         None,
@@ -183,14 +226,16 @@ def analyze_command(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IncompleteDataWarning)
         try:
-            table = rm_anova_by_measure(dataset.scores, within=dataset.factor_names)
-            if report is not None or not as_json:
-                built = build_report(
-                    dataset,
-                    predictions=predictions,
-                    ci=ci,  # type: ignore[arg-type]
-                    alpha=alpha,
-                )
+            # For the warnings on stderr (the report names dropped participants in its text).
+            rm_anova_by_measure(dataset.scores, within=dataset.factor_names)
+            built = build_report(
+                dataset,
+                predictions=predictions,
+                ci=ci,  # type: ignore[arg-type]
+                alpha=alpha,
+                # The mixed models, Bayes factors and order checks are for the report only.
+                robustness=report is not None or not as_json,
+            )
             if report is not None:
                 paths = save_report(built, out_dir=report)
         except ValueError as exc:
@@ -209,7 +254,7 @@ def analyze_command(
                 warning.message, warning.category, warning.filename, warning.lineno
             )
     if as_json:
-        print_json(anova_json(table))
+        print_json(anova_json(built))
     else:
         typer.echo(render_markdown(built, figure_dir="figures" if report is not None else None))
     if report is not None:

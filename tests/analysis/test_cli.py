@@ -30,21 +30,44 @@ def test_analyze_json_has_the_issue_shape_and_full_precision() -> None:
     payload = json.loads(result.stdout)
     assert list(payload) == ["warmth", "likeability"]
     for effects in payload.values():
-        assert list(effects) == ["rotation", "slide", "rotation:slide"]
-        for entry in effects.values():
-            assert list(entry) == ["F", "df1", "df2", "p", "eta_p2"]
+        assert list(effects) == ["rotation", "slide", "rotation:slide", "simple_effects"]
+        for name, entry in effects.items():
+            if name == "simple_effects":
+                continue
+            assert list(entry)[:5] == ["F", "df1", "df2", "p", "eta_p2"]
+            assert {"eta_p2_ci90", "eta_g2", "omega_p2", "p_holm"} <= set(entry)
             assert (entry["df1"], entry["df2"]) == (1, 22)
+            low, high = entry["eta_p2_ci90"]
+            assert 0 <= low <= entry["eta_p2"] <= high <= 1
+            assert entry["p"] <= entry["p_holm"] <= min(1.0, 2 * entry["p"])
     dataset = StudyDataset.from_csv(PAPER_CSV)
     table = rm_anova_by_measure(dataset.scores, within=["rotation", "slide"])
     assert payload["warmth"]["rotation"]["F"] == table.loc[0, "F"]  # exact, not rounded
     assert payload["likeability"]["slide"]["p"] == table.loc[4, "p"]
+    # Holm over the two measures: warmth's slide p = .046 doubles (P3 corrected not supported).
+    assert payload["warmth"]["slide"]["p_holm"] == pytest.approx(2 * table.loc[1, "p"])
+    simple = payload["warmth"]["simple_effects"]
+    assert [(s["effect"], s["at"]) for s in simple] == [
+        ("rotation", {"slide": "off"}), ("rotation", {"slide": "on"}),
+        ("slide", {"rotation": "off"}), ("slide", {"rotation": "on"}),
+    ]  # fmt: skip
+    first = simple[0]
+    assert set(first) >= {"effect", "at", "mean_diff", "ci95", "t", "df", "p", "d_z"}
+    assert first["ci95"][0] < first["mean_diff"] < first["ci95"][1] and first["df"] == 22
 
 
 def test_analyze_prints_the_report_by_default() -> None:
     result = run("analyze", "-i", PAPER_CSV)
     assert result.exit_code == 0, result.output
-    assert "F(1,22) = 32.76, p < .001, eta_p^2 = .598" in result.stdout
-    assert "Predictions P1, P2 and P3 are supported; P4 is not supported." in result.stdout
+    assert "F(1,22) = 32.76, p < .001, p_Holm < .001, eta_p^2 = .598, 90% CI [" in result.stdout
+    assert (
+        "Uncorrected, as the paper reads them: Predictions P1, P2 and P3 are supported; P4 is "
+        "not supported." in result.stdout
+    )
+    assert (
+        "With Holm's correction across the 2 measures, per effect (the protocol's choice): "
+        "Predictions P1 and P2 are supported; P3 and P4 are not supported." in result.stdout
+    )
 
 
 def test_analyze_report_dir_and_within_intervals(tmp_path: Path) -> None:
@@ -139,10 +162,25 @@ def test_power_json_and_plot(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     payload = json.loads(result.stdout)
     warmth = payload["measures"]["warmth"]["rotation"]
-    assert warmth["eta_p2"] == 0.598 and warmth["power"] > 0.99
+    # The default effects are bias-adjusted (omega_p^2 from F = 32.76), and the output says so.
+    assert warmth["eta_p2"] == pytest.approx(31.76 / 55.76) and warmth["power"] > 0.99
+    assert "omega" in payload["source"]
     assert set(warmth["n_for_power"]) == {"0.8", "0.9", "0.95"}
     assert payload["measures"]["likeability"]["slide"]["n_for_power"]["0.8"]["simulated"] is None
     assert plot.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_power_observed_paper_effects_are_named_post_hoc() -> None:
+    result = run(
+        "power", "--sims", "500", "--search-sims", "200", "--max-n", "50", "--json",
+        "--paper-effects", "observed", "--no-progress",
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    payload = json.loads(result.stdout)
+    assert payload["measures"]["warmth"]["slide"]["eta_p2"] == 0.168
+    assert "post-hoc" in payload["source"]
+    bad = run("power", "--paper-effects", "guess", "--sims", "100")
+    assert bad.exit_code == 2 and "--paper-effects" in bad.stderr
 
 
 def test_power_with_effects_and_pilot() -> None:

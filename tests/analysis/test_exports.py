@@ -72,14 +72,15 @@ def test_by_condition_sav_has_value_labels(
     paper_like_with_items: StudyDataset, exported: dict[str, Path]
 ) -> None:
     sav, meta = pyreadstat.read_sav(str(exported["scores_by_condition.sav"]))
-    assert meta.variable_value_labels["rotation"] == {1.0: "off", 2.0: "on"}
+    # 1 = on whatever the source lists first (the CSV's levels are off, on; the protocol's on, off)
+    assert meta.variable_value_labels["rotation"] == {1.0: "on", 2.0: "off"}
     assert meta.column_names_to_labels["likeability"] == "Likeability (Godspeed)"
     long_back = sav.melt(
         id_vars=["participant", "rotation", "slide"], value_vars=["warmth", "likeability"],
         var_name="measure", value_name="score",
     )  # fmt: skip
-    long_back["rotation"] = long_back["rotation"].map({1.0: "off", 2.0: "on"})
-    long_back["slide"] = long_back["slide"].map({1.0: "off", 2.0: "on"})
+    long_back["rotation"] = long_back["rotation"].map({1.0: "on", 2.0: "off"})
+    long_back["slide"] = long_back["slide"].map({1.0: "on", 2.0: "off"})
     merged = long_back.merge(
         paper_like_with_items.scores, on=["participant", "rotation", "slide", "measure"]
     )
@@ -118,7 +119,7 @@ def test_codebook_names_every_variable_and_the_protocol(
         "| `warmth_rotation_off_slide_off` | number | Warmth (RoSAS): rotation off, slide off |"
         in markdown
     )
-    assert "`rotation` in the .sav: 1 = off, 2 = on" in markdown
+    assert "`rotation` in the .sav: 1 = on, 2 = off" in markdown
 
 
 def test_spss_names() -> None:

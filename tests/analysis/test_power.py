@@ -11,12 +11,14 @@ from scipy import stats
 from analysis.fast_anova import contrasts_2x2
 from analysis.power import (
     PAPER_MEASURES,
+    EffectEstimate,
     LikertModel,
     MeasureSpec,
     PowerSettings,
     analytic_n_for_power,
     analytic_power,
     dz_from_eta_p2,
+    paper_measures,
     pilot_array,
     power_analysis,
     power_curve,
@@ -136,7 +138,12 @@ def test_power_analysis_reports_power_and_the_n_needed() -> None:
 
 def test_the_default_is_the_papers_two_measures() -> None:
     assert [m.name for m in PAPER_MEASURES] == ["warmth", "likeability"]
-    assert PAPER_MEASURES[0].effects["rotation"] == 0.598
+    # Bias-adjusted by default: partial omega squared from the paper's F(1, 22).
+    assert PAPER_MEASURES[0].effects["rotation"] == pytest.approx((32.76 - 1) / (32.76 + 23))
+    assert PAPER_MEASURES[0].effects["slide"] == pytest.approx(3.46 / 27.46)
+    assert PAPER_MEASURES[0].effects["rotation:slide"] == 0.0  # F < 1
+    observed = paper_measures(EffectEstimate.OBSERVED)
+    assert observed[0].effects["slide"] == 0.168
     settings = PowerSettings(n_sims=2_000, search_sims=500, n_max=60)
     table = power_analysis(settings=settings, seed=1)
     assert len(table) == 6

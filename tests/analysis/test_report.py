@@ -31,18 +31,23 @@ def test_the_paper_like_report_reads_like_the_paper(paper_like: StudyDataset) ->
     assert text.startswith(
         "Repeated-measures ANOVA of warmth shows a significant effect of rotation"
     )
-    assert "(F(1,22) = 32.76, p < .001, eta_p^2 = .598)" in text
-    assert "of slide (F(1,22) = 4.46, p = .046, eta_p^2 = .169)" in text  # paper: .168
+    # The paper's numbers, each eta_p^2 with its 90% CI (noncentral F; checked against R's
+    # effectsize in test_effect_sizes.py).
+    assert "(F(1,22) = 32.76, p < .001, eta_p^2 = .598, 90% CI [" in text
+    assert "of slide (F(1,22) = 4.46, p = .046, eta_p^2 = .168, 90% CI [" in text
     assert (
         "The interaction rotation x slide is not significant "
-        "(F(1,22) = 0.74, p = .398, eta_p^2 = .033)" in text
+        "(F(1,22) = 0.74, p = .398, eta_p^2 = .033, 90% CI [.000, " in text
     )
     like = result_sentences(likeability)
     assert (
-        "No significant effect was observed for slide (F(1,22) = 0.04, p = .847, eta_p^2 = .002)"
+        "No significant effect was observed for slide (F(1,22) = 0.04, p = .847, eta_p^2 = .002"
         in like
     )
-    assert "(F(1,22) = 0.01, p = .938, eta_p^2 < .001)" in like
+    assert "(F(1,22) = 0.01, p = .938, eta_p^2 < .001, 90% CI [.000, " in like
+    # With the report's correction, each test also gives its Holm p over the two measures.
+    corrected = result_sentences(warmth, correction="holm")
+    assert "of slide (F(1,22) = 4.46, p = .046, p_Holm = .092, eta_p^2 = .168" in corrected
 
 
 def test_predictions_p1_to_p3_supported_p4_not(paper_like: StudyDataset) -> None:
@@ -134,6 +139,8 @@ def test_write_report_files(paper_like_with_items: StudyDataset, tmp_path: Path)
     assert set(written) == {
         "report.md", "report.html", "results.json", "figures/warmth.png", "figures/warmth.svg",
         "figures/likeability.png", "figures/likeability.svg",
+        "figures/warmth_qq.png", "figures/warmth_qq.svg",
+        "figures/likeability_qq.png", "figures/likeability_qq.svg",
     }  # fmt: skip
     html = written["report.html"].read_text()
     assert html.startswith("<!DOCTYPE html>") and 'src="figures/warmth.svg"' in html
@@ -153,7 +160,8 @@ def test_write_report_files(paper_like_with_items: StudyDataset, tmp_path: Path)
 def test_dashboard_fragment_has_inline_svg(paper_like: StudyDataset) -> None:
     fragment = report_html_fragment(paper_like)
     assert fragment.startswith('<section class="analysis-report">')
-    assert fragment.count("<svg") == 2 and "<!DOCTYPE" not in fragment
+    # A means figure and a residuals' Q-Q plot per measure.
+    assert fragment.count("<svg") == 4 and "<!DOCTYPE" not in fragment
     assert "<html" not in render_html(build_report(paper_like), standalone=False)
 
 
