@@ -172,13 +172,16 @@ def bayes_factors(contrasts: pd.DataFrame, *, r: float = 0.707) -> pd.DataFrame:
     import pingouin as pg
 
     rows = []
-    for row in contrasts.itertuples():
+    for record in contrasts.to_dict("records"):
+        t_value, n = float(record["t"]), int(record["n"])
         bf10 = math.nan
-        if math.isfinite(row.t) and row.n >= 2:
+        if math.isfinite(t_value) and n >= 2:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                bf10 = float(pg.bayesfactor_ttest(float(row.t), int(row.n), paired=True, r=r))
-        rows.append({"effect": row.effect, "bf10": bf10, "bf01": 1 / bf10 if bf10 else math.nan})
+                bf10 = float(pg.bayesfactor_ttest(t_value, n, paired=True, r=r))
+        rows.append(
+            {"effect": record["effect"], "bf10": bf10, "bf01": 1 / bf10 if bf10 else math.nan}
+        )
     return pd.DataFrame(rows, columns=["effect", "bf10", "bf01"])
 
 
@@ -261,7 +264,7 @@ def order_effects(scores: pd.DataFrame, sessions: pd.DataFrame, *, measure: str)
         "eta_p2": float(row["eta_p2"]),
         "n": int(row["n"]),
         "means": {
-            int(k): float(v)
+            int(str(k)): float(v)
             for k, v in merged.groupby("session_position")["score"].mean().sort_index().items()
         },
     }
