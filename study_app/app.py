@@ -12,9 +12,11 @@ from fastapi.staticfiles import StaticFiles
 from study_app import __version__
 from study_app.api import api_router
 from study_app.api.auth import install_sessions
+from study_app.api.errors import install_error_handlers
 from study_app.db import make_engine
 from study_app.robot.link.interface import RobotClient
 from study_app.services.robot_link import RobotLink, build_robot_client
+from study_app.services.sessions import events as session_events
 from study_app.settings import Settings, get_settings
 
 WEB_DIR = Path(__file__).resolve().parent / "web"
@@ -33,7 +35,13 @@ def create_app(
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         client = robot_client or build_robot_client(settings=settings, engine=engine)
-        app.state.robot_link = RobotLink(client=client, engine=engine)
+        # The link gets the state machine's callbacks here, so it never imports it.
+        app.state.robot_link = RobotLink(
+            client=client,
+            engine=engine,
+            on_event=session_events.handle_robot_event,
+            on_start=session_events.recover_after_restart,
+        )
         await app.state.robot_link.start()
         yield
         await app.state.robot_link.close()
@@ -48,6 +56,7 @@ def create_app(
     app.state.settings = settings
     app.state.engine = engine
     install_sessions(app, settings)
+    install_error_handlers(app)
     app.mount("/static", StaticFiles(directory=WEB_DIR / "static"), name="static")
     app.include_router(api_router)
     return app

@@ -4,8 +4,9 @@ study -> participant -> study session (one per condition) -> task (one per shopp
 -> robot commands, telemetry samples, crossing metrics; questionnaire responses with item-level
 answers; interview notes; experimenter accounts; the audit log; observation codings.
 
-Status values are plain strings, listed in the ``*_STATUSES`` tuples; the services are the only
-writers and keep to them. Times are stored timezone-aware in UTC.
+Statuses are the `StrEnum`s of ``study_app.statuses``, stored as short strings (a value that is
+not a member is refused before it is written); the ``*_STATUSES`` tuples list their values for
+older callers. Times are stored timezone-aware in UTC.
 """
 
 from __future__ import annotations
@@ -16,18 +17,20 @@ from typing import Any
 from sqlalchemy import JSON, Column, DateTime, Text, UniqueConstraint
 from sqlmodel import Field, SQLModel
 
-PARTICIPANT_STATUSES = ("enrolled", "active", "completed", "excluded")
-SESSION_STATUSES = (
-    "pending",  # not started
-    "running",  # condition sent to the robot, tasks under way
-    "questionnaire",  # last task done; questionnaire link open
-    "interview",  # questionnaire submitted; experimenter writes the note
-    "completed",
-    "aborted",
+from study_app.statuses import (
+    ParticipantStatus,
+    ResponseStatus,
+    Role,
+    SessionStatus,
+    StatusColumn,
+    TaskStatus,
 )
-TASK_STATUSES = ("pending", "running", "done", "failed")
-RESPONSE_STATUSES = ("open", "submitted")
-ROLES = ("experimenter", "analyst")
+
+PARTICIPANT_STATUSES = tuple(s.value for s in ParticipantStatus)
+SESSION_STATUSES = tuple(s.value for s in SessionStatus)
+TASK_STATUSES = tuple(s.value for s in TaskStatus)
+RESPONSE_STATUSES = tuple(s.value for s in ResponseStatus)
+ROLES = tuple(r.value for r in Role)
 OBSERVATION_PATTERNS = ("step-slide-rotate", "step-noslide-rotate", "step-noslide-norotate")
 
 
@@ -65,7 +68,9 @@ class Participant(SQLModel, table=True):
     order_slot: int = Field(description="assignment slot; freed again by an exclusion")
     order_index: int = Field(description="row of the counterbalancing scheme")
     condition_order: list[str] = Field(sa_column=Column(JSON, nullable=False))
-    status: str = Field(default="enrolled", max_length=20)
+    status: ParticipantStatus = Field(
+        default=ParticipantStatus.ENROLLED, sa_type=StatusColumn(ParticipantStatus)
+    )
     exclusion_reason: str | None = Field(default=None, max_length=500)
     created_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
     completed_at: datetime | None = _utc_column()
@@ -83,7 +88,9 @@ class StudySession(SQLModel, table=True):
     position: int = Field(description="1-based position in the participant's order")
     condition_label: str = Field(max_length=40)
     condition_levels: dict[str, str] = Field(sa_column=Column(JSON, nullable=False))
-    status: str = Field(default="pending", max_length=20)
+    status: SessionStatus = Field(
+        default=SessionStatus.PENDING, sa_type=StatusColumn(SessionStatus)
+    )
     robot_ack_at: datetime | None = _utc_column()
     started_at: datetime | None = _utc_column()
     ended_at: datetime | None = _utc_column()
@@ -99,7 +106,7 @@ class Task(SQLModel, table=True):
     session_id: int = Field(foreign_key="study_session.id", index=True)
     number: int
     aisle: str = Field(max_length=40)
-    status: str = Field(default="pending", max_length=20)
+    status: TaskStatus = Field(default=TaskStatus.PENDING, sa_type=StatusColumn(TaskStatus))
     started_at: datetime | None = _utc_column()
     ended_at: datetime | None = _utc_column()
     condition_shown: bool | None = Field(default=None, description="telemetry check result")
@@ -155,7 +162,9 @@ class QuestionnaireResponse(SQLModel, table=True):
     token: str = Field(unique=True, index=True, max_length=64)
     item_order_seed: int
     language: str = Field(default="ja", max_length=8)
-    status: str = Field(default="open", max_length=20)
+    status: ResponseStatus = Field(
+        default=ResponseStatus.OPEN, sa_type=StatusColumn(ResponseStatus)
+    )
     created_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
     opened_at: datetime | None = _utc_column()
     submitted_at: datetime | None = _utc_column()
@@ -199,7 +208,7 @@ class Experimenter(SQLModel, table=True):
     id: int | None = Field(default=None, primary_key=True)
     username: str = Field(unique=True, index=True, max_length=80)
     password_hash: str = Field(max_length=200)
-    role: str = Field(default="experimenter", max_length=20)
+    role: Role = Field(default=Role.EXPERIMENTER, sa_type=StatusColumn(Role))
     active: bool = True
     created_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
 

@@ -9,7 +9,7 @@ their posts are refused like the API's.
 
 from __future__ import annotations
 
-from collections.abc import Awaitable, Callable
+from collections.abc import Callable
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Form, HTTPException, Request
@@ -20,18 +20,21 @@ from study_app.api import _blind
 from study_app.api._render import flash, render
 from study_app.api.auth import PageExperimenter, PageUser, is_blind
 from study_app.api.deps import DbDep, StudyDep
+from study_app.api.errors import HANDLED, detail_of
 from study_app.api.live import last_task
 from study_app.api.participants import (
     audit_out,
     overview,
     participant_out,
 )
-from study_app.api.sessions import RobotDep, base_url_of, run_step, session_state
+from study_app.api.sessions import RobotDep, base_url_of, session_state
 from study_app.models import OBSERVATION_PATTERNS, CrossingMetrics, Participant, StudySession
 from study_app.services import audit, participants
 from study_app.services import observations as observation_service
 from study_app.services import questionnaire as questionnaires
-from study_app.services import session_runner as runner
+from study_app.services.sessions import facts as session_facts
+from study_app.services.sessions import runner
+from study_app.services.sessions.steps import step_named
 from study_app.services.studies import design_of, protocol_of
 
 router = APIRouter(include_in_schema=False)
@@ -41,18 +44,19 @@ def _back(path: str) -> RedirectResponse:
     return RedirectResponse(path, status_code=303)
 
 
-async def _form_step(
+def _form_step(
     request: Request,
     *,
     back: str,
-    step: Callable[[], Awaitable[Any]],
+    step: Callable[[], Any],
     success: str | None = None,
 ) -> RedirectResponse:
-    """Run a step for a form post; its refusal becomes an error message on the page."""
+    """Run a step for a form post; its refusal becomes an error message on the page (the same
+    sentence the JSON API answers, from the same error mapping)."""
     try:
-        await step()
-    except HTTPException as exc:
-        flash(request, str(exc.detail), kind="error")
+        step()
+    except HANDLED as exc:
+        flash(request, detail_of(exc), kind="error")
         return _back(back)
     if success:
         flash(request, success, kind="ok")
@@ -182,7 +186,7 @@ def participant_page(
 
 
 @router.post("/participants/{participant_id}/exclude")
-async def exclude_form(
+def exclude_form(
     participant_id: int,
     request: Request,
     db: DbDep,
@@ -197,15 +201,15 @@ async def exclude_form(
     if not reason.strip():
         flash(request, "an exclusion needs a reason (reported with the results)", kind="error")
         return _back(back)
-    return await _form_step(
+    return _form_step(
         request,
         back=back,
         success="Participant excluded; the next participant enrolled takes over their order.",
-        step=lambda: run_step(
-            link=link,
+        step=lambda: runner.committed(
             db=db,
+            link=link,
             session_id=None,
-            step=lambda: runner.exclude_participant(
+            work=lambda: runner.exclude_participant(
                 db=db, link=link, participant_id=participant_id, reason=reason, actor=user.username
             ),
         ),
@@ -213,7 +217,7 @@ async def exclude_form(
 
 
 @router.post("/participants/{participant_id}/complete")
-async def complete_form(
+def complete_form(
     participant_id: int,
     request: Request,
     db: DbDep,
@@ -225,19 +229,21 @@ async def complete_form(
     """Save the final interview and mark the participant completed."""
     _participant_or_404(db, study, participant_id)
 
-    async def step() -> Participant:
-        return runner.complete_participant(
-            db=db,
-            participant_id=participant_id,
-            actor=user.username,
-            final_interview=final_interview,
-        )
-
-    return await _form_step(
+    return _form_step(
         request,
         back=f"/participants/{participant_id}",
         success="Final interview saved; the participant has completed the study.",
-        step=lambda: run_step(link=link, db=db, session_id=None, step=step),
+        step=lambda: runner.committed(
+            db=db,
+            link=link,
+            session_id=None,
+            work=lambda: runner.complete_participant(
+                db=db,
+                participant_id=participant_id,
+                actor=user.username,
+                final_interview=final_interview,
+            ),
+        ),
     )
 
 
@@ -292,13 +298,10 @@ def session_panel(
     return render(request, "_session_panel.html", _session_context(request, db, link, session_id))
 
 
-SESSION_ACTIONS = ("start", "send-robot", "start-task", "retry", "stop", "abort", "note", "finish")
-
-
-@router.post("/sessions/{session_id}/action/{action}")
-async def session_action(
+@router.post("/sessions/{session_id}/action/{name}")
+def session_action(
     session_id: int,
-    action: str,
+    name: str,
     request: Request,
     db: DbDep,
     link: RobotDep,
@@ -307,53 +310,34 @@ async def session_action(
     reason: Annotated[str, Form(max_length=500)] = "",
     note: Annotated[str, Form(max_length=20_000)] = "",
 ) -> RedirectResponse:
-    """One step of the session from its page's buttons."""
+    """One step of the session from its page's buttons (the step's name from the table)."""
     back = f"/sessions/{session_id}"
-    actor = user.username
-    steps: dict[str, Callable[[], Awaitable[Any]]] = {
-        "start": lambda: runner.start_session(db=db, link=link, session_id=session_id, actor=actor),
-        "send-robot": lambda: runner.send_robot(
-            db=db, link=link, session_id=session_id, task_number=task, actor=actor
-        ),
-        "start-task": lambda: runner.start_task(
-            db=db, link=link, session_id=session_id, task_number=task, actor=actor
-        ),
-        "retry": lambda: runner.retry_task(
-            db=db, link=link, session_id=session_id, task_number=task, actor=actor
-        ),
-        "stop": lambda: runner.stop(
-            db=db, link=link, session_id=session_id, actor=actor, reason=reason
-        ),
-        "abort": lambda: runner.abort_session(
-            db=db, link=link, session_id=session_id, reason=reason, actor=actor
-        ),
-    }
-
-    async def save_note() -> Any:
-        return questionnaires.save_session_note(
-            db=db, session_id=session_id, text=note, author=actor
-        )
-
-    async def finish() -> Any:
-        return runner.finish_session(db=db, session_id=session_id, actor=actor, note=note)
-
-    steps["note"] = save_note
-    steps["finish"] = finish
-    if action not in steps:
-        raise HTTPException(status_code=404, detail=f"no session action {action!r}")
-    messages = {
-        "note": "Interview note saved.",
-        "finish": "Session completed.",
-        "abort": "Session aborted.",
-    }
-    chosen = steps[action]
-    response = await _form_step(
+    step = step_named(name)
+    if step is None or step.api_path is None:
+        raise HTTPException(status_code=404, detail=f"no session step {name!r}")
+    if db.get(StudySession, session_id) is None:
+        raise HTTPException(status_code=404, detail=f"no study session with id {session_id}")
+    inputs = runner.StepInputs(reason=reason, note=note)
+    response = _form_step(
         request,
         back=back,
-        success=messages.get(action),
-        step=lambda: run_step(link=link, db=db, session_id=session_id, step=chosen),
+        success=step.done_message,
+        step=lambda: runner.committed(
+            db=db,
+            link=link,
+            session_id=session_id,
+            work=lambda: runner.run_step(
+                db=db,
+                link=link,
+                step=step.name,
+                session_id=session_id,
+                task_number=task or None,
+                actor=user.username,
+                inputs=inputs,
+            ),
+        ),
     )
-    if action == "finish":
+    if step.name == "finish_session":
         session = db.get(StudySession, session_id)
         if session is not None and session.status == "completed":
             later = [
@@ -384,7 +368,7 @@ def live_page(
             select(CrossingMetrics).where(CrossingMetrics.task_id == last.task_id)
         ).first()
         metrics = row.metrics if row else None
-    running = runner.running_session(db=db, study_id=study.id)
+    running = session_facts.running_session(db=db, study_id=study.id)
     return render(
         request,
         "live.html",

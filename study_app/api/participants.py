@@ -23,10 +23,11 @@ from sqlmodel import Session, col, select
 from study_app.api import _blind
 from study_app.api.auth import ApiExperimenter, ApiUser, is_blind
 from study_app.api.deps import DbDep, StudyDep
-from study_app.api.sessions import RobotDep, SessionStateOut, base_url_of, run_step, session_state
+from study_app.api.sessions import RobotDep, SessionStateOut, base_url_of, session_state
 from study_app.models import AuditEvent, Participant, Study, StudySession, Task
 from study_app.services import audit, participants
-from study_app.services import session_runner as runner
+from study_app.services.sessions import facts as session_facts
+from study_app.services.sessions import runner
 from study_app.services.studies import design_of
 
 router = APIRouter(prefix="/api", tags=["participants"])
@@ -283,7 +284,7 @@ def overview(
         "completed": sum(1 for p in everyone if p.status == "completed"),
         "excluded": sum(1 for p in everyone if p.status == "excluded"),
     }
-    running = runner.running_session(db=db, study_id=study.id)
+    running = session_facts.running_session(db=db, study_id=study.id)
     return OverviewOut(
         study=study.name,
         title=study.title,
@@ -336,19 +337,14 @@ def enrol(
     body: ParticipantIn, request: Request, db: DbDep, study: StudyDep, user: ApiExperimenter
 ) -> ParticipantOut:
     """Enrol a participant; they get the next free counterbalancing order."""
-    try:
-        participant = participants.enrol(
-            db=db,
-            study=study,
-            code=body.code,
-            age=body.age,
-            gender=body.gender,
-            actor=user.username,
-        )
-    except participants.ParticipantError as exc:
-        db.rollback()
-        status = 409 if isinstance(exc, participants.DuplicateCodeError) else 422
-        raise HTTPException(status_code=status, detail=str(exc)) from exc
+    participant = participants.enrol(
+        db=db,
+        study=study,
+        code=body.code,
+        age=body.age,
+        gender=body.gender,
+        actor=user.username,
+    )
     db.commit()
     return participant_out(db, participant, blind=is_blind(request))
 
@@ -374,7 +370,7 @@ def get_participant(
 
 
 @router.post("/participants/{participant_id}/exclude", response_model=ParticipantOut)
-async def exclude(
+def exclude(
     participant_id: int,
     body: ReasonIn,
     request: Request,
@@ -385,11 +381,11 @@ async def exclude(
 ) -> ParticipantOut:
     """Exclude a participant with a reason; the next enrolled takes over their order."""
     _load(db, study, participant_id)
-    participant = await run_step(
-        link=link,
+    participant = runner.committed(
         db=db,
+        link=link,
         session_id=None,
-        step=lambda: runner.exclude_participant(
+        work=lambda: runner.exclude_participant(
             db=db, link=link, participant_id=participant_id, reason=body.reason, actor=user.username
         ),
     )
@@ -398,7 +394,7 @@ async def exclude(
 
 
 @router.post("/participants/{participant_id}/complete", response_model=ParticipantOut)
-async def complete(
+def complete(
     participant_id: int,
     request: Request,
     db: DbDep,
@@ -411,12 +407,14 @@ async def complete(
     _load(db, study, participant_id)
     text = (body or CompleteIn()).final_interview
 
-    async def step() -> Participant:
-        return runner.complete_participant(
+    participant = runner.committed(
+        db=db,
+        link=link,
+        session_id=None,
+        work=lambda: runner.complete_participant(
             db=db, participant_id=participant_id, actor=user.username, final_interview=text
-        )
-
-    participant = await run_step(link=link, db=db, session_id=None, step=step)
+        ),
+    )
     db.refresh(participant)
     return participant_out(db, participant, blind=is_blind(request))
 

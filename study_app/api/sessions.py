@@ -1,9 +1,12 @@
 """Running a session through the JSON API (what the dashboard's buttons and the rehearsal use).
 
-Every step answers the session's new state (``SessionStateOut``); a step out of order is refused
-with 409 and a message saying what must happen first; a robot that refuses or does not answer
-gives 502 (the attempt is recorded as a ``RobotCommand`` row). Changing requests need the
-experimenter role and the ``X-CSRF-Token`` header.
+Every step answers the session's new state (``SessionStateOut``: its status, the big button
+``next``, every step ``allowed`` now, the tasks, the questionnaire link). The steps and their
+paths come from one table (``services.sessions.steps.STEPS``); a step not allowed in the
+session's state is refused with 409 and the sentence that says what must happen first; a robot
+that refuses or does not answer gives 502 (the attempt is recorded as a ``RobotCommand`` row).
+Errors are mapped to statuses by the app's exception handlers (``api.errors``). Changing
+requests need the experimenter role and the ``X-CSRF-Token`` header.
 
 * ``GET  /api/sessions/{id}``                         state, next step, tasks, questionnaire link
 * ``GET  /api/sessions/{id}/wait?action=&timeout_s=`` long-poll until the next step is ``action``
@@ -12,20 +15,24 @@ experimenter role and the ``X-CSRF-Token`` header.
 * ``POST /api/sessions/{id}/tasks/{n}/start``         ``{"pedestrian"?, "faults"?, "seed"?}``
 * ``POST /api/sessions/{id}/tasks/{n}/retry``         repeat a failed task
 * ``POST /api/sessions/{id}/stop``                    ``{"reason"?}`` stop the robot
+* ``POST /api/sessions/{id}/note``                    ``{"note"}`` the interview note
 * ``POST /api/sessions/{id}/finish``                  ``{"note"?}`` after the questionnaire
 * ``POST /api/sessions/{id}/abort``                   ``{"reason"}``
 * ``GET  /api/tasks/{task_id}``                       one task with its metrics and check
 * ``GET  /api/tasks/{task_id}/telemetry``             stored samples (for replays)
+
+Every route is a plain ``def`` (FastAPI runs it in a worker thread) except the long poll, which
+waits on the event loop without a database connection and reads the state in a worker thread.
 """
 
 from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Awaitable, Callable
 from datetime import datetime
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any
 
+import anyio.to_thread
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from pydantic import BaseModel, ConfigDict, Field
 from sqlmodel import Session, col, select
@@ -36,10 +43,11 @@ from study_app.api.deps import DbDep
 from study_app.models import CrossingMetrics, Participant, StudySession, Task, TelemetrySample
 from study_app.services import participants
 from study_app.services import questionnaire as questionnaires
-from study_app.services import session_runner as runner
-from study_app.services.robot_link import RobotLink, RobotUnavailableError
-
-T = TypeVar("T")
+from study_app.services.robot_link import RobotLink
+from study_app.services.sessions import facts as session_facts
+from study_app.services.sessions import machine, runner
+from study_app.services.sessions.steps import STEPS, StepName
+from study_app.statuses import ParticipantStatus, ResponseStatus, SessionStatus, TaskStatus
 
 router = APIRouter(prefix="/api", tags=["sessions"])
 
@@ -54,48 +62,32 @@ def get_robot_link(request: Request) -> RobotLink:
 RobotDep = Annotated[RobotLink, Depends(get_robot_link)]
 
 
-async def run_step(
-    *, link: RobotLink, db: Session, step: Callable[[], Awaitable[T]], session_id: int | None
-) -> T:
-    """Run one state-machine step under the robot lock and commit it (409/404/502 on refusal)."""
-    async with link.lock:
-        try:
-            result = await step()
-        except runner.StepRefusedError as exc:
-            db.rollback()
-            raise HTTPException(status_code=409, detail=str(exc)) from exc
-        except runner.NotFoundError as exc:
-            db.rollback()
-            raise HTTPException(status_code=404, detail=str(exc)) from exc
-        except RobotUnavailableError as exc:
-            db.commit()  # keep the record of the attempt
-            link.notify_session(session_id)
-            raise HTTPException(status_code=502, detail=f"robot: {exc}") from exc
-        except (questionnaires.InterviewNoteError, participants.ParticipantError) as exc:
-            db.rollback()
-            raise HTTPException(status_code=422, detail=str(exc)) from exc
-        db.commit()
-    link.notify_session(session_id)
-    return result
-
-
 # ----------------------------------------------------------------------------- models
 
 
 class NextStepOut(BaseModel):
-    action: str | None
+    action: StepName | None
     waiting: str | None
     task_number: int | None
     message: str
+    label: str | None = Field(None, description="the big button's words")
+
+
+class AllowedOut(BaseModel):
+    step: StepName
+    task_number: int | None
+    label: str
 
 
 class TaskOut(BaseModel):
     id: int
     number: int
     aisle: str
-    status: str
+    status: TaskStatus
     robot_place: str | None
+    robot_place_label: str | None
     robot_arrived: bool
+    robot_leg: str
     started_at: datetime | None
     ended_at: datetime | None
     condition_shown: bool | None
@@ -108,7 +100,7 @@ class TaskOut(BaseModel):
 class QuestionnaireOut(BaseModel):
     url: str
     qr_svg_url: str
-    status: str
+    status: ResponseStatus
     n_items: int
     n_answered: int
     flagged: bool
@@ -118,21 +110,33 @@ class SessionStateOut(BaseModel):
     id: int
     participant_id: int
     participant_code: str
-    participant_status: str
+    participant_status: ParticipantStatus
     position: int
     n_sessions: int
     title: str
     condition: str | None = Field(description="null in blind mode")
     condition_levels: dict[str, str] | None
-    status: str
+    status: SessionStatus
     started_at: datetime | None
     ended_at: datetime | None
     flag_reason: str | None
     next: NextStepOut
+    allowed: list[AllowedOut]
     tasks: list[TaskOut]
     questionnaire: QuestionnaireOut | None
     interview_note: str | None
     robot: dict[str, Any]
+
+
+def label_of(
+    step: StepName | None, task_number: int | None, *, waiting: str | None = None
+) -> str | None:
+    """The words of a step's button (``Start task 2``)."""
+    if step is None:
+        return None
+    if step == StepName.SEND_ROBOT and waiting:
+        return "Send the robot again"
+    return STEPS[step].label.replace("{n}", str(task_number or ""))
 
 
 def base_url_of(request: Request) -> str:
@@ -155,15 +159,18 @@ def sample_counts(db: Session, task_ids: list[int]) -> dict[int, int]:
 
 def task_out(task: Task, *, db: Session, blind: bool, samples: int) -> TaskOut:
     assert task.id is not None
-    command = runner.last_go_to(db=db, task_id=task.id)
+    command = session_facts.last_go_to(db=db, task_id=task.id)
     check = task.check or {}
+    place = (command.payload or {}).get("place") if command else None
     return TaskOut(
         id=task.id,
         number=task.number,
         aisle=task.aisle,
         status=task.status,
-        robot_place=(command.payload or {}).get("place") if command else None,
-        robot_arrived=runner.robot_arrived(command),
+        robot_place=place,
+        robot_place_label=machine.place_words(place) if place else None,
+        robot_arrived=session_facts.robot_arrived(command),
+        robot_leg=session_facts.leg_of(command).value,
         started_at=task.started_at,
         ended_at=task.ended_at,
         condition_shown=task.condition_shown,
@@ -182,7 +189,7 @@ def session_state(
     participant = db.get(Participant, session.participant_id)
     assert participant is not None and participant.id is not None
     n_sessions = len(participants.sessions_of(db=db, participant_id=participant.id))
-    tasks = runner.tasks_of(db=db, session_id=session.id)
+    tasks = session_facts.tasks_of(db=db, session_id=session.id)
     counts = sample_counts(db, [t.id for t in tasks if t.id is not None])
     response = questionnaires.response_for_session(db=db, session_id=session.id)
     questionnaire = None
@@ -201,7 +208,10 @@ def session_state(
         for n in questionnaires.notes_of(db=db, participant_id=participant.id)
         if n.session_id == session.id and n.kind == "session"
     ]
-    step = runner.next_step(db=db, session=session, robot_connected=link.connected)
+    the_plan = machine.plan(
+        session_facts.load_facts(db=db, session=session, robot_connected=link.connected)
+    )
+    step = the_plan.next
     return SessionStateOut(
         id=session.id,
         participant_id=participant.id,
@@ -221,7 +231,14 @@ def session_state(
             waiting=step.waiting,
             task_number=step.task_number,
             message=step.message,
+            label=label_of(step.action, step.task_number, waiting=step.waiting),
         ),
+        allowed=[
+            AllowedOut(
+                step=a.step, task_number=a.task_number, label=label_of(a.step, a.task_number)
+            )
+            for a in the_plan.allowed
+        ],
         tasks=[task_out(t, db=db, blind=blind, samples=counts.get(t.id or 0, 0)) for t in tasks],
         questionnaire=questionnaire,
         interview_note=notes[0].text if notes else None,
@@ -272,6 +289,12 @@ class RequiredReasonIn(BaseModel):
     reason: str = Field(min_length=1, max_length=500)
 
 
+class NoteIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    note: str = Field(min_length=1, max_length=questionnaires.MAX_NOTE_CHARS)
+
+
 class FinishIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -296,56 +319,121 @@ async def wait_for(
     db: DbDep,
     link: RobotDep,
     _user: ApiUser,
-    action: Annotated[list[str], Query()],
+    action: Annotated[list[str], Query(max_length=20)],
     timeout_s: Annotated[float, Query(gt=0, le=300)] = 30.0,
 ) -> SessionStateOut:
     """Wait (long poll) until the session's next step is one of ``action`` (or its status is).
 
-    Answers the state when it happens, or 408 with the state's message after ``timeout_s``.
+    Answers the state when it happens, or 408 with the state's message once ``timeout_s`` has
+    passed (measured from the request, whatever the robot broadcasts meanwhile). While it waits
+    it holds no database connection: the state is read in a worker thread with a short session
+    of its own each time a session changes.
     """
-    _load_session(db, session_id)
+    db.close()  # the login check's connection goes back to the pool before the wait
+    blind = is_blind(request)
+    base_url = base_url_of(request)
+    engine = request.app.state.engine
+
+    def read() -> SessionStateOut:
+        with Session(engine) as own:
+            return session_state(
+                db=own,
+                session=_load_session(own, session_id),
+                link=link,
+                blind=blind,
+                base_url=base_url,
+            )
+
     deadline = time.monotonic() + timeout_s
     queue = link.subscribe()
     try:
         while True:
-            state = _state(request, db, link, session_id)
+            state = await anyio.to_thread.run_sync(read)
             if state.next.action in action or state.status in action:
                 return state
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
+            if not await _session_changed(queue, session_id, deadline):
                 raise HTTPException(
                     status_code=408,
                     detail=f"still waiting after {timeout_s:g} s: {state.next.message}",
                 )
-            try:
-                while True:  # wake on any session change; status ticks are cheap to skip
-                    message = await asyncio.wait_for(queue.get(), min(remaining, 1.0))
-                    if message.get("type") == "session":
-                        break
-            except TimeoutError:
-                pass
     finally:
         link.unsubscribe(queue)
 
 
-@router.post("/sessions/{session_id}/start", response_model=SessionStateOut)
-async def start_session(
-    session_id: int, request: Request, db: DbDep, link: RobotDep, user: ApiExperimenter
+async def _session_changed(
+    queue: asyncio.Queue[dict[str, Any]], session_id: int, deadline: float
+) -> bool:
+    """Wait for a message saying ``session_id`` (or any session) changed; False at the deadline.
+
+    Status ticks and samples are skipped without moving the deadline. A check every 5 s at the
+    latest covers a message lost to a full queue.
+    """
+    while True:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return False
+        try:
+            message = await asyncio.wait_for(queue.get(), min(remaining, 5.0))
+        except TimeoutError:
+            return time.monotonic() < deadline
+        if message.get("type") == "session" and message.get("session_id") in (None, session_id):
+            return True
+
+
+def _take_step(
+    request: Request,
+    db: Session,
+    link: RobotLink,
+    user: Any,
+    *,
+    step: StepName,
+    session_id: int,
+    task_number: int | None = None,
+    inputs: runner.StepInputs | None = None,
 ) -> SessionStateOut:
-    """Send the session's condition to the robot (acknowledged), then the robot to task 1."""
-    await run_step(
-        link=link,
+    """Run one step of the table, commit it, answer the session's new state."""
+    _load_session(db, session_id)
+    runner.committed(
         db=db,
+        link=link,
         session_id=session_id,
-        step=lambda: runner.start_session(
-            db=db, link=link, session_id=session_id, actor=user.username
+        work=lambda: runner.run_step(
+            db=db,
+            link=link,
+            step=step,
+            session_id=session_id,
+            task_number=task_number,
+            actor=user.username,
+            inputs=inputs or runner.StepInputs(),
         ),
     )
     return _state(request, db, link, session_id)
 
 
-@router.post("/sessions/{session_id}/tasks/{number}/send-robot", response_model=SessionStateOut)
-async def send_robot(
+def _path(step: StepName) -> str:
+    path = STEPS[step].api_path
+    assert path is not None
+    return "/sessions/{session_id}" + path
+
+
+@router.post(
+    _path(StepName.START_SESSION),
+    response_model=SessionStateOut,
+    summary=STEPS[StepName.START_SESSION].summary,
+)
+def start_session(
+    session_id: int, request: Request, db: DbDep, link: RobotDep, user: ApiExperimenter
+) -> SessionStateOut:
+    """Send the session's condition to the robot (acknowledged), then the robot to task 1."""
+    return _take_step(request, db, link, user, step=StepName.START_SESSION, session_id=session_id)
+
+
+@router.post(
+    _path(StepName.SEND_ROBOT),
+    response_model=SessionStateOut,
+    summary=STEPS[StepName.SEND_ROBOT].summary,
+)
+def send_robot(
     session_id: int,
     number: int,
     request: Request,
@@ -353,20 +441,18 @@ async def send_robot(
     link: RobotDep,
     user: ApiExperimenter,
 ) -> SessionStateOut:
-    """Send the robot (again) to the top of task ``number``'s aisle."""
-    await run_step(
-        link=link,
-        db=db,
-        session_id=session_id,
-        step=lambda: runner.send_robot(
-            db=db, link=link, session_id=session_id, task_number=number, actor=user.username
-        ),
+    """Send the robot (again) to the top of task ``number``'s aisle, unless it is on its way."""
+    return _take_step(
+        request, db, link, user, step=StepName.SEND_ROBOT, session_id=session_id, task_number=number
     )
-    return _state(request, db, link, session_id)
 
 
-@router.post("/sessions/{session_id}/tasks/{number}/start", response_model=SessionStateOut)
-async def start_task(
+@router.post(
+    _path(StepName.START_TASK),
+    response_model=SessionStateOut,
+    summary=STEPS[StepName.START_TASK].summary,
+)
+def start_task(
     session_id: int,
     number: int,
     request: Request,
@@ -377,26 +463,27 @@ async def start_task(
 ) -> SessionStateOut:
     """Start task ``number``'s crossing (the robot must wait at its place)."""
     options = body or StartTaskIn()
-    await run_step(
-        link=link,
-        db=db,
-        session_id=session_id,
-        step=lambda: runner.start_task(
-            db=db,
-            link=link,
-            session_id=session_id,
-            task_number=number,
-            actor=user.username,
-            pedestrian=options.pedestrian,
-            faults=options.faults,
-            seed=options.seed,
-        ),
+    inputs = runner.StepInputs(
+        pedestrian=options.pedestrian, faults=options.faults, seed=options.seed
     )
-    return _state(request, db, link, session_id)
+    return _take_step(
+        request,
+        db,
+        link,
+        user,
+        step=StepName.START_TASK,
+        session_id=session_id,
+        task_number=number,
+        inputs=inputs,
+    )
 
 
-@router.post("/sessions/{session_id}/tasks/{number}/retry", response_model=SessionStateOut)
-async def retry_task(
+@router.post(
+    _path(StepName.RETRY_TASK),
+    response_model=SessionStateOut,
+    summary=STEPS[StepName.RETRY_TASK].summary,
+)
+def retry_task(
     session_id: int,
     number: int,
     request: Request,
@@ -405,19 +492,15 @@ async def retry_task(
     user: ApiExperimenter,
 ) -> SessionStateOut:
     """Repeat a failed task: its partial data is dropped and the robot sent back."""
-    await run_step(
-        link=link,
-        db=db,
-        session_id=session_id,
-        step=lambda: runner.retry_task(
-            db=db, link=link, session_id=session_id, task_number=number, actor=user.username
-        ),
+    return _take_step(
+        request, db, link, user, step=StepName.RETRY_TASK, session_id=session_id, task_number=number
     )
-    return _state(request, db, link, session_id)
 
 
-@router.post("/sessions/{session_id}/stop", response_model=SessionStateOut)
-async def stop(
+@router.post(
+    _path(StepName.STOP), response_model=SessionStateOut, summary=STEPS[StepName.STOP].summary
+)
+def stop(
     session_id: int,
     request: Request,
     db: DbDep,
@@ -425,21 +508,39 @@ async def stop(
     user: ApiExperimenter,
     body: ReasonIn | None = None,
 ) -> SessionStateOut:
-    """Stop the robot; the running task fails and is flagged."""
-    reason = (body or ReasonIn()).reason
-    await run_step(
-        link=link,
-        db=db,
-        session_id=session_id,
-        step=lambda: runner.stop(
-            db=db, link=link, session_id=session_id, actor=user.username, reason=reason
-        ),
+    """Stop the robot; the running task fails and is flagged, a drive is interrupted."""
+    inputs = runner.StepInputs(reason=(body or ReasonIn()).reason)
+    return _take_step(
+        request, db, link, user, step=StepName.STOP, session_id=session_id, inputs=inputs
     )
-    return _state(request, db, link, session_id)
 
 
-@router.post("/sessions/{session_id}/finish", response_model=SessionStateOut)
-async def finish_session(
+@router.post(
+    _path(StepName.SAVE_NOTE),
+    response_model=SessionStateOut,
+    summary=STEPS[StepName.SAVE_NOTE].summary,
+)
+def save_note(
+    session_id: int,
+    body: NoteIn,
+    request: Request,
+    db: DbDep,
+    link: RobotDep,
+    user: ApiExperimenter,
+) -> SessionStateOut:
+    """Save (or replace) the session's interview note."""
+    inputs = runner.StepInputs(note=body.note)
+    return _take_step(
+        request, db, link, user, step=StepName.SAVE_NOTE, session_id=session_id, inputs=inputs
+    )
+
+
+@router.post(
+    _path(StepName.FINISH_SESSION),
+    response_model=SessionStateOut,
+    summary=STEPS[StepName.FINISH_SESSION].summary,
+)
+def finish_session(
     session_id: int,
     request: Request,
     db: DbDep,
@@ -448,17 +549,18 @@ async def finish_session(
     body: FinishIn | None = None,
 ) -> SessionStateOut:
     """Close the session after the questionnaire, with the interview note."""
-    note = (body or FinishIn()).note
-
-    async def step() -> StudySession:
-        return runner.finish_session(db=db, session_id=session_id, actor=user.username, note=note)
-
-    await run_step(link=link, db=db, session_id=session_id, step=step)
-    return _state(request, db, link, session_id)
+    inputs = runner.StepInputs(note=(body or FinishIn()).note)
+    return _take_step(
+        request, db, link, user, step=StepName.FINISH_SESSION, session_id=session_id, inputs=inputs
+    )
 
 
-@router.post("/sessions/{session_id}/abort", response_model=SessionStateOut)
-async def abort_session(
+@router.post(
+    _path(StepName.ABORT_SESSION),
+    response_model=SessionStateOut,
+    summary=STEPS[StepName.ABORT_SESSION].summary,
+)
+def abort_session(
     session_id: int,
     request: Request,
     db: DbDep,
@@ -467,15 +569,10 @@ async def abort_session(
     body: RequiredReasonIn,
 ) -> SessionStateOut:
     """Give the session up (the robot is stopped; the questionnaire link withdrawn)."""
-    await run_step(
-        link=link,
-        db=db,
-        session_id=session_id,
-        step=lambda: runner.abort_session(
-            db=db, link=link, session_id=session_id, reason=body.reason, actor=user.username
-        ),
+    inputs = runner.StepInputs(reason=body.reason)
+    return _take_step(
+        request, db, link, user, step=StepName.ABORT_SESSION, session_id=session_id, inputs=inputs
     )
-    return _state(request, db, link, session_id)
 
 
 # ----------------------------------------------------------------------------- tasks

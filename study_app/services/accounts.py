@@ -17,6 +17,7 @@ from sqlmodel import Session, col, select
 
 from study_app.models import ROLES, Experimenter
 from study_app.services import audit
+from study_app.statuses import Role
 
 MIN_PASSWORD_CHARS = 8
 MAX_PASSWORD_CHARS = 1024
@@ -80,7 +81,7 @@ def create_user(
         raise AccountError(f"unknown role {role!r}; choose one of {', '.join(ROLES)}")
     if get_user(db=db, username=username) is not None:
         raise AccountError(f"user {username!r} already exists")
-    user = Experimenter(username=username, password_hash=hash_password(password), role=role)
+    user = Experimenter(username=username, password_hash=hash_password(password), role=Role(role))
     db.add(user)
     db.flush()
     audit.record(

@@ -8,6 +8,7 @@ from study_app.conditions import next_slot, order_balance
 from study_app.models import Participant, Study, StudySession, Task, utcnow
 from study_app.services import audit
 from study_app.services.studies import design_of, protocol_of
+from study_app.statuses import ParticipantStatus
 
 
 class ParticipantError(ValueError):
@@ -16,6 +17,14 @@ class ParticipantError(ValueError):
 
 class DuplicateCodeError(ParticipantError):
     """The participant code is already used in the study."""
+
+
+class ParticipantNotFoundError(ParticipantError):
+    """No participant with that id."""
+
+
+class ParticipantStateError(ParticipantError):
+    """The participant's status does not allow it (already excluded, withdrawn ...)."""
 
 
 def list_participants(*, db: Session, study_id: int) -> list[Participant]:
@@ -30,7 +39,7 @@ def list_participants(*, db: Session, study_id: int) -> list[Participant]:
 def get_participant(*, db: Session, participant_id: int) -> Participant:
     participant = db.get(Participant, participant_id)
     if participant is None:
-        raise ParticipantError(f"no participant with id {participant_id}")
+        raise ParticipantNotFoundError(f"no participant with id {participant_id}")
     return participant
 
 
@@ -100,8 +109,8 @@ def exclude(*, db: Session, participant_id: int, reason: str, actor: str = "syst
         raise ParticipantError("an exclusion needs a reason (it is reported with the results)")
     participant = get_participant(db=db, participant_id=participant_id)
     if participant.status == "excluded":
-        raise ParticipantError(f"participant {participant.code} is already excluded")
-    participant.status = "excluded"
+        raise ParticipantStateError(f"participant {participant.code} is already excluded")
+    participant.status = ParticipantStatus.EXCLUDED
     participant.exclusion_reason = reason
     participant.excluded_at = utcnow()
     db.add(participant)

@@ -54,6 +54,7 @@ from study_app.questionnaires.scoring import (
 )
 from study_app.services import audit
 from study_app.services.studies import protocol_of
+from study_app.statuses import ResponseStatus, SessionStatus
 
 TOKEN_BYTES = 32  # 256 random bits; the brief asks for at least 128
 INTERVIEW_KINDS = ("session", "final")
@@ -198,6 +199,12 @@ def create_link(
         raise SessionNotFoundError(f"no study session with id {session_id}")
     if session.status == "aborted":
         raise AnswerRejectedError(f"session {session_id} was aborted; it gets no questionnaire")
+    if session.status in ("pending", "running"):
+        # The state machine: the questionnaire is about the tasks just done.
+        raise AnswerRejectedError(
+            f"The questionnaire link is made after the session's tasks; session "
+            f"{session.position} is {session.status}."
+        )
     participant = db.get(Participant, session.participant_id)
     if participant is None or participant.status == "excluded":
         raise AnswerRejectedError(f"the participant of session {session_id} is excluded")
@@ -389,12 +396,12 @@ def submit(
     missing = [item.id for item in plan.items if item.id not in answered]
     if missing:
         raise AnswerRejectedError(f"unanswered item(s): {', '.join(missing)}")
-    response.status = "submitted"
+    response.status = ResponseStatus.SUBMITTED
     response.submitted_at = utcnow()
     db.add(response)
     session, participant = _context(db, response)
     if session.status == "questionnaire":
-        session.status = "interview"
+        session.status = SessionStatus.INTERVIEW
         db.add(session)
     audit.record(
         db=db,

@@ -1,20 +1,21 @@
-"""The app's one link to the robot controller: commands, events, storage, live broadcast.
+"""The app's one link to the robot controller: commands, events, live broadcast.
 
 `RobotLink` owns the `RobotClient` (in-process simulator or remote controller) for the life of
 the app. A background task reads the client's events in order:
 
 - ``telemetry`` samples of a running task are buffered and broadcast to the live view;
-- ``arrived`` is recorded on the ``go_to`` command that asked for it;
-- ``task_done`` stores the task's telemetry and crossing metrics, checks the condition, flags
-  the task if needed and moves the session on (``session_runner.complete_task``), then sends the
-  robot to the next task's place;
-- ``fault`` for a running task and ``connection_lost`` during a task fail and flag the task;
-- ``connection_lost`` / ``connection_restored`` / ``heartbeat`` update the connection status,
-  which is broadcast twice a second so a dashboard sees a drop within 2 s.
+- ``heartbeat`` updates the controller state shown on the dashboard;
+- every other event (``arrived``, ``task_done``, ``fault``, ``connection_lost`` ...) goes to the
+  ``on_event`` callback the app's lifespan gives the link (``services.sessions.events``), run
+  in a worker thread so its database work never blocks the event loop;
+- the connection status is broadcast twice a second so a dashboard sees a drop within 2 s.
 
-Session steps (``session_runner``) and event handling are serialised by `RobotLink.lock`: a
-route takes the lock, runs the step, commits, and only then can the next event be handled, so a
-fast robot's ``task_done`` never overtakes the commit of the ``start_task`` that caused it.
+The link knows nothing about sessions: it gets its two callbacks (``on_event``, ``on_start``)
+from the app, so there is no import cycle with the state machine. Session steps and event
+handling are serialised by `RobotLink.lock` (a thread lock): a step takes it in its worker
+thread, sends its commands (`call` runs them on the event loop and waits for the reply),
+commits, and only then can the next event be handled - a fast robot's ``task_done`` never
+overtakes the commit of the ``start_task`` that caused it.
 """
 
 from __future__ import annotations
@@ -22,15 +23,16 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import threading
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import anyio.to_thread
 from sqlalchemy.engine import Engine
 from sqlmodel import Session
 
-from study_app.models import RobotCommand, utcnow
 from study_app.robot.link.interface import RobotClient, RobotError, RobotEvent
 
 logger = logging.getLogger(__name__)
@@ -68,6 +70,18 @@ class RobotUnavailableError(RuntimeError):
     """A command the robot refused or did not acknowledge; the message says which and why."""
 
 
+EventHandler = Callable[["RobotLink", RobotEvent], None]
+StartHandler = Callable[["RobotLink"], object]
+
+
+def _ignore_event(_link: RobotLink, _event: RobotEvent) -> None:
+    return None
+
+
+def _nothing_to_recover(_link: RobotLink) -> None:
+    return None
+
+
 class RobotLink:
     """Owner of the robot client; see the module docstring."""
 
@@ -77,11 +91,17 @@ class RobotLink:
         client: RobotClient,
         engine: Engine,
         config: RobotLinkConfig | None = None,
+        on_event: EventHandler = _ignore_event,
+        on_start: StartHandler = _nothing_to_recover,
     ) -> None:
         self.client = client
         self.engine = engine
         self.config = config or RobotLinkConfig()
-        self.lock = asyncio.Lock()
+        self.on_event = on_event
+        self.on_start = on_start
+        # A thread lock: steps run in worker threads, events are handled in worker threads.
+        self.lock = threading.Lock()
+        self._loop: asyncio.AbstractEventLoop | None = None
         self.active: ActiveTask | None = None
         self.last_sample: dict[str, Any] | None = None
         self.last_state: dict[str, Any] = {}
@@ -99,6 +119,7 @@ class RobotLink:
         if self._started:
             return
         self._started = True
+        self._loop = asyncio.get_running_loop()
         try:
             await self.client.connect()
             self._last_event_at = time.monotonic()
@@ -111,13 +132,14 @@ class RobotLink:
         self._tasks.append(loop.create_task(self._status_ticker()))
 
     async def _recover(self) -> None:
-        from study_app.services import session_runner
-
         try:
-            async with self.lock:
-                await session_runner.recover_after_restart(link=self)
+            await anyio.to_thread.run_sync(self._locked, self.on_start)
         except Exception:  # no database yet (first start): nothing to recover
             logger.info("no running sessions recovered", exc_info=True)
+
+    def _locked(self, work: Callable[..., object], *args: Any) -> None:
+        with self.lock:
+            work(self, *args)
 
     async def close(self) -> None:
         """Close the client and stop the background tasks."""
@@ -169,7 +191,18 @@ class RobotLink:
         self._subscribers.discard(queue)
 
     def broadcast(self, message: dict[str, Any]) -> None:
-        """Send ``message`` to every subscriber; a slow one loses its oldest messages."""
+        """Send ``message`` to every subscriber; a slow one loses its oldest messages.
+
+        Safe from worker threads: the queues are only touched on the event loop.
+        """
+        loop = self._loop
+        if loop is not None and not _on_loop(loop):
+            with contextlib.suppress(RuntimeError):  # the loop closed: nobody is listening
+                loop.call_soon_threadsafe(self._broadcast_here, message)
+            return
+        self._broadcast_here(message)
+
+    def _broadcast_here(self, message: dict[str, Any]) -> None:
         for queue in list(self._subscribers):
             if queue.full():
                 with contextlib.suppress(asyncio.QueueEmpty):
@@ -190,44 +223,36 @@ class RobotLink:
         }
 
     # ------------------------------------------------------------------------ commands
-    async def send(
-        self,
-        *,
-        db: Session,
-        kind: str,
-        payload: dict[str, Any],
-        call: Callable[[], Awaitable[dict[str, Any]]],
-        session_id: int | None = None,
-        task_id: int | None = None,
-    ) -> RobotCommand:
-        """Send one command, record it with its acknowledgement in ``db`` (flushed).
+    def call(self, command: Callable[[], Awaitable[dict[str, Any]]]) -> dict[str, Any]:
+        """Run one robot command from a worker thread and wait for its acknowledgement.
 
-        Raises `RobotUnavailableError` after recording a refused or unanswered command; the caller
-        commits either way, so the attempt is kept.
+        The command runs on the event loop (where the client lives) with the command timeout.
+        Raises `RobotUnavailableError` when the robot is not connected, refuses or does not
+        answer in time; returns the acknowledgement, made JSON-able.
         """
-        command = RobotCommand(session_id=session_id, task_id=task_id, kind=kind, payload=payload)
-        problem: str | None = None
         if not self.connected:
-            problem = "the robot controller is not connected"
-        else:
-            try:
-                ack = await asyncio.wait_for(call(), self.config.command_timeout_s)
-            except TimeoutError:
-                problem = f"no acknowledgement within {self.config.command_timeout_s:g} s"
-            except RobotError as exc:
-                problem = str(exc)
-            else:
-                command.ack = _jsonable(ack)
-                command.acked_at = utcnow()
-                command.ok = True
-        if problem is not None:
-            command.ok = False
-            command.ack = {"error": problem}
-        db.add(command)
-        db.flush()
-        if problem is not None:
-            raise RobotUnavailableError(f"{kind}: {problem}")
-        return command
+            raise RobotUnavailableError("the robot controller is not connected")
+        loop = self._loop
+        if loop is None:
+            raise RobotUnavailableError("the robot link is not running")
+        if _on_loop(loop):
+            raise RuntimeError("RobotLink.call blocks: call it from a worker thread")
+        future = asyncio.run_coroutine_threadsafe(self._acknowledged(command), loop)
+        return future.result()
+
+    async def _acknowledged(
+        self, command: Callable[[], Awaitable[dict[str, Any]]]
+    ) -> dict[str, Any]:
+        try:
+            ack = await asyncio.wait_for(command(), self.config.command_timeout_s)
+        except TimeoutError as exc:
+            raise RobotUnavailableError(
+                f"no acknowledgement within {self.config.command_timeout_s:g} s"
+            ) from exc
+        except RobotError as exc:
+            raise RobotUnavailableError(str(exc)) from exc
+        result: dict[str, Any] = _jsonable(ack)
+        return result
 
     def begin_task(self, *, task_ref: str, task_id: int, session_id: int) -> None:
         """Collect the telemetry of ``task_ref`` from now on."""
@@ -245,8 +270,6 @@ class RobotLink:
             self.broadcast(self.status())
 
     async def _consume(self) -> None:
-        from study_app.services import session_runner
-
         async for event in self.client.events():
             self._last_event_at = time.monotonic()
             try:
@@ -257,8 +280,7 @@ class RobotLink:
                     self.last_state = dict(event.payload)
                     self.place = self.last_state.get("place", self.place)
                     continue
-                async with self.lock:
-                    await session_runner.handle_robot_event(link=self, event=event)
+                await anyio.to_thread.run_sync(self._locked, self.on_event, event)
             except Exception:  # one bad event must not stop the link
                 logger.exception("handling robot event %s failed", event.kind)
             if event.kind in ("connection_lost", "connection_restored"):
@@ -285,6 +307,13 @@ class RobotLink:
     def new_db(self) -> Session:
         """A database session on the app's engine (for event handling)."""
         return Session(self.engine)
+
+
+def _on_loop(loop: asyncio.AbstractEventLoop) -> bool:
+    try:
+        return asyncio.get_running_loop() is loop
+    except RuntimeError:
+        return False
 
 
 def _jsonable(value: Any) -> Any:

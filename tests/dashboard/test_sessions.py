@@ -100,13 +100,13 @@ def test_out_of_order_steps_are_refused_with_409(fast_client: Any) -> None:
         assert fragment in response.json()["detail"]
 
     refused(f"/api/sessions/{first}/tasks/1/start", "start the session first")
-    refused(f"/api/sessions/{second}/start", "session 1 is not finished")
+    refused(f"/api/sessions/{second}/start", "before session 1 is finished")
     refused(f"/api/sessions/{first}/finish", "has not started")
     assert fast_client.post(f"/api/sessions/{first}/start", headers=headers).status_code == 200
     refused(f"/api/sessions/{first}/start", "already running")
     refused(f"/api/sessions/{first}/tasks/2/start", "before task 1 is done")
     wait(fast_client, first, "start_task")
-    refused(f"/api/sessions/{first}/tasks/1/retry", "only a failed task")
+    refused(f"/api/sessions/{first}/tasks/1/retry", "Only a failed task can be repeated")
     other = enrol(fast_client, headers, "P02")["sessions"][0]["id"]
     refused(f"/api/sessions/{other}/start", "the robot is busy with session 1 of participant P01")
     response = fast_client.post(f"/api/participants/{sessions[0]['id']}/complete", headers=headers)
@@ -397,7 +397,7 @@ def test_a_fault_on_the_way_offers_to_send_the_robot_again(
         assert state["next"]["waiting"] is None, "not waiting: the go_to has failed"
         refused = client.post(f"/api/sessions/{session_id}/tasks/1/start", headers=headers)
         assert refused.status_code == 409
-        assert "has not arrived at top_of_left_aisle" in refused.json()["detail"]
+        assert "has not arrived at the top of the left aisle" in refused.json()["detail"]
         # it got there after all: the late arrival still counts
         robot.emit("arrived", {"place": "top_of_left_aisle"})
         assert wait(client, session_id, "start_task")["next"]["task_number"] == 1

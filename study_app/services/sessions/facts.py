@@ -1,0 +1,147 @@
+"""Reading a session's stored rows into the state machine's `SessionFacts`, and the lookups the
+steps share."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlmodel import Session, col, select
+
+from study_app.models import Participant, RobotCommand, Study, StudySession, Task
+from study_app.protocol import Protocol
+from study_app.services import participants
+from study_app.services import questionnaire as questionnaires
+from study_app.services.sessions.errors import NotFoundError
+from study_app.services.sessions.machine import SessionFacts, TaskFacts
+from study_app.services.studies import protocol_of
+from study_app.statuses import RobotLeg, SessionStatus
+
+GO_TO = "go_to"
+
+
+def session_of(db: Session, session_id: int) -> StudySession:
+    session = db.get(StudySession, session_id)
+    if session is None:
+        raise NotFoundError(f"no study session with id {session_id}")
+    return session
+
+
+def participant_of(db: Session, participant_id: int) -> Participant:
+    participant = db.get(Participant, participant_id)
+    if participant is None:
+        raise NotFoundError(f"no participant with id {participant_id}")
+    return participant
+
+
+def study_of(db: Session, participant: Participant) -> Study:
+    study = db.get(Study, participant.study_id)
+    if study is None:  # pragma: no cover - foreign key
+        raise NotFoundError(f"participant {participant.id} has no study")
+    return study
+
+
+def tasks_of(*, db: Session, session_id: int) -> list[Task]:
+    statement = select(Task).where(Task.session_id == session_id).order_by(col(Task.number))
+    return list(db.exec(statement))
+
+
+def task_of(db: Session, session_id: int, number: int) -> Task:
+    for task in tasks_of(db=db, session_id=session_id):
+        if task.number == number:
+            return task
+    raise NotFoundError(f"session {session_id} has no task {number}")
+
+
+def place_of(protocol: Protocol, number: int) -> str:
+    for task in protocol.session.tasks:
+        if task.number == number:
+            return task.robot_waits_at
+    raise NotFoundError(f"the protocol has no task {number}")
+
+
+def last_go_to(*, db: Session, task_id: int) -> RobotCommand | None:
+    """The latest ``go_to`` the robot accepted for a task (refused attempts do not move it)."""
+    statement = (
+        select(RobotCommand)
+        .where(
+            RobotCommand.task_id == task_id,
+            RobotCommand.kind == GO_TO,
+            col(RobotCommand.acked_at).is_not(None),
+        )
+        .order_by(col(RobotCommand.id).desc())
+    )
+    return db.exec(statement).first()
+
+
+def leg_of(command: RobotCommand | None) -> RobotLeg:
+    """Where the robot is on its way to a task's place, from that task's latest ``go_to``."""
+    if command is None:
+        return RobotLeg.NOT_SENT
+    ack: dict[str, Any] = command.ack or {}
+    if ack.get("left_at"):
+        return RobotLeg.INTERRUPTED  # it arrived, then drove a crossing: send it again
+    if ack.get("arrived_at"):
+        return RobotLeg.ARRIVED
+    if not command.ok:
+        return RobotLeg.INTERRUPTED  # stopped or faulted on the way
+    return RobotLeg.ON_ITS_WAY
+
+
+def robot_arrived(command: RobotCommand | None) -> bool:
+    return leg_of(command) == RobotLeg.ARRIVED
+
+
+def running_session(*, db: Session, study_id: int) -> StudySession | None:
+    """The session that has the robot (status running), if any."""
+    statement = (
+        select(StudySession)
+        .join(Participant, col(Participant.id) == StudySession.participant_id)
+        .where(Participant.study_id == study_id, StudySession.status == SessionStatus.RUNNING)
+    )
+    return db.exec(statement).first()
+
+
+def load_facts(*, db: Session, session: StudySession, robot_connected: bool = True) -> SessionFacts:
+    """The state machine's view of ``session`` as stored now."""
+    assert session.id is not None
+    participant = participant_of(db, session.participant_id)
+    protocol = protocol_of(study_of(db, participant))
+    siblings = participants.sessions_of(db=db, participant_id=participant.id or 0)
+    tasks = tuple(
+        TaskFacts(
+            number=task.number,
+            aisle=task.aisle,
+            place=place_of(protocol, task.number),
+            status=task.status,
+            leg=leg_of(last_go_to(db=db, task_id=task.id or 0)),
+            flag_reason=task.flag_reason,
+        )
+        for task in tasks_of(db=db, session_id=session.id)
+    )
+    busy: tuple[str, int] | None = None
+    running = running_session(db=db, study_id=participant.study_id)
+    if running is not None and running.id != session.id:
+        owner = db.get(Participant, running.participant_id)
+        busy = (owner.code if owner else "?", running.position)
+    response = questionnaires.response_for_session(db=db, session_id=session.id)
+    later = [s for s in siblings if s.position > session.position and s.status == "pending"]
+    return SessionFacts(
+        position=session.position,
+        n_sessions=len(siblings),
+        status=SessionStatus(session.status),
+        participant_code=participant.code,
+        participant_status=participant.status,
+        tasks=tasks,
+        earlier_open=tuple(
+            (s.position, SessionStatus(s.status))
+            for s in siblings
+            if s.position < session.position
+            and s.status not in (SessionStatus.COMPLETED, SessionStatus.ABORTED)
+        ),
+        robot_busy_with=busy,
+        robot_connected=robot_connected,
+        questionnaire=None if response is None else response.status,
+        later_pending=later[0].position if later else None,
+        all_sessions_completed=all(s.status == SessionStatus.COMPLETED for s in siblings),
+        flag_reason=session.flag_reason,
+    )

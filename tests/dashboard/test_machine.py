@@ -1,0 +1,262 @@
+"""The session state machine from a table of stored states, without a database."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from study_app.services.sessions.machine import (
+    SessionFacts,
+    TaskFacts,
+    place_words,
+    plan,
+    refusal,
+)
+from study_app.services.sessions.steps import STEPS, StepName
+from study_app.statuses import (
+    ParticipantStatus,
+    ResponseStatus,
+    RobotLeg,
+    SessionStatus,
+    TaskStatus,
+)
+
+S = StepName
+PLACES = {1: "top_of_left_aisle", 2: "top_of_right_aisle", 3: "top_of_left_aisle"}
+AISLES = {1: "left", 2: "right", 3: "left"}
+
+
+def tasks(*states: tuple[TaskStatus, RobotLeg]) -> tuple[TaskFacts, ...]:
+    """Three tasks; the ones not given are pending and the robot not sent."""
+    given = list(states) + [(TaskStatus.PENDING, RobotLeg.NOT_SENT)] * (3 - len(states))
+    return tuple(
+        TaskFacts(number=n, aisle=AISLES[n], place=PLACES[n], status=status, leg=leg)
+        for n, (status, leg) in enumerate(given, start=1)
+    )
+
+
+BASE = SessionFacts(
+    position=1,
+    n_sessions=4,
+    status=SessionStatus.PENDING,
+    participant_code="P01",
+    participant_status=ParticipantStatus.ENROLLED,
+    tasks=tasks(),
+)
+RUNNING = replace(BASE, status=SessionStatus.RUNNING, participant_status=ParticipantStatus.ACTIVE)
+DONE, PENDING, RUN, FAILED = (
+    TaskStatus.DONE,
+    TaskStatus.PENDING,
+    TaskStatus.RUNNING,
+    TaskStatus.FAILED,
+)
+NOT_SENT, WAY, ARRIVED, INTERRUPTED = (
+    RobotLeg.NOT_SENT,
+    RobotLeg.ON_ITS_WAY,
+    RobotLeg.ARRIVED,
+    RobotLeg.INTERRUPTED,
+)
+
+# (case, facts, the big button (action, task), every step allowed (step, task))
+CASES: list[tuple[str, SessionFacts, tuple[S | None, int | None], set[tuple[S, int | None]]]] = [
+    (
+        "pending, first session",
+        BASE,
+        (S.START_SESSION, None),
+        {(S.START_SESSION, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "pending, an earlier session still open",
+        replace(BASE, position=2, earlier_open=((1, SessionStatus.RUNNING),)),
+        (None, None),
+        {(S.ABORT_SESSION, None)},
+    ),
+    (
+        "pending, the robot busy with another participant",
+        replace(BASE, robot_busy_with=("P02", 1)),
+        (None, None),
+        {(S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, robot not sent (its go_to was refused)",
+        replace(RUNNING, tasks=tasks((PENDING, NOT_SENT))),
+        (S.SEND_ROBOT, 1),
+        {(S.SEND_ROBOT, 1), (S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, robot on its way: no send, no start",
+        replace(RUNNING, tasks=tasks((PENDING, WAY))),
+        (S.STOP, 1),
+        {(S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, robot arrived",
+        replace(RUNNING, tasks=tasks((PENDING, ARRIVED))),
+        (S.START_TASK, 1),
+        {(S.START_TASK, 1), (S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, robot arrived but the link is down",
+        replace(RUNNING, tasks=tasks((PENDING, ARRIVED)), robot_connected=False),
+        (None, 1),
+        {(S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, task 1 crossing",
+        replace(RUNNING, tasks=tasks((RUN, ARRIVED))),
+        (S.STOP, 1),
+        {(S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, task 1 failed",
+        replace(RUNNING, tasks=tasks((FAILED, INTERRUPTED))),
+        (S.RETRY_TASK, 1),
+        {(S.RETRY_TASK, 1), (S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, task 1 repeated, the robot still driving back",
+        replace(RUNNING, tasks=tasks((PENDING, WAY))),
+        (S.STOP, 1),
+        {(S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, stopped on the way: send it again",
+        replace(RUNNING, tasks=tasks((PENDING, INTERRUPTED))),
+        (S.SEND_ROBOT, 1),
+        {(S.SEND_ROBOT, 1), (S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, task 2 current",
+        replace(RUNNING, tasks=tasks((DONE, INTERRUPTED), (PENDING, ARRIVED))),
+        (S.START_TASK, 2),
+        {(S.START_TASK, 2), (S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "questionnaire open",
+        replace(
+            RUNNING,
+            status=SessionStatus.QUESTIONNAIRE,
+            tasks=tasks((DONE, INTERRUPTED), (DONE, INTERRUPTED), (DONE, INTERRUPTED)),
+            questionnaire=ResponseStatus.OPEN,
+        ),
+        (None, None),
+        {(S.SAVE_NOTE, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "interview",
+        replace(RUNNING, status=SessionStatus.INTERVIEW, questionnaire=ResponseStatus.SUBMITTED),
+        (S.FINISH_SESSION, None),
+        {(S.SAVE_NOTE, None), (S.FINISH_SESSION, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "completed, more sessions to go",
+        replace(RUNNING, status=SessionStatus.COMPLETED, later_pending=2),
+        (None, None),
+        set(),
+    ),
+    (
+        "completed, the last one",
+        replace(RUNNING, status=SessionStatus.COMPLETED, position=4, all_sessions_completed=True),
+        (S.FINAL_INTERVIEW, None),
+        {(S.FINAL_INTERVIEW, None)},
+    ),
+    (
+        "completed, participant done",
+        replace(
+            RUNNING,
+            status=SessionStatus.COMPLETED,
+            all_sessions_completed=True,
+            participant_status=ParticipantStatus.COMPLETED,
+        ),
+        (None, None),
+        set(),
+    ),
+    ("aborted", replace(RUNNING, status=SessionStatus.ABORTED), (None, None), set()),
+    (
+        "pending, participant excluded",
+        replace(BASE, participant_status=ParticipantStatus.EXCLUDED),
+        (None, None),
+        {(S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, participant withdrawn: only stop and abort",
+        replace(
+            RUNNING, participant_status=ParticipantStatus.WITHDRAWN, tasks=tasks((PENDING, ARRIVED))
+        ),
+        (S.ABORT_SESSION, None),
+        {(S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("facts", "button", "allowed"), [c[1:] for c in CASES], ids=[c[0] for c in CASES]
+)
+def test_allowed_steps_and_the_big_button(
+    facts: SessionFacts, button: tuple[S | None, int | None], allowed: set[tuple[S, int | None]]
+) -> None:
+    result = plan(facts)
+    assert {(a.step, a.task_number) for a in result.allowed} == allowed
+    assert (result.next.action, result.next.task_number) == button
+    assert result.next.message.strip()
+    # the big button is always one of the allowed steps
+    if result.next.action is not None:
+        assert result.allows(result.next.action, result.next.task_number)
+    # every step not allowed has a sentence, never an internal name
+    for step in StepName:
+        for number in (1, 2, 3):
+            sentence = refusal(facts, step, number if STEPS[step].needs_task else None)
+            if result.allows(step, number if STEPS[step].needs_task else None):
+                assert sentence is None
+            else:
+                assert sentence and sentence[0].isupper() and sentence.endswith("."), sentence
+                assert "top_of_" not in sentence and "_aisle" not in sentence, sentence
+
+
+def test_send_robot_is_refused_while_the_robot_is_on_its_way() -> None:
+    facts = replace(RUNNING, tasks=tasks((PENDING, WAY)))
+    sentence = refusal(facts, S.SEND_ROBOT, 1)
+    assert sentence == (
+        "The robot is already on its way to the top of the left aisle for task 1; wait for it "
+        "to arrive, or stop it first."
+    )
+    assert refusal(facts, S.STOP) is None
+
+
+def test_a_task_out_of_turn_names_the_current_task() -> None:
+    facts = replace(RUNNING, tasks=tasks((PENDING, ARRIVED)))
+    assert refusal(facts, S.START_TASK, 2) == (
+        "Task 2 cannot start before task 1 is done (task 1 is pending)."
+    )
+    done_first = replace(RUNNING, tasks=tasks((DONE, INTERRUPTED), (PENDING, ARRIVED)))
+    assert refusal(done_first, S.RETRY_TASK, 1) == (
+        "Task 1 is already done; task 2 is the current task."
+    )
+
+
+def test_an_earlier_session_blocks_with_a_sentence_that_says_what_to_do() -> None:
+    facts = replace(BASE, position=4, earlier_open=((2, SessionStatus.PENDING),))
+    assert refusal(facts, S.START_SESSION) == (
+        "Session 4 cannot start before session 2 is finished (session 2 is pending); "
+        "run or abort session 2 first."
+    )
+
+
+def test_no_questionnaire_step_before_the_tasks_are_done() -> None:
+    for facts in (BASE, RUNNING):
+        assert refusal(facts, S.SAVE_NOTE) is not None
+        assert refusal(facts, S.FINISH_SESSION) is not None
+
+
+def test_place_words() -> None:
+    assert place_words("top_of_left_aisle") == "the top of the left aisle"
+    assert place_words("bottom_of_right_aisle") == "the bottom of the right aisle"
+    assert place_words("charging_dock") == "the charging dock"
+
+
+def test_every_step_has_one_name_and_a_label() -> None:
+    assert {s.name for s in STEPS.values()} == set(StepName)
+    assert all(s.label for s in STEPS.values())
+    paths = [s.api_path for s in STEPS.values() if s.api_path]
+    assert len(paths) == len(set(paths))
