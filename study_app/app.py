@@ -12,6 +12,8 @@ from fastapi.staticfiles import StaticFiles
 from study_app import __version__
 from study_app.api import api_router
 from study_app.api.auth import install_sessions
+from study_app.api.edge import EdgeMiddleware, allowed_hosts
+from study_app.api.errors import COMMON_ERROR_RESPONSES, install_error_handlers
 from study_app.db import make_engine
 from study_app.robot.link.interface import RobotClient
 from study_app.services.robot_link import RobotLink, build_robot_client
@@ -48,6 +50,15 @@ def create_app(
     app.state.settings = settings
     app.state.engine = engine
     install_sessions(app, settings)
+    install_error_handlers(app)
+    # Added last, so it is the outermost: nothing behind it sees a refused request.
+    app.add_middleware(
+        EdgeMiddleware,
+        hosts=allowed_hosts(
+            public_base_url=settings.public_base_url, extra=settings.allowed_hosts
+        ),
+        max_body_bytes=settings.max_body_bytes,
+    )
     app.mount("/static", StaticFiles(directory=WEB_DIR / "static"), name="static")
-    app.include_router(api_router)
+    app.include_router(api_router, responses=COMMON_ERROR_RESPONSES)
     return app

@@ -159,6 +159,7 @@ class QuestionnaireResponse(SQLModel, table=True):
     created_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
     opened_at: datetime | None = _utc_column()
     submitted_at: datetime | None = _utc_column()
+    answer_seq: int = Field(default=0, description="answers received so far (server order)")
 
 
 class ItemAnswer(SQLModel, table=True):
@@ -176,6 +177,9 @@ class ItemAnswer(SQLModel, table=True):
     answered_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
     elapsed_ms: int | None = Field(default=None, description="client time since the page opened")
     changes: int = Field(default=0, description="how often the answer was changed")
+    seq: int = Field(default=0, description="the response's answer sequence at the last change")
+    client_id: str | None = Field(default=None, max_length=40, description="page that sent it")
+    client_seq: int | None = Field(default=None, description="that page's own answer counter")
 
 
 class InterviewNote(SQLModel, table=True):
@@ -233,3 +237,29 @@ class ObservedCrossing(SQLModel, table=True):
     note: str | None = Field(default=None, max_length=1000)
     observer: str | None = Field(default=None, max_length=80)
     recorded_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
+
+
+class LoginSession(SQLModel, table=True):
+    """One dashboard login; the cookie holds its token, the table its hash and its fate."""
+
+    __tablename__ = "login_session"
+
+    id: int | None = Field(default=None, primary_key=True)
+    token_sha256: str = Field(unique=True, index=True, max_length=64)
+    experimenter_id: int = Field(foreign_key="experimenter.id", index=True)
+    created_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
+    expires_at: datetime = Field(sa_type=DateTime(timezone=True))
+    revoked_at: datetime | None = _utc_column()
+    client_ip: str | None = Field(default=None, max_length=64)
+
+
+class LoginThrottle(SQLModel, table=True):
+    """Login attempts of one key (a client IP, or IP + account); updated in single statements."""
+
+    __tablename__ = "login_throttle"
+
+    key: str = Field(primary_key=True, max_length=200)
+    attempts: int = Field(default=0)
+    delay_s: float = Field(default=0.0, description="current back-off between attempts")
+    next_allowed_at_s: float = Field(default=0.0, description="epoch seconds")
+    last_attempt_at_s: float = Field(default=0.0, description="epoch seconds")

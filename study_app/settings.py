@@ -27,9 +27,19 @@ class Settings(BaseSettings):
     protocol_path: Path = Field(
         DEFAULT_PROTOCOL_PATH, description="protocol loaded when the database has no study yet"
     )
-    secret_key: str = Field(
-        "dev-only-change-me",
-        description="signs the experimenters' session cookies; set it in production",
+    secret_key: str | None = Field(
+        None,
+        description=(
+            "signs the experimenters' session cookies; unset = a random key generated on the "
+            "first start and kept in secret_key_file (mode 0600); known defaults are refused"
+        ),
+    )
+    secret_key_file: Path | None = Field(
+        None,
+        description=(
+            "where the generated key is kept; default beside a SQLite database, else "
+            "$XDG_STATE_HOME/study-app/"
+        ),
     )
     robot_url: str | None = Field(
         None,
@@ -47,6 +57,16 @@ class Settings(BaseSettings):
     public_base_url: str | None = Field(
         None,
         description="base URL participants' tablets reach (for questionnaire links and QR codes)",
+    )
+    allowed_hosts: list[str] = Field(
+        default_factory=list,
+        description=(
+            "extra Host names the app answers to, besides the public base URL's host and "
+            "loopback (JSON list, e.g. [\"lab-pc.local\"])"
+        ),
+    )
+    max_body_bytes: int = Field(
+        1_000_000, description="largest request body accepted (413 beyond)", gt=0
     )
 
 

@@ -104,7 +104,7 @@ def app_settings(sqlite_url: str) -> Settings:
     """Settings of an app on a fresh SQLite database with the paper's study loaded."""
     for _session in _session_with_paper_study(sqlite_url):
         pass
-    return Settings(database_url=sqlite_url, secret_key="test-secret")
+    return Settings(database_url=sqlite_url, secret_key="test-secret-0123456789")
 
 
 @pytest.fixture

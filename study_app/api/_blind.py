@@ -5,12 +5,20 @@ as ``R+S-``, no factor levels, no orders written as labels, no planner phase or 
 state that would tell the condition (``slide`` vs ``wait``), and no flag text that describes
 the expected behaviour ("rotation on but the robot turned only 20 deg"). Sensing problems,
 connection losses and the experimenter's own stop reasons stay visible.
+
+``is_blind`` is the one place that decides whether a request, a page or a WebSocket is blind
+(the study's ``STUDY_APP_BLIND_MODE`` or the login's switch); every page, JSON route, the live
+WebSocket and the exports ask it. Telemetry for a blind viewer is built from an allowlist
+(``BLIND_SAMPLE_FIELDS``): a field added to the telemetry later stays hidden until somebody
+decides it tells nothing about the condition.
 """
 
 from __future__ import annotations
 
 import re
 from typing import Any
+
+from starlette.requests import HTTPConnection
 
 HIDDEN = "hidden (blind mode)"
 CONDITION_PROBLEM = "the robot's behaviour did not match the session's condition (blind mode)"
@@ -20,16 +28,51 @@ _LEAK = re.compile(
     r"[RS][+-]|\b(rotat\w*|slid\w*|turn\w*|stood still|moving|moved|no slide|condition is)\b",
     re.IGNORECASE,
 )
-# Planner phases that differ between conditions, folded into one neutral word.
+# Every planner phase of the avoidance differs in timing or name between conditions (slide vs
+# wait, how long the step lasts): all of them are one neutral word.
 _PHASE_IN_BLIND = {
-    "slow_down": "step",
-    "step": "step",
+    "approach": "crossing",
+    "slow_down": "crossing",
+    "step": "crossing",
     "slide": "crossing",
     "wait": "crossing",
     "yield": "crossing",
     "pass": "crossing",
+    "return": "crossing",
 }
-_SAMPLE_KEYS_HIDDEN = ("rotation_state", "faults_active", "goal", "t_cross_s", "command")
+_NEUTRAL_PHASE = "crossing"
+_KNOWN_NEUTRAL_PHASES = frozenset({"idle", "free"})
+# What a blind viewer gets of a telemetry sample: where the robot is (not where it faces), the
+# tracked people, sensing symptoms. Heading, velocity, command, goal, rotation state, the
+# crossing time and injected faults would each tell rotation on/off or slide on/off.
+BLIND_SAMPLE_FIELDS = frozenset(
+    {
+        "t_s",
+        "t_task_s",
+        "phase",
+        "people",
+        "person_truth",
+        "tracking_lost",
+        "localisation_jump",
+        "safety_stop",
+        "clearance_wall_m",
+    }
+)
+BLIND_POSE_FIELDS = ("x_m", "y_m")
+# Fields of live messages other than the sample that a blind viewer may see.
+BLIND_MESSAGE_FIELDS = frozenset({"type", "task_id", "session_id", "sample"})
+
+
+def blind_forced(connection: HTTPConnection) -> bool:
+    """True when the settings hide the conditions from everybody (a double-blind study)."""
+    return bool(getattr(connection.app.state.settings, "blind_mode", False))
+
+
+def is_blind(connection: HTTPConnection) -> bool:
+    """True when this login (or the whole study) hides the conditions: pages, API, WebSocket."""
+    if blind_forced(connection):
+        return True
+    return bool(connection.session.get("blind", False)) if "session" in connection.scope else False
 _AUDIT_KEYS_HIDDEN = ("condition", "order", "condition_order", "levels", "reasons", "label")
 
 
@@ -59,16 +102,39 @@ def reason(text: str | None, *, blind: bool) -> str | None:
 def phase(value: str | None, *, blind: bool) -> str | None:
     if value is None or not blind:
         return value
-    return _PHASE_IN_BLIND.get(value, value)
+    if value in _KNOWN_NEUTRAL_PHASES:
+        return value
+    # A phase this table does not know yet is hidden too, not passed through.
+    return _PHASE_IN_BLIND.get(value, _NEUTRAL_PHASE)
+
+
+def _position(pose: Any) -> dict[str, Any] | None:
+    if not isinstance(pose, dict):
+        return None
+    return {k: pose[k] for k in BLIND_POSE_FIELDS if k in pose}
 
 
 def sample(data: dict[str, Any], *, blind: bool) -> dict[str, Any]:
-    """A telemetry sample for the live view (rotation state and phase neutralised if blind)."""
+    """A telemetry sample for the live view; for a blind viewer only ``BLIND_SAMPLE_FIELDS``."""
     if not blind:
         return data
-    out = {k: v for k, v in data.items() if k not in _SAMPLE_KEYS_HIDDEN}
+    out = {k: v for k, v in data.items() if k in BLIND_SAMPLE_FIELDS}
+    out["robot_pose"] = _position(data.get("robot_pose"))
+    if "localisation" in data:
+        out["localisation"] = _position(data.get("localisation"))
     out["phase"] = phase(data.get("phase"), blind=True)
     return out
+
+
+def live_message(message: dict[str, Any], *, blind: bool) -> dict[str, Any]:
+    """A live-view WebSocket message as this viewer may see it."""
+    if not blind:
+        return message
+    if message.get("type") == "sample":
+        out = {k: v for k, v in message.items() if k in BLIND_MESSAGE_FIELDS}
+        out["sample"] = sample(message.get("sample") or {}, blind=True)
+        return out
+    return {k: v for k, v in message.items() if k not in ("condition", "phase", "goal")}
 
 
 def audit_details(details: dict[str, Any], *, blind: bool) -> dict[str, Any]:

@@ -14,6 +14,8 @@ from fastapi import Request
 from fastapi.responses import HTMLResponse
 from fastapi.templating import Jinja2Templates
 
+from study_app.api._blind import is_blind
+
 TEMPLATES_DIR = Path(__file__).resolve().parent.parent / "web" / "templates"
 templates = Jinja2Templates(directory=TEMPLATES_DIR)
 
@@ -43,7 +45,7 @@ def render(
     full = {
         "user": getattr(request.state, "user", None),
         "csrf_token": session.get("csrf", ""),
-        "blind": bool(session.get("blind", False)),
+        "blind": is_blind(request),
         "flashes": session.pop("flash", []),
         **context,
     }

@@ -1,10 +1,14 @@
 """Login, logout, roles, CSRF tokens and the blind-mode switch of the dashboard.
 
-The session is a signed cookie (starlette ``SessionMiddleware``, itsdangerous), ``SameSite=Lax``
-and ``HttpOnly``; it holds the user's id, a CSRF token and the blind-mode switch. Every changing
-request must carry the token: HTML forms in a ``csrf_token`` field, scripts and API clients in an
-``X-CSRF-Token`` header (``POST /api/auth/login`` returns it). Analysts may read everything but
-every changing endpoint answers them 403.
+The cookie is signed (starlette ``SessionMiddleware``, itsdangerous), ``SameSite=Lax`` and
+``HttpOnly``; it holds a login-session token, a CSRF token and the blind-mode switch. The token
+counts only while its server-side record (``services.login_sessions``) is live: logout, a
+password change and deactivation end it at once. Every changing request must carry the CSRF
+token: HTML forms in a ``csrf_token`` field, scripts and API clients in an ``X-CSRF-Token``
+header (``POST /api/auth/login`` returns it). Analysts may read everything but every changing
+endpoint answers them 403. Logins are throttled per client IP and per IP + normalised account
+name (``services.login_throttle``); the password check runs in a worker thread, at most
+``MAX_PARALLEL_PASSWORD_CHECKS`` at a time, so a login flood cannot starve the other routes.
 
 Pages: ``GET/POST /login``, ``POST /logout``, ``POST /blind``.
 API: ``POST /api/auth/login`` ``{"username", "password", "blind"?}`` ->
@@ -14,36 +18,50 @@ API: ``POST /api/auth/login`` ``{"username", "password", "blind"?}`` ->
 
 from __future__ import annotations
 
+import asyncio
 import secrets
-import time
+from dataclasses import dataclass
 from typing import Annotated
 from urllib.parse import quote
 
 from fastapi import APIRouter, Depends, FastAPI, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from pydantic import BaseModel, ConfigDict, Field
+from sqlalchemy.engine import Engine
+from sqlmodel import Session
+from starlette.concurrency import run_in_threadpool
 from starlette.middleware.sessions import SessionMiddleware
+from starlette.requests import HTTPConnection
 
+from study_app.api._blind import blind_forced, is_blind
 from study_app.api._render import flash, render
 from study_app.api.deps import DbDep
 from study_app.models import Experimenter
-from study_app.services import accounts, audit
+from study_app.secret_key import resolve_secret_key
+from study_app.services import accounts, audit, login_sessions, login_throttle
 from study_app.settings import Settings
+
+__all__ = ["blind_forced", "is_blind"]  # re-exported: routes import them from here
 
 SESSION_COOKIE = "study_app_session"
 SESSION_MAX_AGE_S = 12 * 3600  # one lab day; then log in again
 CSRF_HEADER = "X-CSRF-Token"
 CSRF_FIELD = "csrf_token"
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
-LOGIN_FAILURES_ALLOWED = 5  # per user name ...
-LOGIN_FAILURE_WINDOW_S = 300.0  # ... within this window; then wait
+# argon2id takes ~64 MiB and tens of ms per check: two at a time keep a flood of logins from
+# eating the memory and the threads the participants' answers need.
+MAX_PARALLEL_PASSWORD_CHECKS = 2
 
 
 def install_sessions(app: FastAPI, settings: Settings) -> None:
-    """Add the signed-cookie session middleware to ``app``."""
+    """Add the signed-cookie session middleware to ``app`` (key: ``secret_key.py``)."""
     app.add_middleware(
         SessionMiddleware,
-        secret_key=settings.secret_key,
+        secret_key=resolve_secret_key(
+            secret_key=settings.secret_key,
+            secret_key_file=settings.secret_key_file,
+            database_url=settings.database_url,
+        ),
         session_cookie=SESSION_COOKIE,
         max_age=SESSION_MAX_AGE_S,
         same_site="lax",
@@ -65,25 +83,22 @@ def _ensure_csrf(request: Request) -> str:
 BLIND_FORCED_MESSAGE = (
     "blind mode is set for the whole study (STUDY_APP_BLIND_MODE) and cannot be turned off here"
 )
+SESSION_KEY = "sid"  # the cookie's login-session token
 
 
-def blind_forced(request: Request) -> bool:
-    """True when the settings hide the conditions from everybody (a double-blind study)."""
-    return bool(getattr(request.app.state.settings, "blind_mode", False))
-
-
-def is_blind(request: Request) -> bool:
-    """True when this experimenter's session (or the whole study) hides the conditions."""
-    return blind_forced(request) or bool(request.session.get("blind", False))
+def user_of_connection(connection: HTTPConnection, db: Session) -> Experimenter | None:
+    """The user of a request's or WebSocket's live login session, else None."""
+    token = connection.session.get(SESSION_KEY)
+    if not isinstance(token, str):
+        return None
+    return login_sessions.user_of_token(db=db, token=token)
 
 
 def _user_of(request: Request, db: DbDep) -> Experimenter | None:
-    user_id = request.session.get("user_id")
-    if user_id is None:
-        return None
-    user = db.get(Experimenter, user_id)
-    if user is None or not user.active:
-        request.session.clear()
+    user = user_of_connection(request, db)
+    if user is None:
+        if SESSION_KEY in request.session:
+            request.session.clear()  # revoked or expired: the cookie is worth nothing now
         return None
     request.state.user = user
     return user
@@ -163,37 +178,107 @@ PageExperimenter = Annotated[Experimenter, Depends(require_page_experimenter)]
 # ----------------------------------------------------------------------------- service glue
 
 
-def _log_in(request: Request, user: Experimenter, *, blind: bool) -> str:
-    # A fresh session (and CSRF token) at every login: nothing from before the login survives.
+def client_ip(connection: HTTPConnection) -> str:
+    """The client's address (behind a reverse proxy: run uvicorn with ``--proxy-headers``)."""
+    return connection.client.host if connection.client else "unknown"
+
+
+TOO_MANY = "too many failed logins for this user name from this address; wait {wait}"
+
+
+def _wait_text(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} minutes"
+
+
+@dataclass(frozen=True)
+class LoginResult:
+    """What a login attempt came to: a session token and its user, or a refusal."""
+
+    token: str | None = None
+    user: Experimenter | None = None
+    retry_after_s: float | None = None
+
+
+def _check_and_open(
+    engine: Engine, *, username: str, password: str, blind: bool, ip: str, via: str
+) -> tuple[str, Experimenter] | None:
+    # One short transaction: check the password, open the session, audit the login.
+    with Session(engine, expire_on_commit=False) as db:
+        user = accounts.authenticate(db=db, username=username, password=password)
+        if user is None:
+            return None
+        token = login_sessions.open_session(
+            db=db, user=user, lifetime_s=SESSION_MAX_AGE_S, client_ip=ip
+        )
+        audit.record(
+            db=db,
+            actor=user.username,
+            action="user.login",
+            target_type="experimenter",
+            target_id=user.id,
+            details={"blind": blind, "via": via},
+        )
+        db.commit()
+        return token, user
+
+
+def _password_slots(request: Request) -> asyncio.Semaphore:
+    state = request.app.state
+    slots: asyncio.Semaphore | None = getattr(state, "password_slots", None)
+    if slots is None:
+        slots = state.password_slots = asyncio.Semaphore(MAX_PARALLEL_PASSWORD_CHECKS)
+    return slots
+
+
+async def attempt_login(
+    request: Request, *, username: str, password: str, blind: bool, via: str
+) -> LoginResult:
+    """Throttle, check the password (off the event loop) and open a session; no cookie yet."""
+    engine: Engine = request.app.state.engine
+    ip = client_ip(request)
+    keys = login_throttle.keys_for(
+        client_ip=ip, account=accounts.normalise_username(username)
+    )
+    wait = await run_in_threadpool(login_throttle.reserve_attempt, engine=engine, keys=keys)
+    if wait is not None:
+        return LoginResult(retry_after_s=wait)
+    async with _password_slots(request):
+        opened = await run_in_threadpool(
+            _check_and_open,
+            engine,
+            username=username,
+            password=password,
+            blind=blind,
+            ip=ip,
+            via=via,
+        )
+    if opened is None:
+        return LoginResult()
+    await run_in_threadpool(login_throttle.attempt_succeeded, engine=engine, keys=keys)
+    token, user = opened
+    return LoginResult(token=token, user=user)
+
+
+def _log_in(request: Request, token: str, *, blind: bool) -> str:
+    # A fresh cookie (and CSRF token) at every login: nothing from before the login survives.
     request.session.clear()
-    request.session["user_id"] = user.id
+    request.session[SESSION_KEY] = token
     request.session["blind"] = bool(blind)
     return _ensure_csrf(request)
 
 
-def _recent_failures(request: Request, username: str) -> list[float]:
-    # Kept in the app's memory: a restart forgets them, which is fine for a lab's dashboard.
-    state = request.app.state
-    failures: dict[str, list[float]] | None = getattr(state, "login_failures", None)
-    if failures is None:
-        failures = state.login_failures = {}
-    now = time.monotonic()
-    recent = [t for t in failures.get(username, []) if now - t < LOGIN_FAILURE_WINDOW_S]
-    failures[username] = recent
-    return recent
+async def log_out(request: Request) -> None:
+    """Revoke this cookie's login session and forget the cookie."""
+    token = request.session.get(SESSION_KEY)
+    request.session.clear()
+    if isinstance(token, str):
 
+        def revoke() -> None:
+            with Session(request.app.state.engine) as db:
+                login_sessions.revoke_session(db=db, token=token)
+                db.commit()
 
-def _too_many_failures(request: Request, username: str) -> bool:
-    return len(_recent_failures(request, username)) >= LOGIN_FAILURES_ALLOWED
-
-
-def _note_failure(request: Request, username: str) -> None:
-    _recent_failures(request, username).append(time.monotonic())
-
-
-TOO_MANY = (
-    f"too many failed logins for this user name; wait {LOGIN_FAILURE_WINDOW_S / 60:.0f} minutes"
-)
+        await run_in_threadpool(revoke)
 
 
 def _safe_next(target: str | None) -> str:
@@ -218,7 +303,6 @@ def login_page(request: Request, next: str | None = None) -> HTMLResponse:
 @pages.post("/login", response_model=None)
 async def login_form(
     request: Request,
-    db: DbDep,
     username: Annotated[str, Form(max_length=80)],
     password: Annotated[str, Form(max_length=accounts.MAX_PASSWORD_CHARS)],
     next: Annotated[str, Form()] = "/",
@@ -226,17 +310,20 @@ async def login_form(
 ) -> Response:
     """Check the credentials; on success start a session and go to ``next``."""
     await check_csrf(request)
-    if _too_many_failures(request, username):
-        return render(
+    result = await attempt_login(
+        request, username=username, password=password, blind=blind, via="form"
+    )
+    if result.retry_after_s is not None:
+        message = TOO_MANY.format(wait=_wait_text(result.retry_after_s))
+        page = render(
             request,
             "login.html",
-            {"next": _safe_next(next), "error": TOO_MANY.capitalize() + ".", "username": username},
+            {"next": _safe_next(next), "error": message.capitalize() + ".", "username": username},
             status_code=429,
         )
-    user = accounts.authenticate(db=db, username=username, password=password)
-    if user is None:
-        db.rollback()
-        _note_failure(request, username)
+        page.headers["Retry-After"] = f"{result.retry_after_s:.0f}"
+        return page
+    if result.token is None:
         return render(
             request,
             "login.html",
@@ -247,16 +334,7 @@ async def login_form(
             },
             status_code=401,
         )
-    _log_in(request, user, blind=blind)
-    audit.record(
-        db=db,
-        actor=user.username,
-        action="user.login",
-        target_type="experimenter",
-        target_id=user.id,
-        details={"blind": blind},
-    )
-    db.commit()
+    _log_in(request, result.token, blind=blind)
     return RedirectResponse(_safe_next(next), status_code=303)
 
 
@@ -264,7 +342,7 @@ async def login_form(
 async def logout_form(request: Request) -> RedirectResponse:
     """End the session."""
     await check_csrf(request)
-    request.session.clear()
+    await log_out(request)
     return RedirectResponse("/login", status_code=303)
 
 
@@ -320,34 +398,36 @@ def _me(request: Request, user: Experimenter) -> MeOut:
     )
 
 
-@api.post("/login", response_model=MeOut)
-def api_login(body: LoginIn, request: Request, db: DbDep) -> MeOut:
+@api.post(
+    "/login",
+    response_model=MeOut,
+    responses={
+        401: {"description": "wrong user name or password"},
+        429: {"description": "too many attempts from this address: wait (Retry-After)"},
+    },
+)
+async def api_login(body: LoginIn, request: Request) -> MeOut:
     """Log in; the response's ``csrf_token`` goes into the X-CSRF-Token header from now on."""
-    if _too_many_failures(request, body.username):
-        raise HTTPException(status_code=429, detail=TOO_MANY)
-    user = accounts.authenticate(db=db, username=body.username, password=body.password)
-    if user is None:
-        db.rollback()
-        _note_failure(request, body.username)
-        raise HTTPException(status_code=401, detail="wrong user name or password")
-    _log_in(request, user, blind=body.blind)
-    audit.record(
-        db=db,
-        actor=user.username,
-        action="user.login",
-        target_type="experimenter",
-        target_id=user.id,
-        details={"blind": body.blind, "via": "api"},
+    result = await attempt_login(
+        request, username=body.username, password=body.password, blind=body.blind, via="api"
     )
-    db.commit()
-    return _me(request, user)
+    if result.retry_after_s is not None:
+        raise HTTPException(
+            status_code=429,
+            detail=TOO_MANY.format(wait=_wait_text(result.retry_after_s)),
+            headers={"Retry-After": f"{result.retry_after_s:.0f}"},
+        )
+    if result.token is None or result.user is None:
+        raise HTTPException(status_code=401, detail="wrong user name or password")
+    _log_in(request, result.token, blind=body.blind)
+    return _me(request, result.user)
 
 
 @api.post("/logout", status_code=204)
 async def api_logout(request: Request, _user: ApiUser) -> Response:
-    """End the session."""
+    """End the session (it stops counting at once, also in other workers)."""
     await check_csrf(request)
-    request.session.clear()
+    await log_out(request)
     return Response(status_code=204)
 
 

@@ -6,8 +6,10 @@
 * ``GET /api/live/last-task``   the most recently finished task (id, session, number), for replay
 * ``WS  /api/live/ws``          JSON messages: ``{"type": "status", ...}`` twice a second,
   ``{"type": "sample", "sample": {...}}`` at the robot's 10 Hz, ``{"type": "session",
-  "session_id"}`` when a session's state changed. Needs the dashboard's login cookie; in blind
-  mode samples carry no rotation state and a neutral planner phase.
+  "session_id"}`` when a session's state changed. Needs the dashboard's login cookie and an
+  ``Origin`` of this server (a page elsewhere cannot open it with the experimenter's cookie);
+  closed with 4401 when the login ends (checked every few seconds), 4403 for a foreign
+  origin. For a blind viewer (``_blind.is_blind``) samples carry only the allowlisted fields.
 """
 
 from __future__ import annotations
@@ -17,15 +19,18 @@ import contextlib
 from functools import lru_cache
 from typing import Any
 
+from urllib.parse import urlsplit
+
 from fastapi import APIRouter, HTTPException, WebSocket, WebSocketDisconnect
 from pydantic import BaseModel
 from sqlmodel import Session, col, select
+from starlette.concurrency import run_in_threadpool
 
 from study_app.api import _blind
-from study_app.api.auth import ApiUser
+from study_app.api.auth import ApiUser, user_of_connection
 from study_app.api.deps import DbDep, StudyDep
 from study_app.api.sessions import RobotDep
-from study_app.models import Experimenter, Participant, StudySession, Task
+from study_app.models import Participant, StudySession, Task
 from study_app.services.studies import protocol_of
 
 router = APIRouter(prefix="/api/live", tags=["live"])
@@ -137,29 +142,42 @@ def get_last_task(db: DbDep, study: StudyDep, _user: ApiUser) -> LastTaskOut:
     return last_task(db, study.id)
 
 
+LOGIN_RECHECK_S = 5.0  # a revoked login stops receiving within this time
+
+
 def _logged_in(websocket: WebSocket) -> bool:
-    user_id = websocket.session.get("user_id")
-    if user_id is None:
-        return False
     with Session(websocket.app.state.engine) as db:
-        user = db.get(Experimenter, user_id)
-        return bool(user and user.active)
+        return user_of_connection(websocket, db) is not None
 
 
-def _prepare(message: dict[str, Any], *, blind: bool) -> dict[str, Any]:
-    if message.get("type") == "sample" and blind:
-        return {**message, "sample": _blind.sample(message["sample"], blind=True)}
-    return message
+def origin_allowed(websocket: WebSocket) -> bool:
+    """True when the socket is opened by a page of this server (same host and port)."""
+    origin = websocket.headers.get("origin")
+    if origin is None:
+        return True  # not a browser (browsers always send Origin on WebSockets)
+    parts = urlsplit(origin)
+    if parts.scheme not in ("http", "https"):
+        return False
+    if parts.netloc.lower() == websocket.headers.get("host", "").lower():
+        return True
+    # Behind a reverse proxy the Host may be rewritten; the public address is ours too.
+    public = websocket.app.state.settings.public_base_url
+    return bool(public) and urlsplit(public)._replace(path="", query="", fragment="") == parts._replace(
+        path="", query="", fragment=""
+    )
 
 
 @router.websocket("/ws")
 async def live_socket(websocket: WebSocket) -> None:
     """Stream status and samples to one dashboard page."""
     link = getattr(websocket.app.state, "robot_link", None)
-    if link is None or not _logged_in(websocket):
+    if not origin_allowed(websocket):
+        await websocket.close(code=4403)
+        return
+    if link is None or not await run_in_threadpool(_logged_in, websocket):
         await websocket.close(code=4401)
         return
-    blind = bool(websocket.session.get("blind", False))
+    blind = _blind.is_blind(websocket)
     await websocket.accept()
     queue = link.subscribe()
 
@@ -170,8 +188,15 @@ async def live_socket(websocket: WebSocket) -> None:
                 await websocket.receive_text()
 
     reader = asyncio.get_running_loop().create_task(drain_incoming())
+    checked_at = asyncio.get_running_loop().time()
     try:
         while not reader.done():
+            loop_time = asyncio.get_running_loop().time()
+            if loop_time - checked_at > LOGIN_RECHECK_S:
+                checked_at = loop_time
+                if not await run_in_threadpool(_logged_in, websocket):
+                    await websocket.close(code=4401)
+                    break
             try:
                 message = await asyncio.wait_for(queue.get(), 1.0)
             except TimeoutError:
@@ -183,7 +208,7 @@ async def live_socket(websocket: WebSocket) -> None:
             samples = [m for m in batch if m.get("type") == "sample"]
             others = [m for m in batch if m.get("type") != "sample"]
             for item in others + samples[-1:]:
-                await websocket.send_json(_prepare(item, blind=blind))
+                await websocket.send_json(_blind.live_message(item, blind=blind))
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:

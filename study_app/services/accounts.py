@@ -9,14 +9,16 @@ follow RFC 9106's recommendations and are re-hashed on login when the defaults c
 from __future__ import annotations
 
 import re
+import unicodedata
 from functools import lru_cache
 
 from argon2 import PasswordHasher
 from argon2.exceptions import InvalidHashError, VerificationError
+from sqlalchemy import func
 from sqlmodel import Session, col, select
 
 from study_app.models import ROLES, Experimenter
-from study_app.services import audit
+from study_app.services import audit, login_sessions
 
 MIN_PASSWORD_CHARS = 8
 MAX_PASSWORD_CHARS = 1024
@@ -58,8 +60,21 @@ def verify_password(*, password_hash: str, password: str) -> bool:
         return False
 
 
+def normalise_username(username: str) -> str:
+    """The form of a user name that login, the login throttle and uniqueness compare.
+
+    NFKC folds full-width and compatibility forms (``ｄａｖｅ``, ``dave\u3000``), ``strip``
+    drops the surrounding spaces NFKC leaves, ``casefold`` makes ``Dave`` and ``dave`` one name.
+    """
+    return unicodedata.normalize("NFKC", username).strip().casefold()
+
+
 def get_user(*, db: Session, username: str) -> Experimenter | None:
-    return db.exec(select(Experimenter).where(Experimenter.username == username)).first()
+    """The account whose normalised name is ``username``'s (names are ASCII when created)."""
+    name = normalise_username(username)
+    return db.exec(
+        select(Experimenter).where(func.lower(col(Experimenter.username)) == name)
+    ).first()
 
 
 def list_users(*, db: Session) -> list[Experimenter]:
@@ -101,6 +116,9 @@ def set_password(*, db: Session, username: str, password: str, actor: str = "sys
         raise AccountError(f"no user {username!r}")
     user.password_hash = hash_password(password)
     db.add(user)
+    assert user.id is not None
+    # Whoever knew the old password may hold a session: every session of the user ends.
+    login_sessions.revoke_user_sessions(db=db, experimenter_id=user.id)
     audit.record(
         db=db,
         actor=actor,
@@ -119,6 +137,9 @@ def set_active(*, db: Session, username: str, active: bool, actor: str = "system
         raise AccountError(f"no user {username!r}")
     user.active = active
     db.add(user)
+    if not active:
+        assert user.id is not None
+        login_sessions.revoke_user_sessions(db=db, experimenter_id=user.id)
     audit.record(
         db=db,
         actor=actor,
@@ -132,7 +153,7 @@ def set_active(*, db: Session, username: str, active: bool, actor: str = "system
 
 def authenticate(*, db: Session, username: str, password: str) -> Experimenter | None:
     """The active user with that name and password, or None (same cost either way)."""
-    user = get_user(db=db, username=username.strip())
+    user = get_user(db=db, username=username)
     if user is None or not user.active:
         verify_password(password_hash=_dummy_hash(), password=password)
         return None

@@ -134,6 +134,6 @@ def any_backend_client(database_url: str) -> Iterator[tuple[Any, str]]:
         db.commit()
     engine.dispose()
     add_user(database_url, "alice", "experimenter")
-    settings = Settings(database_url=database_url, secret_key="test-secret")
+    settings = Settings(database_url=database_url, secret_key="test-secret-0123456789")
     with TestClient(create_app(settings, robot_client=fast_robot())) as test_client:
         yield test_client, database_url

@@ -56,7 +56,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str]
         accounts.create_user(db=db, username="alice", password=PASSWORD, role="experimenter")
         db.commit()
     engine.dispose()
-    settings = Settings(database_url=database_url, secret_key="browser-test-secret")
+    settings = Settings(database_url=database_url, secret_key="browser-test-secret-0123456789")
     with serve_in_background(settings, robot_client=fast_robot(seed=3)) as base_url:
         yield base_url, database_url
 

@@ -130,13 +130,15 @@
     ctx.strokeStyle = "#1f5fbf";
     ctx.lineWidth = 2;
     ctx.stroke();
-    // heading: a line from the centre to the rim and a bit beyond
-    var hx = Math.cos(pose.theta_rad), hy = Math.sin(pose.theta_rad);
-    ctx.beginPath();
-    ctx.moveTo(q[0], q[1]);
-    ctx.lineTo(q[0] + hx * r * 1.5, q[1] - hy * r * 1.5);
-    ctx.lineWidth = 3;
-    ctx.stroke();
+    // heading: a line from the centre to the rim and a bit beyond (blind mode sends none)
+    if (typeof pose.theta_rad === "number") {
+      var hx = Math.cos(pose.theta_rad), hy = Math.sin(pose.theta_rad);
+      ctx.beginPath();
+      ctx.moveTo(q[0], q[1]);
+      ctx.lineTo(q[0] + hx * r * 1.5, q[1] - hy * r * 1.5);
+      ctx.lineWidth = 3;
+      ctx.stroke();
+    }
     ctx.fillStyle = "#1f5fbf";
     ctx.beginPath(); ctx.arc(q[0], q[1], 3, 0, 2 * Math.PI); ctx.fill();
     if (sample.phase) {
@@ -182,8 +184,8 @@
     set("live-mode", mode === "live" ? "live" : "replay of task " + replay.taskId);
     if (!sample) return;
     set("live-phase", sample.phase || "-");
-    var v = sample.robot_velocity || { vx_mps: 0, vy_mps: 0 };
-    set("live-speed", Math.hypot(v.vx_mps, v.vy_mps).toFixed(2) + " m/s");
+    var v = sample.robot_velocity;  // absent in blind mode
+    set("live-speed", v ? Math.hypot(v.vx_mps, v.vy_mps).toFixed(2) + " m/s" : "-");
     var pose = sample.robot_pose;
     var nearest = null;
     (sample.people || []).forEach(function (p) {
