@@ -160,7 +160,9 @@ def check_json_body(raw: bytes) -> None:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as error:
-        raise BodyProblem(400, f"the request body is not UTF-8: {error.reason}") from error
+        raise BodyProblem(
+            400, f"the request body is not JSON: it is not UTF-8 ({error.reason})"
+        ) from error
     try:
         data = json.loads(
             text,

@@ -4,8 +4,13 @@ Participant side (the token in the URL is the only credential):
 
 * ``GET  /q/{token}``               the questionnaire page (or the thank-you page once submitted)
 * ``GET  /api/q/{token}``           its state as JSON (answers so far), for restoring
-* ``POST /api/q/{token}/answers``   one answer ``{"item_id", "value", "elapsed_ms"?, "token"?}``
+* ``POST /api/q/{token}/answers``   one answer ``{"item_id", "value", "elapsed_ms"?, "token"?,
+  "client_id"?, "client_seq"?}``; the answer says which value is kept (``kept``, ``value``)
+  and the response's answer sequence ``seq`` (the later answer wins, by server order)
 * ``POST /api/q/{token}/submit``    the final submit ``{"token"?}``
+
+The database work of these routes runs in a worker thread, each in one short transaction of
+its own, so the event loop never waits on the database.
 
 A made-up or withdrawn token is answered 404 ``{"detail": "Not Found"}``, exactly like a route
 that does not exist. Bad input gets 400 (not JSON), 403 (token of another link), 409 (already
@@ -29,7 +34,9 @@ from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from fastapi.templating import Jinja2Templates
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError
+from sqlalchemy.engine import Engine
 from sqlmodel import Session
+from starlette.concurrency import run_in_threadpool
 
 from study_app.api.auth import ApiExperimenter, ApiUser
 from study_app.api.deps import DbDep, SettingsDep
@@ -65,6 +72,7 @@ UI_TEXT: dict[str, dict[str, str]] = {
         "progress": "{done} of {total} answered",
         "noscript": "This questionnaire needs JavaScript to save your answers.",
         "sending": "Sending your answers…",
+        "replaced": "An answer was changed on another device; the page now shows the saved one",
     },
     "ja": {
         "title": "アンケート",
@@ -83,6 +91,7 @@ UI_TEXT: dict[str, dict[str, str]] = {
         "progress": "{done} / {total} 回答済み",
         "noscript": "このアンケートで回答を保存するにはJavaScriptが必要です。",
         "sending": "回答を送信しています…",
+        "replaced": "別の端末で回答が変更されました。保存された回答を表示しています",
     },
 }
 LANGUAGE_NAMES = {"en": "English", "ja": "日本語"}
@@ -102,8 +111,7 @@ def _find(db: DbDep, token: str) -> QuestionnaireResponse | None:
         return None
 
 
-async def _json_body(request: Request) -> Any:
-    raw = await request.body()
+def _decode_json(raw: bytes) -> Any:
     if not raw.strip():
         raise HTTPException(status_code=400, detail="the request body is empty; send JSON")
     try:
@@ -112,6 +120,10 @@ async def _json_body(request: Request) -> Any:
         raise HTTPException(
             status_code=400, detail=f"the request body is not JSON: {error}"
         ) from error
+
+
+async def _json_body(request: Request) -> Any:
+    return _decode_json(await request.body())
 
 
 def _validation_message(error: ValidationError) -> str:
@@ -138,21 +150,25 @@ class AnswerIn(BaseModel):
 
     item_id: str = Field(min_length=1, max_length=80)
     value: StrictInt
-    elapsed_ms: StrictInt | None = Field(default=None, ge=0)
-    token: str | None = None
+    elapsed_ms: StrictInt | None = Field(default=None, ge=0, le=2**31 - 1)
+    token: str | None = Field(default=None, max_length=100)
+    client_id: str | None = Field(default=None, min_length=1, max_length=40)
+    client_seq: StrictInt | None = Field(default=None, ge=0, le=2**31 - 1)
 
 
 class SubmitIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    token: str | None = None
+    token: str | None = Field(default=None, max_length=100)
 
 
 class AnswerOut(BaseModel):
     item_id: str
-    value: int
+    value: int = Field(description="the value kept on the server (may differ from the one sent)")
     changes: int
     saved: bool = True
+    kept: bool = Field(True, description="False: a newer answer to the item was kept instead")
+    seq: int = Field(0, description="the response's answer sequence after this answer")
 
 
 class StateOut(BaseModel):
@@ -161,6 +177,26 @@ class StateOut(BaseModel):
     points: int
     n_items: int
     answers: dict[str, int]
+    seq: int = Field(0, description="the response's answer sequence")
+
+
+def _json_body_schema(model: type[BaseModel]) -> dict[str, Any]:
+    """OpenAPI ``requestBody`` of a route that parses its body itself (for 400 on non-JSON)."""
+    return {
+        "requestBody": {
+            "required": True,
+            "content": {"application/json": {"schema": model.model_json_schema()}},
+        }
+    }
+
+
+PARTICIPANT_ERRORS: dict[int | str, dict[str, Any]] = {
+    400: {"description": "the body is not JSON"},
+    403: {"description": "the body's token belongs to another link"},
+    404: {"description": "unknown or withdrawn link"},
+    409: {"description": "already submitted"},
+    422: {"description": "unknown item, value outside the scale, or unanswered items"},
+}
 
 
 # ----------------------------------------------------------------------------- participant
@@ -193,6 +229,7 @@ def _page_context(
         "stateUrl": f"/api/q/{response.token}",
         "itemIds": [item.id for item in plan.items],
         "answers": answers,
+        "seq": response.answer_seq,
         "text": UI_TEXT[language],
     }
     return {
@@ -247,7 +284,9 @@ def questionnaire_page(
     )
 
 
-@participant_router.get("/api/q/{token}", response_model=StateOut, tags=["participant"])
+@participant_router.get(
+    "/api/q/{token}", response_model=StateOut, tags=["participant"], responses=PARTICIPANT_ERRORS
+)
 def questionnaire_state(token: str, db: DbDep) -> StateOut | JSONResponse:
     """Status and answers so far (restores a page after a reload)."""
     response = _find(db, token)
@@ -262,59 +301,95 @@ def questionnaire_state(token: str, db: DbDep) -> StateOut | JSONResponse:
         points=plan.points,
         n_items=len(plan.items),
         answers=answers,
+        seq=response.answer_seq,
     )
 
 
-@participant_router.post("/api/q/{token}/answers", response_model=AnswerOut)
-async def post_answer(token: str, request: Request, db: DbDep) -> AnswerOut | JSONResponse:
-    """Save one answer the moment it is chosen."""
-    response = _find(db, token)
-    if response is None:
-        return _not_found()
-    body: AnswerIn = _parse(AnswerIn, await _json_body(request))
+def _service_errors(db: Session, call: Callable[[], Any]) -> Any:
+    """Run a participant service call; its errors as HTTP answers (nothing kept)."""
     try:
-        answer = service.save_answer(
-            db=db,
-            response=response,
-            item_id=body.item_id,
-            value=body.value,
-            elapsed_ms=body.elapsed_ms,
-            body_token=body.token,
+        return call()
+    except service.TokenMismatchError as error:
+        db.rollback()
+        raise HTTPException(status_code=403, detail=str(error)) from error
+    except service.QuestionnaireClosedError as error:
+        db.rollback()
+        raise HTTPException(status_code=409, detail=str(error)) from error
+    except service.AnswerRejectedError as error:
+        db.rollback()
+        raise HTTPException(status_code=422, detail=str(error)) from error
+
+
+def _save_answer(engine: Engine, token: str, raw: bytes) -> AnswerOut | None:
+    # Runs in a worker thread: one short transaction, committed before the answer is sent.
+    with Session(engine) as db:
+        response = _find(db, token)
+        if response is None:
+            return None  # before looking at the body: a made-up link learns nothing more
+        body: AnswerIn = _parse(AnswerIn, _decode_json(raw))
+        saved: service.SavedAnswer = _service_errors(
+            db,
+            lambda: service.save_answer(
+                db=db,
+                response=response,
+                item_id=body.item_id,
+                value=body.value,
+                elapsed_ms=body.elapsed_ms,
+                body_token=body.token,
+                client_id=body.client_id,
+                client_seq=body.client_seq,
+            ),
         )
-    except service.TokenMismatchError as error:
-        db.rollback()
-        raise HTTPException(status_code=403, detail=str(error)) from error
-    except service.QuestionnaireClosedError as error:
-        db.rollback()
-        raise HTTPException(status_code=409, detail=str(error)) from error
-    except service.AnswerRejectedError as error:
-        db.rollback()
-        raise HTTPException(status_code=422, detail=str(error)) from error
-    out = AnswerOut(item_id=answer.item_id, value=answer.value, changes=answer.changes)
-    db.commit()
-    return out
+        out = AnswerOut(
+            item_id=saved.answer.item_id,
+            value=saved.answer.value,
+            changes=saved.answer.changes,
+            kept=saved.kept,
+            seq=saved.answer.seq,
+        )
+        db.commit()
+        return out
 
 
-@participant_router.post("/api/q/{token}/submit")
-async def post_submit(token: str, request: Request, db: DbDep) -> JSONResponse:
+@participant_router.post(
+    "/api/q/{token}/answers",
+    response_model=AnswerOut,
+    responses=PARTICIPANT_ERRORS,
+    openapi_extra=_json_body_schema(AnswerIn),
+)
+async def post_answer(token: str, request: Request) -> AnswerOut | JSONResponse:
+    """Save one answer the moment it is chosen."""
+    raw = await request.body()
+    out = await run_in_threadpool(_save_answer, request.app.state.engine, token, raw)
+    return _not_found() if out is None else out
+
+
+def _submit(engine: Engine, token: str, raw: bytes) -> bool:
+    with Session(engine) as db:
+        response = _find(db, token)
+        if response is None:
+            return False
+        body: SubmitIn = _parse(SubmitIn, _decode_json(raw))
+        _service_errors(db, lambda: service.submit(db=db, response=response, body_token=body.token))
+        db.commit()
+        return True
+
+
+class SubmittedOut(BaseModel):
+    status: str
+
+
+@participant_router.post(
+    "/api/q/{token}/submit",
+    response_model=SubmittedOut,
+    responses=PARTICIPANT_ERRORS,
+    openapi_extra=_json_body_schema(SubmitIn),
+)
+async def post_submit(token: str, request: Request) -> SubmittedOut | JSONResponse:
     """Final submit; a second one changes nothing and gets 409."""
-    response = _find(db, token)
-    if response is None:
-        return _not_found()
-    body: SubmitIn = _parse(SubmitIn, await _json_body(request))
-    try:
-        service.submit(db=db, response=response, body_token=body.token)
-    except service.TokenMismatchError as error:
-        db.rollback()
-        raise HTTPException(status_code=403, detail=str(error)) from error
-    except service.QuestionnaireClosedError as error:
-        db.rollback()
-        raise HTTPException(status_code=409, detail=str(error)) from error
-    except service.AnswerRejectedError as error:
-        db.rollback()
-        raise HTTPException(status_code=422, detail=str(error)) from error
-    db.commit()
-    return JSONResponse({"status": "submitted"})
+    raw = await request.body()
+    found = await run_in_threadpool(_submit, request.app.state.engine, token, raw)
+    return SubmittedOut(status="submitted") if found else _not_found()
 
 
 # ----------------------------------------------------------------------------- experimenter
@@ -462,13 +537,18 @@ def _saved_note(db: Session, save: Callable[[], InterviewNote]) -> NoteOut:
     return out
 
 
-@experimenter_router.put("/sessions/{session_id}/interview-note", response_model=NoteOut)
+@experimenter_router.put(
+    "/sessions/{session_id}/interview-note",
+    response_model=NoteOut,
+    openapi_extra=_json_body_schema(NoteIn),
+)
 async def put_session_note(
     session_id: int, request: Request, db: DbDep, user: ApiExperimenter
 ) -> NoteOut:
     """Write or replace the short interview note after a session."""
     body = await _note_body(request)
-    return _saved_note(
+    return await run_in_threadpool(
+        _saved_note,
         db,
         lambda: service.save_session_note(
             db=db, session_id=session_id, text=body.text, author=body.author or user.username
@@ -476,13 +556,18 @@ async def put_session_note(
     )
 
 
-@experimenter_router.put("/participants/{participant_id}/final-interview", response_model=NoteOut)
+@experimenter_router.put(
+    "/participants/{participant_id}/final-interview",
+    response_model=NoteOut,
+    openapi_extra=_json_body_schema(NoteIn),
+)
 async def put_final_interview(
     participant_id: int, request: Request, db: DbDep, user: ApiExperimenter
 ) -> NoteOut:
     """Write or replace the final comparative interview of a participant."""
     body = await _note_body(request)
-    return _saved_note(
+    return await run_in_threadpool(
+        _saved_note,
         db,
         lambda: service.save_final_interview(
             db=db,

@@ -12,6 +12,12 @@ of a page are shuffled with a ``numpy.random.Generator`` seeded from the respons
 participant device's time since it first showed the questionnaire, which survives reloads and
 offline queueing; item and page times are computed from it (see ``response_timing``).
 
+Which answer to an item is kept is decided on the server, never by a device's clock: every
+answer takes the next number of its response's ``answer_seq`` (one ``UPDATE``, which also
+serialises concurrent answers to one questionnaire), and the later one wins. Only a request that
+a page sent *before* the one already stored (same ``client_id``, lower ``client_seq``: a retry
+delivered late) is not kept; the caller is told (``SavedAnswer.kept``) and gets the kept value.
+
 Services only add and flush; the caller commits.
 """
 
@@ -23,6 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from sqlalchemy import update
 from sqlmodel import Session, col, select
 
 from study_app.models import (
@@ -300,6 +307,38 @@ def _check_token(response: QuestionnaireResponse, body_token: str | None) -> Non
         )
 
 
+@dataclass(frozen=True)
+class SavedAnswer:
+    """The stored answer after a save, and whether the request's value is the one kept."""
+
+    answer: ItemAnswer
+    kept: bool
+
+
+def _next_answer_seq(db: Session, response: QuestionnaireResponse) -> int:
+    assert response.id is not None
+    row = db.exec(
+        update(QuestionnaireResponse)
+        .where(col(QuestionnaireResponse.id) == response.id)
+        .values(answer_seq=col(QuestionnaireResponse.answer_seq) + 1)
+        .returning(col(QuestionnaireResponse.answer_seq), col(QuestionnaireResponse.status))
+    ).one()
+    seq, status = int(row[0]), str(row[1])
+    if status != "open":  # submitted by another request since this one read the response
+        raise QuestionnaireClosedError("this questionnaire was already submitted; answers are final")
+    return seq
+
+
+def _sent_earlier(existing: ItemAnswer, client_id: str | None, client_seq: int | None) -> bool:
+    return (
+        client_id is not None
+        and client_seq is not None
+        and existing.client_id == client_id
+        and existing.client_seq is not None
+        and client_seq < existing.client_seq
+    )
+
+
 def save_answer(
     *,
     db: Session,
@@ -308,11 +347,13 @@ def save_answer(
     value: int,
     elapsed_ms: int | None = None,
     body_token: str | None = None,
-) -> ItemAnswer:
-    """Store (or change) one item's answer.
+    client_id: str | None = None,
+    client_seq: int | None = None,
+) -> SavedAnswer:
+    """Store (or change) one item's answer; the later one to arrive wins.
 
-    An answer that arrives with an older ``elapsed_ms`` than the stored one (an offline queue
-    delivering late) does not overwrite the newer answer.
+    ``client_id``/``client_seq`` name the page (device) and its own count of answers sent; a
+    request older than the stored answer of the same page is not kept (``kept`` False).
 
     Raises
     ------
@@ -334,6 +375,7 @@ def save_answer(
     if elapsed_ms is not None and elapsed_ms < 0:
         raise AnswerRejectedError("elapsed_ms must not be negative")
     assert response.id is not None
+    seq = _next_answer_seq(db, response)
     existing = db.exec(
         select(ItemAnswer).where(
             ItemAnswer.response_id == response.id, ItemAnswer.item_id == item_id
@@ -347,25 +389,27 @@ def save_answer(
             item_id=item_id,
             value=value,
             elapsed_ms=elapsed_ms,
+            seq=seq,
+            client_id=client_id,
+            client_seq=client_seq,
         )
         db.add(answer)
         db.flush()
-        return answer
-    stale = (
-        elapsed_ms is not None
-        and existing.elapsed_ms is not None
-        and elapsed_ms < existing.elapsed_ms
-    )
-    if stale or existing.value == value:
-        return existing
-    existing.value = value
-    existing.changes += 1
-    existing.answered_at = utcnow()
-    if elapsed_ms is not None:
-        existing.elapsed_ms = elapsed_ms
+        return SavedAnswer(answer=answer, kept=True)
+    if _sent_earlier(existing, client_id, client_seq):
+        return SavedAnswer(answer=existing, kept=existing.value == value)
+    if existing.value != value:
+        existing.value = value
+        existing.changes += 1
+        existing.answered_at = utcnow()
+        if elapsed_ms is not None:
+            existing.elapsed_ms = elapsed_ms
+    existing.seq = seq
+    existing.client_id = client_id
+    existing.client_seq = client_seq
     db.add(existing)
     db.flush()
-    return existing
+    return SavedAnswer(answer=existing, kept=True)
 
 
 def submit(

@@ -86,12 +86,17 @@ def test_answers_are_saved_changed_and_restored(
     token = links[0].token
     assert _answer(client, token, "warmth_happy", 3, elapsed_ms=1500).json()["changes"] == 0
     changed = _answer(client, token, "warmth_happy", 6, elapsed_ms=2500).json()
-    assert changed == {"item_id": "warmth_happy", "value": 6, "changes": 1, "saved": True}
-    # a late delivery from an offline queue (older elapsed_ms) does not overwrite the newer one
-    stale = _answer(client, token, "warmth_happy", 2, elapsed_ms=1800).json()
-    assert stale["value"] == 6
+    assert changed == {
+        "item_id": "warmth_happy",
+        "value": 6,
+        "changes": 1,
+        "saved": True,
+        "kept": True,
+        "seq": 2,
+    }
     state = client.get(f"/api/q/{token}").json()
     assert state["answers"] == {"warmth_happy": 6}
+    assert state["seq"] == 2
     assert state["status"] == "open" and state["points"] == 7 and state["n_items"] == 11
     html = client.get(f"/q/{token}").text
     assert 'name="warmth_happy" value="6" required checked' in html

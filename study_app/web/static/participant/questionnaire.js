@@ -1,5 +1,8 @@
 // Participant questionnaire: save each answer the moment it is chosen, queue answers in
 // localStorage while offline and send them when the connection is back, submit once.
+// The server decides which answer to an item is kept (the later one it receives); when that
+// is not the value this page sent (another device, or this page's late retry), the page shows
+// the kept value and says so.
 (function () {
   "use strict";
 
@@ -12,6 +15,7 @@
   var submitButton = document.getElementById("submit");
   var queueKey = "sq:queue:" + config.token;
   var startKey = "sq:start:" + config.token;
+  var clientKey = "sq:client:" + config.token;
   var RETRY_MS = 4000;
 
   function storageGet(key) {
@@ -34,9 +38,25 @@
   var queue = [];
   try { queue = JSON.parse(storageGet(queueKey) || "[]"); } catch (e) { queue = []; }
   if (!Array.isArray(queue)) { queue = []; }
-  var sequence = queue.reduce(function (max, entry) { return Math.max(max, entry.seq || 0); }, 0);
 
-  function saveQueue() { storageSet(queueKey, JSON.stringify(queue)); }
+  // This device's name and its own count of answers sent, kept with the queue: the server
+  // refuses to let a late retry of this page overwrite a newer answer of the same page.
+  var client = null;
+  try { client = JSON.parse(storageGet(clientKey) || "null"); } catch (e) { client = null; }
+  if (!client || typeof client.id !== "string" || typeof client.seq !== "number") {
+    var random = new Uint8Array(12);
+    window.crypto.getRandomValues(random);
+    client = { id: Array.prototype.map.call(random, function (b) {
+      return (b < 16 ? "0" : "") + b.toString(16); }).join(""), seq: 0 };
+  }
+  var sequence = queue.reduce(function (max, entry) { return Math.max(max, entry.seq || 0); },
+    client.seq);
+  var knownSeq = typeof config.seq === "number" ? config.seq : 0;
+
+  function saveQueue() {
+    storageSet(queueKey, JSON.stringify(queue));
+    storageSet(clientKey, JSON.stringify({ id: client.id, seq: sequence }));
+  }
 
   function setStatus(kind, detail) {
     statusEl.className = "status status-" + kind;
@@ -45,6 +65,7 @@
     else if (kind === "offline") { statusEl.textContent = text.offline; }
     else if (kind === "sending") { statusEl.textContent = text.sending; }
     else if (kind === "error") { statusEl.textContent = text.error.replace("{msg}", detail || ""); }
+    else if (kind === "replaced") { statusEl.textContent = text.replaced; }
     else { statusEl.textContent = ""; }
   }
 
@@ -66,6 +87,38 @@
     if (radio) { radio.checked = true; }
   });
   updateProgress();
+
+  // Show the value the server kept for an item (and mark it) when it differs from this page's.
+  function showKept(itemId, value) {
+    if (answers[itemId] === value) { return false; }
+    answers[itemId] = value;
+    var radio = radioFor(itemId, value);
+    if (radio) { radio.checked = true; }
+    var fieldset = document.getElementById("item-" + itemId);
+    if (fieldset) { fieldset.classList.add("is-replaced"); }
+    return true;
+  }
+
+  // Take the server's answers (another device may have answered meanwhile); queued answers of
+  // this page are still to be sent and stay as they are.
+  function refreshFromServer() {
+    return window.fetch(config.stateUrl, { headers: { "Accept": "application/json" },
+      credentials: "same-origin", cache: "no-store" }).then(function (response) {
+      if (!response.ok) { return undefined; }
+      return response.json().then(function (state) {
+        if (state.status !== "open") { window.location.reload(); return; }
+        var pending = {};
+        queue.forEach(function (entry) { pending[entry.item_id] = true; });
+        var replaced = false;
+        Object.keys(state.answers).forEach(function (id) {
+          if (!pending[id] && showKept(id, state.answers[id])) { replaced = true; }
+        });
+        knownSeq = Math.max(knownSeq, state.seq || 0);
+        updateProgress();
+        if (replaced) { setStatus("replaced"); }
+      });
+    }, function () { return undefined; });
+  }
 
   var flushing = false;
   var pendingSubmit = false;
@@ -103,7 +156,8 @@
     setStatus("saving");
     var entry = queue[0];
     return postJson(config.answerUrl, {
-      item_id: entry.item_id, value: entry.value, elapsed_ms: entry.elapsed_ms, token: config.token
+      item_id: entry.item_id, value: entry.value, elapsed_ms: entry.elapsed_ms, token: config.token,
+      client_id: client.id, client_seq: entry.seq
     }).then(function (response) {
       if (response.status >= 500) { throw new Error("server " + response.status); }
       queue = queue.filter(function (e) { return e.seq !== entry.seq; });
@@ -117,10 +171,21 @@
       if (!response.ok) {
         return detailOf(response).then(function (detail) { setStatus("error", detail); });
       }
-      if (queue.length > 0) { return flush(); }
-      setStatus("saved");
-      if (pendingSubmit) { return doSubmit(); }
-      return undefined;
+      return response.json().then(function (saved) {
+        var stillQueued = queue.some(function (e) { return e.item_id === saved.item_id; });
+        var replaced = !saved.kept && !stillQueued && showKept(saved.item_id, saved.value);
+        // Answers numbered between ours and the last we knew came from another device.
+        var otherDevice = saved.seq > knownSeq + 1;
+        knownSeq = Math.max(knownSeq, saved.seq);
+        if (queue.length > 0) { return flush(); }
+        if (replaced) { setStatus("replaced"); updateProgress(); }
+        else { setStatus("saved"); }
+        var refreshed = otherDevice ? refreshFromServer() : Promise.resolve();
+        return refreshed.then(function () {
+          if (pendingSubmit) { return doSubmit(); }
+          return undefined;
+        });
+      }, function () { setStatus("saved"); return undefined; });
     }).catch(function () {
       flushing = false;
       setStatus("offline");
@@ -141,7 +206,7 @@
     var value = parseInt(input.value, 10);
     answers[input.name] = value;
     var fieldset = document.getElementById("item-" + input.name);
-    if (fieldset) { fieldset.classList.remove("is-missing"); }
+    if (fieldset) { fieldset.classList.remove("is-missing", "is-replaced"); }
     updateProgress();
     if (!missingEl.hidden) {
       var left = unanswered().length;
@@ -205,5 +270,8 @@
   });
 
   window.addEventListener("online", function () { flush(); });
+  document.addEventListener("visibilitychange", function () {
+    if (document.visibilityState === "visible" && queue.length === 0) { refreshFromServer(); }
+  });
   if (queue.length > 0) { flush(); }
 })();
