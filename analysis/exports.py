@@ -29,6 +29,7 @@ from typing import Any
 import pandas as pd
 
 from analysis.dataset import StudyDataset, condition_label
+from analysis.spreadsheet_safe import safe_table
 
 SPSS_NAME_MAX_BYTES = 64
 
@@ -176,7 +177,7 @@ def export_dataset(dataset: StudyDataset, out_dir: str | Path) -> dict[str, Path
 
     def csv(name: str, table: pd.DataFrame) -> None:
         path = out / name
-        table.to_csv(path, index=False)
+        safe_table(table).to_csv(path, index=False)  # no cell a spreadsheet runs as formula
         written[name] = path
 
     csv("scores_long.csv", dataset.scores)

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from datetime import UTC, datetime
 from functools import lru_cache
 from typing import Any
 
 from fastapi import Request
-from sqlalchemy import event
+from sqlalchemy import DateTime, event
 from sqlalchemy.engine import Engine
-from sqlmodel import Session, create_engine
+from sqlmodel import Session, SQLModel, create_engine
 
 from study_app.settings import get_settings
 
@@ -22,6 +23,20 @@ def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cursor.execute("PRAGMA foreign_keys=ON")
     cursor.execute("PRAGMA busy_timeout=5000")
     cursor.close()
+
+
+def _utc_on_load(target: Any, *_args: Any) -> None:
+    # SQLite keeps no time zone: a timezone-aware column comes back naive. Every time is stored
+    # in UTC, so say so on load; the API then writes "...+00:00" as its OpenAPI spec promises.
+    for column in target.__table__.columns:
+        if isinstance(column.type, DateTime) and column.type.timezone:
+            value = target.__dict__.get(column.key)
+            if isinstance(value, datetime) and value.tzinfo is None:
+                target.__dict__[column.key] = value.replace(tzinfo=UTC)
+
+
+event.listen(SQLModel, "load", _utc_on_load, propagate=True)
+event.listen(SQLModel, "refresh", _utc_on_load, propagate=True)
 
 
 def make_engine(database_url: str, *, echo: bool = False) -> Engine:

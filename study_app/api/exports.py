@@ -22,7 +22,11 @@ from study_app.api.deps import DbDep, StudyDep
 router = APIRouter(prefix="/api", tags=["exports"])
 
 
-@router.get("/exports.zip")
+@router.get(
+    "/exports.zip",
+    response_class=Response,
+    responses={200: {"content": {"application/zip": {}}, "description": "the exports, zipped"}},
+)
 def download_exports(request: Request, db: DbDep, study: StudyDep, _user: ApiUser) -> Response:
     """Every export of the current study, zipped."""
     if is_blind(request):

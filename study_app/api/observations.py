@@ -18,6 +18,7 @@ from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import PlainTextResponse, Response
 from pydantic import BaseModel, ConfigDict, Field
 
+from analysis.spreadsheet_safe import safe_cell
 from study_app.api.auth import ApiExperimenter, ApiUser
 from study_app.api.deps import DbDep, StudyDep
 from study_app.models import ObservedCrossing
@@ -115,7 +116,11 @@ def delete_observation(
     return Response(status_code=204)
 
 
-@router.get("/table1", response_model=Table1Out)
+@router.get(
+    "/table1",
+    response_model=Table1Out,
+    responses={200: {"content": {"text/csv": {}, "text/markdown": {}}}},
+)
 def get_table1(
     db: DbDep,
     study: StudyDep,
@@ -132,7 +137,7 @@ def get_table1(
         writer = csv.DictWriter(buffer, fieldnames=["pattern", "clerk", "customer", "total"])
         writer.writeheader()
         for row in table.as_rows():
-            writer.writerow({k: row[k] for k in ("pattern", "clerk", "customer", "total")})
+            writer.writerow({k: safe_cell(row[k]) for k in ("pattern", "clerk", "customer", "total")})
         return Response(
             buffer.getvalue(),
             media_type="text/csv",

@@ -6,7 +6,7 @@ from sqlmodel import Session, col, select
 
 from study_app.conditions import next_slot, order_balance
 from study_app.models import Participant, Study, StudySession, Task, utcnow
-from study_app.services import audit
+from study_app.services import audit, codes
 from study_app.services.studies import design_of, protocol_of
 
 
@@ -44,15 +44,17 @@ def enrol(
     actor: str = "system",
 ) -> Participant:
     """Enrol a participant, give them the next free order, create their sessions and tasks."""
-    code = code.strip()
-    if not code:
-        raise ParticipantError("a participant needs a code")
+    try:
+        code = codes.normalise_code(code)  # NFKC, no invisible/control/bidi characters
+    except codes.CodeError as error:
+        raise ParticipantError(str(error)) from error
     if age is not None and not 0 <= age <= 130:
         raise ParticipantError(f"age must be between 0 and 130, got {age}")
     assert study.id is not None
     existing = list_participants(db=db, study_id=study.id)
-    if any(p.code == code for p in existing):
-        raise DuplicateCodeError(f"participant code '{code}' is already used in this study")
+    if (twin := codes.lookalike_of(code, (p.code for p in existing))) is not None:
+        same = "is already used" if twin == code else f"looks like '{twin}', already used"
+        raise DuplicateCodeError(f"participant code '{code}' {same} in this study")
     design = design_of(study)
     protocol = protocol_of(study)
     slot = next_slot(p.order_slot for p in existing if p.status != "excluded")
