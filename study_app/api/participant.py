@@ -501,7 +501,11 @@ def get_link(
     return _link_out(db, response, request, settings)
 
 
-@experimenter_router.get("/sessions/{session_id}/questionnaire/qr.svg")
+@experimenter_router.get(
+    "/sessions/{session_id}/questionnaire/qr.svg",
+    response_class=Response,
+    responses={200: {"content": {"image/svg+xml": {}}, "description": "the QR code"}},
+)
 def get_qr(
     session_id: int, request: Request, db: DbDep, settings: SettingsDep, _user: ApiUser
 ) -> Response:
