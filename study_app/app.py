@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -12,12 +14,15 @@ from fastapi.staticfiles import StaticFiles
 from study_app import __version__
 from study_app.api import api_router
 from study_app.api.auth import install_sessions
+from study_app.api.errors import install_error_handlers
 from study_app.db import make_engine
 from study_app.robot.link.interface import RobotClient
 from study_app.services.robot_link import RobotLink, build_robot_client
 from study_app.settings import Settings, get_settings
 
 WEB_DIR = Path(__file__).resolve().parent / "web"
+SHUTDOWN_ROBOT_TIMEOUT_S = 1.5
+logger = logging.getLogger(__name__)
 
 
 def create_app(
@@ -28,16 +33,24 @@ def create_app(
     ``robot_client`` replaces the robot the settings name (tests: a simulator in fast mode).
     """
     settings = settings or get_settings()
-    engine = make_engine(settings.database_url)
+    engine = make_engine(settings.database_url, pool_size=settings.db_pool_size)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         client = robot_client or build_robot_client(settings=settings, engine=engine)
         app.state.robot_link = RobotLink(client=client, engine=engine)
         await app.state.robot_link.start()
-        yield
-        await app.state.robot_link.close()
-        engine.dispose()
+        try:
+            yield
+        finally:
+            # SIGTERM: uvicorn has already cancelled the requests still open after its
+            # graceful timeout (long polls, live sockets); the robot link's own tasks stop
+            # here, bounded, so a robot that does not answer cannot hold the shutdown.
+            try:
+                await asyncio.wait_for(app.state.robot_link.close(), SHUTDOWN_ROBOT_TIMEOUT_S)
+            except TimeoutError:
+                logger.warning("the robot link did not close within %s s", SHUTDOWN_ROBOT_TIMEOUT_S)
+            engine.dispose()
 
     app = FastAPI(
         title="study-app",
@@ -48,6 +61,7 @@ def create_app(
     app.state.settings = settings
     app.state.engine = engine
     install_sessions(app, settings)
+    install_error_handlers(app)
     app.mount("/static", StaticFiles(directory=WEB_DIR / "static"), name="static")
     app.include_router(api_router)
     return app

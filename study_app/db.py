@@ -24,13 +24,38 @@ def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cursor.close()
 
 
-def make_engine(database_url: str, *, echo: bool = False) -> Engine:
-    """An engine for ``database_url`` (SQLite in WAL mode with foreign keys on, or PostgreSQL)."""
+# Requests run in anyio's worker threads (40 by default): a pool smaller than that makes threads
+# queue on each other's connections (the pool timeout, 30 s by default, froze the server under
+# load). ``pool_size`` stay open; up to ``max_overflow`` more are opened under load and closed
+# again when returned. A request that still finds no connection within ``POOL_TIMEOUT_S`` fails
+# with 503 (``study_app.api.errors``) instead of hanging the tablet.
+DEFAULT_POOL_SIZE = 20
+DEFAULT_MAX_OVERFLOW = 20
+POOL_TIMEOUT_S = 10.0
+
+
+def make_engine(
+    database_url: str,
+    *,
+    echo: bool = False,
+    pool_size: int = DEFAULT_POOL_SIZE,
+    max_overflow: int = DEFAULT_MAX_OVERFLOW,
+) -> Engine:
+    """An engine for ``database_url`` (SQLite in WAL mode with foreign keys on, or PostgreSQL).
+
+    PostgreSQL connections are checked before use (``pool_pre_ping``), so a restarted server
+    costs the requests in flight a 503 and the next ones find fresh connections.
+    """
+    pool = {"pool_size": pool_size, "max_overflow": max_overflow, "pool_timeout": POOL_TIMEOUT_S}
     if database_url.startswith("sqlite"):
-        engine = create_engine(database_url, echo=echo, connect_args={"check_same_thread": False})
+        if ":memory:" in database_url or database_url in ("sqlite://", "sqlite:///"):
+            pool = {}  # one shared in-memory connection: SQLAlchemy's own pool choice
+        engine = create_engine(
+            database_url, echo=echo, connect_args={"check_same_thread": False}, **pool
+        )
         event.listen(engine, "connect", _sqlite_pragmas)
         return engine
-    return create_engine(database_url, echo=echo, pool_pre_ping=True)
+    return create_engine(database_url, echo=echo, pool_pre_ping=True, **pool)
 
 
 @lru_cache

@@ -5,6 +5,8 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
+from typing import Literal
+
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
@@ -41,6 +43,28 @@ class Settings(BaseSettings):
             "hide the conditions from every experimenter (double-blind study); the dashboard's "
             "per-login switch can then not turn it off"
         ),
+    )
+    robot_speed: Literal["realtime", "fast"] = Field(
+        "realtime",
+        description=(
+            "the in-process simulated robot: 'realtime' (10 Hz wall clock, for the live view) "
+            "or 'fast' (as fast as the CPU allows, for demos and load tests)"
+        ),
+    )
+    workers: int = Field(
+        1,
+        ge=1,
+        le=32,
+        description=(
+            "uvicorn worker processes of 'study-app serve'; more than one needs PostgreSQL "
+            "and a remote robot (STUDY_APP_ROBOT_URL), see docs/architecture.md"
+        ),
+    )
+    db_pool_size: int = Field(
+        20,
+        ge=1,
+        le=200,
+        description="database connections each worker keeps open (PostgreSQL; SQLite too)",
     )
     host: str = "127.0.0.1"
     port: int = 8000

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import typer
 
 from study_app.cli._common import fail
+
+GRACEFUL_SHUTDOWN_S = 3
 
 
 def serve(
@@ -16,6 +19,12 @@ def serve(
         None, "--protocol", help="Protocol to load if the database has no study yet."
     ),
     reload: bool = typer.Option(False, help="Restart on code changes (development)."),
+    workers: int | None = typer.Option(
+        None,
+        min=1,
+        max=32,
+        help="Worker processes (default STUDY_APP_WORKERS or 1); see README 'Several workers'.",
+    ),
 ) -> None:
     """Migrate the database, load the study protocol and serve the app.
 
@@ -37,12 +46,21 @@ def serve(
         )
     except (ProtocolError, StudyConflictError) as exc:
         fail(str(exc))
+    n_workers = workers or settings.workers
+    if n_workers > 1 and reload:
+        fail("--reload runs one process; drop --workers or --reload", code=2)
+    # The workers read the same STUDY_APP_* environment; they must know they are several.
+    os.environ["STUDY_APP_WORKERS"] = str(n_workers)
     uvicorn.run(
         "study_app.app:create_app",
         factory=True,
         host=host or settings.host,
         port=port or settings.port,
         reload=reload,
+        workers=n_workers if n_workers > 1 else None,
+        # SIGTERM: stop accepting, let requests finish for this long, then cancel what is
+        # still open (long polls, live-view sockets) so the process ends within 5 s.
+        timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
     )
 
 

@@ -322,5 +322,6 @@ def build_robot_client(*, settings: Any, engine: Engine, realtime: bool = True) 
         robot_url=settings.robot_url,
         world=load_world(robot.map),
         params=params,
-        realtime=realtime,
+        # STUDY_APP_ROBOT_SPEED=fast: the simulator as fast as the CPU allows (demos, load).
+        realtime=realtime and getattr(settings, "robot_speed", "realtime") != "fast",
     )
