@@ -227,12 +227,23 @@ def find_by_token(*, db: Session, token: str) -> QuestionnaireResponse:
     """The response a token opens. Unknown and withdrawn tokens raise the same error."""
     if not token or len(token) > 64:
         raise QuestionnaireNotFoundError("questionnaire not found")
-    response = db.exec(
-        select(QuestionnaireResponse).where(QuestionnaireResponse.token == token)
+    from study_app.models import Study
+
+    # One round trip for the response, its session, participant and study: every answer starts
+    # here, and the later look-ups (``_context``, ``plan_of``) then come from the session's
+    # identity map instead of three more queries (issue 11's load benchmark).
+    row = db.exec(
+        select(QuestionnaireResponse, StudySession, Participant, Study)
+        .join(StudySession, col(StudySession.id) == QuestionnaireResponse.session_id)
+        .join(Participant, col(Participant.id) == StudySession.participant_id)
+        .join(Study, col(Study.id) == Participant.study_id)
+        .where(QuestionnaireResponse.token == token)
     ).first()
-    if response is None or not secrets.compare_digest(response.token, token):
+    if row is None or not secrets.compare_digest(row[0].token, token):
         raise QuestionnaireNotFoundError("questionnaire not found")
-    session, participant = _context(db, response)
+    response, session, participant, study = row
+    # The identity map holds objects weakly: keep these alive for the request's session.
+    db.info.setdefault("questionnaire_context", []).append((session, participant, study))
     if session.status == "aborted" or participant.status == "excluded":
         raise QuestionnaireNotFoundError("questionnaire not found")
     return response

@@ -1,0 +1,547 @@
+"""Load benchmark of the participants' questionnaire (issue 11): N tablets at once.
+
+Each simulated tablet (asyncio + httpx, one connection each) opens its questionnaire page and
+its state, answers every item, changes two answers, and submits - as the page does, resending a
+request that got 503 or no answer. The app runs as ``study-app serve --workers 2`` (uvicorn) on
+SQLite (WAL) and on PostgreSQL. Then the database is checked against what the server
+acknowledged: every acknowledged answer is there with its last acknowledged value, none twice,
+every acknowledged submit stored.
+
+In the same run a bare FastAPI endpoint doing the same write (look the answer row up, insert or
+update it, commit; same engine settings, same uvicorn, same workers) takes the same number of
+answer posts from the same number of clients; the goal is that the app's answer throughput is at
+least 0.70 of the bare one's.
+
+Run: ``.venv/bin/python benchmarks/load_answers.py [--tablets 200] [--workers 2]
+[--databases sqlite,postgresql] [--json]``. PostgreSQL comes from
+``STUDY_APP_TEST_POSTGRES_URL`` (``eval "$(scripts/start-postgres.sh)"``); a scratch database is
+made and dropped. The load generator shares the machine's cores with the server: figures are
+for this machine, client included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import os
+import random
+import shutil
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from collections import defaultdict
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+RATIO_GOAL = 0.70
+CHANGED_PER_TABLET = 2
+MAX_ATTEMPTS = 8
+RETRY_PAUSE_S = 0.25
+REQUEST_TIMEOUT_S = 60.0
+SECRET_KEY = "load-benchmark-secret-key-0123456789abcdef0123456789abcdef"
+
+
+# ----------------------------------------------------------------------------- databases
+
+
+@contextlib.contextmanager
+def scratch_database(kind: str, directory: Path) -> Iterator[str]:
+    """A fresh, migrated database with the paper's study (dropped afterwards on PostgreSQL)."""
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.engine import make_url
+
+    from study_app.services.bootstrap import prepare_database
+    from study_app.settings import DEFAULT_PROTOCOL_PATH
+
+    if kind == "sqlite":
+        url = f"sqlite:///{directory / f'load-{uuid.uuid4().hex[:8]}.db'}"
+        prepare_database(database_url=url, protocol_path=DEFAULT_PROTOCOL_PATH)
+        yield url
+        return
+    admin_url = os.environ.get("STUDY_APP_TEST_POSTGRES_URL")
+    if not admin_url:
+        raise SystemExit(
+            "STUDY_APP_TEST_POSTGRES_URL is not set: eval $(scripts/start-postgres.sh)"
+        )
+    name = f"study_load_{uuid.uuid4().hex[:10]}"
+    admin = create_engine(admin_url, isolation_level="AUTOCOMMIT")
+    with admin.connect() as connection:
+        connection.execute(text(f'CREATE DATABASE "{name}"'))
+    url = make_url(admin_url).set(database=name).render_as_string(hide_password=False)
+    try:
+        prepare_database(database_url=url, protocol_path=DEFAULT_PROTOCOL_PATH)
+        yield url
+    finally:
+        with admin.connect() as connection:
+            connection.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+        admin.dispose()
+
+
+@dataclass(frozen=True)
+class Questionnaire:
+    token: str
+    response_id: int
+    item_ids: tuple[str, ...]
+
+
+def seed_questionnaires(database_url: str, n: int) -> list[Questionnaire]:
+    """``n`` participants, each with the questionnaire link of their first session."""
+    from sqlmodel import Session
+
+    from study_app.db import make_engine
+    from study_app.services import participants
+    from study_app.services import questionnaire as service
+    from study_app.services.studies import current_study
+
+    engine = make_engine(database_url)
+    out = []
+    with Session(engine) as db:
+        study = current_study(db=db)
+        assert study is not None
+        for k in range(n):
+            participant = participants.enrol(db=db, study=study, code=f"L{k + 1:04d}")
+            first = participants.sessions_of(db=db, participant_id=participant.id or 0)[0]
+            response = service.create_link(db=db, session_id=first.id or 0, seed=k)
+            plan = service.plan_of(db=db, response=response)
+            assert response.id is not None
+            out.append(Questionnaire(response.token, response.id, tuple(i.id for i in plan.items)))
+        db.commit()
+    engine.dispose()
+    return out
+
+
+# ----------------------------------------------------------------------------- servers
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+@contextlib.contextmanager
+def server(command: list[str], env: dict[str, str], log_path: Path) -> Iterator[str]:
+    """Run ``command`` (which must take ``--port``) until /healthz answers; its base URL."""
+    port = _free_port()
+    full_env = {k: v for k, v in os.environ.items() if not k.startswith("STUDY_APP_")}
+    full_env.update(env, PYTHONPATH=str(ROOT))
+    with log_path.open("ab") as log:
+        process = subprocess.Popen(
+            [*command, "--port", str(port)],
+            cwd=log_path.parent,
+            env=full_env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 90
+        while True:
+            if process.poll() is not None or time.monotonic() > deadline:
+                raise SystemExit(f"server did not start, see {log_path}")
+            with contextlib.suppress(httpx.HTTPError):
+                if httpx.get(url + "/healthz", timeout=2).status_code == 200:
+                    break
+            time.sleep(0.3)
+        yield url
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGTERM)
+        try:
+            process.wait(15)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(5)
+
+
+def app_server(
+    database_url: str, workers: int, log_dir: Path
+) -> contextlib.AbstractContextManager[str]:
+    command = [sys.executable, "-m", "study_app.cli.main", "serve", "--workers", str(workers)]
+    env = {
+        "STUDY_APP_DATABASE_URL": database_url,
+        "STUDY_APP_SECRET_KEY": SECRET_KEY,
+        "STUDY_APP_ROBOT_SPEED": "fast",
+    }
+    return server(command, env, log_dir / "app.log")
+
+
+def bare_server(
+    database_url: str, workers: int, log_dir: Path
+) -> contextlib.AbstractContextManager[str]:
+    command = [
+        sys.executable, "-m", "uvicorn", "benchmarks.load_answers:bare_app", "--factory",
+        "--workers", str(workers), "--log-level", "warning", "--no-access-log",
+    ]  # fmt: skip
+    return server(command, {"BENCH_BARE_DATABASE_URL": database_url}, log_dir / "bare.log")
+
+
+def bare_app() -> Any:
+    """The reference: FastAPI doing only the answer write, on the same engine settings."""
+    from fastapi import FastAPI, Request
+    from sqlmodel import Session, select
+
+    from study_app.db import make_engine
+    from study_app.models import ItemAnswer
+
+    engine = make_engine(os.environ["BENCH_BARE_DATABASE_URL"])
+    app = FastAPI()
+
+    @app.get("/healthz")
+    def healthz() -> dict[str, str]:
+        return {"status": "ok"}
+
+    @app.post("/bare/{response_id}/answers")
+    async def answer(response_id: int, request: Request) -> dict[str, Any]:
+        body = await request.json()
+        return await _in_thread(response_id, body)
+
+    async def _in_thread(response_id: int, body: dict[str, Any]) -> dict[str, Any]:
+        from starlette.concurrency import run_in_threadpool
+
+        return await run_in_threadpool(write, response_id, body)
+
+    def write(response_id: int, body: dict[str, Any]) -> dict[str, Any]:
+        with Session(engine) as db:
+            row = db.exec(
+                select(ItemAnswer).where(
+                    ItemAnswer.response_id == response_id, ItemAnswer.item_id == body["item_id"]
+                )
+            ).first()
+            if row is None:
+                row = ItemAnswer(
+                    response_id=response_id,
+                    instrument_id="bare",
+                    subscale_id="bare",
+                    item_id=body["item_id"],
+                    value=body["value"],
+                    elapsed_ms=body.get("elapsed_ms"),
+                )
+            else:
+                row.value = body["value"]
+                row.changes += 1
+            db.add(row)
+            db.commit()
+            return {"item_id": row.item_id, "value": row.value}
+
+    return app
+
+
+# ----------------------------------------------------------------------------- tablets
+
+
+@dataclass
+class Run:
+    """What the clients saw."""
+
+    latencies_s: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    statuses: dict[str, dict[int | str, int]] = field(
+        default_factory=lambda: defaultdict(lambda: defaultdict(int))
+    )
+    retries: int = 0
+    failures: list[str] = field(default_factory=list)
+    acked: dict[tuple[int, str], int] = field(default_factory=dict)
+    submitted: set[int] = field(default_factory=set)
+    wall_s: float = 0.0
+    answer_phase_s: float = 0.0
+    answer_posts: int = 0
+    answers_from: float = 0.0
+    last_answer_at: float = 0.0
+    opened: int = 0
+
+    @property
+    def requests(self) -> int:
+        return sum(len(v) for v in self.latencies_s.values())
+
+
+async def _request(
+    client: httpx.AsyncClient, run: Run, kind: str, method: str, url: str, **kwargs: Any
+) -> httpx.Response | None:
+    """One request as the page sends it: resent after a 503 or a dropped connection."""
+    for attempt in range(MAX_ATTEMPTS):
+        started = time.perf_counter()
+        try:
+            response = await client.request(method, url, **kwargs)
+        except httpx.HTTPError as error:
+            run.statuses[kind][type(error).__name__] += 1
+        else:
+            run.latencies_s[kind].append(time.perf_counter() - started)
+            run.statuses[kind][response.status_code] += 1
+            if response.status_code != 503:
+                return response
+        if attempt < MAX_ATTEMPTS - 1:
+            run.retries += 1
+            await asyncio.sleep(RETRY_PAUSE_S * (attempt + 1))
+    run.failures.append(f"{kind} {url}: no answer after {MAX_ATTEMPTS} attempts")
+    return None
+
+
+async def _post_answer(
+    client: httpx.AsyncClient, run: Run, url: str, key: tuple[int, str], body: dict[str, Any]
+) -> None:
+    run.answer_posts += 1
+    response = await _request(client, run, "answer", "POST", url, json=body)
+    if response is None:
+        return
+    run.last_answer_at = max(run.last_answer_at, time.perf_counter())
+    if response.status_code == 200:
+        run.acked[key] = int(response.json()["value"])
+    else:
+        run.failures.append(f"answer {key}: {response.status_code} {response.text[:120]}")
+
+
+async def tablet(
+    client: httpx.AsyncClient,
+    run: Run,
+    questionnaire: Questionnaire,
+    all_open: asyncio.Event,
+    n_tablets: int,
+    rng: random.Random,
+    *,
+    bare: bool,
+) -> None:
+    token, response_id = questionnaire.token, questionnaire.response_id
+    if not bare:
+        await _request(client, run, "page", "GET", f"/q/{token}")
+        await _request(client, run, "state", "GET", f"/api/q/{token}")
+    run.opened += 1
+    if run.opened == n_tablets:  # the last page open starts the timed answer phase
+        run.answers_from = time.perf_counter()
+        all_open.set()
+    await all_open.wait()
+    answer_url = f"/bare/{response_id}/answers" if bare else f"/api/q/{token}/answers"
+    elapsed_ms = 1000
+    values: dict[str, int] = {}
+    for item_id in questionnaire.item_ids:
+        elapsed_ms += rng.randint(800, 4000)
+        values[item_id] = rng.randint(1, 7)
+        body = {"item_id": item_id, "value": values[item_id], "elapsed_ms": elapsed_ms}
+        await _post_answer(client, run, answer_url, (response_id, item_id), body)
+    for item_id in rng.sample(questionnaire.item_ids, CHANGED_PER_TABLET):
+        elapsed_ms += rng.randint(800, 4000)
+        values[item_id] = values[item_id] % 7 + 1  # always a different value
+        body = {"item_id": item_id, "value": values[item_id], "elapsed_ms": elapsed_ms}
+        await _post_answer(client, run, answer_url, (response_id, item_id), body)
+    if not bare:
+        response = await _request(client, run, "submit", "POST", f"/api/q/{token}/submit", json={})
+        if response is not None and response.status_code == 200:
+            run.submitted.add(response_id)
+        elif response is not None:
+            run.failures.append(f"submit {response_id}: {response.status_code}")
+
+
+async def drive(
+    base_url: str, questionnaires: list[Questionnaire], *, bare: bool, seed: int
+) -> Run:
+    """All tablets at once; the answer phase is timed from the moment every page is open."""
+    run = Run()
+    n = len(questionnaires)
+    limits = httpx.Limits(max_connections=n, max_keepalive_connections=n)
+    timeout = httpx.Timeout(REQUEST_TIMEOUT_S)
+    all_open = asyncio.Event()
+    async with httpx.AsyncClient(base_url=base_url, limits=limits, timeout=timeout) as client:
+        started = time.perf_counter()
+        await asyncio.gather(
+            *(
+                tablet(client, run, q, all_open, n, random.Random(seed + k), bare=bare)
+                for k, q in enumerate(questionnaires)
+            )
+        )
+        run.wall_s = time.perf_counter() - started
+    run.answer_phase_s = max(1e-9, run.last_answer_at - run.answers_from)
+    return run
+
+
+# ----------------------------------------------------------------------------- checks
+
+
+def check_database(
+    database_url: str, questionnaires: list[Questionnaire], run: Run
+) -> dict[str, int]:
+    """Compare the stored answers with what the server acknowledged."""
+    from sqlalchemy import func
+    from sqlmodel import Session, col, select
+
+    from study_app.db import make_engine
+    from study_app.models import ItemAnswer, QuestionnaireResponse
+
+    ids = [q.response_id for q in questionnaires]
+    engine = make_engine(database_url)
+    with Session(engine) as db:
+        rows = list(db.exec(select(ItemAnswer).where(col(ItemAnswer.response_id).in_(ids))))
+        per_key = db.exec(
+            select(ItemAnswer.response_id, ItemAnswer.item_id, func.count())
+            .where(col(ItemAnswer.response_id).in_(ids))
+            .group_by(col(ItemAnswer.response_id), col(ItemAnswer.item_id))
+        ).all()
+        statuses = dict(
+            db.exec(
+                select(QuestionnaireResponse.id, QuestionnaireResponse.status).where(
+                    col(QuestionnaireResponse.id).in_(ids)
+                )
+            ).all()
+        )
+    engine.dispose()
+    stored = {(r.response_id, r.item_id): r.value for r in rows}
+    lost = sum(1 for key in run.acked if key not in stored)
+    wrong = sum(1 for key, value in run.acked.items() if key in stored and stored[key] != value)
+    duplicated = sum(int(n) - 1 for _r, _i, n in per_key if int(n) > 1)
+    unacked_stored = sum(1 for key in stored if key not in run.acked)
+    submit_lost = sum(1 for rid in run.submitted if statuses.get(rid) != "submitted")
+    return {
+        "acknowledged": len(run.acked),
+        "stored": len(stored),
+        "lost": lost,
+        "wrong_value": wrong,
+        "duplicated": duplicated,
+        "stored_not_acknowledged": unacked_stored,
+        "submits_acknowledged": len(run.submitted),
+        "submits_lost": submit_lost,
+    }
+
+
+def _percentiles_ms(values: list[float]) -> dict[str, float]:
+    if not values:
+        return {"p50": float("nan"), "p95": float("nan"), "p99": float("nan")}
+    cuts = (
+        statistics.quantiles(values, n=100, method="inclusive") if len(values) > 1 else values * 99
+    )
+    return {
+        "p50": round(cuts[49] * 1000, 1),
+        "p95": round(cuts[94] * 1000, 1),
+        "p99": round(cuts[98] * 1000, 1),
+    }
+
+
+def summarize(run: Run) -> dict[str, Any]:
+    every = [t for values in run.latencies_s.values() for t in values]
+    return {
+        "requests": run.requests,
+        "wall_s": round(run.wall_s, 2),
+        "req_per_s": round(run.requests / run.wall_s, 1),
+        "answer_posts": run.answer_posts,
+        "answer_phase_s": round(run.answer_phase_s, 2),
+        "answers_per_s": round(run.answer_posts / run.answer_phase_s, 1),
+        "latency_ms": _percentiles_ms(every),
+        "latency_ms_by_kind": {k: _percentiles_ms(v) for k, v in sorted(run.latencies_s.items())},
+        "statuses": {k: {str(s): n for s, n in v.items()} for k, v in run.statuses.items()},
+        "retries": run.retries,
+        "failures": run.failures[:10],
+        "n_failures": len(run.failures),
+    }
+
+
+# ----------------------------------------------------------------------------- main
+
+
+def bench_database(
+    kind: str, *, tablets: int, workers: int, work: Path, seed: int
+) -> dict[str, Any]:
+    with scratch_database(kind, work) as url:
+        questionnaires = seed_questionnaires(url, tablets)
+        with app_server(url, workers, work) as base_url:
+            app_run = asyncio.run(drive(base_url, questionnaires, bare=False, seed=seed))
+        check = check_database(url, questionnaires, app_run)
+    with scratch_database(kind, work) as bare_url:
+        bare_questionnaires = seed_questionnaires(bare_url, tablets)
+        with bare_server(bare_url, workers, work) as base_url:
+            bare_run = asyncio.run(drive(base_url, bare_questionnaires, bare=True, seed=seed))
+        bare_check = check_database(bare_url, bare_questionnaires, bare_run)
+    app, bare = summarize(app_run), summarize(bare_run)
+    ratio = app["answers_per_s"] / bare["answers_per_s"]
+    return {
+        "database": kind,
+        "tablets": tablets,
+        "workers": workers,
+        "app": app,
+        "database_check": check,
+        "bare": bare,
+        "bare_database_check": bare_check,
+        "ratio_to_bare": round(ratio, 2),
+        "ratio_goal": RATIO_GOAL,
+        "ok": (
+            check["lost"] == check["duplicated"] == check["wrong_value"] == 0
+            and check["submits_lost"] == 0
+            and check["submits_acknowledged"] == tablets
+            and app["n_failures"] == 0
+        ),
+    }
+
+
+def _print(result: dict[str, Any]) -> None:
+    app, bare, check = result["app"], result["bare"], result["database_check"]
+    lat = app["latency_ms"]
+    print(
+        f"{result['database']:<10} {result['tablets']} tablets, {result['workers']} workers: "
+        f"{app['requests']} requests in {app['wall_s']} s = {app['req_per_s']} req/s; "
+        f"p50/p95/p99 {lat['p50']}/{lat['p95']}/{lat['p99']} ms; retries {app['retries']}"
+    )
+    for kind, cut in app["latency_ms_by_kind"].items():
+        print(f"    {kind:<7} p50/p95/p99 {cut['p50']}/{cut['p95']}/{cut['p99']} ms")
+    print(
+        f"    answers {app['answers_per_s']}/s vs bare insert {bare['answers_per_s']}/s "
+        f"(p50 {bare['latency_ms']['p50']} ms): ratio {result['ratio_to_bare']} "
+        f"(goal >= {RATIO_GOAL})"
+    )
+    print(
+        f"    database: {check['acknowledged']} answers acknowledged, {check['stored']} stored, "
+        f"lost {check['lost']}, wrong value {check['wrong_value']}, duplicated "
+        f"{check['duplicated']}; submits {check['submits_acknowledged']} acknowledged, "
+        f"{check['submits_lost']} lost"
+    )
+    if app["failures"]:
+        print("    failures:", *app["failures"], sep="\n      ")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tablets", type=int, default=200, help="simulated tablets (200)")
+    parser.add_argument("--workers", type=int, default=2, help="uvicorn workers (2)")
+    parser.add_argument(
+        "--databases", default="sqlite,postgresql", help="comma-separated: sqlite,postgresql"
+    )
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    args = parser.parse_args(argv)
+    kinds = [k.strip() for k in args.databases.split(",") if k.strip()]
+    bad = [k for k in kinds if k not in ("sqlite", "postgresql")]
+    if bad or args.tablets < 1 or args.workers < 1:
+        parser.error(f"bad --databases {bad} / --tablets / --workers")
+    work = Path(tempfile.mkdtemp(prefix="load-answers-"))
+    results = []
+    try:
+        for kind in kinds:
+            result = bench_database(
+                kind, tablets=args.tablets, workers=args.workers, work=work, seed=args.seed
+            )
+            results.append(result)
+            if not args.json:
+                _print(result)
+    finally:
+        if all(r["ok"] for r in results) and len(results) == len(kinds):
+            shutil.rmtree(work, ignore_errors=True)
+        elif not args.json:
+            print(f"server logs kept in {work}")
+    if args.json:
+        print(json.dumps({"results": results}, indent=2))
+    return 0 if all(r["ok"] for r in results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
