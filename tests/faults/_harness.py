@@ -148,3 +148,63 @@ def running(database_url: str, workdir: Path, **kwargs: Any) -> Iterator[Server]
     server = Server(database_url=database_url, workdir=workdir, **kwargs)
     with server:
         yield server
+
+
+def load_study(database_url: str) -> None:
+    """The paper's study in the database (what ``serve`` would load at its start)."""
+    from study_app.protocol import load_protocol
+    from study_app.services.studies import ensure_study
+    from study_app.settings import DEFAULT_PROTOCOL_PATH
+
+    engine = make_engine(database_url)
+    with Session(engine) as db:
+        ensure_study(db=db, loaded=load_protocol(DEFAULT_PROTOCOL_PATH))
+        db.commit()
+    engine.dispose()
+
+
+@dataclass(frozen=True)
+class Link:
+    """A participant's questionnaire link and the items it asks."""
+
+    token: str
+    response_id: int
+    item_ids: tuple[str, ...]
+
+
+def questionnaire_links(database_url: str, n: int, *, prefix: str = "Q") -> list[Link]:
+    """``n`` participants, each with the questionnaire link of their first session."""
+    from study_app.services import participants
+    from study_app.services import questionnaire as service
+    from study_app.services.studies import current_study
+
+    load_study(database_url)
+    engine = make_engine(database_url)
+    links = []
+    with Session(engine) as db:
+        study = current_study(db=db)
+        assert study is not None
+        for k in range(n):
+            participant = participants.enrol(db=db, study=study, code=f"{prefix}{k + 1:03d}")
+            first = participants.sessions_of(db=db, participant_id=participant.id or 0)[0]
+            response = service.create_link(db=db, session_id=first.id or 0, seed=k)
+            plan = service.plan_of(db=db, response=response)
+            assert response.id is not None
+            links.append(Link(response.token, response.id, tuple(i.id for i in plan.items)))
+        db.commit()
+    engine.dispose()
+    return links
+
+
+def stored_answers(database_url: str, response_ids: list[int]) -> dict[tuple[int, str], int]:
+    """(response id, item id) -> stored value."""
+    from sqlmodel import col, select
+
+    from study_app.models import ItemAnswer
+
+    engine = make_engine(database_url)
+    with Session(engine) as db:
+        rows = db.exec(select(ItemAnswer).where(col(ItemAnswer.response_id).in_(response_ids)))
+        out = {(r.response_id, r.item_id): r.value for r in rows}
+    engine.dispose()
+    return out
