@@ -30,6 +30,7 @@ def download_exports(request: Request, db: DbDep, study: StudyDep, _user: ApiUse
             status_code=403, detail="the exports name the conditions; switch blind mode off"
         )
     from analysis.exports import export_dataset
+    from study_app.services import manifest
     from study_app.services.dataset import load_study_dataset
 
     assert study.id is not None
@@ -37,9 +38,12 @@ def download_exports(request: Request, db: DbDep, study: StudyDep, _user: ApiUse
     buffer = io.BytesIO()
     with tempfile.TemporaryDirectory() as folder:
         written = export_dataset(dataset, folder)
+        # The zip carries its checksums and the protocol hash (SHA256SUMS, manifest.json).
+        manifest.write(Path(folder), kind="export", protocol_sha256=dataset.protocol_hash)
+        names = [*sorted(written), manifest.SUMS_NAME, manifest.MANIFEST_NAME]
         with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
-            for name, path in sorted(written.items()):
-                archive.write(Path(path), arcname=name)
+            for name in names:
+                archive.write(Path(folder) / name, arcname=name)
     stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M")
     return Response(
         buffer.getvalue(),

@@ -55,8 +55,12 @@ def export_command(
         database_url=database_url,
         study_id=study_id,
     )
+    from study_app.services import manifest
+
     try:
         written = export_dataset(dataset, out)
+        # Checksums and the protocol hash beside the files (SHA256SUMS, manifest.json).
+        manifest.write(out, kind="export", protocol_sha256=dataset.protocol_hash)
     except OSError as exc:
         fail(f"cannot write to {out}: {exc}", code=EXIT_FAILURE)
     if as_json:
