@@ -7,7 +7,7 @@ same mapping so a refused form shows the same sentence as the JSON API.
 A value that passed validation but that the database cannot hold (an id beyond 64 bits, a NUL
 character in a form field on PostgreSQL, a string that is not valid Unicode) is the client's
 problem: 422 naming it, never a 500 with a stack trace. A unique constraint that a concurrent
-request won is a 409.
+request won is a 409. A database outage is a 503 with Retry-After.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import logging
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+from sqlalchemy import exc as sa_exc
 from sqlalchemy.exc import DataError, IntegrityError, StatementError
 
 from study_app.services import participants
@@ -112,8 +113,41 @@ def _conflict(_request: Request, exc: Exception) -> JSONResponse:
     )
 
 
+# Database outages: 503 with Retry-After, never a 500 or a hang. A PostgreSQL server that
+# restarts, a connection dropped under a request, a pool with no free connection within its
+# timeout, or SQLite still locked after its busy timeout: the request in flight cannot be served,
+# but nothing half-written stays (its transaction is rolled back with its session) and the next
+# request gets a fresh connection (``pool_pre_ping``). The tablet's page keeps its answers
+# queued and sends them again; the dashboard shows the message.
+RETRY_AFTER_S = 2
+UNAVAILABLE_ERRORS: tuple[type[Exception], ...] = (
+    sa_exc.OperationalError,  # server gone, connection reset, SQLite "database is locked"
+    sa_exc.InterfaceError,  # the driver's connection was closed under us
+    sa_exc.TimeoutError,  # no pooled connection free within the pool timeout
+    sa_exc.DisconnectionError,
+)
+
+
+def _unavailable(request: Request, error: Exception) -> JSONResponse:
+    log.warning(
+        "database unavailable during %s %s: %s",
+        request.method,
+        request.url.path,
+        type(error).__name__,
+    )
+    return JSONResponse(
+        status_code=503,
+        content={
+            "detail": "the database is not reachable right now; nothing was saved by this "
+            f"request, try again in {RETRY_AFTER_S} s",
+            "error": type(error).__name__,
+        },
+        headers={"Retry-After": str(RETRY_AFTER_S)},
+    )
+
+
 def install_error_handlers(app: FastAPI) -> None:
-    """Map the domain errors to their statuses, and database refusals of client values to 4xx."""
+    """Domain errors to their statuses, refused client values to 4xx, database outages to 503."""
     for kind, _status in STATUS_OF:
         app.add_exception_handler(kind, _handle)
     app.add_exception_handler(DataError, _not_storable)
@@ -121,3 +155,6 @@ def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(UnicodeError, _not_storable)
     app.add_exception_handler(IntegrityError, _conflict)
     app.add_exception_handler(StatementError, _statement_error)
+    # Registered for the exact classes, so they win over StatementError (their base class).
+    for error_type in UNAVAILABLE_ERRORS:
+        app.add_exception_handler(error_type, _unavailable)
