@@ -7,7 +7,7 @@ A later migration that rebuilds ``audit_event`` (SQLite batch mode copies the ta
 the triggers again.
 
 Revision ID: 8674ded714d5
-Revises: 8d8a08059108
+Revises: 2a98783a70e5
 Create Date: 2026-12-15 09:45:00
 """
 
@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from alembic import op
 
 revision: str = "8674ded714d5"
-down_revision: str | None = "8d8a08059108"
+down_revision: str | None = "2a98783a70e5"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
