@@ -203,6 +203,11 @@ class TelemetrySample:
     ``localisation`` and ``people`` are what the robot believed. ``tracking_lost`` and
     ``localisation_jump`` are the *visible symptoms* of sensor problems (what a condition
     checker can see in a real run); ``faults_active`` names injected faults (simulation only).
+    ``safety_reason`` says why the safety layer (``study_app.robot.safety``) slowed or stopped
+    the robot this tick (``None``: it did not). ``people_truth`` is every simulated person
+    (``person_truth`` is the first of them, kept for one-person readers; with a single
+    person ``people_truth`` stays empty, so one-person telemetry keeps its size): read both
+    through :meth:`all_people`.
 
     ``phase`` is the planner phase (see ``study_app.robot.planner.Phase``) and
     ``rotation_state`` one of ``"none"``, ``"rotating"``, ``"rotated"``, ``"unwinding"``.
@@ -226,6 +231,14 @@ class TelemetrySample:
     localisation_jump: bool = False
     safety_stop: bool = False
     faults_active: tuple[str, ...] = field(default=())
+    safety_reason: str | None = None
+    people_truth: tuple[PersonState, ...] = ()
+
+    def all_people(self) -> tuple[PersonState, ...]:
+        """Every simulated person's ground truth at this tick."""
+        if self.people_truth:
+            return self.people_truth
+        return () if self.person_truth is None else (self.person_truth,)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -247,6 +260,8 @@ class TelemetrySample:
             "localisation_jump": self.localisation_jump,
             "safety_stop": self.safety_stop,
             "faults_active": list(self.faults_active),
+            "safety_reason": self.safety_reason,
+            "people_truth": [p.to_dict() for p in self.people_truth],
         }
 
     @classmethod
@@ -274,7 +289,38 @@ class TelemetrySample:
             localisation_jump=bool(data.get("localisation_jump", False)),
             safety_stop=bool(data.get("safety_stop", False)),
             faults_active=tuple(str(f) for f in data.get("faults_active", ())),
+            safety_reason=data.get("safety_reason"),
+            people_truth=tuple(PersonState.from_dict(p) for p in data.get("people_truth", ())),
         )
+
+
+@dataclass(frozen=True, slots=True)
+class PersonMetrics:
+    """How one simulated person of a scenario fared (``people`` of :class:`CrossingMetrics`).
+
+    ``got_past``: a person who walks towards or overtakes the robot reached the far end of
+    the aisle (``None`` for someone who stood or turned back by design). ``delay_s``: their
+    time to the end of their walk against walking the same path alone (``None`` when they did
+    not finish it).
+    """
+
+    index: int
+    collision: bool
+    min_clearance_m: float | None
+    got_past: bool | None
+    delay_s: float | None
+    min_speed_mps: float | None = None
+    waited_s: float = 0.0
+    personal_space_s: float = 0.0
+    intimate_space_s: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PersonMetrics:
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in known})
 
 
 @dataclass(frozen=True, slots=True)
@@ -314,20 +360,53 @@ class CrossingMetrics:
     tracking_lost_s: float
     localisation_jumps: int
     safety_stops_s: float
+    # ---- beyond the scripted crossing (issue 9); defaults keep older producers valid
+    blocked: bool = False
+    blocked_reason: str | None = None
+    deadlock: bool = False
+    rotation_timing: str | None = None
+    path_length_m: float | None = None
+    path_efficiency: float | None = None
+    max_accel_mps2: float | None = None
+    rms_accel_mps2: float | None = None
+    max_jerk_mps3: float | None = None
+    rms_jerk_mps3: float | None = None
+    min_time_to_collision_s: float | None = None
+    personal_space_s: float = 0.0
+    intimate_space_s: float = 0.0
+    robot_speed_near_people_mps: float | None = None
+    person_delay_s: float | None = None
+    safety_stop_reasons: tuple[str, ...] = ()
+    people: tuple[PersonMetrics, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
         for f in fields(self):
             value = getattr(self, f.name)
-            out[f.name] = value.to_dict() if isinstance(value, Condition) else value
+            if isinstance(value, Condition):
+                value = value.to_dict()
+            elif f.name == "people":
+                value = [p.to_dict() for p in value]
+            elif f.name == "safety_stop_reasons":
+                value = list(value)
+            out[f.name] = value
         return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> CrossingMetrics:
+        """Read ``to_dict()`` back; keys added after a producer was written may be missing."""
+        from dataclasses import MISSING
+
         kwargs: dict[str, Any] = {}
         for f in fields(cls):
             if f.name not in data:
-                raise ValueError(f"crossing metrics: missing key {f.name!r}")
+                if f.default is MISSING:
+                    raise ValueError(f"crossing metrics: missing key {f.name!r}")
+                continue
             kwargs[f.name] = data[f.name]
         kwargs["condition"] = Condition.from_dict(data["condition"])
+        if "people" in kwargs:
+            kwargs["people"] = tuple(PersonMetrics.from_dict(p) for p in kwargs["people"])
+        if "safety_stop_reasons" in kwargs:
+            kwargs["safety_stop_reasons"] = tuple(kwargs["safety_stop_reasons"])
         return cls(**kwargs)

@@ -27,6 +27,26 @@ Our own implementation, after these models (parameters and where they come from)
 - **Side preference and the "same side" behaviour** the paper saw (Sec. 6.1): the person walks
   on their side; with ``side="same"`` they move over to the side the robot stepped to, stop
   in front of it, wait ``same_side_wait_s`` and then pass on the other side.
+- **Narrow gaps** (Warren & Whang 1987, "Visual guidance of walking through apertures":
+  walkers turn their shoulders when an aperture is narrower than about 1.3 times their
+  shoulder width, the critical ratio ``critical_aperture_ratio = 1.3``, and slow down in
+  front of narrow ones): below that ratio the person turns (as above) and walks through at
+  most ``v0 * max(min_gap_speed_factor, ratio / 1.3)`` with ``min_gap_speed_factor = 0.4``
+  (ours), and sideways-turned bodies at most ``sideways_speed_mps = 0.7`` m/s (ours: a
+  crab-walk is slow; the old model kept 81-87 % of its speed fully sideways).
+- **Other people**: Helbing & Molnar 1995 repulsion ``(V0 / sigma) exp(-d / sigma)`` on the
+  centre distance with ``V0 = 2.1 m^2/s^2``, ``sigma = 0.3 m``, weighted ``c = 0.5`` outside
+  a 200 degree field of view; a person ahead in the same lane is followed with the same
+  time-headway rule as the robot; bodies never overlap (a move that would is not taken); two
+  people meeting head-on keep to their side (``keep_side_distance_m = 3.0``, ours).
+- **Reacting to the robot standing or moving**: the Moussaid interaction grows with the
+  robot's velocity towards the person (it includes ``lambda (v_i - v_j)``), so a robot
+  driving at them pushes harder than one standing; a standing robot leaves the gap rule.
+- **Scenario behaviours** (issue 9): enter late (``enter_s``: invisible until then), start
+  behind the robot (``origin="top"``, walking in its direction), walk on a given
+  ``lateral_m``, stop after ``stop_after_m`` for ``stop_for_s`` (half-turned to the shelf by
+  ``standing_turn_deg = 45``), or turn round after ``turn_back_after_m`` and leave the way
+  they came.
 
 Deterministic for a seed: the generator draws the person's exact lateral offset, speed and
 reaction distance once.
@@ -35,6 +55,7 @@ reaction distance once.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -44,12 +65,18 @@ from pydantic import BaseModel, ConfigDict, Field
 from study_app.robot.geometry import (
     ellipse_circle_clearance,
     ellipse_half_width,
+    ellipse_support,
     ellipse_wall_clearance,
     shoulder_turn_for_width,
     wrap_angle,
 )
 from study_app.robot.types import PersonState
 from study_app.robot.world import Aisle, World
+
+
+def reversed_aisle(aisle: Aisle) -> Aisle:
+    """The same aisle seen from its other end (top and bottom swapped)."""
+    return Aisle(aisle.name, aisle.bottom, aisle.top, aisle.width_m, aisle.description)
 
 
 class PedestrianSpec(BaseModel):
@@ -79,6 +106,29 @@ class PedestrianSpec(BaseModel):
     )
     max_shoulder_turn_deg: float = Field(90.0, ge=0, le=90)
     shoulder_turn_rate_degps: float = Field(150.0, gt=0, description="ours")
+    enter_s: float = Field(0.0, ge=0, description="they appear (enter the scene) at this time")
+    origin: Literal["bottom", "top"] = Field(
+        "bottom",
+        description="'bottom': walks towards the robot; 'top': starts behind it, same direction",
+    )
+    lateral_m: float | None = Field(
+        None,
+        ge=-0.5,
+        le=0.5,
+        description=(
+            "signed offset of their path from the aisle's centre line, + = the robot's left "
+            "(overrides side and lateral_offset_m)"
+        ),
+    )
+    stop_after_m: float | None = Field(
+        None, gt=0, description="stop after walking this far (a shopper looking at a shelf)"
+    )
+    stop_for_s: float | None = Field(
+        None, gt=0, description="... for this long (None: for good)"
+    )
+    turn_back_after_m: float | None = Field(
+        None, gt=0, description="turn round after walking this far and leave the way they came"
+    )
 
 
 class PedestrianParams(BaseModel):
@@ -114,6 +164,28 @@ class PedestrianParams(BaseModel):
     )
     block_stop_gap_m: float = Field(
         0.45, gt=0, description="ours: 'same side' person stops with this gap to the robot"
+    )
+    critical_aperture_ratio: float = Field(
+        1.3, gt=1, description="Warren & Whang 1987: shoulders turn below 1.3 x their width"
+    )
+    min_gap_speed_factor: float = Field(
+        0.4, gt=0, le=1, description="ours: slowest share of v0 when squeezing through a gap"
+    )
+    sideways_speed_mps: float = Field(
+        0.7, gt=0, description="ours: fastest walk with the shoulders turned over 60 degrees"
+    )
+    person_force_v0_m2ps2: float = Field(2.1, ge=0, description="Helbing & Molnar 1995 V0")
+    person_force_sigma_m: float = Field(0.3, gt=0, description="Helbing & Molnar 1995 sigma")
+    field_of_view_deg: float = Field(200.0, gt=0, le=360, description="Helbing & Molnar 1995")
+    outside_view_weight: float = Field(0.5, ge=0, le=1, description="Helbing & Molnar 1995 c")
+    keep_side_distance_m: float = Field(
+        3.0, gt=0, description="ours: keep to one's side when someone comes this close head-on"
+    )
+    standing_turn_deg: float = Field(
+        45.0, ge=0, le=90, description="ours: a standing shopper is half-turned to the shelf"
+    )
+    top_start_beyond_m: float = Field(
+        1.2, ge=0, description="ours: a person from the top starts this far beyond the aisle's top"
     )
     substeps: int = Field(2, ge=1, le=20, description="integration steps per tick")
 
@@ -157,12 +229,19 @@ class Pedestrian:
         self.spec = spec
         self.params = params or PedestrianParams()
         self.world = world
-        self.aisle = aisle
+        # every rule below is written for a walk towards decreasing s: a person from the top
+        # walks the same aisle seen from its other end
+        self.origin_aisle = aisle
+        self.aisle = aisle if spec.origin == "bottom" else reversed_aisle(aisle)
+        aisle = self.aisle
         self._a = spec.breadth_m / 2
         self._b = spec.depth_m / 2
         half_room = aisle.width_m / 2 - self._a - 0.03
         offset = min(half_room, max(0.0, spec.lateral_offset_m + float(rng.normal(0.0, 0.02))))
-        if spec.side == "left":
+        if spec.lateral_m is not None:
+            wanted = spec.lateral_m if spec.origin == "bottom" else -spec.lateral_m
+            self._preferred_lateral = max(-half_room, min(half_room, wanted))
+        elif spec.side == "left":
             self._preferred_lateral = offset
         elif spec.side == "right":
             self._preferred_lateral = -offset
@@ -170,7 +249,11 @@ class Pedestrian:
             self._preferred_lateral = offset
         self._speed = spec.speed_mps * (1.0 + float(rng.normal(0.0, 0.02)))
         self._turn_lead_s = self.params.turn_lead_time_s * (1.0 + float(rng.normal(0.0, 0.05)))
-        s0 = aisle.length_m + spec.start_beyond_aisle_m
+        beyond = (
+            spec.start_beyond_aisle_m if spec.origin == "bottom" else self.params.top_start_beyond_m
+        )
+        self._start_beyond_m = beyond
+        s0 = aisle.length_m + beyond
         x0, y0 = aisle.from_frame(s0, self._preferred_lateral)
         ux, uy = aisle.direction
         self._heading = math.atan2(-uy, -ux)  # walking towards the aisle's top
@@ -188,6 +271,47 @@ class Pedestrian:
         self._planned_turn = 0.0
         self._wall_cache: tuple[float, float, float] | None = None
         self.waited_s = 0.0
+        self.walked_m = 0.0
+        self._stand_since_s: float | None = None
+        self._stood = False
+        self.turned_back = False
+        self.entered_at_s: float | None = None if spec.enter_s > 0 else 0.0
+        self.done_at_s: float | None = None
+        self._start_xy = (x0, y0)
+
+    # ------------------------------------------------------------------ scenario helpers
+    @property
+    def present(self) -> bool:
+        """In the scene: entered (``enter_s`` passed) and not yet gone."""
+        return self.entered_at_s is not None and not self.done
+
+    @property
+    def walking_away_lane_sign(self) -> float:
+        """+1 when they walk towards the origin aisle's bottom (the robot's direction)."""
+        toward_bottom = self.spec.origin == "top"
+        return 1.0 if toward_bottom != self.turned_back else -1.0
+
+    def free_walk_time_s(self) -> float:
+        """Time the walk from start to end takes alone, at the desired speed."""
+        length = self.aisle.length_m + self._start_beyond_m - self._end_s
+        if self.spec.turn_back_after_m is not None:
+            length = 2.0 * min(self.spec.turn_back_after_m, length)
+        extra = 0.0
+        if self.spec.stop_after_m is not None:
+            extra = math.inf if self.spec.stop_for_s is None else self.spec.stop_for_s
+        return length / self._speed + self.params.relaxation_time_s + extra
+
+    def try_enter(self, *, t_s: float, robot: RobotObstacle) -> bool:
+        """Appear at the start once ``enter_s`` has passed and the spot is free of the robot."""
+        if self.entered_at_s is not None:
+            return True
+        if t_s + 1e-9 < self.spec.enter_s:
+            return False
+        if self.clearance_to(robot) < 0.3:
+            return False
+        self.entered_at_s = t_s
+        self._elapsed_s = 0.0
+        return True
 
     # ------------------------------------------------------------------ state
     @property
@@ -211,7 +335,7 @@ class Pedestrian:
             shoulder_turn_rad=self.shoulder_turn_rad,
             breadth_m=self.spec.breadth_m,
             depth_m=self.spec.depth_m,
-            behaviour=self.behaviour,
+            behaviour=self.behaviour if self.entered_at_s is not None else "absent",
         )
 
     def clearance_to(self, robot: RobotObstacle) -> float:
@@ -250,6 +374,17 @@ class Pedestrian:
         if s_p <= self._end_s:
             self.behaviour = "done"
             return l_p, 0.0, 0.0
+        if (
+            spec.stop_after_m is not None
+            and not self._stood
+            and self.walked_m >= spec.stop_after_m
+        ):
+            if self._stand_since_s is None:
+                self._stand_since_s = self._elapsed_s
+            if spec.stop_for_s is None or self._elapsed_s - self._stand_since_s < spec.stop_for_s:
+                self.behaviour = "stand"
+                return l_p, 0.0, math.radians(params.standing_turn_deg)
+            self._stood = True
         if passed:
             self.behaviour = "walk"
             return self._preferred_lateral, self._speed, 0.0
@@ -289,6 +424,11 @@ class Pedestrian:
             if robot_stepped or (ahead < 3.0 and width < spec.breadth_m + 2 * params.pass_margin_m):
                 target = centre
             time_to_robot = max(0.0, gap_to_robot) / max(self._speed, 0.1)
+            ratio = width / spec.breadth_m
+            if robot_stepped and ratio < params.critical_aperture_ratio and gap_to_robot < 1.0:
+                # Warren & Whang 1987: slower through an aperture narrower than 1.3 x the body
+                factor = max(params.min_gap_speed_factor, ratio / params.critical_aperture_ratio)
+                speed = min(speed, self._speed * factor)
             if width < spec.breadth_m + 2 * params.pass_margin_m:
                 needed = min(
                     math.radians(spec.max_shoulder_turn_deg),
@@ -302,16 +442,44 @@ class Pedestrian:
         return target, speed, turn_target
 
     # ------------------------------------------------------------------ dynamics
-    def step(self, *, dt_s: float, robot: RobotObstacle) -> PersonState:
-        """Advance by ``dt_s`` (in ``params.substeps`` sub-steps) next to ``robot``."""
+    def _turn_round(self) -> None:
+        """Turn round and leave the way they came (the frame flips: still decreasing s)."""
+        self.turned_back = True
+        self.aisle = reversed_aisle(self.aisle)
+        self._heading = wrap_angle(self._heading + math.pi)
+        self._end_s = -self._start_beyond_m
+        self._preferred_lateral = -self._preferred_lateral
+        self._pass_side = 0
+        self.shoulder_turn_rad = 0.0
+        self._wall_cache = None
+
+    def step(
+        self,
+        *,
+        dt_s: float,
+        robot: RobotObstacle,
+        others: Sequence[PersonState] = (),
+    ) -> PersonState:
+        """Advance by ``dt_s`` (in ``params.substeps`` sub-steps) next to ``robot`` and the
+        other people present (their states at the start of the tick)."""
         if dt_s <= 0:
             raise ValueError(f"dt_s must be positive, got {dt_s}")
+        if self.entered_at_s is None:
+            return self.state()
         self._elapsed_s += dt_s
         if self._elapsed_s <= self.spec.start_delay_s or self.done:
             self.vx_mps = self.vy_mps = 0.0
+            if self.done and self.done_at_s is None:
+                self.done_at_s = self._elapsed_s
             return self.state()
-        aisle = self.aisle
         params = self.params
+        if (
+            self.spec.turn_back_after_m is not None
+            and not self.turned_back
+            and self.walked_m >= self.spec.turn_back_after_m
+        ):
+            self._turn_round()
+        aisle = self.aisle
         ux, uy = aisle.direction
         nx, ny = aisle.left_normal
         s_r, l_r = aisle.to_frame(robot.x_m, robot.y_m)
@@ -321,7 +489,12 @@ class Pedestrian:
             target_l, speed, turn_target = self._decide(s_p, l_p, s_r, l_r, robot.radius_m)
             if self.done:
                 self.vx_mps = self.vy_mps = 0.0
+                self.done_at_s = self._elapsed_s
                 break
+            if others:
+                target_l, speed = self._mind_others(s_p, l_p, target_l, speed, others)
+            if self.shoulder_turn_rad > math.radians(60.0):
+                speed = min(speed, params.sideways_speed_mps)
             # shoulder turn, rate limited
             max_turn = math.radians(self.spec.shoulder_turn_rate_degps) * h
             delta = turn_target - self.shoulder_turn_rad
@@ -341,6 +514,8 @@ class Pedestrian:
             if ahead > 0 and abs(l_p - l_r) < robot.radius_m + half_w:
                 free = ahead - robot.radius_m - long_half
                 speed = min(speed, max(0.0, free - params.stop_margin_m) / params.headway_s)
+            # someone who cannot go on stands still rather than sway in the pushes
+            hold = speed < 0.05
             # driving force: along the aisle towards v0, across it towards the wanted line
             v_along = -(self.vx_mps * ux + self.vy_mps * uy)
             v_lat = self.vx_mps * nx + self.vy_mps * ny
@@ -356,6 +531,10 @@ class Pedestrian:
             rfx, rfy = self._robot_force(robot)
             fx += rfx
             fy += rfy
+            for other in others:
+                pfx, pfy = self._person_force(other)
+                fx += pfx
+                fy += pfy
             # body contact range: the same short-range push as from a wall, from the robot's
             # footprint, so that a person squeezing past centres between robot and shelf
             cdx = self.x_m - robot.x_m
@@ -379,6 +558,11 @@ class Pedestrian:
                 fy += mag * wny
             vx = self.vx_mps + fx * h
             vy = self.vy_mps + fy * h
+            if hold:
+                # damp the motion along the walk only: a side-step round the robot stays free
+                along_v = vx * ux + vy * uy
+                vx -= 0.7 * along_v * ux
+                vy -= 0.7 * along_v * uy
             # speed caps: overall (1.3 v0) and along the walk (the free-distance rule)
             v = math.hypot(vx, vy)
             v_cap = params.max_speed_factor * self._speed
@@ -408,6 +592,12 @@ class Pedestrian:
                 if new_gap < 0.005 and new_gap < old_gap:
                     vx = vy = 0.0
                     new_x, new_y = self.x_m, self.y_m
+            # nor into another person
+            for other in others:
+                if self._would_touch(other, new_x, new_y, angle):
+                    vx = vy = 0.0
+                    new_x, new_y = self.x_m, self.y_m
+                    break
             # walls are solid: push back out if the body would go through
             wall_gap, wnx, wny = ellipse_wall_clearance(
                 self.world, new_x, new_y, angle, self._a, self._b
@@ -423,9 +613,76 @@ class Pedestrian:
             self._wall_cache = (wall_gap, wnx, wny)
             self.x_m, self.y_m = new_x, new_y
             self.vx_mps, self.vy_mps = vx, vy
+            self.walked_m += max(0.0, -(vx * ux + vy * uy)) * h
             if math.hypot(vx, vy) < 0.05:
                 self.waited_s += h
         return self.state()
+
+    def _mind_others(
+        self,
+        s_p: float,
+        l_p: float,
+        target_l: float,
+        speed: float,
+        others: Sequence[PersonState],
+    ) -> tuple[float, float]:
+        """Follow a person ahead in the same lane; keep to one's side for someone coming."""
+        params = self.params
+        aisle = self.aisle
+        ux, uy = aisle.direction
+        half_room = aisle.width_m / 2 - self._a - 0.03
+        my_half = ellipse_half_width(self.shoulder_turn_rad, self._a, self._b)
+        for other in others:
+            s_o, l_o = aisle.to_frame(other.x_m, other.y_m)
+            ahead = s_p - s_o  # > 0: they are in front of me
+            if ahead <= 0.0 or ahead > 8.0:
+                continue
+            other_a = other.breadth_m / 2
+            other_b = other.depth_m / 2
+            their_along = -(other.vx_mps * ux + other.vy_mps * uy)  # + = my direction
+            lateral_overlap = abs(l_o - l_p) < my_half + other_a
+            if their_along < -0.2 and ahead < params.keep_side_distance_m:
+                # head-on: both keep to their side of the aisle
+                side = 1.0 if self._preferred_lateral >= 0 else -1.0
+                target_l = side * half_room
+            elif lateral_overlap:
+                free = ahead - self._b - other_b
+                speed = min(speed, max(0.0, free - params.stop_margin_m) / params.headway_s)
+        return target_l, speed
+
+    def _person_force(self, other: PersonState) -> tuple[float, float]:
+        """Helbing & Molnar 1995 repulsion from another person, weaker behind one's back."""
+        params = self.params
+        dx = self.x_m - other.x_m
+        dy = self.y_m - other.y_m
+        dist = math.hypot(dx, dy)
+        if dist < 1e-9 or dist > 3.0:
+            return 0.0, 0.0
+        mag = (
+            params.person_force_v0_m2ps2
+            / params.person_force_sigma_m
+            * math.exp(-dist / params.person_force_sigma_m)
+        )
+        facing = math.cos(wrap_angle(math.atan2(-dy, -dx) - self._heading))
+        if facing < math.cos(math.radians(params.field_of_view_deg / 2)):
+            mag *= params.outside_view_weight
+        return mag * dx / dist, mag * dy / dist
+
+    def _would_touch(self, other: PersonState, new_x: float, new_y: float, angle: float) -> bool:
+        """True when moving to (new_x, new_y) brings the two bodies into contact, closer."""
+        other_angle = other.heading_rad + math.pi / 2 + other.shoulder_turn_rad
+
+        def gap(x: float, y: float) -> float:
+            d = math.hypot(other.x_m - x, other.y_m - y)
+            if d > 1.0:
+                return d
+            direction = math.atan2(other.y_m - y, other.x_m - x)
+            mine = ellipse_support(angle, self._a, self._b, direction)
+            theirs = ellipse_support(other_angle, other.breadth_m / 2, other.depth_m / 2, direction)
+            return d - mine - theirs
+
+        new_gap = gap(new_x, new_y)
+        return new_gap < 0.01 and new_gap < gap(self.x_m, self.y_m)
 
     def _robot_force(self, robot: RobotObstacle) -> tuple[float, float]:
         params = self.params
