@@ -13,14 +13,16 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol, TypeVar
 
 from study_app.robot.geometry import wrap_angle
 from study_app.robot.navigator import Contact, Navigator, NavigatorOutput
 from study_app.robot.params import RobotParams
 from study_app.robot.planner import Plan, StepSlideRotatePlanner
+from study_app.robot.robot_model import world_to_body
 from study_app.robot.routing import plan_route
+from study_app.robot.safety import SafetyLayer
 from study_app.robot.types import Condition, PersonEstimate, Pose, Twist
 from study_app.robot.world import World
 
@@ -42,8 +44,11 @@ class Controller:
         self.world = world
         self.params = params
         self.dt_s = 1.0 / params.planner.rate_hz
-        self.planner = StepSlideRotatePlanner(world=world, params=params, condition=condition)
+        self.planner = StepSlideRotatePlanner(
+            world=world, params=params, condition=condition, router=self._route_avoiding
+        )
         self.navigator = Navigator(params=params, dt_s=self.dt_s)
+        self.safety = SafetyLayer(world=world, params=params)
         self._fused: Pose | None = None
 
     @property
@@ -66,6 +71,15 @@ class Controller:
         self.planner.set_goal(goal, route=route)
         return route
 
+    def _route_avoiding(
+        self, start: tuple[float, float], goal: tuple[float, float], avoid: frozenset[str]
+    ) -> list[tuple[float, float]]:
+        """A route that keeps out of the named aisles (the planner's way round a block)."""
+        inflation = self.params.body.footprint_radius_m + self.params.planner.route_clearance_m
+        return plan_route(
+            world=self.world, start=start, goal=goal, inflation_m=inflation, avoid_aisles=avoid
+        )
+
     def cancel(self) -> None:
         """Drop the goal; the navigator brakes to a stop."""
         self.planner.cancel()
@@ -85,7 +99,32 @@ class Controller:
         nav = self.navigator.compute(
             pose=pose, velocity=odometry, plan=plan, people=people, contacts=contacts
         )
-        return ControlOutput(plan, nav)
+        return ControlOutput(plan, self._guard(pose, plan, nav, people, contacts))
+
+    def _guard(
+        self,
+        pose: Pose,
+        plan: Plan,
+        nav: NavigatorOutput,
+        people: tuple[PersonEstimate, ...],
+        contacts: tuple[Contact, ...],
+    ) -> NavigatorOutput:
+        """The safety layer between navigator and base (``study_app.robot.safety``)."""
+        v = nav.world_velocity
+        verdict = self.safety.check(
+            pose=pose, vx_mps=v.vx_mps, vy_mps=v.vy_mps, people=people, contacts=contacts
+        )
+        if verdict.reason is None:
+            if nav.safety_stop:
+                return replace(nav, safety_reason="slow: navigator guard")
+            return nav
+        self.navigator.apply_override(verdict.vx_mps, verdict.vy_mps, plan.travel_heading_rad)
+        return NavigatorOutput(
+            command=world_to_body(verdict.vx_mps, verdict.vy_mps, v.omega_radps, pose.theta_rad),
+            world_velocity=Twist(verdict.vx_mps, verdict.vy_mps, v.omega_radps),
+            safety_stop=True,
+            safety_reason=verdict.reason,
+        )
 
     def fuse_pose(self, localisation: Pose, odometry: Twist) -> Pose:
         """Complementary filter: odometry-predicted pose pulled towards the localisation.

@@ -48,6 +48,7 @@ class NavigatorOutput:
     command: VelocityCommand
     world_velocity: Twist
     safety_stop: bool
+    safety_reason: str | None = None
 
 
 def brake_speed(distance_m: float, decel_mps2: float, dt_s: float) -> float:
@@ -240,6 +241,7 @@ class Navigator:
                 vx *= allowed / speed
                 vy *= allowed / speed
                 limited = True
+        scale = 1.0
         for contact in contacts:
             # approach speed towards an obstacle: what still lets the base brake before the
             # guard distance, and never more than closes the gap within this tick
@@ -251,8 +253,18 @@ class Navigator:
             )
             towards = vx * contact.direction_x + vy * contact.direction_y
             if towards > allowed + 0.01:
-                excess = towards - allowed
-                vx -= excess * contact.direction_x
-                vy -= excess * contact.direction_y
-                limited = True
+                # slow down along the commanded direction; removing only the component
+                # towards this obstacle would leave one towards another (the shelf)
+                scale = min(scale, allowed / towards)
+        if scale < 1.0:
+            vx *= scale
+            vy *= scale
+            limited = True
         return vx, vy, limited
+
+    def apply_override(self, vx_mps: float, vy_mps: float, travel_heading_rad: float) -> None:
+        """The safety layer changed the command: start the next tick from what was sent."""
+        self._vx, self._vy = vx_mps, vy_mps
+        tx = math.cos(travel_heading_rad)
+        ty = math.sin(travel_heading_rad)
+        self._lateral_v = -vx_mps * ty + vy_mps * tx

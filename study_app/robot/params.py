@@ -119,6 +119,54 @@ class PlannerParams(_Params):
         0.08, ge=0, description="ours: extra gap to walls kept by free-navigation routes"
     )
     people_tracking_range_m: float = Field(20.0, gt=0, description="paper: people within 20 m")
+    # ---- several people, standing shoppers, narrow aisles (issue 9); all ours
+    patience_s: float = Field(
+        10.0, gt=0, description="ours: wait this long for a standing person before giving way"
+    )
+    decision_dwell_s: float = Field(
+        1.0, ge=0, description="ours: at most one change of decision per person per this time"
+    )
+    standing_speed_mps: float = Field(
+        0.2, ge=0, description="ours: a tracked person slower than this is standing"
+    )
+    standing_person_half_width_m: float = Field(
+        0.225, gt=0, description="ours: half the shoulder breadth (a standing person may face any way)"
+    )
+    passing_clearance_m: float = Field(
+        0.10, ge=0, description="ours: gap the robot keeps when passing a standing person"
+    )
+    person_min_passing_width_m: float = Field(
+        0.35,
+        gt=0,
+        description=(
+            "ours: width a walking person needs to squeeze past the robot (chest depth 0.25 m, "
+            "fully turned, and 5 cm each side)"
+        ),
+    )
+    standing_wait_distance_m: float = Field(
+        1.2, gt=0, description="ours: wait this far (centres) behind a standing person"
+    )
+    overtake_detect_m: float = Field(
+        2.5, gt=0, description="ours: watch for people behind who are faster this far back"
+    )
+    overtake_speed_margin_mps: float = Field(
+        0.15, ge=0, description="ours: 'faster than the robot' by at least this"
+    )
+    let_pass_speed_mps: float = Field(
+        0.15, ge=0, description="ours: speed while stepped aside for someone overtaking"
+    )
+    follow_gap_m: float = Field(
+        1.0, gt=0, description="ours: gap (centres) kept to a slower person walking ahead"
+    )
+    back_out_speed_mps: float = Field(0.3, gt=0, description="ours: reversing speed")
+    rotation_lead_s: float = Field(
+        0.0,
+        ge=0,
+        description=(
+            "ours: start the rotation when the time to the crossing along the aisle is the "
+            "turn's duration plus this, if the paper's t_cross rule has not started it yet"
+        ),
+    )
 
 
 class NavigatorParams(_Params):
@@ -245,6 +293,39 @@ class PerceptionParams(_Params):
     )
 
 
+class SafetyParams(_Params):
+    """The footprint-aware safety layer (``study_app.robot.safety``); all ours (issue 9)."""
+
+    horizon_s: float = Field(1.0, gt=0, description="the commanded motion is checked this far")
+    time_step_s: float = Field(0.1, gt=0, description="resolution of that check")
+    decel_mps2: float = Field(
+        0.8,
+        gt=0,
+        description="speed allowed per second to the first contact (half of sqrt(2 a d) at 0.8)",
+    )
+    stop_speed_mps: float = Field(
+        0.03, ge=0, description="an allowed speed below this is a stop"
+    )
+    walking_person_radius_m: float = Field(
+        0.125, gt=0, description="a walking person as a disc: half the chest depth"
+    )
+    standing_person_radius_m: float = Field(
+        0.225, gt=0, description="a standing person as a disc: half the shoulder breadth"
+    )
+    standing_speed_mps: float = Field(
+        0.2, ge=0, description="a tracked person slower than this counts as standing"
+    )
+    walking_person_margin_m: float = Field(
+        0.02, ge=0, description="contact = closer than this to a walking person's disc"
+    )
+    standing_person_margin_m: float = Field(
+        0.08, ge=0, description="contact = closer than this to a standing person's disc"
+    )
+    wall_margin_m: float = Field(
+        0.012, ge=0, description="contact = closer than this to a wall or range-finder point"
+    )
+
+
 class RobotParams(_Params):
     """All robot-side parameters, as a protocol's ``[robot]`` table gives them."""
 
@@ -252,3 +333,4 @@ class RobotParams(_Params):
     planner: PlannerParams = PlannerParams()
     navigator: NavigatorParams = NavigatorParams()
     perception: PerceptionParams = PerceptionParams()
+    safety: SafetyParams = SafetyParams()

@@ -25,6 +25,7 @@ the navigator drives to now, a speed limit, the direction of travel and the curr
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -47,11 +48,30 @@ class Phase(StrEnum):
     YIELD = "yield"  # same side: stopped in front of the person until they move over
     PASS = "pass"  # person alongside/just behind: keep moving forward along the wall
     RETURN = "return"  # back to the middle of the aisle
+    LET_PASS = "let_pass"  # stepped aside and slow: someone faster from behind goes by
+    WAIT_STANDING = "wait_standing"  # stopped behind a standing person there is no room to pass
+    YIELD_OUTSIDE = "yield_outside"  # waiting beside the aisle's mouth until the aisle is free
+    BACK_OUT = "back_out"  # reversing out of the aisle (to yield, or to take another route)
+    BLOCKED = "blocked"  # gave up: no room and no other route; stays stopped
 
 
 AVOIDANCE_PHASES = frozenset(
-    {Phase.APPROACH, Phase.SLOW_DOWN, Phase.STEP, Phase.SLIDE, Phase.WAIT, Phase.YIELD, Phase.PASS}
+    {
+        Phase.APPROACH,
+        Phase.SLOW_DOWN,
+        Phase.STEP,
+        Phase.SLIDE,
+        Phase.WAIT,
+        Phase.YIELD,
+        Phase.PASS,
+        Phase.LET_PASS,
+        Phase.WAIT_STANDING,
+        Phase.YIELD_OUTSIDE,
+        Phase.BACK_OUT,
+        Phase.BLOCKED,
+    }
 )
+HOLD_PHASES = frozenset({Phase.WAIT, Phase.YIELD, Phase.WAIT_STANDING, Phase.BLOCKED})
 STEP_PHASES = frozenset({Phase.SLOW_DOWN, Phase.STEP})
 
 
@@ -81,6 +101,7 @@ class Plan:
     rotation_state: RotationState = RotationState.NONE
     t_cross_s: float | None = None
     step_side: str | None = None
+    note: str | None = None
 
     @property
     def goal(self) -> Pose:
@@ -115,6 +136,39 @@ class LaneFrame:
         if self.forward:
             return self.aisle.from_frame(s_m, lateral_m)
         return self.aisle.from_frame(self.aisle.length_m - s_m, -lateral_m)
+
+
+@dataclass(frozen=True, slots=True)
+class LanePerson:
+    """A tracked person in the lane frame of the robot's aisle."""
+
+    person: PersonEstimate
+    s_m: float
+    lateral_m: float
+    along_mps: float  # velocity along the robot's direction of travel (+ = same way)
+
+    @property
+    def standing(self) -> bool:
+        return self.person.speed_mps < 0.2
+
+
+@dataclass(frozen=True, slots=True)
+class LaneScan:
+    """Everyone in the aisle, sorted by what they mean for the robot this tick."""
+
+    oncoming: tuple[LanePerson, ...]  # ahead, walking towards the robot or standing; nearest first
+    overtaker: LanePerson | None  # behind, faster than the robot
+    leader: LanePerson | None  # ahead, walking away in the robot's lane (to follow)
+    by_id: dict[int, LanePerson]
+
+
+def turn_duration_s(angle_rad: float, *, max_speed_radps: float, accel_radps2: float) -> float:
+    """Time-optimal rest-to-rest turn by ``angle_rad`` under speed and acceleration limits."""
+    angle = abs(angle_rad)
+    ramp = max_speed_radps / accel_radps2
+    if angle <= max_speed_radps * ramp:  # triangular profile
+        return 2.0 * math.sqrt(angle / accel_radps2)
+    return 2.0 * ramp + (angle - max_speed_radps * ramp) / max_speed_radps
 
 
 def crossing_time_s(
@@ -154,10 +208,27 @@ class StepSlideRotatePlanner:
         Which of the 2 x 2 behaviours to show; change it with :meth:`set_condition`.
     """
 
-    def __init__(self, *, world: World, params: RobotParams, condition: Condition) -> None:
+    def __init__(
+        self,
+        *,
+        world: World,
+        params: RobotParams,
+        condition: Condition,
+        router: Router | None = None,
+    ) -> None:
         self.world = world
         self.params = params
         self.condition = condition
+        self.router = router
+        body = params.body
+        self.turn_time_s = turn_duration_s(
+            math.radians(params.planner.rotation_angle_deg),
+            max_speed_radps=body.max_angular_speed_radps,
+            accel_radps2=body.max_angular_accel_radps2
+            * params.navigator.angular_decel_fraction,
+        )
+        self.note: str | None = None
+        self.blocked_reason: str | None = None
         self._route: list[Point] = []
         self._final: Pose | None = None
         self._index = 1
@@ -178,6 +249,9 @@ class StepSlideRotatePlanner:
         self._index = 1
         self._reset_crossing()
         self.phase = Phase.FREE
+        self.note = None
+        self.blocked_reason = None
+        self._avoided_aisles: set[str] = set()
 
     def cancel(self) -> None:
         """Drop the goal; the robot stops."""
@@ -190,6 +264,11 @@ class StepSlideRotatePlanner:
     def goal(self) -> Pose | None:
         return self._final
 
+    @property
+    def gave_up(self) -> bool:
+        """The robot stopped for good: no room in the aisle and no other route."""
+        return self.phase == Phase.BLOCKED
+
     def _reset_crossing(self) -> None:
         self.step_side: str | None = None
         self.rotation_state = RotationState.NONE
@@ -199,6 +278,14 @@ class StepSlideRotatePlanner:
         self._phase_since_s = 0.0
         self._lost_since_s: float | None = None
         self._crossed_people_s: float | None = None
+        self._primary_id: int | None = None
+        self._yield_left_s = -math.inf
+        self._decided_s: dict[int, float] = {}
+        self._wait_since_s: float | None = None
+        self._clear_since_s: float | None = None
+        self._back_out_target: Point | None = None
+        self._after_back_out: str = "yield"
+        self._scan: LaneScan | None = None
 
     # ------------------------------------------------------------------ helpers
     def _lane_for_segment(self, a: Point, b: Point) -> LaneFrame | None:
@@ -255,13 +342,59 @@ class StepSlideRotatePlanner:
             if j >= len(route):
                 return route[-1], True, heading, j - 1 > i
 
-    def _relevant_person(
-        self, lane: LaneFrame, s_r: float, s_goal: float, people: tuple[PersonEstimate, ...]
-    ) -> tuple[PersonEstimate | None, float, float]:
-        """Nearest tracked person in the aisle band between the robot and the goal."""
+    def _scan_lane(
+        self,
+        lane: LaneFrame,
+        s_r: float,
+        l_r: float,
+        robot_along_mps: float,
+        people: tuple[PersonEstimate, ...],
+    ) -> LaneScan:
+        """Sort the people in the aisle: to cross, overtaking from behind, walking ahead."""
         planner = self.params.planner
         margin = planner.aisle_entry_margin_m
         band = lane.aisle.width_m / 2 + 0.3
+        tx, ty = math.cos(lane.heading_rad), math.sin(lane.heading_rad)
+        oncoming: list[LanePerson] = []
+        overtaker: LanePerson | None = None
+        leader: LanePerson | None = None
+        by_id: dict[int, LanePerson] = {}
+        for person in people:
+            s_p, l_p = lane.to_frame(person.x_m, person.y_m)
+            if abs(l_p) > band or s_p < -margin - 1.0 or s_p > lane.length_m + margin:
+                continue
+            lp = LanePerson(person, s_p, l_p, person.vx_mps * tx + person.vy_mps * ty)
+            by_id[person.track_id] = lp
+            walking_away = lp.along_mps > planner.standing_speed_mps
+            if s_p > s_r:
+                if not walking_away:
+                    oncoming.append(lp)
+                elif abs(l_p - l_r) < self.params.body.footprint_radius_m + 0.3 and (
+                    leader is None or s_p < leader.s_m
+                ):
+                    leader = lp
+            elif (
+                walking_away
+                and s_r - s_p < planner.overtake_detect_m
+                and lp.along_mps > robot_along_mps + planner.overtake_speed_margin_mps
+                and (overtaker is None or s_p > overtaker.s_m)
+            ):
+                overtaker = lp
+        oncoming.sort(key=lambda lp: lp.s_m)
+        return LaneScan(tuple(oncoming), overtaker, leader, by_id)
+
+    def _relevant_person(
+        self, lane: LaneFrame, s_r: float, s_goal: float, people: tuple[PersonEstimate, ...]
+    ) -> tuple[PersonEstimate | None, float, float]:
+        """Nearest tracked person to cross in the aisle band between the robot and the goal.
+
+        People walking away in the robot's direction are not crossed (they are followed, or
+        let past); once stepped, a person being crossed is watched until well behind.
+        """
+        planner = self.params.planner
+        margin = planner.aisle_entry_margin_m
+        band = lane.aisle.width_m / 2 + 0.3
+        tx, ty = math.cos(lane.heading_rad), math.sin(lane.heading_rad)
         best: PersonEstimate | None = None
         best_s = best_l = 0.0
         best_gap = math.inf
@@ -271,6 +404,11 @@ class StepSlideRotatePlanner:
                 continue
             if s_p > s_goal + margin:
                 continue
+            along = person.vx_mps * tx + person.vy_mps * ty
+            if along > planner.standing_speed_mps and person.track_id != self._primary_id:
+                continue  # walking the robot's way: not someone to cross
+            if along > planner.standing_speed_mps and s_p > s_r:
+                continue  # the person being crossed turned round and walks away
             gap = s_p - s_r
             # once stepped, keep watching the person until they are well behind
             behind_ok = self.step_side is not None and gap > -3.0
@@ -324,6 +462,11 @@ class StepSlideRotatePlanner:
             in_range = -planner.aisle_entry_margin_m <= s_r <= lane.length_m
             if in_range or self.phase in AVOIDANCE_PHASES:
                 person, s_p, l_p = self._relevant_person(lane, s_r, s_goal, people)
+                tx, ty = math.cos(lane.heading_rad), math.sin(lane.heading_rad)
+                robot_along = velocity.vx_mps * tx + velocity.vy_mps * ty
+                self._scan = self._scan_lane(lane, s_r, l_r, robot_along, people)
+            else:
+                self._scan = None
             if person is not None:
                 tc, _ = crossing_time_s(
                     robot_x_m=x, robot_y_m=y, robot_velocity=velocity, person=person
@@ -342,7 +485,10 @@ class StepSlideRotatePlanner:
             l_p=l_p,
             speed=speed,
             t_cross=t_cross,
+            pose=pose,
         )
+        if lane is None:
+            self._scan = None
         # ----------------------------------------------------------- goal for the phase
         phase = self.phase
         heading_free = math.atan2(seg_b[1] - seg_a[1], seg_b[0] - seg_a[0])
@@ -359,6 +505,7 @@ class StepSlideRotatePlanner:
             travel = (
                 lane.heading_rad if (lane is not None and phase == Phase.APPROACH) else heading_free
             )
+            speed_limit = min(speed_limit, self._follow_speed(lane, s_r))
             if is_final or dist_final <= lookahead:
                 goal_xy = (final.x_m, final.y_m)
                 stop = True
@@ -379,6 +526,29 @@ class StepSlideRotatePlanner:
             elif phase in (Phase.SLIDE, Phase.PASS):
                 goal_xy = lane.from_frame(s_r + planner.slide_lookahead_m, lane_l)
                 speed_limit = planner.slide_speed_mps
+            elif phase == Phase.LET_PASS:
+                goal_xy = lane.from_frame(s_r + planner.step_lookahead_m, lane_l)
+                speed_limit = planner.let_pass_speed_mps
+            elif phase == Phase.WAIT_STANDING:
+                if self._hold is None:
+                    brake_m = speed * speed / (2.0 * self.params.body.max_linear_accel_mps2)
+                    s_hold = min(s_r + brake_m, s_p - planner.standing_wait_distance_m)
+                    self._hold = lane.from_frame(max(s_hold, s_r - 0.05), l_r)
+                goal_xy = self._hold
+                stop = True
+                speed_limit = planner.slide_speed_mps
+            elif phase in (Phase.YIELD_OUTSIDE, Phase.BACK_OUT):
+                if self._back_out_target is None:
+                    self._back_out_target = self._yield_spot(lane)
+                goal_xy = self._back_out_target
+                stop = True
+                speed_limit = planner.back_out_speed_mps
+            elif phase == Phase.BLOCKED:
+                if self._hold is None:
+                    self._hold = (x, y)
+                goal_xy = self._hold
+                stop = True
+                speed_limit = planner.slide_speed_mps
             elif phase in (Phase.WAIT, Phase.YIELD):
                 if self._hold is None:
                     # hold where a comfortable stop ends, on the lane, not where we are now
@@ -394,7 +564,7 @@ class StepSlideRotatePlanner:
             # never aim past the final goal along the aisle
             s_goal, _ = lane.to_frame(final.x_m, final.y_m)
             gs, gl = lane.to_frame(*goal_xy)
-            if gs > s_goal and phase not in (Phase.WAIT, Phase.YIELD):
+            if gs > s_goal and phase not in HOLD_PHASES:
                 goal_xy = lane.from_frame(s_goal, gl)
                 stop = True
         else:  # defensive: an avoidance phase without a lane falls back to free navigation
@@ -428,7 +598,19 @@ class StepSlideRotatePlanner:
             rotation_state=self.rotation_state,
             t_cross_s=t_cross,
             step_side=self.step_side,
+            note=self.note,
         )
+
+    def _follow_speed(self, lane: LaneFrame | None, s_r: float) -> float:
+        """Speed limit behind a slower person walking ahead in the robot's lane."""
+        scan = self._scan
+        if lane is None or scan is None or scan.leader is None:
+            return math.inf
+        leader = scan.leader
+        gap = leader.s_m - s_r
+        if gap > 3.0:
+            return math.inf
+        return max(0.0, leader.along_mps + 0.8 * (gap - self.params.planner.follow_gap_m))
 
     # ------------------------------------------------------------------ phase machine
     def _set_phase(self, phase: Phase, t_s: float) -> None:
@@ -436,6 +618,7 @@ class StepSlideRotatePlanner:
             self.phase = phase
             self._phase_since_s = t_s
             self._hold = None
+            self._wait_since_s = None
 
     def _transition(
         self,
@@ -449,10 +632,12 @@ class StepSlideRotatePlanner:
         l_p: float,
         speed: float,
         t_cross: float | None,
+        pose: Pose,
     ) -> None:
         planner = self.params.planner
         body = self.params.body
         phase = self.phase
+        scan = self._scan
         lost_timeout_s = 2.0
         if person is None:
             if self._lost_since_s is None:
@@ -460,24 +645,51 @@ class StepSlideRotatePlanner:
         else:
             self._lost_since_s = None
         lost_for = 0.0 if self._lost_since_s is None else t_s - self._lost_since_s
+        standing = person is not None and person.speed_mps < planner.standing_speed_mps
 
         if phase in (Phase.FREE, Phase.APPROACH):
-            if lane is None or person is None or s_p <= s_r or self._crossed_people_s is not None:
+            if lane is None or scan is None:
+                self._set_phase(Phase.FREE, t_s)
+                return
+            in_aisle = -planner.aisle_entry_margin_m <= s_r <= lane.length_m
+            if scan.overtaker is not None and in_aisle and s_r >= 0.0:
+                # someone faster from behind: step aside (to the side they are not on), slow
+                side = "right" if scan.overtaker.lateral_m > l_r else "left"
+                self._lane = lane
+                self.step_side = side
+                self._primary_id = scan.overtaker.person.track_id
+                self._set_phase(Phase.LET_PASS, t_s)
+                return
+            if person is None or s_p <= s_r:
                 self._set_phase(Phase.FREE, t_s)
                 return
             self._lane = lane
             d = math.hypot(s_p - s_r, l_p - l_r)
+            in_aisle_person = -planner.aisle_entry_margin_m <= s_p <= lane.length_m + 0.3
+            if in_aisle_person and not self._room_to_cross(lane, person, l_p):
+                if standing:
+                    if d < planner.step_start_distance_m:
+                        self._primary_id = person.track_id
+                        self._set_phase(Phase.WAIT_STANDING, t_s)
+                        self.note = "waiting: a standing person leaves no room to pass"
+                    else:
+                        self._set_phase(Phase.APPROACH, t_s)
+                    return
+                # a walker and the robot do not both fit: never enter, or back out
+                self._primary_id = person.track_id
+                if s_r < 0.3:
+                    self._back_out_target = self._yield_spot(lane)
+                    self._set_phase(Phase.YIELD_OUTSIDE, t_s)
+                else:
+                    self._start_back_out(lane, then="yield", t_s=t_s)
+                self.note = "yielding: the aisle is too narrow to cross this person"
+                return
             if d < planner.step_start_distance_m and s_r >= -planner.aisle_entry_margin_m:
                 if abs(l_p - l_r) < 1e-3:
                     side = planner.default_step_side
                 else:
                     side = "right" if l_p > l_r else "left"
-                self.step_side = side
-                self._rotation_target_rad = wrap_angle(
-                    lane.heading_rad
-                    + (1.0 if side == "right" else -1.0) * math.radians(planner.rotation_angle_deg)
-                )
-                self._set_phase(Phase.SLOW_DOWN, t_s)
+                self._begin_step(lane, side, person, t_s)
             else:
                 self._set_phase(Phase.APPROACH, t_s)
                 return
@@ -485,28 +697,57 @@ class StepSlideRotatePlanner:
 
         if lane is None or (phase not in AVOIDANCE_PHASES and phase != Phase.RETURN):
             return
+        if phase in (
+            Phase.LET_PASS,
+            Phase.WAIT_STANDING,
+            Phase.YIELD_OUTSIDE,
+            Phase.BACK_OUT,
+            Phase.BLOCKED,
+        ):
+            self._special_transition(t_s=t_s, lane=lane, person=person, s_r=s_r, pose=pose)
+            return
         lane_l = self._lane_lateral_m(lane, self.step_side or planner.default_step_side)
         behind = person is not None and s_p < s_r - planner.person_behind_distance_m
         passed = person is not None and s_p < s_r
         gone = person is None and lost_for >= lost_timeout_s
+        primary = (
+            None if scan is None or self._primary_id is None else scan.by_id.get(self._primary_id)
+        )
+        turned_back = (
+            primary is not None
+            and primary.s_m > s_r
+            and primary.along_mps > planner.standing_speed_mps
+        )
         in_lane = person is not None and (
             abs(l_p - l_r) < body.footprint_radius_m + planner.person_half_width_m
         )
         near = person is not None and math.hypot(s_p - s_r, l_p - l_r) < planner.yield_distance_m
+        dwell_ok = t_s - self._phase_since_s >= planner.decision_dwell_s
 
-        # the open rotation, just in time before the crossing
+        # the open rotation, just in time before the crossing: the paper's t_cross rule, or
+        # earlier when the turn would not finish before the crossing along the aisle
         if (
             self.condition.rotation
             and self.rotation_state == RotationState.NONE
             and phase in AVOIDANCE_PHASES
             and phase != Phase.APPROACH
             and person is not None
+            and not standing
             and not passed
             and t_cross is not None
-            and t_cross < planner.t_cross_threshold_s
+            and (
+                t_cross < planner.t_cross_threshold_s
+                or self._time_along_s(s_p - s_r, person, lane, speed)
+                < self.turn_time_s + planner.rotation_lead_s
+            )
         ):
             self.rotation_state = RotationState.ROTATING
 
+        if turned_back and phase not in (Phase.RETURN,):
+            # the person turned round: the avoidance ends at once, unless others are coming
+            if not self._next_person(lane, s_r, t_s):
+                self._end_crossing(t_s)
+            return
         if phase == Phase.SLOW_DOWN:
             if speed <= planner.step_slowdown_speed_mps + 0.05 or t_s - self._phase_since_s > 1.0:
                 self._set_phase(Phase.STEP, t_s)
@@ -517,23 +758,238 @@ class StepSlideRotatePlanner:
             if passed:
                 self._set_phase(Phase.PASS, t_s)
             elif gone:
-                self._end_crossing(t_s)
-            elif in_lane and near and s_p > s_r:
+                if not self._next_person(lane, s_r, t_s):
+                    self._end_crossing(t_s)
+            elif (
+                in_lane
+                and near
+                and s_p > s_r
+                and t_s - self._yield_left_s >= planner.decision_dwell_s
+            ):
+                # stopping is never delayed, except right after a yield ended (hysteresis)
                 self._set_phase(Phase.YIELD, t_s)
         elif phase == Phase.YIELD:
             if passed:
                 self._set_phase(Phase.PASS, t_s)
-            elif gone or not in_lane:
+            elif gone or (not in_lane and dwell_ok):
+                self._yield_left_s = t_s
                 self._set_phase(Phase.SLIDE if self.condition.slide else Phase.WAIT, t_s)
+            elif standing and self._waited_s(t_s) > planner.patience_s:
+                self._start_back_out(lane, then="reroute", t_s=t_s)
         elif phase in (Phase.WAIT, Phase.PASS):
             if behind or gone:
-                self._end_crossing(t_s)
-        elif phase == Phase.RETURN and abs(l_r) < planner.lane_tolerance_m:
-            self._lane = None
-            self._set_phase(Phase.FREE, t_s)
+                if not self._next_person(lane, s_r, t_s):
+                    self._end_crossing(t_s)
+            elif (
+                phase == Phase.WAIT
+                and standing
+                and self._waited_s(t_s) > planner.patience_s
+            ):
+                # no slide: wait for a walker; someone standing never gets behind the robot
+                self._set_phase(Phase.SLIDE, t_s)
+        elif phase == Phase.RETURN:
+            nxt = scan.oncoming[0] if scan is not None and scan.oncoming else None
+            if nxt is not None and nxt.s_m - s_r < planner.step_start_distance_m:
+                # someone else is coming while returning: decide afresh (new step)
+                self._lane = None
+                self.rotation_state = (
+                    RotationState.UNWINDING
+                    if self.rotation_state != RotationState.NONE
+                    else RotationState.NONE
+                )
+                self._set_phase(Phase.FREE, t_s)
+            elif abs(l_r) < planner.lane_tolerance_m:
+                self._lane = None
+                self._set_phase(Phase.FREE, t_s)
+
+    # ------------------------------------------------------------------ decisions (issue 9)
+    def _room_to_cross(self, lane: LaneFrame, person: PersonEstimate, l_p: float) -> bool:
+        """Whether the robot and this person fit side by side in the aisle."""
+        planner = self.params.planner
+        width = lane.aisle.width_m
+        robot_w = 2.0 * self.params.body.footprint_radius_m + planner.wall_clearance_m
+        if person.speed_mps >= planner.standing_speed_mps:
+            return width >= robot_w + planner.person_min_passing_width_m
+        # a standing person: the wider gap beside them must take the robot with a margin
+        gap = width / 2 + abs(l_p) - planner.standing_person_half_width_m
+        return gap >= robot_w + planner.passing_clearance_m
+
+    def _time_along_s(
+        self, gap_m: float, person: PersonEstimate, lane: LaneFrame, robot_speed_mps: float
+    ) -> float:
+        """Time to the crossing along the aisle (centres level), at the current speeds."""
+        tx, ty = math.cos(lane.heading_rad), math.sin(lane.heading_rad)
+        closing = -(person.vx_mps * tx + person.vy_mps * ty) + robot_speed_mps
+        return gap_m / closing if closing > 0.05 else math.inf
+
+    def _begin_step(self, lane: LaneFrame, side: str, person: PersonEstimate, t_s: float) -> None:
+        planner = self.params.planner
+        self.step_side = side
+        self._primary_id = person.track_id
+        self._rotation_target_rad = wrap_angle(
+            lane.heading_rad
+            + (1.0 if side == "right" else -1.0) * math.radians(planner.rotation_angle_deg)
+        )
+        self._set_phase(Phase.SLOW_DOWN, t_s)
+
+    def _next_person(self, lane: LaneFrame, s_r: float, t_s: float) -> bool:
+        """Someone else is still to pass: stay stepped and cross them next."""
+        scan = self._scan
+        planner = self.params.planner
+        if scan is None:
+            return False
+        for lp in scan.oncoming:
+            if lp.person.track_id == self._primary_id:
+                continue
+            if lp.s_m - s_r >= planner.step_start_distance_m:
+                break
+            if not self._room_to_cross(lane, lp.person, lp.lateral_m):
+                return False
+            self._primary_id = lp.person.track_id
+            self._lost_since_s = None
+            if self.rotation_state in (RotationState.ROTATING, RotationState.ROTATED):
+                self.rotation_state = RotationState.ROTATED
+            self._set_phase(Phase.SLIDE if self.condition.slide else Phase.WAIT, t_s)
+            return True
+        return False
+
+    def _waited_s(self, t_s: float) -> float:
+        if self._wait_since_s is None:
+            self._wait_since_s = t_s
+        return t_s - self._wait_since_s
+
+    def _yield_spot(self, lane: LaneFrame) -> Point:
+        """Where to wait outside the aisle without standing in the way of people leaving it."""
+        radius = self.params.body.footprint_radius_m
+        half = lane.aisle.width_m / 2
+        for s in (-(radius + 0.3), -(radius + 0.5), -(radius + 0.8)):
+            for lateral in (half + radius + 0.15, -(half + radius + 0.15)):
+                x, y = lane.from_frame(s, lateral)
+                if self.world.is_free(x, y, radius + 0.08):
+                    return (x, y)
+        return lane.from_frame(-(radius + 1.0), 0.0)
+
+    def _start_back_out(self, lane: LaneFrame, *, then: str, t_s: float) -> None:
+        self._after_back_out = then
+        self._back_out_target = (
+            self._yield_spot(lane) if then == "yield" else lane.from_frame(-0.45, 0.0)
+        )
+        self.rotation_state = (
+            RotationState.UNWINDING
+            if self.rotation_state != RotationState.NONE
+            else RotationState.NONE
+        )
+        self.note = (
+            "backing out to wait outside the aisle"
+            if then == "yield"
+            else f"backing out after {self.params.planner.patience_s:.0f} s: the way is blocked"
+        )
+        self._set_phase(Phase.BACK_OUT, t_s)
+
+    def _aisle_busy(self, lane: LaneFrame, s_r: float) -> bool:
+        """Someone in the aisle who walks towards the robot or stands."""
+        scan = self._scan
+        if scan is None:
+            return False
+        return any(-0.3 <= lp.s_m <= lane.length_m + 0.3 for lp in scan.oncoming)
+
+    def _special_transition(
+        self,
+        *,
+        t_s: float,
+        lane: LaneFrame,
+        person: PersonEstimate | None,
+        s_r: float,
+        pose: Pose,
+    ) -> None:
+        planner = self.params.planner
+        scan = self._scan
+        phase = self.phase
+        if phase == Phase.LET_PASS:
+            over = (
+                None
+                if scan is None or self._primary_id is None
+                else scan.by_id.get(self._primary_id)
+            )
+            if over is None or over.s_m > s_r + 0.6:
+                if t_s - self._phase_since_s >= planner.decision_dwell_s:
+                    self._end_crossing(t_s)
+        elif phase == Phase.WAIT_STANDING:
+            still = person is not None and person.speed_mps < planner.standing_speed_mps
+            if not still and t_s - self._phase_since_s >= planner.decision_dwell_s:
+                self._lane = None
+                self._wait_since_s = None
+                self.note = None
+                self._set_phase(Phase.FREE, t_s)
+            elif still and self._waited_s(t_s) > planner.patience_s:
+                self._start_back_out(lane, then="reroute", t_s=t_s)
+        elif phase == Phase.YIELD_OUTSIDE:
+            if self._aisle_busy(lane, s_r):
+                self._clear_since_s = None
+                if self._waited_s(t_s) > max(planner.patience_s, 30.0) and self._only_standing():
+                    self._reroute(lane, t_s)
+            else:
+                if self._clear_since_s is None:
+                    self._clear_since_s = t_s
+                if t_s - self._clear_since_s >= planner.decision_dwell_s:
+                    self._lane = None
+                    self._wait_since_s = None
+                    self.note = None
+                    self._set_phase(Phase.FREE, t_s)
+        elif phase == Phase.BACK_OUT:
+            target = self._back_out_target
+            if target is None or math.hypot(target[0] - pose.x_m, target[1] - pose.y_m) < 0.06:
+                if self._after_back_out == "yield":
+                    self._wait_since_s = None
+                    self._set_phase(Phase.YIELD_OUTSIDE, t_s)
+                else:
+                    self._reroute(lane, t_s)
+        elif phase == Phase.BLOCKED:
+            if not self._aisle_busy(lane, s_r) and t_s - self._phase_since_s >= 2.0:
+                # the way cleared after all: carry on (the metrics keep the report)
+                self._lane = None
+                self._set_phase(Phase.FREE, t_s)
+
+    def _only_standing(self) -> bool:
+        scan = self._scan
+        return scan is not None and all(lp.standing for lp in scan.oncoming)
+
+    def _reroute(self, lane: LaneFrame, t_s: float) -> None:
+        """Take another way round the store, avoiding this aisle, or give up."""
+        final = self._final
+        self._wait_since_s = None
+        self.rotation_state = RotationState.NONE
+        if final is not None and self.router is not None:
+            avoided = frozenset(self._avoided_aisles | {lane.aisle.name})
+            here = self._back_out_target or lane.from_frame(-0.45, 0.0)
+            try:
+                route = self.router(here, (final.x_m, final.y_m), avoided)
+            except ValueError:
+                route = []
+            if len(route) >= 2:
+                self._avoided_aisles = set(avoided)
+                self._route = list(route)
+                self._index = 1
+                self._lane = None
+                self.step_side = None
+                self.note = f"re-routed round aisle {lane.aisle.name!r}: it is blocked"
+                self._set_phase(Phase.FREE, t_s)
+                return
+        self.blocked_reason = (
+            f"aisle {lane.aisle.name!r} blocked by a standing person for more than "
+            f"{self.params.planner.patience_s:.0f} s and no other route"
+        )
+        self.note = self.blocked_reason
+        self._set_phase(Phase.BLOCKED, t_s)
 
     def _end_crossing(self, t_s: float) -> None:
         self._crossed_people_s = t_s
+        self._primary_id = None
+        self._wait_since_s = None
         if self.rotation_state != RotationState.NONE:
             self.rotation_state = RotationState.UNWINDING
         self._set_phase(Phase.RETURN, t_s)
+
+
+Router = Callable[[Point, Point, frozenset[str]], list[Point]]
+"""Route from a point to a point avoiding the named aisles (``routing.plan_route``)."""

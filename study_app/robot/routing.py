@@ -17,12 +17,29 @@ import numpy as np
 from study_app.robot.world import Point, World
 
 
-def _free_mask(world: World, inflation_m: float) -> np.ndarray:
+def _free_mask(
+    world: World, inflation_m: float, avoid_aisles: frozenset[str] = frozenset()
+) -> np.ndarray:
     cache = world.__dict__.setdefault("_route_masks", {})
-    key = round(inflation_m, 4)
+    key = (round(inflation_m, 4), avoid_aisles)
     if key not in cache:
         distance = world.grid.distance_field_m()
-        cache[key] = distance >= inflation_m + world.grid.resolution_m * 0.5
+        mask = distance >= inflation_m + world.grid.resolution_m * 0.5
+        if avoid_aisles:
+            mask = mask.copy()
+            grid = world.grid
+            rows, cols = mask.shape
+            for name in avoid_aisles:
+                aisle = world.aisle(name)
+                # close the aisle's middle part (its ends stay open to reach places there)
+                for row in range(rows):
+                    for col in range(cols):
+                        if not mask[row, col]:
+                            continue
+                        s, lateral = aisle.to_frame(*grid.centre_of(row, col))
+                        if 0.5 <= s <= aisle.length_m - 0.5 and abs(lateral) <= aisle.width_m:
+                            mask[row, col] = False
+        cache[key] = mask
     return cache[key]
 
 
@@ -47,7 +64,14 @@ def _nearest_free_cell(mask: np.ndarray, row: int, col: int) -> tuple[int, int] 
     return int(free_rows[k]), int(free_cols[k])
 
 
-def plan_route(*, world: World, start: Point, goal: Point, inflation_m: float) -> list[Point]:
+def plan_route(
+    *,
+    world: World,
+    start: Point,
+    goal: Point,
+    inflation_m: float,
+    avoid_aisles: frozenset[str] = frozenset(),
+) -> list[Point]:
     """Waypoints from ``start`` to ``goal`` (both included) keeping ``inflation_m`` to walls.
 
     Where the route runs through an aisle it follows the aisle's centre line, from one end to
@@ -59,8 +83,13 @@ def plan_route(*, world: World, start: Point, goal: Point, inflation_m: float) -
     ------
     ValueError
         When no route exists.
+
+    ``avoid_aisles`` closes those aisles (their middle part): the way round when one is
+    blocked.
     """
-    raw = _grid_route(world=world, start=start, goal=goal, inflation_m=inflation_m)
+    raw = _grid_route(
+        world=world, start=start, goal=goal, inflation_m=inflation_m, avoid=avoid_aisles
+    )
     keys = [start]
     for aisle_name, entry_top in _aisles_crossed(world, raw):
         aisle = world.aisle(aisle_name)
@@ -76,13 +105,17 @@ def plan_route(*, world: World, start: Point, goal: Point, inflation_m: float) -
         keys[-1] = goal
     if len(keys) == 2:
         return raw
-    mask = _free_mask(world, inflation_m)
+    mask = _free_mask(world, inflation_m, avoid_aisles)
     route = [keys[0]]
     for a, b in zip(keys, keys[1:], strict=False):
         if _line_is_free(mask, world, a, b):
             route.append(b)
         else:
-            route.extend(_grid_route(world=world, start=a, goal=b, inflation_m=inflation_m)[1:])
+            route.extend(
+                _grid_route(
+                    world=world, start=a, goal=b, inflation_m=inflation_m, avoid=avoid_aisles
+                )[1:]
+            )
     return route
 
 
@@ -125,8 +158,15 @@ def _first_visit(world: World, samples: list[Point], name: str) -> int:
     return len(samples)
 
 
-def _grid_route(*, world: World, start: Point, goal: Point, inflation_m: float) -> list[Point]:
-    mask = _free_mask(world, inflation_m)
+def _grid_route(
+    *,
+    world: World,
+    start: Point,
+    goal: Point,
+    inflation_m: float,
+    avoid: frozenset[str] = frozenset(),
+) -> list[Point]:
+    mask = _free_mask(world, inflation_m, avoid)
     if _line_is_free(mask, world, start, goal):
         return [start, goal]
     grid = world.grid

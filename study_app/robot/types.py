@@ -233,6 +233,7 @@ class TelemetrySample:
     faults_active: tuple[str, ...] = field(default=())
     safety_reason: str | None = None
     people_truth: tuple[PersonState, ...] = ()
+    planner_note: str | None = None
 
     def all_people(self) -> tuple[PersonState, ...]:
         """Every simulated person's ground truth at this tick."""
@@ -262,6 +263,7 @@ class TelemetrySample:
             "faults_active": list(self.faults_active),
             "safety_reason": self.safety_reason,
             "people_truth": [p.to_dict() for p in self.people_truth],
+            "planner_note": self.planner_note,
         }
 
     @classmethod
@@ -291,6 +293,7 @@ class TelemetrySample:
             faults_active=tuple(str(f) for f in data.get("faults_active", ())),
             safety_reason=data.get("safety_reason"),
             people_truth=tuple(PersonState.from_dict(p) for p in data.get("people_truth", ())),
+            planner_note=data.get("planner_note"),
         )
 
 

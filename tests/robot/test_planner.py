@@ -162,9 +162,14 @@ def test_same_side_person_makes_the_robot_yield_and_keep_its_side(store) -> None
     assert plan.phase == Phase.YIELD
     assert plan.stop_at_goal
     assert plan.step_side == "right"
-    # the person moves over to the free side: the robot slides on, on its side
+    # the person moves over to the free side: the robot slides on, on its side - after the
+    # 1 s hysteresis (at most one change of decision per person per second)
     plan = planner.update(
         t_s=0.4, pose=pose, velocity=Twist(), people=(person_at(store, 2.2, 0.3),)
+    )
+    assert plan.phase == Phase.YIELD
+    plan = planner.update(
+        t_s=1.3, pose=pose, velocity=Twist(), people=(person_at(store, 2.2, 0.3),)
     )
     assert plan.phase == Phase.SLIDE
     _, lateral = store.aisle("left").to_frame(plan.goal.x_m, plan.goal.y_m)

@@ -200,6 +200,10 @@ class RobotObstacle:
     vy_mps: float
     radius_m: float
 
+    @property
+    def speed_mps(self) -> float:
+        return math.hypot(self.vx_mps, self.vy_mps)
+
 
 class Pedestrian:
     """A person walking an aisle from its far end (``bottom``) towards its top and beyond.
@@ -280,6 +284,11 @@ class Pedestrian:
         self._start_xy = (x0, y0)
 
     # ------------------------------------------------------------------ scenario helpers
+    @property
+    def entered(self) -> bool:
+        """In the scene since ``enter_s`` (still so once at the end of their walk)."""
+        return self.entered_at_s is not None
+
     @property
     def present(self) -> bool:
         """In the scene: entered (``enter_s`` passed) and not yet gone."""
@@ -528,9 +537,11 @@ class Pedestrian:
             fx = -f_along * ux + f_lat * nx
             fy = -f_along * uy + f_lat * ny
             # robot interaction (Moussaid 2009), on the body gap
-            rfx, rfy = self._robot_force(robot)
-            fx += rfx
-            fy += rfy
+            waiting_for_robot = hold and robot.speed_mps < 0.05
+            if not waiting_for_robot:  # someone waiting for a standing robot is not pushed
+                rfx, rfy = self._robot_force(robot)
+                fx += rfx
+                fy += rfy
             for other in others:
                 pfx, pfy = self._person_force(other)
                 fx += pfx
@@ -558,11 +569,12 @@ class Pedestrian:
                 fy += mag * wny
             vx = self.vx_mps + fx * h
             vy = self.vy_mps + fy * h
-            if hold:
-                # damp the motion along the walk only: a side-step round the robot stays free
+            if waiting_for_robot:
+                # waiting for a standing robot: no creeping back and forth along the walk (a
+                # side-step round the robot stays free)
                 along_v = vx * ux + vy * uy
-                vx -= 0.7 * along_v * ux
-                vy -= 0.7 * along_v * uy
+                vx -= along_v * ux
+                vy -= along_v * uy
             # speed caps: overall (1.3 v0) and along the walk (the free-distance rule)
             v = math.hypot(vx, vy)
             v_cap = params.max_speed_factor * self._speed

@@ -62,6 +62,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -88,6 +89,7 @@ from study_app.robot.types import (
     Condition,
     CrossingMetrics,
     PersonEstimate,
+    PersonState,
     Pose,
     TelemetrySample,
     Twist,
@@ -117,7 +119,7 @@ class CrossingResult:
 @dataclass
 class _Task:
     aisle: Aisle
-    pedestrian: Pedestrian
+    pedestrians: list[Pedestrian]
     faults: SensorFaults
     start_index: int
     start_s: float
@@ -126,6 +128,10 @@ class _Task:
     jump_window: tuple[float, float] | None = None
     jump_offset: tuple[float, float] = (0.0, 0.0)
     finished: bool = False
+
+    @property
+    def pedestrian(self) -> Pedestrian:
+        return self.pedestrians[0]
 
 
 def _resolve_world(world: World | str | Path) -> World:
@@ -204,7 +210,13 @@ class StoreSimulation:
 
     @property
     def pedestrian(self) -> Pedestrian | None:
+        """The first person of the current or last task."""
         return None if self._task is None else self._task.pedestrian
+
+    @property
+    def pedestrians(self) -> list[Pedestrian]:
+        """Every person of the current or last task, in the order they were given."""
+        return [] if self._task is None else list(self._task.pedestrians)
 
     # ------------------------------------------------------------------ commands
     def set_condition(self, condition: Condition) -> None:
@@ -239,11 +251,20 @@ class StoreSimulation:
         self,
         *,
         aisle: str,
-        pedestrian: PedestrianSpec,
+        pedestrian: PedestrianSpec | None = None,
         faults: SensorFaults | None = None,
         goal_place: str | None = None,
+        people: Sequence[PedestrianSpec] = (),
+        timeout_s: float | None = None,
     ) -> None:
-        """Cross a simulated person in ``aisle`` on the way to the aisle's bottom."""
+        """Cross simulated people in ``aisle`` on the way to the aisle's bottom.
+
+        ``pedestrian`` is the study's one walker; ``people`` any number more (a scenario's
+        ``[[people]]``); at least one of them. ``timeout_s`` ends the task (default 60 s).
+        """
+        specs = ([pedestrian] if pedestrian is not None else []) + list(people)
+        if not specs:
+            raise ValueError("a task needs at least one person (pedestrian or people)")
         if self.busy:
             raise ValueError("the robot is busy; wait until it is idle before starting a task")
         lane = self.world.aisle(aisle)
@@ -260,15 +281,23 @@ class StoreSimulation:
             else self._aisle_end_place(lane, "bottom")
         )
         self._task_count += 1
-        ped_rng = np.random.default_rng(self._ped_seed_seq.spawn(1)[0])
-        person = Pedestrian(spec=pedestrian, world=self.world, aisle=lane, rng=ped_rng)
+        # the first person draws from the same stream as before: one-person runs unchanged
+        persons = [
+            Pedestrian(
+                spec=spec,
+                world=self.world,
+                aisle=lane,
+                rng=np.random.default_rng(self._ped_seed_seq.spawn(1)[0]),
+            )
+            for spec in specs
+        ]
         task = _Task(
             aisle=lane,
-            pedestrian=person,
+            pedestrians=persons,
             faults=faults or SensorFaults(),
             start_index=len(self.samples),
             start_s=self.t_s,
-            timeout_s=self.task_timeout_s,
+            timeout_s=self.task_timeout_s if timeout_s is None else timeout_s,
         )
         f = task.faults
         if f.tracking_dropout_s > 0 and f.tracking_dropout_start_s is not None:
@@ -308,14 +337,13 @@ class StoreSimulation:
         )
 
     def _sense_people(
-        self, person: Pedestrian | None, faults_active: list[str]
+        self, persons: Sequence[Pedestrian], faults_active: list[str]
     ) -> tuple[PersonEstimate, ...]:
-        truth = [] if person is None else [(person.x_m, person.y_m)]
+        truth = [(p.x_m, p.y_m) for p in persons]
         if self.perception == "ground_truth":
-            if person is None:
-                return ()
-            return (
-                PersonEstimate(1, person.x_m, person.y_m, person.vx_mps, person.vy_mps, 0.0, 0.0),
+            return tuple(
+                PersonEstimate(i + 1, p.x_m, p.y_m, p.vx_mps, p.vy_mps, 0.0, 0.0)
+                for i, p in enumerate(persons)
             )
         p = self.params.perception
         task = self._task
@@ -343,13 +371,17 @@ class StoreSimulation:
                 faults_active.append("tracking_dropout")
         return self._tracker.update(dt_s=self.dt_s, detections=detections)
 
-    def _update_fault_windows(self, person: Pedestrian) -> None:
+    def _update_fault_windows(self, person: Pedestrian | None) -> None:
         task = self._task
         if task is None:
             return
         f = task.faults
         pose = self._robot.pose
-        d = math.hypot(person.x_m - pose.x_m, person.y_m - pose.y_m)
+        d = (
+            math.inf
+            if person is None
+            else math.hypot(person.x_m - pose.x_m, person.y_m - pose.y_m)
+        )
         if (
             f.tracking_dropout_s > 0
             and task.dropout_window is None
@@ -375,9 +407,11 @@ class StoreSimulation:
     def step(self) -> TelemetrySample:
         """Advance one tick and return its telemetry sample."""
         task = self._task
-        person = task.pedestrian if task is not None and not task.finished else None
+        running = task is not None and not task.finished
+        persons = [p for p in task.pedestrians if p.entered] if running and task else []
+        person = persons[0] if persons else None
         faults_active: list[str] = []
-        if person is not None:
+        if running:
             self._update_fault_windows(person)
         # localisation (with an injected jump while its window is open)
         offset = (0.0, 0.0)
@@ -396,8 +430,8 @@ class StoreSimulation:
         else:
             estimate = self._localisation.estimate(truth.pose)
         jumped = self._jumps.check(estimate, truth.velocity)
-        people = self._sense_people(person, faults_active)
-        contacts, clearance_person, clearance_wall = self._range_contacts(person)
+        people = self._sense_people(persons, faults_active)
+        contacts, clearance_person, clearance_wall = self._range_contacts(persons)
         out = self.controller.tick(
             t_s=self.t_s,
             localisation=estimate,
@@ -406,6 +440,13 @@ class StoreSimulation:
             contacts=contacts,
         )
         plan = out.plan
+        first_truth = None
+        people_truth: tuple[PersonState, ...] = ()
+        if running and task is not None:
+            first = task.pedestrians[0]
+            first_truth = first.state() if first.entered else None
+            if len(task.pedestrians) > 1:
+                people_truth = tuple(p.state() for p in task.pedestrians)
         sample = TelemetrySample(
             t_s=round(self.t_s, 6),
             robot_pose=truth.pose,
@@ -417,7 +458,8 @@ class StoreSimulation:
             t_cross_s=plan.t_cross_s,
             step_side=plan.step_side,
             people=people,
-            person_truth=None if person is None else person.state(),
+            person_truth=first_truth,
+            people_truth=people_truth,
             localisation=estimate,
             clearance_person_m=clearance_person,
             clearance_wall_m=clearance_wall,
@@ -425,6 +467,8 @@ class StoreSimulation:
             localisation_jump=jumped,
             safety_stop=out.navigation.safety_stop,
             faults_active=tuple(faults_active),
+            safety_reason=out.navigation.safety_reason,
+            planner_note=plan.note,
         )
         self.samples.append(sample)
         # physics
@@ -438,26 +482,47 @@ class StoreSimulation:
         self._robot = step_robot(
             truth, out.navigation.command, dt_s=self.dt_s, body=self.params.body
         )
-        if person is not None:
-            person.step(dt_s=self.dt_s, robot=obstacle)
+        if running and task is not None:
+            self._step_people(task, obstacle)
         self.t_s += self.dt_s
         # bookkeeping
         if plan.phase == Phase.IDLE and self.controller.planner.goal is None:
             self._navigating = False
         if task is not None and not task.finished:
-            robot_done = not self._navigating
-            s_r, _ = task.aisle.to_frame(self._robot.pose.x_m, self._robot.pose.y_m)
-            s_p, _ = task.aisle.to_frame(task.pedestrian.x_m, task.pedestrian.y_m)
-            person_done = task.pedestrian.done or s_p < s_r - 1.0
-            if (robot_done and person_done) or self.t_s - task.start_s > task.timeout_s:
+            robot_done = not self._navigating or self.controller.planner.gave_up
+            people_done = all(self._person_settled(p) for p in task.pedestrians)
+            if (robot_done and people_done) or self.t_s - task.start_s > task.timeout_s:
                 task.finished = True
                 if self._navigating:
                     self.controller.cancel()
                     self._navigating = False
         return sample
 
+    def _step_people(self, task: _Task, robot: RobotObstacle) -> None:
+        """Step every person present, each seeing the others as they were at the tick's
+        start (so the order of the list does not matter)."""
+        for person in task.pedestrians:
+            person.try_enter(t_s=self.t_s - task.start_s, robot=robot)
+        present = [p for p in task.pedestrians if p.entered]
+        states = [p.state() for p in present]
+        for i, person in enumerate(present):
+            others = states[:i] + states[i + 1 :]
+            person.step(dt_s=self.dt_s, robot=robot, others=others)
+
+    def _person_settled(self, person: Pedestrian) -> bool:
+        """Nothing more to wait for: gone, 1 m past the robot, or standing for good."""
+        if person.done:
+            return True
+        if person.entered_at_s is None:
+            return False
+        s_r, _ = person.aisle.to_frame(self._robot.pose.x_m, self._robot.pose.y_m)
+        s_p, _ = person.aisle.to_frame(person.x_m, person.y_m)
+        if s_p < s_r - 1.0:
+            return True
+        return person.behaviour == "stand" and person.spec.stop_for_s is None
+
     def _range_contacts(
-        self, person: Pedestrian | None
+        self, persons: Sequence[Pedestrian]
     ) -> tuple[tuple[Contact, ...], float | None, float | None]:
         pose = self._robot.pose
         radius = self.params.body.footprint_radius_m
@@ -468,8 +533,8 @@ class StoreSimulation:
         if wd > 0:
             contacts.append(Contact(clearance_wall, (wx - pose.x_m) / wd, (wy - pose.y_m) / wd))
         clearance_person = None
-        if person is not None:
-            clearance_person = ellipse_circle_clearance(
+        for person in persons:
+            gap = ellipse_circle_clearance(
                 person.x_m,
                 person.y_m,
                 person.body_angle_rad,
@@ -479,10 +544,11 @@ class StoreSimulation:
                 pose.y_m,
                 radius,
             )
+            clearance_person = gap if clearance_person is None else min(clearance_person, gap)
             dx, dy = person.x_m - pose.x_m, person.y_m - pose.y_m
             d = math.hypot(dx, dy)
             if d > 0:
-                contacts.append(Contact(clearance_person, dx / d, dy / d))
+                contacts.append(Contact(gap, dx / d, dy / d))
         return tuple(contacts), clearance_person, clearance_wall
 
     def run_task(self, *, max_s: float | None = None) -> list[TelemetrySample]:
