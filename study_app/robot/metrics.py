@@ -22,9 +22,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
-from study_app.robot.types import Condition, CrossingMetrics, PersonState, TelemetrySample
+from study_app.robot.types import (
+    Condition,
+    CrossingMetrics,
+    PersonMetrics,
+    PersonState,
+    TelemetrySample,
+)
 from study_app.robot.world import World
 
 STEP_PHASES = ("slow_down", "step")
@@ -47,7 +54,7 @@ def _fine_min_clearance(samples: Sequence[TelemetrySample], radius_m: float) -> 
     previous: TelemetrySample | None = None
     for sample in samples:
         person = sample.person_truth
-        if person is None:
+        if person is None or person.behaviour == "done":  # gone: left the scene
             previous = None
             continue
         c = sample.clearance_person_m
@@ -77,6 +84,23 @@ def _fine_min_clearance(samples: Sequence[TelemetrySample], radius_m: float) -> 
     return best
 
 
+@dataclass(frozen=True, slots=True)
+class PersonExpectation:
+    """What a scenario's person was meant to do (the metrics cannot read it from telemetry).
+
+    ``passes``: walks towards or overtakes the robot all the way (so must get past);
+    ``alone_s``: their walk's duration with nobody in the aisle (for the delay).
+    """
+
+    passes: bool = True
+    alone_s: float = math.inf
+
+
+PERSONAL_SPACE_M = 1.2  # Hall's personal distance (centre to centre)
+INTIMATE_SPACE_M = 0.45  # Hall's intimate distance
+WAITING_PHASES = ("wait", "yield", "wait_standing", "yield_outside", "back_out", "blocked")
+
+
 def crossing_metrics(
     samples: Sequence[TelemetrySample],
     *,
@@ -87,8 +111,270 @@ def crossing_metrics(
     collision_clearance_m: float = 0.0,
     stopped_speed_mps: float = 0.05,
     middle_tolerance_m: float = 0.03,
+    people: Sequence[PersonExpectation] = (),
+    max_s: float | None = None,
 ) -> CrossingMetrics:
-    """Measure one crossing task.
+    """Measure one task: the crossing of the first person met, and everyone's fate.
+
+    The keys of the one-person crossing (paper Sec. 4) are measured on the first person the
+    robot met (the first to pass it along the aisle); ``min_clearance_m`` and ``collision``
+    cover everybody. Beyond them: per-person results (``people``), path length and
+    efficiency, acceleration and jerk, minimum time to collision, time in personal (1.2 m)
+    and intimate (0.45 m) space, the robot's speed near people, ``blocked`` (the robot gave
+    up, or was still waiting when ``max_s`` ran out) and ``deadlock`` (the task timed out
+    with the robot short of its goal or someone not past), after SocNavBench, HuNavSim and
+    Francis et al. 2023. ``people`` gives what each person meant to do (scenario files).
+    """
+    if len(samples) < 2:
+        raise ValueError(f"crossing_metrics needs at least 2 samples, got {len(samples)}")
+    count = max(len(s.all_people()) for s in samples)
+    lane = world.aisle(aisle)
+    views = [_person_view(samples, k) for k in range(count)] if count > 1 else [list(samples)]
+    first = _first_met(views, lane) if count > 1 else 0
+    base = _crossing_metrics_one(
+        views[first],
+        world=world,
+        aisle=aisle,
+        condition=condition,
+        robot_radius_m=robot_radius_m,
+        collision_clearance_m=collision_clearance_m,
+        stopped_speed_mps=stopped_speed_mps,
+        middle_tolerance_m=middle_tolerance_m,
+    )
+    dt = samples[1].t_s - samples[0].t_s
+    expectations = list(people) + [PersonExpectation()] * max(0, count - len(people))
+    per_person = [
+        _person_metrics(k, views[k], expectations[k], robot_radius_m, collision_clearance_m, dt)
+        for k in range(count)
+    ]
+    clearances = [p.min_clearance_m for p in per_person if p.min_clearance_m is not None]
+    min_clearance = min(clearances) if clearances else base.min_clearance_m
+    collision = base.collision or any(p.collision for p in per_person)
+    social = _social_metrics(samples, robot_radius_m, dt)
+    phases = [s.phase for s in samples]
+    timed_out = max_s is not None and samples[-1].t_s - samples[0].t_s >= max_s - 1.5 * dt
+    blocked_i = next((i for i, ph in enumerate(phases) if ph == "blocked"), None)
+    blocked_reason = None
+    if blocked_i is not None:
+        blocked_reason = samples[blocked_i].planner_note or "the robot gave up"
+    elif not base.reached_goal and phases[-1] in WAITING_PHASES:
+        limit = f"max_s ({max_s:.0f} s)" if max_s is not None else "the task"
+        note = samples[-1].planner_note
+        blocked_reason = f"still waiting ({phases[-1]}) when {limit} ran out" + (
+            f": {note}" if note else ""
+        )
+    not_past = any(p.got_past is False for p in per_person)
+    deadlock = (timed_out or max_s is None) and (not base.reached_goal or not_past)
+    reasons: list[str] = []
+    for sample in samples:
+        if sample.safety_reason:
+            short = sample.safety_reason.split(" in ")[0]
+            if short not in reasons and len(reasons) < 10:
+                reasons.append(short)
+    return replace(
+        base,
+        collision=bool(collision),
+        min_clearance_m=min_clearance,
+        blocked=blocked_reason is not None,
+        blocked_reason=blocked_reason,
+        deadlock=bool(deadlock and blocked_i is None),
+        rotation_timing=_rotation_timing(base, condition),
+        person_delay_s=per_person[first].delay_s if per_person else None,
+        safety_stop_reasons=tuple(reasons),
+        people=tuple(per_person) if people else (),
+        **social,
+    )
+
+
+TURN_60_DEG_S = 1.57  # time-optimal 60 degree turn at 1 rad/s, 2 rad/s^2 (SPEC 2)
+
+
+def _rotation_timing(m: CrossingMetrics, condition: Condition) -> str | None:
+    """In time, or why not (item 4 of issue 9)."""
+    if not condition.rotation:
+        return None
+    if m.crossing_s is None:
+        return "no crossing: nobody passed the robot"
+    if m.rotation_start_s is None:
+        return (
+            "not started: the robot did not cross this person stepped aside (it yielded, "
+            "waited, or they stood or walked its way)"
+        )
+    if m.rotation_done_before_crossing_s is not None and m.rotation_done_before_crossing_s > 0:
+        return "in time"
+    left = m.crossing_s - m.rotation_start_s
+    if left < TURN_60_DEG_S:
+        return (
+            f"late: the rotation could start only {left:.2f} s before the crossing (the turn "
+            f"takes about {TURN_60_DEG_S} s): the person was that close when the step ended"
+        )
+    return "late: the person sped up after the rotation started"
+
+
+def _person_view(samples: Sequence[TelemetrySample], k: int) -> list[TelemetrySample]:
+    """The task's samples as if person ``k`` were its only person."""
+    out = []
+    for s in samples:
+        everyone = s.all_people()
+        person = everyone[k] if k < len(everyone) else None
+        if person is not None and person.behaviour == "absent":
+            person = None
+        out.append(replace(s, person_truth=person, people_truth=(), clearance_person_m=None))
+    return out
+
+
+def _first_met(views: list[list[TelemetrySample]], lane) -> int:
+    """Index of the first person whose centre passed the robot's along the aisle."""
+    best_t = math.inf
+    best = 0
+    for k, view in enumerate(views):
+        previous: float | None = None
+        for s in view:
+            p = s.person_truth
+            if p is None:
+                previous = None
+                continue
+            gap = lane.to_frame(p.x_m, p.y_m)[0] - lane.to_frame(s.robot_pose.x_m, s.robot_pose.y_m)[0]
+            if previous is not None and (previous > 0) != (gap > 0):
+                if s.t_s < best_t:
+                    best_t, best = s.t_s, k
+                break
+            previous = gap
+    if math.isinf(best_t):
+        entered = [
+            next((s.t_s for s in view if s.person_truth is not None), math.inf) for view in views
+        ]
+        best = min(range(len(views)), key=lambda k: entered[k])
+    return best
+
+
+def _person_metrics(
+    index: int,
+    view: list[TelemetrySample],
+    expectation: PersonExpectation,
+    radius_m: float,
+    collision_clearance_m: float,
+    dt: float,
+) -> PersonMetrics:
+    clearance = _fine_min_clearance(view, radius_m)
+    present = [(s.t_s, s.person_truth) for s in view if s.person_truth is not None]
+    entered = present[0][0] if present else None
+    done_t = next((t for t, p in present if p.behaviour == "done"), None)
+    got_past = (done_t is not None) if expectation.passes else None
+    delay = None
+    if done_t is not None and entered is not None and math.isfinite(expectation.alone_s):
+        delay = round(max(0.0, done_t - entered - expectation.alone_s), 2)
+    moving = [p.speed_mps for _, p in present if p.behaviour not in ("done", "stand")]
+    cruise = 0.8 * max(moving) if moving else 0.0
+    started = next((i for i, v in enumerate(moving) if v >= cruise), None)
+    min_speed = min(moving[started:]) if moving and started is not None else None
+    waited = dt * sum(
+        1 for _, p in present if p.speed_mps < 0.05 and p.behaviour not in ("done", "stand")
+    )
+    personal = intimate = 0.0
+    for s in view:
+        p = s.person_truth
+        if p is None:
+            continue
+        d = math.hypot(p.x_m - s.robot_pose.x_m, p.y_m - s.robot_pose.y_m)
+        personal += dt if d < PERSONAL_SPACE_M else 0.0
+        intimate += dt if d < INTIMATE_SPACE_M else 0.0
+    return PersonMetrics(
+        index=index,
+        collision=clearance is not None and clearance <= collision_clearance_m,
+        min_clearance_m=None if clearance is None else round(clearance, 4),
+        got_past=got_past,
+        delay_s=delay,
+        min_speed_mps=None if min_speed is None else round(min_speed, 3),
+        waited_s=round(waited, 2),
+        personal_space_s=round(personal, 2),
+        intimate_space_s=round(intimate, 2),
+    )
+
+
+def _social_metrics(
+    samples: Sequence[TelemetrySample], radius_m: float, dt: float
+) -> dict[str, float | None]:
+    """Path, smoothness, time to collision and proxemics of the robot over the task."""
+    end = next((i for i, s in enumerate(samples) if i > 0 and s.phase == "idle"), len(samples))
+    part = samples[: max(2, end)]
+    path = 0.0
+    for a, b in zip(part, part[1:], strict=False):
+        path += math.hypot(b.robot_pose.x_m - a.robot_pose.x_m, b.robot_pose.y_m - a.robot_pose.y_m)
+    straight = math.hypot(
+        part[-1].robot_pose.x_m - part[0].robot_pose.x_m,
+        part[-1].robot_pose.y_m - part[0].robot_pose.y_m,
+    )
+    accels: list[tuple[float, float]] = []
+    for a, b in zip(part, part[1:], strict=False):
+        accels.append(
+            (
+                (b.robot_velocity.vx_mps - a.robot_velocity.vx_mps) / dt,
+                (b.robot_velocity.vy_mps - a.robot_velocity.vy_mps) / dt,
+            )
+        )
+    acc = [math.hypot(*a) for a in accels]
+    jerk = [
+        math.hypot(b[0] - a[0], b[1] - a[1]) / dt for a, b in zip(accels, accels[1:], strict=False)
+    ]
+    min_ttc: float | None = None
+    personal = intimate = 0.0
+    near_speeds: list[float] = []
+    for s in samples:
+        r = s.robot_pose
+        nearest = math.inf
+        for p in s.all_people():
+            if p.behaviour == "absent":
+                continue
+            rx, ry = p.x_m - r.x_m, p.y_m - r.y_m
+            d = math.hypot(rx, ry)
+            nearest = min(nearest, d)
+            if d > 4.0 or d == 0.0:
+                continue
+            rvx = p.vx_mps - s.robot_velocity.vx_mps
+            rvy = p.vy_mps - s.robot_velocity.vy_mps
+            closing = -(rx * rvx + ry * rvy) / d
+            if closing > 0.05:
+                gap = max(0.0, _person_clearance(p, r.x_m, r.y_m, radius_m))
+                ttc = gap / closing
+                min_ttc = ttc if min_ttc is None else min(min_ttc, ttc)
+        if nearest < PERSONAL_SPACE_M:
+            personal += dt
+            near_speeds.append(s.robot_velocity.speed_mps)
+        if nearest < INTIMATE_SPACE_M:
+            intimate += dt
+
+    def rms(values: list[float]) -> float | None:
+        return round(math.sqrt(sum(v * v for v in values) / len(values)), 3) if values else None
+
+    return {
+        "path_length_m": round(path, 3),
+        "path_efficiency": round(straight / path, 3) if path > 0 else None,
+        "max_accel_mps2": round(max(acc), 3) if acc else None,
+        "rms_accel_mps2": rms(acc),
+        "max_jerk_mps3": round(max(jerk), 3) if jerk else None,
+        "rms_jerk_mps3": rms(jerk),
+        "min_time_to_collision_s": None if min_ttc is None else round(min_ttc, 3),
+        "personal_space_s": round(personal, 2),
+        "intimate_space_s": round(intimate, 2),
+        "robot_speed_near_people_mps": (
+            round(sum(near_speeds) / len(near_speeds), 3) if near_speeds else None
+        ),
+    }
+
+
+def _crossing_metrics_one(
+    samples: Sequence[TelemetrySample],
+    *,
+    world: World,
+    aisle: str,
+    condition: Condition,
+    robot_radius_m: float = 0.27,
+    collision_clearance_m: float = 0.0,
+    stopped_speed_mps: float = 0.05,
+    middle_tolerance_m: float = 0.03,
+) -> CrossingMetrics:
+    """Measure one crossing task (one person: ``person_truth``).
 
     Parameters
     ----------
@@ -249,7 +535,13 @@ def crossing_metrics(
         started = next((k for k, (_, v) in enumerate(person_speeds) if v >= cruise), None)
         if started is not None:
             end_t = (crossing_s + 1.0) if crossing_s is not None else math.inf
-            window_speeds = [v for i, v in person_speeds[started:] if times[i] <= end_t]
+            # a walk that ends within that second is not the person slowing down
+            window_speeds = [
+                v
+                for i, v in person_speeds[started:]
+                if times[i] <= end_t
+                and getattr(samples[i].person_truth, "behaviour", "") != "done"
+            ]
             person_min_speed = min(window_speeds) if window_speeds else None
             person_waited = dt * sum(
                 1

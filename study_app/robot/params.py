@@ -307,7 +307,9 @@ class SafetyParams(_Params):
         0.03, ge=0, description="an allowed speed below this is a stop"
     )
     walking_person_radius_m: float = Field(
-        0.125, gt=0, description="a walking person as a disc: half the chest depth"
+        0.12,
+        gt=0,
+        description="a walking person as a disc: about half the chest depth (turned to pass)",
     )
     standing_person_radius_m: float = Field(
         0.225, gt=0, description="a standing person as a disc: half the shoulder breadth"
@@ -316,7 +318,7 @@ class SafetyParams(_Params):
         0.2, ge=0, description="a tracked person slower than this counts as standing"
     )
     walking_person_margin_m: float = Field(
-        0.02, ge=0, description="contact = closer than this to a walking person's disc"
+        0.0, ge=0, description="contact = closer than this to a walking person's disc"
     )
     standing_person_margin_m: float = Field(
         0.08, ge=0, description="contact = closer than this to a standing person's disc"

@@ -280,6 +280,7 @@ class StepSlideRotatePlanner:
         self._crossed_people_s: float | None = None
         self._primary_id: int | None = None
         self._yield_left_s = -math.inf
+        self._robot_along_mps = 0.0
         self._decided_s: dict[int, float] = {}
         self._wait_since_s: float | None = None
         self._clear_since_s: float | None = None
@@ -464,6 +465,7 @@ class StepSlideRotatePlanner:
                 person, s_p, l_p = self._relevant_person(lane, s_r, s_goal, people)
                 tx, ty = math.cos(lane.heading_rad), math.sin(lane.heading_rad)
                 robot_along = velocity.vx_mps * tx + velocity.vy_mps * ty
+                self._robot_along_mps = robot_along
                 self._scan = self._scan_lane(lane, s_r, l_r, robot_along, people)
             else:
                 self._scan = None
@@ -541,6 +543,12 @@ class StepSlideRotatePlanner:
                 if self._back_out_target is None:
                     self._back_out_target = self._yield_spot(lane)
                 goal_xy = self._back_out_target
+                s_spot, l_spot = lane.to_frame(*goal_xy)
+                room = lane.aisle.width_m / 2 - self.params.body.footprint_radius_m
+                if s_r > s_spot + 0.05 and abs(l_spot) > room:
+                    # out of the aisle first, straight back, then sideways to the spot (a
+                    # diagonal would cut the shelf's corner)
+                    goal_xy = lane.from_frame(s_spot, max(-room, min(room, l_r)) * 0.5)
                 stop = True
                 speed_limit = planner.back_out_speed_mps
             elif phase == Phase.BLOCKED:
@@ -737,12 +745,24 @@ class StepSlideRotatePlanner:
             and t_cross is not None
             and (
                 t_cross < planner.t_cross_threshold_s
-                or self._time_along_s(s_p - s_r, person, lane, speed)
+                or self._time_along_s(s_p - s_r, person, lane, self._robot_along_mps)
                 < self.turn_time_s + planner.rotation_lead_s
             )
         ):
             self.rotation_state = RotationState.ROTATING
 
+        if (
+            standing
+            and person is not None
+            and s_p > s_r
+            and phase in (Phase.SLOW_DOWN, Phase.STEP, Phase.SLIDE, Phase.YIELD)
+            and not self._room_to_cross(lane, person, l_p)
+            and (phase != Phase.YIELD or dwell_ok)
+        ):
+            # the person being crossed stopped and leaves no room: stop where we are
+            self._set_phase(Phase.WAIT_STANDING, t_s)
+            self.note = "waiting: a standing person leaves no room to pass"
+            return
         if turned_back and phase not in (Phase.RETURN,):
             # the person turned round: the avoidance ends at once, unless others are coming
             if not self._next_person(lane, s_r, t_s):
@@ -815,11 +835,11 @@ class StepSlideRotatePlanner:
         return gap >= robot_w + planner.passing_clearance_m
 
     def _time_along_s(
-        self, gap_m: float, person: PersonEstimate, lane: LaneFrame, robot_speed_mps: float
+        self, gap_m: float, person: PersonEstimate, lane: LaneFrame, robot_along_mps: float
     ) -> float:
         """Time to the crossing along the aisle (centres level), at the current speeds."""
         tx, ty = math.cos(lane.heading_rad), math.sin(lane.heading_rad)
-        closing = -(person.vx_mps * tx + person.vy_mps * ty) + robot_speed_mps
+        closing = -(person.vx_mps * tx + person.vy_mps * ty) + robot_along_mps
         return gap_m / closing if closing > 0.05 else math.inf
 
     def _begin_step(self, lane: LaneFrame, side: str, person: PersonEstimate, t_s: float) -> None:
@@ -935,6 +955,7 @@ class StepSlideRotatePlanner:
                     self._lane = None
                     self._wait_since_s = None
                     self.note = None
+                    self._resume_route(pose)
                     self._set_phase(Phase.FREE, t_s)
         elif phase == Phase.BACK_OUT:
             target = self._back_out_target
@@ -948,7 +969,23 @@ class StepSlideRotatePlanner:
             if not self._aisle_busy(lane, s_r) and t_s - self._phase_since_s >= 2.0:
                 # the way cleared after all: carry on (the metrics keep the report)
                 self._lane = None
+                self._resume_route(pose)
                 self._set_phase(Phase.FREE, t_s)
+
+    def _resume_route(self, pose: Pose) -> None:
+        """A fresh route from where the robot waited (off its old route, beside a corner)."""
+        final = self._final
+        if final is None or self.router is None:
+            return
+        try:
+            route = self.router(
+                (pose.x_m, pose.y_m), (final.x_m, final.y_m), frozenset(self._avoided_aisles)
+            )
+        except ValueError:
+            return
+        if len(route) >= 2:
+            self._route = list(route)
+            self._index = 1
 
     def _only_standing(self) -> bool:
         scan = self._scan

@@ -127,7 +127,13 @@ class SafetyLayer:
         if contact_t is None:
             return SafetyVerdict(vx_mps, vy_mps, 1.0, None, None)
         contact_t = max(0.0, contact_t)
-        allowed = sp.decel_mps2 * contact_t
+        if contact_kind in ("wall", "obstacle"):
+            # a static contact: the speed from which the base still stops in the distance
+            # left along the commanded motion
+            allowed = math.sqrt(2.0 * sp.decel_mps2 * speed * contact_t)
+        else:
+            # a person may keep coming: stop well before (half the braking distance)
+            allowed = sp.decel_mps2 * contact_t
         if allowed >= speed:
             return SafetyVerdict(vx_mps, vy_mps, 1.0, None, contact_t)
         scale = allowed / speed if allowed > sp.stop_speed_mps else 0.0

@@ -408,7 +408,10 @@ class StoreSimulation:
         """Advance one tick and return its telemetry sample."""
         task = self._task
         running = task is not None and not task.finished
-        persons = [p for p in task.pedestrians if p.entered] if running and task else []
+        # people who finished their walk have left the scene: no longer sensed or touched
+        persons = (
+            [p for p in task.pedestrians if p.entered and not p.done] if running and task else []
+        )
         person = persons[0] if persons else None
         faults_active: list[str] = []
         if running:
@@ -503,7 +506,7 @@ class StoreSimulation:
         start (so the order of the list does not matter)."""
         for person in task.pedestrians:
             person.try_enter(t_s=self.t_s - task.start_s, robot=robot)
-        present = [p for p in task.pedestrians if p.entered]
+        present = [p for p in task.pedestrians if p.entered and not p.done]
         states = [p.state() for p in present]
         for i, person in enumerate(present):
             others = states[:i] + states[i + 1 :]
@@ -517,8 +520,8 @@ class StoreSimulation:
             return False
         s_r, _ = person.aisle.to_frame(self._robot.pose.x_m, self._robot.pose.y_m)
         s_p, _ = person.aisle.to_frame(person.x_m, person.y_m)
-        if s_p < s_r - 1.0:
-            return True
+        if len(self._task.pedestrians if self._task else ()) == 1 and s_p < s_r - 1.0:
+            return True  # the study's one walker: past the robot is enough
         return person.behaviour == "stand" and person.spec.stop_for_s is None
 
     def _range_contacts(
