@@ -74,12 +74,22 @@ def simulate(
     animate: Path | None = typer.Option(
         None, "--animate", help="Write the crossing as an animation (.gif or .html)."
     ),
+    scenario: str | None = typer.Option(
+        None,
+        "--scenario",
+        help="Run a scenario file (TOML: any number of people, see docs/robot-controller.md) "
+        "or a bundled example by name (e.g. standing_shopper); the file sets the aisle, "
+        "condition, seed and people, so --rotation/--slide/--human-*/--seed/--aisle are not "
+        "used.",
+    ),
 ) -> None:
     """Simulate one crossing of the step-slide-rotate robot and a person in an aisle.
 
     The robot waits at the top of the aisle and drives to its bottom; the person walks the
     aisle towards it. Prints the crossing metrics (times in s from the start, SI units); the
-    same metrics the study app stores for every task.
+    same metrics the study app stores for every task. With --scenario, any number of people
+    as a scenario file gives them; the metrics add collision, blocked and one entry per
+    person under "people".
     """
     from pydantic import ValidationError
 
@@ -94,6 +104,9 @@ def simulate(
         fail(f"--plot must name a .png file, got {plot.name!r}")
     if animate is not None and animate.suffix.lower() not in (".gif", ".html"):
         fail(f"--animate must name a .gif or .html file, got {animate.name!r}")
+    if scenario is not None:
+        _run_scenario(scenario, json_out=json_out, plot=plot, animate=animate)
+        return
     params = RobotParams()
     world_ref: str | Path = "senft2020_store"
     if protocol is not None:
@@ -183,6 +196,63 @@ def simulate(
             else ", ".join(f"{k}={v}" for k, v in value.items())
         )
         typer.echo(f"{key:34s} {shown}")
+    for path in written:
+        typer.echo(f"wrote {path}")
+
+
+def _run_scenario(ref: str, *, json_out: bool, plot: Path | None, animate: Path | None) -> None:
+    from study_app.robot.sim.scenario import ScenarioError, load_scenario, run_scenario
+
+    try:
+        loaded = load_scenario(ref)
+        result = run_scenario(loaded)
+    except ScenarioError as exc:
+        fail(str(exc))
+    metrics = result.metrics
+    written = []
+    radius = result.scenario.robot.body.footprint_radius_m
+    try:
+        if plot is not None:
+            from study_app.robot.plotting import plot_scenario
+
+            sc = result.scenario
+            plot_scenario(
+                result.samples,
+                metrics,
+                world=result.world,
+                path=plot,
+                robot_radius_m=radius,
+                title=(
+                    f"{Path(loaded.source).stem}: {sc.description or ''} "
+                    f"({sc.condition.label}, seed {sc.seed})"
+                ),
+            )
+            written.append(str(plot))
+        if animate is not None:
+            from study_app.robot.plotting import animate_scenario
+
+            animate_scenario(result.samples, world=result.world, path=animate, robot_radius_m=radius)
+            written.append(str(animate))
+    except OSError as exc:
+        fail(f"cannot write output: {exc}", code=1)
+    data = metrics.to_dict()
+    if json_out:
+        print_json(data)
+        return
+    for key, value in data.items():
+        if key == "people":
+            continue
+        shown = (
+            value
+            if not isinstance(value, dict)
+            else ", ".join(f"{k}={v}" for k, v in value.items())
+        )
+        typer.echo(f"{key:34s} {shown}")
+    for person in data["people"]:
+        typer.echo(
+            f"person {person['index'] + 1}: "
+            + ", ".join(f"{k}={v}" for k, v in person.items() if k != "index")
+        )
     for path in written:
         typer.echo(f"wrote {path}")
 

@@ -72,6 +72,17 @@ AVOIDANCE_PHASES = frozenset(
     }
 )
 HOLD_PHASES = frozenset({Phase.WAIT, Phase.YIELD, Phase.WAIT_STANDING, Phase.BLOCKED})
+# no open rotation towards someone the robot is not about to cross
+UNWIND_PHASES = frozenset(
+    {
+        Phase.FREE,
+        Phase.WAIT_STANDING,
+        Phase.YIELD_OUTSIDE,
+        Phase.BACK_OUT,
+        Phase.BLOCKED,
+        Phase.LET_PASS,
+    }
+)
 STEP_PHASES = frozenset({Phase.SLOW_DOWN, Phase.STEP})
 
 
@@ -627,6 +638,11 @@ class StepSlideRotatePlanner:
             self._phase_since_s = t_s
             self._hold = None
             self._wait_since_s = None
+            if phase in UNWIND_PHASES and self.rotation_state in (
+                RotationState.ROTATING,
+                RotationState.ROTATED,
+            ):
+                self.rotation_state = RotationState.UNWINDING
 
     def _transition(
         self,
@@ -755,9 +771,9 @@ class StepSlideRotatePlanner:
             standing
             and person is not None
             and s_p > s_r
-            and phase in (Phase.SLOW_DOWN, Phase.STEP, Phase.SLIDE, Phase.YIELD)
+            and phase in (Phase.SLOW_DOWN, Phase.STEP, Phase.SLIDE)
             and not self._room_to_cross(lane, person, l_p)
-            and (phase != Phase.YIELD or dwell_ok)
+            and t_s - self._phase_since_s >= planner.decision_dwell_s
         ):
             # the person being crossed stopped and leaves no room: stop where we are
             self._set_phase(Phase.WAIT_STANDING, t_s)
@@ -937,10 +953,14 @@ class StepSlideRotatePlanner:
         elif phase == Phase.WAIT_STANDING:
             still = person is not None and person.speed_mps < planner.standing_speed_mps
             if not still and t_s - self._phase_since_s >= planner.decision_dwell_s:
-                self._lane = None
                 self._wait_since_s = None
                 self.note = None
-                self._set_phase(Phase.FREE, t_s)
+                if self.step_side is not None and person is not None:
+                    # they walk on: carry on with the crossing on the side already taken
+                    self._set_phase(Phase.SLIDE if self.condition.slide else Phase.WAIT, t_s)
+                else:
+                    self._lane = None
+                    self._set_phase(Phase.FREE, t_s)
             elif still and self._waited_s(t_s) > planner.patience_s:
                 self._start_back_out(lane, then="reroute", t_s=t_s)
         elif phase == Phase.YIELD_OUTSIDE:

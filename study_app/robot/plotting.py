@@ -299,3 +299,202 @@ def animate_crossing(
         out.write_text(anim.to_jshtml(fps=max(1, round(10 / stride))), encoding="utf-8")
     plt.close(fig)
     return out
+
+
+# --------------------------------------------------------------------------- scenarios
+PERSON_COLOURS = ("#555555", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22")
+PHASE_COLOURS.update(
+    {
+        "let_pass": "#ffbb78",
+        "wait_standing": "#ff9896",
+        "yield_outside": "#c5b0d5",
+        "back_out": "#000000",
+        "blocked": "#7f0000",
+    }
+)
+
+
+def _draw_map(ax, world: World) -> None:
+    from matplotlib.patches import Polygon
+
+    boundary = world.spec.boundary.points
+    ax.add_patch(Polygon(boundary, closed=True, fill=False, lw=2, color="black"))
+    for shelf in world.spec.shelves:
+        ax.add_patch(Polygon(shelf.points, closed=True, color="#d9c7a7", ec="black"))
+    x0, y0, x1, y1 = world.bounds
+    ax.set_xlim(x0 - 0.1, x1 + 0.1)
+    ax.set_ylim(y0 - 0.1, y1 + 0.1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+
+
+def plot_scenario(
+    samples: Sequence[TelemetrySample],
+    metrics: CrossingMetrics,
+    *,
+    world: World,
+    path: str | Path,
+    robot_radius_m: float = 0.27,
+    title: str | None = None,
+) -> Path:
+    """Save a PNG of a scenario: the store from above with the robot's path (phases in
+    colour, safety stops as red crosses) and every person's path (dots each second), and
+    against time the robot's speed and its body clearance to each person."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    if len(samples) < 2:
+        raise ValueError("plot_scenario needs at least 2 samples")
+    t0 = samples[0].t_s
+    t = [s.t_s - t0 for s in samples]
+    count = max(len(s.all_people()) for s in samples)
+    fig = plt.figure(figsize=(13, 9), layout="constrained")
+    grid = fig.add_gridspec(2, 2, width_ratios=[1, 1.6])
+    ax_map = fig.add_subplot(grid[:, 0])
+    ax_speed = fig.add_subplot(grid[0, 1])
+    ax_gap = fig.add_subplot(grid[1, 1], sharex=ax_speed)
+    _draw_map(ax_map, world)
+    xs = [s.robot_pose.x_m for s in samples]
+    ys = [s.robot_pose.y_m for s in samples]
+    for i in range(1, len(samples)):
+        ax_map.plot(
+            xs[i - 1 : i + 1],
+            ys[i - 1 : i + 1],
+            color=PHASE_COLOURS.get(samples[i].phase, "black"),
+            lw=3,
+            solid_capstyle="butt",
+        )
+    stops = [i for i, s in enumerate(samples) if s.safety_reason]
+    ax_map.plot([xs[i] for i in stops], [ys[i] for i in stops], "x", color="red", ms=5)
+    every = max(1, round(1.0 / max(t[1] - t[0], 1e-6)))
+    for k in range(count):
+        colour = PERSON_COLOURS[k % len(PERSON_COLOURS)]
+        px, py, clear = [], [], []
+        for s in samples:
+            everyone = s.all_people()
+            p = everyone[k] if k < len(everyone) else None
+            if p is None or p.behaviour in ("absent", "done"):
+                px.append(math.nan)
+                py.append(math.nan)
+                clear.append(math.nan)
+                continue
+            px.append(p.x_m)
+            py.append(p.y_m)
+            angle = p.heading_rad + math.pi / 2 + p.shoulder_turn_rad
+            from study_app.robot.geometry import ellipse_circle_clearance
+
+            clear.append(
+                ellipse_circle_clearance(
+                    p.x_m,
+                    p.y_m,
+                    angle,
+                    p.breadth_m / 2,
+                    p.depth_m / 2,
+                    s.robot_pose.x_m,
+                    s.robot_pose.y_m,
+                    robot_radius_m,
+                )
+            )
+        ax_map.plot(px, py, color=colour, lw=1.2, ls="--")
+        ax_map.plot(px[::every], py[::every], ".", color=colour, ms=4)
+        ax_gap.plot(t, clear, color=colour, lw=1.5, label=f"person {k + 1}")
+    ax_speed.plot(t, [s.robot_velocity.speed_mps for s in samples], color="#1f77b4", lw=1.8)
+    for i in range(1, len(samples)):
+        ax_speed.axvspan(
+            t[i - 1], t[i], color=PHASE_COLOURS.get(samples[i].phase, "white"), alpha=0.15, lw=0
+        )
+    ax_speed.set_ylabel("robot speed (m/s)")
+    ax_gap.axhline(0.0, color="black", lw=0.8)
+    ax_gap.set_ylim(-0.05, 2.0)
+    ax_gap.set_ylabel("body clearance robot-person (m)")
+    ax_gap.set_xlabel("time (s)")
+    ax_gap.legend(loc="upper right", fontsize=8)
+    phases = list(dict.fromkeys(s.phase for s in samples))
+    handles = [Line2D([], [], color=PHASE_COLOURS.get(p, "black"), lw=3, label=p) for p in phases]
+    handles.append(Line2D([], [], color="red", marker="x", ls="", label="safety layer"))
+    ax_map.legend(handles=handles, loc="center", fontsize=8, title="robot phase")
+    m = metrics
+    summary = (
+        f"goal {'reached' if m.reached_goal else 'not reached'}"
+        + (f" in {m.time_to_goal_s:.1f} s" if m.time_to_goal_s is not None else "")
+        + f"; min clearance {m.min_clearance_m} m, wall {m.min_wall_clearance_m} m"
+        + ("; BLOCKED: " + str(m.blocked_reason) if m.blocked else "")
+        + ("; COLLISION" if m.collision else "")
+    )
+    fig.suptitle((title + "\n" if title else "") + summary, fontsize=11)
+    out = Path(path)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
+
+
+def animate_scenario(
+    samples: Sequence[TelemetrySample],
+    *,
+    world: World,
+    path: str | Path,
+    robot_radius_m: float = 0.27,
+    max_frames: int = 80,
+) -> Path:
+    """Save a scenario as an animation of the store from above (``.gif`` or ``.html``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import animation
+    from matplotlib.patches import Circle, Ellipse
+
+    out = Path(path)
+    if out.suffix.lower() not in (".gif", ".html"):
+        raise ValueError(f"animation file must end in .gif or .html, got {out.name!r}")
+    if len(samples) < 2:
+        raise ValueError("animate_scenario needs at least 2 samples")
+    count = max(len(s.all_people()) for s in samples)
+    stride = max(1, math.ceil(len(samples) / max_frames))
+    indices = list(range(0, len(samples), stride))
+    fig, ax = plt.subplots(figsize=(4.5, 8), layout="constrained")
+    _draw_map(ax, world)
+    robot = Circle((0, 0), robot_radius_m, color="#1f77b4", alpha=0.6)
+    ax.add_patch(robot)
+    (nose,) = ax.plot([], [], color="black", lw=2)
+    bodies = []
+    for k in range(count):
+        body = Ellipse((0, 0), 0.45, 0.25, color=PERSON_COLOURS[k % len(PERSON_COLOURS)], alpha=0.6)
+        ax.add_patch(body)
+        bodies.append(body)
+    x0, _, _, y1 = world.bounds
+    label = ax.text(x0 + 0.05, y1 - 0.3, "", fontsize=8)
+
+    def draw(frame: int):
+        s = samples[indices[frame]]
+        pose = s.robot_pose
+        robot.center = (pose.x_m, pose.y_m)
+        nose.set_data(
+            [pose.x_m, pose.x_m + robot_radius_m * math.cos(pose.theta_rad)],
+            [pose.y_m, pose.y_m + robot_radius_m * math.sin(pose.theta_rad)],
+        )
+        everyone = s.all_people()
+        for k, body in enumerate(bodies):
+            p = everyone[k] if k < len(everyone) else None
+            if p is None or p.behaviour in ("absent", "done"):
+                body.set_visible(False)
+                continue
+            body.set_visible(True)
+            body.center = (p.x_m, p.y_m)
+            body.width = p.breadth_m
+            body.height = p.depth_m
+            body.angle = math.degrees(p.heading_rad + math.pi / 2 + p.shoulder_turn_rad)
+        label.set_text(f"t = {s.t_s - samples[0].t_s:4.1f} s  {s.phase.replace('_', ' ')}")
+        return [robot, nose, label, *bodies]
+
+    anim = animation.FuncAnimation(fig, draw, frames=len(indices), interval=100 * stride)
+    if out.suffix.lower() == ".gif":
+        anim.save(out, writer=animation.PillowWriter(fps=max(1, round(10 / stride))), dpi=60)
+    else:
+        out.write_text(anim.to_jshtml(fps=max(1, round(10 / stride))), encoding="utf-8")
+    plt.close(fig)
+    return out

@@ -31,9 +31,10 @@ Our own implementation, after these models (parameters and where they come from)
   walkers turn their shoulders when an aperture is narrower than about 1.3 times their
   shoulder width, the critical ratio ``critical_aperture_ratio = 1.3``, and slow down in
   front of narrow ones): below that ratio the person turns (as above) and walks through at
-  most ``v0 * max(min_gap_speed_factor, ratio / 1.3)`` with ``min_gap_speed_factor = 0.4``
-  (ours), and sideways-turned bodies at most ``sideways_speed_mps = 0.7`` m/s (ours: a
-  crab-walk is slow; the old model kept 81-87 % of its speed fully sideways).
+  most ``v0 * max(min_gap_speed_factor, ratio / 1.3)`` with ``min_gap_speed_factor = 0.6``
+  (ours), from ``gap_slow_distance_m = 0.5`` before the gap on, and sideways-turned
+  bodies at most ``sideways_speed_mps = 0.7`` m/s (ours: a crab-walk is slow; the old
+  model kept 81-87 % of its speed fully sideways).
 - **Other people**: Helbing & Molnar 1995 repulsion ``(V0 / sigma) exp(-d / sigma)`` on the
   centre distance with ``V0 = 2.1 m^2/s^2``, ``sigma = 0.3 m``, weighted ``c = 0.5`` outside
   a 200 degree field of view; a person ahead in the same lane is followed with the same
@@ -169,7 +170,10 @@ class PedestrianParams(BaseModel):
         1.3, gt=1, description="Warren & Whang 1987: shoulders turn below 1.3 x their width"
     )
     min_gap_speed_factor: float = Field(
-        0.4, gt=0, le=1, description="ours: slowest share of v0 when squeezing through a gap"
+        0.6, gt=0, le=1, description="ours: slowest share of v0 when squeezing through a gap"
+    )
+    gap_slow_distance_m: float = Field(
+        0.5, gt=0, description="ours: the slow-down starts this far before the gap"
     )
     sideways_speed_mps: float = Field(
         0.7, gt=0, description="ours: fastest walk with the shoulders turned over 60 degrees"
@@ -434,7 +438,11 @@ class Pedestrian:
                 target = centre
             time_to_robot = max(0.0, gap_to_robot) / max(self._speed, 0.1)
             ratio = width / spec.breadth_m
-            if robot_stepped and ratio < params.critical_aperture_ratio and gap_to_robot < 1.0:
+            if (
+                robot_stepped
+                and ratio < params.critical_aperture_ratio
+                and gap_to_robot < params.gap_slow_distance_m
+            ):
                 # Warren & Whang 1987: slower through an aperture narrower than 1.3 x the body
                 factor = max(params.min_gap_speed_factor, ratio / params.critical_aperture_ratio)
                 speed = min(speed, self._speed * factor)
