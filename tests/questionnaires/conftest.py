@@ -14,6 +14,7 @@ from study_app.services import participants
 from study_app.services import questionnaire as service
 from study_app.services.studies import current_study
 from study_app.settings import Settings
+from study_app.statuses import SessionStatus
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,9 @@ def make_links(database_url: str, codes: list[str]) -> list[Link]:
             assert participant.id is not None
             session = participants.sessions_of(db=db, participant_id=participant.id)[0]
             assert session.id is not None
+            # The link exists only once the session's tasks are done (the state machine); these
+            # tests are about the questionnaire, so the session starts there.
+            session.status = SessionStatus.QUESTIONNAIRE
             response = service.create_link(db=db, session_id=session.id, seed=1234)
             links.append(Link(participant.id, session.id, response.token))
         db.commit()

@@ -12,6 +12,7 @@ from study_app.models import StudySession
 from study_app.questionnaires.reliability import subscale_alphas
 from study_app.services import questionnaire as service
 from study_app.services.studies import current_study
+from study_app.statuses import SessionStatus
 from tests.questionnaires.conftest import Link
 from tests.questionnaires.test_participant_api import PAPER_ITEM_IDS
 
@@ -21,6 +22,14 @@ def test_make_link_is_idempotent_and_reports_progress(
 ) -> None:
     session_id = links[0].session_id + 1  # the participant's second session: no link yet
     assert client.get(f"/api/sessions/{session_id}/questionnaire").status_code == 404
+    # Before its tasks are done a session gets no link (409 with the reason) ...
+    early = client.post(f"/api/sessions/{session_id}/questionnaire")
+    assert early.status_code == 409 and "after the session's tasks" in early.json()["detail"]
+    # ... once they are, it does.
+    second = app_db.get(StudySession, session_id)
+    assert second is not None
+    second.status = SessionStatus.QUESTIONNAIRE
+    app_db.commit()
     made = client.post(f"/api/sessions/{session_id}/questionnaire")
     assert made.status_code == 200
     body = made.json()

@@ -8,6 +8,7 @@ from sqlmodel import Session
 from study_app.services import participants
 from study_app.services import questionnaire as service
 from study_app.services.studies import current_study, protocol_of
+from study_app.statuses import SessionStatus
 
 
 def _first_session(db: Session, code: str) -> int:
@@ -15,9 +16,10 @@ def _first_session(db: Session, code: str) -> int:
     assert study is not None
     participant = participants.enrol(db=db, study=study, code=code)
     assert participant.id is not None
-    session_id = participants.sessions_of(db=db, participant_id=participant.id)[0].id
-    assert session_id is not None
-    return session_id
+    session = participants.sessions_of(db=db, participant_id=participant.id)[0]
+    assert session.id is not None
+    session.status = SessionStatus.QUESTIONNAIRE  # its tasks done: the link may be made
+    return session.id
 
 
 def test_whole_questionnaire_round_trip(db: Session) -> None:
