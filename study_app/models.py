@@ -18,12 +18,14 @@ from sqlalchemy import JSON, Column, DateTime, Text, UniqueConstraint
 from sqlmodel import Field, SQLModel
 
 from study_app.statuses import (
+    FlagState,
     ParticipantStatus,
     ResponseStatus,
     Role,
     SessionStatus,
     StatusColumn,
     TaskStatus,
+    WithdrawalData,
 )
 
 PARTICIPANT_STATUSES = tuple(s.value for s in ParticipantStatus)
@@ -75,6 +77,14 @@ class Participant(SQLModel, table=True):
     created_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
     completed_at: datetime | None = _utc_column()
     excluded_at: datetime | None = _utc_column()
+    # Informed consent as given at enrolment: which version of the consent text, and when.
+    consent_version: str | None = Field(default=None, max_length=40)
+    consented_at: datetime | None = _utc_column()
+    # Withdrawal on the participant's wish; whether their data was kept or deleted.
+    withdrawn_at: datetime | None = _utc_column()
+    withdrawal_data: WithdrawalData | None = Field(
+        default=None, sa_type=StatusColumn(WithdrawalData), nullable=True
+    )
 
 
 class StudySession(SQLModel, table=True):
@@ -242,3 +252,24 @@ class ObservedCrossing(SQLModel, table=True):
     note: str | None = Field(default=None, max_length=1000)
     observer: str | None = Field(default=None, max_length=80)
     recorded_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
+
+
+class FlagReview(SQLModel, table=True):
+    """What became of one flag (a task's, a questionnaire's, a session's): resolved with a note,
+    by whom and when, or led to the participant's exclusion. A flag without a row is open.
+
+    ``flag_key`` names the flag (``services.flags``): ``task:<task id>``,
+    ``questionnaire:<session id>`` or ``session:<session id>:<digest of its reason>``.
+    """
+
+    __tablename__ = "flag_review"
+
+    id: int | None = Field(default=None, primary_key=True)
+    study_id: int = Field(foreign_key="study.id", index=True)
+    participant_id: int = Field(foreign_key="participant.id", index=True)
+    flag_key: str = Field(max_length=120, unique=True)
+    kind: str = Field(max_length=20)
+    state: FlagState = Field(default=FlagState.RESOLVED, sa_type=StatusColumn(FlagState))
+    note: str = Field(default="", max_length=1000)
+    reviewed_by: str = Field(max_length=80)
+    reviewed_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))

@@ -65,6 +65,13 @@ class FlagState(StrEnum):
     EXCLUDED = "excluded"  # led to the participant's exclusion
 
 
+class WithdrawalData(StrEnum):
+    """A withdrawn participant's choice for the data collected so far."""
+
+    KEPT = "kept"
+    DELETED = "deleted"
+
+
 class StatusColumn(TypeDecorator[str]):
     """A status stored as a short string, read back as its `StrEnum` member.
 

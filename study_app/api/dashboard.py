@@ -16,7 +16,6 @@ from fastapi import APIRouter, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 from sqlmodel import col, select
 
-from study_app.api import _blind
 from study_app.api._render import flash, render
 from study_app.api.auth import PageExperimenter, PageUser, is_blind
 from study_app.api.deps import DbDep, StudyDep
@@ -27,9 +26,9 @@ from study_app.api.participants import (
     overview,
     participant_out,
 )
-from study_app.api.sessions import RobotDep, base_url_of, session_state
+from study_app.api.sessions import RobotDep, base_url_of, flag_out, session_state
 from study_app.models import OBSERVATION_PATTERNS, CrossingMetrics, Participant, StudySession
-from study_app.services import audit, participants
+from study_app.services import audit, flags, participants
 from study_app.services import observations as observation_service
 from study_app.services import questionnaire as questionnaires
 from study_app.services.sessions import facts as session_facts
@@ -352,6 +351,51 @@ def session_action(
     return response
 
 
+# ----------------------------------------------------------------------------- flags
+
+
+def _local(path: str, fallback: str = "/") -> str:
+    """Only paths of this site as redirect targets."""
+    return path if path.startswith("/") and not path.startswith("//") else fallback
+
+
+@router.post("/flags/resolve")
+def resolve_flag_form(
+    request: Request,
+    db: DbDep,
+    user: PageExperimenter,
+    key: Annotated[str, Form(max_length=120)],
+    note: Annotated[str, Form(max_length=1000)] = "",
+    back: Annotated[str, Form(max_length=200)] = "/",
+) -> RedirectResponse:
+    """Resolve a flag with a note (the data stays; the note says why)."""
+
+    def work() -> Any:
+        result = flags.resolve(db=db, key=key, note=note, actor=user.username)
+        db.commit()
+        return result
+
+    return _form_step(request, back=_local(back), step=work, success="Flag resolved.")
+
+
+@router.post("/flags/reopen")
+def reopen_flag_form(
+    request: Request,
+    db: DbDep,
+    user: PageExperimenter,
+    key: Annotated[str, Form(max_length=120)],
+    back: Annotated[str, Form(max_length=200)] = "/",
+) -> RedirectResponse:
+    """Open a resolved flag again."""
+
+    def work() -> Any:
+        result = flags.reopen(db=db, key=key, actor=user.username)
+        db.commit()
+        return result
+
+    return _form_step(request, back=_local(back), step=work, success="Flag open again.")
+
+
 # ----------------------------------------------------------------------------- live view
 
 
@@ -475,6 +519,9 @@ def results_page(request: Request, db: DbDep, study: StudyDep, user: PageUser) -
         .where(Participant.study_id == study.id)
         .order_by(col(Participant.enrolment_index), col(StudySession.position))
     )
+    by_session: dict[int, list[Any]] = {}
+    for flag in flags.flags_of_study(db=db, study_id=study.id):
+        by_session.setdefault(flag.session_id, []).append(flag_out(flag, blind=blind))
     rows = []
     for session, participant in db.exec(statement):
         response = questionnaires.response_for_session(db=db, session_id=session.id or 0)
@@ -487,7 +534,7 @@ def results_page(request: Request, db: DbDep, study: StudyDep, user: PageUser) -
                 "session": session,
                 "condition": None if blind else session.condition_label,
                 "scores": scores,
-                "flag": _blind.reason(session.flag_reason, blind=blind),
+                "flags": by_session.get(session.id or 0, []),
             }
         )
     score_names = sorted({k for r in rows if r["scores"] for k in r["scores"]})

@@ -10,7 +10,7 @@ from __future__ import annotations
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 
-from study_app.services import participants
+from study_app.services import flags, participants
 from study_app.services import questionnaire as questionnaires
 from study_app.services.robot_link import RobotUnavailableError
 from study_app.services.sessions.errors import NotFoundError, StepRefusedError
@@ -25,6 +25,8 @@ STATUS_OF: tuple[tuple[type[Exception], int], ...] = (
     (participants.ParticipantError, 422),
     (questionnaires.InterviewTargetNotFoundError, 404),
     (questionnaires.InterviewNoteError, 422),
+    (flags.FlagError, 404),
+    (flags.FlagNoteError, 422),
     (RobotUnavailableError, 502),
 )
 HANDLED = tuple(kind for kind, _status in STATUS_OF)

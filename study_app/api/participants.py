@@ -18,14 +18,21 @@ from typing import Any
 
 from fastapi import APIRouter, HTTPException, Query, Request
 from pydantic import BaseModel, ConfigDict, Field
-from sqlmodel import Session, col, select
+from sqlmodel import Session
 
 from study_app.api import _blind
 from study_app.api.auth import ApiExperimenter, ApiUser, is_blind
 from study_app.api.deps import DbDep, StudyDep
-from study_app.api.sessions import RobotDep, SessionStateOut, base_url_of, session_state
-from study_app.models import AuditEvent, Participant, Study, StudySession, Task
-from study_app.services import audit, participants
+from study_app.api.sessions import (
+    FlagOut,
+    RobotDep,
+    SessionStateOut,
+    base_url_of,
+    flag_out,
+    session_state,
+)
+from study_app.models import AuditEvent, Participant, Study
+from study_app.services import audit, flags, participants
 from study_app.services.sessions import facts as session_facts
 from study_app.services.sessions import runner
 from study_app.services.studies import design_of
@@ -48,6 +55,19 @@ class ReasonIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     reason: str = Field(min_length=1, max_length=500)
+
+
+class FlagResolveIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    key: str = Field(min_length=1, max_length=120)
+    note: str = Field(min_length=1, max_length=1000)
+
+
+class FlagKeyIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    key: str = Field(min_length=1, max_length=120)
 
 
 class CompleteIn(BaseModel):
@@ -96,16 +116,6 @@ class AuditOut(BaseModel):
     target_type: str
     target_id: int | None
     details: dict[str, Any]
-
-
-class FlagOut(BaseModel):
-    kind: str  # "task" | "session" | "questionnaire"
-    participant_id: int
-    participant_code: str
-    session_id: int
-    position: int
-    task_number: int | None
-    reason: str
 
 
 class BalanceRowOut(BaseModel):
@@ -187,67 +197,9 @@ def audit_out(event: AuditEvent, *, blind: bool) -> AuditOut:
 
 
 def flags_of(db: Session, study: Study, *, blind: bool) -> list[FlagOut]:
-    """Flagged tasks and sessions (of participants not excluded) for the experimenter to see."""
-    from study_app.services import questionnaire as questionnaires
-
-    statement = (
-        select(StudySession, Participant)
-        .join(Participant, col(Participant.id) == StudySession.participant_id)
-        .where(Participant.study_id == study.id)
-        .order_by(col(Participant.enrolment_index), col(StudySession.position))
-    )
-    flags: list[FlagOut] = []
-    for session, participant in db.exec(statement):
-        if participant.status == "excluded":
-            continue
-        tasks = db.exec(
-            select(Task).where(Task.session_id == session.id).order_by(col(Task.number))
-        ).all()
-        flagged_tasks = [t for t in tasks if t.flag_reason]
-        for task in flagged_tasks:
-            flags.append(
-                FlagOut(
-                    kind="task",
-                    participant_id=participant.id or 0,
-                    participant_code=participant.code,
-                    session_id=session.id or 0,
-                    position=session.position,
-                    task_number=task.number,
-                    reason=_blind.reason(task.flag_reason, blind=blind) or "",
-                )
-            )
-        if session.flag_reason and not flagged_tasks:
-            flags.append(
-                FlagOut(
-                    kind="session",
-                    participant_id=participant.id or 0,
-                    participant_code=participant.code,
-                    session_id=session.id or 0,
-                    position=session.position,
-                    task_number=None,
-                    reason=_blind.reason(session.flag_reason, blind=blind) or "",
-                )
-            )
-        response = questionnaires.response_for_session(db=db, session_id=session.id or 0)
-        if response is not None and response.status == "submitted":
-            summary = questionnaires.summarize(db=db, response=response)
-            if summary.flagged:
-                pages = [
-                    page for page, f in summary.page_flags.items() if f.straightlined or f.too_fast
-                ]
-                flags.append(
-                    FlagOut(
-                        kind="questionnaire",
-                        participant_id=participant.id or 0,
-                        participant_code=participant.code,
-                        session_id=session.id or 0,
-                        position=session.position,
-                        task_number=None,
-                        reason="questionnaire answered too fast or all the same on "
-                        + ", ".join(pages),
-                    )
-                )
-    return flags
+    """Every flag of the study with its state (open, resolved, excluded)."""
+    assert study.id is not None
+    return [flag_out(f, blind=blind) for f in flags.flags_of_study(db=db, study_id=study.id)]
 
 
 def balance_rows(db: Session, study: Study, *, blind: bool) -> list[BalanceRowOut]:
@@ -431,3 +383,27 @@ def get_audit(
     assert study.id is not None
     blind = is_blind(request)
     return [audit_out(e, blind=blind) for e in audit.recent(db=db, study_id=study.id, limit=limit)]
+
+
+@router.get("/flags", response_model=list[FlagOut])
+def get_flags(request: Request, db: DbDep, study: StudyDep, _user: ApiUser) -> list[FlagOut]:
+    """Every flag of the study with its state: open, resolved (note, by whom, when), excluded."""
+    return flags_of(db, study, blind=is_blind(request))
+
+
+@router.post("/flags/resolve", response_model=FlagOut)
+def resolve_flag(
+    body: FlagResolveIn, request: Request, db: DbDep, user: ApiExperimenter
+) -> FlagOut:
+    """Resolve a flag with a note: looked at, the data stays (audited)."""
+    flag = flags.resolve(db=db, key=body.key, note=body.note, actor=user.username)
+    db.commit()
+    return flag_out(flag, blind=is_blind(request))
+
+
+@router.post("/flags/reopen", response_model=FlagOut)
+def reopen_flag(body: FlagKeyIn, request: Request, db: DbDep, user: ApiExperimenter) -> FlagOut:
+    """Open a resolved flag again (audited)."""
+    flag = flags.reopen(db=db, key=body.key, actor=user.username)
+    db.commit()
+    return flag_out(flag, blind=is_blind(request))

@@ -41,13 +41,20 @@ from study_app.api import _blind
 from study_app.api.auth import ApiExperimenter, ApiUser, is_blind
 from study_app.api.deps import DbDep
 from study_app.models import CrossingMetrics, Participant, StudySession, Task, TelemetrySample
+from study_app.services import flags as flag_service
 from study_app.services import participants
 from study_app.services import questionnaire as questionnaires
 from study_app.services.robot_link import RobotLink
 from study_app.services.sessions import facts as session_facts
 from study_app.services.sessions import machine, runner
 from study_app.services.sessions.steps import STEPS, StepName
-from study_app.statuses import ParticipantStatus, ResponseStatus, SessionStatus, TaskStatus
+from study_app.statuses import (
+    FlagState,
+    ParticipantStatus,
+    ResponseStatus,
+    SessionStatus,
+    TaskStatus,
+)
 
 router = APIRouter(prefix="/api", tags=["sessions"])
 
@@ -97,6 +104,38 @@ class TaskOut(BaseModel):
     samples: int
 
 
+class FlagOut(BaseModel):
+    key: str
+    kind: str = Field(description="task | sensing | session | questionnaire")
+    participant_id: int
+    participant_code: str
+    session_id: int
+    position: int
+    task_number: int | None
+    reason: str
+    state: FlagState
+    note: str | None
+    reviewed_by: str | None
+    reviewed_at: datetime | None
+
+
+def flag_out(flag: flag_service.Flag, *, blind: bool) -> FlagOut:
+    return FlagOut(
+        key=flag.key,
+        kind=flag.kind,
+        participant_id=flag.participant_id,
+        participant_code=flag.participant_code,
+        session_id=flag.session_id,
+        position=flag.position,
+        task_number=flag.task_number,
+        reason=_blind.reason(flag.reason, blind=blind) or "",
+        state=flag.state,
+        note=_blind.reason(flag.note, blind=blind),
+        reviewed_by=flag.reviewed_by,
+        reviewed_at=flag.reviewed_at,
+    )
+
+
 class QuestionnaireOut(BaseModel):
     url: str
     qr_svg_url: str
@@ -122,6 +161,7 @@ class SessionStateOut(BaseModel):
     flag_reason: str | None
     next: NextStepOut
     allowed: list[AllowedOut]
+    flags: list[FlagOut]
     tasks: list[TaskOut]
     questionnaire: QuestionnaireOut | None
     interview_note: str | None
@@ -238,6 +278,10 @@ def session_state(
                 step=a.step, task_number=a.task_number, label=label_of(a.step, a.task_number)
             )
             for a in the_plan.allowed
+        ],
+        flags=[
+            flag_out(f, blind=blind)
+            for f in flag_service.flags_of_session(db=db, session_id=session.id)
         ],
         tasks=[task_out(t, db=db, blind=blind, samples=counts.get(t.id or 0, 0)) for t in tasks],
         questionnaire=questionnaire,

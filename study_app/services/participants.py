@@ -1,14 +1,38 @@
-"""Participants: enrol (with their counterbalanced order), complete, exclude."""
+"""Participants: enrol (with consent and their counterbalanced order), exclude, withdraw, delete.
+
+An excluded or withdrawn participant's order slot is free again: the next participant enrolled
+runs the order that was lost (``conditions.next_slot``). A withdrawal keeps or deletes the data
+collected so far, as the participant chooses; a deletion removes the participant and all their
+data (e.g. enrolled by mistake, or an erasure request). Both are audited with the code only.
+"""
 
 from __future__ import annotations
 
-from sqlmodel import Session, col, select
+import re
+
+from sqlmodel import Session, col, delete, select
 
 from study_app.conditions import next_slot, order_balance
-from study_app.models import Participant, Study, StudySession, Task, utcnow
+from study_app.models import (
+    CrossingMetrics,
+    FlagReview,
+    InterviewNote,
+    ItemAnswer,
+    Participant,
+    QuestionnaireResponse,
+    RobotCommand,
+    Study,
+    StudySession,
+    Task,
+    TelemetrySample,
+    utcnow,
+)
 from study_app.services import audit
 from study_app.services.studies import design_of, protocol_of
-from study_app.statuses import ParticipantStatus
+from study_app.statuses import ParticipantStatus, SessionStatus, WithdrawalData
+
+# Statuses whose order slot is free again for the next participant enrolled.
+SLOT_FREED = (ParticipantStatus.EXCLUDED, ParticipantStatus.WITHDRAWN)
 
 
 class ParticipantError(ValueError):
@@ -50,31 +74,41 @@ def enrol(
     code: str,
     age: int | None = None,
     gender: str | None = None,
+    consent_version: str | None = None,
     actor: str = "system",
 ) -> Participant:
-    """Enrol a participant, give them the next free order, create their sessions and tasks."""
+    """Enrol a participant, give them the next free order, create their sessions and tasks.
+
+    ``consent_version`` is the version of the consent text the participant signed (recorded
+    with the time); the dashboard's form asks for it, scripts may leave it out.
+    """
     code = code.strip()
     if not code:
         raise ParticipantError("a participant needs a code")
     if age is not None and not 0 <= age <= 130:
         raise ParticipantError(f"age must be between 0 and 130, got {age}")
+    consent = (consent_version or "").strip() or None
+    if consent is not None and len(consent) > 40:
+        raise ParticipantError("the consent text version is at most 40 characters")
     assert study.id is not None
     existing = list_participants(db=db, study_id=study.id)
     if any(p.code == code for p in existing):
         raise DuplicateCodeError(f"participant code '{code}' is already used in this study")
     design = design_of(study)
     protocol = protocol_of(study)
-    slot = next_slot(p.order_slot for p in existing if p.status != "excluded")
+    slot = next_slot(p.order_slot for p in existing if p.status not in SLOT_FREED)
     order_index, conditions = design.order_for_slot(slot)
     participant = Participant(
         study_id=study.id,
         code=code,
         age=age,
         gender=gender or None,
-        enrolment_index=len(existing),
+        enrolment_index=max((p.enrolment_index for p in existing), default=-1) + 1,
         order_slot=slot,
         order_index=order_index,
         condition_order=[c.label for c in conditions],
+        consent_version=consent,
+        consented_at=utcnow() if consent else None,
     )
     db.add(participant)
     db.flush()
@@ -96,7 +130,12 @@ def enrol(
         target_type="participant",
         target_id=participant.id,
         study_id=study.id,
-        details={"code": code, "order_slot": slot, "order": participant.condition_order},
+        details={
+            "code": code,
+            "order": order_index + 1,
+            "conditions": participant.condition_order,
+            "consent_version": consent,
+        },
     )
     db.flush()
     return participant
@@ -108,8 +147,10 @@ def exclude(*, db: Session, participant_id: int, reason: str, actor: str = "syst
     if not reason:
         raise ParticipantError("an exclusion needs a reason (it is reported with the results)")
     participant = get_participant(db=db, participant_id=participant_id)
-    if participant.status == "excluded":
-        raise ParticipantStateError(f"participant {participant.code} is already excluded")
+    if participant.status in SLOT_FREED:
+        raise ParticipantStateError(
+            f"participant {participant.code} is already {participant.status.value}"
+        )
     participant.status = ParticipantStatus.EXCLUDED
     participant.exclusion_reason = reason
     participant.excluded_at = utcnow()
@@ -145,3 +186,141 @@ def balance(*, db: Session, study: Study) -> dict[int, int]:
         if p.status == "completed"
     ]
     return order_balance(completed, len(design_of(study).orders))
+
+
+def suggest_code(codes: list[str]) -> str:
+    """The next free participant code after the last one enrolled: P07 after P06, else P01."""
+    used = set(codes)
+    if codes:
+        match = re.fullmatch(r"(.*?)(\d+)", codes[-1])
+        if match:
+            prefix, digits = match.groups()
+            number = int(digits) + 1
+            while f"{prefix}{number:0{len(digits)}d}" in used:
+                number += 1
+            return f"{prefix}{number:0{len(digits)}d}"
+    number = 1
+    while f"P{number:02d}" in used:
+        number += 1
+    return f"P{number:02d}"
+
+
+def _delete_collected_data(db: Session, participant: Participant) -> dict[str, int]:
+    """Remove every answer, note, telemetry sample and metric of a participant; the counts."""
+    session_ids = [s.id for s in sessions_of(db=db, participant_id=participant.id or 0)]
+    task_ids = list(db.exec(select(Task.id).where(col(Task.session_id).in_(session_ids))))
+    response_ids = list(
+        db.exec(
+            select(QuestionnaireResponse.id).where(
+                col(QuestionnaireResponse.session_id).in_(session_ids)
+            )
+        )
+    )
+    counts: dict[str, int] = {}
+
+    def drop(name: str, statement: object) -> None:
+        result = db.exec(statement)  # type: ignore[call-overload]
+        counts[name] = int(result.rowcount or 0)
+
+    drop("answers", delete(ItemAnswer).where(col(ItemAnswer.response_id).in_(response_ids)))
+    drop(
+        "questionnaires",
+        delete(QuestionnaireResponse).where(col(QuestionnaireResponse.id).in_(response_ids)),
+    )
+    drop(
+        "notes",
+        delete(InterviewNote).where(col(InterviewNote.participant_id) == participant.id),
+    )
+    drop(
+        "telemetry_samples",
+        delete(TelemetrySample).where(col(TelemetrySample.task_id).in_(task_ids)),
+    )
+    drop("crossings", delete(CrossingMetrics).where(col(CrossingMetrics.task_id).in_(task_ids)))
+    drop("flag_reviews", delete(FlagReview).where(col(FlagReview.participant_id) == participant.id))
+    participant.age = None
+    participant.gender = None
+    return counts
+
+
+def withdraw(
+    *, db: Session, participant_id: int, keep_data: bool, reason: str = "", actor: str = "system"
+) -> Participant:
+    """The participant withdraws: their order slot goes to the next enrolled; the data
+    collected so far is kept or deleted as they choose. Live sessions must be aborted first
+    (``sessions.runner.stop_live_sessions``)."""
+    participant = get_participant(db=db, participant_id=participant_id)
+    if participant.status in SLOT_FREED:
+        raise ParticipantStateError(
+            f"participant {participant.code} is already {participant.status.value}"
+        )
+    sessions = sessions_of(db=db, participant_id=participant_id)
+    live = [s for s in sessions if s.status in ("running", "questionnaire", "interview")]
+    if live:
+        raise ParticipantStateError(
+            f"session {live[0].position} of {participant.code} is {live[0].status}; abort it first"
+        )
+    now = utcnow()
+    for session in sessions:
+        if session.status == SessionStatus.PENDING:
+            session.status = SessionStatus.ABORTED
+            session.ended_at = now
+            session.flag_reason = "participant withdrew"
+            db.add(session)
+    counts = {} if keep_data else _delete_collected_data(db, participant)
+    participant.status = ParticipantStatus.WITHDRAWN
+    participant.withdrawn_at = now
+    participant.withdrawal_data = WithdrawalData.KEPT if keep_data else WithdrawalData.DELETED
+    db.add(participant)
+    audit.record(
+        db=db,
+        actor=actor,
+        action="participant.withdraw",
+        target_type="participant",
+        target_id=participant.id,
+        study_id=participant.study_id,
+        details={
+            "code": participant.code,
+            "data": participant.withdrawal_data.value,
+            "reason": reason.strip()[:500],
+            "deleted": counts,
+        },
+    )
+    db.flush()
+    return participant
+
+
+def delete_participant(*, db: Session, participant_id: int, actor: str = "system") -> str:
+    """Remove a participant with everything recorded about them; their code (for the message).
+
+    The audit log keeps that the code was deleted, by whom and when - not the data.
+    """
+    participant = get_participant(db=db, participant_id=participant_id)
+    sessions = sessions_of(db=db, participant_id=participant_id)
+    live = [s for s in sessions if s.status in ("running", "questionnaire", "interview")]
+    if live:
+        raise ParticipantStateError(
+            f"session {live[0].position} of {participant.code} is {live[0].status}; abort it first"
+        )
+    code, study_id = participant.code, participant.study_id
+    counts = _delete_collected_data(db, participant)
+    session_ids = [s.id for s in sessions]
+    task_ids = list(db.exec(select(Task.id).where(col(Task.session_id).in_(session_ids))))
+    db.exec(
+        delete(RobotCommand).where(
+            col(RobotCommand.session_id).in_(session_ids) | col(RobotCommand.task_id).in_(task_ids)
+        )
+    )
+    db.exec(delete(Task).where(col(Task.id).in_(task_ids)))
+    db.exec(delete(StudySession).where(col(StudySession.id).in_(session_ids)))
+    db.delete(participant)
+    audit.record(
+        db=db,
+        actor=actor,
+        action="participant.delete",
+        target_type="participant",
+        target_id=participant_id,
+        study_id=study_id,
+        details={"code": code, "deleted": {**counts, "sessions": len(sessions)}},
+    )
+    db.flush()
+    return code

@@ -99,6 +99,12 @@ def test_stop_retry_then_the_task_finishes(manual: tuple[Any, ManualRobot]) -> N
     state = wait(client, session_id, "start_task", timeout_s=10)
     assert state["tasks"][0]["status"] == "done"
     assert state["next"]["task_number"] == 2
+    # the stop stays on record, resolved by the successful repeat
+    # (the hand-driven robot sends no telemetry, so the repeat itself is flagged for that)
+    [flag] = [f for f in state["flags"] if f["kind"] == "session"]
+    assert flag["task_number"] == 1
+    assert flag["reason"] == "task 1: stopped by alice: tripped"
+    assert flag["state"] == "open", "the repeat was flagged itself: the stop stays open"
 
 
 def test_aborting_while_the_robot_drives_stops_it(manual: tuple[Any, ManualRobot]) -> None:

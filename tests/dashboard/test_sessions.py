@@ -255,7 +255,7 @@ def test_a_sensor_fault_flags_the_task_with_its_reason(fast_client: Any) -> None
     assert "lost track" in task["flag_reason"]
     assert task["sensing_ok"] is False
     flags = fast_client.get("/api/overview").json()["flags"]
-    assert [(f["kind"], f["task_number"]) for f in flags] == [("task", 1)]
+    assert [(f["kind"], f["task_number"], f["state"]) for f in flags] == [("sensing", 1, "open")]
     page = fast_client.get("/")
     assert "lost track" in page.text
 
