@@ -28,11 +28,22 @@ def _when(value: datetime | None) -> str:
 templates.env.filters["when"] = _when
 
 
+def _kept(form: Any) -> dict[str, dict[str, str]]:
+    if isinstance(form, dict) and isinstance(form.get("values"), dict):
+        return {str(form.get("name")): {str(k): str(v) for k, v in form["values"].items()}}
+    return {}
+
+
 def flash(request: Request, message: str, *, kind: str = "info") -> None:
     """Show ``message`` on the next page rendered for this browser."""
     messages = list(request.session.get("flash", []))
     messages.append({"kind": kind, "text": message})
     request.session["flash"] = messages[-5:]
+
+
+def keep_form(request: Request, name: str, values: dict[str, str]) -> None:
+    """Keep what was typed into a refused form, for the page it goes back to."""
+    request.session["kept_form"] = {"name": name, "values": values}
 
 
 def render(
@@ -45,6 +56,7 @@ def render(
         "csrf_token": session.get("csrf", ""),
         "blind": bool(session.get("blind", False)),
         "flashes": session.pop("flash", []),
+        "kept": _kept(session.pop("kept_form", None)),
         **context,
     }
     response = templates.TemplateResponse(

@@ -16,7 +16,7 @@ from fastapi import APIRouter, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 from sqlmodel import col, select
 
-from study_app.api._render import flash, render
+from study_app.api._render import flash, keep_form, render
 from study_app.api.auth import PageExperimenter, PageUser, is_blind
 from study_app.api.deps import DbDep, StudyDep
 from study_app.api.errors import HANDLED, detail_of
@@ -102,11 +102,19 @@ def participants_page(request: Request, db: DbDep, study: StudyDep, user: PageUs
     """Every participant, and the enrolment form."""
     assert study.id is not None
     blind = is_blind(request)
-    rows = [
-        participant_out(db, p, blind=blind)
-        for p in participants.list_participants(db=db, study_id=study.id)
-    ]
-    return render(request, "participants.html", {"nav": "participants", "rows": rows})
+    everyone = participants.list_participants(db=db, study_id=study.id)
+    rows = [participant_out(db, p, blind=blind) for p in everyone]
+    versions = [p.consent_version for p in everyone if p.consent_version]
+    return render(
+        request,
+        "participants.html",
+        {
+            "nav": "participants",
+            "rows": rows,
+            "suggested_code": participants.suggest_code([p.code for p in everyone]),
+            "consent_version": versions[-1] if versions else "",
+        },
+    )
 
 
 @router.post("/participants/enrol")
@@ -118,21 +126,39 @@ def enrol_form(
     code: Annotated[str, Form(max_length=40)],
     age: Annotated[str, Form(max_length=3)] = "",
     gender: Annotated[str, Form(max_length=40)] = "",
+    consent: Annotated[str, Form(max_length=10)] = "",
+    consent_version: Annotated[str, Form(max_length=40)] = "",
 ) -> RedirectResponse:
-    """Enrol from the form; the participant's page shows their order."""
+    """Enrol from the form (consent given, with the consent text's version); the participant's
+    page shows their order. A refused form comes back with what was typed."""
+    typed = {"code": code, "age": age, "gender": gender, "consent_version": consent_version}
+
+    def refuse(message: str) -> RedirectResponse:
+        db.rollback()
+        flash(request, message, kind="error")
+        keep_form(request, "enrol", typed)
+        return _back("/participants#enrol")
+
     try:
         age_value = int(age) if age.strip() else None
     except ValueError:
-        flash(request, f"age: {age!r} is not a whole number", kind="error")
-        return _back("/participants")
+        return refuse(f"Age: {age!r} is not a whole number of years.")
+    if not consent:
+        return refuse("Tick that the participant signed the consent form before enrolling them.")
+    if not consent_version.strip():
+        return refuse("Write the version of the consent text the participant signed.")
     try:
         participant = participants.enrol(
-            db=db, study=study, code=code, age=age_value, gender=gender, actor=user.username
+            db=db,
+            study=study,
+            code=code,
+            age=age_value,
+            gender=gender,
+            consent_version=consent_version,
+            actor=user.username,
         )
     except participants.ParticipantError as exc:
-        db.rollback()
-        flash(request, str(exc), kind="error")
-        return _back("/participants")
+        return refuse(str(exc))
     db.commit()
     if is_blind(request):
         order = f"order {participant.order_index + 1}"
@@ -213,6 +239,92 @@ def exclude_form(
             ),
         ),
     )
+
+
+@router.post("/participants/{participant_id}/withdraw")
+def withdraw_form(
+    participant_id: int,
+    request: Request,
+    db: DbDep,
+    study: StudyDep,
+    link: RobotDep,
+    user: PageExperimenter,
+    data: Annotated[str, Form(max_length=10)] = "",
+    reason: Annotated[str, Form(max_length=500)] = "",
+) -> RedirectResponse:
+    """The participant withdraws; their data is kept or deleted as they chose."""
+    _participant_or_404(db, study, participant_id)
+    back = f"/participants/{participant_id}"
+    if data not in ("keep", "delete"):
+        flash(request, "Choose whether the participant's data is kept or deleted.", kind="error")
+        return _back(back)
+    return _form_step(
+        request,
+        back=back,
+        success="Participant withdrawn"
+        + ("; their data is kept." if data == "keep" else "; their data is deleted.")
+        + " The next participant enrolled takes over their order.",
+        step=lambda: runner.committed(
+            db=db,
+            link=link,
+            session_id=None,
+            work=lambda: runner.withdraw_participant(
+                db=db,
+                link=link,
+                participant_id=participant_id,
+                keep_data=data == "keep",
+                reason=reason,
+                actor=user.username,
+            ),
+        ),
+    )
+
+
+@router.post("/participants/{participant_id}/delete")
+def delete_form(
+    participant_id: int,
+    request: Request,
+    db: DbDep,
+    study: StudyDep,
+    link: RobotDep,
+    user: PageExperimenter,
+    confirm_code: Annotated[str, Form(max_length=40)] = "",
+) -> RedirectResponse:
+    """Delete a participant and all their data (type their code to confirm)."""
+    participant = _participant_or_404(db, study, participant_id)
+    back = f"/participants/{participant_id}"
+    if confirm_code.strip() != participant.code:
+        flash(request, f"Type the code {participant.code} to confirm the deletion.", kind="error")
+        return _back(back)
+    code = participant.code
+    response = _form_step(
+        request,
+        back=back,
+        success=f"Participant {code} and all their data deleted.",
+        step=lambda: runner.committed(
+            db=db,
+            link=link,
+            session_id=None,
+            work=lambda: runner.delete_participant(
+                db=db, link=link, participant_id=participant_id, actor=user.username
+            ),
+        ),
+    )
+    if db.get(Participant, participant_id) is None:
+        return _back("/participants")
+    return response
+
+
+@router.get("/sessions/{session_id}/answers", response_class=HTMLResponse)
+def answers_page(
+    session_id: int, request: Request, db: DbDep, link: RobotDep, user: PageUser
+) -> HTMLResponse:
+    """The session's questionnaire answers: item texts, values, times, changes, page flags."""
+    from study_app.services.answers import answers_view
+
+    context = _session_context(request, db, link, session_id)
+    context["answers"] = answers_view(db=db, session_id=session_id)
+    return render(request, "answers.html", context)
 
 
 @router.post("/participants/{participant_id}/complete")

@@ -49,6 +49,22 @@ class ParticipantIn(BaseModel):
     code: str = Field(min_length=1, max_length=40)
     age: int | None = Field(None, ge=0, le=130)
     gender: str | None = Field(None, max_length=40)
+    consent_version: str | None = Field(
+        None, max_length=40, description="version of the consent text the participant signed"
+    )
+
+
+class WithdrawIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    keep_data: bool = Field(description="the participant's choice for the data collected so far")
+    reason: str = Field("", max_length=500)
+
+
+class DeleteIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    confirm_code: str = Field(min_length=1, max_length=40, description="the participant's code")
 
 
 class ReasonIn(BaseModel):
@@ -99,6 +115,10 @@ class ParticipantOut(BaseModel):
     created_at: datetime
     completed_at: datetime | None
     excluded_at: datetime | None
+    consent_version: str | None
+    consented_at: datetime | None
+    withdrawn_at: datetime | None
+    withdrawal_data: str | None = Field(description="kept | deleted, after a withdrawal")
     sessions: list[SessionSummaryOut]
     next_session_id: int | None
     final_interview: str | None
@@ -168,6 +188,10 @@ def participant_out(db: Session, participant: Participant, *, blind: bool) -> Pa
         created_at=participant.created_at,
         completed_at=participant.completed_at,
         excluded_at=participant.excluded_at,
+        consent_version=participant.consent_version,
+        consented_at=participant.consented_at,
+        withdrawn_at=participant.withdrawn_at,
+        withdrawal_data=participant.withdrawal_data,
         sessions=[
             SessionSummaryOut(
                 id=s.id or 0,
@@ -295,6 +319,7 @@ def enrol(
         code=body.code,
         age=body.age,
         gender=body.gender,
+        consent_version=body.consent_version,
         actor=user.username,
     )
     db.commit()
@@ -407,3 +432,63 @@ def reopen_flag(body: FlagKeyIn, request: Request, db: DbDep, user: ApiExperimen
     flag = flags.reopen(db=db, key=body.key, actor=user.username)
     db.commit()
     return flag_out(flag, blind=is_blind(request))
+
+
+@router.post("/participants/{participant_id}/withdraw", response_model=ParticipantOut)
+def withdraw(
+    participant_id: int,
+    body: WithdrawIn,
+    request: Request,
+    db: DbDep,
+    study: StudyDep,
+    link: RobotDep,
+    user: ApiExperimenter,
+) -> ParticipantOut:
+    """The participant withdraws; a live session is aborted, their order goes to the next
+    enrolled, their data is kept or deleted as they chose (audited)."""
+    _load(db, study, participant_id)
+    participant = runner.committed(
+        db=db,
+        link=link,
+        session_id=None,
+        work=lambda: runner.withdraw_participant(
+            db=db,
+            link=link,
+            participant_id=participant_id,
+            keep_data=body.keep_data,
+            reason=body.reason,
+            actor=user.username,
+        ),
+    )
+    db.refresh(participant)
+    return participant_out(db, participant, blind=is_blind(request))
+
+
+class DeletedOut(BaseModel):
+    deleted: str = Field(description="the code of the participant deleted")
+
+
+@router.post("/participants/{participant_id}/delete", response_model=DeletedOut)
+def delete(
+    participant_id: int,
+    body: DeleteIn,
+    db: DbDep,
+    study: StudyDep,
+    link: RobotDep,
+    user: ApiExperimenter,
+) -> DeletedOut:
+    """Delete a participant and everything recorded about them (the code confirms it)."""
+    participant = _load(db, study, participant_id)
+    if body.confirm_code.strip() != participant.code:
+        raise participants.ParticipantError(
+            f"confirm_code must be the participant's code ({participant.code})"
+        )
+    code = runner.committed(
+        db=db,
+        link=link,
+        session_id=None,
+        work=lambda: runner.delete_participant(
+            db=db, link=link, participant_id=participant_id, actor=user.username
+        ),
+    )
+    return DeletedOut(deleted=code)

@@ -619,6 +619,56 @@ def abort_session(
     )
 
 
+# ----------------------------------------------------------------------------- answers
+
+
+class AnswerRowOut(BaseModel):
+    item_id: str
+    text: str
+    text_asked: str
+    value: int | None
+    answered_at: datetime | None
+    seconds: float | None
+    changes: int
+    reverse_keyed: bool
+
+
+class AnswerPageOut(BaseModel):
+    instrument: str
+    rows: list[AnswerRowOut]
+    too_fast: bool
+    straightlined: bool
+    median_item_s: float | None
+
+
+class AnswersOut(BaseModel):
+    session_id: int
+    status: str
+    language: str
+    points: int
+    opened_at: datetime | None
+    submitted_at: datetime | None
+    pages: list[AnswerPageOut]
+    scores: dict[str, float] | None
+
+
+@router.get("/sessions/{session_id}/answers", response_model=AnswersOut)
+def get_answers(session_id: int, db: DbDep, _user: ApiUser) -> AnswersOut:
+    """The session's questionnaire answers: item texts, values, times, changes, page flags."""
+    from dataclasses import asdict
+
+    from study_app.services.answers import answers_view
+
+    _load_session(db, session_id)
+    view = answers_view(db=db, session_id=session_id)
+    if view is None:
+        raise HTTPException(
+            status_code=404,
+            detail=f"session {session_id} has no questionnaire yet (it opens after the tasks)",
+        )
+    return AnswersOut.model_validate(asdict(view))
+
+
 # ----------------------------------------------------------------------------- tasks
 
 

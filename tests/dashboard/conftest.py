@@ -70,7 +70,11 @@ def fast_robot(seed: int = 0) -> Any:
 
 
 def enrol(client: Any, headers: dict[str, str], code: str) -> dict[str, Any]:
-    response = client.post("/api/participants", json={"code": code, "age": 25}, headers=headers)
+    response = client.post(
+        "/api/participants",
+        json={"code": code, "age": 25, "consent_version": "2026-12 v1"},
+        headers=headers,
+    )
     assert response.status_code == 201, response.text
     result: dict[str, Any] = response.json()
     return result

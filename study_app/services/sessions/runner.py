@@ -569,6 +569,44 @@ def exclude_participant(
     return participants.exclude(db=db, participant_id=participant_id, reason=reason, actor=actor)
 
 
+def withdraw_participant(
+    *,
+    db: Session,
+    link: RobotLink,
+    participant_id: int,
+    keep_data: bool,
+    reason: str,
+    actor: str,
+) -> Participant:
+    """The participant withdraws: a live session is aborted (the robot stopped), their order
+    goes to the next enrolled, their data kept or deleted as they chose."""
+    participant_of(db, participant_id)
+    stop_live_sessions(
+        db=db,
+        link=link,
+        participant_id=participant_id,
+        reason="participant withdrew" + (f": {reason.strip()}" if reason.strip() else ""),
+        actor=actor,
+    )
+    return participants.withdraw(
+        db=db, participant_id=participant_id, keep_data=keep_data, reason=reason, actor=actor
+    )
+
+
+def delete_participant(*, db: Session, link: RobotLink, participant_id: int, actor: str) -> str:
+    """Delete a participant with all their data (a live session is aborted first)."""
+    participant_of(db, participant_id)
+    stop_live_sessions(
+        db=db,
+        link=link,
+        participant_id=participant_id,
+        reason="participant deleted",
+        actor=actor,
+    )
+    db.flush()
+    return participants.delete_participant(db=db, participant_id=participant_id, actor=actor)
+
+
 # ----------------------------------------------------------------------------- the table
 
 
