@@ -26,7 +26,13 @@ from study_app.api.participants import (
     overview,
     participant_out,
 )
-from study_app.api.sessions import RobotDep, base_url_of, flag_out, session_state
+from study_app.api.sessions import (
+    RobotDep,
+    base_url_of,
+    flag_out,
+    session_state,
+    tablet_warning,
+)
 from study_app.models import OBSERVATION_PATTERNS, CrossingMetrics, Participant, StudySession
 from study_app.services import audit, flags, participants
 from study_app.services import observations as observation_service
@@ -82,7 +88,15 @@ def overview_page(
                     db=db, participant_id=session.participant_id
                 ).code,
             }
-    return render(request, "overview.html", {"nav": "overview", "data": data, "running": running})
+    return render(
+        request,
+        "overview.html",
+        {
+            "nav": "overview",
+            "data": data,
+            "running": running,
+        },
+    )
 
 
 @router.get("/audit", response_class=HTMLResponse)
@@ -388,6 +402,7 @@ def _session_context(
     return {
         "nav": "participants",
         "s": state,
+        "tablet_warning": tablet_warning(request),
         "protocol_tasks": tasks_by_number,
         "interview_question": study_protocol.interviews.after_session if study_protocol else "",
     }

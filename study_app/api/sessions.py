@@ -179,6 +179,19 @@ def label_of(
     return STEPS[step].label.replace("{n}", str(task_number or ""))
 
 
+def tablet_warning(request: Request) -> str | None:
+    """Why the questionnaire links would not open on a tablet (shown beside link and QR)."""
+    from study_app.services.tablets import is_loopback, link_warning
+
+    settings = request.app.state.settings
+    # A request that reached us on a network address proves the server listens there; from
+    # this computer itself only the configured host tells.
+    server = request.scope.get("server") or (None, None)
+    reached_at = server[0]
+    bound = settings.host if reached_at is None or is_loopback(reached_at) else reached_at
+    return link_warning(base_url=base_url_of(request), bound_host=bound, port=settings.port)
+
+
 def base_url_of(request: Request) -> str:
     settings = request.app.state.settings
     return str(settings.public_base_url or request.base_url)

@@ -1,7 +1,8 @@
-"""``study-app serve``: the web app, on its embedded defaults."""
+"""``study-app serve``: the web app, on its embedded defaults, with a start-up summary."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import typer
@@ -10,7 +11,11 @@ from study_app.cli._common import fail
 
 
 def serve(
-    host: str | None = typer.Option(None, help="Address to bind (default 127.0.0.1)."),
+    host: str | None = typer.Option(
+        None,
+        help="Address to listen on (default 127.0.0.1: this computer only). Use 0.0.0.0 so "
+        "tablets on the lab network can open the questionnaire.",
+    ),
     port: int | None = typer.Option(None, help="Port (default 8000)."),
     protocol: Path | None = typer.Option(
         None, "--protocol", help="Protocol to load if the database has no study yet."
@@ -19,9 +24,12 @@ def serve(
 ) -> None:
     """Migrate the database, load the study protocol and serve the app.
 
-    Defaults: a SQLite file ./study.db, the simulated robot, the paper's study
-    (protocols/senft2020.toml), at http://127.0.0.1:8000. Settings come from STUDY_APP_*
-    environment variables (see README).
+    Defaults: a SQLite file ./study.db, the simulated robot, the paper's study (the
+    senft2020 protocol shipped with the package), at http://127.0.0.1:8000. Settings come from
+    STUDY_APP_* environment variables (see README); STUDY_APP_PUBLIC_BASE_URL is the address
+    the participants' tablets use for the questionnaire links and QR codes. At start-up it
+    prints which database, protocol and robot it uses, the public URL, and whether an account
+    exists yet.
     """
     import uvicorn
 
@@ -31,19 +39,124 @@ def serve(
     from study_app.settings import get_settings
 
     settings = get_settings()
+    bind_host = host or settings.host
+    bind_port = port or settings.port
+    protocol_path = protocol or settings.protocol_path
     try:
-        prepare_database(
-            database_url=settings.database_url, protocol_path=protocol or settings.protocol_path
-        )
+        study = prepare_database(database_url=settings.database_url, protocol_path=protocol_path)
     except (ProtocolError, StudyConflictError) as exc:
         fail(str(exc))
+    for line in startup_summary(
+        database_url=settings.database_url,
+        study_name=study.name,
+        study_title=study.title,
+        protocol_source=study.protocol_source or str(protocol_path),
+        protocol_sha256=study.protocol_sha256,
+        robot_url=settings.robot_url,
+        host=bind_host,
+        port=bind_port,
+        public_base_url=settings.public_base_url,
+        n_accounts=_count_accounts(settings.database_url),
+    ):
+        typer.echo(line, err=True)
+    # The app reads its settings again: tell it where it listens (for the tablet warning).
+    os.environ["STUDY_APP_HOST"] = bind_host
+    os.environ["STUDY_APP_PORT"] = str(bind_port)
+    get_settings.cache_clear()
     uvicorn.run(
         "study_app.app:create_app",
         factory=True,
-        host=host or settings.host,
-        port=port or settings.port,
+        host=bind_host,
+        port=bind_port,
         reload=reload,
     )
+
+
+def _count_accounts(database_url: str) -> int:
+    from sqlmodel import Session, col, func, select
+
+    from study_app.db import make_engine
+    from study_app.models import Experimenter
+
+    engine = make_engine(database_url)
+    try:
+        with Session(engine) as db:
+            statement = select(func.count()).where(col(Experimenter.active).is_(True))
+            return int(db.exec(statement.select_from(Experimenter)).one())
+    finally:
+        engine.dispose()
+
+
+def startup_summary(
+    *,
+    database_url: str,
+    study_name: str,
+    study_title: str,
+    protocol_source: str,
+    protocol_sha256: str,
+    robot_url: str | None,
+    host: str,
+    port: int,
+    public_base_url: str | None,
+    n_accounts: int,
+) -> list[str]:
+    """The lines ``serve`` prints before it starts: what it serves, and what is still missing."""
+    from sqlalchemy.engine import make_url
+
+    from study_app.services.tablets import is_loopback, link_warning, suggested_base_url
+
+    url = make_url(database_url)
+    database = url.render_as_string(hide_password=True)
+    if url.get_backend_name() == "sqlite" and url.database:
+        database += f" (file {Path(url.database).resolve()})"
+    robot = (
+        f"remote controller at {robot_url}"
+        if robot_url
+        else "the simulated robot, inside the app (STUDY_APP_ROBOT_URL for a real one)"
+    )
+    everywhere = host in ("0.0.0.0", "::")
+    listening = f"http://{host}:{port}" + (
+        " (every network interface)"
+        if everywhere
+        else " (this computer only)"
+        if is_loopback(host)
+        else ""
+    )
+    dashboard = (
+        f"http://127.0.0.1:{port}" if everywhere or is_loopback(host) else f"http://{host}:{port}"
+    )
+    lines = [
+        "study-app serve",
+        f"  database   {database}",
+        f"  study      {study_name}: {study_title}",
+        f"  protocol   {protocol_source} (sha256 {protocol_sha256[:12]}...)",
+        f"  robot      {robot}",
+        f"  listening  {listening}",
+        f"  dashboard  {dashboard}",
+    ]
+    if public_base_url:
+        lines.append(f"  tablets    questionnaire links start with {public_base_url}")
+        warning = link_warning(base_url=public_base_url, bound_host=host, port=port)
+    else:
+        lines.append(
+            "  tablets    questionnaire links use the address the dashboard is opened with; "
+            f"set STUDY_APP_PUBLIC_BASE_URL={suggested_base_url(port)} for tablets"
+        )
+        warning = (
+            link_warning(base_url=f"http://{host}:{port}", bound_host=host, port=port)
+            if is_loopback(host)
+            else None
+        )
+    if warning:
+        lines.append(f"  warning    {warning}")
+    if n_accounts:
+        lines.append(f"  accounts   {n_accounts} active")
+    else:
+        lines.append(
+            "  accounts   none yet: make one with "
+            "`study-app user add NAME --role experimenter`, then log in"
+        )
+    return lines
 
 
 def register(app: typer.Typer) -> None:
