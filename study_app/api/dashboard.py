@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Form, HTTPException, Request
+from fastapi import APIRouter, Form, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 from sqlmodel import col, select
 
@@ -22,7 +22,8 @@ from study_app.api.deps import DbDep, StudyDep
 from study_app.api.errors import HANDLED, detail_of
 from study_app.api.live import last_task
 from study_app.api.participants import (
-    audit_out,
+    AuditFilterDep,
+    audit_rows,
     overview,
     participant_out,
 )
@@ -99,13 +100,55 @@ def overview_page(
     )
 
 
+AUDIT_PAGE_SIZE = 100
+
+
 @router.get("/audit", response_class=HTMLResponse)
-def audit_page(request: Request, db: DbDep, study: StudyDep, user: PageUser) -> HTMLResponse:
-    """The whole audit log, newest first."""
+def audit_page(
+    request: Request,
+    db: DbDep,
+    study: StudyDep,
+    user: PageUser,
+    where: AuditFilterDep,
+    page: Annotated[int, Query(ge=1)] = 1,
+) -> HTMLResponse:
+    """The audit log, newest first, filtered by participant, actor and action, page by page."""
+    from urllib.parse import urlencode
+
     assert study.id is not None
-    blind = is_blind(request)
-    events = [audit_out(e, blind=blind) for e in audit.recent(db=db, study_id=study.id, limit=2000)]
-    return render(request, "audit.html", {"nav": "audit", "events": events})
+    offset = (page - 1) * AUDIT_PAGE_SIZE
+    events, total = audit.search(
+        db=db, study_id=study.id, where=where, limit=AUDIT_PAGE_SIZE, offset=offset
+    )
+    actions, actors = audit.actions_and_actors(db=db, study_id=study.id)
+    query = urlencode(
+        {
+            k: v
+            for k, v in (
+                ("participant", where.participant),
+                ("actor", where.actor),
+                ("action", where.action),
+            )
+            if v
+        }
+    )
+    return render(
+        request,
+        "audit.html",
+        {
+            "nav": "audit",
+            "events": audit_rows(db, events, blind=is_blind(request)),
+            "where": where,
+            "actions": actions,
+            "families": sorted({a.split(".")[0] + "." for a in actions if "." in a}),
+            "actors": actors,
+            "total": total,
+            "page": page,
+            "first": offset + 1,
+            "last": offset + len(events),
+            "query": query,
+        },
+    )
 
 
 # ----------------------------------------------------------------------------- participants

@@ -6,19 +6,28 @@
 * ``GET  /api/participants/{id}``             one participant with their sessions' states
 * ``POST /api/participants/{id}/exclude``     ``{"reason"}`` (a running session is aborted)
 * ``POST /api/participants/{id}/complete``    ``{"final_interview"?}`` after the last session
-* ``GET  /api/audit?limit=``                  the audit log, newest first
+* ``GET  /api/audit?participant=&actor=&action=&limit=&offset=``  the audit log, newest first
+* ``GET  /api/audit.csv?participant=&actor=&action=``  the same as CSV, oldest first
+* ``GET  /api/flags``, ``POST /api/flags/resolve``, ``POST /api/flags/reopen``  flags and states
+* ``POST /api/participants/{id}/withdraw``  ``{"keep_data", "reason"?}``
+* ``POST /api/participants/{id}/delete``    ``{"confirm_code"}``
 
 In blind mode condition labels and orders are left out (``null``).
 """
 
 from __future__ import annotations
 
+import csv
+import io
+import json
+from collections.abc import Iterator
 from datetime import datetime
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
+from fastapi.responses import StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
-from sqlmodel import Session
+from sqlmodel import Session, col, select
 
 from study_app.api import _blind
 from study_app.api.auth import ApiExperimenter, ApiUser, is_blind
@@ -31,7 +40,7 @@ from study_app.api.sessions import (
     flag_out,
     session_state,
 )
-from study_app.models import AuditEvent, Participant, Study
+from study_app.models import AuditEvent, Participant, Study, StudySession, Task
 from study_app.services import audit, flags, participants
 from study_app.services.sessions import facts as session_facts
 from study_app.services.sessions import runner
@@ -135,6 +144,8 @@ class AuditOut(BaseModel):
     action: str
     target_type: str
     target_id: int | None
+    target: str = Field("", description="what it was done to, in words: P01 session 2 task 1")
+    summary: str = Field("", description="the details in words")
     details: dict[str, Any]
 
 
@@ -208,7 +219,15 @@ def participant_out(db: Session, participant: Participant, *, blind: bool) -> Pa
     )
 
 
-def audit_out(event: AuditEvent, *, blind: bool) -> AuditOut:
+def audit_out(
+    event: AuditEvent, *, blind: bool, targets: dict[tuple[str, int], str] | None = None
+) -> AuditOut:
+    details = _blind.audit_details(event.details, blind=blind)
+    target = event.target_type.replace("_", " ")
+    if event.target_id is not None:
+        target = (targets or {}).get(
+            (event.target_type, event.target_id), f"{target} {event.target_id}"
+        )
     return AuditOut(
         id=event.id or 0,
         at=event.at,
@@ -216,8 +235,70 @@ def audit_out(event: AuditEvent, *, blind: bool) -> AuditOut:
         action=event.action,
         target_type=event.target_type,
         target_id=event.target_id,
-        details=_blind.audit_details(event.details, blind=blind),
+        target=target,
+        summary=describe_details(details),
+        details=details,
     )
+
+
+def describe_details(details: dict[str, Any]) -> str:
+    """An event's details as words: ``order 1, reason: lost track`` (not ``order_slot=0``)."""
+    parts = []
+    for key, value in details.items():
+        if key in ("robot_command_id", "response_id") or value is None or value == {}:
+            continue
+        if key == "order_slot" and isinstance(value, int):
+            parts.append(f"order slot {value + 1}")
+            continue
+        words = key.replace("_", " ")
+        if isinstance(value, bool):
+            parts.append(words if value else f"no {words}")
+        elif isinstance(value, list):
+            parts.append(f"{words}: {' → '.join(str(v) for v in value)}")
+        elif isinstance(value, dict):
+            inner = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in value.items())
+            parts.append(f"{words}: {inner}")
+        elif key in ("task", "position"):
+            parts.append(f"{'session' if key == 'position' else 'task'} {value}")
+        else:
+            parts.append(f"{words}: {value}")
+    return "; ".join(parts)
+
+
+def audit_targets(db: Session, events: list[AuditEvent]) -> dict[tuple[str, int], str]:
+    """Words for the rows the events are about: ``P01``, ``P01 session 2``, ``P01 session 2
+    task 1`` (a few queries for a whole page)."""
+    ids: dict[str, set[int]] = {}
+    for event in events:
+        if event.target_id is not None:
+            ids.setdefault(event.target_type, set()).add(event.target_id)
+    words: dict[tuple[str, int], str] = {}
+    tasks = list(db.exec(select(Task).where(col(Task.id).in_(ids.get("task", set())))))
+    session_ids = ids.get("study_session", set()) | {t.session_id for t in tasks}
+    sessions = {
+        s.id: s for s in db.exec(select(StudySession).where(col(StudySession.id).in_(session_ids)))
+    }
+    participant_ids = ids.get("participant", set()) | {s.participant_id for s in sessions.values()}
+    codes = {
+        p.id: p.code
+        for p in db.exec(select(Participant).where(col(Participant.id).in_(participant_ids)))
+    }
+    for pid, code in codes.items():
+        words[("participant", pid or 0)] = code
+    for sid, session in sessions.items():
+        code = codes.get(session.participant_id, "?")
+        words[("study_session", sid or 0)] = f"{code} session {session.position}"
+    for task in tasks:
+        owner = sessions.get(task.session_id)
+        if owner is not None:
+            code = codes.get(owner.participant_id, "?")
+            words[("task", task.id or 0)] = f"{code} session {owner.position} task {task.number}"
+    return words
+
+
+def audit_rows(db: Session, events: list[AuditEvent], *, blind: bool) -> list[AuditOut]:
+    targets = audit_targets(db, events)
+    return [audit_out(e, blind=blind, targets=targets) for e in events]
 
 
 def flags_of(db: Session, study: Study, *, blind: bool) -> list[FlagOut]:
@@ -268,10 +349,9 @@ def overview(
         counts=counts,
         balance=balance_rows(db, study, blind=blind),
         flags=flags_of(db, study, blind=blind),
-        audit=[
-            audit_out(e, blind=blind)
-            for e in audit.recent(db=db, study_id=study.id, limit=audit_limit)
-        ],
+        audit=audit_rows(
+            db, audit.recent(db=db, study_id=study.id, limit=audit_limit), blind=blind
+        ),
         robot=link.status() if link is not None else {"state": "disconnected"},
         running_session_id=running.id if running else None,
     )
@@ -396,18 +476,110 @@ def complete(
     return participant_out(db, participant, blind=is_blind(request))
 
 
+AUDIT_CSV_COLUMNS = (
+    "at",
+    "actor",
+    "action",
+    "target",
+    "target_type",
+    "target_id",
+    "summary",
+    "details",
+)
+
+
+def audit_filter(
+    participant: str | None = Query(None, max_length=40, description="a participant's code"),
+    actor: str | None = Query(None, max_length=80),
+    action: str | None = Query(
+        None, max_length=60, description="an action, or a family ending in '.' (session.)"
+    ),
+) -> audit.AuditFilter:
+    return audit.AuditFilter(
+        participant=participant or None, actor=actor or None, action=action or None
+    )
+
+
+AuditFilterDep = Annotated[audit.AuditFilter, Depends(audit_filter)]
+
+
 @router.get("/audit", response_model=list[AuditOut])
 def get_audit(
     request: Request,
+    response: Response,
     db: DbDep,
     study: StudyDep,
     _user: ApiUser,
+    where: AuditFilterDep,
     limit: int = Query(200, ge=1, le=5000),
+    offset: int = Query(0, ge=0),
 ) -> list[AuditOut]:
-    """The audit log of the study, newest first."""
+    """The audit log of the study, newest first, filtered and a page at a time (the total
+    number of matching events in the ``X-Total-Count`` header)."""
     assert study.id is not None
-    blind = is_blind(request)
-    return [audit_out(e, blind=blind) for e in audit.recent(db=db, study_id=study.id, limit=limit)]
+    events, total = audit.search(db=db, study_id=study.id, where=where, limit=limit, offset=offset)
+    response.headers["X-Total-Count"] = str(total)
+    return audit_rows(db, events, blind=is_blind(request))
+
+
+def csv_cell(value: Any) -> str:
+    """A cell a spreadsheet shows as text: a leading = + - @ would start a formula."""
+    text = "" if value is None else str(value)
+    return "'" + text if text[:1] in ("=", "+", "-", "@", "\t", "\r") else text
+
+
+def audit_csv_lines(
+    db: Session, study: Study, where: audit.AuditFilter, *, blind: bool
+) -> Iterator[str]:
+    assert study.id is not None
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(AUDIT_CSV_COLUMNS)
+    chunk: list[AuditEvent] = []
+
+    def flush_rows() -> str:
+        for row in audit_rows(db, chunk, blind=blind):
+            writer.writerow(
+                csv_cell(v)
+                for v in (
+                    row.at.isoformat(),
+                    row.actor,
+                    row.action,
+                    row.target,
+                    row.target_type,
+                    row.target_id,
+                    row.summary,
+                    json.dumps(row.details, ensure_ascii=False),
+                )
+            )
+        chunk.clear()
+        text = buffer.getvalue()
+        buffer.seek(0)
+        buffer.truncate()
+        return text
+
+    yield flush_rows()
+    for event in audit.all_matching(db=db, study_id=study.id, where=where):
+        chunk.append(event)
+        if len(chunk) >= 500:
+            yield flush_rows()
+    yield flush_rows()
+
+
+@router.get("/audit.csv", response_class=StreamingResponse)
+def get_audit_csv(
+    request: Request, db: DbDep, study: StudyDep, _user: ApiUser, where: AuditFilterDep
+) -> StreamingResponse:
+    """The whole (filtered) audit log as CSV, oldest first."""
+    lines = audit_csv_lines(db, study, where, blind=is_blind(request))
+    return StreamingResponse(
+        lines,
+        media_type="text/csv; charset=utf-8",
+        headers={
+            "Content-Disposition": f'attachment; filename="{study.name}-audit.csv"',
+            "Cache-Control": "no-store",
+        },
+    )
 
 
 @router.get("/flags", response_model=list[FlagOut])

@@ -1,9 +1,13 @@
-"""The audit log: every state change, who made it, when."""
+"""The audit log: every state change, who made it, when; searched by participant, actor and
+action, a page at a time (never capped), and exported whole as CSV."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Any
 
+from sqlalchemy import and_, false, func, or_
 from sqlmodel import Session, col, select
 
 from study_app.models import AuditEvent
@@ -41,3 +45,88 @@ def recent(*, db: Session, study_id: int, limit: int = 100) -> list[AuditEvent]:
         .limit(limit)
     )
     return list(db.exec(statement))
+
+
+@dataclass(frozen=True)
+class AuditFilter:
+    """Which events to list: all of one participant (by code), by one actor, of one action
+    (``session.start``) or family of actions (``session.``)."""
+
+    participant: str | None = None
+    actor: str | None = None
+    action: str | None = None
+
+    @property
+    def active(self) -> bool:
+        return bool(self.participant or self.actor or self.action)
+
+
+def _filtered(db: Session, *, study_id: int, where: AuditFilter) -> Any:
+    from study_app.models import Participant, StudySession, Task
+
+    statement = select(AuditEvent).where(AuditEvent.study_id == study_id)
+    if where.actor:
+        statement = statement.where(AuditEvent.actor == where.actor.strip())
+    if where.action:
+        action = where.action.strip()
+        if action.endswith("."):
+            statement = statement.where(col(AuditEvent.action).startswith(action))
+        else:
+            statement = statement.where(AuditEvent.action == action)
+    if where.participant:
+        participant = db.exec(
+            select(Participant).where(
+                Participant.study_id == study_id, Participant.code == where.participant.strip()
+            )
+        ).first()
+        if participant is None:
+            return statement.where(false())
+        session_ids = list(
+            db.exec(select(StudySession.id).where(StudySession.participant_id == participant.id))
+        )
+        task_ids = list(db.exec(select(Task.id).where(col(Task.session_id).in_(session_ids))))
+        statement = statement.where(
+            or_(
+                and_(
+                    col(AuditEvent.target_type) == "participant",
+                    col(AuditEvent.target_id) == participant.id,
+                ),
+                and_(
+                    col(AuditEvent.target_type) == "study_session",
+                    col(AuditEvent.target_id).in_(session_ids),
+                ),
+                and_(
+                    col(AuditEvent.target_type) == "task", col(AuditEvent.target_id).in_(task_ids)
+                ),
+            )
+        )
+    return statement
+
+
+def search(
+    *, db: Session, study_id: int, where: AuditFilter, limit: int = 100, offset: int = 0
+) -> tuple[list[AuditEvent], int]:
+    """One page of the matching events, newest first, and how many match in all."""
+    statement = _filtered(db, study_id=study_id, where=where)
+    total = db.exec(select(func.count()).select_from(statement.subquery())).one()
+    page = statement.order_by(col(AuditEvent.at).desc(), col(AuditEvent.id).desc())
+    return list(db.exec(page.offset(offset).limit(limit))), int(total)
+
+
+def all_matching(*, db: Session, study_id: int, where: AuditFilter) -> Iterator[AuditEvent]:
+    """Every matching event, oldest first (for the CSV export), read in chunks."""
+    statement = _filtered(db, study_id=study_id, where=where).order_by(
+        col(AuditEvent.at), col(AuditEvent.id)
+    )
+    yield from db.exec(statement.execution_options(yield_per=500))
+
+
+def actions_and_actors(*, db: Session, study_id: int) -> tuple[list[str], list[str]]:
+    """The distinct actions and actors of a study's log (the filter's choices)."""
+    actions = db.exec(
+        select(AuditEvent.action).where(AuditEvent.study_id == study_id).distinct()
+    ).all()
+    actors = db.exec(
+        select(AuditEvent.actor).where(AuditEvent.study_id == study_id).distinct()
+    ).all()
+    return sorted(actions), sorted(actors)
