@@ -1,7 +1,7 @@
 """consent and withdrawal of participants, flag reviews
 
 Revision ID: c41e7a9d2b63
-Revises: 8d8a08059108
+Revises: 8674ded714d5
 Create Date: 2026-12-15 09:50:00.000000
 """
 
@@ -12,7 +12,7 @@ import sqlmodel
 from alembic import op
 
 revision: str = "c41e7a9d2b63"
-down_revision: str | None = "8d8a08059108"
+down_revision: str | None = "8674ded714d5"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 

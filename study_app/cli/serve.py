@@ -9,6 +9,8 @@ import typer
 
 from study_app.cli._common import fail
 
+GRACEFUL_SHUTDOWN_S = 3
+
 
 def serve(
     host: str | None = typer.Option(
@@ -21,6 +23,12 @@ def serve(
         None, "--protocol", help="Protocol to load if the database has no study yet."
     ),
     reload: bool = typer.Option(False, help="Restart on code changes (development)."),
+    workers: int | None = typer.Option(
+        None,
+        min=1,
+        max=32,
+        help="Worker processes (default STUDY_APP_WORKERS or 1); see README 'Several workers'.",
+    ),
 ) -> None:
     """Migrate the database, load the study protocol and serve the app.
 
@@ -46,6 +54,11 @@ def serve(
         study = prepare_database(database_url=settings.database_url, protocol_path=protocol_path)
     except (ProtocolError, StudyConflictError) as exc:
         fail(str(exc))
+    n_workers = workers or settings.workers
+    if n_workers > 1 and reload:
+        fail("--reload runs one process; drop --workers or --reload", code=2)
+    # The workers read the same STUDY_APP_* environment; they must know they are several.
+    os.environ["STUDY_APP_WORKERS"] = str(n_workers)
     for line in startup_summary(
         database_url=settings.database_url,
         study_name=study.name,
@@ -69,6 +82,10 @@ def serve(
         host=bind_host,
         port=bind_port,
         reload=reload,
+        workers=n_workers if n_workers > 1 else None,
+        # SIGTERM: stop accepting, let requests finish for this long, then cancel what is
+        # still open (long polls, live-view sockets) so the process ends within 5 s.
+        timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
     )
 
 

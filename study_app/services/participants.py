@@ -27,7 +27,7 @@ from study_app.models import (
     TelemetrySample,
     utcnow,
 )
-from study_app.services import audit
+from study_app.services import audit, codes
 from study_app.services.studies import design_of, protocol_of
 from study_app.statuses import ParticipantStatus, SessionStatus, WithdrawalData
 
@@ -82,9 +82,10 @@ def enrol(
     ``consent_version`` is the version of the consent text the participant signed (recorded
     with the time); the dashboard's form asks for it, scripts may leave it out.
     """
-    code = code.strip()
-    if not code:
-        raise ParticipantError("a participant needs a code")
+    try:
+        code = codes.normalise_code(code)  # NFKC, no invisible/control/bidi characters
+    except codes.CodeError as error:
+        raise ParticipantError(str(error)) from error
     if age is not None and not 0 <= age <= 130:
         raise ParticipantError(f"age must be between 0 and 130, got {age}")
     consent = (consent_version or "").strip() or None
@@ -92,8 +93,9 @@ def enrol(
         raise ParticipantError("the consent text version is at most 40 characters")
     assert study.id is not None
     existing = list_participants(db=db, study_id=study.id)
-    if any(p.code == code for p in existing):
-        raise DuplicateCodeError(f"participant code '{code}' is already used in this study")
+    if (twin := codes.lookalike_of(code, (p.code for p in existing))) is not None:
+        same = "is already used" if twin == code else f"looks like '{twin}', already used"
+        raise DuplicateCodeError(f"participant code '{code}' {same} in this study")
     design = design_of(study)
     protocol = protocol_of(study)
     slot = next_slot(p.order_slot for p in existing if p.status not in SLOT_FREED)
