@@ -54,9 +54,7 @@ def create_app(
     # Added last, so it is the outermost: nothing behind it sees a refused request.
     app.add_middleware(
         EdgeMiddleware,
-        hosts=allowed_hosts(
-            public_base_url=settings.public_base_url, extra=settings.allowed_hosts
-        ),
+        hosts=allowed_hosts(public_base_url=settings.public_base_url, extra=settings.allowed_hosts),
         max_body_bytes=settings.max_body_bytes,
     )
     app.mount("/static", StaticFiles(directory=WEB_DIR / "static"), name="static")

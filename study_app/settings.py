@@ -62,7 +62,7 @@ class Settings(BaseSettings):
         default_factory=list,
         description=(
             "extra Host names the app answers to, besides the public base URL's host and "
-            "loopback (JSON list, e.g. [\"lab-pc.local\"])"
+            'loopback (JSON list, e.g. ["lab-pc.local"])'
         ),
     )
     max_body_bytes: int = Field(

@@ -67,7 +67,7 @@ COMMON_HEADERS: tuple[tuple[bytes, bytes], ...] = (
 )
 
 
-class BodyProblem(ValueError):
+class BodyRefusedError(ValueError):
     """A request body refused at the edge: ``status`` and a message naming the problem."""
 
     def __init__(self, status: int, message: str) -> None:
@@ -95,7 +95,7 @@ def host_name(header: str) -> str:
 
 
 def json_depth_exceeds(raw: bytes, limit: int) -> bool:
-    """True when ``raw`` nests arrays/objects deeper than ``limit`` (brackets in strings ignored)."""
+    """True when ``raw`` nests arrays/objects deeper than ``limit`` (strings' brackets aside)."""
     if raw.count(b"[") + raw.count(b"{") <= limit:
         return False  # cannot nest deeper than the brackets it has: skip the scan
     depth = 0
@@ -123,9 +123,10 @@ def json_depth_exceeds(raw: bytes, limit: int) -> bool:
 def _number(kind: str) -> Any:
     def parse(text: str) -> int | float:
         if len(text) > MAX_NUMBER_CHARS:
-            raise BodyProblem(
-                422, f"a number in the body has {len(text)} characters; at most "
-                f"{MAX_NUMBER_CHARS} are accepted"
+            raise BodyRefusedError(
+                422,
+                f"a number in the body has {len(text)} characters; at most "
+                f"{MAX_NUMBER_CHARS} are accepted",
             )
         return int(text) if kind == "int" else float(text)
 
@@ -133,7 +134,7 @@ def _number(kind: str) -> Any:
 
 
 def _refuse_constant(name: str) -> Any:
-    raise BodyProblem(422, f"{name} is not a number this API accepts")
+    raise BodyRefusedError(422, f"{name} is not a number this API accepts")
 
 
 def _check_strings(value: Any, where: str = "body") -> None:
@@ -141,7 +142,7 @@ def _check_strings(value: Any, where: str = "body") -> None:
         found = _BAD_CHARACTER.search(value)
         if found:
             what = "a NUL character" if found.group() == "\x00" else "a lone UTF-16 surrogate"
-            raise BodyProblem(422, f"{where} contains {what} (\\u{ord(found.group()):04x})")
+            raise BodyRefusedError(422, f"{where} contains {what} (\\u{ord(found.group()):04x})")
     elif isinstance(value, dict):
         for key, item in value.items():
             _check_strings(key, f"{where}: a key")
@@ -152,15 +153,15 @@ def _check_strings(value: Any, where: str = "body") -> None:
 
 
 def check_json_body(raw: bytes) -> None:
-    """Raise ``BodyProblem`` when ``raw`` is not JSON every route and database can take."""
+    """Raise ``BodyRefusedError`` when ``raw`` is not JSON every route and database can take."""
     if not raw.strip():
         return  # routes say themselves whether they need a body
     if json_depth_exceeds(raw, MAX_JSON_DEPTH):
-        raise BodyProblem(422, f"the JSON body is nested deeper than {MAX_JSON_DEPTH} levels")
+        raise BodyRefusedError(422, f"the JSON body is nested deeper than {MAX_JSON_DEPTH} levels")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as error:
-        raise BodyProblem(
+        raise BodyRefusedError(
             400, f"the request body is not JSON: it is not UTF-8 ({error.reason})"
         ) from error
     try:
@@ -171,9 +172,9 @@ def check_json_body(raw: bytes) -> None:
             parse_constant=_refuse_constant,
         )
     except json.JSONDecodeError as error:
-        raise BodyProblem(400, f"the request body is not JSON: {error}") from error
+        raise BodyRefusedError(400, f"the request body is not JSON: {error}") from error
     except RecursionError as error:  # unreachable after the depth check; kept as a guard
-        raise BodyProblem(422, "the JSON body is nested too deeply") from error
+        raise BodyRefusedError(422, "the JSON body is nested too deeply") from error
     _check_strings(data)
 
 
@@ -228,14 +229,16 @@ class EdgeMiddleware:
             await self.app(scope, receive, send)
             return
         raw_path: bytes = scope.get("raw_path") or scope["path"].encode()
-        if b"%00" in raw_path or b"%00" in scope.get("query_string", b"") or "\x00" in scope[
-            "path"
-        ]:
+        if (
+            b"%00" in raw_path
+            or b"%00" in scope.get("query_string", b"")
+            or "\x00" in scope["path"]
+        ):
             await self._send_problem(scope, send, 400, "the URL contains a NUL character (%00)")
             return
         try:
             receive = await self._checked_body(scope, headers, receive)
-        except BodyProblem as problem:
+        except BodyRefusedError as problem:
             await self._send_problem(scope, send, problem.status, str(problem))
             return
         await self.app(scope, receive, self._with_headers(scope, send))
@@ -249,9 +252,9 @@ class EdgeMiddleware:
             try:
                 declared = int(length)
             except ValueError as error:
-                raise BodyProblem(400, "the Content-Length header is not a number") from error
+                raise BodyRefusedError(400, "the Content-Length header is not a number") from error
             if declared > self.max_body_bytes:
-                raise BodyProblem(413, self._too_large())
+                raise BodyRefusedError(413, self._too_large())
         if scope["method"] in ("GET", "HEAD", "OPTIONS") and length is None:
             return receive
         chunks: list[bytes] = []
@@ -263,7 +266,7 @@ class EdgeMiddleware:
             chunk = message.get("body", b"")
             size += len(chunk)
             if size > self.max_body_bytes:
-                raise BodyProblem(413, self._too_large())
+                raise BodyRefusedError(413, self._too_large())
             chunks.append(chunk)
             if not message.get("more_body", False):
                 break

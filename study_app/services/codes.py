@@ -27,6 +27,7 @@ _REFUSED_CATEGORIES = {
 }
 # Letters that render like Latin ones in common fonts (a small, deliberate subset of Unicode's
 # confusables.txt: the scripts a lab's keyboard is likely to produce by accident).
+# fmt: off
 _CONFUSABLE = str.maketrans(
     {
         # Cyrillic
@@ -41,6 +42,7 @@ _CONFUSABLE = str.maketrans(
         "_": "-", ".": "-",
     }
 )
+# fmt: on
 
 
 class CodeError(ValueError):

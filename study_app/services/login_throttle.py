@@ -23,7 +23,7 @@ import hashlib
 import time
 from dataclasses import dataclass
 
-from sqlalchemy import case, delete, literal, select, update
+from sqlalchemy import Executable, Update, case, delete, literal, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.engine import Engine
 
@@ -59,7 +59,7 @@ def keys_for(*, client_ip: str, account: str) -> tuple[ThrottleKey, ThrottleKey]
     )
 
 
-def _insert_if_missing(engine: Engine, key: str) -> object:
+def _insert_if_missing(engine: Engine, key: str) -> Executable:
     values = {
         "key": key,
         "attempts": 0,
@@ -72,7 +72,7 @@ def _insert_if_missing(engine: Engine, key: str) -> object:
     return sqlite.insert(_TABLE).values(**values).on_conflict_do_nothing()
 
 
-def _reserve_statement(key: ThrottleKey, now_s: float) -> object:
+def _reserve_statement(key: ThrottleKey, now_s: float) -> Update:
     c = _TABLE.c
     forgotten = c.last_attempt_at_s < now_s - FORGET_AFTER_S
     attempts = case((forgotten, literal(1)), else_=c.attempts + 1)
@@ -113,9 +113,9 @@ def reserve_attempt(
         )
     for key in keys:
         with engine.begin() as connection:
-            connection.execute(_insert_if_missing(engine, key.key))  # type: ignore[arg-type]
+            connection.execute(_insert_if_missing(engine, key.key))
         with engine.begin() as connection:
-            reserved = connection.execute(_reserve_statement(key, now_s))  # type: ignore[arg-type]
+            reserved = connection.execute(_reserve_statement(key, now_s))
             if reserved.rowcount == 1:
                 continue
             next_allowed = connection.execute(

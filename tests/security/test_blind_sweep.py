@@ -48,7 +48,9 @@ def _app(sqlite_url: str, *, blind_mode: bool) -> Any:
 
 
 @pytest.fixture(params=[True, False], ids=["forced-blind", "not-blind"])
-def study(request: pytest.FixtureRequest, sqlite_url: str) -> Iterator[tuple[Any, dict[str, Any], bool]]:
+def study(
+    request: pytest.FixtureRequest, sqlite_url: str
+) -> Iterator[tuple[Any, dict[str, Any], bool]]:
     """A client after one finished session and a second one under way; forced blind or not."""
     from fastapi.testclient import TestClient
 
@@ -124,7 +126,9 @@ def _check_blind_sample(sample: dict[str, Any], where: str) -> None:
 
 
 @pytest.mark.slow
-def test_no_route_and_no_live_message_tells_the_condition(study: tuple[Any, dict[str, Any], bool]) -> None:
+def test_no_route_and_no_live_message_tells_the_condition(
+    study: tuple[Any, dict[str, Any], bool],
+) -> None:
     client, ids, blind = study
     assert client.get("/api/auth/me").json()["blind"] is blind
     pages = _sweep(client, ids)

@@ -86,9 +86,12 @@ def test_foreign_host_headers_are_refused_and_links_use_the_allowed_host(
             f"/api/sessions/{session_id}/questionnaire", headers={"Host": "localhost"}
         )
         assert other.json()["url"].startswith("https://study.example.org/q/")
-        with pytest.raises(WebSocketDisconnect) as closed:
-            with client.websocket_connect("/api/live/ws", headers={"Host": "evil.example"}) as ws:
-                ws.receive_text()
+        evil_host = {"Host": "evil.example"}
+        with (
+            pytest.raises(WebSocketDisconnect) as closed,
+            client.websocket_connect("/api/live/ws", headers=evil_host) as ws,
+        ):
+            ws.receive_text()
         assert closed.value.code == 1008
 
 

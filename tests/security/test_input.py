@@ -87,7 +87,9 @@ def test_enrolment_refuses_invisible_characters_and_look_alikes(secured: Any) ->
 # ----------------------------------------------------------------------------- CSV
 
 
-@pytest.mark.parametrize("text", ["=HYPERLINK(\"http://x\")", "+1+1", "-2+3", "@SUM(A1)", "\tx", "\rx"])
+@pytest.mark.parametrize(
+    "text", ['=HYPERLINK("http://x")', "+1+1", "-2+3", "@SUM(A1)", "\tx", "\rx"]
+)
 def test_formula_prefixes_are_escaped(text: str) -> None:
     assert safe_cell(text) == "'" + text
     assert safe_cell("plain =text") == "plain =text"

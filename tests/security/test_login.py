@@ -1,4 +1,4 @@
-"""Login throttle and login sessions: normalised names, atomic counts, revocation, the secret key."""
+"""Login throttle and sessions: normalised names, atomic counts, revocation, the secret key."""
 
 from __future__ import annotations
 
@@ -21,7 +21,9 @@ def _try(client: Any, username: str, password: str = "wrong-password") -> int:
     return int(response.status_code)
 
 
-@pytest.mark.parametrize("variant", [" alice", "alice\u3000", "alice\u2003", "ＡＬＩＣＥ", "Alice "])
+@pytest.mark.parametrize(
+    "variant", [" alice", "alice\u3000", "alice\u2003", "ＡＬＩＣＥ", "Alice "]
+)
 def test_name_variants_count_against_the_same_account(sqlite_secured: Any, variant: str) -> None:
     client, _, _ = sqlite_secured
     for _ in range(login_throttle.FREE_ATTEMPTS_PER_ACCOUNT):
@@ -125,7 +127,9 @@ def test_one_address_guessing_many_accounts_is_slowed_too(sqlite_url: str) -> No
     app = create_app(prepared_settings(sqlite_url))
     with TestClient(app, client=("203.0.113.8", 50000)) as attacker:
         codes = [_try(attacker, f"user{n}") for n in range(login_throttle.FREE_ATTEMPTS_PER_IP + 2)]
-    assert codes[: login_throttle.FREE_ATTEMPTS_PER_IP] == [401] * login_throttle.FREE_ATTEMPTS_PER_IP
+    assert (
+        codes[: login_throttle.FREE_ATTEMPTS_PER_IP] == [401] * login_throttle.FREE_ATTEMPTS_PER_IP
+    )
     assert codes[-1] == 429
 
 
@@ -217,11 +221,13 @@ def test_the_websocket_refuses_a_foreign_origin(sqlite_secured: Any) -> None:
     from starlette.websockets import WebSocketDisconnect
 
     client, _, _ = sqlite_secured
-    with pytest.raises(WebSocketDisconnect) as closed:
-        with client.websocket_connect(
+    with (
+        pytest.raises(WebSocketDisconnect) as closed,
+        client.websocket_connect(
             "/api/live/ws", headers={"Origin": "http://evil.example"}
-        ) as socket:
-            socket.receive_json()
+        ) as socket,
+    ):
+        socket.receive_json()
     assert closed.value.code == 4403
     with client.websocket_connect("/api/live/ws", headers={"Origin": "http://testserver"}) as ok:
         assert ok.receive_json()["type"] == "status"
