@@ -61,6 +61,7 @@ from study_app.questionnaires.scoring import (
 )
 from study_app.services import audit
 from study_app.services.studies import protocol_of
+from study_app.statuses import ResponseStatus, SessionStatus
 
 TOKEN_BYTES = 32  # 256 random bits; the brief asks for at least 128
 INTERVIEW_KINDS = ("session", "final")
@@ -205,6 +206,12 @@ def create_link(
         raise SessionNotFoundError(f"no study session with id {session_id}")
     if session.status == "aborted":
         raise AnswerRejectedError(f"session {session_id} was aborted; it gets no questionnaire")
+    if session.status in ("pending", "running"):
+        # The state machine: the questionnaire is about the tasks just done.
+        raise AnswerRejectedError(
+            f"The questionnaire link is made after the session's tasks; session "
+            f"{session.position} is {session.status}."
+        )
     participant = db.get(Participant, session.participant_id)
     if participant is None or participant.status == "excluded":
         raise AnswerRejectedError(f"the participant of session {session_id} is excluded")
@@ -234,12 +241,23 @@ def find_by_token(*, db: Session, token: str) -> QuestionnaireResponse:
     """The response a token opens. Unknown and withdrawn tokens raise the same error."""
     if not token or len(token) > 64:
         raise QuestionnaireNotFoundError("questionnaire not found")
-    response = db.exec(
-        select(QuestionnaireResponse).where(QuestionnaireResponse.token == token)
+    from study_app.models import Study
+
+    # One round trip for the response, its session, participant and study: every answer starts
+    # here, and the later look-ups (``_context``, ``plan_of``) then come from the session's
+    # identity map instead of three more queries (issue 11's load benchmark).
+    row = db.exec(
+        select(QuestionnaireResponse, StudySession, Participant, Study)
+        .join(StudySession, col(StudySession.id) == QuestionnaireResponse.session_id)
+        .join(Participant, col(Participant.id) == StudySession.participant_id)
+        .join(Study, col(Study.id) == Participant.study_id)
+        .where(QuestionnaireResponse.token == token)
     ).first()
-    if response is None or not secrets.compare_digest(response.token, token):
+    if row is None or not secrets.compare_digest(row[0].token, token):
         raise QuestionnaireNotFoundError("questionnaire not found")
-    session, participant = _context(db, response)
+    response, session, participant, study = row
+    # The identity map holds objects weakly: keep these alive for the request's session.
+    db.info.setdefault("questionnaire_context", []).append((session, participant, study))
     if session.status == "aborted" or participant.status == "excluded":
         raise QuestionnaireNotFoundError("questionnaire not found")
     return response
@@ -435,12 +453,12 @@ def submit(
     missing = [item.id for item in plan.items if item.id not in answered]
     if missing:
         raise AnswerRejectedError(f"unanswered item(s): {', '.join(missing)}")
-    response.status = "submitted"
+    response.status = ResponseStatus.SUBMITTED
     response.submitted_at = utcnow()
     db.add(response)
     session, participant = _context(db, response)
     if session.status == "questionnaire":
-        session.status = "interview"
+        session.status = SessionStatus.INTERVIEW
         db.add(session)
     audit.record(
         db=db,
