@@ -6,7 +6,7 @@ Policy (docs/dashboard.md, "Security notes"):
   that only succeeds while the key is not backing off. Parallel attempts therefore all count
   and at most the allowed number of them reach the (costly) password check.
 * Key **IP + account** (the account name normalised as login normalises it): 5 attempts free;
-  from then on each further attempt must wait a back-off that doubles from 1 s up to 15 min.
+  from then on each further attempt must wait a back-off that doubles from 30 s up to 15 min.
   A successful login clears the key.
 * Key **IP**: 30 attempts free (a lab PC shared by several experimenters), then the same
   back-off; a successful login gives its attempt back.
@@ -31,7 +31,7 @@ from study_app.models import LoginThrottle
 
 FREE_ATTEMPTS_PER_ACCOUNT = 5
 FREE_ATTEMPTS_PER_IP = 30
-FIRST_DELAY_S = 1.0
+FIRST_DELAY_S = 30.0
 MAX_DELAY_S = 900.0
 FORGET_AFTER_S = 900.0
 
@@ -59,13 +59,15 @@ def keys_for(*, client_ip: str, account: str) -> tuple[ThrottleKey, ThrottleKey]
     )
 
 
-def _insert_if_missing(engine: Engine, key: str) -> Executable:
+def _insert_if_missing(engine: Engine, key: str, now_s: float) -> Executable:
+    # A new row looks "just used" (last attempt now), so the clean-up of forgotten rows by a
+    # parallel attempt cannot delete it between this insert and the reserving update.
     values = {
         "key": key,
         "attempts": 0,
         "delay_s": 0.0,
         "next_allowed_at_s": 0.0,
-        "last_attempt_at_s": 0.0,
+        "last_attempt_at_s": now_s,
     }
     if engine.dialect.name == "postgresql":
         return postgresql.insert(_TABLE).values(**values).on_conflict_do_nothing()
@@ -113,7 +115,7 @@ def reserve_attempt(
         )
     for key in keys:
         with engine.begin() as connection:
-            connection.execute(_insert_if_missing(engine, key.key))
+            connection.execute(_insert_if_missing(engine, key.key, now_s))
         with engine.begin() as connection:
             reserved = connection.execute(_reserve_statement(key, now_s))
             if reserved.rowcount == 1:

@@ -9,7 +9,7 @@ import pytest
 from starlette.websockets import WebSocketDisconnect
 
 from study_app.api.edge import allowed_hosts, host_name, json_depth_exceeds
-from tests.dashboard.conftest import enrol
+from tests.dashboard.conftest import enrol, run_tasks
 
 
 def test_a_body_over_the_limit_is_refused_before_it_is_read(sqlite_secured: Any) -> None:
@@ -80,6 +80,7 @@ def test_foreign_host_headers_are_refused_and_links_use_the_allowed_host(
         assert "x-frame-options" in evil.headers
         participant = enrol(client, headers, "P01")
         session_id = participant["sessions"][0]["id"]
+        run_tasks(client, headers, session_id)
         link = client.post(f"/api/sessions/{session_id}/questionnaire", headers=headers).json()
         assert link["url"].startswith("https://study.example.org/q/")
         other = client.get(
@@ -111,6 +112,7 @@ def test_participant_pages_carry_a_strict_csp_and_no_inline_code(sqlite_secured:
     client, headers, _ = sqlite_secured
     participant = enrol(client, headers, "P01")
     session_id = participant["sessions"][0]["id"]
+    run_tasks(client, headers, session_id)
     link = client.post(f"/api/sessions/{session_id}/questionnaire", headers=headers).json()
     token = link["token"]
     page = client.get(f"/q/{token}")

@@ -17,7 +17,7 @@ from analysis.spreadsheet_safe import safe_cell, safe_table
 from study_app.db import make_engine
 from study_app.models import ItemAnswer
 from study_app.services import codes
-from tests.dashboard.conftest import enrol
+from tests.dashboard.conftest import enrol, run_tasks
 
 # ----------------------------------------------------------------------------- codes
 
@@ -126,6 +126,7 @@ def test_notes_csv_of_the_export_holds_no_live_formula(sqlite_secured: Any) -> N
 def _link(client: Any, headers: dict[str, str]) -> str:
     participant = enrol(client, headers, "P01")
     session_id = participant["sessions"][0]["id"]
+    run_tasks(client, headers, session_id)  # the link is made after the tasks
     link = client.post(f"/api/sessions/{session_id}/questionnaire", headers=headers).json()
     return str(link["token"])
 

@@ -95,7 +95,7 @@ def test_backoff_doubles_and_then_lets_one_try_through(sqlite_url: str) -> None:
         waits.append(wait)
         now += wait
         assert login_throttle.reserve_attempt(engine=engine, keys=keys, now_s=now) is None
-    assert waits == [1.0, 2.0, 4.0, 8.0, 16.0, 32.0]
+    assert waits == [30.0, 60.0, 120.0, 240.0, 480.0, 900.0]
     # capped, and forgotten after a quiet quarter of an hour
     now += login_throttle.FORGET_AFTER_S + login_throttle.MAX_DELAY_S + 1
     for _ in range(4):

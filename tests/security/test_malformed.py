@@ -10,7 +10,7 @@ from typing import Any
 
 from fastapi.routing import APIRoute, iter_route_contexts
 
-from tests.dashboard.conftest import enrol
+from tests.dashboard.conftest import enrol, run_tasks
 
 CHANGING = {"POST", "PUT", "PATCH", "DELETE"}
 DEEP = b"[" * 1000 + b"]" * 1000
@@ -49,6 +49,7 @@ def _changing_routes(app: Any) -> list[tuple[str, str, APIRoute]]:
 def _known_ids(client: Any, headers: dict[str, str]) -> dict[str, Any]:
     participant = enrol(client, headers, "P01")
     session_id = participant["sessions"][0]["id"]
+    run_tasks(client, headers, session_id)  # the link is made after the tasks
     link = client.post(f"/api/sessions/{session_id}/questionnaire", headers=headers).json()
     observation = client.post(
         "/api/observations",

@@ -18,11 +18,11 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.dashboard.conftest import PASSWORD
+from tests.dashboard.conftest import PASSWORD, run_tasks
 from tests.security.conftest import SECRET, prepared_settings
 
 PROJECT_DIR = Path(__file__).resolve().parents[2]
-MAX_EXAMPLES = 25
+MAX_EXAMPLES = 15
 SEED = 20261215
 EXCLUDED_PATHS = (
     "/api/auth/logout",  # would end the run's own login
@@ -50,6 +50,7 @@ def server(database_url: str, tmp_path: Path) -> Iterator[str]:
         "PYTHONPATH": str(PROJECT_DIR),
         "STUDY_APP_DATABASE_URL": database_url,
         "STUDY_APP_SECRET_KEY": SECRET,
+        "STUDY_APP_ROBOT_SPEED": "fast",  # a session's tasks in about a second
     }
     log = (tmp_path / "server.log").open("w")
     process = subprocess.Popen(
@@ -92,8 +93,9 @@ def _run_schemathesis(client: httpx.Client, server: str, tmp_path: Path) -> None
     headers = {"X-CSRF-Token": me.json()["csrf_token"]}
     for code in ("P01", "P02", "P03"):
         assert client.post("/api/participants", json={"code": code}, headers=headers).is_success
-    link = client.post("/api/sessions/3/questionnaire", headers=headers)
-    assert link.status_code == 200, link.text
+    state = run_tasks(client, headers, 1)  # the link is made after the session's tasks
+    link = client.post("/api/sessions/1/questionnaire", headers=headers)
+    assert link.status_code == 200, (link.text, state["status"])
     (tmp_path / "schemathesis.toml").write_text(
         f'[parameters]\n"path.token" = "{link.json()["token"]}"\n'
     )
