@@ -5,12 +5,16 @@ VENV ?= .venv
 PYTHON ?= python3
 STAMP := $(VENV)/.installed
 
-.PHONY: serve test lint bench clean-venv
+.PHONY: serve test lint bench audit lock clean-venv
 
-$(STAMP): pyproject.toml
+# The locked versions (requirements.lock, with hashes; scripts/lock.sh regenerates it), then the
+# project itself without resolving again; pip check fails if the lock misses a requirement.
+$(STAMP): pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(VENV)/bin/python -m pip install --quiet -e '.[dev]'
+	$(VENV)/bin/python -m pip install --quiet --require-hashes -r requirements.lock
+	$(VENV)/bin/python -m pip install --quiet --no-deps -e .
+	$(VENV)/bin/python -m pip check
 	touch $(STAMP)
 
 serve: $(STAMP)
@@ -26,6 +30,12 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(VENV)/bin/python benchmarks/bench_controller.py
 	$(VENV)/bin/python benchmarks/bench_anova.py
+
+audit: $(STAMP)
+	$(VENV)/bin/python scripts/audit_lock.py
+
+lock:
+	scripts/lock.sh
 
 clean-venv:
 	rm -rf $(VENV)

@@ -186,9 +186,17 @@ def bare_server(
     database_url: str, workers: int, log_dir: Path
 ) -> contextlib.AbstractContextManager[str]:
     command = [
-        sys.executable, "-m", "uvicorn", "benchmarks.load_answers:bare_app", "--factory",
-        "--workers", str(workers), "--log-level", "warning", "--no-access-log",
-    ]  # fmt: skip
+        sys.executable,
+        "-m",
+        "uvicorn",
+        "benchmarks.load_answers:bare_app",
+        "--factory",
+        "--workers",
+        str(workers),
+        "--log-level",
+        "warning",
+        "--no-access-log",
+    ]
     return server(command, {"BENCH_BARE_DATABASE_URL": database_url}, log_dir / "bare.log")
 
 

@@ -9,5 +9,8 @@ eval "$(scripts/start-postgres.sh)"
 export STUDY_APP_TEST_POSTGRES_URL
 
 .venv/bin/ruff check .
+# Known vulnerabilities in the locked versions fail the run (scripts/audit_lock.py says which
+# advisory snapshot it used and how old it is).
+.venv/bin/python scripts/audit_lock.py
 # pytest's own exit code is kept: 5 (nothing collected) fails the run like any failure.
 .venv/bin/python -m pytest "$@"

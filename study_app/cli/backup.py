@@ -134,8 +134,17 @@ def make_backup(*, database_url: str, out: Path) -> dict[str, Any]:
         elif database_url.startswith("postgresql"):
             engine_kind = "postgresql"
             uri, env = _libpq(database_url)
-            _run([_tool("pg_dump"), "--format=custom", f"--file={partial / POSTGRES_DUMP}",
-                  "--no-owner", "--no-privileges", f"--dbname={uri}"], env)  # fmt: skip
+            _run(
+                [
+                    _tool("pg_dump"),
+                    "--format=custom",
+                    f"--file={partial / POSTGRES_DUMP}",
+                    "--no-owner",
+                    "--no-privileges",
+                    f"--dbname={uri}",
+                ],
+                env,
+            )
         else:
             raise BackupError(f"{_public(database_url)}: only SQLite and PostgreSQL are supported")
         written = manifest.write(
@@ -210,9 +219,20 @@ def restore_backup(*, folder: Path, database_url: str, force: bool = False) -> d
         if _target_has_study(database_url) and not force:
             raise BackupError(f"{_public(database_url)} already holds a study; --force replaces it")
         uri, env = _libpq(database_url)
-        _run([_tool("pg_restore"), "--clean", "--if-exists", "--no-owner", "--no-privileges",
-              "--single-transaction", "--exit-on-error", f"--dbname={uri}",
-              str(folder / POSTGRES_DUMP)], env)  # fmt: skip
+        _run(
+            [
+                _tool("pg_restore"),
+                "--clean",
+                "--if-exists",
+                "--no-owner",
+                "--no-privileges",
+                "--single-transaction",
+                "--exit-on-error",
+                f"--dbname={uri}",
+                str(folder / POSTGRES_DUMP),
+            ],
+            env,
+        )
     return meta
 
 
@@ -232,7 +252,7 @@ def backup_command(
         "-o",
         help="Backup folder to create (default backup-YYYYmmdd-HHMMSS).",
         metavar="DIR",
-    ),  # fmt: skip
+    ),
     database_url: str | None = typer.Option(
         None, "--database", help="Database URL (default: STUDY_APP_DATABASE_URL)."
     ),

@@ -50,8 +50,17 @@ class Cluster:
             f"-p {self.port} -c listen_addresses=127.0.0.1 -k {self.data_dir} "
             "-c fsync=off -c max_connections=60"
         )
-        self._run("pg_ctl", "-D", str(self.data_dir), "-l", str(self.log_file), "-o", options,
-                  "-w", "start")  # fmt: skip
+        self._run(
+            "pg_ctl",
+            "-D",
+            str(self.data_dir),
+            "-l",
+            str(self.log_file),
+            "-o",
+            options,
+            "-w",
+            "start",
+        )
 
     def crash(self) -> None:
         """Stop like a power cut: no checkpoint, every connection cut."""
@@ -76,8 +85,18 @@ def throwaway_postgres() -> Iterator[Cluster]:
         os.chown(root, account.pw_uid, account.pw_gid)
     cluster = Cluster(bin_dir, root / "data", free_port(), root / "postgres.log", as_user)
     try:
-        cluster._run("initdb", "-D", str(cluster.data_dir), "-A", "trust", "-U", "postgres",
-                     "-E", "UTF8", "--no-sync")  # fmt: skip
+        cluster._run(
+            "initdb",
+            "-D",
+            str(cluster.data_dir),
+            "-A",
+            "trust",
+            "-U",
+            "postgres",
+            "-E",
+            "UTF8",
+            "--no-sync",
+        )
         cluster.start()
         admin = create_engine(
             cluster.url.replace("/faults", "/postgres"), isolation_level="AUTOCOMMIT"

@@ -142,8 +142,9 @@ def test_backup_refuses_an_existing_folder_and_leaves_no_partial(
     folder.mkdir()
     result = _cli("backup", "--database", sqlite_url, "--out", str(folder))
     assert result.exit_code == 1 and "already exists" in result.output
-    missing = _cli("backup", "--database", f"sqlite:///{tmp_path / 'none.db'}", "--out",
-                   str(tmp_path / "b"))  # fmt: skip
+    missing = _cli(
+        "backup", "--database", f"sqlite:///{tmp_path / 'none.db'}", "--out", str(tmp_path / "b")
+    )
     assert missing.exit_code == 1 and "no such database file" in missing.output
     assert not (tmp_path / "none.db").exists()
     assert not (tmp_path / "b").exists() and not (tmp_path / "b.partial").exists()

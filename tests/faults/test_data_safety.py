@@ -50,31 +50,87 @@ def _insert_initial_data(database_url: str) -> dict[str, int]:
     loaded = load_protocol(DEFAULT_PROTOCOL_PATH)
     engine = create_engine(database_url)
     rows = {
-        "study": dict(id=1, name=loaded.protocol.study.name, title="t", protocol_text=loaded.text,
-                      protocol_sha256=loaded.sha256, protocol_source="senft2020.toml",
-                      created_at=NOW),
-        "participant": dict(id=1, study_id=1, code="P01", age=30, gender=None, enrolment_index=0,
-                            order_slot=0, order_index=0,
-                            condition_order=json.dumps(["C1", "C2", "C3", "C4"]),
-                            status="active", exclusion_reason=None, created_at=NOW,
-                            completed_at=None, excluded_at=None),
-        "study_session": dict(id=1, participant_id=1, position=1, condition_label="C1",
-                              condition_levels=json.dumps({"rotation": "on", "slide": "on"}),
-                              status="questionnaire", robot_ack_at=NOW, started_at=NOW,
-                              ended_at=None, flag_reason=None),
-        "task": dict(id=1, session_id=1, number=1, aisle="left", status="done", started_at=NOW,
-                     ended_at=NOW, condition_shown=True, flag_reason=None,
-                     check=json.dumps({"sensing_ok": True})),
-        "questionnaire_response": dict(id=1, session_id=1, token=TOKEN, item_order_seed=7,
-                                       language="en", status="open", created_at=NOW,
-                                       opened_at=NOW, submitted_at=None),
-        "interview_note": dict(id=1, participant_id=1, session_id=1, kind="session",
-                               text="liked the rotation", author="alice", created_at=NOW,
-                               updated_at=NOW),
-        "audit_event": dict(id=1, study_id=1, at=NOW, actor="alice", action="session.start",
-                            target_type="study_session", target_id=1,
-                            details=json.dumps({"position": 1})),
-    }  # fmt: skip
+        "study": dict(
+            id=1,
+            name=loaded.protocol.study.name,
+            title="t",
+            protocol_text=loaded.text,
+            protocol_sha256=loaded.sha256,
+            protocol_source="senft2020.toml",
+            created_at=NOW,
+        ),
+        "participant": dict(
+            id=1,
+            study_id=1,
+            code="P01",
+            age=30,
+            gender=None,
+            enrolment_index=0,
+            order_slot=0,
+            order_index=0,
+            condition_order=json.dumps(["C1", "C2", "C3", "C4"]),
+            status="active",
+            exclusion_reason=None,
+            created_at=NOW,
+            completed_at=None,
+            excluded_at=None,
+        ),
+        "study_session": dict(
+            id=1,
+            participant_id=1,
+            position=1,
+            condition_label="C1",
+            condition_levels=json.dumps({"rotation": "on", "slide": "on"}),
+            status="questionnaire",
+            robot_ack_at=NOW,
+            started_at=NOW,
+            ended_at=None,
+            flag_reason=None,
+        ),
+        "task": dict(
+            id=1,
+            session_id=1,
+            number=1,
+            aisle="left",
+            status="done",
+            started_at=NOW,
+            ended_at=NOW,
+            condition_shown=True,
+            flag_reason=None,
+            check=json.dumps({"sensing_ok": True}),
+        ),
+        "questionnaire_response": dict(
+            id=1,
+            session_id=1,
+            token=TOKEN,
+            item_order_seed=7,
+            language="en",
+            status="open",
+            created_at=NOW,
+            opened_at=NOW,
+            submitted_at=None,
+        ),
+        "interview_note": dict(
+            id=1,
+            participant_id=1,
+            session_id=1,
+            kind="session",
+            text="liked the rotation",
+            author="alice",
+            created_at=NOW,
+            updated_at=NOW,
+        ),
+        "audit_event": dict(
+            id=1,
+            study_id=1,
+            at=NOW,
+            actor="alice",
+            action="session.start",
+            target_type="study_session",
+            target_id=1,
+            details=json.dumps({"position": 1}),
+        ),
+    }
     with engine.begin() as connection:
         for table, values in rows.items():
             columns = ", ".join(f'"{c}"' for c in values)
@@ -126,10 +182,13 @@ def test_upgrade_from_the_initial_revision_keeps_the_data(database_url: str) -> 
     engine.dispose()
 
 
-@pytest.mark.parametrize("statement", [
-    "UPDATE audit_event SET actor = 'mallory'",
-    "DELETE FROM audit_event",
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "statement",
+    [
+        "UPDATE audit_event SET actor = 'mallory'",
+        "DELETE FROM audit_event",
+    ],
+)
 def test_the_database_refuses_to_change_the_audit_log(database_url: str, statement: str) -> None:
     engine = make_engine(database_url)
     with engine.begin() as connection:
