@@ -106,6 +106,7 @@ def seed_questionnaires(database_url: str, n: int) -> list[Questionnaire]:
     from study_app.services import participants
     from study_app.services import questionnaire as service
     from study_app.services.studies import current_study
+    from study_app.statuses import SessionStatus
 
     engine = make_engine(database_url)
     out = []
@@ -115,6 +116,10 @@ def seed_questionnaires(database_url: str, n: int) -> list[Questionnaire]:
         for k in range(n):
             participant = participants.enrol(db=db, study=study, code=f"L{k + 1:04d}")
             first = participants.sessions_of(db=db, participant_id=participant.id or 0)[0]
+            # As if the robot had reported the session's tasks: the link is made after them.
+            first.status = SessionStatus.QUESTIONNAIRE
+            db.add(first)
+            db.flush()
             response = service.create_link(db=db, session_id=first.id or 0, seed=k)
             plan = service.plan_of(db=db, response=response)
             assert response.id is not None

@@ -177,6 +177,7 @@ def questionnaire_links(database_url: str, n: int, *, prefix: str = "Q") -> list
     from study_app.services import participants
     from study_app.services import questionnaire as service
     from study_app.services.studies import current_study
+    from study_app.statuses import SessionStatus
 
     load_study(database_url)
     engine = make_engine(database_url)
@@ -187,6 +188,10 @@ def questionnaire_links(database_url: str, n: int, *, prefix: str = "Q") -> list
         for k in range(n):
             participant = participants.enrol(db=db, study=study, code=f"{prefix}{k + 1:03d}")
             first = participants.sessions_of(db=db, participant_id=participant.id or 0)[0]
+            # As if the robot had reported the session's tasks: the link is made after them.
+            first.status = SessionStatus.QUESTIONNAIRE
+            db.add(first)
+            db.flush()
             response = service.create_link(db=db, session_id=first.id or 0, seed=k)
             plan = service.plan_of(db=db, response=response)
             assert response.id is not None

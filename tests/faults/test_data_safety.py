@@ -20,7 +20,6 @@ from study_app.db import make_engine
 from study_app.migrate import upgrade
 from study_app.protocol import load_protocol
 from study_app.services import questionnaire as service
-from study_app.services.studies import current_study
 from study_app.settings import DEFAULT_PROTOCOL_PATH
 
 INITIAL_REVISION = "8d8a08059108"
@@ -148,13 +147,10 @@ def test_upgrade_from_the_initial_revision_keeps_the_data(database_url: str) -> 
     url = _fresh_empty(database_url)
     upgrade(url, INITIAL_REVISION)
     counts = _insert_initial_data(url)
-    # Answers need the plan's item ids; write them with the initial schema too.
-    engine = make_engine(url)
-    with Session(engine) as db:
-        study = current_study(db=db)
-        assert study is not None
-        response = service.find_by_token(db=db, token=TOKEN)
-        item_ids = [item.id for item in service.plan_of(db=db, response=response).items]
+    # Answers to the plan's items (seed 7, as stored), written with the initial schema too.
+    protocol = load_protocol(DEFAULT_PROTOCOL_PATH).protocol
+    item_ids = [item.id for item in service.plan_questionnaire(protocol=protocol, seed=7).items]
+    engine = create_engine(url)
     with engine.begin() as connection:
         for k, item_id in enumerate(item_ids):
             connection.execute(
