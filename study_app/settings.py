@@ -35,6 +35,13 @@ class Settings(BaseSettings):
         None,
         description="ws://host:port of a remote robot controller; unset = in-process simulator",
     )
+    robot_token: str | None = Field(
+        None,
+        description=(
+            "shared secret sent in the robot protocol's hello (the robot's --token); unset = "
+            "none, and the robot then only serves clients on its own machine"
+        ),
+    )
     blind_mode: bool = Field(
         False,
         description=(

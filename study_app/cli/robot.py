@@ -10,6 +10,7 @@ from study_app.cli._common import fail
 
 
 def robot(
+    ctx: typer.Context,
     port: int = typer.Option(
         8765, min=0, max=65535, help="TCP port to listen on (0 = any free port, printed)."
     ),
@@ -28,6 +29,14 @@ def robot(
     ),
     seed: int = typer.Option(0, min=0, help="Seed of the simulation (sensor noise, people)."),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="Log every command on stderr."),
+    token: str | None = typer.Option(
+        None,
+        "--token",
+        envvar="STUDY_APP_ROBOT_TOKEN",
+        help="Shared secret a client must send in hello (the app's STUDY_APP_ROBOT_TOKEN). "
+        "Without one only clients on this machine are served.",
+        show_default=False,
+    ),
 ) -> None:
     """Run the robot controller with its store simulator, speaking the robot protocol.
 
@@ -35,13 +44,17 @@ def robot(
     a time; a task keeps running if the client drops, and the client gets the events it missed
     when it comes back. The messages are documented in docs/robot-protocol.md. Prints one line
     'listening on ws://HOST:PORT' on stdout when ready; stops on Ctrl-C or SIGTERM.
+
+    `study-app robot schema` prints the JSON Schema of every message instead.
     """
+    if ctx.invoked_subcommand is not None:
+        return
     import asyncio
     import logging
     import signal
 
     from study_app.protocol import ProtocolError, load_protocol
-    from study_app.robot.link.server import ControllerServer
+    from study_app.robot.link.server import ControllerServer, ServerConfig
     from study_app.robot.sim.controller import ControllerConfig, SimulatedController
     from study_app.robot.world import load_world
     from study_app.settings import get_settings
@@ -61,12 +74,20 @@ def robot(
     except (ValueError, OSError) as exc:
         fail(f"map {section.map!r} of {path}: {exc}")
     params = section.params()
+    if token is not None and not token.strip():
+        fail("--token must not be empty")
+    if token is None and host not in ("127.0.0.1", "localhost", "::1"):
+        typer.echo(
+            f"study-app robot: no --token: clients from other machines will be refused "
+            f"(listening on {host} anyway)",
+            err=True,
+        )
 
     async def main() -> None:
         controller = SimulatedController(
             world=world, params=params, seed=seed, config=ControllerConfig(realtime=realtime)
         )
-        server = ControllerServer(controller)
+        server = ControllerServer(controller, config=ServerConfig(token=token or None))
         try:
             bound = await server.start(host, port)
         except OSError as exc:
@@ -76,7 +97,8 @@ def robot(
         for signum in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(signum, stop.set)
         mode = "real time" if realtime else "fast"
-        typer.echo(f"listening on ws://{host}:{bound} (store {world.name!r}, {mode})")
+        auth = "token" if token else "loopback only"
+        typer.echo(f"listening on ws://{host}:{bound} (store {world.name!r}, {mode}, {auth})")
         try:
             await stop.wait()
         finally:
@@ -85,5 +107,40 @@ def robot(
     asyncio.run(main())
 
 
+def schema(
+    out: Path | None = typer.Option(
+        None,
+        "--out",
+        help="Write one NAME.schema.json file per message into this directory instead of "
+        "printing them all as one JSON object.",
+    ),
+) -> None:
+    """Print the JSON Schema (draft 2020-12) of every message of the robot protocol.
+
+    Names are command.<type>, ack.<type>, ack.error and event.<kind>; the committed copies are
+    in docs/robot-protocol/schemas/.
+    """
+    import json
+
+    from study_app.robot.link.messages import protocol_schemas
+
+    schemas = protocol_schemas()
+    if out is None:
+        typer.echo(json.dumps(schemas, indent=2, sort_keys=True))
+        return
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name, body in schemas.items():
+            (out / f"{name}.schema.json").write_text(
+                json.dumps(body, indent=2, sort_keys=True) + "\n", encoding="utf-8"
+            )
+    except OSError as exc:
+        fail(f"cannot write the schemas to {out}: {exc}", code=1)
+    typer.echo(f"wrote {len(schemas)} schemas to {out}")
+
+
 def register(app: typer.Typer) -> None:
-    app.command("robot")(robot)
+    group = typer.Typer(invoke_without_command=True, no_args_is_help=False)
+    group.callback()(robot)
+    group.command("schema")(schema)
+    app.add_typer(group, name="robot")

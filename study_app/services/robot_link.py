@@ -323,4 +323,5 @@ def build_robot_client(*, settings: Any, engine: Engine, realtime: bool = True) 
         world=load_world(robot.map),
         params=params,
         realtime=realtime,
+        token=getattr(settings, "robot_token", None),
     )

@@ -96,7 +96,7 @@ def test_server_messages_parse_and_reject_client_only_kinds() -> None:
     refusal = m.parse_server_message(m.encode(m.error_reply(None, "no")))
     assert isinstance(refusal, m.Ack) and not refusal.ok and refusal.error == "no"
     event = m.parse_server_message(m.encode(m.event_message("arrived", {"place": "p"}, 5)))
-    assert isinstance(event, m.Event) and event.seq == 5 and event.payload == {"place": "p"}
+    assert isinstance(event, m.WireEvent) and event.seq == 5 and event.payload == {"place": "p"}
     with pytest.raises(m.MessageError, match="kind"):
         m.parse_server_message('{"type":"event","kind":"connection_lost","payload":{},"seq":1}')
     with pytest.raises(ValueError, match="unknown event kind"):

@@ -26,7 +26,19 @@ from dataclasses import dataclass
 from typing import Any
 
 from study_app.robot.link import messages as m
-from study_app.robot.link.interface import RobotClient, RobotError, RobotEvent, TaskSpec
+from study_app.robot.link.edge import EventEdge
+from study_app.robot.link.interface import (
+    ConnectionLost,
+    ConnectionRestored,
+    EventsMissed,
+    Fault,
+    Heartbeat,
+    MessageRefused,
+    RobotClient,
+    RobotError,
+    RobotEvent,
+    TaskSpec,
+)
 from study_app.robot.params import RobotParams
 from study_app.robot.sim.controller import ControllerConfig, SimulatedController
 from study_app.robot.types import Condition
@@ -39,6 +51,17 @@ _CLOSED = object()
 
 class CommandRefusedError(RobotError):
     """The controller answered a command with ``ok: false`` (the message says why)."""
+
+
+def check_configure_ack(condition: Condition, reply: dict[str, Any]) -> None:
+    """The ack of ``configure`` must echo the condition that was sent (a robot that runs
+    another condition would silently spoil the session)."""
+    echoed = reply.get("condition")
+    if echoed != condition.to_dict():
+        raise CommandRefusedError(
+            f"configure: the robot acknowledged the condition {echoed!r} but "
+            f"{condition.to_dict()!r} was sent"
+        )
 
 
 async def _event_stream(queue: asyncio.Queue[Any]) -> AsyncIterator[RobotEvent]:
@@ -87,6 +110,7 @@ class InProcessRobot(RobotClient):
         self._heartbeats: asyncio.Task[None] | None = None
         self._next_id = 0
         self._closed = False
+        self._edge = EventEdge()
 
     @property
     def controller(self) -> SimulatedController | None:
@@ -98,7 +122,9 @@ class InProcessRobot(RobotClient):
         return self._controller is not None and not self._closed
 
     def _on_event(self, message: dict[str, Any]) -> None:
-        self._events.put_nowait(RobotEvent(message["kind"], message["payload"]))
+        # The same checks as for a remote robot: the app never sees an unchecked event.
+        payload = m.clean_json(message["payload"])
+        self._events.put_nowait(self._edge.admit(message["kind"], payload, message["seq"]))
 
     async def connect(self) -> None:
         if self._closed:
@@ -130,7 +156,7 @@ class InProcessRobot(RobotClient):
         while True:
             await asyncio.sleep(self._heartbeat_interval_s)
             if self._controller is not None:
-                self._events.put_nowait(RobotEvent("heartbeat", self._controller.state()))
+                self._events.put_nowait(Heartbeat(state=self._controller.state()))
 
     def _command(self, message_type: str, **fields: Any) -> dict[str, Any]:
         if not self.connected or self._controller is None:
@@ -145,7 +171,9 @@ class InProcessRobot(RobotClient):
         return reply
 
     async def configure(self, condition: Condition) -> dict[str, Any]:
-        return self._command("configure", condition=condition.to_dict())
+        reply = self._command("configure", condition=condition.to_dict())
+        check_configure_ack(condition, reply)
+        return reply
 
     async def go_to(self, place: str) -> dict[str, Any]:
         return self._command("go_to", place=place)
@@ -226,6 +254,9 @@ class RemoteRobot(RobotClient):
         take over its old connection); a fresh one by default.
     client_name
         Shown in the controller's log.
+    token
+        The shared secret the controller asks for (``STUDY_APP_ROBOT_TOKEN``); sent in
+        ``hello`` only when set.
     """
 
     def __init__(
@@ -235,6 +266,7 @@ class RemoteRobot(RobotClient):
         timing: RemoteTiming | None = None,
         client_id: str | None = None,
         client_name: str = "study-app",
+        token: str | None = None,
     ) -> None:
         if not url.startswith(("ws://", "wss://")):
             raise ValueError(f"robot url must start with ws:// or wss://, got {url!r}")
@@ -242,6 +274,7 @@ class RemoteRobot(RobotClient):
         self.timing = timing or RemoteTiming()
         self.client_id = client_id or uuid.uuid4().hex
         self.client_name = client_name
+        self._token = token or None
         self._events: asyncio.Queue[Any] = asyncio.Queue()
         self._pending: dict[int, asyncio.Future[m.Ack]] = {}
         self._next_id = 0
@@ -256,6 +289,12 @@ class RemoteRobot(RobotClient):
         self._task_in_progress: str | None = None
         self._lost_at: float | None = None
         self._lost_count = 0
+        self._first_contact_pending = False
+        self._edge = EventEdge()
+        # Seq gap recovery: a resume is in flight / the last_seq a resume was asked for.
+        self._resume_pending = False
+        self._gap_resumed_for: int | None = None
+        self._last_failure: str | None = None
         self.hello: dict[str, Any] = {}
 
     # ------------------------------------------------------------------------- public
@@ -268,20 +307,32 @@ class RemoteRobot(RobotClient):
         """The last condition asked for (sent again on every reconnection)."""
         return self._condition
 
+    @property
+    def instance_id(self) -> str | None:
+        """The identity of the controller process last connected (changes on restart/swap)."""
+        return self._instance_id
+
     async def connect(self) -> None:
-        """Connect once (raising `RobotError` if the controller cannot be reached), then keep
-        the link up in the background until `close`."""
+        """Connect, then keep the link up in the background until `close`.
+
+        If the controller cannot be reached, `RobotError` is raised *and* the client keeps
+        trying with back-off, so a robot switched on after the app is connected when it comes
+        up (a `ConnectionRestored` with ``first_contact`` says so)."""
         if self._closed:
             raise RobotError("the robot client is closed")
         if self._supervisor is not None:
             return
+        loop = asyncio.get_running_loop()
         try:
             await self._open_link()
-        except RobotError:
-            raise
         except Exception as exc:
+            self._lost_at = time.monotonic()
+            self._first_contact_pending = True
+            self._supervisor = loop.create_task(self._supervise())
+            if isinstance(exc, RobotError):
+                raise
             raise RobotError(f"cannot reach the robot controller at {self.url}: {exc}") from exc
-        self._supervisor = asyncio.get_running_loop().create_task(self._supervise())
+        self._supervisor = loop.create_task(self._supervise())
 
     async def close(self) -> None:
         if self._closed:
@@ -300,7 +351,9 @@ class RemoteRobot(RobotClient):
     async def configure(self, condition: Condition) -> dict[str, Any]:
         # Remembered first: if the link drops before the ack, the reconnection sends it.
         self._condition = condition
-        return await self._command("configure", condition=condition.to_dict())
+        reply = await self._command("configure", condition=condition.to_dict())
+        check_configure_ack(condition, reply)
+        return reply
 
     async def go_to(self, place: str) -> dict[str, Any]:
         return await self._command("go_to", place=place)
@@ -363,6 +416,23 @@ class RemoteRobot(RobotClient):
         self._pending.clear()
 
     # ------------------------------------------------------------------------- the link
+    async def _hello(self, link: _Link) -> m.HelloAck:
+        fields: dict[str, Any] = {
+            "protocol_version": m.PROTOCOL_VERSION,
+            "client_id": self.client_id,
+            "client": self.client_name,
+        }
+        if self._token is not None:
+            fields["token"] = self._token
+        reply = await self._request(link, "hello", **fields)
+        try:
+            checked = m.check_ack("hello", reply)
+        except m.MessageError as exc:
+            raise RobotError(f"the robot controller's hello reply breaks the protocol: {exc}")
+        assert isinstance(checked, m.HelloAck)
+        self.hello = reply.body()
+        return checked
+
     async def _open_link(self) -> None:
         """Connect, say hello, re-send the condition, then resume the events."""
         from websockets.asyncio.client import connect
@@ -383,29 +453,34 @@ class RemoteRobot(RobotClient):
         self._last_heard = time.monotonic()
         link.tasks.append(loop.create_task(self._reader(link)))
         try:
-            hello = await self._request(
-                link,
-                "hello",
-                protocol_version=m.PROTOCOL_VERSION,
-                client_id=self.client_id,
-                client=self.client_name,
-            )
-            self.hello = hello.body()
-            instance_id = self.hello.get("instance_id")
-            restarted = self._instance_id is not None and instance_id != self._instance_id
-            if self._instance_id is None:
+            hello = await self._hello(link)
+            instance_id = hello.instance_id
+            previous = self._instance_id
+            restarted = previous is not None and instance_id != previous
+            if previous is None:
                 # First contact: what the controller did before we came is not ours.
-                state = self.hello.get("state") or {}
-                self._last_seq = int(state.get("last_seq") or 0)
+                self._last_seq = hello.state.last_seq
             elif restarted:
-                self._last_seq = 0  # a new controller process numbers its events from 1
+                # Another controller process (restarted, or a different robot on this
+                # address): it numbers its events from 1 and its clock starts again.
+                logger.warning(
+                    "the robot controller at %s is another instance (%s, was %s)",
+                    self.url,
+                    instance_id,
+                    previous,
+                )
+                self._last_seq = 0
+                self._edge.reset()
             self._instance_id = instance_id
             # The rule of the protocol: the condition goes before anything else.
             resent = None
             condition_error = None
             if self._condition is not None:
                 try:
-                    await self._request(link, "configure", condition=self._condition.to_dict())
+                    reply = await self._request(
+                        link, "configure", condition=self._condition.to_dict()
+                    )
+                    check_configure_ack(self._condition, reply.body())
                     resent = self._condition.to_dict()
                 except CommandRefusedError as exc:
                     # e.g. a task of another condition still runs: connect anyway and say so,
@@ -413,29 +488,60 @@ class RemoteRobot(RobotClient):
                     condition_error = str(exc)
             self._link = link
             self._connected = True
+            self._last_failure = None
             if self._lost_at is not None:
                 downtime_s = time.monotonic() - self._lost_at
                 self._lost_at = None
                 self._events.put_nowait(
-                    RobotEvent(
-                        "connection_restored",
-                        {
-                            "url": self.url,
-                            "condition_resent": resent,
-                            "condition_error": condition_error,
-                            "downtime_s": round(downtime_s, 3),
-                            "controller_restarted": restarted,
-                            "state": self.hello.get("state"),
-                        },
+                    ConnectionRestored(
+                        url=self.url,
+                        condition_resent=resent,
+                        condition_error=condition_error,
+                        downtime_s=round(downtime_s, 3),
+                        controller_restarted=restarted,
+                        state=self.hello.get("state"),
+                        instance_id=instance_id,
+                        previous_instance_id=previous,
+                        first_contact=self._first_contact_pending,
                     )
                 )
-            await self._request(link, "resume", after_seq=self._last_seq)
+                self._first_contact_pending = False
+            await self._resume(link, self._last_seq)
         except BaseException:
             self._connected = False
+            if self._link is link:
+                self._link = None
             await self._shutdown_link(link, "handshake failed")
             raise
         link.tasks.append(loop.create_task(self._heartbeats(link)))
         link.tasks.append(loop.create_task(self._watchdog(link)))
+
+    async def _resume(self, link: _Link, after_seq: int) -> None:
+        """Ask for the events after ``after_seq``; report those the controller cannot replay."""
+        self._resume_pending = True
+        try:
+            reply = await self._request(link, "resume", after_seq=after_seq)
+        finally:
+            self._resume_pending = False
+        try:
+            checked = m.check_ack("resume", reply)
+        except m.MessageError as exc:
+            self._events.put_nowait(MessageRefused(reason=str(exc), message_kind="ack"))
+            return
+        assert isinstance(checked, m.ResumeAck)
+        if checked.missed > 0:
+            self._events.put_nowait(
+                EventsMissed(
+                    after_seq=after_seq, count=checked.missed, task_ref=self._task_in_progress
+                )
+            )
+            self._last_seq = max(self._last_seq, after_seq + checked.missed)
+
+    async def _resume_gap(self, link: _Link, after_seq: int) -> None:
+        try:
+            await self._resume(link, after_seq)
+        except RobotError as exc:
+            logger.warning("resume after a gap in the events failed: %s", exc)
 
     async def _shutdown_link(self, link: _Link, reason: str) -> None:
         link.fail(reason)
@@ -457,9 +563,11 @@ class RemoteRobot(RobotClient):
                 try:
                     message = m.parse_server_message(raw)
                 except m.MessageError as exc:
+                    logger.warning("refused a message from the robot controller: %s", exc)
                     self._events.put_nowait(
-                        RobotEvent(
-                            "fault", {"message": f"the controller sent a bad message: {exc}"}
+                        MessageRefused(
+                            reason=f"the controller sent a bad message: {exc}",
+                            task_ref=self._task_in_progress,
                         )
                     )
                     continue
@@ -468,28 +576,52 @@ class RemoteRobot(RobotClient):
                     if future is not None and not future.done():
                         future.set_result(message)
                     elif not message.ok:
-                        self._events.put_nowait(
-                            RobotEvent("fault", {"message": f"controller error: {message.error}"})
-                        )
+                        logger.warning("robot controller error: %s", message.error)
                 else:
-                    self._on_event(message)
+                    self._on_event(link, message)
             link.fail("the controller closed the connection")
         except ConnectionClosed as exc:
             link.fail(f"connection closed ({exc})")
         except Exception as exc:
             link.fail(f"connection failed ({exc})")
 
-    def _on_event(self, event: m.Event) -> None:
+    def _on_event(self, link: _Link, event: m.WireEvent) -> None:
         if event.seq <= self._last_seq:
             return  # already delivered before a reconnection
+        if event.seq > self._last_seq + 1:
+            if self._resume_pending:
+                return  # the replay that was asked for brings it again, in order
+            if self._gap_resumed_for != self._last_seq:
+                # A gap: ask for what is missing once; the replay brings this one again.
+                self._gap_resumed_for = self._last_seq
+                logger.warning(
+                    "events %d..%d from the robot controller are missing; asking to resume",
+                    self._last_seq + 1,
+                    event.seq - 1,
+                )
+                link.tasks.append(
+                    asyncio.get_running_loop().create_task(self._resume_gap(link, self._last_seq))
+                )
+                return
+            # Asked already and still missing: the controller cannot replay them.
+            self._events.put_nowait(
+                EventsMissed(
+                    after_seq=self._last_seq,
+                    count=event.seq - self._last_seq - 1,
+                    task_ref=self._task_in_progress,
+                )
+            )
         self._last_seq = event.seq
-        if event.kind == "task_started":
-            self._task_in_progress = event.payload.get("task_ref")
-        elif event.kind in ("task_done", "stopped") or (
-            event.kind == "fault" and event.payload.get("task_ref") == self._task_in_progress
-        ):
+        typed = self._edge.admit(event.kind, event.payload, event.seq)
+        if isinstance(typed, MessageRefused):
+            logger.warning("refused a robot event: %s", typed.reason)
+        elif typed.kind == "task_started":
+            self._task_in_progress = typed.payload.get("task_ref")
+        elif typed.kind in ("task_done", "stopped"):
             self._task_in_progress = None
-        self._events.put_nowait(RobotEvent(event.kind, event.payload))
+        elif isinstance(typed, Fault) and typed.task_ref in (None, self._task_in_progress):
+            self._task_in_progress = None
+        self._events.put_nowait(typed)
 
     async def _heartbeats(self, link: _Link) -> None:
         while not link.down.is_set():
@@ -498,7 +630,7 @@ class RemoteRobot(RobotClient):
                 reply = await self._request(link, "heartbeat", timeout_s=self.timing.drop_timeout_s)
             except RobotError:
                 continue  # the watchdog decides whether the link is down
-            self._events.put_nowait(RobotEvent("heartbeat", dict(reply.body().get("state") or {})))
+            self._events.put_nowait(Heartbeat(state=dict(reply.body().get("state") or {})))
 
     async def _watchdog(self, link: _Link) -> None:
         while not link.down.is_set():
@@ -510,21 +642,24 @@ class RemoteRobot(RobotClient):
     async def _supervise(self) -> None:
         while not self._closed:
             link = self._link
-            if link is None:  # pragma: no cover - connect() always leaves a link
-                return
-            await link.down.wait()
-            self._mark_lost(link)
-            await self._shutdown_link(link, link.reason)
+            if link is not None:
+                await link.down.wait()
+                self._mark_lost(link)
+                await self._shutdown_link(link, link.reason)
+                self._link = None
             delay_s = self.timing.reconnect_initial_delay_s
             while not self._closed:
+                await asyncio.sleep(delay_s)
                 try:
                     await self._open_link()
                     break
                 except asyncio.CancelledError:
                     raise
                 except Exception as exc:
-                    logger.info("reconnecting to %s failed: %s", self.url, exc)
-                await asyncio.sleep(delay_s)
+                    failure = f"{type(exc).__name__}: {exc}"
+                    if failure != self._last_failure:  # once per kind of failure, not per try
+                        logger.warning("connecting to %s failed: %s", self.url, failure)
+                        self._last_failure = failure
                 delay_s = min(delay_s * 2.0, self.timing.reconnect_max_delay_s)
 
     def _mark_lost(self, link: _Link) -> None:
@@ -533,14 +668,11 @@ class RemoteRobot(RobotClient):
         self._lost_count += 1
         self._fail_pending(f"the connection to the robot controller was lost ({link.reason})")
         self._events.put_nowait(
-            RobotEvent(
-                "connection_lost",
-                {
-                    "url": self.url,
-                    "reason": link.reason,
-                    "task_ref": self._task_in_progress,
-                    "silent_s": round(time.monotonic() - self._last_heard, 3),
-                },
+            ConnectionLost(
+                url=self.url,
+                reason=link.reason,
+                task_ref=self._task_in_progress,
+                silent_s=round(time.monotonic() - self._last_heard, 3),
             )
         )
 
@@ -554,9 +686,10 @@ def make_robot_client(
     realtime: bool = True,
     seed: int = 0,
     timing: RemoteTiming | None = None,
+    token: str | None = None,
 ) -> RobotClient:
     """The robot the app should use: `RemoteRobot` at ``robot_url`` if one is set, else the
     in-process simulated robot in ``world`` with ``params``."""
     if robot_url:
-        return RemoteRobot(robot_url, timing=timing)
+        return RemoteRobot(robot_url, timing=timing, token=token)
     return InProcessRobot(world=world, params=params, realtime=realtime, seed=seed)

@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import abc
 from collections.abc import AsyncIterator
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar, Literal
 
-from study_app.robot.types import Condition
+from study_app.robot.types import Condition, Pose
 
 EventKind = Literal[
     "condition_set",
@@ -32,6 +32,8 @@ EventKind = Literal[
     "fault",
     "connection_lost",
     "connection_restored",
+    "message_refused",
+    "events_missed",
 ]
 
 
@@ -74,12 +76,155 @@ class TaskSpec:
         )
 
 
-@dataclass(frozen=True)
 class RobotEvent:
-    """Something the controller reports; ``payload`` is JSON-able."""
+    """Something the controller (or the client about its link) reports: one of the typed
+    events below. ``kind`` names it; ``payload`` is the JSON-able dict form (what goes into
+    the audit log and what older consumers read)."""
 
-    kind: EventKind
-    payload: dict[str, Any] = field(default_factory=dict)
+    kind: ClassVar[EventKind]
+
+    @property
+    def payload(self) -> dict[str, Any]:
+        return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}  # type: ignore[arg-type]
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Condition | Pose):
+        return value.to_dict()
+    return value
+
+
+@dataclass(frozen=True)
+class ConditionSet(RobotEvent):
+    """The controller applied a condition (after ``configure``)."""
+
+    kind: ClassVar[EventKind] = "condition_set"
+    condition: Condition
+    label: str = ""
+
+
+@dataclass(frozen=True)
+class Arrived(RobotEvent):
+    """A ``go_to`` is done: the robot stands at ``place``."""
+
+    kind: ClassVar[EventKind] = "arrived"
+    place: str
+    pose: Pose | None = None
+
+
+@dataclass(frozen=True)
+class TaskStarted(RobotEvent):
+    kind: ClassVar[EventKind] = "task_started"
+    task_ref: str
+    aisle: str
+    condition: Condition
+
+
+@dataclass(frozen=True)
+class Telemetry(RobotEvent):
+    """One 10 Hz sample; ``sample`` is the validated ``TelemetrySample`` dict (JSON-able)."""
+
+    kind: ClassVar[EventKind] = "telemetry"
+    task_ref: str | None
+    activity: str
+    sample: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class TaskDone(RobotEvent):
+    """A task is over. ``samples`` is the number of telemetry samples the robot says it sent;
+    ``metrics`` the crossing metrics to store (the robot's, or the app's own computed from the
+    stored telemetry when the robot sent none or only some: then ``robot_metrics`` keeps what
+    the robot sent and ``metrics_source`` is ``"app"``)."""
+
+    kind: ClassVar[EventKind] = "task_done"
+    task_ref: str
+    metrics: dict[str, Any] | None = None
+    samples: int | None = None
+    aisle: str | None = None
+    condition: Condition | None = None
+    duration_s: float | None = None
+    robot_metrics: dict[str, Any] | None = None
+    metrics_source: str = "robot"
+
+
+@dataclass(frozen=True)
+class Stopped(RobotEvent):
+    kind: ClassVar[EventKind] = "stopped"
+    was: str
+    task_ref: str | None = None
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class Fault(RobotEvent):
+    """The controller abandoned what it was doing; ``task_ref`` is the task it concerns
+    (None: whatever was running)."""
+
+    kind: ClassVar[EventKind] = "fault"
+    message: str
+    task_ref: str | None = None
+
+
+@dataclass(frozen=True)
+class Heartbeat(RobotEvent):
+    """The controller's state, once a second (made by the client from the heartbeat reply)."""
+
+    kind: ClassVar[EventKind] = "heartbeat"
+    state: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def payload(self) -> dict[str, Any]:
+        return dict(self.state)
+
+
+@dataclass(frozen=True)
+class ConnectionLost(RobotEvent):
+    kind: ClassVar[EventKind] = "connection_lost"
+    url: str
+    reason: str
+    task_ref: str | None = None
+    silent_s: float | None = None
+
+
+@dataclass(frozen=True)
+class ConnectionRestored(RobotEvent):
+    """The link is (back) up. ``first_contact``: the first connection of a client that could
+    not reach the controller when it started. ``controller_restarted``: another controller
+    process (``instance_id`` differs from ``previous_instance_id``) - restarted, or swapped."""
+
+    kind: ClassVar[EventKind] = "connection_restored"
+    url: str
+    condition_resent: dict[str, Any] | None = None
+    condition_error: str | None = None
+    downtime_s: float | None = None
+    controller_restarted: bool = False
+    state: dict[str, Any] | None = None
+    instance_id: str | None = None
+    previous_instance_id: str | None = None
+    first_contact: bool = False
+
+
+@dataclass(frozen=True)
+class MessageRefused(RobotEvent):
+    """A message from the controller that broke the protocol, refused at the edge (never
+    stored); ``message_kind`` and ``seq`` when they could be read."""
+
+    kind: ClassVar[EventKind] = "message_refused"
+    reason: str
+    message_kind: str | None = None
+    seq: int | None = None
+    task_ref: str | None = None
+
+
+@dataclass(frozen=True)
+class EventsMissed(RobotEvent):
+    """Events the controller numbered but could not deliver, even after a ``resume``."""
+
+    kind: ClassVar[EventKind] = "events_missed"
+    after_seq: int
+    count: int
+    task_ref: str | None = None
 
 
 class RobotClient(abc.ABC):

@@ -17,13 +17,15 @@ Both sides parse what they receive with the functions here; whatever fails comes
 from __future__ import annotations
 
 import json
-from typing import Annotated, Any, Literal, get_args
+import math
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
     PlainValidator,
+    Strict,
     StrictBool,
     StrictInt,
     StrictStr,
@@ -31,18 +33,54 @@ from pydantic import (
     ValidationError,
 )
 
-from study_app.robot.link.interface import EventKind, TaskSpec
+from study_app.robot.link.interface import TaskSpec
 from study_app.robot.types import Condition
 
 PROTOCOL_NAME = "study-app-robot"
 PROTOCOL_VERSION = 1
+# Revisions of version 1 only add optional fields and checks a robot written to an earlier
+# revision already satisfies (see "Versions" in docs/robot-protocol.md).
+PROTOCOL_REVISION = 2
 
 MAX_MESSAGE_BYTES = 1_048_576
-EVENT_KINDS: tuple[str, ...] = get_args(EventKind)
-# Kinds the controller emits; the two connection kinds are made by the client itself.
-CONTROLLER_EVENT_KINDS: tuple[str, ...] = tuple(
-    k for k in EVENT_KINDS if k not in ("connection_lost", "connection_restored")
+# The event kinds that travel over the wire (the client makes the others itself).
+CONTROLLER_EVENT_KINDS: tuple[str, ...] = (
+    "condition_set",
+    "arrived",
+    "task_started",
+    "telemetry",
+    "task_done",
+    "stopped",
+    "fault",
 )
+
+# Plausible ranges of the numbers a robot reports: anything outside is a bug or a unit error
+# (mm for m, deg for rad), refused at the edge rather than stored and analysed.
+MAX_COORDINATE_M = 1000.0
+MAX_ANGLE_RAD = 100.0  # unwrapped angles are allowed, up to about 16 turns
+MAX_SPEED_MPS = 5.0  # per component; an omni base in a shop does well under 2 m/s
+MAX_ANGULAR_SPEED_RADPS = 10.0
+MAX_TIME_S = 1e7  # about 115 days of controller uptime
+MAX_CLEARANCE_M = 1000.0
+MIN_CLEARANCE_M = -10.0  # negative = overlap
+MAX_BODY_SIZE_M = 3.0
+# Planner phases and rotation states (``study_app.robot.planner.Phase``; the values are the
+# contract, so they are spelt out here rather than imported).
+PHASES: tuple[str, ...] = (
+    "idle",
+    "free",
+    "approach",
+    "slow_down",
+    "step",
+    "slide",
+    "wait",
+    "yield",
+    "pass",
+    "return",
+)
+ROTATION_STATES: tuple[str, ...] = ("none", "rotating", "rotated", "unwinding")
+STEP_SIDES: tuple[str, ...] = ("left", "right")
+ACTIVITIES: tuple[str, ...] = ("idle", "going_to", "task")
 
 
 def _check_message_id(value: Any) -> int | str:
@@ -57,6 +95,24 @@ def _check_message_id(value: Any) -> int | str:
 
 MessageId = Annotated[int | str, PlainValidator(_check_message_id)]
 PlaceName = Annotated[StrictStr, Field(min_length=1, max_length=200)]
+TaskRef = Annotated[StrictStr, Field(min_length=1, max_length=200)]
+
+
+def _number(low: float, high: float) -> Any:
+    """A finite JSON number in [low, high] (an integer is fine: 0 for 0.0)."""
+    return Annotated[float, Strict(), Field(ge=low, le=high, allow_inf_nan=False)]
+
+
+Coordinate = _number(-MAX_COORDINATE_M, MAX_COORDINATE_M)
+Angle = _number(-MAX_ANGLE_RAD, MAX_ANGLE_RAD)
+Speed = _number(-MAX_SPEED_MPS, MAX_SPEED_MPS)
+AngularSpeed = _number(-MAX_ANGULAR_SPEED_RADPS, MAX_ANGULAR_SPEED_RADPS)
+Time = _number(0.0, MAX_TIME_S)
+SignedTime = _number(-MAX_TIME_S, MAX_TIME_S)
+Clearance = _number(MIN_CLEARANCE_M, MAX_CLEARANCE_M)
+Distance = _number(0.0, MAX_COORDINATE_M)
+BodySize = _number(0.0, MAX_BODY_SIZE_M)
+ShortText = Annotated[StrictStr, Field(max_length=200)]
 
 
 class MessageError(ValueError):
@@ -93,6 +149,9 @@ class Hello(_Message):
     protocol_version: StrictInt
     client_id: Annotated[StrictStr, Field(min_length=1, max_length=100)]
     client: Annotated[StrictStr, Field(max_length=200)] = ""
+    # The shared secret (``STUDY_APP_ROBOT_TOKEN``); sent only when one is set, so a robot of
+    # revision 1 (which refuses unknown fields) keeps working without one.
+    token: Annotated[StrictStr, Field(min_length=1, max_length=200)] | None = None
 
 
 class Configure(_Message):
@@ -116,7 +175,7 @@ class StartTask(_Message):
 
     type: Literal["start_task"]
     id: MessageId
-    task_ref: Annotated[StrictStr, Field(min_length=1, max_length=200)]
+    task_ref: TaskRef
     aisle: PlaceName
     robot_waits_at: PlaceName
     pedestrian: dict[str, Any] | None = None
@@ -188,8 +247,11 @@ class Ack(BaseModel):
         return self.model_dump()
 
 
-class Event(_Message):
-    """Something the controller reports, numbered by ``seq``."""
+class WireEvent(BaseModel):
+    """The envelope of an event: its payload is checked separately, by kind (`parse_payload`),
+    so that an event with a bad payload still counts in the ``seq`` sequence."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
 
     type: Literal["event"]
     kind: Literal[CONTROLLER_EVENT_KINDS]  # type: ignore[valid-type]
@@ -197,12 +259,273 @@ class Event(_Message):
     seq: Annotated[StrictInt, Field(ge=1)]
 
 
-ServerMessage = Annotated[Ack | Event, Field(discriminator="type")]
-_SERVER_ADAPTER: TypeAdapter[Any] = TypeAdapter(ServerMessage)
+# The payload models below accept unknown fields and drop them (a robot may send more than the
+# app reads); what the app stores is the validated model, never the raw text.
+class _Payload(BaseModel):
+    model_config = ConfigDict(extra="ignore", frozen=True)
+
+
+class PoseBody(_Payload):
+    """A planar pose in the world frame (metres; radians counter-clockwise from +x)."""
+
+    x_m: Coordinate
+    y_m: Coordinate
+    theta_rad: Angle
+
+
+class TwistBody(_Payload):
+    """A velocity: world frame in ``robot_velocity``, body frame (x forward, y left) in
+    ``command``."""
+
+    vx_mps: Speed
+    vy_mps: Speed
+    omega_radps: AngularSpeed
+
+
+class TrackedPersonBody(_Payload):
+    """One person as the robot's people tracker sees them (world frame)."""
+
+    track_id: Annotated[StrictInt, Field(ge=0)]
+    x_m: Coordinate
+    y_m: Coordinate
+    vx_mps: Speed
+    vy_mps: Speed
+    position_std_m: Distance
+    time_since_detection_s: Time = 0.0
+
+
+class PersonTruthBody(_Payload):
+    """Where the person really was (simulator, motion capture, or the best estimate): the
+    crossing is measured from it. An ellipse of ``breadth_m`` x ``depth_m``."""
+
+    x_m: Coordinate
+    y_m: Coordinate
+    heading_rad: Angle
+    vx_mps: Speed
+    vy_mps: Speed
+    shoulder_turn_rad: Angle = 0.0
+    breadth_m: BodySize = 0.45
+    depth_m: BodySize = 0.25
+    behaviour: Annotated[StrictStr, Field(max_length=50)] = "walk"
+
+
+class TelemetrySampleBody(_Payload):
+    """One 10 Hz tick of the robot (``study_app.robot.types.TelemetrySample``)."""
+
+    t_s: Time
+    robot_pose: PoseBody
+    robot_velocity: TwistBody
+    command: TwistBody
+    phase: Literal[PHASES]  # type: ignore[valid-type]
+    rotation_state: Literal[ROTATION_STATES] = "none"  # type: ignore[valid-type]
+    goal: PoseBody | None = None
+    t_cross_s: SignedTime | None = None
+    step_side: Literal[STEP_SIDES] | None = None  # type: ignore[valid-type]
+    people: Annotated[list[TrackedPersonBody], Field(max_length=100)] = Field(
+        default_factory=list
+    )
+    person_truth: PersonTruthBody | None = None
+    localisation: PoseBody | None = None
+    clearance_person_m: Clearance | None = None
+    clearance_wall_m: Clearance | None = None
+    tracking_lost: StrictBool = False
+    localisation_jump: StrictBool = False
+    safety_stop: StrictBool = False
+    faults_active: Annotated[list[ShortText], Field(max_length=50)] = Field(
+        default_factory=list
+    )
+
+
+class CrossingMetricsBody(_Payload):
+    """The measures of one crossing (``study_app.robot.types.CrossingMetrics``). Every field
+    may be left out or null: the app then computes the whole set from the telemetry it stored
+    and keeps what the robot sent beside it."""
+
+    condition: ConditionBody | None = None
+    collision: StrictBool | None = None
+    min_clearance_m: Clearance | None = None
+    min_wall_clearance_m: Clearance | None = None
+    step_start_s: Time | None = None
+    step_start_distance_m: Distance | None = None
+    step_side: Literal[STEP_SIDES] | None = None  # type: ignore[valid-type]
+    step_end_s: Time | None = None
+    rotation_start_s: Time | None = None
+    rotation_start_t_cross_s: SignedTime | None = None
+    crossing_s: Time | None = None
+    heading_at_crossing_deg: _number(-360.0, 360.0) | None = None  # type: ignore[valid-type]
+    max_heading_deg: _number(0.0, 360.0) | None = None  # type: ignore[valid-type]
+    rotation_done_before_crossing_s: SignedTime | None = None
+    robot_speed_at_crossing_mps: _number(0.0, MAX_SPEED_MPS) | None = None  # type: ignore[valid-type]
+    slide_distance_m: _number(-MAX_COORDINATE_M, MAX_COORDINATE_M) | None = None  # type: ignore[valid-type]
+    robot_stopped_s: Time | None = None
+    lateral_jitter_m: Distance | None = None
+    returned_to_middle: StrictBool | None = None
+    reached_goal: StrictBool | None = None
+    time_to_goal_s: Time | None = None
+    person_min_speed_mps: _number(0.0, MAX_SPEED_MPS) | None = None  # type: ignore[valid-type]
+    person_waited_s: Time | None = None
+    person_max_shoulder_turn_deg: _number(0.0, 360.0) | None = None  # type: ignore[valid-type]
+    person_got_past: StrictBool | None = None
+    tracking_lost_s: Time | None = None
+    localisation_jumps: Annotated[StrictInt, Field(ge=0)] | None = None
+    safety_stops_s: Time | None = None
+
+
+METRIC_NAMES: tuple[str, ...] = tuple(CrossingMetricsBody.model_fields)
+
+
+class ConditionSetPayload(_Payload):
+    condition: ConditionBody
+    label: ShortText = ""
+
+
+class ArrivedPayload(_Payload):
+    place: PlaceName
+    pose: PoseBody | None = None
+
+
+class TaskStartedPayload(_Payload):
+    task_ref: TaskRef
+    aisle: PlaceName
+    condition: ConditionBody
+
+
+class TelemetryPayload(_Payload):
+    task_ref: TaskRef | None = None
+    activity: Literal[ACTIVITIES]  # type: ignore[valid-type]
+    sample: TelemetrySampleBody
+
+
+class TaskDonePayload(_Payload):
+    task_ref: TaskRef
+    aisle: PlaceName | None = None
+    condition: ConditionBody | None = None
+    samples: Annotated[StrictInt, Field(ge=0)] | None = None
+    duration_s: Time | None = None
+    metrics: CrossingMetricsBody | None = None
+
+
+class StoppedPayload(_Payload):
+    task_ref: TaskRef | None = None
+    was: Literal[ACTIVITIES]  # type: ignore[valid-type]
+    reason: Annotated[StrictStr, Field(max_length=2000)] = ""
+
+
+class FaultPayload(_Payload):
+    message: Annotated[StrictStr, Field(min_length=1, max_length=2000)]
+    task_ref: TaskRef | None = None
+
+
+PAYLOAD_MODELS: dict[str, type[_Payload]] = {
+    "condition_set": ConditionSetPayload,
+    "arrived": ArrivedPayload,
+    "task_started": TaskStartedPayload,
+    "telemetry": TelemetryPayload,
+    "task_done": TaskDonePayload,
+    "stopped": StoppedPayload,
+    "fault": FaultPayload,
+}
+
+
+# Reply bodies, for the schemas and for the client's checks of what it relies on.
+class RobotStateBody(_Payload):
+    """The controller's state (hello and heartbeat replies); other keys are allowed."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    activity: Literal[ACTIVITIES]  # type: ignore[valid-type]
+    busy: StrictBool
+    condition: ConditionBody | None
+    last_seq: Annotated[StrictInt, Field(ge=0)]
+    instance_id: Annotated[StrictStr, Field(min_length=1, max_length=100)] | None = None
+    place: PlaceName | None = None
+    goal_place: PlaceName | None = None
+    task_ref: TaskRef | None = None
+    pose: PoseBody | None = None
+    phase: Literal[PHASES] | None = None  # type: ignore[valid-type]
+    controller: ShortText | None = None
+
+
+class _AckBody(BaseModel):
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    type: Literal["ack"]
+    id: MessageId
+    ok: Literal[True]
+    error: None = None
+
+
+class HelloAck(_AckBody):
+    protocol: Literal["study-app-robot"]
+    protocol_version: Literal[1]
+    instance_id: Annotated[StrictStr, Field(min_length=1, max_length=100)]
+    connection: Annotated[StrictInt, Field(ge=1)] | None = None
+    state: RobotStateBody
+    places: list[PlaceName]
+    aisles: list[PlaceName]
+
+
+class ConfigureAck(_AckBody):
+    condition: ConditionBody
+    unchanged: StrictBool | None = None
+
+
+class GoToAck(_AckBody):
+    place: PlaceName
+
+
+class StartTaskAck(_AckBody):
+    task_ref: TaskRef
+
+
+class StopAck(_AckBody):
+    was: Literal[ACTIVITIES]  # type: ignore[valid-type]
+    task_ref: TaskRef | None = None
+
+
+class HeartbeatAck(_AckBody):
+    state: RobotStateBody
+
+
+class ResumeAck(_AckBody):
+    replayed: Annotated[StrictInt, Field(ge=0)]
+    missed: Annotated[StrictInt, Field(ge=0)] = 0
+    last_seq: Annotated[StrictInt, Field(ge=0)]
+
+
+class ErrorReply(BaseModel):
+    """A refusal: ``id`` is null when the command's id could not be read."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    type: Literal["ack"]
+    id: MessageId | None
+    ok: Literal[False]
+    error: Annotated[StrictStr, Field(min_length=1)]
+
+
+ACK_MODELS: dict[str, type[BaseModel]] = {
+    "hello": HelloAck,
+    "configure": ConfigureAck,
+    "go_to": GoToAck,
+    "start_task": StartTaskAck,
+    "stop": StopAck,
+    "heartbeat": HeartbeatAck,
+    "resume": ResumeAck,
+}
+COMMAND_MODELS: dict[str, type[BaseModel]] = {
+    "hello": Hello,
+    "configure": Configure,
+    "go_to": GoTo,
+    "start_task": StartTask,
+    "stop": Stop,
+    "heartbeat": Heartbeat,
+    "resume": Resume,
+}
 
 
 # ------------------------------------------------------------------------------------ parsing
-def _describe(exc: ValidationError, *, what: str) -> str:
+def _describe(exc: ValidationError, *, what: str, tagged: bool = True) -> str:
     problems = []
     for error in exc.errors(include_url=False):
         kind = error["type"]
@@ -215,9 +538,9 @@ def _describe(exc: ValidationError, *, what: str) -> str:
             tag = error.get("ctx", {}).get("tag", "?")
             problems.append(f"unknown {what} type {tag!r} (expected one of {expected})")
             continue
-        # The first element of the location is the union tag (the message type).
-        prefix = loc[0] if loc else what
-        field = ".".join(loc[1:])
+        # With a tagged union the first element of the location is the message type.
+        prefix = (loc[0] if loc else what) if tagged else what
+        field = ".".join(loc[1:] if tagged else loc)
         if kind == "missing":
             problems.append(f"{prefix}: field '{field}' is required")
         elif kind == "extra_forbidden":
@@ -228,7 +551,21 @@ def _describe(exc: ValidationError, *, what: str) -> str:
     return "; ".join(problems) or f"invalid {what}"
 
 
-def _load_object(text: str | bytes) -> dict[str, Any]:
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not JSON; send null for a value that is not known")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if value != value or value in (float("inf"), float("-inf")):
+        raise ValueError(f"the number {text} is out of range (not a finite double)")
+    return value
+
+
+def load_json(text: str | bytes) -> Any:
+    """Parse strict JSON: NaN, Infinity and numbers that overflow a double are refused
+    (Python's ``json`` would accept them and a database column would then hold invalid JSON).
+    """
     if isinstance(text, bytes):
         if len(text) > MAX_MESSAGE_BYTES:
             raise MessageError(f"message is larger than {MAX_MESSAGE_BYTES} bytes")
@@ -237,9 +574,15 @@ def _load_object(text: str | bytes) -> dict[str, Any]:
         except UnicodeDecodeError as exc:
             raise MessageError(f"message is not UTF-8 text: {exc}") from exc
     try:
-        data = json.loads(text)
+        return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float)
     except json.JSONDecodeError as exc:
         raise MessageError(f"message is not valid JSON: {exc}") from exc
+    except ValueError as exc:
+        raise MessageError(f"message is not valid JSON: {exc}") from exc
+
+
+def _load_object(text: str | bytes) -> dict[str, Any]:
+    data = load_json(text)
     if not isinstance(data, dict):
         raise MessageError(f"message must be a JSON object, got {type(data).__name__}")
     return data
@@ -272,16 +615,67 @@ def parse_command(text: str | bytes) -> Any:
         raise MessageError(_describe(exc, what="command"), message_id=_readable_id(data)) from exc
 
 
-def parse_server_message(text: str | bytes) -> Ack | Event:
-    """Parse one controller message (a reply or an event)."""
+def parse_server_message(text: str | bytes) -> Ack | WireEvent:
+    """Parse one controller message (a reply, or an event envelope whose payload is checked
+    with `parse_payload`)."""
     data = _load_object(text)
+    kind = data.get("type")
+    model: type[Ack] | type[WireEvent]
+    if kind == "ack":
+        model = Ack
+    elif kind == "event":
+        model = WireEvent
+        if data.get("kind") not in CONTROLLER_EVENT_KINDS:
+            raise MessageError(
+                f"unknown event kind {data.get('kind')!r} (expected one of "
+                f"{', '.join(CONTROLLER_EVENT_KINDS)})"
+            )
+    else:
+        raise MessageError(f"unknown controller message type {kind!r} (expected 'ack' or 'event')")
     try:
-        return _SERVER_ADAPTER.validate_python(data)  # type: ignore[no-any-return,unused-ignore]
+        return model.model_validate(data)
     except ValidationError as exc:
-        raise MessageError(_describe(exc, what="controller message")) from exc
+        raise MessageError(_describe(exc, what=str(kind), tagged=False)) from exc
+
+
+def parse_payload(kind: str, payload: dict[str, Any]) -> Any:
+    """Validate an event's payload against the model of its kind.
+
+    Raises
+    ------
+    MessageError
+        Naming each bad field (``sample.robot_pose.x_m: ...``).
+    """
+    model = PAYLOAD_MODELS.get(kind)
+    if model is None:
+        raise MessageError(f"unknown event kind {kind!r}")
+    try:
+        return model.model_validate(payload)
+    except ValidationError as exc:
+        raise MessageError(_describe(exc, what=kind, tagged=False)) from exc
+
+
+def check_ack(command_type: str, reply: Ack) -> BaseModel:
+    """Check a successful reply carries what the document promises for ``command_type``."""
+    model = ACK_MODELS[command_type]
+    try:
+        return model.model_validate(reply.model_dump())
+    except ValidationError as exc:
+        raise MessageError(_describe(exc, what=f"{command_type} ack", tagged=False)) from exc
 
 
 # ----------------------------------------------------------------------------------- building
+def clean_json(value: Any) -> Any:
+    """NaN and infinity are not JSON: a sender turns them into null before encoding."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: clean_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [clean_json(v) for v in value]
+    return value
+
+
 def encode(message: dict[str, Any]) -> str:
     """Serialise one message (no NaN or infinity: they are not JSON)."""
     return json.dumps(message, ensure_ascii=False, allow_nan=False, separators=(",", ":"))
@@ -312,3 +706,45 @@ def command_message(message_type: str, message_id: int | str, **fields: Any) -> 
     except ValidationError as exc:
         raise ValueError(_describe(exc, what="command")) from exc
     return message
+
+
+# ------------------------------------------------------------------------------------ schemas
+def _event_schema(kind: str, payload: type[BaseModel]) -> dict[str, Any]:
+    envelope = {
+        "type": "object",
+        "title": f"event {kind}",
+        "properties": {
+            "type": {"const": "event"},
+            "kind": {"const": kind},
+            "seq": {"type": "integer", "minimum": 1},
+            "payload": {"$ref": "#/$defs/payload"},
+        },
+        "required": ["type", "kind", "seq", "payload"],
+        "additionalProperties": False,
+    }
+    body = payload.model_json_schema(ref_template="#/$defs/{model}")
+    defs = body.pop("$defs", {})
+    defs["payload"] = body
+    return {**envelope, "$defs": defs}
+
+
+def protocol_schemas() -> dict[str, dict[str, Any]]:
+    """A JSON Schema (draft 2020-12) per message, named ``command.<type>``, ``ack.<type>``,
+    ``ack.error`` and ``event.<kind>`` (what ``study-app robot schema`` prints)."""
+    dialect = "https://json-schema.org/draft/2020-12/schema"
+    out: dict[str, dict[str, Any]] = {}
+    for name, command in COMMAND_MODELS.items():
+        out[f"command.{name}"] = command.model_json_schema()
+    for name, reply in ACK_MODELS.items():
+        out[f"ack.{name}"] = reply.model_json_schema()
+    out["ack.error"] = ErrorReply.model_json_schema()
+    for kind, payload in PAYLOAD_MODELS.items():
+        out[f"event.{kind}"] = _event_schema(kind, payload)
+    return {
+        name: {
+            "$schema": dialect,
+            "$id": f"{PROTOCOL_NAME}/v{PROTOCOL_VERSION}/{name}.schema.json",
+            **schema,
+        }
+        for name, schema in out.items()
+    }

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import hmac
+import ipaddress
 import logging
-import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -24,17 +25,6 @@ from study_app.robot.sim.controller import SimulatedController
 logger = logging.getLogger(__name__)
 
 
-def _clean_json(value: Any) -> Any:
-    """NaN and infinity are not JSON: send them as null."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _clean_json(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean_json(v) for v in value]
-    return value
-
-
 # ------------------------------------------------------------------------------------ server
 @dataclass(frozen=True, slots=True)
 class ServerConfig:
@@ -44,12 +34,57 @@ class ServerConfig:
     # A client silent for this long (no heartbeat) is dropped; another client may then connect.
     client_timeout_s: float = 3.0
     replay_buffer_events: int = 20_000
+    # The shared secret a client must send in hello. None: no secret, and then only clients
+    # on this machine (loopback addresses) are served - safe by default.
+    token: str | None = None
 
     def __post_init__(self) -> None:
         if self.hello_timeout_s <= 0 or self.client_timeout_s <= 0:
             raise ValueError("ServerConfig: timeouts must be > 0")
         if self.replay_buffer_events < 1:
             raise ValueError("ServerConfig.replay_buffer_events must be >= 1")
+        if self.token is not None and not self.token:
+            raise ValueError("ServerConfig.token must not be empty (None = no token)")
+
+
+def peer_of(ws: Any) -> str:
+    """The client's address as ``host:port`` (for the log)."""
+    address = getattr(ws, "remote_address", None)
+    if isinstance(address, tuple) and len(address) >= 2:
+        return f"{address[0]}:{address[1]}"
+    return "unknown peer"
+
+
+def is_loopback(ws: Any) -> bool:
+    """True when the client connects from this machine (127.0.0.0/8, ::1)."""
+    address = getattr(ws, "remote_address", None)
+    host = address[0] if isinstance(address, tuple) and address else None
+    if not isinstance(host, str):
+        return False
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        return False
+    if isinstance(ip, ipaddress.IPv6Address) and ip.ipv4_mapped is not None:
+        ip = ip.ipv4_mapped
+    return ip.is_loopback
+
+
+def check_credentials(ws: Any, token_sent: str | None, token: str | None) -> str | None:
+    """Why a client may not connect (None: it may). See "Authentication" in the document."""
+    if token is None:
+        if is_loopback(ws):
+            return None
+        return (
+            "hello: this controller has no token set and only serves clients on its own "
+            "machine; start it with --token (or STUDY_APP_ROBOT_TOKEN) and give the app the "
+            "same STUDY_APP_ROBOT_TOKEN"
+        )
+    if token_sent is None:
+        return "hello: this controller needs a token; set STUDY_APP_ROBOT_TOKEN in the app"
+    if not hmac.compare_digest(token_sent.encode(), token.encode()):
+        return "hello: wrong token; the app's STUDY_APP_ROBOT_TOKEN differs from the robot's"
+    return None
 
 
 @dataclass
@@ -67,7 +102,7 @@ class _Connection:
     first_commands: list[str] = field(default_factory=list)
 
     def send_reply(self, message: dict[str, Any]) -> None:
-        self.replies.append(m.encode(_clean_json(message)))
+        self.replies.append(m.encode(m.clean_json(message)))
         self.wake.set()
 
     def send_event(self, text: str) -> None:
@@ -107,13 +142,16 @@ class ControllerServer:
 
     # ------------------------------------------------------------------------ events
     def _on_event(self, message: dict[str, Any]) -> None:
-        text = m.encode(_clean_json(message))
+        text = m.encode(m.clean_json(message))
         self._buffer.append((message["seq"], text))
         active = self._active
         if active is not None and active.delivering:
             active.send_event(text)
 
     def _replay(self, conn: _Connection, after_seq: int) -> dict[str, Any]:
+        # What was queued but not sent yet is in the buffer too: drop it, so that after the
+        # ack the client receives the events after ``after_seq`` once each, in order.
+        conn.events.clear()
         first_kept = self._buffer[0][0] if self._buffer else self.controller.last_seq + 1
         replayed = 0
         for seq, text in self._buffer:
@@ -172,17 +210,25 @@ class ControllerServer:
         try:
             hello = m.parse_command(raw)
         except m.MessageError as exc:
+            logger.warning("refused a connection from %s: %s", peer_of(ws), exc)
             await self._send_and_close(ws, m.error_reply(exc.message_id, str(exc)), 1008)
             return None
         if hello.type != "hello":
             problem = f"the first message must be 'hello', got '{hello.type}'"
+            logger.warning("refused a connection from %s: %s", peer_of(ws), problem)
             await self._send_and_close(ws, m.error_reply(hello.id, problem), 1008)
+            return None
+        refusal = check_credentials(ws, hello.token, self.config.token)
+        if refusal is not None:
+            logger.warning("refused a connection from %s: %s", peer_of(ws), refusal)
+            await self._send_and_close(ws, m.error_reply(hello.id, refusal), 1008)
             return None
         if hello.protocol_version != m.PROTOCOL_VERSION:
             problem = (
                 f"hello: protocol version {hello.protocol_version} is not supported; this "
                 f"controller speaks version {m.PROTOCOL_VERSION}"
             )
+            logger.warning("refused a connection from %s: %s", peer_of(ws), problem)
             await self._send_and_close(ws, m.error_reply(hello.id, problem), 1002)
             return None
         now = time.monotonic()
@@ -194,6 +240,7 @@ class ControllerServer:
                     f"another client ({active.client or active.client_id}) is connected; "
                     "the controller serves one client at a time"
                 )
+                logger.warning("refused a connection from %s: %s", peer_of(ws), problem)
                 await self._send_and_close(ws, m.error_reply(hello.id, problem), 1013)
                 return None
             logger.info("connection %d replaced by a new connection", active.number)
@@ -217,6 +264,7 @@ class ControllerServer:
                 hello.id,
                 protocol=m.PROTOCOL_NAME,
                 protocol_version=m.PROTOCOL_VERSION,
+                protocol_revision=m.PROTOCOL_REVISION,
                 instance_id=self.controller.instance_id,
                 connection=conn.number,
                 state=self.controller.state(),
@@ -247,6 +295,7 @@ class ControllerServer:
         try:
             command = m.parse_command(raw)
         except m.MessageError as exc:
+            logger.warning("connection %d: refused a message: %s", conn.number, exc)
             conn.send_reply(m.error_reply(exc.message_id, str(exc)))
             return
         conn.commands += 1
