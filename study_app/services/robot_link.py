@@ -12,6 +12,15 @@ the app. A background task reads the client's events in order:
 - ``connection_lost`` / ``connection_restored`` / ``heartbeat`` update the connection status,
   which is broadcast twice a second so a dashboard sees a drop within 2 s.
 
+Before the session code sees an event, the link's edge (the functions under "the link's
+edge" below; ``docs/robot-protocol.md``, "What the app checks") holds the app to what the
+protocol document promises: a ``task_done`` for a task that is not running, or one that comes
+before the crossing, is refused; missing or partial crossing metrics are computed from the
+stored telemetry with the one `crossing_metrics` function; a ``fault`` without ``task_ref``
+fails the running task; messages the client refused (``message_refused``) and events lost for
+good (``events_missed``) go to the audit log and flag the task they belong to; another
+controller instance answering (a restart or a swapped robot) is recorded and shown.
+
 Session steps (``session_runner``) and event handling are serialised by `RobotLink.lock`: a
 route takes the lock, runs the step, commits, and only then can the next event be handled, so a
 fast robot's ``task_done`` never overtakes the commit of the ``start_task`` that caused it.
@@ -24,14 +33,25 @@ import contextlib
 import logging
 import time
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from sqlalchemy.engine import Engine
 from sqlmodel import Session
 
 from study_app.models import RobotCommand, utcnow
-from study_app.robot.link.interface import RobotClient, RobotError, RobotEvent
+from study_app.robot.link.interface import (
+    ConnectionRestored,
+    EventsMissed,
+    Fault,
+    Heartbeat,
+    MessageRefused,
+    RobotClient,
+    RobotError,
+    RobotEvent,
+    TaskDone,
+    Telemetry,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -62,6 +82,8 @@ class ActiveTask:
     task_id: int
     session_id: int
     samples: list[dict[str, Any]] = field(default_factory=list)
+    # Protocol problems seen during the task (refused messages, lost events): they flag it.
+    problems: list[str] = field(default_factory=list)
 
 
 class RobotUnavailableError(RuntimeError):
@@ -92,6 +114,11 @@ class RobotLink:
         self._subscribers: set[asyncio.Queue[dict[str, Any]]] = set()
         self._tasks: list[asyncio.Task[None]] = []
         self._started = False
+        # The controller instance last connected, and the last protocol problems (shown on the
+        # dashboard beside the connection state).
+        self.instance_id: str | None = None
+        self.instance_changed: dict[str, Any] | None = None
+        self.problems: list[dict[str, Any]] = []
 
     # ------------------------------------------------------------------------ lifecycle
     async def start(self) -> None:
@@ -153,6 +180,9 @@ class RobotLink:
             "task_id": None if self.active is None else self.active.task_id,
             "session_id": None if self.active is None else self.active.session_id,
             "error": self.connect_error if not connected else None,
+            "instance_id": self.instance_id,
+            "instance_changed": self.instance_changed,
+            "problems": self.problems[-5:],
         }
 
     # ------------------------------------------------------------------------ live view
@@ -250,31 +280,173 @@ class RobotLink:
         async for event in self.client.events():
             self._last_event_at = time.monotonic()
             try:
-                if event.kind == "telemetry":
+                if isinstance(event, Telemetry):
                     self._on_telemetry(event)
                     continue
-                if event.kind == "heartbeat":
-                    self.last_state = dict(event.payload)
+                if isinstance(event, Heartbeat):
+                    self.last_state = dict(event.state)
                     self.place = self.last_state.get("place", self.place)
                     continue
+                if isinstance(event, MessageRefused | EventsMissed):
+                    self._on_protocol_problem(event)
+                    continue
                 async with self.lock:
-                    await session_runner.handle_robot_event(link=self, event=event)
+                    checked = self._admit(event)
+                    if checked is not None:
+                        problems = self._task_problems(checked)
+                        await session_runner.handle_robot_event(link=self, event=checked)
+                        if problems:
+                            self._flag_task_problems(checked, problems)
+                if isinstance(event, ConnectionRestored):
+                    await self._on_restored(event)
             except Exception:  # one bad event must not stop the link
                 logger.exception("handling robot event %s failed", event.kind)
             if event.kind in ("connection_lost", "connection_restored"):
                 self.broadcast(self.status())
 
-    def _on_telemetry(self, event: RobotEvent) -> None:
-        sample = event.payload.get("sample", event.payload)
-        if not isinstance(sample, dict):
-            return
-        if "activity" in event.payload:
-            self.last_state["activity"] = event.payload["activity"]
+    def _on_telemetry(self, event: Telemetry) -> None:
+        sample = event.sample
+        self.last_state["activity"] = event.activity
         active = self.active
-        if active is not None and event.payload.get("task_ref") == active.task_ref:
+        if active is not None and event.task_ref == active.task_ref:
             active.samples.append(sample)
         self.last_sample = sample
         self.broadcast(self._sample_message(sample))
+
+    # ------------------------------------------------------------------ the link's edge
+    # What the protocol document promises the app does with a robot's events, before the
+    # session code sees them (kept apart from the session code, which owns the study's steps).
+    def _admit(self, event: RobotEvent) -> RobotEvent | None:
+        """The event to hand to the session code, normalised; None when it is refused."""
+        if isinstance(event, TaskDone):
+            return self._admit_task_done(event)
+        if isinstance(event, Fault) and event.task_ref is None and self.active is not None:
+            # A fault that names no task concerns whatever runs: the running task fails with
+            # the fault's text rather than staying "running" for ever.
+            return replace(event, task_ref=self.active.task_ref)
+        return event
+
+    def _admit_task_done(self, event: TaskDone) -> TaskDone | Fault | None:
+        active = self.active
+        if active is None or event.task_ref != active.task_ref:
+            running = "no task is running" if active is None else f"{active.task_ref!r} is running"
+            self._record_problem(
+                action="robot.task_done_refused",
+                reason=f"task_done for {event.task_ref!r} refused: {running}",
+                task_id=None if active is None else active.task_id,
+            )
+            return None
+        verdict = normalise_task_done(
+            event, samples=active.samples, context=self._task_context(active.task_id)
+        )
+        if isinstance(verdict, str):
+            self._record_problem(
+                action="robot.task_done_refused",
+                reason=f"task_done for {event.task_ref!r} refused: {verdict}",
+                task_id=active.task_id,
+            )
+            # The session code fails the task with this text (it can be repeated).
+            return Fault(message=f"task_done refused by the app: {verdict}", task_ref=event.task_ref)
+        return verdict
+
+    def _task_context(self, task_id: int) -> TaskContext | None:
+        try:
+            with self.new_db() as db:
+                return task_context(db=db, task_id=task_id)
+        except Exception:  # no study or map: the robot's metrics are used as they are
+            logger.warning("no context to compute the metrics of task %s", task_id, exc_info=True)
+            return None
+
+    def _task_problems(self, event: RobotEvent) -> list[str]:
+        active = self.active
+        if active is None or not isinstance(event, TaskDone) or event.task_ref != active.task_ref:
+            return []
+        problems = list(active.problems)
+        if event.metrics_source == "app" and event.robot_metrics is not None:
+            # Not a fault of the crossing: shown so the lab can fix its robot's metrics.
+            logger.info("task %s: the robot's metrics were incomplete", event.task_ref)
+        return problems
+
+    def _flag_task_problems(self, event: RobotEvent, problems: list[str]) -> None:
+        from study_app.models import StudySession, Task
+
+        task_id = _task_id_of(getattr(event, "task_ref", None))
+        if task_id is None:
+            return
+        summary = protocol_problem_summary(problems)
+        with self.new_db() as db:
+            task = db.get(Task, task_id)
+            if task is None or task.status != "done":
+                return
+            check = dict(task.check or {})
+            check["protocol_problems"] = problems[:50]
+            task.check = check
+            task.flag_reason = "; ".join(r for r in (task.flag_reason, summary) if r)[:1000]
+            db.add(task)
+            session = db.get(StudySession, task.session_id)
+            if session is not None:
+                reasons = [r for r in (session.flag_reason or "").split("\n") if r]
+                line = f"task {task.number}: {summary}"
+                if line not in reasons:
+                    reasons.append(line)
+                session.flag_reason = "\n".join(reasons)[:1000]
+                db.add(session)
+            db.commit()
+        self.notify_session(None)
+
+    def _on_protocol_problem(self, event: MessageRefused | EventsMissed) -> None:
+        if isinstance(event, MessageRefused):
+            reason = f"refused a message from the robot: {event.reason}"
+            action = "robot.message_refused"
+        else:
+            reason = (
+                f"{event.count} robot events after #{event.after_seq} were lost (the robot "
+                "could not replay them)"
+            )
+            action = "robot.events_missed"
+        active = self.active
+        belongs = active is not None and event.task_ref in (None, active.task_ref)
+        if active is not None and belongs:
+            active.problems.append(reason)
+        self._record_problem(
+            action=action,
+            reason=reason,
+            task_id=active.task_id if active is not None and belongs else None,
+        )
+
+    def _record_problem(self, *, action: str, reason: str, task_id: int | None) -> None:
+        """Keep a protocol problem for the dashboard and write it to the audit log."""
+        logger.warning("%s", reason)
+        entry = {"action": action, "reason": reason[:500], "task_id": task_id}
+        # The same problem ten times a second would flood the log: count repeats instead.
+        if self.problems and self.problems[-1]["reason"] == entry["reason"]:
+            self.problems[-1]["repeats"] = self.problems[-1].get("repeats", 1) + 1
+            return
+        self.problems = [*self.problems[-19:], entry]
+        audit_link_problem(self, action=action, reason=reason, task_id=task_id)
+        self.broadcast(self.status())
+
+    async def _on_restored(self, event: ConnectionRestored) -> None:
+        previous = self.instance_id
+        self.instance_id = event.instance_id or self.instance_id
+        if event.controller_restarted and event.previous_instance_id:
+            self.instance_changed = {
+                "from": event.previous_instance_id,
+                "to": event.instance_id,
+                "at": utcnow().isoformat(),
+            }
+            self._record_problem(
+                action="robot.instance_changed",
+                reason=(
+                    f"another robot controller answered at the robot's address (instance "
+                    f"{event.instance_id}, was {event.previous_instance_id}): it restarted or "
+                    "a different robot is connected"
+                ),
+                task_id=None,
+            )
+        if event.first_contact and previous is None:
+            # The robot came up after the app: send running sessions' conditions now.
+            await self._recover()
 
     def mark_connection(self, *, lost: bool) -> None:
         """Record a drop or a reconnection reported by the client."""
@@ -285,6 +457,136 @@ class RobotLink:
     def new_db(self) -> Session:
         """A database session on the app's engine (for event handling)."""
         return Session(self.engine)
+
+
+# ------------------------------------------------------------------ the edge, as functions
+@dataclass(frozen=True)
+class TaskContext:
+    """What the app knows of a task to compute its crossing metrics itself."""
+
+    world: Any  # study_app.robot.world.World
+    aisle: str
+    condition: Any  # study_app.robot.types.Condition (the session's)
+    robot_radius_m: float
+
+
+def _task_id_of(ref: Any) -> int | None:
+    if isinstance(ref, str) and ref.startswith("task-") and ref[5:].isdigit():
+        return int(ref[5:])
+    return None
+
+
+def task_context(*, db: Session, task_id: int) -> TaskContext | None:
+    """The map, aisle, condition and robot radius of a task (None if it is gone)."""
+    from study_app.models import Participant, Study, StudySession, Task
+    from study_app.robot.world import load_world
+    from study_app.services.session_runner import robot_condition
+    from study_app.services.studies import protocol_of
+
+    task = db.get(Task, task_id)
+    if task is None:
+        return None
+    session = db.get(StudySession, task.session_id)
+    participant = None if session is None else db.get(Participant, session.participant_id)
+    study = None if participant is None else db.get(Study, participant.study_id)
+    if session is None or study is None:
+        return None
+    robot = protocol_of(study).robot
+    return TaskContext(
+        world=load_world(robot.map),
+        aisle=task.aisle,
+        condition=robot_condition(session),
+        robot_radius_m=robot.params().body.footprint_radius_m,
+    )
+
+
+def normalise_task_done(
+    event: TaskDone, *, samples: list[dict[str, Any]], context: TaskContext | None
+) -> TaskDone | str:
+    """The task_done to store, or why it is refused (a text).
+
+    The app measures the crossing from the telemetry it stored with the one
+    ``crossing_metrics`` function. A task_done is early - refused - when that telemetry shows
+    neither the person getting past the robot nor the robot reaching its goal (the crossing
+    never happened). When the robot sent no metrics or only some of them, the app's are
+    stored and the robot's kept beside them under ``provenance``.
+    """
+    from study_app.robot.link.messages import METRIC_NAMES
+    from study_app.robot.metrics import crossing_metrics
+    from study_app.robot.types import TelemetrySample
+
+    robot_metrics = event.metrics
+    complete = robot_metrics is not None and all(k in robot_metrics for k in METRIC_NAMES)
+    if context is None:
+        return event
+    if len(samples) < 2:
+        return (
+            f"it came with {len(samples)} telemetry sample(s) of the task; the crossing cannot "
+            "have happened"
+        )
+    condition = event.condition or context.condition
+    try:
+        computed = crossing_metrics(
+            [TelemetrySample.from_dict(s) for s in samples],
+            world=context.world,
+            aisle=event.aisle or context.aisle,
+            condition=condition,
+            robot_radius_m=context.robot_radius_m,
+        )
+    except (ValueError, KeyError) as exc:
+        if complete:
+            return event
+        return f"its crossing metrics could not be computed from the telemetry: {exc}"
+    duration_s = float(samples[-1]["t_s"]) - float(samples[0]["t_s"])
+    if not (computed.person_got_past or computed.reached_goal):
+        return (
+            f"it came after {duration_s:.1f} s and {len(samples)} samples, before the crossing "
+            "was over (the telemetry shows neither the person getting past the robot nor the "
+            "robot reaching the end of the aisle)"
+        )
+    if complete:
+        return event
+    app_metrics = computed.to_dict()
+    missing = [k for k in METRIC_NAMES if robot_metrics is None or k not in robot_metrics]
+    app_metrics["provenance"] = {
+        "computed_by": "app",
+        "from_samples": len(samples),
+        "robot_metrics": robot_metrics,
+        "missing_from_robot": missing if robot_metrics is not None else None,
+    }
+    return replace(event, metrics=app_metrics, robot_metrics=robot_metrics, metrics_source="app")
+
+
+def protocol_problem_summary(problems: list[str]) -> str:
+    """One line for a task's flag: how many problems, and the first one."""
+    first = problems[0]
+    if len(problems) == 1:
+        return f"robot protocol problem: {first}"
+    return f"{len(problems)} robot protocol problems, the first: {first}"
+
+
+def audit_link_problem(link: RobotLink, *, action: str, reason: str, task_id: int | None) -> None:
+    """An audit log entry for a protocol problem (on the task if it concerns one)."""
+    from sqlmodel import col, select
+
+    from study_app.models import Study
+    from study_app.services import audit
+
+    try:
+        with link.new_db() as db:
+            study = db.exec(select(Study).order_by(col(Study.id).desc())).first()
+            audit.record(
+                db=db,
+                actor="robot",
+                action=action,
+                target_type="task" if task_id is not None else "robot",
+                target_id=task_id,
+                study_id=study.id if study else None,
+                details={"reason": reason[:500], "instance_id": link.instance_id},
+            )
+            db.commit()
+    except Exception:  # no database yet: the log line above is all there is
+        logger.warning("could not write %s to the audit log", action, exc_info=True)
 
 
 def _jsonable(value: Any) -> Any:

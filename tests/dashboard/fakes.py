@@ -6,6 +6,7 @@ import asyncio
 from collections.abc import AsyncIterator
 from typing import Any
 
+from study_app.robot.link.edge import event_from_dict
 from study_app.robot.link.interface import RobotClient, RobotError, RobotEvent, TaskSpec
 from study_app.robot.types import Condition
 
@@ -71,7 +72,8 @@ class ManualRobot(RobotClient):
     def emit(self, kind: str, payload: dict[str, Any]) -> None:
         """Push an event into the app's loop (call from the test's thread)."""
         assert self._loop is not None and self._queue is not None
-        self._loop.call_soon_threadsafe(self._queue.put_nowait, RobotEvent(kind, payload))  # type: ignore[arg-type]
+        event = event_from_dict(kind, payload)  # typed, through the link's edge checks
+        self._loop.call_soon_threadsafe(self._queue.put_nowait, event)
 
     def last(self, kind: str) -> Any:
         return [arg for k, arg in self.commands if k == kind][-1]

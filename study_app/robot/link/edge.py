@@ -9,13 +9,18 @@ is ever stored. Both clients (in-process and remote) use one edge per controller
 
 from __future__ import annotations
 
+from dataclasses import fields
 from typing import Any
 
 from study_app.robot.link import messages as m
 from study_app.robot.link.interface import (
     Arrived,
     ConditionSet,
+    ConnectionLost,
+    ConnectionRestored,
+    EventsMissed,
     Fault,
+    Heartbeat,
     MessageRefused,
     RobotEvent,
     Stopped,
@@ -115,3 +120,29 @@ class EventEdge:
                 )
             self._last_t_s = t_s
         return typed_event(kind, model)
+
+
+_CLIENT_EVENTS: dict[str, type[RobotEvent]] = {
+    "connection_lost": ConnectionLost,
+    "connection_restored": ConnectionRestored,
+    "message_refused": MessageRefused,
+    "events_missed": EventsMissed,
+}
+
+
+def event_from_dict(kind: str, payload: dict[str, Any]) -> RobotEvent:
+    """A typed event from its kind and dict form (test robots, replays): controller kinds go
+    through the edge's checks; the client's own kinds take the fields they know."""
+    if kind == "heartbeat":
+        return Heartbeat(state=dict(payload))
+    if kind in _CLIENT_EVENTS:
+        cls = _CLIENT_EVENTS[kind]
+        known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
+        values = {k: v for k, v in payload.items() if k in known}
+        if cls is ConnectionLost:
+            values.setdefault("url", "")
+            values.setdefault("reason", "")
+        elif cls is ConnectionRestored:
+            values.setdefault("url", "")
+        return cls(**values)
+    return EventEdge().admit(kind, payload)

@@ -98,20 +98,25 @@ PlaceName = Annotated[StrictStr, Field(min_length=1, max_length=200)]
 TaskRef = Annotated[StrictStr, Field(min_length=1, max_length=200)]
 
 
-def _number(low: float, high: float) -> Any:
-    """A finite JSON number in [low, high] (an integer is fine: 0 for 0.0)."""
-    return Annotated[float, Strict(), Field(ge=low, le=high, allow_inf_nan=False)]
-
-
-Coordinate = _number(-MAX_COORDINATE_M, MAX_COORDINATE_M)
-Angle = _number(-MAX_ANGLE_RAD, MAX_ANGLE_RAD)
-Speed = _number(-MAX_SPEED_MPS, MAX_SPEED_MPS)
-AngularSpeed = _number(-MAX_ANGULAR_SPEED_RADPS, MAX_ANGULAR_SPEED_RADPS)
-Time = _number(0.0, MAX_TIME_S)
-SignedTime = _number(-MAX_TIME_S, MAX_TIME_S)
-Clearance = _number(MIN_CLEARANCE_M, MAX_CLEARANCE_M)
-Distance = _number(0.0, MAX_COORDINATE_M)
-BodySize = _number(0.0, MAX_BODY_SIZE_M)
+# Finite JSON numbers in a plausible range (an integer is fine: 0 for 0.0).
+_F = {"allow_inf_nan": False}
+Coordinate = Annotated[float, Strict(), Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M, **_F)]
+Angle = Annotated[float, Strict(), Field(ge=-MAX_ANGLE_RAD, le=MAX_ANGLE_RAD, **_F)]
+Speed = Annotated[float, Strict(), Field(ge=-MAX_SPEED_MPS, le=MAX_SPEED_MPS, **_F)]
+AngularSpeed = Annotated[
+    float, Strict(), Field(ge=-MAX_ANGULAR_SPEED_RADPS, le=MAX_ANGULAR_SPEED_RADPS, **_F)
+]
+Time = Annotated[float, Strict(), Field(ge=0.0, le=MAX_TIME_S, **_F)]
+SignedTime = Annotated[float, Strict(), Field(ge=-MAX_TIME_S, le=MAX_TIME_S, **_F)]
+Clearance = Annotated[float, Strict(), Field(ge=MIN_CLEARANCE_M, le=MAX_CLEARANCE_M, **_F)]
+Distance = Annotated[float, Strict(), Field(ge=0.0, le=MAX_COORDINATE_M, **_F)]
+SignedDistance = Annotated[
+    float, Strict(), Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M, **_F)
+]
+BodySize = Annotated[float, Strict(), Field(ge=0.0, le=MAX_BODY_SIZE_M, **_F)]
+Degrees = Annotated[float, Strict(), Field(ge=0.0, le=360.0, **_F)]
+SignedDegrees = Annotated[float, Strict(), Field(ge=-360.0, le=360.0, **_F)]
+GroundSpeed = Annotated[float, Strict(), Field(ge=0.0, le=MAX_SPEED_MPS, **_F)]
 ShortText = Annotated[StrictStr, Field(max_length=200)]
 
 
@@ -352,19 +357,19 @@ class CrossingMetricsBody(_Payload):
     rotation_start_s: Time | None = None
     rotation_start_t_cross_s: SignedTime | None = None
     crossing_s: Time | None = None
-    heading_at_crossing_deg: _number(-360.0, 360.0) | None = None  # type: ignore[valid-type]
-    max_heading_deg: _number(0.0, 360.0) | None = None  # type: ignore[valid-type]
+    heading_at_crossing_deg: SignedDegrees | None = None
+    max_heading_deg: Degrees | None = None
     rotation_done_before_crossing_s: SignedTime | None = None
-    robot_speed_at_crossing_mps: _number(0.0, MAX_SPEED_MPS) | None = None  # type: ignore[valid-type]
-    slide_distance_m: _number(-MAX_COORDINATE_M, MAX_COORDINATE_M) | None = None  # type: ignore[valid-type]
+    robot_speed_at_crossing_mps: GroundSpeed | None = None
+    slide_distance_m: SignedDistance | None = None
     robot_stopped_s: Time | None = None
     lateral_jitter_m: Distance | None = None
     returned_to_middle: StrictBool | None = None
     reached_goal: StrictBool | None = None
     time_to_goal_s: Time | None = None
-    person_min_speed_mps: _number(0.0, MAX_SPEED_MPS) | None = None  # type: ignore[valid-type]
+    person_min_speed_mps: GroundSpeed | None = None
     person_waited_s: Time | None = None
-    person_max_shoulder_turn_deg: _number(0.0, 360.0) | None = None  # type: ignore[valid-type]
+    person_max_shoulder_turn_deg: Degrees | None = None
     person_got_past: StrictBool | None = None
     tracking_lost_s: Time | None = None
     localisation_jumps: Annotated[StrictInt, Field(ge=0)] | None = None
