@@ -180,7 +180,7 @@ class RobotLink:
             "task_id": None if self.active is None else self.active.task_id,
             "session_id": None if self.active is None else self.active.session_id,
             "error": self.connect_error if not connected else None,
-            "instance_id": self.instance_id,
+            "instance_id": self.client.instance_id,
             "instance_changed": self.instance_changed,
             "problems": self.problems[-5:],
         }
@@ -428,7 +428,7 @@ class RobotLink:
 
     async def _on_restored(self, event: ConnectionRestored) -> None:
         previous = self.instance_id
-        self.instance_id = event.instance_id or self.instance_id
+        self.instance_id = event.instance_id or self.client.instance_id
         if event.controller_restarted and event.previous_instance_id:
             self.instance_changed = {
                 "from": event.previous_instance_id,
@@ -538,11 +538,11 @@ def normalise_task_done(
             return event
         return f"its crossing metrics could not be computed from the telemetry: {exc}"
     duration_s = float(samples[-1]["t_s"]) - float(samples[0]["t_s"])
-    if not (computed.person_got_past or computed.reached_goal):
+    if not (computed.person_got_past or _at_far_end(samples[-1], context)):
         return (
             f"it came after {duration_s:.1f} s and {len(samples)} samples, before the crossing "
             "was over (the telemetry shows neither the person getting past the robot nor the "
-            "robot reaching the end of the aisle)"
+            "robot at the far end of the aisle)"
         )
     if complete:
         return event
@@ -555,6 +555,14 @@ def normalise_task_done(
         "missing_from_robot": missing if robot_metrics is not None else None,
     }
     return replace(event, metrics=app_metrics, robot_metrics=robot_metrics, metrics_source="app")
+
+
+def _at_far_end(sample: dict[str, Any], context: TaskContext, *, margin_m: float = 0.5) -> bool:
+    """The robot stands within ``margin_m`` of the end of the aisle (or past it)."""
+    lane = context.world.aisle(context.aisle)
+    pose = sample.get("robot_pose") or {}
+    along_m, _ = lane.to_frame(float(pose.get("x_m", 0.0)), float(pose.get("y_m", 0.0)))
+    return bool(along_m >= lane.length_m - margin_m)
 
 
 def protocol_problem_summary(problems: list[str]) -> str:
@@ -582,7 +590,7 @@ def audit_link_problem(link: RobotLink, *, action: str, reason: str, task_id: in
                 target_type="task" if task_id is not None else "robot",
                 target_id=task_id,
                 study_id=study.id if study else None,
-                details={"reason": reason[:500], "instance_id": link.instance_id},
+                details={"reason": reason[:500], "instance_id": link.client.instance_id},
             )
             db.commit()
     except Exception:  # no database yet: the log line above is all there is

@@ -21,7 +21,7 @@ import contextlib
 import logging
 import time
 import uuid
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -111,6 +111,10 @@ class InProcessRobot(RobotClient):
         self._next_id = 0
         self._closed = False
         self._edge = EventEdge()
+
+    @property
+    def instance_id(self) -> str | None:
+        return None if self._controller is None else self._controller.instance_id
 
     @property
     def controller(self) -> SimulatedController | None:
@@ -277,6 +281,7 @@ class RemoteRobot(RobotClient):
         self._token = token or None
         self._events: asyncio.Queue[Any] = asyncio.Queue()
         self._pending: dict[int, asyncio.Future[m.Ack]] = {}
+        self._on_reply: dict[int, Callable[[m.Ack], None]] = {}
         self._next_id = 0
         self._link: _Link | None = None
         self._connected = False
@@ -380,13 +385,24 @@ class RemoteRobot(RobotClient):
         return (await self._request(link, message_type, **fields)).body()
 
     async def _request(
-        self, link: _Link, message_type: str, *, timeout_s: float | None = None, **fields: Any
+        self,
+        link: _Link,
+        message_type: str,
+        *,
+        timeout_s: float | None = None,
+        on_reply: Callable[[m.Ack], None] | None = None,
+        **fields: Any,
     ) -> m.Ack:
+        """Send one command and wait for its ack. ``on_reply`` runs in the reader the moment
+        the ack arrives, before any message behind it is read (the resume ack must take
+        effect before the replayed events)."""
         self._next_id += 1
         message_id = self._next_id
         text = m.encode(m.command_message(message_type, message_id, **fields))
         future: asyncio.Future[m.Ack] = asyncio.get_running_loop().create_future()
         self._pending[message_id] = future
+        if on_reply is not None:
+            self._on_reply[message_id] = on_reply
         timeout_s = self.timing.ack_timeout_s if timeout_s is None else timeout_s
         try:
             try:
@@ -405,6 +421,7 @@ class RemoteRobot(RobotClient):
                 ) from exc
         finally:
             self._pending.pop(message_id, None)
+            self._on_reply.pop(message_id, None)
         if not reply.ok:
             raise CommandRefusedError(f"the robot controller refused {message_type}: {reply.error}")
         return reply
@@ -518,24 +535,30 @@ class RemoteRobot(RobotClient):
 
     async def _resume(self, link: _Link, after_seq: int) -> None:
         """Ask for the events after ``after_seq``; report those the controller cannot replay."""
+
+        def on_reply(reply: m.Ack) -> None:
+            self._resume_pending = False
+            if not reply.ok:
+                return
+            try:
+                checked = m.check_ack("resume", reply)
+            except m.MessageError as exc:
+                self._events.put_nowait(MessageRefused(reason=str(exc), message_kind="ack"))
+                return
+            assert isinstance(checked, m.ResumeAck)
+            if checked.missed > 0:
+                self._events.put_nowait(
+                    EventsMissed(
+                        after_seq=after_seq, count=checked.missed, task_ref=self._task_in_progress
+                    )
+                )
+                self._last_seq = max(self._last_seq, after_seq + checked.missed)
+
         self._resume_pending = True
         try:
-            reply = await self._request(link, "resume", after_seq=after_seq)
+            await self._request(link, "resume", after_seq=after_seq, on_reply=on_reply)
         finally:
             self._resume_pending = False
-        try:
-            checked = m.check_ack("resume", reply)
-        except m.MessageError as exc:
-            self._events.put_nowait(MessageRefused(reason=str(exc), message_kind="ack"))
-            return
-        assert isinstance(checked, m.ResumeAck)
-        if checked.missed > 0:
-            self._events.put_nowait(
-                EventsMissed(
-                    after_seq=after_seq, count=checked.missed, task_ref=self._task_in_progress
-                )
-            )
-            self._last_seq = max(self._last_seq, after_seq + checked.missed)
 
     async def _resume_gap(self, link: _Link, after_seq: int) -> None:
         try:
@@ -564,6 +587,11 @@ class RemoteRobot(RobotClient):
                     message = m.parse_server_message(raw)
                 except m.MessageError as exc:
                     logger.warning("refused a message from the robot controller: %s", exc)
+                    envelope = m.event_envelope(raw)
+                    if envelope is not None:
+                        # An event after all: it keeps its place in the seq sequence.
+                        self._on_event(link, None, refused=(*envelope, str(exc)))
+                        continue
                     self._events.put_nowait(
                         MessageRefused(
                             reason=f"the controller sent a bad message: {exc}",
@@ -572,6 +600,9 @@ class RemoteRobot(RobotClient):
                     )
                     continue
                 if isinstance(message, m.Ack):
+                    hook = self._on_reply.pop(message.id, None) if isinstance(message.id, int) else None
+                    if hook is not None:
+                        hook(message)
                     future = self._pending.get(message.id) if isinstance(message.id, int) else None
                     if future is not None and not future.done():
                         future.set_result(message)
@@ -585,19 +616,32 @@ class RemoteRobot(RobotClient):
         except Exception as exc:
             link.fail(f"connection failed ({exc})")
 
-    def _on_event(self, link: _Link, event: m.WireEvent) -> None:
-        if event.seq <= self._last_seq:
+    def _on_event(
+        self,
+        link: _Link,
+        event: m.WireEvent | None,
+        *,
+        refused: tuple[str, int, str | None, str] | None = None,
+    ) -> None:
+        """One event in ``seq`` order: duplicates dropped, gaps resumed, payload checked.
+
+        ``refused`` (kind, seq, task_ref, reason) stands for an event whose text was refused
+        (not JSON: NaN, say); it counts in the sequence and is reported, never delivered.
+        """
+        seq = event.seq if event is not None else refused[1] if refused else 0
+        if seq <= self._last_seq:
             return  # already delivered before a reconnection
-        if event.seq > self._last_seq + 1:
+        if seq > self._last_seq + 1:
             if self._resume_pending:
                 return  # the replay that was asked for brings it again, in order
             if self._gap_resumed_for != self._last_seq:
                 # A gap: ask for what is missing once; the replay brings this one again.
                 self._gap_resumed_for = self._last_seq
+                self._resume_pending = True  # from now: the events after the gap come again
                 logger.warning(
                     "events %d..%d from the robot controller are missing; asking to resume",
                     self._last_seq + 1,
-                    event.seq - 1,
+                    seq - 1,
                 )
                 link.tasks.append(
                     asyncio.get_running_loop().create_task(self._resume_gap(link, self._last_seq))
@@ -607,12 +651,23 @@ class RemoteRobot(RobotClient):
             self._events.put_nowait(
                 EventsMissed(
                     after_seq=self._last_seq,
-                    count=event.seq - self._last_seq - 1,
+                    count=seq - self._last_seq - 1,
                     task_ref=self._task_in_progress,
                 )
             )
-        self._last_seq = event.seq
-        typed = self._edge.admit(event.kind, event.payload, event.seq)
+        self._last_seq = seq
+        typed: RobotEvent
+        if event is None:
+            assert refused is not None
+            kind, _, ref, reason = refused
+            typed = MessageRefused(
+                reason=f"{kind} #{seq}: {reason}",
+                message_kind=kind,
+                seq=seq,
+                task_ref=ref or self._task_in_progress,
+            )
+        else:
+            typed = self._edge.admit(event.kind, event.payload, event.seq)
         if isinstance(typed, MessageRefused):
             logger.warning("refused a robot event: %s", typed.reason)
         elif typed.kind == "task_started":

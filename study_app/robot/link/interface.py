@@ -235,6 +235,11 @@ class RobotClient(abc.ABC):
     def connected(self) -> bool:
         """True while commands can be sent."""
 
+    @property
+    def instance_id(self) -> str | None:
+        """The identity of the controller process connected (None: unknown)."""
+        return None
+
     @abc.abstractmethod
     async def connect(self) -> None:
         """Open the link (and keep reconnecting in the background after a drop)."""

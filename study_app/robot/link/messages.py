@@ -643,6 +643,23 @@ def parse_server_message(text: str | bytes) -> Ack | WireEvent:
         raise MessageError(_describe(exc, what=str(kind), tagged=False)) from exc
 
 
+def event_envelope(text: str | bytes) -> tuple[str, int, str | None] | None:
+    """``(kind, seq, task_ref)`` of an event that `parse_server_message` refused (NaN in its
+    payload, say), read leniently so the event still counts in the ``seq`` sequence; None
+    when even that cannot be read."""
+    try:
+        data = json.loads(text)
+    except (ValueError, TypeError):
+        return None
+    if not isinstance(data, dict) or data.get("type") != "event":
+        return None
+    kind, seq, payload = data.get("kind"), data.get("seq"), data.get("payload")
+    if not isinstance(kind, str) or isinstance(seq, bool) or not isinstance(seq, int) or seq < 1:
+        return None
+    ref = payload.get("task_ref") if isinstance(payload, dict) else None
+    return kind[:50], seq, ref if isinstance(ref, str) and len(ref) <= 200 else None
+
+
 def parse_payload(kind: str, payload: dict[str, Any]) -> Any:
     """Validate an event's payload against the model of its kind.
 
