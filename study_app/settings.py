@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -27,9 +28,19 @@ class Settings(BaseSettings):
     protocol_path: Path = Field(
         DEFAULT_PROTOCOL_PATH, description="protocol loaded when the database has no study yet"
     )
-    secret_key: str = Field(
-        "dev-only-change-me",
-        description="signs the experimenters' session cookies; set it in production",
+    secret_key: str | None = Field(
+        None,
+        description=(
+            "signs the experimenters' session cookies; unset = a random key generated on the "
+            "first start and kept in secret_key_file (mode 0600); known defaults are refused"
+        ),
+    )
+    secret_key_file: Path | None = Field(
+        None,
+        description=(
+            "where the generated key is kept; default beside a SQLite database, else "
+            "$XDG_STATE_HOME/study-app/"
+        ),
     )
     robot_url: str | None = Field(
         None,
@@ -49,11 +60,43 @@ class Settings(BaseSettings):
             "per-login switch can then not turn it off"
         ),
     )
+    robot_speed: Literal["realtime", "fast"] = Field(
+        "realtime",
+        description=(
+            "the in-process simulated robot: 'realtime' (10 Hz wall clock, for the live view) "
+            "or 'fast' (as fast as the CPU allows, for demos and load tests)"
+        ),
+    )
+    workers: int = Field(
+        1,
+        ge=1,
+        le=32,
+        description=(
+            "uvicorn worker processes of 'study-app serve'; more than one needs PostgreSQL "
+            "and a remote robot (STUDY_APP_ROBOT_URL), see docs/architecture.md"
+        ),
+    )
+    db_pool_size: int = Field(
+        20,
+        ge=1,
+        le=200,
+        description="database connections each worker keeps open (PostgreSQL; SQLite too)",
+    )
     host: str = "127.0.0.1"
     port: int = 8000
     public_base_url: str | None = Field(
         None,
         description="base URL participants' tablets reach (for questionnaire links and QR codes)",
+    )
+    allowed_hosts: list[str] = Field(
+        default_factory=list,
+        description=(
+            "extra Host names the app answers to, besides the public base URL's host and "
+            'loopback (JSON list, e.g. ["lab-pc.local"])'
+        ),
+    )
+    max_body_bytes: int = Field(
+        1_000_000, description="largest request body accepted (413 beyond)", gt=0
     )
 
 

@@ -183,7 +183,9 @@ class IndependentRobot:
         elif self.client is not None and self.client.client_id != first.get("client_id"):
             problem = "another client is connected"
         if problem:
-            await ws.send(json.dumps({"type": "ack", "id": reply_id, "ok": False, "error": problem}))
+            await ws.send(
+                json.dumps({"type": "ack", "id": reply_id, "ok": False, "error": problem})
+            )
             await ws.close()
             return
         if self.client is not None:
@@ -221,7 +223,9 @@ class IndependentRobot:
         while True:
             await client.ws.send(await client.queue.get())
 
-    async def _reply(self, client: _Client, message_id: Any, ok: bool = True, **fields: Any) -> None:
+    async def _reply(
+        self, client: _Client, message_id: Any, ok: bool = True, **fields: Any
+    ) -> None:
         error = fields.pop("error", None)
         await client.ws.send(
             json.dumps({"type": "ack", "id": message_id, "ok": ok, "error": error, **fields})
@@ -338,7 +342,9 @@ class IndependentRobot:
         condition = dict(self.condition or {})
         first_task = self.tasks_run == 0
         self.tasks_run += 1
-        self.emit("task_started", {"task_ref": task_ref, "aisle": aisle_name, "condition": condition})
+        self.emit(
+            "task_started", {"task_ref": task_ref, "aisle": aisle_name, "condition": condition}
+        )
         aisle = self.aisles[aisle_name]
         x0 = float(aisle["top"][0])
         end_y = float(aisle["bottom"][1]) - 0.4  # the bottom_of_*_aisle place
@@ -389,7 +395,12 @@ class IndependentRobot:
             omega = 0.0
             if condition.get("rotation"):
                 # Just in time: 60 deg reached about half a second before the crossing.
-                if rotation == "none" and phase in ("step", "slide", "wait") and t_cross is not None and t_cross < 1.6:
+                if (
+                    rotation == "none"
+                    and phase in ("step", "slide", "wait")
+                    and t_cross is not None
+                    and t_cross < 1.6
+                ):
                     rotation = "rotating"
                 if rotation == "rotating":
                     omega = turned_side * 1.2

@@ -16,7 +16,7 @@ from sqlmodel import Session, col, select
 
 from study_app.models import AuditEvent, CrossingMetrics, RobotCommand, TelemetrySample
 from study_app.settings import Settings
-from tests.dashboard.conftest import app_db, enrol, login, run_tasks, users, wait  # noqa: F401
+from tests.dashboard.conftest import enrol, login, run_tasks, wait
 from tests.robot_link.independent_robot import IndependentRobot, Misbehaviour
 
 pytestmark = pytest.mark.slow
@@ -56,7 +56,14 @@ def _audit(db: Session, action: str) -> list[AuditEvent]:
     return list(db.exec(select(AuditEvent).where(AuditEvent.action == action)).all())
 
 
+def _connected(client: Any) -> None:
+    """Wait until the app's link is up (on a loaded machine the first connect may be retried)."""
+    status = lambda: client.get("/api/live/status").json()["state"]  # noqa: E731
+    _until(lambda: status() == "connected", timeout_s=15, what="connecting to the robot")
+
+
 def _start_first_task(client: Any, headers: dict[str, str]) -> int:
+    _connected(client)
     session_id = int(enrol(client, headers, "P01")["sessions"][0]["id"])
     started = client.post(f"/api/sessions/{session_id}/start", headers=headers)
     assert started.status_code == 200, started.text
@@ -73,6 +80,7 @@ def test_a_whole_session_with_every_task_checked(
     conditions = set()
     with _app(app_settings, robot.url) as client:
         headers = login(client, "alice")
+        _connected(client)
         # The first sessions of four participants cover the four conditions (Latin square).
         for number in range(1, 5):
             session = enrol(client, headers, f"P0{number}")["sessions"][0]
@@ -147,6 +155,7 @@ def test_a_configure_ack_with_another_condition_is_refused(
     robot = robots(Misbehaviour(wrong_condition_ack=True))
     with _app(app_settings, robot.url) as client:
         headers = login(client, "alice")
+        _connected(client)
         session_id = enrol(client, headers, "P01")["sessions"][0]["id"]
         started = client.post(f"/api/sessions/{session_id}/start", headers=headers)
         assert started.status_code == 502, started.text
@@ -233,7 +242,11 @@ def test_partial_metrics_are_replaced_by_the_apps_and_kept_beside(
     row = app_db.exec(select(CrossingMetrics)).one()
     provenance = row.metrics["provenance"]
     assert provenance["computed_by"] == "app"
-    assert provenance["robot_metrics"] == {"collision": False, "reached_goal": True, "crossing_s": 1.0}
+    assert provenance["robot_metrics"] == {
+        "collision": False,
+        "reached_goal": True,
+        "crossing_s": 1.0,
+    }
     assert len(provenance["missing_from_robot"]) == 25
     assert row.metrics["crossing_s"] != 1.0  # the app's own measure is what is stored
 
@@ -265,9 +278,7 @@ def test_a_swapped_robot_is_noticed_and_shown(
         assert status()["instance_id"] == first.instance_id
         first.stop()
         second = robots(port=first.port)
-        _until(
-            lambda: status()["instance_id"] == second.instance_id, timeout_s=10, what="the swap"
-        )
+        _until(lambda: status()["instance_id"] == second.instance_id, timeout_s=10, what="the swap")
         changed = status()["instance_changed"]
         assert changed["from"] == first.instance_id and changed["to"] == second.instance_id
     assert _audit(app_db, "robot.instance_changed")

@@ -445,7 +445,9 @@ class RemoteRobot(RobotClient):
         try:
             checked = m.check_ack("hello", reply)
         except m.MessageError as exc:
-            raise RobotError(f"the robot controller's hello reply breaks the protocol: {exc}")
+            raise RobotError(
+                f"the robot controller's hello reply breaks the protocol: {exc}"
+            ) from None
         assert isinstance(checked, m.HelloAck)
         self.hello = reply.body()
         return checked
@@ -600,7 +602,11 @@ class RemoteRobot(RobotClient):
                     )
                     continue
                 if isinstance(message, m.Ack):
-                    hook = self._on_reply.pop(message.id, None) if isinstance(message.id, int) else None
+                    hook = (
+                        self._on_reply.pop(message.id, None)
+                        if isinstance(message.id, int)
+                        else None
+                    )
                     if hook is not None:
                         hook(message)
                     future = self._pending.get(message.id) if isinstance(message.id, int) else None
@@ -672,9 +678,11 @@ class RemoteRobot(RobotClient):
             logger.warning("refused a robot event: %s", typed.reason)
         elif typed.kind == "task_started":
             self._task_in_progress = typed.payload.get("task_ref")
-        elif typed.kind in ("task_done", "stopped"):
-            self._task_in_progress = None
-        elif isinstance(typed, Fault) and typed.task_ref in (None, self._task_in_progress):
+        elif (
+            typed.kind in ("task_done", "stopped")
+            or isinstance(typed, Fault)
+            and typed.task_ref in (None, self._task_in_progress)
+        ):
             self._task_in_progress = None
         self._events.put_nowait(typed)
 

@@ -65,7 +65,7 @@ class CheckOptions:
     robot_radius_m: float = 0.27
 
 
-class CheckFailed(Exception):
+class CheckFailedError(Exception):
     """A rule broken: the message says what was seen, ``fix`` what to change."""
 
     def __init__(self, detail: str, fix: str) -> None:
@@ -132,7 +132,7 @@ class _Wire:
         try:
             return await asyncio.wait_for(future, self.ack_timeout_s)
         except TimeoutError:
-            raise CheckFailed(
+            raise CheckFailedError(
                 f"no reply to {message_type} within {self.ack_timeout_s:g} s",
                 f"answer every command with one ack carrying its id ({DOC}, Timing rule 3)",
             ) from None
@@ -184,7 +184,9 @@ async def _open(url: str, ack_timeout_s: float) -> _Wire:
     from websockets.asyncio.client import connect
 
     ws = await asyncio.wait_for(
-        connect(url, open_timeout=5.0, ping_interval=None, max_size=m.MAX_MESSAGE_BYTES, proxy=None),
+        connect(
+            url, open_timeout=5.0, ping_interval=None, max_size=m.MAX_MESSAGE_BYTES, proxy=None
+        ),
         6.0,
     )
     return _Wire(ws, ack_timeout_s=ack_timeout_s)
@@ -251,7 +253,7 @@ class _Session:
             sent = time.monotonic()
             try:
                 reply = await wire.request("heartbeat")
-            except CheckFailed as exc:
+            except CheckFailedError as exc:
                 self.heartbeat_failures.append(str(exc))
                 continue
             except Exception:
@@ -268,7 +270,7 @@ class _Session:
 
 def _ok_or_fail(reply: m.Ack, command: str, fix: str) -> m.Ack:
     if not reply.ok:
-        raise CheckFailed(f"{command} refused: {reply.error}", fix)
+        raise CheckFailedError(f"{command} refused: {reply.error}", fix)
     return reply
 
 
@@ -276,7 +278,7 @@ def _checked(command: str, reply: m.Ack) -> Any:
     try:
         return m.check_ack(command, reply)
     except m.MessageError as exc:
-        raise CheckFailed(
+        raise CheckFailedError(
             str(exc), f"the {command} reply must carry the fields of ack.{command}.schema.json"
         ) from None
 
@@ -286,7 +288,7 @@ async def _check_connect(s: _Session) -> str:
     try:
         s.wire = await _open(s.options.url, s.options.ack_timeout_s)
     except Exception as exc:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"cannot open a WebSocket to {s.options.url}: {exc}",
             "start the robot's server and check the address, port and firewall (a robot "
             "without a token only serves its own machine: give it --token for others)",
@@ -303,7 +305,7 @@ async def _check_hello(s: _Session) -> str:
     s.instance_id = hello.instance_id
     missing = [p for p in (s.options.task_place, s.options.other_place) if p not in hello.places]
     if missing or s.options.task_aisle not in hello.aisles:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"hello lists places {hello.places} and aisles {hello.aisles}; the study needs "
             f"{s.options.task_place}, {s.options.other_place} and aisle {s.options.task_aisle}",
             "name the map's places as the study protocol does (the map's place names)",
@@ -332,7 +334,7 @@ async def _check_configure(s: _Session) -> str:
     )
     ack = _checked("configure", reply)
     if ack.condition.model_dump() != condition:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"the ack says {ack.condition.model_dump()} for {condition}",
             "echo in the configure ack the condition you applied; the app refuses a mismatch",
         )
@@ -341,11 +343,11 @@ async def _check_configure(s: _Session) -> str:
             lambda e: e.kind == "condition_set", timeout_s=5.0, start=start
         )
     except TimeoutError:
-        raise CheckFailed(
+        raise CheckFailedError(
             "no condition_set event within 5 s", "send condition_set after each configure"
         ) from None
     if event.payload.get("condition") != condition:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"condition_set says {event.payload.get('condition')}",
             "condition_set must carry the condition applied",
         )
@@ -363,22 +365,24 @@ async def _go_to(s: _Session, place: str) -> float:
     )
     ack = _checked("go_to", reply)
     if ack.place != place:
-        raise CheckFailed(f"the go_to ack names {ack.place!r}", "echo the place in the go_to ack")
+        raise CheckFailedError(
+            f"the go_to ack names {ack.place!r}", "echo the place in the go_to ack"
+        )
     try:
         await s.wire.wait_event(
-            lambda e: e.kind in ("arrived", "fault"), timeout_s=s.options.go_to_timeout_s, start=start
+            lambda e: e.kind in ("arrived", "fault"),
+            timeout_s=s.options.go_to_timeout_s,
+            start=start,
         )
     except TimeoutError:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"no arrived event for {place} within {s.options.go_to_timeout_s:.0f} s",
             "send arrived (place, pose) when a go_to is done",
         ) from None
     last = s.wire.events[-1] if s.wire.events else None
-    arrived = next(
-        (e for e in s.wire.events[start:] if e.kind in ("arrived", "fault")), last
-    )
+    arrived = next((e for e in s.wire.events[start:] if e.kind in ("arrived", "fault")), last)
     if arrived is None or arrived.kind != "arrived" or arrived.payload.get("place") != place:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"instead of arrived at {place}: {arrived.kind if arrived else 'nothing'} "
             f"{arrived.payload if arrived else ''}",
             "drive to the place and send arrived with its name",
@@ -415,17 +419,19 @@ async def _check_task(s: _Session, record: _TaskRecord) -> str:
     )
     ack = _checked("start_task", reply)
     if ack.task_ref != s.task_ref:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"the ack names task_ref {ack.task_ref!r}", "echo the task_ref exactly as sent"
         )
     try:
         done = await s.wire.wait_event(
-            lambda e: e.kind in ("task_done", "fault") and e.payload.get("task_ref") in (s.task_ref, None),
+            lambda e: (
+                e.kind in ("task_done", "fault") and e.payload.get("task_ref") in (s.task_ref, None)
+            ),
             timeout_s=s.options.task_timeout_s,
             start=start,
         )
     except TimeoutError:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"no task_done within {s.options.task_timeout_s:.0f} s",
             "send task_done (task_ref, samples, duration_s, metrics or null) when the task ends",
         ) from None
@@ -434,15 +440,17 @@ async def _check_task(s: _Session, record: _TaskRecord) -> str:
     if not any(
         e.kind == "task_started" and e.payload.get("task_ref") == s.task_ref for e in events
     ):
-        raise CheckFailed("no task_started event", "send task_started after the start_task ack")
+        raise CheckFailedError(
+            "no task_started event", "send task_started after the start_task ack"
+        )
     started = next(e for e in events if e.kind == "task_started")
     if started.payload.get("condition") != s.options.condition.to_dict():
-        raise CheckFailed(
+        raise CheckFailedError(
             f"task_started says condition {started.payload.get('condition')}",
             "run the task with the condition set by configure and report it in task_started",
         )
     if done.kind == "fault":
-        raise CheckFailed(
+        raise CheckFailedError(
             f"the robot reported a fault: {done.payload.get('message')}",
             "the task must run to its end",
         )
@@ -458,7 +466,7 @@ async def _check_task(s: _Session, record: _TaskRecord) -> str:
             record.samples.append(typed.sample)
     count = done.payload.get("samples")
     if count != len(record.samples) + len(record.refused):
-        raise CheckFailed(
+        raise CheckFailedError(
             f"task_done says {count} samples; {len(record.samples) + len(record.refused)} "
             "telemetry events of the task arrived",
             "count in task_done.samples the telemetry events you sent with this task_ref",
@@ -471,9 +479,9 @@ async def _check_task(s: _Session, record: _TaskRecord) -> str:
 
 def _check_telemetry(s: _Session, record: _TaskRecord) -> str:
     if record.done is None:
-        raise CheckFailed("no task ran", "make the task check pass first")
+        raise CheckFailedError("no task ran", "make the task check pass first")
     if record.refused:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"{len(record.refused)} telemetry samples would be refused by the app; the first: "
             f"{record.refused[0]}",
             "send samples as in event.telemetry.schema.json: finite numbers in range, known "
@@ -481,13 +489,13 @@ def _check_telemetry(s: _Session, record: _TaskRecord) -> str:
         )
     times = [float(sample["t_s"]) for sample in record.samples]
     if len(times) < 10:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"only {len(times)} telemetry samples in the task",
             "send telemetry at 10 Hz for the whole task",
         )
     median_dt = statistics.median(b - a for a, b in zip(times, times[1:], strict=False))
     if not 0.05 <= median_dt <= 0.2:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"samples are {median_dt:.3f} s apart in t_s (median)",
             "send one sample every 0.1 s of robot time (10 Hz)",
         )
@@ -501,11 +509,11 @@ def _check_metrics(s: _Session, record: _TaskRecord) -> str:
     from study_app.robot.types import TelemetrySample
 
     if record.done is None:
-        raise CheckFailed("no task ran", "make the task check pass first")
+        raise CheckFailedError("no task ran", "make the task check pass first")
     edge = EventEdge()
     done = edge.admit("task_done", record.done.payload, record.done.seq)
     if isinstance(done, MessageRefused):
-        raise CheckFailed(done.reason, "send task_done as in event.task_done.schema.json")
+        raise CheckFailedError(done.reason, "send task_done as in event.task_done.schema.json")
     assert isinstance(done, TaskDone)
     sent = "no metrics (the app computes them)"
     if done.metrics is not None:
@@ -522,14 +530,14 @@ def _check_metrics(s: _Session, record: _TaskRecord) -> str:
         robot_radius_m=s.options.robot_radius_m,
     )
     if not (metrics.person_got_past or metrics.reached_goal):
-        raise CheckFailed(
+        raise CheckFailedError(
             f"{sent}; the telemetry shows no crossing: the app would refuse this task_done",
             "fill person_truth (where the person is) in every sample and end the task with "
             "the robot at its goal (phase idle) after the person got past",
         )
     check = check_condition(condition=s.options.condition, metrics=metrics, samples=samples)
     if not check.shown:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"{sent}; the app's check says: {'; '.join(check.reasons)}",
             "show the condition's behaviour (docs: What the app checks) and report it in "
             "phase, rotation_state, robot_pose and person_truth",
@@ -558,7 +566,7 @@ async def _check_drop_and_resume(s: _Session) -> str:
     s.wire = wire
     hello = _checked("hello", await wire.request("hello", **s.hello_fields()))
     if hello.instance_id != s.instance_id:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"the instance_id changed from {s.instance_id} to {hello.instance_id}",
             "keep instance_id for the life of the controller process",
         )
@@ -570,16 +578,15 @@ async def _check_drop_and_resume(s: _Session) -> str:
     deadline = time.monotonic() + s.options.go_to_timeout_s
     while not any(e.kind in ("arrived", "fault") for e in s.seen[mark:]):
         if time.monotonic() > deadline or wire.closed.is_set():
-            raise CheckFailed(
+            raise CheckFailedError(
                 f"no arrived at {s.options.other_place} after the reconnection",
-                "keep driving when the client drops; buffer the events and replay them on "
-                "resume",
+                "keep driving when the client drops; buffer the events and replay them on resume",
             )
         await asyncio.sleep(0.1)
         s.collect()
     seqs = [e.seq for e in wire.events]
     if seqs and seqs[0] != last_seq + 1:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"after resume {last_seq} the first event was #{seqs[0] if seqs else None}",
             "on resume send every buffered event with seq > after_seq, in order",
         )
@@ -589,17 +596,15 @@ async def _check_drop_and_resume(s: _Session) -> str:
 async def _check_stop(s: _Session) -> str:
     assert s.wire is not None
     start = len(s.wire.events)
-    _ok_or_fail(
-        await s.wire.request("go_to", place=s.options.task_place), "go_to", "accept go_to"
-    )
+    _ok_or_fail(await s.wire.request("go_to", place=s.options.task_place), "go_to", "accept go_to")
     ack = _checked("stop", _ok_or_fail(await s.wire.request("stop"), "stop", "always accept stop"))
     try:
         await s.wire.wait_event(lambda e: e.kind == "stopped", timeout_s=5.0, start=start)
     except TimeoutError:
-        raise CheckFailed("no stopped event after stop", "send stopped after a stop") from None
+        raise CheckFailedError("no stopped event after stop", "send stopped after a stop") from None
     state = _checked("heartbeat", await s.wire.request("heartbeat")).state
     if state.activity != "idle" or state.busy:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"after stop the state is {state.activity} (busy {state.busy})",
             "stop the robot where it is and be idle",
         )
@@ -621,17 +626,17 @@ async def _check_bad_messages(s: _Session) -> str:
         try:
             reply = await wire.reply_to_raw(text, message_id)
         except TimeoutError:
-            raise CheckFailed(
+            raise CheckFailedError(
                 f"{name}: no reply with id {message_id!r}",
                 "answer a bad message with ok false and an error (id null if unreadable)",
             ) from None
         if reply.ok or not reply.error:
-            raise CheckFailed(
+            raise CheckFailedError(
                 f"{name}: answered ok", "refuse it with ok false and an error naming the problem"
             )
     alive = await wire.request("heartbeat")
     if not alive.ok:
-        raise CheckFailed("the connection did not survive", "keep the connection open")
+        raise CheckFailedError("the connection did not survive", "keep the connection open")
     return f"{len(cases)} bad messages refused with a reason; connection still open"
 
 
@@ -640,11 +645,11 @@ async def _expect_refused_hello(s: _Session, first: dict[str, Any], what: str) -
     try:
         reply = await wire.reply_to_raw(m.encode(first), first.get("id"))
         if reply.ok:
-            raise CheckFailed(f"{what}: accepted", f"refuse {what} with ok false ({DOC})")
+            raise CheckFailedError(f"{what}: accepted", f"refuse {what} with ok false ({DOC})")
         try:
             await asyncio.wait_for(wire.closed.wait(), 3.0)
         except TimeoutError:
-            raise CheckFailed(
+            raise CheckFailedError(
                 f"{what}: refused but the connection stayed open",
                 "close the connection after refusing the hello",
             ) from None
@@ -654,7 +659,9 @@ async def _expect_refused_hello(s: _Session, first: dict[str, Any], what: str) -
 
 async def _check_refused_hellos(s: _Session) -> str:
     checked = []
-    await _expect_refused_hello(s, {"type": "heartbeat", "id": 1}, "a first message other than hello")
+    await _expect_refused_hello(
+        s, {"type": "heartbeat", "id": 1}, "a first message other than hello"
+    )
     checked.append("not hello first")
     await _expect_refused_hello(
         s, {"type": "hello", "id": 1, **s.hello_fields(protocol_version=99)}, "protocol_version 99"
@@ -665,7 +672,8 @@ async def _check_refused_hellos(s: _Session) -> str:
     checked.append("second client")
     if s.options.token:
         await _expect_refused_hello(
-            s, {"type": "hello", "id": 1, **s.hello_fields(token="wrong-" + uuid.uuid4().hex)},
+            s,
+            {"type": "hello", "id": 1, **s.hello_fields(token="wrong-" + uuid.uuid4().hex)},
             "a wrong token",
         )
         no_token = s.hello_fields()
@@ -684,15 +692,15 @@ async def _check_heartbeats(s: _Session) -> str:
         s.heartbeat_latencies_s.append(time.monotonic() - sent)
         await asyncio.sleep(0.1)
     if s.heartbeat_failures:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"{len(s.heartbeat_failures)} heartbeats failed; the first: {s.heartbeat_failures[0]}",
             "answer heartbeat at once with the state (replies ahead of queued telemetry)",
         )
     if not s.heartbeat_latencies_s:
-        raise CheckFailed("no heartbeat was answered", "answer heartbeat")
+        raise CheckFailedError("no heartbeat was answered", "answer heartbeat")
     worst = max(s.heartbeat_latencies_s)
     if worst > 0.5:
-        raise CheckFailed(
+        raise CheckFailedError(
             f"the slowest heartbeat reply took {worst:.2f} s",
             "send replies ahead of queued events; the app declares a link dead after 1.5 s",
         )
@@ -706,11 +714,11 @@ def _check_seq(s: _Session) -> str:
     s.collect()
     seqs = [e.seq for e in s.seen]
     if not seqs:
-        raise CheckFailed("no events", "number events with seq")
+        raise CheckFailedError("no events", "number events with seq")
     problems = [(a, b) for a, b in zip(seqs, seqs[1:], strict=False) if b != a + 1]
     if problems:
         a, b = problems[0]
-        raise CheckFailed(
+        raise CheckFailedError(
             f"seq went from {a} to {b} ({len(problems)} breaks)",
             "count seq up by one per event over the controller's life",
         )
@@ -757,7 +765,7 @@ async def run_checks(
                         outcome = await outcome
                     result = CheckResult(name, True, str(outcome))
                     passed.add(name)
-                except CheckFailed as exc:
+                except CheckFailedError as exc:
                     result = CheckResult(name, False, str(exc), fix=exc.fix)
                 except Exception as exc:  # the robot broke the link: a failure, not a crash
                     result = CheckResult(

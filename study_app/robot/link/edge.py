@@ -51,7 +51,9 @@ def typed_event(kind: str, payload: Any) -> RobotEvent:
         metrics = payload.metrics
         return TaskDone(
             task_ref=payload.task_ref,
-            metrics=None if metrics is None else metrics.model_dump(mode="json", exclude_unset=True),
+            metrics=None
+            if metrics is None
+            else metrics.model_dump(mode="json", exclude_unset=True),
             samples=payload.samples,
             aisle=payload.aisle,
             condition=_condition(payload.condition),

@@ -110,9 +110,7 @@ Time = Annotated[float, Strict(), Field(ge=0.0, le=MAX_TIME_S, **_F)]
 SignedTime = Annotated[float, Strict(), Field(ge=-MAX_TIME_S, le=MAX_TIME_S, **_F)]
 Clearance = Annotated[float, Strict(), Field(ge=MIN_CLEARANCE_M, le=MAX_CLEARANCE_M, **_F)]
 Distance = Annotated[float, Strict(), Field(ge=0.0, le=MAX_COORDINATE_M, **_F)]
-SignedDistance = Annotated[
-    float, Strict(), Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M, **_F)
-]
+SignedDistance = Annotated[float, Strict(), Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M, **_F)]
 BodySize = Annotated[float, Strict(), Field(ge=0.0, le=MAX_BODY_SIZE_M, **_F)]
 Degrees = Annotated[float, Strict(), Field(ge=0.0, le=360.0, **_F)]
 SignedDegrees = Annotated[float, Strict(), Field(ge=-360.0, le=360.0, **_F)]
@@ -326,9 +324,7 @@ class TelemetrySampleBody(_Payload):
     goal: PoseBody | None = None
     t_cross_s: SignedTime | None = None
     step_side: Literal[STEP_SIDES] | None = None  # type: ignore[valid-type]
-    people: Annotated[list[TrackedPersonBody], Field(max_length=100)] = Field(
-        default_factory=list
-    )
+    people: Annotated[list[TrackedPersonBody], Field(max_length=100)] = Field(default_factory=list)
     person_truth: PersonTruthBody | None = None
     localisation: PoseBody | None = None
     clearance_person_m: Clearance | None = None
@@ -336,9 +332,7 @@ class TelemetrySampleBody(_Payload):
     tracking_lost: StrictBool = False
     localisation_jump: StrictBool = False
     safety_stop: StrictBool = False
-    faults_active: Annotated[list[ShortText], Field(max_length=50)] = Field(
-        default_factory=list
-    )
+    faults_active: Annotated[list[ShortText], Field(max_length=50)] = Field(default_factory=list)
 
 
 class CrossingMetricsBody(_Payload):
