@@ -292,6 +292,7 @@ class StepSlideRotatePlanner:
         self._primary_id: int | None = None
         self._yield_left_s = -math.inf
         self._robot_along_mps = 0.0
+        self._approach_memory: list[tuple[float, float]] = []
         self._decided_s: dict[int, float] = {}
         self._wait_since_s: float | None = None
         self._clear_since_s: float | None = None
@@ -756,13 +757,14 @@ class StepSlideRotatePlanner:
             and phase in AVOIDANCE_PHASES
             and phase != Phase.APPROACH
             and person is not None
-            and not standing
+            and person.speed_mps > 0.1  # someone walking, if slowly (squeezing past)
             and not passed
             and t_cross is not None
             and (
                 t_cross < planner.t_cross_threshold_s
-                or self._time_along_s(s_p - s_r, person, lane, self._robot_along_mps)
-                < self.turn_time_s + planner.rotation_lead_s
+                or self._paper_rule_too_late(
+                    s_p - s_r, abs(l_p - l_r), t_cross, person, lane, t_s
+                )
             )
         ):
             self.rotation_state = RotationState.ROTATING
@@ -850,12 +852,59 @@ class StepSlideRotatePlanner:
         gap = width / 2 + abs(l_p) - planner.standing_person_half_width_m
         return gap >= robot_w + planner.passing_clearance_m
 
+    def _paper_rule_too_late(
+        self,
+        gap_m: float,
+        lateral_m: float,
+        t_cross: float,
+        person: PersonEstimate,
+        lane: LaneFrame,
+        t_s: float,
+    ) -> bool:
+        """Start the turn now: waiting for ``t_cross < 1.8 s`` would end it after the crossing.
+
+        ``t_cross = d / v_r`` counts the whole distance, but the crossing comes when the
+        centres are level along the aisle, ``sqrt(d^2 - lateral^2)`` away; for a slow walker
+        (about 0.5 m/s with the robot standing) that is less than the turn takes. Only then
+        does the robot turn earlier, once the time along the aisle is down to the turn's.
+        """
+        planner = self.params.planner
+        turn = self.turn_time_s + planner.rotation_lead_s
+        t_along = self._time_along_s(gap_m, person, lane, self._robot_along_mps, t_s)
+        if not math.isfinite(t_along) or not math.isfinite(t_cross) or t_cross <= 0:
+            return False
+        # the prediction uses the low-passed approach speed (the tracker's is noisy; head-on
+        # it is also the relative speed), the trigger the recent top speed
+        closing = self._approach_memory[-1][1] + self._robot_along_mps
+        if closing <= 0.05:
+            return False
+        at_rule = planner.t_cross_threshold_s * closing
+        along_at_rule = math.sqrt(max(0.0, at_rule * at_rule - lateral_m * lateral_m))
+        return along_at_rule / closing < turn and t_along < turn
+
     def _time_along_s(
-        self, gap_m: float, person: PersonEstimate, lane: LaneFrame, robot_along_mps: float
+        self,
+        gap_m: float,
+        person: PersonEstimate,
+        lane: LaneFrame,
+        robot_along_mps: float,
+        t_s: float,
     ) -> float:
-        """Time to the crossing along the aisle (centres level), at the current speeds."""
+        """Time to the crossing along the aisle (centres level), for the turn's timing.
+
+        The person's approach speed (low-passed) is the fastest of the last 2 s: someone who slows down
+        to squeeze past speeds up again at the gap, and a late turn is worse than an early
+        one.
+        """
         tx, ty = math.cos(lane.heading_rad), math.sin(lane.heading_rad)
-        closing = -(person.vx_mps * tx + person.vy_mps * ty) + robot_along_mps
+        approach = -(person.vx_mps * tx + person.vy_mps * ty)
+        memory = self._approach_memory
+        if memory:  # low-passed (0.5 s): the tracker's velocity is noisy
+            approach = memory[-1][1] + (approach - memory[-1][1]) * 0.2
+        memory.append((t_s, approach))
+        while memory and memory[0][0] < t_s - 2.0:
+            memory.pop(0)
+        closing = max(a for _, a in memory) + robot_along_mps
         return gap_m / closing if closing > 0.05 else math.inf
 
     def _begin_step(self, lane: LaneFrame, side: str, person: PersonEstimate, t_s: float) -> None:
@@ -951,7 +1000,9 @@ class StepSlideRotatePlanner:
                 if t_s - self._phase_since_s >= planner.decision_dwell_s:
                     self._end_crossing(t_s)
         elif phase == Phase.WAIT_STANDING:
-            still = person is not None and person.speed_mps < planner.standing_speed_mps
+            # hysteresis on the tracked speed: walking again means clearly faster than the
+            # standing threshold (a tracked standing person's speed is noisy)
+            still = person is not None and person.speed_mps < 2.0 * planner.standing_speed_mps
             if not still and t_s - self._phase_since_s >= planner.decision_dwell_s:
                 self._wait_since_s = None
                 self.note = None
