@@ -153,7 +153,7 @@ class PlannerParams(_Params):
         0.15, ge=0, description="ours: 'faster than the robot' by at least this"
     )
     let_pass_speed_mps: float = Field(
-        0.15, ge=0, description="ours: speed while stepped aside for someone overtaking"
+        0.3, ge=0, description="ours: speed of the step aside for someone overtaking"
     )
     follow_gap_m: float = Field(
         1.0, gt=0, description="ours: gap (centres) kept to a slower person walking ahead"

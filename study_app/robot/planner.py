@@ -541,8 +541,16 @@ class StepSlideRotatePlanner:
                 goal_xy = lane.from_frame(s_r + planner.slide_lookahead_m, lane_l)
                 speed_limit = planner.slide_speed_mps
             elif phase == Phase.LET_PASS:
-                goal_xy = lane.from_frame(s_r + planner.step_lookahead_m, lane_l)
-                speed_limit = planner.let_pass_speed_mps
+                # step aside (a short diagonal) and stand there until they are by: creeping
+                # on could take the robot into the aisle's mouth, in their way
+                if self._hold is None:
+                    brake_m = speed * speed / (2.0 * self.params.body.max_linear_accel_mps2)
+                    self._hold = lane.from_frame(
+                        s_r + max(brake_m, planner.step_lookahead_m), lane_l
+                    )
+                goal_xy = self._hold
+                stop = True
+                speed_limit = max(planner.let_pass_speed_mps, planner.step_speed_mps)
             elif phase == Phase.WAIT_STANDING:
                 if self._hold is None:
                     brake_m = speed * speed / (2.0 * self.params.body.max_linear_accel_mps2)
@@ -999,6 +1007,8 @@ class StepSlideRotatePlanner:
             if over is None or over.s_m > s_r + 0.6:
                 if t_s - self._phase_since_s >= planner.decision_dwell_s:
                     self._end_crossing(t_s)
+            elif t_s - self._phase_since_s > planner.patience_s:
+                self._end_crossing(t_s)  # they are not passing after all: carry on
         elif phase == Phase.WAIT_STANDING:
             # hysteresis on the tracked speed: walking again means clearly faster than the
             # standing threshold (a tracked standing person's speed is noisy)

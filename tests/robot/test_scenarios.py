@@ -174,9 +174,9 @@ def test_blocked_with_a_reason_when_there_is_no_other_way(store) -> None:
     assert not m.reached_goal and m.blocked
     assert m.blocked_reason is not None and "blocked" in m.blocked_reason
     assert "blocked" in [s.phase for s in result.samples]
-    # it stays stopped
-    tail = [s for s in result.samples if s.phase == "blocked"]
-    assert max(s.robot_velocity.speed_mps for s in tail[10:]) < 0.05
+    # it gave up after waiting its patience and backing out, not at once
+    phases = [s.phase for s in result.samples]
+    assert phases.index("blocked") > phases.index("back_out") > phases.index("wait_standing")
 
 
 def test_slow_walker_no_slide_rotation_finishes_before_the_crossing() -> None:

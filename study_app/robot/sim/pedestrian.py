@@ -365,12 +365,32 @@ class Pedestrian:
         )
 
     # ------------------------------------------------------------------ decisions
-    def _gaps(self, l_r: float, radius: float) -> tuple[tuple[float, float], tuple[float, float]]:
-        """(width, centre) of the free gaps left and right of the robot, aisle frame."""
+    def _gaps(
+        self, l_r: float, radius: float, s_r: float | None = None
+    ) -> tuple[tuple[float, float], tuple[float, float]]:
+        """(width, centre) of the free gaps left and right of the robot, aisle frame.
+
+        In the aisle its walls bound them; a robot standing beyond the aisle's end (in the
+        corridor across it) is gone round through the free space there.
+        """
         half = self.aisle.width_m / 2
-        left_w = half - (l_r + radius)
-        right_w = (l_r - radius) + half
-        return (left_w, (l_r + radius + half) / 2), (right_w, (l_r - radius - half) / 2)
+        left_edge, right_edge = half, -half
+        if s_r is not None and not (0.0 <= s_r <= self.aisle.length_m):
+            left_edge = l_r + radius + self._free_run(s_r, l_r + radius, 1.0)
+            right_edge = l_r - radius - self._free_run(s_r, l_r - radius, -1.0)
+        left_w = left_edge - (l_r + radius)
+        right_w = (l_r - radius) - right_edge
+        return (left_w, (l_r + radius + left_edge) / 2), (right_w, (l_r - radius + right_edge) / 2)
+
+    def _free_run(self, s_m: float, lateral_m: float, sign: float) -> float:
+        """Free distance from (s, lateral) along the aisle's normal (5 cm steps, 2 m at most)."""
+        run = 0.0
+        while run < 2.0:
+            x, y = self.aisle.from_frame(s_m, lateral_m + sign * (run + 0.05))
+            if not self.world.is_free(x, y):
+                break
+            run += 0.05
+        return run
 
     def _decide(
         self, s_p: float, l_p: float, s_r: float, l_r: float, radius: float
@@ -401,7 +421,7 @@ class Pedestrian:
         if passed:
             self.behaviour = "walk"
             return self._preferred_lateral, self._speed, 0.0
-        (left_w, left_c), (right_w, right_c) = self._gaps(l_r, radius)
+        (left_w, left_c), (right_w, right_c) = self._gaps(l_r, radius, s_r)
         robot_stepped = abs(l_r) > 0.06
         target = self._preferred_lateral
         speed = self._speed
@@ -467,7 +487,8 @@ class Pedestrian:
         self._end_s = -self._start_beyond_m
         self._preferred_lateral = -self._preferred_lateral
         self._pass_side = 0
-        self.shoulder_turn_rad = 0.0
+        # the shoulders keep their turn (an ellipse turned by pi is the same body); they
+        # square up at the usual rate
         self._wall_cache = None
 
     def step(

@@ -128,6 +128,7 @@ class _Task:
     jump_window: tuple[float, float] | None = None
     jump_offset: tuple[float, float] = (0.0, 0.0)
     finished: bool = False
+    study_walker: bool = True  # the study's one scripted walker (not a scenario's people)
 
     @property
     def pedestrian(self) -> Pedestrian:
@@ -298,6 +299,7 @@ class StoreSimulation:
             start_index=len(self.samples),
             start_s=self.t_s,
             timeout_s=self.task_timeout_s if timeout_s is None else timeout_s,
+            study_walker=pedestrian is not None and not people,
         )
         f = task.faults
         if f.tracking_dropout_s > 0 and f.tracking_dropout_start_s is not None:
@@ -410,7 +412,9 @@ class StoreSimulation:
         running = task is not None and not task.finished
         # people who finished their walk have left the scene: no longer sensed or touched
         persons = (
-            [p for p in task.pedestrians if p.entered and not p.done] if running and task else []
+            [p for p in task.pedestrians if p.entered and (task.study_walker or not p.done)]
+            if running and task
+            else []
         )
         person = persons[0] if persons else None
         faults_active: list[str] = []
@@ -485,6 +489,9 @@ class StoreSimulation:
         self._robot = step_robot(
             truth, out.navigation.command, dt_s=self.dt_s, body=self.params.body
         )
+        settled_before = task is not None and all(
+            self._person_settled(p) for p in task.pedestrians
+        )
         if running and task is not None:
             self._step_people(task, obstacle)
         self.t_s += self.dt_s
@@ -493,7 +500,13 @@ class StoreSimulation:
             self._navigating = False
         if task is not None and not task.finished:
             robot_done = not self._navigating or self.controller.planner.gave_up
-            people_done = all(self._person_settled(p) for p in task.pedestrians)
+            # a scenario ends on what this tick's sample shows (everyone's end is in the
+            # telemetry); the study's one walker keeps its old end
+            people_done = (
+                all(self._person_settled(p) for p in task.pedestrians)
+                if task.study_walker
+                else settled_before
+            )
             if (robot_done and people_done) or self.t_s - task.start_s > task.timeout_s:
                 task.finished = True
                 if self._navigating:
@@ -520,7 +533,7 @@ class StoreSimulation:
             return False
         s_r, _ = person.aisle.to_frame(self._robot.pose.x_m, self._robot.pose.y_m)
         s_p, _ = person.aisle.to_frame(person.x_m, person.y_m)
-        if len(self._task.pedestrians if self._task else ()) == 1 and s_p < s_r - 1.0:
+        if self._task is not None and self._task.study_walker and s_p < s_r - 1.0:
             return True  # the study's one walker: past the robot is enough
         return person.behaviour == "stand" and person.spec.stop_for_s is None
 
