@@ -64,16 +64,20 @@ def _fine_min_clearance(samples: Sequence[TelemetrySample], radius_m: float) -> 
         if previous is not None and previous.person_truth is not None and c < 1.0:
             p0, p1 = previous.person_truth, person
             r0, r1 = previous.robot_pose, sample.robot_pose
+            # interpolate the body's axis, modulo pi: an ellipse turned by half a turn is the
+            # same body (a person turning round flips their heading, not their shoulders)
+            body0 = p0.heading_rad + p0.shoulder_turn_rad
+            body1 = p1.heading_rad + p1.shoulder_turn_rad
+            delta = wrap_angle(2.0 * (body1 - body0)) / 2.0
             for k in range(1, 5):
                 f = k / 5
                 mid = PersonState(
                     x_m=p0.x_m + f * (p1.x_m - p0.x_m),
                     y_m=p0.y_m + f * (p1.y_m - p0.y_m),
-                    heading_rad=p0.heading_rad + f * wrap_angle(p1.heading_rad - p0.heading_rad),
+                    heading_rad=body0 + f * delta,
                     vx_mps=0.0,
                     vy_mps=0.0,
-                    shoulder_turn_rad=p0.shoulder_turn_rad
-                    + f * (p1.shoulder_turn_rad - p0.shoulder_turn_rad),
+                    shoulder_turn_rad=0.0,
                     breadth_m=p1.breadth_m,
                     depth_m=p1.depth_m,
                 )

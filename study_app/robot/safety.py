@@ -109,6 +109,17 @@ class SafetyLayer:
         steps = max(1, round(horizon / sp.time_step_s))
         contact_t: float | None = None
         contact_kind = ""
+        if world is not None and not math.isinf(wall_now) and not movers:
+            # walls only (the usual case in an aisle): a coarse look first, the fine one
+            # only if the straight path comes near a wall at all
+            coarse = min(
+                world.wall_distance(x + vx_mps * horizon * f, y + vy_mps * horizon * f)
+                for f in (0.25, 0.5, 0.75, 1.0)
+            )
+            # the clearance is 1-Lipschitz along the path: between samples a quarter of the
+            # way apart it can dip at most an eighth of the way below them
+            if min(coarse - radius, wall_now) > sp.wall_margin_m + speed * horizon * 0.125:
+                return SafetyVerdict(vx_mps, vy_mps, 1.0, None, None)
         for k in range(1, steps + 1):
             t = horizon * k / steps
             rx = x + vx_mps * t

@@ -39,7 +39,8 @@ Our own implementation, after these models (parameters and where they come from)
   centre distance with ``V0 = 2.1 m^2/s^2``, ``sigma = 0.3 m``, weighted ``c = 0.5`` outside
   a 200 degree field of view; a person ahead in the same lane is followed with the same
   time-headway rule as the robot; bodies never overlap (a move that would is not taken); two
-  people meeting head-on keep to their side (``keep_side_distance_m = 3.0``, ours).
+  people meeting head-on both keep to their right (``keep_side_distance_m = 3.0``, ours)
+  and, where the aisle is narrower than their two bodies, turn their shoulders to fit.
 - **Reacting to the robot standing or moving**: the Moussaid interaction grows with the
   robot's velocity towards the person (it includes ``lambda (v_i - v_j)``), so a robot
   driving at them pushes harder than one standing; a standing robot leaves the gap rule.
@@ -279,6 +280,7 @@ class Pedestrian:
         self._planned_turn = 0.0
         self._wall_cache: tuple[float, float, float] | None = None
         self.waited_s = 0.0
+        self._free_runs: dict[tuple[float, float, float], float] = {}
         self.walked_m = 0.0
         self._stand_since_s: float | None = None
         self._stood = False
@@ -384,12 +386,19 @@ class Pedestrian:
 
     def _free_run(self, s_m: float, lateral_m: float, sign: float) -> float:
         """Free distance from (s, lateral) along the aisle's normal (5 cm steps, 2 m at most)."""
+        key = (round(s_m, 2), round(lateral_m, 2), sign)
+        cached = self._free_runs.get(key)
+        if cached is not None:
+            return cached
+        if len(self._free_runs) > 256:
+            self._free_runs.clear()
         run = 0.0
         while run < 2.0:
             x, y = self.aisle.from_frame(s_m, lateral_m + sign * (run + 0.05))
-            if not self.world.is_free(x, y):
+            if self.world.grid.is_occupied(x, y):  # the 5 cm grid: cheap, good enough here
                 break
             run += 0.05
+        self._free_runs[key] = run
         return run
 
     def _decide(
@@ -530,7 +539,10 @@ class Pedestrian:
                 self.done_at_s = self._elapsed_s
                 break
             if others:
-                target_l, speed = self._mind_others(s_p, l_p, target_l, speed, others)
+                target_l, speed, meet_turn = self._mind_others(
+                    s_p, l_p, target_l, speed, others
+                )
+                turn_target = max(turn_target, meet_turn)
             if self.shoulder_turn_rad > math.radians(60.0):
                 speed = min(speed, params.sideways_speed_mps)
             # shoulder turn, rate limited
@@ -666,13 +678,15 @@ class Pedestrian:
         target_l: float,
         speed: float,
         others: Sequence[PersonState],
-    ) -> tuple[float, float]:
-        """Follow a person ahead in the same lane; keep to one's side for someone coming."""
+    ) -> tuple[float, float, float]:
+        """Follow a person ahead in the same lane; keep to one's side for someone coming and,
+        where the aisle is narrow, turn the shoulders to pass them (both do)."""
         params = self.params
         aisle = self.aisle
         ux, uy = aisle.direction
         half_room = aisle.width_m / 2 - self._a - 0.03
         my_half = ellipse_half_width(self.shoulder_turn_rad, self._a, self._b)
+        turn = 0.0
         for other in others:
             s_o, l_o = aisle.to_frame(other.x_m, other.y_m)
             ahead = s_p - s_o  # > 0: they are in front of me
@@ -683,13 +697,25 @@ class Pedestrian:
             their_along = -(other.vx_mps * ux + other.vy_mps * uy)  # + = my direction
             lateral_overlap = abs(l_o - l_p) < my_half + other_a
             if their_along < -0.2 and ahead < params.keep_side_distance_m:
-                # head-on: both keep to their side of the aisle
-                side = 1.0 if self._preferred_lateral >= 0 else -1.0
-                target_l = side * half_room
+                # head-on: both keep to their side of the aisle, turned as much as the two
+                # bodies need to fit side by side (half the width each, a margin each side)
+                share = aisle.width_m / 4 - params.pass_margin_m / 2
+                if share < self._a and ahead < 1.5:
+                    turn = max(
+                        turn,
+                        min(
+                            math.radians(self.spec.max_shoulder_turn_deg),
+                            shoulder_turn_for_width(share, self._a, self._b),
+                        ),
+                    )
+                half_after = ellipse_half_width(turn, self._a, self._b)
+                # both keep to their own right (+ lateral in every walker's frame, which
+                # runs towards decreasing s): one rule for both, so they never pick the same
+                target_l = aisle.width_m / 2 - half_after - 0.03
             elif lateral_overlap:
                 free = ahead - self._b - other_b
                 speed = min(speed, max(0.0, free - params.stop_margin_m) / params.headway_s)
-        return target_l, speed
+        return target_l, speed, turn
 
     def _person_force(self, other: PersonState) -> tuple[float, float]:
         """Helbing & Molnar 1995 repulsion from another person, weaker behind one's back."""

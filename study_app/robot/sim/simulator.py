@@ -83,7 +83,8 @@ from study_app.robot.perception import (
     detect_people,
 )
 from study_app.robot.planner import Phase
-from study_app.robot.robot_model import RobotState, step_robot
+from study_app.robot.robot_model import RobotState
+from study_app.robot.sim.base import BaseParams, SimulatedBase
 from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
 from study_app.robot.types import (
     Condition,
@@ -152,6 +153,7 @@ class StoreSimulation:
         seed: int = 0,
         start_place: str | None = None,
         perception: Literal["model", "ground_truth"] = "model",
+        base: BaseParams | None = None,
     ) -> None:
         if perception not in ("model", "ground_truth"):
             raise ValueError(f"perception must be 'model' or 'ground_truth', got {perception!r}")
@@ -170,7 +172,13 @@ class StoreSimulation:
                 raise ValueError(f"map {self.world.name!r} has no place of kind 'robot'")
             start_place = robots[0]
         start = self.world.place(start_place).pose
-        self._robot = RobotState(start, Twist())
+        self._base = SimulatedBase(
+            state=RobotState(start, Twist()),
+            body=self.params.body,
+            dt_s=self.dt_s,
+            rng=np.random.default_rng(root.spawn(1)[0]),
+            params=base,
+        )
         self.controller = Controller(world=self.world, params=self.params, condition=Condition())
         perception_params = self.params.perception
         self._localisation = LocalisationModel(
@@ -188,6 +196,15 @@ class StoreSimulation:
         self._task_count = 0
 
     # ------------------------------------------------------------------ properties
+    @property
+    def _robot(self) -> RobotState:
+        """True state of the base (``sim/base.py``)."""
+        return self._base.state
+
+    @_robot.setter
+    def _robot(self, state: RobotState) -> None:
+        self._base.reset(state)
+
     @property
     def condition(self) -> Condition:
         return self.controller.condition
@@ -436,13 +453,14 @@ class StoreSimulation:
             estimate = truth.pose
         else:
             estimate = self._localisation.estimate(truth.pose)
-        jumped = self._jumps.check(estimate, truth.velocity)
+        odometry = self._base.odometry()
+        jumped = self._jumps.check(estimate, odometry)
         people = self._sense_people(persons, faults_active)
         contacts, clearance_person, clearance_wall = self._range_contacts(persons)
         out = self.controller.tick(
             t_s=self.t_s,
             localisation=estimate,
-            odometry=truth.velocity,
+            odometry=odometry,
             people=people,
             contacts=contacts,
         )
@@ -450,10 +468,10 @@ class StoreSimulation:
         first_truth = None
         people_truth: tuple[PersonState, ...] = ()
         if running and task is not None:
-            first = task.pedestrians[0]
-            first_truth = first.state() if first.entered else None
+            states = [p.state() for p in task.pedestrians]
+            first_truth = states[0] if task.pedestrians[0].entered else None
             if len(task.pedestrians) > 1:
-                people_truth = tuple(p.state() for p in task.pedestrians)
+                people_truth = tuple(states)
         sample = TelemetrySample(
             t_s=round(self.t_s, 6),
             robot_pose=truth.pose,
@@ -486,11 +504,11 @@ class StoreSimulation:
             truth.velocity.vy_mps,
             self.params.body.footprint_radius_m,
         )
-        self._robot = step_robot(
-            truth, out.navigation.command, dt_s=self.dt_s, body=self.params.body
-        )
-        settled_before = task is not None and all(
-            self._person_settled(p) for p in task.pedestrians
+        self._base.step(out.navigation.command)
+        settled_before = (
+            task is not None
+            and not task.study_walker
+            and all(self._person_settled(p) for p in task.pedestrians)
         )
         if running and task is not None:
             self._step_people(task, obstacle)

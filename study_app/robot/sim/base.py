@@ -1,0 +1,160 @@
+"""A more honest simulated base than exact execution: latency, acceleration and jerk, odometry.
+
+``robot_model.step_robot`` executes a command exactly within the acceleration limit, from the
+next instant on. A real omni base (the paper's QFS-02, Sec. 4.1) does not:
+
+- **command latency**: a velocity command reaches the motors ``latency_s`` after it was sent
+  (ours: 0.02 s - serial link plus motor-driver cycle);
+- **acceleration and jerk limits**: the wheel controllers ramp the acceleration, at most
+  ``max_jerk_mps3`` (ours: 10 m/s^3, so 0.8 m/s^2 is reached in 0.08 s) and
+  ``max_angular_jerk_radps3`` (ours: 40 rad/s^3), on top of the body's acceleration limits;
+  the velocity follows the command with a time constant of ``tracking_time_s`` (ours:
+  0.05 s), which the jerk limit then shapes. With 0.05 s latency and a 0.1 s loop the
+  navigator (tuned on an exact base) overshoots the 60 degree turn by ~9 degrees: a lab
+  with a slower base should tune ``kp_angular``/``angular_decel_fraction``;
+- **odometry noise**: the wheel odometry the controller gets is the true velocity with a
+  relative error ``odometry_scale_noise`` (ours: 1 % std, drawn once per run - wheel radius
+  and slip) and white noise ``odometry_noise_mps`` (ours: 5 mm/s std) and
+  ``odometry_yaw_noise_radps`` (ours: 0.005 rad/s std) per tick.
+
+The base is integrated in ``substeps`` per tick. Deterministic for its generator. With
+``BaseParams(ideal=True)`` it is exactly ``step_robot`` (the old behaviour).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from study_app.robot.geometry import wrap_angle
+from study_app.robot.params import RobotBodyParams
+from study_app.robot.robot_model import RobotState, body_to_world, step_robot
+from study_app.robot.types import Pose, Twist, VelocityCommand
+
+
+class BaseParams(BaseModel):
+    """How far the simulated base departs from an exact one (all ours, see the module)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    ideal: bool = Field(False, description="execute commands exactly (robot_model.step_robot)")
+    latency_s: float = Field(0.02, ge=0, le=0.5, description="command to motors")
+    max_jerk_mps3: float = Field(10.0, gt=0, description="linear jerk limit")
+    max_angular_jerk_radps3: float = Field(40.0, gt=0, description="angular jerk limit")
+    tracking_time_s: float = Field(0.05, gt=0, description="velocity loop time constant")
+    odometry_scale_noise: float = Field(0.01, ge=0, description="relative odometry error")
+    odometry_noise_mps: float = Field(0.005, ge=0, description="white noise on odometry")
+    odometry_yaw_noise_radps: float = Field(0.005, ge=0, description="white noise on yaw rate")
+    substeps: int = Field(4, ge=1, le=50, description="integration steps per tick")
+
+
+class SimulatedBase:
+    """The robot's true motion under commands, and the odometry it reports."""
+
+    def __init__(
+        self,
+        *,
+        state: RobotState,
+        body: RobotBodyParams,
+        dt_s: float,
+        rng: np.random.Generator,
+        params: BaseParams | None = None,
+    ) -> None:
+        if dt_s <= 0:
+            raise ValueError(f"dt_s must be positive, got {dt_s}")
+        self.params = params or BaseParams()
+        self.body = body
+        self.dt_s = dt_s
+        self._rng = rng
+        self._scale = 1.0 + float(rng.normal(0.0, self.params.odometry_scale_noise))
+        self.reset(state)
+
+    def reset(self, state: RobotState) -> None:
+        """Put the base at ``state`` (teleport), at rest inside: no queued commands."""
+        self.state = state
+        self._ax = self._ay = self._alpha = 0.0
+        self._queue: deque[tuple[float, VelocityCommand]] = deque()
+        self._active = VelocityCommand()
+        self._t = 0.0
+
+    def odometry(self) -> Twist:
+        """The velocity the wheel odometry reports (world frame, noisy)."""
+        p = self.params
+        v = self.state.velocity
+        if p.ideal:
+            return v
+        noise = self._rng.normal(0.0, 1.0, 3)
+        return Twist(
+            v.vx_mps * self._scale + p.odometry_noise_mps * float(noise[0]),
+            v.vy_mps * self._scale + p.odometry_noise_mps * float(noise[1]),
+            v.omega_radps * self._scale + p.odometry_yaw_noise_radps * float(noise[2]),
+        )
+
+    def step(self, command: VelocityCommand) -> RobotState:
+        """Send ``command`` now and advance one tick."""
+        p = self.params
+        if p.ideal:
+            self.state = step_robot(self.state, command, dt_s=self.dt_s, body=self.body)
+            return self.state
+        self._queue.append((self._t + p.latency_s, command))
+        h = self.dt_s / p.substeps
+        body = self.body
+        for _ in range(p.substeps):
+            while self._queue and self._queue[0][0] <= self._t + 1e-9:
+                self._active = self._queue.popleft()[1]
+            self._advance(h, body)
+            self._t += h
+        return self.state
+
+    def _advance(self, h: float, body: RobotBodyParams) -> None:
+        p = self.params
+        pose, vel = self.state.pose, self.state.velocity
+        target = body_to_world(self._active, pose.theta_rad)
+        tx, ty = target.vx_mps, target.vy_mps
+        speed = math.hypot(tx, ty)
+        if speed > body.max_linear_speed_mps:
+            tx *= body.max_linear_speed_mps / speed
+            ty *= body.max_linear_speed_mps / speed
+        # wanted acceleration of the velocity loop, within the acceleration limit
+        ax = (tx - vel.vx_mps) / p.tracking_time_s
+        ay = (ty - vel.vy_mps) / p.tracking_time_s
+        a = math.hypot(ax, ay)
+        if a > body.max_linear_accel_mps2:
+            ax *= body.max_linear_accel_mps2 / a
+            ay *= body.max_linear_accel_mps2 / a
+        # jerk: the acceleration itself changes at a bounded rate
+        dax, day = ax - self._ax, ay - self._ay
+        da = math.hypot(dax, day)
+        max_da = p.max_jerk_mps3 * h
+        if da > max_da:
+            dax *= max_da / da
+            day *= max_da / da
+        self._ax += dax
+        self._ay += day
+        vx = vel.vx_mps + self._ax * h
+        vy = vel.vy_mps + self._ay * h
+        # no overshoot past the target from the jerk-limited tail
+        if (tx - vel.vx_mps) * (tx - vx) < 0:
+            vx, self._ax = tx, 0.0
+        if (ty - vel.vy_mps) * (ty - vy) < 0:
+            vy, self._ay = ty, 0.0
+        w_target = max(
+            -body.max_angular_speed_radps,
+            min(body.max_angular_speed_radps, self._active.omega_radps),
+        )
+        alpha = (w_target - vel.omega_radps) / p.tracking_time_s
+        alpha = max(-body.max_angular_accel_radps2, min(body.max_angular_accel_radps2, alpha))
+        dalpha = p.max_angular_jerk_radps3 * h
+        self._alpha = max(self._alpha - dalpha, min(self._alpha + dalpha, alpha))
+        w = vel.omega_radps + self._alpha * h
+        if (w_target - vel.omega_radps) * (w_target - w) < 0:
+            w, self._alpha = w_target, 0.0
+        new_pose = Pose(
+            pose.x_m + 0.5 * (vel.vx_mps + vx) * h,
+            pose.y_m + 0.5 * (vel.vy_mps + vy) * h,
+            wrap_angle(pose.theta_rad + 0.5 * (vel.omega_radps + w) * h),
+        )
+        self.state = RobotState(new_pose, Twist(vx, vy, w))
