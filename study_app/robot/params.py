@@ -202,7 +202,168 @@ class NavigatorParams(_Params):
 
 
 class PerceptionParams(_Params):
-    """The light model of the robot's sensing (paper Sec. 4.4) on top of ground truth."""
+    """The robot's sensing (paper Sec. 4.4): which pipeline, and the numbers of each.
+
+    ``level`` picks it: ``"lidar"`` simulates the LiDAR and the wheel odometry and runs the
+    real pipeline on them (particle-filter localisation, people tracking from the scan; see
+    ``docs/perception.md``); ``"model"`` is the light model of that pipeline's output (truth
+    plus noise, a Kalman tracker on noisy detections); ``"ground_truth"`` is perfect sensing.
+    The ``lidar_*``, ``odometry_*``, ``mcl_*`` and ``scan_tracker_*`` keys belong to
+    ``"lidar"``; the others to ``"model"`` (the pose fusion and jump threshold to both).
+    """
+
+    level: Literal["lidar", "model", "ground_truth"] = Field(
+        "lidar", description="which perception the simulated robot runs"
+    )
+    # --- the simulated sensors (level "lidar")
+    lidar_beams: int = Field(
+        720, ge=16, le=4096, description="ours: beams over 360 degrees (720 = 0.5 degree steps)"
+    )
+    lidar_range_m: float = Field(30.0, gt=0, description="ours: maximum range (HDL-32E: ~70 m)")
+    lidar_range_noise_m: float = Field(
+        0.015, ge=0, description="ours: std of a range reading (HDL-32E: < 2 cm)"
+    )
+    lidar_rate_hz: float = Field(10.0, gt=0, description="paper: 10 Hz")
+    lidar_mount_x_m: float = Field(
+        0.0, description="ours: LiDAR position ahead of the robot's centre (body frame)"
+    )
+    lidar_mount_y_m: float = Field(0.0, description="ours: LiDAR position left of the centre")
+    lidar_mount_yaw_deg: float = Field(0.0, description="ours: LiDAR yaw relative to the body")
+    odometry_translation_noise: float = Field(
+        0.02, ge=0, description="ours: std of the odometry's translation error per metre driven"
+    )
+    odometry_rotation_noise: float = Field(
+        0.02, ge=0, description="ours: std of the odometry's heading error per radian turned"
+    )
+    odometry_drift_rad_per_m: float = Field(
+        0.005, ge=0, description="ours: std of the heading error per metre driven"
+    )
+    odometry_scale_error: float = Field(
+        0.01, ge=0, description="ours: std of the wheel-radius (scale) error, drawn per run"
+    )
+    # --- Monte Carlo localisation (level "lidar")
+    mcl_particles: int = Field(
+        500, ge=10, le=100000, description="ours: particles while tracking (fixed count)"
+    )
+    mcl_kld: bool = Field(
+        True,
+        description="ours: KLD-adaptive particle count between mcl_particles and "
+        "mcl_max_particles (False = always mcl_particles)",
+    )
+    mcl_max_particles: int = Field(
+        6000, ge=10, le=100000, description="ours: particle ceiling while the pose is uncertain"
+    )
+    mcl_kld_error: float = Field(0.05, gt=0, lt=1, description="ours: KLD bound epsilon")
+    mcl_kld_bin_m: float = Field(0.1, gt=0, description="ours: KLD histogram bin, x and y")
+    mcl_kld_bin_deg: float = Field(10.0, gt=0, description="ours: KLD histogram bin, heading")
+    mcl_beams: int = Field(
+        90,
+        ge=4,
+        description="ours: beams of each scan used by the sensor model (evenly subsampled; "
+        "neighbouring beams are not independent, so more adds time, not information)",
+    )
+    mcl_sigma_hit_m: float = Field(
+        0.05, gt=0, description="ours: std of the end-point model around mapped obstacles"
+    )
+    mcl_z_hit: float = Field(
+        0.85, gt=0, le=1, description="ours: share of returns the map explains (rest: random)"
+    )
+    mcl_beam_weight: float = Field(
+        0.3,
+        gt=0,
+        le=1,
+        description="ours: exponent on each beam's likelihood (beams are correlated; 1 = "
+        "independent, over-confident)",
+    )
+    mcl_alpha_translation: float = Field(
+        0.1, ge=0, description="ours: motion-model translation noise per metre driven"
+    )
+    mcl_alpha_rotation: float = Field(
+        0.1, ge=0, description="ours: motion-model rotation noise per radian turned"
+    )
+    mcl_alpha_rotation_per_m: float = Field(
+        0.02, ge=0, description="ours: motion-model rotation noise (rad) per metre driven"
+    )
+    mcl_min_noise_m: float = Field(
+        0.002, ge=0, description="ours: motion-model translation noise floor per update"
+    )
+    mcl_min_noise_deg: float = Field(
+        0.1, ge=0, description="ours: motion-model rotation noise floor per update"
+    )
+    mcl_resample_threshold: float = Field(
+        0.5, gt=0, le=1, description="ours: resample when the effective sample size falls below"
+    )
+    mcl_global_candidates: int = Field(
+        40000,
+        ge=100,
+        description="ours: random poses scored per (re)initialisation over the free space",
+    )
+    mcl_lost_fit: float = Field(
+        0.45,
+        gt=0,
+        lt=1,
+        description="ours: lost when fewer than this share of the beams fit the map at the "
+        "estimate, for mcl_lost_after_s",
+    )
+    mcl_lost_after_s: float = Field(
+        1.0, gt=0, description="ours: how long a bad fit lasts before a global re-localisation"
+    )
+    mcl_field_resolution_m: float = Field(
+        0.02, gt=0, le=0.1, description="ours: resolution of the likelihood field"
+    )
+    # --- people tracking from the scan (level "lidar")
+    scan_background_m: float = Field(
+        0.12,
+        gt=0,
+        description="ours: a return this close to the map is background (grows with range)",
+    )
+    scan_background_per_m: float = Field(
+        0.015,
+        ge=0,
+        description="ours: background margin added per metre of range (heading error x range)",
+    )
+    scan_cluster_gap_m: float = Field(
+        0.15, gt=0, description="ours: neighbouring returns closer than this join a cluster"
+    )
+    scan_person_min_width_m: float = Field(
+        0.08, gt=0, description="ours: narrowest cluster taken for a person"
+    )
+    scan_person_max_width_m: float = Field(
+        0.75, gt=0, description="ours: widest cluster taken for a person (shoulders + arms)"
+    )
+    scan_person_min_points: int = Field(
+        3, ge=1, description="ours: fewest returns of a person cluster (within 10 m)"
+    )
+    scan_person_breadth_m: float = Field(
+        0.45, gt=0, description="ours: body model of the centre correction: shoulder breadth"
+    )
+    scan_person_depth_m: float = Field(
+        0.25, gt=0, description="ours: body model of the centre correction: chest depth"
+    )
+    scan_tracker_measurement_std_m: float = Field(
+        0.03, gt=0, description="ours: std of a person's centre from one scan"
+    )
+    scan_tracker_accel_noise_mps2: float = Field(
+        1.0, gt=0, description="ours: constant-velocity filter process noise"
+    )
+    scan_tracker_gate: float = Field(
+        11.8, gt=0, description="ours: Mahalanobis gate (chi-square, 2 dof; 11.8 = 99.7%)"
+    )
+    scan_tracker_max_gate_m: float = Field(
+        1.0, gt=0, description="ours: never associate further than this"
+    )
+    scan_tracker_confirm_hits: int = Field(
+        3, ge=1, description="ours: detections before a track is reported"
+    )
+    scan_tracker_max_coast_s: float = Field(
+        1.5,
+        gt=0,
+        description="ours: a confirmed track survives this long unseen (a 1 s occlusion)",
+    )
+    scan_tracker_tentative_coast_s: float = Field(
+        0.25, gt=0, description="ours: an unconfirmed track dies after this long unseen"
+    )
+    # --- the light model (level "model")
 
     tracking_position_noise_m: float = Field(
         0.03, ge=0, description="ours: std of a LiDAR person detection (cluster centre)"

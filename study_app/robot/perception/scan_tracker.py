@@ -1,0 +1,302 @@
+"""People tracking from a planar scan (paper Sec. 4.4): subtract the map, cluster, track.
+
+The paper's three steps, "background subtraction, people detection, and people-tracking":
+
+1. **Background subtraction**: a return closer to the map than ``scan_background_m`` (plus
+   ``scan_background_per_m`` per metre of range: a heading error of the localisation moves
+   far returns more) is the map, not a person.
+2. **Detection**: the remaining returns, in beam order, are cut into clusters where
+   neighbours are more than ``scan_cluster_gap_m`` apart; clusters of a person's width
+   (``scan_person_min/max_width_m``) with enough returns are people. Shelf edges left by a
+   slightly wrong pose are thin or few-pointed and do not pass. A LiDAR sees only the near
+   side of a body, so the centroid of the returns is pushed away from the sensor by the
+   mean depth of the visible arc of an elliptical body (breadth x depth, with the
+   orientation that matches the width seen).
+3. **Tracking**: one constant-velocity Kalman filter per person (the paper used a particle
+   filter; with one Gaussian blob per person a Kalman filter is the same estimator at a
+   fraction of the cost), Mahalanobis-gated global-nearest-neighbour association (Hungarian
+   assignment), birth after ``scan_tracker_confirm_hits`` detections, death after
+   ``scan_tracker_max_coast_s`` unseen (so an identity survives a 1 s occlusion: the gate
+   grows with the predicted covariance while a track coasts).
+
+People further than ``range_m`` (paper: 20 m) are not reported.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from study_app.robot.params import PerceptionParams
+from study_app.robot.perception.likelihood_field import LikelihoodField
+from study_app.robot.perception.scan import LaserScan
+from study_app.robot.types import PersonEstimate, Pose
+
+
+@dataclass(frozen=True, slots=True)
+class PersonDetection:
+    """A human-size cluster of one scan: its estimated body centre (world frame)."""
+
+    x_m: float
+    y_m: float
+    width_m: float
+    points: int
+
+
+@dataclass
+class _Track:
+    track_id: int
+    x: np.ndarray  # [x, y, vx, vy]
+    p: np.ndarray  # 4 x 4 covariance
+    last_seen_s: float
+    hits: int = 1
+    confirmed: bool = False
+    history: list[float] = field(default_factory=list)
+
+
+def foreground_points(
+    scan: LaserScan, sensor: Pose, field_: LikelihoodField, params: PerceptionParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """World points (N, 2) of the returns the map does not explain, and their beam indices."""
+    sx, sy, idx = scan.points_sensor()
+    if len(idx) == 0:
+        return np.zeros((0, 2)), idx
+    c, s = math.cos(sensor.theta_rad), math.sin(sensor.theta_rad)
+    wx = sensor.x_m + c * sx - s * sy
+    wy = sensor.y_m + s * sx + c * sy
+    ranges = scan.ranges_m[idx]
+    margin = params.scan_background_m + params.scan_background_per_m * ranges
+    keep = field_.distance_at(wx, wy) > margin
+    return np.column_stack((wx[keep], wy[keep])), idx[keep]
+
+
+def cluster_points(
+    points: np.ndarray, beam_index: np.ndarray, beams: int, gap_m: float
+) -> list[np.ndarray]:
+    """Split beam-ordered points where neighbours are further than ``gap_m`` apart.
+
+    Returns index arrays into ``points``. The scan is a circle: the last and the first
+    cluster join when they touch across the seam.
+    """
+    n = len(points)
+    if n == 0:
+        return []
+    step = np.hypot(*(np.diff(points, axis=0).T)) if n > 1 else np.zeros(0)
+    cuts = np.flatnonzero(step > gap_m) + 1
+    groups = np.split(np.arange(n), cuts)
+    if len(groups) > 1:
+        first, last = groups[0], groups[-1]
+        seam = float(np.hypot(*(points[first[0]] - points[last[-1]])))
+        wraps = beam_index[first[0]] + beams - beam_index[last[-1]] <= 3
+        if seam <= gap_m and wraps:
+            groups = [np.concatenate((last, first)), *groups[1:-1]]
+    return groups
+
+
+def detect_people(
+    points: np.ndarray,
+    groups: list[np.ndarray],
+    sensor: Pose,
+    params: PerceptionParams,
+) -> list[PersonDetection]:
+    """Human-size clusters, each with its body centre estimated from the visible arc."""
+    a = params.scan_person_breadth_m / 2
+    b = params.scan_person_depth_m / 2
+    out = []
+    for g in groups:
+        pts = points[g]
+        centroid = pts.mean(axis=0)
+        dx, dy = centroid[0] - sensor.x_m, centroid[1] - sensor.y_m
+        rng = math.hypot(dx, dy)
+        if rng < 1e-6:
+            continue
+        ux, uy = dx / rng, dy / rng
+        across = (pts[:, 0] - centroid[0]) * -uy + (pts[:, 1] - centroid[1]) * ux
+        width = float(across.max() - across.min()) if len(pts) > 1 else 0.0
+        min_points = params.scan_person_min_points if rng <= 10.0 else 2
+        if len(pts) < min_points:
+            continue
+        if not (params.scan_person_min_width_m <= width <= params.scan_person_max_width_m):
+            continue
+        # The returns cover the body's width less about one beam spacing.
+        half_across = min(max(width / 2 + rng * math.radians(0.25), b), a)
+        half_along = math.sqrt(max(a * a + b * b - half_across**2, b * b))
+        # mean depth of the near half of an ellipse, returns spread evenly across it
+        push = math.pi / 4 * half_along
+        out.append(
+            PersonDetection(
+                float(centroid[0] + push * ux), float(centroid[1] + push * uy), width, len(pts)
+            )
+        )
+    return out
+
+
+class ScanPeopleTracker:
+    """Constant-velocity Kalman tracks of the people in successive scans."""
+
+    def __init__(self, *, params: PerceptionParams, range_m: float = 20.0) -> None:
+        self.params = params
+        self.range_m = range_m
+        self._tracks: list[_Track] = []
+        self._next_id = 1
+        self._dropped_confirmed = False
+        self._t_s: float | None = None
+        self.last_detections: list[PersonDetection] = []
+
+    @property
+    def tracking_lost(self) -> bool:
+        """A person the tracker followed is coasting (> 0.3 s unseen) or was dropped."""
+        if self._t_s is None:
+            return False
+        coasting = any(t.confirmed and self._t_s - t.last_seen_s > 0.3 + 1e-9 for t in self._tracks)
+        return coasting or self._dropped_confirmed
+
+    def reset(self) -> None:
+        """Forget every track (a new task)."""
+        self._tracks = []
+        self._dropped_confirmed = False
+        self._t_s = None
+
+    def _predict(self, track: _Track, dt: float) -> None:
+        f = np.eye(4)
+        f[0, 2] = f[1, 3] = dt
+        q = self.params.scan_tracker_accel_noise_mps2**2
+        g = np.array([[dt * dt / 2, 0], [0, dt * dt / 2], [dt, 0], [0, dt]])
+        track.x = f @ track.x
+        track.p = f @ track.p @ f.T + q * (g @ g.T)
+
+    def update(
+        self,
+        *,
+        scan: LaserScan,
+        sensor: Pose,
+        field: LikelihoodField,
+        t_s: float | None = None,
+        suppress: bool = False,
+    ) -> list[PersonEstimate]:
+        """Process one scan taken from ``sensor`` (world pose) and report the tracks.
+
+        Tracks are predicted to the scan's time, updated with its detections and reported
+        predicted to ``t_s`` (default: the scan's time; later when the scan arrived late).
+        ``suppress`` drops the scan's detections (an injected tracking dropout).
+        """
+        pts, beam_idx = foreground_points(scan, sensor, field, self.params)
+        groups = cluster_points(pts, beam_idx, len(scan.ranges_m), self.params.scan_cluster_gap_m)
+        detections = [] if suppress else detect_people(pts, groups, sensor, self.params)
+        self.last_detections = detections
+        return self.step(detections=detections, scan_t_s=scan.t_s, sensor=sensor, t_s=t_s)
+
+    def step(
+        self,
+        *,
+        detections: list[PersonDetection],
+        scan_t_s: float,
+        sensor: Pose,
+        t_s: float | None = None,
+    ) -> list[PersonEstimate]:
+        """Advance the tracks to ``scan_t_s`` and associate ``detections`` with them."""
+        p = self.params
+        if self._t_s is not None and scan_t_s > self._t_s:
+            for track in self._tracks:
+                self._predict(track, scan_t_s - self._t_s)
+        if self._t_s is None or scan_t_s > self._t_s:
+            self._t_s = scan_t_s
+        now = self._t_s
+        r = p.scan_tracker_measurement_std_m**2
+        unused = set(range(len(detections)))
+        if self._tracks and detections:
+            cost = np.full((len(self._tracks), len(detections)), np.inf)
+            for i, track in enumerate(self._tracks):
+                s = track.p[:2, :2] + r * np.eye(2)
+                s_inv = np.linalg.inv(s)
+                for j, det in enumerate(detections):
+                    innov = np.array([det.x_m - track.x[0], det.y_m - track.x[1]])
+                    if math.hypot(*innov) > p.scan_tracker_max_gate_m:
+                        continue
+                    d2 = float(innov @ s_inv @ innov)
+                    if d2 <= p.scan_tracker_gate:
+                        cost[i, j] = d2
+            finite = np.isfinite(cost)
+            if finite.any():
+                big = 1e6
+                rows, cols = linear_sum_assignment(np.where(finite, cost, big))
+                for i, j in zip(rows, cols, strict=True):
+                    if not finite[i, j]:
+                        continue
+                    self._correct(self._tracks[i], detections[j], r, now)
+                    unused.discard(j)
+        kept = []
+        for track in self._tracks:
+            unseen = now - track.last_seen_s
+            limit = (
+                p.scan_tracker_max_coast_s if track.confirmed else p.scan_tracker_tentative_coast_s
+            )
+            if unseen > limit + 1e-9:
+                if track.confirmed:
+                    self._dropped_confirmed = True
+                continue
+            kept.append(track)
+        self._tracks = kept
+        for j in sorted(unused):
+            det = detections[j]
+            self._tracks.append(
+                _Track(
+                    track_id=self._next_id,
+                    x=np.array([det.x_m, det.y_m, 0.0, 0.0]),
+                    p=np.diag([r, r, 1.0, 1.0]),
+                    last_seen_s=now,
+                    confirmed=p.scan_tracker_confirm_hits <= 1,
+                )
+            )
+            self._next_id += 1
+        return self.report(sensor=sensor, t_s=t_s)
+
+    def _correct(self, track: _Track, det: PersonDetection, r: float, now: float) -> None:
+        h = np.zeros((2, 4))
+        h[0, 0] = h[1, 1] = 1.0
+        s = track.p[:2, :2] + r * np.eye(2)
+        k = track.p[:, :2] @ np.linalg.inv(s)
+        innov = np.array([det.x_m - track.x[0], det.y_m - track.x[1]])
+        track.x = track.x + k @ innov
+        track.p = (np.eye(4) - k @ h) @ track.p
+        track.p = (track.p + track.p.T) / 2
+        track.hits += 1
+        track.last_seen_s = now
+        if not track.confirmed and track.hits >= self.params.scan_tracker_confirm_hits:
+            track.confirmed = True
+            self._dropped_confirmed = False
+
+    def report(self, *, sensor: Pose, t_s: float | None = None) -> list[PersonEstimate]:
+        """Confirmed tracks within range, predicted to ``t_s``."""
+        now = self._t_s if self._t_s is not None else 0.0
+        ahead = 0.0 if t_s is None else max(0.0, t_s - now)
+        out = []
+        for t in self._tracks:
+            if not t.confirmed:
+                continue
+            x = t.x[0] + t.x[2] * ahead
+            y = t.x[1] + t.x[3] * ahead
+            if math.hypot(x - sensor.x_m, y - sensor.y_m) > self.range_m:
+                continue
+            out.append(
+                PersonEstimate(
+                    track_id=t.track_id,
+                    x_m=float(x),
+                    y_m=float(y),
+                    vx_mps=float(t.x[2]),
+                    vy_mps=float(t.x[3]),
+                    position_std_m=math.sqrt(max(0.0, (t.p[0, 0] + t.p[1, 1]) / 2)),
+                    time_since_detection_s=round(now - t.last_seen_s + ahead, 6),
+                )
+            )
+        return out
+
+    def covariance(self, track_id: int) -> np.ndarray | None:
+        """The 4 x 4 state covariance ([x, y, vx, vy]) of a track, if it exists."""
+        for t in self._tracks:
+            if t.track_id == track_id:
+                return t.p.copy()
+        return None
