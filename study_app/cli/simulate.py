@@ -22,8 +22,14 @@ class Side(StrEnum):
 
 
 class PerceptionMode(StrEnum):
+    lidar = "lidar"
     model = "model"
     ground_truth = "ground_truth"
+
+
+class InitialPose(StrEnum):
+    known = "known"
+    unknown = "unknown"
 
 
 def simulate(
@@ -56,10 +62,25 @@ def simulate(
     protocol: Path | None = typer.Option(
         None, "--protocol", help="Study protocol whose robot section (map, parameters) to use."
     ),
-    perception: PerceptionMode = typer.Option(
-        PerceptionMode.model,
+    perception: PerceptionMode | None = typer.Option(
+        None,
         "--perception",
-        help="'model' = noisy tracking and localisation (default); 'ground_truth' = perfect.",
+        help="'lidar' = simulated LiDAR and odometry through the real pipeline (particle-filter "
+        "localisation, people tracking from the scan); 'model' = truth plus noise (fast); "
+        "'ground_truth' = perfect. Default: the protocol's perception.level (lidar).",
+    ),
+    initial_pose: InitialPose = typer.Option(
+        InitialPose.known,
+        "--initial-pose",
+        help="'unknown' = the robot starts lost (lidar: particles over the whole store) and "
+        "must localise itself; adds localisation_converged_s.",
+    ),
+    sensor_fault: list[str] = typer.Option(
+        [],
+        "--sensor-fault",
+        help="Inject a fault, KIND[:LEVEL], repeatable. Kinds (default level): dropout (0.3 "
+        "of the beams), delay (0.3 s), frozen (2 s), slip (0.3 m), occlusion (1 s), "
+        "tracking-dropout (2 s), localisation-jump (0.3 m). The first five need lidar.",
     ),
     tracking_dropout_s: float = typer.Option(
         0.0, "--tracking-dropout-s", min=0.0, help="Inject a people-tracking dropout this long."
@@ -69,10 +90,16 @@ def simulate(
     ),
     json_out: bool = typer.Option(False, "--json", help="Print the metrics as one JSON object."),
     plot: Path | None = typer.Option(
-        None, "--plot", help="Write a PNG: trajectories with phases, heading/speed/distance."
+        None,
+        "--plot",
+        help="Write a PNG: trajectories with phases, heading/speed/distance; with lidar "
+        "perception also FILE-perception.png, the estimated and true paths side by side.",
     ),
     animate: Path | None = typer.Option(
-        None, "--animate", help="Write the crossing as an animation (.gif or .html)."
+        None,
+        "--animate",
+        help="Write the crossing as an animation (.gif or .html); with lidar perception it "
+        "shows the scan points (red) and the particles (green).",
     ),
 ) -> None:
     """Simulate one crossing of the step-slide-rotate robot and a person in an aisle.
@@ -85,6 +112,7 @@ def simulate(
 
     from study_app.robot.params import PerceptionParams, RobotParams
     from study_app.robot.perception import SensorFaults
+    from study_app.robot.perception.faults import parse_sensor_faults
     from study_app.robot.sim.pedestrian import PedestrianSpec
     from study_app.robot.sim.simulator import simulate_crossing
     from study_app.robot.types import Condition
@@ -125,11 +153,22 @@ def simulate(
             for e in exc.errors(include_url=False)
         )
         fail(problems)
-    faults = None
+    try:
+        faults = parse_sensor_faults(sensor_fault)
+    except ValueError as exc:
+        fail(f"--sensor-fault: {exc}")
     if tracking_dropout_s > 0 or localisation_jump_m > 0:
-        faults = SensorFaults(
-            tracking_dropout_s=tracking_dropout_s, localisation_jump_m=localisation_jump_m
+        faults = (faults or SensorFaults()).model_copy(
+            update={
+                "tracking_dropout_s": tracking_dropout_s,
+                "localisation_jump_m": localisation_jump_m,
+            }
         )
+    level = perception.value if perception is not None else params.perception.level
+    if faults is not None and faults.lidar_faults and level != "lidar":
+        fail("--sensor-fault dropout/delay/frozen/slip/occlusion need --perception lidar")
+    if initial_pose is InitialPose.unknown and level != "lidar":
+        fail("--initial-pose unknown needs --perception lidar")
     condition = Condition(rotation=rotation is OnOff.on, slide=slide is OnOff.on)
     result = simulate_crossing(
         world=world,
@@ -139,7 +178,9 @@ def simulate(
         seed=seed,
         faults=faults,
         aisle=aisle,
-        perception=perception.value,
+        perception=level,
+        initial_pose=initial_pose.value,
+        record_perception=animate is not None and level == "lidar",
     )
     metrics = result.metrics
     written = []
@@ -160,6 +201,17 @@ def simulate(
                 ),
             )
             written.append(str(plot))
+            if level == "lidar":
+                from study_app.robot.plotting import plot_perception
+
+                beliefs = plot.with_name(f"{plot.stem}-perception.png")
+                plot_perception(
+                    result.samples,
+                    world=world,
+                    path=beliefs,
+                    title=f"perception (lidar): {condition.label}, seed {seed}",
+                )
+                written.append(str(beliefs))
         if animate is not None:
             from study_app.robot.plotting import animate_crossing
 
@@ -169,14 +221,24 @@ def simulate(
                 aisle=aisle,
                 path=animate,
                 robot_radius_m=params.body.footprint_radius_m,
+                perception_frames=result.perception_frames,
             )
             written.append(str(animate))
     except OSError as exc:
         fail(f"cannot write output: {exc}", code=1)
+    report = metrics.to_dict()
+    report["perception"] = level
+    if level == "lidar":
+        from study_app.robot.perception.evaluation import perception_accuracy
+
+        accuracy = perception_accuracy(result.samples, world=world).to_dict()
+        if initial_pose is InitialPose.known:
+            accuracy.pop("localisation_converged_s")
+        report.update(accuracy)
     if json_out:
-        print_json(metrics.to_dict())
+        print_json(report)
         return
-    for key, value in metrics.to_dict().items():
+    for key, value in report.items():
         shown = (
             value
             if not isinstance(value, dict)

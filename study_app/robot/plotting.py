@@ -229,8 +229,13 @@ def animate_crossing(
     path: str | Path,
     robot_radius_m: float = 0.27,
     max_frames: int = 60,
+    perception_frames: Sequence[Any] = (),
 ) -> Path:
-    """Save the crossing as a short animation: ``.gif`` (Pillow) or ``.html`` (JavaScript)."""
+    """Save the crossing as a short animation: ``.gif`` (Pillow) or ``.html`` (JavaScript).
+
+    ``perception_frames`` (``sim.sensors.PerceptionFrame``: ``t_s``, ``scan_xy``,
+    ``particles_xy``, from a lidar run) adds the scan points and the particles.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -268,6 +273,17 @@ def animate_crossing(
     person = Ellipse((0, 0), 0.45, 0.25, color="#555555", alpha=0.5)
     ax.add_patch(person)
     label = ax.text(s_lo + 0.05, lane.width_m / 2 + 0.03, "", fontsize=9)
+    by_time = {round(fr.t_s, 3): fr for fr in perception_frames}
+    scan_dots = ax.scatter([], [], s=3, color="#d62728", zorder=3)
+    particle_dots = ax.scatter([], [], s=2, color="#2ca02c", alpha=0.6, zorder=3)
+
+    def to_aisle(xy: Any) -> Any:
+        import numpy as np
+
+        ux, uy = lane.direction
+        dx, dy = xy[:, 0] - lane.top[0], xy[:, 1] - lane.top[1]
+        sign = f["sign"]
+        return np.column_stack((sign * (dx * ux + dy * uy), sign * (-dx * uy + dy * ux)))
 
     def draw(k: int):
         i = indices[k]
@@ -288,7 +304,11 @@ def animate_crossing(
         else:
             person.set_visible(False)
         label.set_text(f"t = {t[i]:4.1f} s   {f['phase'][i].replace('_', ' ')}")
-        return trail, robot, nose, person, label
+        frame = by_time.get(round(samples[i].t_s, 3))
+        if frame is not None:
+            scan_dots.set_offsets(to_aisle(frame.scan_xy))
+            particle_dots.set_offsets(to_aisle(frame.particles_xy))
+        return trail, robot, nose, person, label, scan_dots, particle_dots
 
     anim = animation.FuncAnimation(
         fig, draw, frames=len(indices), interval=100 * stride, blit=False
@@ -297,5 +317,121 @@ def animate_crossing(
         anim.save(out, writer=animation.PillowWriter(fps=max(1, round(10 / stride))), dpi=70)
     else:
         out.write_text(anim.to_jshtml(fps=max(1, round(10 / stride))), encoding="utf-8")
+    plt.close(fig)
+    return out
+
+
+def plot_perception(
+    samples: Sequence[TelemetrySample],
+    *,
+    world: World,
+    path: str | Path,
+    title: str | None = None,
+) -> Path:
+    """Save a PNG of what the robot believed next to the truth.
+
+    Left: the true paths of the robot and the person on the store map; middle: the estimated
+    ones (the localisation, and every confirmed track, one colour per track id); right: the
+    localisation's position and heading errors and the tracking error against time.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    from study_app.robot.perception.evaluation import perception_accuracy
+
+    if len(samples) < 2:
+        raise ValueError("plot_perception needs at least 2 samples")
+    t0 = samples[0].t_s
+    fig = plt.figure(figsize=(13, 8.5), layout="constrained")
+    grid = fig.add_gridspec(3, 3, width_ratios=[1, 1, 1.6])
+    ax_truth = fig.add_subplot(grid[:, 0])
+    ax_est = fig.add_subplot(grid[:, 1], sharex=ax_truth, sharey=ax_truth)
+    x0, y0, x1, y1 = world.bounds
+    for ax, name in ((ax_truth, "truth"), (ax_est, "estimate")):
+        boundary, *shelves = world.polygons
+        ax.add_patch(Polygon(boundary.points, closed=True, fill=False, color="black", lw=1.5))
+        for shelf in shelves:
+            ax.add_patch(Polygon(shelf.points, closed=True, color="#d9c7a7"))
+        ax.set_xlim(x0 - 0.2, x1 + 0.2)
+        ax.set_ylim(y0 - 0.2, y1 + 0.2)
+        ax.set_aspect("equal")
+        ax.set_title(name)
+        ax.set_xlabel("x (m)")
+    ax_truth.set_ylabel("y (m)")
+    rx = [s.robot_pose.x_m for s in samples]
+    ry = [s.robot_pose.y_m for s in samples]
+    ax_truth.plot(rx, ry, color="#1f77b4", lw=2, label="robot")
+    px = [s.person_truth.x_m for s in samples if s.person_truth is not None]
+    py = [s.person_truth.y_m for s in samples if s.person_truth is not None]
+    ax_truth.plot(px, py, color="#555555", lw=1.5, ls="--", label="person")
+    ax_truth.legend(loc="lower left", fontsize=8)
+    est = [s.localisation for s in samples if s.localisation is not None]
+    ax_est.plot([e.x_m for e in est], [e.y_m for e in est], color="#1f77b4", lw=2, label="robot")
+    tracks: dict[int, list[tuple[float, float]]] = {}
+    for s in samples:
+        for p in s.people:
+            tracks.setdefault(p.track_id, []).append((p.x_m, p.y_m))
+    colours = ["#555555", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
+    for k, (track_id, xy) in enumerate(sorted(tracks.items())):
+        ax_est.plot(
+            [q[0] for q in xy],
+            [q[1] for q in xy],
+            color=colours[k % len(colours)],
+            lw=1.5,
+            ls="--",
+            label=f"track {track_id}",
+        )
+    ax_est.legend(loc="lower left", fontsize=8)
+    # errors against time
+    t_loc, e_pos, e_head = [], [], []
+    for s in samples:
+        if s.localisation is None:
+            continue
+        t_loc.append(s.t_s - t0)
+        e_pos.append(100 * s.localisation.distance_to(s.robot_pose))
+        e_head.append(
+            math.degrees(abs(wrap_angle(s.localisation.theta_rad - s.robot_pose.theta_rad)))
+        )
+    t_trk, e_trk, e_vel = [], [], []
+    for s in samples:
+        truth = s.person_truth
+        if truth is None or not s.people:
+            continue
+        near = min(s.people, key=lambda p: math.hypot(p.x_m - truth.x_m, p.y_m - truth.y_m))
+        d = math.hypot(near.x_m - truth.x_m, near.y_m - truth.y_m)
+        if d > 1.0:
+            continue
+        t_trk.append(s.t_s - t0)
+        e_trk.append(100 * d)
+        e_vel.append(math.hypot(near.vx_mps - truth.vx_mps, near.vy_mps - truth.vy_mps))
+    acc = perception_accuracy(samples, world=world)
+    ax1 = fig.add_subplot(grid[0, 2])
+    ax1.plot(t_loc, e_pos, color="#1f77b4")
+    ax1.set_ylabel("position error (cm)")
+    ax1.set_title(
+        f"localisation: RMS {100 * (acc.localisation_rmse_m or 0):.1f} cm, "
+        f"{acc.localisation_heading_rmse_deg or 0:.2f} deg"
+    )
+    ax2 = fig.add_subplot(grid[1, 2], sharex=ax1)
+    ax2.plot(t_loc, e_head, color="#1f77b4")
+    ax2.set_ylabel("heading error (deg)")
+    ax3 = fig.add_subplot(grid[2, 2], sharex=ax1)
+    ax3.plot(t_trk, e_trk, color="#555555", label="position (cm)")
+    ax3.plot(t_trk, [100 * v for v in e_vel], color="#d62728", label="velocity (cm/s)")
+    ax3.set_ylabel("tracking error")
+    ax3.set_xlabel("time (s)")
+    ax3.legend(loc="upper right", fontsize=8)
+    pos_rms = 100 * (acc.tracking_position_rmse_m or 0)
+    vel_rms = acc.tracking_velocity_rmse_mps or 0
+    ax3.set_title(f"person tracking: RMS {pos_rms:.1f} cm, {vel_rms:.3f} m/s")
+    for ax in (ax1, ax2, ax3):
+        ax.grid(True, alpha=0.3)
+        ax.set_ylim(bottom=0)
+    fig.suptitle(title or "perception: estimate vs truth")
+    out = Path(path)
+    fig.savefig(out, dpi=100)
     plt.close(fig)
     return out

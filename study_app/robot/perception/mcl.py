@@ -193,13 +193,28 @@ class MonteCarloLocalisation:
         f = self.field
         rows, cols = f.shape
         inv = 1.0 / f.resolution_m
-        c = np.cos(poses[:, 2])[:, None]
-        s = np.sin(poses[:, 2])[:, None]
-        gx = ((poses[:, 0:1] - f.origin_x_m) + c * bx - s * by) * inv
-        gy = ((poses[:, 1:2] - f.origin_y_m) + s * bx + c * by) * inv
-        ci = np.clip(gx, 0, cols - 1).astype(np.intp)
-        ri = np.clip(gy, 0, rows - 1).astype(np.intp)
-        return table[ri * cols + ci].sum(axis=1, dtype=np.float64)
+        # in grid cells and single precision: this is the filter's inner loop
+        th = poses[:, 2]
+        c = np.cos(th).astype(np.float32)[:, None]
+        s = np.sin(th).astype(np.float32)[:, None]
+        bxs = (bx * inv).astype(np.float32)
+        bys = (by * inv).astype(np.float32)
+        px = ((poses[:, 0] - f.origin_x_m) * inv).astype(np.float32)[:, None]
+        py = ((poses[:, 1] - f.origin_y_m) * inv).astype(np.float32)[:, None]
+        gx = c * bxs
+        gx -= s * bys
+        gx += px
+        gy = s * bxs
+        gy += c * bys
+        gy += py
+        # end points beyond the grid land on its border ring, which scores as "outside"
+        ci = gx.astype(np.int32)
+        np.clip(ci, 0, cols - 1, out=ci)
+        ri = gy.astype(np.int32)
+        np.clip(ri, 0, rows - 1, out=ri)
+        ri *= cols
+        ri += ci
+        return table.take(ri).sum(axis=1, dtype=np.float64)
 
     def _global_candidates(self, bx: np.ndarray, by: np.ndarray, keep: int) -> np.ndarray:
         """The ``keep`` best of ``mcl_global_candidates`` random free-space poses."""
@@ -228,18 +243,20 @@ class MonteCarloLocalisation:
     def _mode_estimate(self) -> tuple[Pose, float, float]:
         p, w = self.particles, self.weights
         best = p[int(np.argmax(w))]
-        near = (np.hypot(p[:, 0] - best[0], p[:, 1] - best[1]) < _MODE_RADIUS_M) & (
-            np.abs(np.angle(np.exp(1j * (p[:, 2] - best[2])))) < _MODE_ANGLE_RAD
-        )
+        cos_t, sin_t = np.cos(p[:, 2]), np.sin(p[:, 2])
+        dx, dy = p[:, 0] - best[0], p[:, 1] - best[1]
+        # same heading within the mode's angle: cos of the difference above its cosine
+        cos_diff = cos_t * math.cos(best[2]) + sin_t * math.sin(best[2])
+        near = (dx * dx + dy * dy < _MODE_RADIUS_M**2) & (cos_diff > math.cos(_MODE_ANGLE_RAD))
         wn = w[near]
         wn = wn / wn.sum()
         x = float(wn @ p[near, 0])
         y = float(wn @ p[near, 1])
-        th = float(np.angle(wn @ np.exp(1j * p[near, 2])))
+        th = math.atan2(float(wn @ sin_t[near]), float(wn @ cos_t[near]))
         mx = float(w @ p[:, 0])
         my = float(w @ p[:, 1])
         std_xy = math.sqrt(max(0.0, float(w @ ((p[:, 0] - mx) ** 2 + (p[:, 1] - my) ** 2)) / 2))
-        resultant = abs(complex(w @ np.exp(1j * p[:, 2])))
+        resultant = math.hypot(float(w @ cos_t), float(w @ sin_t))
         std_th = math.sqrt(max(0.0, -2.0 * math.log(max(resultant, 1e-12))))
         return Pose(x, y, wrap_angle(th)), std_xy, std_th
 
@@ -247,18 +264,25 @@ class MonteCarloLocalisation:
         p = self.params
         w = self.weights
         n_now = len(w)
-        m = max(p.mcl_max_particles, p.mcl_particles) if p.mcl_kld else p.mcl_particles
-        positions = (self.rng.uniform() + np.arange(m)) / m
-        idx = np.searchsorted(np.cumsum(w), positions)
-        np.clip(idx, 0, n_now - 1, out=idx)
-        new = self.particles[idx]
-        if p.mcl_kld:
+        ceiling = max(p.mcl_max_particles, p.mcl_particles)
+        # while the pose is uncertain, keep enough particles that a place which is
+        # behind now (it may be the right one) is not lost to resampling noise
+        floor = max(p.mcl_particles, p.mcl_max_particles // 4) if uncertain else p.mcl_particles
+        # KLD draws from a shuffled systematic sample and keeps the prefix the bound asks
+        # for; a tight cloud needs few, so try a small draw before the full one
+        draws = (min(ceiling, 2 * max(floor, n_now)), ceiling) if p.mcl_kld else (p.mcl_particles,)
+        for m in draws:
+            positions = (self.rng.uniform() + np.arange(m)) / m
+            idx = np.searchsorted(np.cumsum(w), positions)
+            np.clip(idx, 0, n_now - 1, out=idx)
+            new = self.particles[idx]
+            if not p.mcl_kld:
+                break
             new = new[self.rng.permutation(m)]
-            # while the pose is uncertain, keep enough particles that a place which is
-            # behind now (it may be the right one) is not lost to resampling noise
-            floor = max(p.mcl_particles, p.mcl_max_particles // 4) if uncertain else p.mcl_particles
             n = self._kld_count(new, floor)
-            new = new[:n]
+            if n < m or m == ceiling:
+                new = new[:n]
+                break
         self.particles = new.copy()
         self.weights = np.full(len(new), 1.0 / len(new))
 

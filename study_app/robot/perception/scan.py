@@ -62,6 +62,9 @@ class LaserScan:
     range_min_m: float = 0.05
     range_max_m: float = 30.0
     _angles: np.ndarray = field(init=False, repr=False, compare=False)
+    _points: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         ranges = np.asarray(self.ranges_m, dtype=float)
@@ -92,11 +95,14 @@ class LaserScan:
             return np.isfinite(r) & (r >= self.range_min_m) & (r <= self.range_max_m)
 
     def points_sensor(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x, y, index) of the valid returns in the sensor frame, in beam order."""
-        idx = np.flatnonzero(self.valid)
-        r = self.ranges_m[idx]
-        a = self._angles[idx]
-        return r * np.cos(a), r * np.sin(a), idx
+        """(x, y, index) of the valid returns in the sensor frame, in beam order (cached)."""
+        if self._points is None:
+            idx = np.flatnonzero(self.valid)
+            r = self.ranges_m[idx]
+            a = self._angles[idx]
+            object.__setattr__(self, "_points", (r * np.cos(a), r * np.sin(a), idx))
+        assert self._points is not None
+        return self._points
 
     def points_world(self, sensor: Pose) -> np.ndarray:
         """The valid returns as an (N, 2) array in the world frame, in beam order."""

@@ -164,9 +164,11 @@ class ScanPeopleTracker:
         f = np.eye(4)
         f[0, 2] = f[1, 3] = dt
         q = self.params.scan_tracker_accel_noise_mps2**2
-        g = np.array([[dt * dt / 2, 0], [0, dt * dt / 2], [dt, 0], [0, dt]])
+        # white-acceleration noise of the constant-velocity model, per axis
+        q11, q12, q22 = q * dt**4 / 4, q * dt**3 / 2, q * dt * dt
+        noise = np.array([[q11, 0, q12, 0], [0, q11, 0, q12], [q12, 0, q22, 0], [0, q12, 0, q22]])
         track.x = f @ track.x
-        track.p = f @ track.p @ f.T + q * (g @ g.T)
+        track.p = f @ track.p @ f.T + noise
 
     def update(
         self,
@@ -210,13 +212,17 @@ class ScanPeopleTracker:
         if self._tracks and detections:
             cost = np.full((len(self._tracks), len(detections)), np.inf)
             for i, track in enumerate(self._tracks):
-                s = track.p[:2, :2] + r * np.eye(2)
-                s_inv = np.linalg.inv(s)
+                # innovation covariance S = P_xy + R, inverted in closed form (2 x 2)
+                sa = float(track.p[0, 0]) + r
+                sb = float(track.p[0, 1])
+                sd = float(track.p[1, 1]) + r
+                det_s = sa * sd - sb * sb
+                tx, ty = float(track.x[0]), float(track.x[1])
                 for j, det in enumerate(detections):
-                    innov = np.array([det.x_m - track.x[0], det.y_m - track.x[1]])
-                    if math.hypot(*innov) > p.scan_tracker_max_gate_m:
+                    ix, iy = det.x_m - tx, det.y_m - ty
+                    if ix * ix + iy * iy > p.scan_tracker_max_gate_m**2:
                         continue
-                    d2 = float(innov @ s_inv @ innov)
+                    d2 = (sd * ix * ix - 2 * sb * ix * iy + sa * iy * iy) / det_s
                     if d2 <= p.scan_tracker_gate:
                         cost[i, j] = d2
             finite = np.isfinite(cost)
@@ -255,6 +261,22 @@ class ScanPeopleTracker:
         return self.report(sensor=sensor, t_s=t_s)
 
     def _correct(self, track: _Track, det: PersonDetection, r: float, now: float) -> None:
+        dt = now - track.last_seen_s
+        if track.hits == 1 and dt > 1e-6:
+            # two-point initialisation: the velocity from the first two detections, rather
+            # than a filter that starts at rest and needs a second to catch up
+            vx = (det.x_m - track.x[0] + track.x[2] * dt) / dt
+            vy = (det.y_m - track.x[1] + track.x[3] * dt) / dt
+            var_v = 2 * r / (dt * dt)
+            track.x = np.array([det.x_m, det.y_m, vx, vy])
+            track.p = np.diag([r, r, var_v, var_v])
+            track.p[0, 2] = track.p[2, 0] = track.p[1, 3] = track.p[3, 1] = r / dt
+            track.hits += 1
+            track.last_seen_s = now
+            if track.hits >= self.params.scan_tracker_confirm_hits:
+                track.confirmed = True
+                self._dropped_confirmed = False
+            return
         h = np.zeros((2, 4))
         h[0, 0] = h[1, 1] = 1.0
         s = track.p[:2, :2] + r * np.eye(2)

@@ -22,10 +22,13 @@ False
 API
 ---
 ``StoreSimulation(*, world="senft2020_store", params=RobotParams(), seed=0,
-start_place=None, perception="model")``
+start_place=None, perception=None, initial_pose="known")``
     ``world`` is a :class:`~study_app.robot.world.World`, a bundled map name or a TOML path.
     The robot starts at ``start_place`` (default: the first place of kind ``"robot"``).
-    ``perception="ground_truth"`` bypasses the sensing model.
+    ``perception`` (default ``params.perception.level``): ``"lidar"`` simulates the LiDAR and
+    odometry and runs the real pipeline on them (``sim.sensors``), ``"model"`` the light
+    sensing model, ``"ground_truth"`` perfect sensing. ``initial_pose="unknown"`` starts the
+    lidar localisation lost (uniform particles).
 ``set_condition(condition)``
     The 2 x 2 cell used from the next task (or free navigation) on.
 ``go_to(place_name)``
@@ -84,6 +87,7 @@ from study_app.robot.perception import (
 from study_app.robot.planner import Phase
 from study_app.robot.robot_model import RobotState, step_robot
 from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
+from study_app.robot.sim.sensors import PerceptionFrame, SimulatedLidarSensing
 from study_app.robot.types import (
     Condition,
     CrossingMetrics,
@@ -93,6 +97,8 @@ from study_app.robot.types import (
     Twist,
 )
 from study_app.robot.world import Aisle, World, load_world
+
+PerceptionLevel = Literal["lidar", "model", "ground_truth"]
 
 __all__ = [
     "Condition",
@@ -112,6 +118,7 @@ class CrossingResult:
 
     samples: list[TelemetrySample]
     metrics: CrossingMetrics
+    perception_frames: tuple[PerceptionFrame, ...] = ()
 
 
 @dataclass
@@ -144,14 +151,21 @@ class StoreSimulation:
         params: RobotParams | None = None,
         seed: int = 0,
         start_place: str | None = None,
-        perception: Literal["model", "ground_truth"] = "model",
+        perception: PerceptionLevel | None = None,
+        initial_pose: Literal["known", "unknown"] = "known",
+        record_perception: bool = False,
     ) -> None:
-        if perception not in ("model", "ground_truth"):
-            raise ValueError(f"perception must be 'model' or 'ground_truth', got {perception!r}")
-        self.world = _resolve_world(world)
         self.params = params or RobotParams()
+        perception = perception or self.params.perception.level
+        if perception not in ("lidar", "model", "ground_truth"):
+            raise ValueError(
+                f"perception must be 'lidar', 'model' or 'ground_truth', got {perception!r}"
+            )
+        if initial_pose not in ("known", "unknown"):
+            raise ValueError(f"initial_pose must be 'known' or 'unknown', got {initial_pose!r}")
+        self.world = _resolve_world(world)
         self.seed = seed
-        self.perception = perception
+        self.perception: PerceptionLevel = perception
         self.dt_s = 1.0 / self.params.planner.rate_hz
         root = np.random.SeedSequence(seed)
         rng_loc, rng_track, self._ped_seeds = root.spawn(3)
@@ -174,6 +188,17 @@ class StoreSimulation:
         )
         self._tracker = self._new_tracker()
         self._delay_queue: deque[list[Detection]] = deque()
+        # perception "lidar": simulated LiDAR + odometry and the real pipeline (one seam)
+        self.lidar: SimulatedLidarSensing | None = None
+        if perception == "lidar":
+            self.lidar = SimulatedLidarSensing(
+                world=self.world,
+                params=self.params,
+                seed=root.spawn(1)[0],
+                start_pose=start,
+                known_start=initial_pose == "known",
+                record_frames=record_perception,
+            )
         self.t_s = 0.0
         self.samples: list[TelemetrySample] = []
         self._task: _Task | None = None
@@ -218,6 +243,8 @@ class StoreSimulation:
         self._robot = RobotState(self.world.place(place_name).pose, Twist())
         self.controller.navigator.reset()
         self.controller.reset_pose()
+        if self.lidar is not None:
+            self.lidar.place(self._robot.pose)
 
     def go_to(self, place_name: str) -> None:
         """Free navigation to a named place."""
@@ -280,6 +307,8 @@ class StoreSimulation:
         self._task = task
         self._tracker = self._new_tracker(noise_scale=f.tracking_noise_scale)
         self._delay_queue.clear()
+        if self.lidar is not None:
+            self.lidar.start_task(task.faults)
         self.controller.set_goal(start=here, goal=goal)
         self._navigating = True
 
@@ -391,17 +420,38 @@ class StoreSimulation:
             faults_active.append("localisation_jump")
         self._localisation.offset_x_m, self._localisation.offset_y_m = offset
         truth = self._robot
-        if self.perception == "ground_truth":
-            estimate = truth.pose
+        odometry = truth.velocity
+        if self.lidar is not None:
+            window = None if task is None else task.dropout_window
+            dropout = window is not None and window[0] <= self.t_s < window[1]
+            if dropout:
+                faults_active.append("tracking_dropout")
+            sensed = self.lidar.sense(
+                t_s=self.t_s,
+                truth=truth.pose,
+                people=[] if person is None else [person.state()],
+                suppress_people=dropout,
+                faults_active=faults_active,
+            )
+            p = sensed.pose
+            estimate = Pose(p.x_m + offset[0], p.y_m + offset[1], p.theta_rad)
+            odometry = sensed.odometry
+            people = sensed.people
+            jumped = self._jumps.check(estimate, odometry)
+            tracking_lost = sensed.tracking_lost
         else:
-            estimate = self._localisation.estimate(truth.pose)
-        jumped = self._jumps.check(estimate, truth.velocity)
-        people = self._sense_people(person, faults_active)
+            if self.perception == "ground_truth":
+                estimate = truth.pose
+            else:
+                estimate = self._localisation.estimate(truth.pose)
+            jumped = self._jumps.check(estimate, truth.velocity)
+            people = self._sense_people(person, faults_active)
+            tracking_lost = self._tracker.tracking_lost if self.perception == "model" else False
         contacts, clearance_person, clearance_wall = self._range_contacts(person)
         out = self.controller.tick(
             t_s=self.t_s,
             localisation=estimate,
-            odometry=truth.velocity,
+            odometry=odometry,
             people=people,
             contacts=contacts,
         )
@@ -421,7 +471,7 @@ class StoreSimulation:
             localisation=estimate,
             clearance_person_m=clearance_person,
             clearance_wall_m=clearance_wall,
-            tracking_lost=self._tracker.tracking_lost if self.perception == "model" else False,
+            tracking_lost=tracking_lost,
             localisation_jump=jumped,
             safety_stop=out.navigation.safety_stop,
             faults_active=tuple(faults_active),
@@ -505,18 +555,33 @@ def simulate_crossing(
     seed: int = 0,
     faults: SensorFaults | None = None,
     aisle: str = "left",
-    perception: Literal["model", "ground_truth"] = "model",
+    perception: PerceptionLevel | None = None,
+    initial_pose: Literal["known", "unknown"] = "known",
+    record_perception: bool = False,
 ) -> CrossingResult:
-    """One whole crossing task, headless and deterministic for a seed."""
+    """One whole crossing task, headless and deterministic for a seed.
+
+    ``perception`` defaults to ``params.perception.level``; ``initial_pose="unknown"`` starts
+    the lidar localisation lost at the top of the aisle. With ``record_perception`` the
+    result keeps the scan points and particles of every tick (``perception_frames``).
+    """
     resolved = _resolve_world(world)
     probe = resolved.aisle(aisle)
-    sim = StoreSimulation(world=resolved, params=params, seed=seed, perception=perception)
+    sim = StoreSimulation(
+        world=resolved,
+        params=params,
+        seed=seed,
+        perception=perception,
+        record_perception=record_perception,
+    )
     top_name = f"top_of_{probe.name}_aisle"
     if top_name in resolved.place_names:
         sim.place_robot(top_name)
     else:
         x, y = probe.from_frame(-0.4, 0.0)
         sim._robot = RobotState(Pose(x, y, probe.heading_rad), Twist())
+    if sim.lidar is not None:
+        sim.lidar.place(sim.robot_pose, known=initial_pose == "known")
     sim.set_condition(condition)
     sim.start_task(aisle=aisle, pedestrian=pedestrian, faults=faults)
     samples = sim.run_task()
@@ -527,4 +592,5 @@ def simulate_crossing(
         condition=condition,
         robot_radius_m=sim.params.body.footprint_radius_m,
     )
-    return CrossingResult(samples=samples, metrics=metrics)
+    frames = () if sim.lidar is None else tuple(sim.lidar.frames)
+    return CrossingResult(samples=samples, metrics=metrics, perception_frames=frames)
