@@ -50,6 +50,13 @@ def rehearse_command(
         None, "--protocol", help="Protocol TOML (default: the paper's, senft2020)."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the outcome as one JSON object."),
+    perception: str = typer.Option(
+        "model",
+        "--perception",
+        help="Sensing of the simulated robot: 'model' (default: truth plus noise, ~15x faster "
+        "than lidar, so a whole study takes a minute), 'lidar' (simulated LiDAR through the "
+        "real pipeline) or 'ground_truth'.",
+    ),
 ) -> None:
     """Rehearse a study before recruiting anyone.
 
@@ -75,6 +82,8 @@ def rehearse_command(
     from study_app.services.dataset import load_study_dataset
     from study_app.settings import Settings, get_settings
 
+    if perception not in ("lidar", "model", "ground_truth"):
+        fail(f"--perception must be lidar, model or ground_truth, got {perception!r}")
     protocol_path = protocol or get_settings().protocol_path
     try:
         loaded = load_protocol(protocol_path)
@@ -114,7 +123,7 @@ def rehearse_command(
     sessions_per_participant = len(Design.from_protocol(loaded.protocol).conditions)
     try:
         with (
-            serve_in_background(settings) as base_url,
+            serve_in_background(settings, perception_level=perception) as base_url,
             httpx.Client(base_url=base_url, timeout=180.0) as client,
             typer.progressbar(
                 length=participants * sessions_per_participant,
@@ -146,6 +155,7 @@ def rehearse_command(
         "tasks_flagged": outcome.tasks_flagged,
         "measures": list(measures),
         "protocol_sha256": study.protocol_sha256,
+        "robot_perception": perception,
     }
     try:
         summary["analysis"] = _analyse(dataset, out=out, quiet=as_json)
@@ -160,6 +170,7 @@ def rehearse_command(
         f"rehearsal: {len(outcome.completed)} completed, {len(outcome.excluded)} excluded, "
         f"{outcome.tasks_run} crossings ({outcome.tasks_flagged} flagged); database {database}"
     )
+    typer.echo(f"robot perception: {perception}")
     for code, reason in outcome.excluded:
         typer.echo(f"  excluded {code}: {reason}")
     typer.echo("\nmean score per condition:\n" + _scores_table(dataset.scores))

@@ -27,6 +27,13 @@ def robot(
         "as possible (rehearsals, tests).",
     ),
     seed: int = typer.Option(0, min=0, help="Seed of the simulation (sensor noise, people)."),
+    perception: str | None = typer.Option(
+        None,
+        "--perception",
+        help="Sensing of the simulated robot: 'lidar' (simulated LiDAR and odometry through "
+        "the particle filter and the scan tracker), 'model' (truth plus noise, fast) or "
+        "'ground_truth'. Default: the protocol's perception.level (lidar).",
+    ),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="Log every command on stderr."),
 ) -> None:
     """Run the robot controller with its store simulator, speaking the robot protocol.
@@ -61,6 +68,13 @@ def robot(
     except (ValueError, OSError) as exc:
         fail(f"map {section.map!r} of {path}: {exc}")
     params = section.params()
+    if perception is not None:
+        if perception not in ("lidar", "model", "ground_truth"):
+            fail(f"--perception must be lidar, model or ground_truth, got {perception!r}")
+        level = params.perception.model_validate(
+            {**params.perception.model_dump(), "level": perception}
+        )
+        params = params.model_copy(update={"perception": level})
 
     async def main() -> None:
         controller = SimulatedController(
@@ -76,7 +90,10 @@ def robot(
         for signum in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(signum, stop.set)
         mode = "real time" if realtime else "fast"
-        typer.echo(f"listening on ws://{host}:{bound} (store {world.name!r}, {mode})")
+        typer.echo(
+            f"listening on ws://{host}:{bound} (store {world.name!r}, {mode}, "
+            f"perception {params.perception.level})"
+        )
         try:
             await stop.wait()
         finally:

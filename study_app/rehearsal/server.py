@@ -29,11 +29,13 @@ def serve_in_background(
     realtime_robot: bool = False,
     robot_client: RobotClient | None = None,
     start_timeout_s: float = 30.0,
+    perception_level: str | None = None,
 ) -> Iterator[str]:
     """Serve the app on a free loopback port; yields its base URL, stops it on exit.
 
     The robot is ``robot_client`` or else the in-process simulator; ``realtime_robot=False``
     runs its 10 Hz loop as fast as the CPU allows, so a session takes seconds, not minutes.
+    ``perception_level`` overrides the protocol's sensing level of the simulated robot.
     """
     from study_app.db import make_engine
     from study_app.services.robot_link import build_robot_client
@@ -42,7 +44,12 @@ def serve_in_background(
     if robot is None:
         engine = make_engine(settings.database_url)
         try:
-            robot = build_robot_client(settings=settings, engine=engine, realtime=realtime_robot)
+            robot = build_robot_client(
+                settings=settings,
+                engine=engine,
+                realtime=realtime_robot,
+                perception_level=perception_level,
+            )
         finally:
             engine.dispose()
     port = free_port()

@@ -352,6 +352,9 @@ class PerceptionParams(_Params):
     scan_tracker_max_gate_m: float = Field(
         1.0, gt=0, description="ours: never associate further than this"
     )
+    scan_tracker_min_gate_m: float = Field(
+        0.3, ge=0, description="ours: always associable this close, whatever the covariance"
+    )
     scan_tracker_confirm_hits: int = Field(
         3, ge=1, description="ours: detections before a track is reported"
     )

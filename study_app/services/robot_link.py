@@ -297,10 +297,17 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def build_robot_client(*, settings: Any, engine: Engine, realtime: bool = True) -> RobotClient:
+def build_robot_client(
+    *,
+    settings: Any,
+    engine: Engine,
+    realtime: bool = True,
+    perception_level: str | None = None,
+) -> RobotClient:
     """The robot the settings ask for: remote at ``robot_url``, else the simulator in the
     current study's map with its protocol's robot parameters (the default protocol's if the
-    database has no study yet)."""
+    database has no study yet). ``perception_level`` overrides the protocol's
+    ``perception.level`` of the simulated robot (the rehearsal runs the fast ``model``)."""
     from study_app.protocol import load_protocol
     from study_app.robot.link.client import make_robot_client
     from study_app.robot.world import load_world
@@ -318,6 +325,12 @@ def build_robot_client(*, settings: Any, engine: Engine, realtime: bool = True) 
         protocol = load_protocol(settings.protocol_path).protocol
     robot = protocol.robot
     params = robot.params()
+    if perception_level is not None:
+        # validated like a protocol value: an unknown level is refused here
+        perception = type(params.perception).model_validate(
+            {**params.perception.model_dump(), "level": perception_level}
+        )
+        params = params.model_copy(update={"perception": perception})
     return make_robot_client(
         robot_url=settings.robot_url,
         world=load_world(robot.map),

@@ -27,8 +27,9 @@ _MATCH_M = 1.0
 class PerceptionAccuracy:
     """RMS errors of a run (``None`` when there was nothing to measure).
 
-    ``localisation_*`` are over the samples from ``localisation_converged_s`` on (the whole
-    run when the start was known and the filter never lost it); ``tracking_*`` over the
+    ``localisation_*`` are over the samples from the first within 10 cm and 3 degrees of the
+    truth on (the whole run for a known start); ``localisation_converged_s`` is the first
+    time the estimate *stays* within them; ``tracking_*`` over the
     samples where a track was within 1 m of the person, the share of which (among samples
     with a person within ``range_m``) is ``tracking_coverage``. Given a world, both count
     only samples where the robot (localisation) or the person (tracking) is in an aisle.
@@ -104,7 +105,16 @@ def perception_accuracy(
             converged_s = times[0]
         elif bad[-1] < len(times) - 1:
             converged_s = times[bad[-1] + 1]
-    first = 0 if converged_s is None else times.index(converged_s)
+    # errors count from the first time the estimate came within tolerance (the lost phase
+    # of an unknown start is not "error"; a later divergence is)
+    first = next(
+        (
+            i
+            for i, (e, h) in enumerate(zip(pos_err, head_err, strict=True))
+            if e <= CONVERGED_POSITION_M and h <= CONVERGED_HEADING_DEG
+        ),
+        0,
+    )
     with_pose = [s for s in samples if s.localisation is not None]
     keep = [
         i
@@ -112,6 +122,8 @@ def perception_accuracy(
         if world is None
         or world.aisle_containing(with_pose[i].robot_pose.x_m, with_pose[i].robot_pose.y_m)
     ]
+    if not keep:  # the robot never was in an aisle: measure everywhere
+        keep = list(range(first, len(times)))
     loc = [pos_err[i] for i in keep]
     head = [head_err[i] for i in keep]
     track_pos: list[float] = []

@@ -16,12 +16,15 @@ Visible symptoms (what the study app's condition check reads from telemetry):
 ``tracking_lost`` (a followed person unseen for > 0.3 s, or dropped) and
 ``localisation_jump`` (the estimate moved ``localisation_jump_threshold_m`` more than the
 odometry explains in one update). A scan whose time stamp does not advance (a frozen driver)
-is not matched again: the filter dead-reckons and the tracker coasts.
+is not matched again: the filter dead-reckons and the tracker coasts. A late scan (its stamp
+older than ``t_s``) is matched where the robot was when it was taken, from the odometry of
+the last seconds, as ROS does with the transform at the scan's stamp.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -35,6 +38,9 @@ from study_app.robot.perception.scan import LaserScan, OdometryDelta, SensorMoun
 from study_app.robot.perception.scan_tracker import ScanPeopleTracker
 from study_app.robot.types import PersonEstimate, Pose
 from study_app.robot.world import World
+
+# odometry poses kept for late scans (10 Hz: 5 s)
+_ODOM_HISTORY = 50
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,6 +111,9 @@ class LidarPerception:
         self.tracker = ScanPeopleTracker(params=params, range_m=tracking_range_m)
         self._last_scan_t_s: float | None = None
         self._last_pose: Pose | None = None
+        # odometry poses of the last seconds, to place a late scan where it was taken
+        self._odom_pose = Pose(0.0, 0.0, 0.0)
+        self._odom_history: deque[tuple[float, Pose]] = deque(maxlen=_ODOM_HISTORY)
 
     @classmethod
     def for_world(
@@ -140,6 +149,17 @@ class LidarPerception:
         """Forget the tracked people (e.g. a new task)."""
         self.tracker.reset()
 
+    def _offset_since(self, scan_t_s: float, t_s: float) -> OdometryDelta | None:
+        """Odometry from now back to ``scan_t_s`` (None for a scan of this very tick)."""
+        if scan_t_s >= t_s - 1e-6:
+            return None
+        then = self._odom_history[0][1]
+        for stamp, odom_pose in self._odom_history:
+            if stamp > scan_t_s + 1e-6:
+                break
+            then = odom_pose
+        return OdometryDelta.between(self._odom_pose, then)
+
     @property
     def localised(self) -> bool:
         est = self.mcl.estimate
@@ -170,11 +190,15 @@ class LidarPerception:
             self._last_scan_t_s is not None and scan.t_s <= self._last_scan_t_s
         )
         fresh = None if scan is None or stale else scan
+        self._odom_pose = odom_delta.apply(self._odom_pose)
+        self._odom_history.append((t_s, self._odom_pose))
+        offset = None
         if fresh is not None:
             self._last_scan_t_s = fresh.t_s
-        estimate = self.mcl.update(scan=fresh, odom=odom_delta)
+            offset = self._offset_since(fresh.t_s, t_s)
+        estimate = self.mcl.update(scan=fresh, odom=odom_delta, scan_offset=offset)
         pose = estimate.pose
-        sensor = self.mount.sensor_pose(pose)
+        sensor = self.mount.sensor_pose(pose if offset is None else offset.apply(pose))
         if fresh is not None:
             people = self.tracker.update(
                 scan=fresh, sensor=sensor, field=self.field, t_s=t_s, suppress=suppress_people

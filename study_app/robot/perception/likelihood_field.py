@@ -29,9 +29,10 @@ class LikelihoodField:
     """Distance to the nearest obstacle for every cell of a regular grid.
 
     ``distance_m[row, col]`` is for the cell centred at ``origin + (col + 0.5, row + 0.5) *
-    resolution_m``. ``free[row, col]`` marks cells where the robot may be (known free space),
-    used to spread particles when the robot is lost. Points outside the grid are
-    ``max_distance_m`` from everything.
+    resolution_m``: the distance to the nearest obstacle surface, from either side.
+    ``free[row, col]`` marks cells where the robot may be (known free space), used to spread
+    particles when the robot is lost. Points outside the grid are ``max_distance_m`` from
+    everything.
     """
 
     resolution_m: float
@@ -68,7 +69,11 @@ class LikelihoodField:
             raise ValueError(f"resolution_m must be > 0, got {resolution_m}")
         if not occ.any():
             raise ValueError("occupancy grid has no occupied cell: nothing to localise against")
-        dist = np.asarray(distance_transform_edt(~occ)) * resolution_m - resolution_m / 2
+        outside = np.asarray(distance_transform_edt(~occ)) * resolution_m - resolution_m / 2
+        # inside an obstacle: the distance to its surface too, so that a beam ending deep
+        # inside a shelf (a wrong pose) does not count as a hit
+        inside = np.asarray(distance_transform_edt(occ)) * resolution_m - resolution_m / 2
+        dist = np.where(occ, inside, outside)
         dist = np.clip(dist, 0.0, max_distance_m).astype(np.float32)
         free_mask = ~occ if free is None else np.asarray(free, dtype=bool) & ~occ
         if free_mask.shape != occ.shape:

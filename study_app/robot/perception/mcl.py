@@ -48,6 +48,10 @@ _ROUGHEN_M = 0.02
 _ROUGHEN_RAD = math.radians(1.0)
 _UNCERTAIN_BEAM_FACTOR = 4
 _FIRST_LOOK_TEMPER = 0.2
+_LOCAL_SEARCH_M = 0.4
+_LOCAL_SEARCH_RAD = math.radians(15.0)
+# log-weight taken from a particle inside an obstacle (after tempering)
+_OCCUPIED_PENALTY = 10.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,6 +115,7 @@ class MonteCarloLocalisation:
         self.weights = np.zeros(0)
         self._global_pending = False
         self._bad_fit_s = 0.0
+        self._recoveries = 0
         self._last_t_s: float | None = None
         self.estimate: LocalisationEstimate | None = None
 
@@ -233,9 +238,32 @@ class MonteCarloLocalisation:
         best = np.argpartition(-scores, keep - 1)[:keep]
         return poses[best]
 
+    def _local_candidates(
+        self, bx: np.ndarray, by: np.ndarray, around: Pose, keep: int
+    ) -> np.ndarray:
+        """The ``keep`` best of random poses near ``around`` (sigma 0.4 m, 15 degrees)."""
+        total = max(self.params.mcl_global_candidates // 4, keep)
+        poses = np.empty((total, 3))
+        poses[:, 0] = around.x_m + self.rng.normal(0.0, _LOCAL_SEARCH_M, total)
+        poses[:, 1] = around.y_m + self.rng.normal(0.0, _LOCAL_SEARCH_M, total)
+        poses[:, 2] = around.theta_rad + self.rng.normal(0.0, _LOCAL_SEARCH_RAD, total)
+        scores = self._log_likelihood(poses, bx, by, self._coarse_table)
+        scores[~self._in_free_space(poses)] = -np.inf
+        best = np.argpartition(-scores, keep - 1)[:keep]
+        return poses[best]
+
+    def _in_free_space(self, poses: np.ndarray) -> np.ndarray:
+        f = self.field
+        rows, cols = f.shape
+        c = np.clip(((poses[:, 0] - f.origin_x_m) / f.resolution_m).astype(np.intp), 0, cols - 1)
+        r = np.clip(((poses[:, 1] - f.origin_y_m) / f.resolution_m).astype(np.intp), 0, rows - 1)
+        return f.free[r, c]
+
     def _fit(self, pose: Pose, bx: np.ndarray, by: np.ndarray) -> float:
         if len(bx) == 0:
             return 0.0
+        if not self._in_free_space(np.array([[pose.x_m, pose.y_m, pose.theta_rad]]))[0]:
+            return 0.0  # inside a shelf: whatever the beams say, this is not where it is
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
         d = self.field.distance_at(pose.x_m + c * bx - s * by, pose.y_m + s * bx + c * by)
         return float(np.mean(d < 3.0 * self.params.mcl_sigma_hit_m))
@@ -305,10 +333,18 @@ class MonteCarloLocalisation:
         ok = np.flatnonzero((n >= bound) & (n >= floor))
         return int(ok[0]) + 1 if len(ok) else m
 
-    def update(self, *, scan: LaserScan | None, odom: OdometryDelta) -> LocalisationEstimate:
+    def update(
+        self,
+        *,
+        scan: LaserScan | None,
+        odom: OdometryDelta,
+        scan_offset: OdometryDelta | None = None,
+    ) -> LocalisationEstimate:
         """One filter step: motion, then (with a scan) weighting, estimate, resampling.
 
-        ``scan=None`` (no new scan this tick) only moves the particles.
+        ``scan=None`` (no new scan this tick) only moves the particles. ``scan_offset`` is
+        the odometry from now back to the time the scan was taken (a late scan): each
+        particle is scored where it was then.
         """
         if len(self.particles) == 0:
             raise ValueError("the filter has no particles: call set_pose or set_unknown first")
@@ -327,6 +363,13 @@ class MonteCarloLocalisation:
         bx, by = self._beam_end_points(scan, beams)
         if len(bx) < 4:  # nothing to match against (a blind scan): dead reckoning
             return self._moved_estimate(odom)
+        if scan_offset is not None:
+            # a late scan: end points as seen from where the robot was when it was taken
+            m = scan_offset
+            bx, by = (
+                m.dx_m + math.cos(m.dtheta_rad) * bx - math.sin(m.dtheta_rad) * by,
+                (m.dy_m + math.sin(m.dtheta_rad) * bx + math.cos(m.dtheta_rad) * by),
+            )
         relocalised = False
         if self._global_pending:
             keep = max(self.params.mcl_max_particles, self.params.mcl_particles)
@@ -334,14 +377,19 @@ class MonteCarloLocalisation:
             self.weights = np.full(keep, 1.0 / keep)
             self._global_pending = False
             relocalised = True
-        elif self._bad_fit_s >= self.params.mcl_lost_after_s:
-            # recovery: half the set restarts from the best global candidates
+        elif self._bad_fit_s >= self.params.mcl_lost_after_s and last is not None:
+            # recovery: half the set restarts from the best candidates, first around the
+            # estimate (wheel slip, a bump), then, if that did not fit either, anywhere
             n = len(self.particles)
-            fresh = self._global_candidates(bx, by, n)
+            if self._recoveries == 0:
+                fresh = self._local_candidates(bx, by, last.pose, n)
+            else:
+                fresh = self._global_candidates(bx, by, n)
             kept = self.rng.permutation(n)[: n // 2]
             self.particles = np.vstack((self.particles[kept], fresh[: n - len(kept)]))
             self.weights = np.full(n, 1.0 / n)
             self._bad_fit_s = 0.0
+            self._recoveries += 1
             relocalised = True
         # Until one tight cloud remains, score with the wide (coarse) model: a sharp model
         # would let one lucky candidate take all the weight in the first update.
@@ -349,6 +397,8 @@ class MonteCarloLocalisation:
         table = self._table if sharp else self._coarse_table
         loglik = self._log_likelihood(self.particles, bx, by, table)
         loglik *= self.params.mcl_beam_weight
+        # a robot cannot stand inside a shelf or outside the store
+        loglik[~self._in_free_space(self.particles)] -= _OCCUPIED_PENALTY
         if relocalised:
             # the first look at fresh candidates: their alignment is luck, so let it decide
             # little; later updates, after roughening, compare the places themselves
@@ -364,6 +414,7 @@ class MonteCarloLocalisation:
             self._bad_fit_s += dt
         else:
             self._bad_fit_s = 0.0
+            self._recoveries = 0
         n_eff = 1.0 / float(np.sum(self.weights**2))
         converged = std_xy < _CONVERGED_STD_M and fit >= self.params.mcl_lost_fit
         if n_eff < self.params.mcl_resample_threshold * len(self.weights) or relocalised:

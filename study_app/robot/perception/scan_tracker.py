@@ -74,18 +74,28 @@ def foreground_points(
 
 
 def cluster_points(
-    points: np.ndarray, beam_index: np.ndarray, beams: int, gap_m: float
+    points: np.ndarray,
+    beam_index: np.ndarray,
+    beams: int,
+    gap_m: float,
+    ranges_m: np.ndarray | None = None,
 ) -> list[np.ndarray]:
     """Split beam-ordered points where neighbours are further than ``gap_m`` apart.
 
-    Returns index arrays into ``points``. The scan is a circle: the last and the first
-    cluster join when they touch across the seam.
+    Returns index arrays into ``points``. Where beams between two neighbours returned
+    nothing (dropouts), the allowed gap grows by the arc those beams span at that range.
+    The scan is a circle: the last and the first cluster join when they touch across it.
     """
     n = len(points)
     if n == 0:
         return []
     step = np.hypot(*(np.diff(points, axis=0).T)) if n > 1 else np.zeros(0)
-    cuts = np.flatnonzero(step > gap_m) + 1
+    allowed = np.full(len(step), gap_m)
+    if ranges_m is not None and n > 1:
+        missing = np.diff(beam_index) - 1
+        arc = 2.0 * math.pi / beams * np.minimum(ranges_m[:-1], ranges_m[1:])
+        allowed += np.clip(missing, 0, 4) * arc
+    cuts = np.flatnonzero(step > allowed) + 1
     groups = np.split(np.arange(n), cuts)
     if len(groups) > 1:
         first, last = groups[0], groups[-1]
@@ -142,22 +152,30 @@ class ScanPeopleTracker:
         self.range_m = range_m
         self._tracks: list[_Track] = []
         self._next_id = 1
-        self._dropped_confirmed = False
+        self._dropped_at_s: float | None = None
         self._t_s: float | None = None
         self.last_detections: list[PersonDetection] = []
 
     @property
     def tracking_lost(self) -> bool:
-        """A person the tracker followed is coasting (> 0.3 s unseen) or was dropped."""
+        """A person the tracker followed is coasting (> 0.3 s unseen) or was dropped.
+
+        After a drop the symptom holds until a new track is confirmed, for at most another
+        ``scan_tracker_max_coast_s`` (someone who left for good is not "lost" for ever).
+        """
         if self._t_s is None:
             return False
         coasting = any(t.confirmed and self._t_s - t.last_seen_s > 0.3 + 1e-9 for t in self._tracks)
-        return coasting or self._dropped_confirmed
+        dropped = (
+            self._dropped_at_s is not None
+            and self._t_s - self._dropped_at_s <= self.params.scan_tracker_max_coast_s + 1e-9
+        )
+        return coasting or dropped
 
     def reset(self) -> None:
         """Forget every track (a new task)."""
         self._tracks = []
-        self._dropped_confirmed = False
+        self._dropped_at_s = None
         self._t_s = None
 
     def _predict(self, track: _Track, dt: float) -> None:
@@ -186,7 +204,13 @@ class ScanPeopleTracker:
         ``suppress`` drops the scan's detections (an injected tracking dropout).
         """
         pts, beam_idx = foreground_points(scan, sensor, field, self.params)
-        groups = cluster_points(pts, beam_idx, len(scan.ranges_m), self.params.scan_cluster_gap_m)
+        groups = cluster_points(
+            pts,
+            beam_idx,
+            len(scan.ranges_m),
+            self.params.scan_cluster_gap_m,
+            scan.ranges_m[beam_idx],
+        )
         detections = [] if suppress else detect_people(pts, groups, sensor, self.params)
         self.last_detections = detections
         return self.step(detections=detections, scan_t_s=scan.t_s, sensor=sensor, t_s=t_s)
@@ -211,6 +235,7 @@ class ScanPeopleTracker:
         unused = set(range(len(detections)))
         if self._tracks and detections:
             cost = np.full((len(self._tracks), len(detections)), np.inf)
+            min_gate2 = p.scan_tracker_min_gate_m**2
             for i, track in enumerate(self._tracks):
                 # innovation covariance S = P_xy + R, inverted in closed form (2 x 2)
                 sa = float(track.p[0, 0]) + r
@@ -223,7 +248,9 @@ class ScanPeopleTracker:
                     if ix * ix + iy * iy > p.scan_tracker_max_gate_m**2:
                         continue
                     d2 = (sd * ix * ix - 2 * sb * ix * iy + sa * iy * iy) / det_s
-                    if d2 <= p.scan_tracker_gate:
+                    # the statistical gate, but never narrower than a body: a person who
+                    # stops short is still the same person
+                    if d2 <= p.scan_tracker_gate or ix * ix + iy * iy <= min_gate2:
                         cost[i, j] = d2
             finite = np.isfinite(cost)
             if finite.any():
@@ -242,7 +269,7 @@ class ScanPeopleTracker:
             )
             if unseen > limit + 1e-9:
                 if track.confirmed:
-                    self._dropped_confirmed = True
+                    self._dropped_at_s = now
                 continue
             kept.append(track)
         self._tracks = kept
@@ -275,7 +302,7 @@ class ScanPeopleTracker:
             track.last_seen_s = now
             if track.hits >= self.params.scan_tracker_confirm_hits:
                 track.confirmed = True
-                self._dropped_confirmed = False
+                self._dropped_at_s = None
             return
         h = np.zeros((2, 4))
         h[0, 0] = h[1, 1] = 1.0
@@ -289,7 +316,7 @@ class ScanPeopleTracker:
         track.last_seen_s = now
         if not track.confirmed and track.hits >= self.params.scan_tracker_confirm_hits:
             track.confirmed = True
-            self._dropped_confirmed = False
+            self._dropped_at_s = None
 
     def report(self, *, sensor: Pose, t_s: float | None = None) -> list[PersonEstimate]:
         """Confirmed tracks within range, predicted to ``t_s``."""
