@@ -214,6 +214,12 @@ def crossing_metrics(
     reached_goal = goal_i is not None
     time_to_goal = times[goal_i] if goal_i is not None else None
     stop_end = goal_i if goal_i is not None else len(samples)
+    if goal_i is not None:
+        # the last ticks of braking onto the goal are arriving, not stopping (the planner
+        # declares "idle" from the measured speed, which may lag the true one by a tick)
+        rest = samples[goal_i].robot_pose
+        while stop_end > 0 and samples[stop_end - 1].robot_pose.distance_to(rest) < 0.05:
+            stop_end -= 1
     robot_stopped = 0.0
     if step_i is not None:
         robot_stopped = dt * sum(

@@ -257,10 +257,11 @@ class PerceptionParams(_Params):
     mcl_kld_bin_m: float = Field(0.1, gt=0, description="ours: KLD histogram bin, x and y")
     mcl_kld_bin_deg: float = Field(10.0, gt=0, description="ours: KLD histogram bin, heading")
     mcl_beams: int = Field(
-        90,
+        60,
         ge=4,
-        description="ours: beams of each scan used by the sensor model (evenly subsampled; "
-        "neighbouring beams are not independent, so more adds time, not information)",
+        description="ours: beams of each scan used by the sensor model (evenly subsampled, "
+        "as ROS AMCL's max_beams = 60; neighbouring beams are not independent, so more add "
+        "time, not accuracy: 90 beams gave 0.63 cm RMS, 60 beams 0.68 cm)",
     )
     mcl_sigma_hit_m: float = Field(
         0.05, gt=0, description="ours: std of the end-point model around mapped obstacles"

@@ -24,6 +24,13 @@ from scipy.ndimage import distance_transform_edt
 from study_app.robot.world import World, _points_in_polygon
 
 
+def clamp(index: np.ndarray, highest: int) -> np.ndarray:
+    """Clamp integer indices to [0, highest] in place (``np.clip`` costs more per call)."""
+    np.maximum(index, 0, out=index)
+    np.minimum(index, highest, out=index)
+    return index
+
+
 @dataclass(frozen=True)
 class LikelihoodField:
     """Distance to the nearest obstacle for every cell of a regular grid.
@@ -110,8 +117,8 @@ class LikelihoodField:
         c = np.floor((xs - self.origin_x_m) * inv).astype(np.intp)
         r = np.floor((ys - self.origin_y_m) * inv).astype(np.intp)
         inside = (c >= 0) & (c < cols) & (r >= 0) & (r < rows)
-        np.clip(c, 0, cols - 1, out=c)
-        np.clip(r, 0, rows - 1, out=r)
+        clamp(c, cols - 1)
+        clamp(r, rows - 1)
         return r * cols + c, inside
 
     def distance_at(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:

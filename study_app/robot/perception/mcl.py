@@ -32,7 +32,7 @@ import numpy as np
 
 from study_app.robot.geometry import wrap_angle
 from study_app.robot.params import PerceptionParams
-from study_app.robot.perception.likelihood_field import LikelihoodField
+from study_app.robot.perception.likelihood_field import LikelihoodField, clamp
 from study_app.robot.perception.scan import LaserScan, OdometryDelta, SensorMount
 from study_app.robot.types import Pose
 
@@ -214,9 +214,9 @@ class MonteCarloLocalisation:
         gy += py
         # end points beyond the grid land on its border ring, which scores as "outside"
         ci = gx.astype(np.int32)
-        np.clip(ci, 0, cols - 1, out=ci)
+        clamp(ci, cols - 1)
         ri = gy.astype(np.int32)
-        np.clip(ri, 0, rows - 1, out=ri)
+        clamp(ri, rows - 1)
         ri *= cols
         ri += ci
         return table.take(ri).sum(axis=1, dtype=np.float64)
@@ -255,8 +255,8 @@ class MonteCarloLocalisation:
     def _in_free_space(self, poses: np.ndarray) -> np.ndarray:
         f = self.field
         rows, cols = f.shape
-        c = np.clip(((poses[:, 0] - f.origin_x_m) / f.resolution_m).astype(np.intp), 0, cols - 1)
-        r = np.clip(((poses[:, 1] - f.origin_y_m) / f.resolution_m).astype(np.intp), 0, rows - 1)
+        c = clamp(((poses[:, 0] - f.origin_x_m) / f.resolution_m).astype(np.intp), cols - 1)
+        r = clamp(((poses[:, 1] - f.origin_y_m) / f.resolution_m).astype(np.intp), rows - 1)
         return f.free[r, c]
 
     def _fit(self, pose: Pose, bx: np.ndarray, by: np.ndarray) -> float:
@@ -302,7 +302,7 @@ class MonteCarloLocalisation:
         for m in draws:
             positions = (self.rng.uniform() + np.arange(m)) / m
             idx = np.searchsorted(np.cumsum(w), positions)
-            np.clip(idx, 0, n_now - 1, out=idx)
+            clamp(idx, n_now - 1)
             new = self.particles[idx]
             if not p.mcl_kld:
                 break

@@ -94,7 +94,7 @@ def cluster_points(
     if ranges_m is not None and n > 1:
         missing = np.diff(beam_index) - 1
         arc = 2.0 * math.pi / beams * np.minimum(ranges_m[:-1], ranges_m[1:])
-        allowed += np.clip(missing, 0, 4) * arc
+        allowed += np.minimum(np.maximum(missing, 0), 4) * arc
     cuts = np.flatnonzero(step > allowed) + 1
     groups = np.split(np.arange(n), cuts)
     if len(groups) > 1:
