@@ -92,11 +92,16 @@ def update_times_ms(world: World, repeats: int) -> tuple[list[float], list[float
     return loc_ms, track_ms
 
 
-def real_time_factors(world: World, repeats: int, perception: str) -> list[float]:
-    factors = []
+def real_time_factors(
+    world: World, repeats: int, perception: str
+) -> tuple[list[float], list[float]]:
+    """Per crossing: simulated s per wall-clock s, and per s of this process's CPU time (on
+    a shared machine the second is what one free core would give)."""
+    factors, cpu_factors = [], []
     for seed in range(repeats):
         for condition in CONDITIONS:
             t0 = time.perf_counter()
+            c0 = time.process_time()
             result = simulate_crossing(
                 world=world,
                 params=RobotParams(),
@@ -106,9 +111,11 @@ def real_time_factors(world: World, repeats: int, perception: str) -> list[float
                 perception=perception,  # type: ignore[arg-type]
             )
             wall = time.perf_counter() - t0
+            cpu = time.process_time() - c0
             simulated = result.samples[-1].t_s - result.samples[0].t_s
             factors.append(simulated / wall)
-    return factors
+            cpu_factors.append(simulated / cpu)
+    return factors, cpu_factors
 
 
 def main() -> None:
@@ -119,8 +126,8 @@ def main() -> None:
     world = load_world("senft2020_store")
     load_before = os.getloadavg()[0]
     loc_ms, track_ms = update_times_ms(world, args.repeats)
-    lidar_rtf = real_time_factors(world, args.repeats, "lidar")
-    model_rtf = real_time_factors(world, args.repeats, "model")
+    lidar_rtf, lidar_cpu_rtf = real_time_factors(world, args.repeats, "lidar")
+    model_rtf, model_cpu_rtf = real_time_factors(world, args.repeats, "model")
     loc = statistics.median(loc_ms)
     track = statistics.median(track_ms)
     result = {
@@ -133,7 +140,9 @@ def main() -> None:
         "updates_timed": len(loc_ms),
         "lidar_crossing_rtf_median": round(statistics.median(lidar_rtf), 1),
         "lidar_crossing_rtf_min": round(min(lidar_rtf), 1),
+        "lidar_crossing_cpu_rtf_median": round(statistics.median(lidar_cpu_rtf), 1),
         "model_crossing_rtf_median": round(statistics.median(model_rtf), 1),
+        "model_crossing_cpu_rtf_median": round(statistics.median(model_cpu_rtf), 1),
         "rtf_goal": RTF_GOAL,
         "crossings": len(lidar_rtf),
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
@@ -157,6 +166,10 @@ def main() -> None:
         f"whole crossings, lidar: median {result['lidar_crossing_rtf_median']}x real time "
         f"(min {result['lidar_crossing_rtf_min']}x; {ok_rtf} the {RTF_GOAL:.0f}x goal); "
         f"model: {result['model_crossing_rtf_median']}x"
+    )
+    print(
+        f"per second of CPU time: lidar {result['lidar_crossing_cpu_rtf_median']}x, "
+        f"model {result['model_crossing_cpu_rtf_median']}x"
     )
     print(f"load average {result['load_average_1min']} on {result['cpus']} CPUs")
 

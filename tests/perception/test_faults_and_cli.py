@@ -142,6 +142,7 @@ def test_cli_bad_fault_or_level_is_exit_2_naming_the_problem(args, message) -> N
     assert message in result.output
 
 
+@pytest.mark.slow
 def test_cli_plot_writes_estimate_vs_truth_and_animation_with_scan(tmp_path) -> None:
     png = tmp_path / "run.png"
     gif = tmp_path / "run.gif"

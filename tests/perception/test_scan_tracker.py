@@ -86,6 +86,7 @@ def test_identity_is_kept_through_a_1_s_occlusion(store) -> None:
     assert shopper_track is not None and shopper_track.track_id != ids[0]
 
 
+@pytest.mark.slow
 def test_no_ghost_tracks_from_shelves_and_walls(store) -> None:
     """Driving round the whole store with nobody in it, the tracker reports nobody."""
     sim = StoreSimulation(world=store, seed=4, perception="lidar")

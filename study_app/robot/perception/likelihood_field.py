@@ -16,12 +16,18 @@ planner's 5 cm grid (2 cm by default: the field's resolution bounds the accuracy
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from study_app.robot.world import World, _points_in_polygon
+
+
+_FIELDS: weakref.WeakKeyDictionary[World, dict[tuple[float, float], LikelihoodField]] = (
+    weakref.WeakKeyDictionary()
+)
 
 
 def clamp(index: np.ndarray, highest: int) -> np.ndarray:
@@ -91,7 +97,19 @@ class LikelihoodField:
     def for_world(
         cls, world: World, *, resolution_m: float = 0.02, margin_m: float = 0.3
     ) -> LikelihoodField:
-        """Rasterise a store's boundary and shelves (the outside counts as obstacle)."""
+        """Rasterise a store's boundary and shelves (the outside counts as obstacle).
+
+        Cached per world object: a field is immutable, and building one takes longer than a
+        second of simulated driving.
+        """
+        per_world = _FIELDS.setdefault(world, {})
+        key = (resolution_m, margin_m)
+        if key not in per_world:
+            per_world[key] = cls._rasterise(world, resolution_m=resolution_m, margin_m=margin_m)
+        return per_world[key]
+
+    @classmethod
+    def _rasterise(cls, world: World, *, resolution_m: float, margin_m: float) -> LikelihoodField:
         x0, y0, x1, y1 = world.bounds
         x0, y0, x1, y1 = x0 - margin_m, y0 - margin_m, x1 + margin_m, y1 + margin_m
         cols = math.ceil((x1 - x0) / resolution_m)

@@ -255,7 +255,10 @@ class ScanPeopleTracker:
             finite = np.isfinite(cost)
             if finite.any():
                 big = 1e6
-                rows, cols = linear_sum_assignment(np.where(finite, cost, big))
+                if cost.size == 1:  # one track, one detection: nothing to assign
+                    rows, cols = np.zeros(1, np.intp), np.zeros(1, np.intp)
+                else:
+                    rows, cols = linear_sum_assignment(np.where(finite, cost, big))
                 for i, j in zip(rows, cols, strict=True):
                     if not finite[i, j]:
                         continue

@@ -79,20 +79,38 @@ class SimulatedLidar:
         wx = self._p1[:, 0] - sensor.x_m
         wy = self._p1[:, 1] - sensor.y_m
         ex, ey = self._e[:, 0], self._e[:, 1]
-        denom = dx[:, None] * ey[None, :] - dy[:, None] * ex[None, :]
+        denom = np.multiply.outer(dx, ey)
+        denom -= np.multiply.outer(dy, ex)
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = (wx * ey - wy * ex)[None, :] / denom
-            u = (wx[None, :] * dy[:, None] - wy[None, :] * dx[:, None]) / denom
-        hit = (t > 1e-9) & (u >= -1e-9) & (u <= 1.0 + 1e-9) & np.isfinite(t)
+            inv = 1.0 / denom  # parallel rays give inf/nan, which never count as hits
+            t = (wx * ey - wy * ex) * inv
+            u = np.multiply.outer(dy, wx)
+            u -= np.multiply.outer(dx, wy)
+            u *= inv
+            u -= 0.5
+            hit = (t > 1e-9) & (np.abs(u) <= 0.5 + 1e-9)
         ranges = np.where(hit, t, np.inf).min(axis=1)
+        beams = len(self._angles)
         for cx, cy, angle, a, b in bodies:
+            ox, oy = sensor.x_m - cx, sensor.y_m - cy
+            # only the beams that can reach the body: within its angular radius
+            dist = math.hypot(ox, oy)
+            reach = max(a, b) + 0.01
+            if dist > reach:
+                half = math.asin(reach / dist)
+                bearing = math.atan2(-oy, -ox) - sensor.theta_rad - self.angle_min_rad
+                first = math.floor((bearing - half) / self.angle_increment_rad)
+                count = math.ceil(2 * half / self.angle_increment_rad) + 2
+                idx = np.arange(first, first + count) % beams
+            else:
+                idx = np.arange(beams)
+            bdx, bdy = dx[idx], dy[idx]
             # the ray in the ellipse's frame, scaled so that the ellipse is the unit circle
             c, s = math.cos(angle), math.sin(angle)
-            ox, oy = sensor.x_m - cx, sensor.y_m - cy
             lox = (c * ox + s * oy) / a
             loy = (-s * ox + c * oy) / b
-            ldx = (c * dx + s * dy) / a
-            ldy = (-s * dx + c * dy) / b
+            ldx = (c * bdx + s * bdy) / a
+            ldy = (-s * bdx + c * bdy) / b
             qa = ldx * ldx + ldy * ldy
             qb = 2.0 * (lox * ldx + loy * ldy)
             qc = lox * lox + loy * loy - 1.0
@@ -100,8 +118,8 @@ class SimulatedLidar:
             with np.errstate(invalid="ignore"):
                 root = np.sqrt(disc)
             t_body = (-qb - root) / (2.0 * qa)
-            valid = (disc >= 0) & (t_body > 0)
-            ranges = np.where(valid & (t_body < ranges), t_body, ranges)
+            closer = (disc >= 0) & (t_body > 0) & (t_body < ranges[idx])
+            ranges[idx[closer]] = t_body[closer]
         return ranges
 
     def scan(
