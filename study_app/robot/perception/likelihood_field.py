@@ -24,7 +24,6 @@ from scipy.ndimage import distance_transform_edt
 
 from study_app.robot.world import World, _points_in_polygon
 
-
 _FIELDS: weakref.WeakKeyDictionary[World, dict[tuple[float, float], LikelihoodField]] = (
     weakref.WeakKeyDictionary()
 )
