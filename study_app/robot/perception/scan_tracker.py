@@ -259,11 +259,11 @@ class ScanPeopleTracker:
                     rows, cols = np.zeros(1, np.intp), np.zeros(1, np.intp)
                 else:
                     rows, cols = linear_sum_assignment(np.where(finite, cost, big))
-                for i, j in zip(rows, cols, strict=True):
-                    if not finite[i, j]:
+                for ti, dj in zip(rows.tolist(), cols.tolist(), strict=True):
+                    if not finite[ti, dj]:
                         continue
-                    self._correct(self._tracks[i], detections[j], r, now)
-                    unused.discard(j)
+                    self._correct(self._tracks[ti], detections[dj], r, now)
+                    unused.discard(dj)
         kept = []
         for track in self._tracks:
             unseen = now - track.last_seen_s
