@@ -54,6 +54,8 @@ class _Track:
     last_seen_s: float
     hits: int = 1
     confirmed: bool = False
+    # walking away from the robot, and not close: losing them does not matter to it
+    receding: bool = False
     history: list[float] = field(default_factory=list)
 
 
@@ -144,6 +146,19 @@ def detect_people(
     return out
 
 
+_RECEDING_NEAR_M = 2.0
+_RECEDING_SPEED_MPS = 0.2
+
+
+def _receding(track: _Track, sensor: Pose) -> bool:
+    dx, dy = track.x[0] - sensor.x_m, track.x[1] - sensor.y_m
+    d = math.hypot(dx, dy)
+    if d < _RECEDING_NEAR_M:
+        return False
+    opening = (dx * track.x[2] + dy * track.x[3]) / d
+    return bool(opening > _RECEDING_SPEED_MPS)
+
+
 class ScanPeopleTracker:
     """Constant-velocity Kalman tracks of the people in successive scans."""
 
@@ -162,10 +177,15 @@ class ScanPeopleTracker:
 
         After a drop the symptom holds until a new track is confirmed, for at most another
         ``scan_tracker_max_coast_s`` (someone who left for good is not "lost" for ever).
+        A person walking away from the robot more than ``_RECEDING_NEAR_M`` from it (past it,
+        leaving the aisle) may disappear without this being a symptom.
         """
         if self._t_s is None:
             return False
-        coasting = any(t.confirmed and self._t_s - t.last_seen_s > 0.3 + 1e-9 for t in self._tracks)
+        coasting = any(
+            t.confirmed and not t.receding and self._t_s - t.last_seen_s > 0.3 + 1e-9
+            for t in self._tracks
+        )
         dropped = (
             self._dropped_at_s is not None
             and self._t_s - self._dropped_at_s <= self.params.scan_tracker_max_coast_s + 1e-9
@@ -264,6 +284,9 @@ class ScanPeopleTracker:
                         continue
                     self._correct(self._tracks[ti], detections[dj], r, now)
                     unused.discard(dj)
+        for track in self._tracks:
+            if track.last_seen_s == now:  # judged while seen, kept while coasting
+                track.receding = _receding(track, sensor)
         kept = []
         for track in self._tracks:
             unseen = now - track.last_seen_s
@@ -271,7 +294,7 @@ class ScanPeopleTracker:
                 p.scan_tracker_max_coast_s if track.confirmed else p.scan_tracker_tentative_coast_s
             )
             if unseen > limit + 1e-9:
-                if track.confirmed:
+                if track.confirmed and not track.receding:
                     self._dropped_at_s = now
                 continue
             kept.append(track)
