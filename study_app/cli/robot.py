@@ -28,6 +28,13 @@ def robot(
         "as possible (rehearsals, tests).",
     ),
     seed: int = typer.Option(0, min=0, help="Seed of the simulation (sensor noise, people)."),
+    perception: str | None = typer.Option(
+        None,
+        "--perception",
+        help="Sensing of the simulated robot: 'lidar' (simulated LiDAR and odometry through "
+        "the particle filter and the scan tracker), 'model' (truth plus noise, fast) or "
+        "'ground_truth'. Default: the protocol's perception.level (lidar).",
+    ),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="Log every command on stderr."),
     token: str | None = typer.Option(
         None,
@@ -82,6 +89,13 @@ def robot(
             f"(listening on {host} anyway)",
             err=True,
         )
+    if perception is not None:
+        if perception not in ("lidar", "model", "ground_truth"):
+            fail(f"--perception must be lidar, model or ground_truth, got {perception!r}")
+        level = params.perception.model_validate(
+            {**params.perception.model_dump(), "level": perception}
+        )
+        params = params.model_copy(update={"perception": level})
 
     async def main() -> None:
         controller = SimulatedController(
@@ -98,7 +112,10 @@ def robot(
             loop.add_signal_handler(signum, stop.set)
         mode = "real time" if realtime else "fast"
         auth = "token" if token else "loopback only"
-        typer.echo(f"listening on ws://{host}:{bound} (store {world.name!r}, {mode}, {auth})")
+        typer.echo(
+            f"listening on ws://{host}:{bound} (store {world.name!r}, {mode}, {auth}, "
+            f"perception {params.perception.level})"
+        )
         try:
             await stop.wait()
         finally:
