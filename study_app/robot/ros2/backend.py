@@ -1,0 +1,377 @@
+"""`Ros2Backend`: the `RobotBackend` of a robot reached through ROS 2 topics.
+
+The same controller (``robot.controller.Controller``: planner + navigator) that runs inside the
+simulator runs here on what the robot's sensors say: each tick reads the latest ``/odom`` and
+``/scan`` through a `RobotIO`, turns them into a pose on the map, tracked people and contacts
+(``scan_perception``), plans, and sends the velocity command back. This module does not
+import ROS: the node (``node.py``) implements `RobotIO` with rclpy, tests can implement it
+with plain Python.
+
+Telemetry follows docs/robot-protocol.md: ``robot_pose`` is the best estimate of the robot;
+``person_truth`` is null. When the robot is the simulated base (``study-app sim-base``), its
+ground truth (``/study_app/sim/people``) may be fed in for rehearsals and tests: then
+``robot_pose`` and ``person_truth`` are the truth and ``localisation`` the estimate, exactly as
+in the in-process simulator, so the same crossing metrics measure both.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol
+
+from study_app.robot.controller import Controller
+from study_app.robot.geometry import ellipse_circle_clearance
+from study_app.robot.params import RobotParams
+from study_app.robot.planner import Phase
+from study_app.robot.ros2.scan_perception import (
+    MapScanPerception,
+    PerceptionResult,
+    ScanData,
+    ScanPerception,
+)
+from study_app.robot.types import (
+    Condition,
+    PersonEstimate,
+    PersonState,
+    Pose,
+    TelemetrySample,
+    Twist,
+    VelocityCommand,
+)
+from study_app.robot.world import World
+
+if TYPE_CHECKING:
+    from study_app.robot.perception.faults import SensorFaults
+    from study_app.robot.sim.pedestrian import PedestrianSpec
+
+
+@dataclass(frozen=True, slots=True)
+class Odometry:
+    """The latest ``/odom``: pose in the odometry frame, velocity in the body frame."""
+
+    pose: Pose
+    velocity_body: Twist
+
+
+@dataclass(frozen=True, slots=True)
+class GroundTruth:
+    """The simulated base's truth (``/study_app/sim/people``), map frame."""
+
+    robot_pose: Pose
+    robot_velocity: Twist
+    people: tuple[PersonState, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class TickReport:
+    """What the node publishes after a tick (pose estimate, state, markers)."""
+
+    t_s: float
+    pose: Pose
+    position_std_m: float
+    heading_std_rad: float
+    activity: str
+    phase: str
+    condition: Condition
+    command: VelocityCommand | None
+    goal: Pose | None
+    people: tuple[PersonEstimate, ...]
+    tracking_lost: bool
+    footprint_radius_m: float
+
+
+class RobotIO(Protocol):
+    """The robot's side of the backend: latest sensor readings in, commands and reports out."""
+
+    def latest_odometry(self) -> Odometry | None: ...
+
+    def latest_scan(self) -> ScanData | None: ...
+
+    def latest_truth(self) -> GroundTruth | None: ...
+
+    def send_command(self, command: VelocityCommand) -> None: ...
+
+    def report(self, report: TickReport) -> None: ...
+
+
+@dataclass
+class _Task:
+    aisle: str
+    start_index: int
+    start_s: float
+    finished: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class BackendConfig:
+    """Timing of the ROS backend (ours)."""
+
+    task_timeout_s: float = 60.0
+    # a tracked person counts as behind the robot this far behind it along the aisle
+    person_behind_m: float = 1.0
+    # after the goal is reached, wait at most this long for the person to get past
+    wait_for_person_s: float = 10.0
+
+
+@dataclass
+class Ros2Backend:
+    """A `RobotBackend` over a `RobotIO` (see the module docstring)."""
+
+    world: World
+    params: RobotParams
+    io: RobotIO
+    start_pose: Pose
+    perception: ScanPerception | None = None
+    config: BackendConfig = field(default_factory=BackendConfig)
+
+    def __post_init__(self) -> None:
+        self.dt_s = 1.0 / self.params.planner.rate_hz
+        self.controller = Controller(world=self.world, params=self.params, condition=Condition())
+        if self.perception is None:
+            self.perception = MapScanPerception(
+                world=self.world, params=self.params, dt_s=self.dt_s
+            )
+        self.t_s = 0.0
+        self.samples: list[TelemetrySample] = []
+        self._pose = self.start_pose
+        self._pose_pending = True  # re-anchor map -> odom at the next odometry reading
+        self._navigating = False
+        self._task: _Task | None = None
+        self._goal_reached_s: float | None = None
+        self._last: PerceptionResult | None = None
+
+    # ------------------------------------------------------------------ RobotBackend
+    @property
+    def robot_pose(self) -> Pose:
+        return self._pose
+
+    @property
+    def busy(self) -> bool:
+        if self._task is not None and not self._task.finished:
+            return True
+        return self._navigating
+
+    @property
+    def task_done(self) -> bool:
+        return self._task is not None and self._task.finished
+
+    @property
+    def condition(self) -> Condition:
+        return self.controller.condition
+
+    def set_condition(self, condition: Condition) -> None:
+        self.controller.set_condition(condition)
+
+    def go_to(self, place_name: str) -> None:
+        self.go_to_pose(self.world.place(place_name).pose)
+
+    def go_to_pose(self, goal: Pose) -> None:
+        """Free navigation to any pose of the map (``/goal_pose``)."""
+        if self._task is not None and not self._task.finished:
+            raise ValueError("a task is running; wait until task_done")
+        self.controller.set_goal(start=self._pose, goal=goal)
+        self._navigating = True
+
+    def start_task(
+        self,
+        *,
+        aisle: str,
+        pedestrian: PedestrianSpec,
+        faults: SensorFaults | None = None,
+    ) -> None:
+        # pedestrian and faults describe a simulated person: a robot's people are real
+        del pedestrian, faults
+        if self.busy:
+            raise ValueError("the robot is busy; wait until it is idle before starting a task")
+        lane = self.world.aisle(aisle)
+        bottom = f"bottom_of_{lane.name}_aisle"
+        if bottom in self.world.place_names:
+            goal = self.world.place(bottom).pose
+        else:
+            x, y = lane.from_frame(lane.length_m + 0.4, 0.0)
+            goal = Pose(x, y, lane.heading_rad)
+        self._task = _Task(aisle=aisle, start_index=len(self.samples), start_s=self.t_s)
+        self._goal_reached_s = None
+        self.controller.set_goal(start=self._pose, goal=goal)
+        self._navigating = True
+
+    def stop(self) -> None:
+        self.controller.cancel()
+        self._navigating = False
+        if self._task is not None:
+            self._task.finished = True
+        self.io.send_command(VelocityCommand())
+
+    def task_samples(self) -> list[TelemetrySample]:
+        if self._task is None:
+            return []
+        return self.samples[self._task.start_index :]
+
+    # ------------------------------------------------------------------ pose
+    def set_pose(self, pose: Pose) -> None:
+        """The robot is here on the map (``/initialpose``, ``--start-place``)."""
+        if self.busy:
+            raise ValueError("cannot re-localise while the robot is busy; send stop first")
+        self._pose = pose
+        self._pose_pending = True
+        self.controller.navigator.reset()
+        self.controller.reset_pose()
+
+    def _perceive(self) -> PerceptionResult | None:
+        odom = self.io.latest_odometry()
+        perception = self.perception
+        assert perception is not None
+        if odom is None:
+            return None
+        if self._pose_pending:
+            perception.reset(map_pose=self._pose, odom_pose=odom.pose)
+            self._pose_pending = False
+        result = perception.update(
+            dt_s=self.dt_s,
+            odom_pose=odom.pose,
+            odom_velocity_body=odom.velocity_body,
+            scan=self.io.latest_scan(),
+        )
+        self._pose = result.pose
+        self._last = result
+        return result
+
+    # ------------------------------------------------------------------ ticks
+    def idle_tick(self) -> None:
+        """Keep the pose and the people up to date while no goal runs (no command sent)."""
+        result = self._perceive()
+        self.t_s += self.dt_s
+        if result is not None:
+            self.io.report(self._report(result, activity="idle", phase="idle", command=None,
+                                        goal=None))
+
+    def step(self) -> TelemetrySample:
+        result = self._perceive()
+        if result is None:
+            # no odometry yet: hold still and say so in the telemetry
+            self.io.send_command(VelocityCommand())
+            sample = TelemetrySample(
+                t_s=round(self.t_s, 6), robot_pose=self._pose, robot_velocity=Twist(),
+                command=VelocityCommand(), phase=str(Phase.IDLE), safety_stop=True,
+            )
+            self.samples.append(sample)
+            self.t_s += self.dt_s
+            return sample
+        out = self.controller.tick(
+            t_s=self.t_s,
+            localisation=result.pose,
+            odometry=result.velocity,
+            people=result.people,
+            contacts=result.contacts,
+        )
+        command = out.navigation.command
+        self.io.send_command(command)
+        plan = out.plan
+        truth = self.io.latest_truth()
+        sample = self._sample(result, truth, out.navigation.command, plan, out.navigation.safety_stop)
+        self.samples.append(sample)
+        activity = "task" if self._task is not None and not self._task.finished else "going_to"
+        self.io.report(self._report(result, activity=activity, phase=str(plan.phase),
+                                    command=command, goal=plan.goal))
+        self.t_s += self.dt_s
+        if plan.phase == Phase.IDLE and self.controller.planner.goal is None:
+            if self._navigating:
+                self.io.send_command(VelocityCommand())
+            self._navigating = False
+        self._update_task(result)
+        return sample
+
+    def _sample(self, result: PerceptionResult, truth: GroundTruth | None,
+                command: VelocityCommand, plan: object, safety_stop: bool) -> TelemetrySample:
+        from study_app.robot.planner import Plan
+
+        assert isinstance(plan, Plan)
+        radius = self.params.body.footprint_radius_m
+        robot_pose, robot_velocity = result.pose, result.velocity
+        person: PersonState | None = None
+        clearance_person: float | None = None
+        if truth is not None:
+            robot_pose, robot_velocity = truth.robot_pose, truth.robot_velocity
+            if truth.people:
+                person = min(
+                    truth.people,
+                    key=lambda p: math.hypot(p.x_m - robot_pose.x_m, p.y_m - robot_pose.y_m),
+                )
+                clearance_person = ellipse_circle_clearance(
+                    person.x_m, person.y_m, person.heading_rad + math.pi / 2 + person.shoulder_turn_rad,
+                    person.breadth_m / 2, person.depth_m / 2, robot_pose.x_m, robot_pose.y_m, radius,
+                )
+            clearance_wall: float | None = self.world.wall_distance(robot_pose.x_m, robot_pose.y_m) - radius
+        else:
+            clearance_wall = result.clearance_wall_m
+            others = [c.clearance_m for c in result.contacts[1:]]
+            clearance_person = min(others) if others else None
+        return TelemetrySample(
+            t_s=round(self.t_s, 6),
+            robot_pose=robot_pose,
+            robot_velocity=robot_velocity,
+            command=command,
+            phase=str(plan.phase),
+            rotation_state=str(plan.rotation_state),
+            goal=plan.goal,
+            t_cross_s=plan.t_cross_s,
+            step_side=plan.step_side,
+            people=result.people,
+            person_truth=person,
+            localisation=result.pose,
+            clearance_person_m=clearance_person,
+            clearance_wall_m=clearance_wall,
+            tracking_lost=result.tracking_lost,
+            localisation_jump=result.localisation_jump,
+            safety_stop=safety_stop,
+        )
+
+    def _update_task(self, result: PerceptionResult) -> None:
+        task = self._task
+        if task is None or task.finished:
+            return
+        elapsed_s = self.t_s - task.start_s
+        if elapsed_s > self.config.task_timeout_s:
+            self._end_task()
+            return
+        if self._navigating:
+            return
+        if self._goal_reached_s is None:
+            self._goal_reached_s = self.t_s
+        lane = self.world.aisle(task.aisle)
+        s_r, _ = lane.to_frame(result.pose.x_m, result.pose.y_m)
+        ahead = [
+            p
+            for p in result.people
+            if lane.to_frame(p.x_m, p.y_m)[0] >= s_r - self.config.person_behind_m
+            and self.world.aisle_containing(p.x_m, p.y_m) is lane
+        ]
+        if not ahead or self.t_s - self._goal_reached_s > self.config.wait_for_person_s:
+            self._end_task()
+
+    def _end_task(self) -> None:
+        if self._task is not None:
+            self._task.finished = True
+        if self._navigating:
+            self.controller.cancel()
+            self._navigating = False
+        self.io.send_command(VelocityCommand())
+
+    def _report(self, result: PerceptionResult, *, activity: str, phase: str,
+                command: VelocityCommand | None, goal: Pose | None) -> TickReport:
+        p = self.params.perception
+        return TickReport(
+            t_s=self.t_s,
+            pose=result.pose,
+            position_std_m=p.localisation_noise_m,
+            heading_std_rad=math.radians(p.localisation_heading_noise_deg),
+            activity=activity,
+            phase=phase,
+            condition=self.condition,
+            command=command,
+            goal=goal,
+            people=result.people,
+            tracking_lost=result.tracking_lost,
+            footprint_radius_m=self.params.body.footprint_radius_m,
+        )

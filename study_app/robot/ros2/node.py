@@ -1,0 +1,379 @@
+"""``study_app_controller``: our controller as a ROS 2 node (``study-app robot --ros2``).
+
+Subscribes ``scan`` (sensor_msgs/LaserScan) and ``odom`` (nav_msgs/Odometry); publishes
+``cmd_vel`` (geometry_msgs/Twist, body frame) at the control rate while it drives, its pose
+estimate on ``amcl_pose`` (geometry_msgs/PoseWithCovarianceStamped, as AMCL does), its state
+on ``study_app/state`` (std_msgs/String, JSON) and markers on ``study_app/markers``
+(visualization_msgs/MarkerArray); takes ``goal_pose`` (geometry_msgs/PoseStamped in the map
+frame) and ``initialpose`` (PoseWithCovarianceStamped). Names are relative, so
+``--ros-args -r __ns:=/robot1`` or ``-r scan:=/front/scan`` work as ROS users expect.
+
+rclpy spins in a background thread that only stores the latest messages and hands goals to
+the asyncio loop, where the controller (``controller.Ros2Controller``) and the WebSocket link
+(``link.server.ControllerServer``) run: the controller's state is touched by one thread only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import math
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from study_app.robot.link import messages as m
+from study_app.robot.params import RobotParams
+from study_app.robot.ros2 import conversions as conv
+from study_app.robot.ros2.backend import (
+    GroundTruth,
+    Odometry,
+    Ros2Backend,
+    TickReport,
+)
+from study_app.robot.ros2.controller import Ros2Controller
+from study_app.robot.ros2.scan_perception import MapScanPerception, ScanData
+from study_app.robot.types import Condition, Pose, VelocityCommand
+from study_app.robot.world import World
+
+logger = logging.getLogger(__name__)
+
+NODE_NAME = "study_app_controller"
+
+
+@dataclass(frozen=True, slots=True)
+class NodeSettings:
+    """Start-up values of the node's ROS parameters (the command line's flags)."""
+
+    rotation: bool = True
+    slide: bool = True
+    map_frame: str = "map"
+    odom_frame: str = "odom"
+    base_frame: str = "base_link"
+    laser_frame: str = "base_laser"
+    # the simulated base's truth topic (rehearsals and tests only); empty on a real robot
+    ground_truth_topic: str = ""
+    # where the laser sits on the body (REP 105 base_link -> base_laser), metres / rad
+    laser_x_m: float = 0.0
+    laser_y_m: float = 0.0
+    laser_yaw_rad: float = 0.0
+
+
+class ControllerNode:
+    """The rclpy side of the controller: implements `RobotIO` for `Ros2Backend`."""
+
+    def __init__(self, *, settings: NodeSettings, loop: asyncio.AbstractEventLoop) -> None:
+        from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist
+        from nav_msgs.msg import Odometry as OdometryMsg
+        from rcl_interfaces.msg import SetParametersResult
+        from rclpy.node import Node
+        from rclpy.qos import qos_profile_sensor_data
+        from sensor_msgs.msg import LaserScan
+        from std_msgs.msg import String
+        from visualization_msgs.msg import MarkerArray
+
+        self._SetParametersResult = SetParametersResult
+        self.loop = loop
+        self.node = Node(NODE_NAME)
+        node = self.node
+        self.params = {
+            "rotation": node.declare_parameter("rotation", settings.rotation).value,
+            "slide": node.declare_parameter("slide", settings.slide).value,
+        }
+        self.map_frame = str(node.declare_parameter("map_frame", settings.map_frame).value)
+        self.odom_frame = str(node.declare_parameter("odom_frame", settings.odom_frame).value)
+        self.base_frame = str(node.declare_parameter("base_frame", settings.base_frame).value)
+        self.laser_frame = str(node.declare_parameter("laser_frame", settings.laser_frame).value)
+        truth_topic = str(
+            node.declare_parameter("ground_truth_topic", settings.ground_truth_topic).value
+        )
+        self.laser_mount = Pose(
+            float(node.declare_parameter("laser_x_m", settings.laser_x_m).value),
+            float(node.declare_parameter("laser_y_m", settings.laser_y_m).value),
+            float(node.declare_parameter("laser_yaw_rad", settings.laser_yaw_rad).value),
+        )
+        self._odom: Odometry | None = None
+        self._scan: ScanData | None = None
+        self._truth: GroundTruth | None = None
+        self.on_goal: Callable[[Pose], None] | None = None
+        self.on_initial_pose: Callable[[Pose], None] | None = None
+        self.on_condition: Callable[[Condition], str | None] | None = None
+
+        self.cmd_pub = node.create_publisher(Twist, "cmd_vel", 10)
+        self.pose_pub = node.create_publisher(PoseWithCovarianceStamped, "amcl_pose", 10)
+        self.state_pub = node.create_publisher(String, "study_app/state", 10)
+        self.marker_pub = node.create_publisher(MarkerArray, "study_app/markers", 10)
+        node.create_subscription(OdometryMsg, "odom", self._on_odom, 10)
+        node.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
+        node.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
+        node.create_subscription(PoseWithCovarianceStamped, "initialpose", self._on_initial, 10)
+        if truth_topic:
+            node.create_subscription(String, truth_topic, self._on_truth, 10)
+        node.add_on_set_parameters_callback(self._on_parameters)
+
+    # ------------------------------------------------------------------ RobotIO
+    def latest_odometry(self) -> Odometry | None:
+        return self._odom
+
+    def latest_scan(self) -> ScanData | None:
+        return self._scan
+
+    def latest_truth(self) -> GroundTruth | None:
+        return self._truth
+
+    def send_command(self, command: VelocityCommand) -> None:
+        self.cmd_pub.publish(conv.twist_msg(command))
+
+    def report(self, report: TickReport) -> None:
+        from std_msgs.msg import String
+
+        stamp = self.node.get_clock().now().to_msg()
+        self.pose_pub.publish(self._pose_msg(report, stamp))
+        state = String()
+        state.data = json.dumps(self._state(report))
+        self.state_pub.publish(state)
+        self.marker_pub.publish(self._markers(report, stamp))
+
+    # ------------------------------------------------------------------ callbacks (rclpy thread)
+    def _on_odom(self, msg: Any) -> None:
+        self._odom = conv.odometry_from_msg(msg)
+
+    def _on_scan(self, msg: Any) -> None:
+        self._scan = conv.scan_from_msg(msg)
+
+    def _on_truth(self, msg: Any) -> None:
+        try:
+            self._truth = conv.truth_from_json(msg.data)
+        except (ValueError, KeyError, TypeError) as exc:
+            self.node.get_logger().warning(f"ignoring a bad ground-truth message: {exc}")
+
+    def _on_goal(self, msg: Any) -> None:
+        if msg.header.frame_id and msg.header.frame_id != self.map_frame:
+            self.node.get_logger().error(
+                f"goal_pose in frame {msg.header.frame_id!r} refused: goals are in "
+                f"{self.map_frame!r} (no tf2 here to transform them)"
+            )
+            return
+        if self.on_goal is not None:
+            self.loop.call_soon_threadsafe(self.on_goal, conv.pose_from_msg(msg.pose))
+
+    def _on_initial(self, msg: Any) -> None:
+        if msg.header.frame_id and msg.header.frame_id != self.map_frame:
+            self.node.get_logger().error(
+                f"initialpose in frame {msg.header.frame_id!r} refused: expected {self.map_frame!r}"
+            )
+            return
+        if self.on_initial_pose is not None:
+            self.loop.call_soon_threadsafe(self.on_initial_pose, conv.pose_from_msg(msg.pose.pose))
+
+    def _on_parameters(self, parameters: list[Any]) -> Any:
+        wanted = dict(self.params)
+        for p in parameters:
+            if p.name in ("rotation", "slide"):
+                if not isinstance(p.value, bool):
+                    return self._SetParametersResult(
+                        successful=False, reason=f"{p.name} must be a bool, got {p.value!r}"
+                    )
+                wanted[p.name] = p.value
+            elif p.name in ("map_frame", "odom_frame", "base_frame", "laser_frame",
+                            "ground_truth_topic", "laser_x_m", "laser_y_m", "laser_yaw_rad"):
+                return self._SetParametersResult(
+                    successful=False, reason=f"{p.name} is read at start-up; restart the node"
+                )
+        condition = Condition(rotation=bool(wanted["rotation"]), slide=bool(wanted["slide"]))
+        if wanted != self.params and self.on_condition is not None:
+            future = asyncio.run_coroutine_threadsafe(self._apply(condition), self.loop)
+            problem = future.result(timeout=5.0)
+            if problem is not None:
+                return self._SetParametersResult(successful=False, reason=problem)
+        self.params = wanted
+        return self._SetParametersResult(successful=True)
+
+    async def _apply(self, condition: Condition) -> str | None:
+        assert self.on_condition is not None
+        return self.on_condition(condition)
+
+    def mirror_condition(self, condition: Condition) -> None:
+        """Show a condition set over the WebSocket link in the ROS parameters."""
+        from rclpy.parameter import Parameter
+
+        wanted = {"rotation": condition.rotation, "slide": condition.slide}
+        if wanted == self.params:
+            return
+        self.params = wanted
+        self.node.set_parameters(
+            [Parameter("rotation", value=condition.rotation),
+             Parameter("slide", value=condition.slide)]
+        )
+
+    # ------------------------------------------------------------------ messages out
+    def _pose_msg(self, report: TickReport, stamp: Any) -> Any:
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+
+        msg = PoseWithCovarianceStamped()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.map_frame
+        conv.fill_pose(msg.pose.pose, report.pose)
+        cov = [0.0] * 36
+        cov[0] = cov[7] = report.position_std_m**2
+        cov[35] = report.heading_std_rad**2
+        msg.pose.covariance = cov
+        return msg
+
+    def _state(self, report: TickReport) -> dict[str, Any]:
+        def finite(v: float | None) -> float | None:
+            return None if v is None or not math.isfinite(v) else v
+
+        return {
+            "t_s": round(report.t_s, 3),
+            "activity": report.activity,
+            "phase": report.phase,
+            "condition": report.condition.to_dict(),
+            "pose": report.pose.to_dict(),
+            "goal": None if report.goal is None else report.goal.to_dict(),
+            "command": None if report.command is None else report.command.to_dict(),
+            "people": [
+                {k: finite(v) if isinstance(v, float) else v for k, v in p.to_dict().items()}
+                for p in report.people
+            ],
+            "tracking_lost": report.tracking_lost,
+        }
+
+    def _markers(self, report: TickReport, stamp: Any) -> Any:
+        from visualization_msgs.msg import Marker, MarkerArray
+
+        def marker(ns: str, ident: int, kind: int, pose: Pose, scale: tuple[float, float, float],
+                   rgba: tuple[float, float, float, float], z_m: float = 0.0) -> Any:
+            mk = Marker()
+            mk.header.stamp = stamp
+            mk.header.frame_id = self.map_frame
+            mk.ns, mk.id, mk.type, mk.action = ns, ident, kind, Marker.ADD
+            conv.fill_pose(mk.pose, pose, z_m)
+            mk.scale.x, mk.scale.y, mk.scale.z = scale
+            mk.color.r, mk.color.g, mk.color.b, mk.color.a = rgba
+            mk.lifetime.nanosec = 500_000_000  # gone half a second after the node stops
+            return mk
+
+        d = 2 * report.footprint_radius_m
+        out = MarkerArray()
+        out.markers.append(marker("footprint", 0, Marker.CYLINDER, report.pose, (d, d, 0.1),
+                                  (0.2, 0.4, 1.0, 0.6), 0.05))
+        out.markers.append(marker("heading", 0, Marker.ARROW, report.pose, (0.5, 0.06, 0.06),
+                                  (0.2, 0.4, 1.0, 1.0), 0.12))
+        if report.goal is not None:
+            out.markers.append(marker("goal", 0, Marker.ARROW, report.goal, (0.35, 0.08, 0.08),
+                                      (0.1, 0.8, 0.2, 1.0), 0.05))
+        for person in report.people:
+            out.markers.append(
+                marker("people", person.track_id, Marker.CYLINDER, Pose(person.x_m, person.y_m),
+                       (0.45, 0.45, 1.7), (1.0, 0.5, 0.1, 0.7), 0.85)
+            )
+        return out
+
+
+def spin_in_thread(node: Any) -> tuple[Any, threading.Thread]:
+    """Spin ``node`` in a daemon thread; returns (executor, thread)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+
+    def spin() -> None:
+        try:
+            executor.spin()
+        except Exception:  # shutdown while spinning
+            logger.debug("executor stopped", exc_info=True)
+
+    thread = threading.Thread(target=spin, name="rclpy-spin", daemon=True)
+    thread.start()
+    return executor, thread
+
+
+async def run_controller_node(
+    *,
+    world: World,
+    params: RobotParams,
+    start_pose: Pose,
+    settings: NodeSettings,
+    host: str,
+    port: int,
+    ros_args: list[str],
+    ready: Callable[[int], None],
+    stop: asyncio.Event,
+) -> None:
+    """Run the node and the WebSocket link until ``stop`` is set."""
+    import rclpy
+
+    from study_app.robot.link.server import ControllerServer
+
+    loop = asyncio.get_running_loop()
+    rclpy.init(args=["study-app", *ros_args])
+    io = ControllerNode(settings=settings, loop=loop)
+    perception = MapScanPerception(
+        world=world, params=params, dt_s=1.0 / params.planner.rate_hz, laser_mount=io.laser_mount
+    )
+    backend = Ros2Backend(world=world, params=params, io=io, start_pose=start_pose,
+                          perception=perception)
+    controller = Ros2Controller(backend=backend)
+    log = io.node.get_logger()
+
+    def configure(condition: Condition) -> str | None:
+        reply = controller.handle(
+            m.Configure(type="configure", id="ros-parameters",
+                        condition=m.ConditionBody(rotation=condition.rotation, slide=condition.slide))
+        )
+        return None if reply["ok"] else str(reply["error"])
+
+    def on_goal(pose: Pose) -> None:
+        try:
+            controller.go_to_pose(pose)
+            log.info(f"goal_pose ({pose.x_m:.2f}, {pose.y_m:.2f}, {pose.theta_rad:.2f}) accepted")
+        except ValueError as exc:
+            log.error(f"goal_pose refused: {exc}")
+
+    def on_initial_pose(pose: Pose) -> None:
+        try:
+            controller.set_pose(pose)
+            log.info(f"initialpose ({pose.x_m:.2f}, {pose.y_m:.2f}, {pose.theta_rad:.2f}) set")
+        except ValueError as exc:
+            log.error(f"initialpose refused: {exc}")
+
+    def on_event(message: dict[str, Any]) -> None:
+        if message["kind"] == "condition_set":
+            condition = Condition.from_dict(message["payload"]["condition"])
+            io.mirror_condition(condition)
+
+    io.on_goal, io.on_initial_pose, io.on_condition = on_goal, on_initial_pose, configure
+    controller.subscribe(on_event)
+    problem = configure(Condition(rotation=bool(io.params["rotation"]),
+                                  slide=bool(io.params["slide"])))
+    if problem is not None:
+        log.error(problem)
+    server = ControllerServer(controller)
+    executor, thread = spin_in_thread(io.node)
+
+    async def idle_loop() -> None:
+        # the pose estimate, state and markers keep coming while no goal runs
+        tick_s = backend.dt_s
+        next_tick = loop.time()
+        while True:
+            if not controller.busy:
+                backend.idle_tick()
+            next_tick += tick_s
+            await asyncio.sleep(max(0.0, next_tick - loop.time()))
+
+    idle = loop.create_task(idle_loop())
+    try:
+        bound = await server.start(host, port)
+        ready(bound)
+        await stop.wait()
+    finally:
+        idle.cancel()
+        await server.close()
+        io.send_command(VelocityCommand())
+        executor.shutdown(timeout_sec=1.0)
+        io.node.destroy_node()
+        rclpy.try_shutdown()
+        thread.join(timeout=2.0)

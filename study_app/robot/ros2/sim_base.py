@@ -1,0 +1,166 @@
+"""The store simulator as a robot base: velocity commands in, odometry, scans and truth out.
+
+`SimulatedBase` is what ``study-app sim-base --ros2`` puts on ROS 2 topics (``sim_base_node``):
+the omni base of ``robot_model`` (hardware limits included), the store's walls, a simulated
+LiDAR (``lidar``) and the social-force pedestrian of ``sim.pedestrian``. No ROS import here.
+
+People come as in the in-process simulator's tasks: when the robot sets off from the top of
+an aisle (it stood within ``trigger_radius_m`` of ``top_of_<aisle>_aisle`` and now moves down
+the aisle), a person starts walking that aisle towards it from beyond its far end. Each
+departure brings a new person (seeded); ``people=False`` keeps the store empty.
+
+Odometry is the true motion since start-up, expressed in the ``odom`` frame that coincides
+with the robot's start pose (REP 105), so a controller given the start pose localises exactly;
+``odom_drift_per_m`` adds a heading-free scale error for tests of the scan matching.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from study_app.robot.params import RobotParams
+from study_app.robot.robot_model import RobotState, step_robot, world_to_body
+from study_app.robot.ros2.lidar import LidarSpec, SimulatedLidar
+from study_app.robot.ros2.scan_perception import compose, inverse
+from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
+from study_app.robot.types import PersonState, Pose, Twist, VelocityCommand
+from study_app.robot.world import World
+
+
+@dataclass
+class _Walker:
+    aisle: str
+    person: Pedestrian
+
+
+@dataclass
+class SimulatedBase:
+    """An omni base in the simulated store (see the module docstring)."""
+
+    world: World
+    params: RobotParams
+    start_pose: Pose
+    seed: int = 0
+    people: bool = True
+    pedestrian: PedestrianSpec = field(default_factory=PedestrianSpec)
+    lidar: LidarSpec = field(default_factory=LidarSpec)
+    # a command older than this is dropped (the base stops), as real base drivers do
+    command_timeout_s: float = 0.5
+    trigger_radius_m: float = 0.5
+    odom_drift_per_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.dt_s = 1.0 / self.params.planner.rate_hz
+        root = np.random.SeedSequence(self.seed)
+        lidar_seed, self._people_seeds = root.spawn(2)
+        self.scanner = SimulatedLidar(
+            world=self.world, spec=self.lidar, rng=np.random.default_rng(lidar_seed)
+        )
+        self.state = RobotState(self.start_pose, Twist())
+        self.t_s = 0.0
+        self._command = VelocityCommand()
+        self._command_s = -math.inf
+        self._walkers: list[_Walker] = []
+        self._armed: str | None = None  # aisle whose top the robot stands at
+        self._odom_pose = Pose(0.0, 0.0, 0.0)
+        self.spawned = 0
+
+    # ------------------------------------------------------------------ inputs
+    def command(self, command: VelocityCommand) -> None:
+        """A velocity command (body frame) arrived now."""
+        self._command = command
+        self._command_s = self.t_s
+
+    # ------------------------------------------------------------------ outputs
+    @property
+    def odom_pose(self) -> Pose:
+        """Pose in the ``odom`` frame (the start pose is its origin)."""
+        return self._odom_pose
+
+    @property
+    def odom_velocity_body(self) -> Twist:
+        v = self.state.velocity
+        body = world_to_body(v.vx_mps, v.vy_mps, v.omega_radps, self.state.pose.theta_rad)
+        return Twist(body.vx_mps, body.vy_mps, body.omega_radps)
+
+    def scan(self) -> np.ndarray:
+        return self.scanner.scan(self.state.pose, self.people_states())
+
+    def people_states(self) -> tuple[PersonState, ...]:
+        return tuple(w.person.state() for w in self._walkers)
+
+    def truth(self) -> dict[str, object]:
+        """The ground truth published on ``/study_app/sim/people`` (JSON-able)."""
+        return {
+            "t_s": round(self.t_s, 6),
+            "frame": "map",
+            "robot": {
+                "pose": self.state.pose.to_dict(),
+                "velocity": self.state.velocity.to_dict(),
+                "command": self._command.to_dict(),
+            },
+            "people": [
+                {**w.person.state().to_dict(), "aisle": w.aisle} for w in self._walkers
+            ],
+        }
+
+    # ------------------------------------------------------------------ stepping
+    def step(self) -> None:
+        """Advance one tick (``dt_s``)."""
+        command = self._command
+        if self.t_s - self._command_s > self.command_timeout_s:
+            command = VelocityCommand()
+        before = self.state
+        obstacle = RobotObstacle(
+            before.pose.x_m,
+            before.pose.y_m,
+            before.velocity.vx_mps,
+            before.velocity.vy_mps,
+            self.params.body.footprint_radius_m,
+        )
+        self.state = step_robot(before, command, dt_s=self.dt_s, body=self.params.body)
+        self._integrate_odometry(before.pose, self.state.pose)
+        for walker in self._walkers:
+            walker.person.step(dt_s=self.dt_s, robot=obstacle)
+        self._walkers = [w for w in self._walkers if not w.person.done]
+        self.t_s += self.dt_s
+        self._maybe_spawn()
+
+    def _integrate_odometry(self, before: Pose, after: Pose) -> None:
+        delta = compose(inverse(before), after)
+        scale = 1.0 + self.odom_drift_per_m
+        delta = Pose(delta.x_m * scale, delta.y_m * scale, delta.theta_rad)
+        self._odom_pose = compose(self._odom_pose, delta)
+
+    def _maybe_spawn(self) -> None:
+        pose, v = self.state.pose, self.state.velocity
+        if self._armed is None:
+            if v.speed_mps > 0.05:
+                return
+            for name in self.world.aisle_names:
+                top = f"top_of_{name}_aisle"
+                if top in self.world.place_names and (
+                    self.world.place(top).pose.distance_to(pose) <= self.trigger_radius_m
+                ):
+                    self._armed = name
+            return
+        lane = self.world.aisle(self._armed)
+        top = self.world.place(f"top_of_{lane.name}_aisle").pose
+        along = v.vx_mps * math.cos(lane.heading_rad) + v.vy_mps * math.sin(lane.heading_rad)
+        if top.distance_to(pose) > 2 * self.trigger_radius_m:
+            self._armed = None  # left some other way
+        elif along > 0.05:
+            self._armed = None
+            if self.people:
+                self._spawn(lane.name)
+
+    def _spawn(self, aisle: str) -> None:
+        rng = np.random.default_rng(self._people_seeds.spawn(1)[0])
+        person = Pedestrian(
+            spec=self.pedestrian, world=self.world, aisle=self.world.aisle(aisle), rng=rng
+        )
+        self._walkers.append(_Walker(aisle=aisle, person=person))
+        self.spawned += 1
