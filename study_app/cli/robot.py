@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -10,6 +11,7 @@ from study_app.cli._common import fail
 
 
 def robot(
+    ctx: typer.Context,
     port: int = typer.Option(
         8765, min=0, max=65535, help="TCP port to listen on (0 = any free port, printed)."
     ),
@@ -28,6 +30,25 @@ def robot(
     ),
     seed: int = typer.Option(0, min=0, help="Seed of the simulation (sensor noise, people)."),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="Log every command on stderr."),
+    ros2: bool = typer.Option(
+        False,
+        "--ros2",
+        help="Run the controller as the ROS 2 node study_app_controller on a real or simulated "
+        "base (/scan, /odom in; /cmd_vel out) instead of the built-in simulator; arguments "
+        "after --ros-args go to ROS (e.g. --ros-args -p rotation:=false). docs/ros2.md.",
+    ),
+    start_place: str | None = typer.Option(
+        None,
+        "--start-place",
+        help="With --ros2: the named place of the map where the robot stands at start-up "
+        "(default: the map's first robot place; /initialpose re-localises).",
+    ),
+    ground_truth_topic: str = typer.Option(
+        "",
+        "--ground-truth-topic",
+        help="With --ros2 on the simulated base: record its truth (e.g. /study_app/sim/people) "
+        "in the telemetry, as the in-process simulator does. Leave empty on a real robot.",
+    ),
 ) -> None:
     """Run the robot controller with its store simulator, speaking the robot protocol.
 
@@ -61,6 +82,14 @@ def robot(
     except (ValueError, OSError) as exc:
         fail(f"map {section.map!r} of {path}: {exc}")
     params = section.params()
+    if ros2:
+        _run_ros2(
+            world=world, params=params, host=host, port=port, start_place=start_place,
+            ground_truth_topic=ground_truth_topic, ros_args=list(ctx.args),
+        )
+        return
+    if ctx.args:
+        fail(f"unexpected arguments {' '.join(ctx.args)!r} (ROS arguments need --ros2)")
 
     async def main() -> None:
         controller = SimulatedController(
@@ -85,5 +114,55 @@ def robot(
     asyncio.run(main())
 
 
+def _run_ros2(
+    *, world: Any, params: Any, host: str, port: int, start_place: str | None,
+    ground_truth_topic: str, ros_args: list[str],
+) -> None:
+    """``--ros2``: the node study_app_controller plus the WebSocket link on ``port``."""
+    import asyncio
+    import signal
+
+    from study_app.robot.ros2 import Ros2Unavailable, require_ros2
+
+    try:
+        require_ros2()
+    except Ros2Unavailable as exc:
+        fail(str(exc), code=1)
+    from study_app.robot.ros2.node import NodeSettings, run_controller_node
+
+    if start_place is None:
+        robots = [n for n in world.place_names if world.place(n).kind == "robot"]
+        start_place = robots[0] if robots else world.place_names[0]
+    if start_place not in world.place_names:
+        fail(f"--start-place: unknown place {start_place!r}; the map has "
+             f"{', '.join(world.place_names)}")
+    start_pose = world.place(start_place).pose
+    settings = NodeSettings(ground_truth_topic=ground_truth_topic)
+
+    async def main() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(signum, stop.set)
+
+        def ready(bound: int) -> None:
+            typer.echo(
+                f"listening on ws://{host}:{bound} (ROS 2 node study_app_controller, store "
+                f"{world.name!r}, start {start_place})"
+            )
+
+        try:
+            await run_controller_node(
+                world=world, params=params, start_pose=start_pose, settings=settings,
+                host=host, port=port, ros_args=ros_args, ready=ready, stop=stop,
+            )
+        except OSError as exc:
+            fail(f"cannot listen on {host}:{port}: {exc}", code=1)
+
+    asyncio.run(main())
+
+
 def register(app: typer.Typer) -> None:
-    app.command("robot")(robot)
+    app.command(
+        "robot", context_settings={"allow_extra_args": True, "ignore_unknown_options": True}
+    )(robot)

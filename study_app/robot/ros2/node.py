@@ -305,11 +305,13 @@ async def run_controller_node(
 ) -> None:
     """Run the node and the WebSocket link until ``stop`` is set."""
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
 
     from study_app.robot.link.server import ControllerServer
 
     loop = asyncio.get_running_loop()
-    rclpy.init(args=["study-app", *ros_args])
+    # the asyncio loop handles SIGINT/SIGTERM (a clean stop sends a last zero command)
+    rclpy.init(args=["study-app", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     io = ControllerNode(settings=settings, loop=loop)
     perception = MapScanPerception(
         world=world, params=params, dt_s=1.0 / params.planner.rate_hz, laser_mount=io.laser_mount

@@ -1,0 +1,136 @@
+"""``study-app sim-base --ros2``: the store simulator as a ROS 2 robot base."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from study_app.cli._common import fail
+
+
+def sim_base(
+    ctx: typer.Context,
+    ros2: bool = typer.Option(
+        False, "--ros2", help="Required: run as the ROS 2 node study_app_sim_base."
+    ),
+    protocol: Path | None = typer.Option(
+        None,
+        "--protocol",
+        help="Study protocol whose robot section (map, body limits) to use; default: the "
+        "paper's protocol (or STUDY_APP_PROTOCOL_PATH).",
+    ),
+    start_place: str | None = typer.Option(
+        None, "--start-place", help="Named place where the robot starts (default: the map's "
+        "first robot place)."
+    ),
+    no_person: bool = typer.Option(
+        False, "--no-person", help="An empty store: nobody walks the aisles."
+    ),
+    person_speed: float = typer.Option(
+        1.2, min=0.3, max=2.0, help="Walking speed of the simulated people, m/s."
+    ),
+    person_side: str = typer.Option(
+        "left", help="Side the person walks on as the robot sees them: left, right or same."
+    ),
+    scenario: Path | None = typer.Option(
+        None, "--scenario", help="A scenario file of the real-world issue (not supported yet)."
+    ),
+    seed: int = typer.Option(0, min=0, help="Seed of the people and the LiDAR noise."),
+) -> None:
+    """Run the simulated store as a ROS 2 base: /cmd_vel in, /odom, /scan and the simulated
+    people's truth (/study_app/sim/people, JSON) out at 10 Hz in wall-clock time.
+
+    A person starts walking an aisle towards the robot each time the robot sets off from the
+    top of that aisle (as a task of the study does). Arguments after --ros-args go to ROS.
+    Prints 'sim-base ready' on stdout when publishing; stops on Ctrl-C or SIGTERM.
+    """
+    if not ros2:
+        fail("sim-base needs --ros2 (the only way it runs)")
+    if scenario is not None:
+        fail("--scenario: scenario files are not supported by this build yet (they come with "
+             "the real-world scenarios, study_app/robot/sim/scenario.py)")
+    from pydantic import ValidationError
+
+    from study_app.protocol import ProtocolError, load_protocol
+    from study_app.robot.ros2 import Ros2Unavailable, require_ros2
+    from study_app.robot.sim.pedestrian import PedestrianSpec
+    from study_app.robot.world import load_world
+    from study_app.settings import get_settings
+
+    try:
+        require_ros2()
+    except Ros2Unavailable as exc:
+        fail(str(exc), code=1)
+    path = protocol or get_settings().protocol_path
+    try:
+        loaded = load_protocol(path)
+    except ProtocolError as exc:
+        fail(str(exc))
+    section = loaded.protocol.robot
+    try:
+        world = load_world(section.map)
+    except (ValueError, OSError) as exc:
+        fail(f"map {section.map!r} of {path}: {exc}")
+    params = section.params()
+    if start_place is None:
+        robots = [n for n in world.place_names if world.place(n).kind == "robot"]
+        start_place = robots[0] if robots else world.place_names[0]
+    if start_place not in world.place_names:
+        fail(f"--start-place: unknown place {start_place!r}; the map has "
+             f"{', '.join(world.place_names)}")
+    try:
+        pedestrian = PedestrianSpec(speed_mps=person_speed, side=person_side)  # type: ignore[arg-type]
+    except ValidationError as exc:
+        fail(f"--person-side: {exc.errors(include_url=False)[0]['msg']}")
+    _run(world=world, params=params, start_place=start_place, people=not no_person,
+         pedestrian=pedestrian, seed=seed, ros_args=list(ctx.args))
+
+
+def _run(*, world: object, params: object, start_place: str, people: bool,
+         pedestrian: object, seed: int, ros_args: list[str]) -> None:
+    import signal
+    import threading
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from study_app.robot.params import RobotParams
+    from study_app.robot.ros2.sim_base import SimulatedBase
+    from study_app.robot.ros2.sim_base_node import BaseFrames, SimBaseNode
+    from study_app.robot.sim.pedestrian import PedestrianSpec
+    from study_app.robot.world import World
+
+    assert isinstance(world, World) and isinstance(params, RobotParams)
+    assert isinstance(pedestrian, PedestrianSpec)
+    rclpy.init(args=["study-app", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    base = SimulatedBase(world=world, params=params, start_pose=world.place(start_place).pose,
+                         seed=seed, people=people, pedestrian=pedestrian)
+    node = SimBaseNode(base=base, frames=BaseFrames())
+    executor = SingleThreadedExecutor()
+    executor.add_node(node.node)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    typer.echo(f"sim-base ready (ROS 2 node study_app_sim_base, store {world.name!r}, start "
+               f"{start_place}, {'people' if people else 'no person'})")
+    try:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+    except ExternalShutdownException:
+        pass
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def register(app: typer.Typer) -> None:
+    app.command(
+        "sim-base", context_settings={"allow_extra_args": True, "ignore_unknown_options": True}
+    )(sim_base)

@@ -1,0 +1,102 @@
+"""A crossing of the paper's kind with the controller and the simulated base as two ROS 2
+processes talking over Fast DDS, commanded like the study app does it (WebSocket link)."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+
+from study_app.robot.link.client import RemoteRobot
+from study_app.robot.link.interface import TaskSpec
+from study_app.robot.params import RobotParams
+from study_app.robot.types import Condition, CrossingMetrics
+from tests.ros2._harness import RosGraph
+
+pytestmark = [pytest.mark.ros2, pytest.mark.slow]
+
+
+async def run_task(url: str, condition: Condition, *, aisle: str = "left") -> dict[str, Any]:
+    robot = RemoteRobot(url)
+    await robot.connect()
+    try:
+        await robot.configure(condition)
+        await robot.start_task(
+            TaskSpec(task_ref="dds-1", aisle=aisle, robot_waits_at=f"top_of_{aisle}_aisle")
+        )
+        async with asyncio.timeout(90):
+            async for event in robot.events():
+                if event.kind == "task_done":
+                    return dict(event.payload)
+                assert event.kind != "fault", event.payload
+    finally:
+        await robot.close()
+    raise AssertionError("no task_done")
+
+
+def assert_crossing_properties(m: CrossingMetrics, condition: Condition, side: str) -> None:
+    """The acceptance properties of the in-process grid (tests/robot/test_crossing_grid.py)."""
+    assert not m.collision
+    assert m.min_clearance_m is not None and m.min_clearance_m > 0.0
+    assert m.min_wall_clearance_m is not None and m.min_wall_clearance_m > 0.0
+    assert m.step_start_distance_m is not None
+    # over DDS the person is seen up to one scan (0.1 s) late: one tick more of walking
+    assert 3.5 <= m.step_start_distance_m <= 4.0 + 0.05 + 0.15
+    assert m.returned_to_middle and m.reached_goal and m.person_got_past
+    if condition.rotation:
+        assert m.rotation_start_t_cross_s is not None and m.rotation_start_t_cross_s <= 1.8
+    else:
+        assert m.max_heading_deg < 5.0
+    if side == "same":
+        assert m.robot_stopped_s >= 0.5 and m.person_waited_s > 0.0
+        return
+    if condition.rotation:
+        assert m.heading_at_crossing_deg is not None
+        assert 55.0 <= m.heading_at_crossing_deg <= 65.0
+        assert m.rotation_done_before_crossing_s is not None
+        assert m.rotation_done_before_crossing_s > 0.0
+    if condition.slide:
+        assert m.robot_speed_at_crossing_mps is not None and m.robot_speed_at_crossing_mps > 0.2
+        assert m.robot_stopped_s == 0.0
+    else:
+        assert m.robot_stopped_s > 0.5
+    assert m.lateral_jitter_m < 0.005
+
+
+@pytest.mark.parametrize(
+    ("condition", "side"),
+    [
+        pytest.param(Condition(rotation=True, slide=True), "left", id="rotation-slide-left"),
+        pytest.param(Condition(rotation=False, slide=False), "right", id="none-right"),
+    ],
+)
+def test_a_crossing_over_dds_passes_the_crossing_properties(
+    ros_graph: Callable[..., RosGraph], condition: Condition, side: str
+) -> None:
+    from geometry_msgs.msg import Twist
+
+    graph = ros_graph(base_args=["--person-speed", "1.2", "--person-side", side])
+    assert graph.probe is not None
+    graph.probe.record(Twist, "/cmd_vel")
+    done = asyncio.run(run_task(graph.url, condition))
+    metrics = CrossingMetrics.from_dict(done["metrics"])
+    print(f"over DDS {condition.label}, person {side}: {metrics.to_dict()}")
+    assert metrics.condition == condition
+    assert_crossing_properties(metrics, condition, side)
+
+    # /cmd_vel: 10 Hz while the robot drives, within the body's limits
+    body = RobotParams().body
+    commands = graph.probe.messages("/cmd_vel")
+    assert len(commands) > 100
+    moving = [(t, c) for t, c in commands if abs(c.linear.x) + abs(c.linear.y) > 1e-3]
+    span_s = moving[-1][0] - moving[0][0]
+    rate_hz = (len(moving) - 1) / span_s
+    assert 9.0 <= rate_hz <= 11.0, rate_hz
+    gaps = [b[0] - a[0] for a, b in zip(moving, moving[1:], strict=False)]
+    assert sorted(gaps)[int(0.95 * len(gaps))] < 0.2  # no stalls of the loop
+    for _, c in commands:
+        assert math.hypot(c.linear.x, c.linear.y) <= body.max_linear_speed_mps + 1e-9
+        assert abs(c.angular.z) <= body.max_angular_speed_radps + 1e-9
