@@ -49,6 +49,7 @@ class RosProcess:
         self.ready = ready
         self.proc: subprocess.Popen[str] | None = None
         self.ready_line = ""
+        self._final_log = ""
         self._log = tempfile.TemporaryFile(mode="a+")  # noqa: SIM115 - closed in stop()
 
     def start(self, timeout_s: float = 30.0) -> RosProcess:
@@ -73,10 +74,15 @@ class RosProcess:
         raise RuntimeError(f"{self.args[0]} did not get ready: {self.log()}")
 
     def log(self) -> str:
+        if self._log.closed:
+            return self._final_log
         self._log.seek(0)
         return self._log.read()
 
     def stop(self) -> str:
+        """Stop with SIGTERM (kill after 10 s); return its stderr. Safe to call twice."""
+        if self._log.closed:
+            return self._final_log
         if self.proc is not None and self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
             try:
@@ -86,9 +92,9 @@ class RosProcess:
                 self.proc.wait(timeout=10)
         if self.proc is not None and self.proc.stdout is not None:
             self.proc.stdout.close()
-        text = self.log()
+        self._final_log = self.log()
         self._log.close()
-        return text
+        return self._final_log
 
 
 class Probe:

@@ -192,6 +192,8 @@ class Ros2Backend:
             x, y = lane.from_frame(lane.length_m + 0.4, 0.0)
             goal = Pose(x, y, lane.heading_rad)
         self._task = _Task(aisle=aisle, start_index=len(self.samples), start_s=self.t_s)
+        assert self.perception is not None
+        self.perception.new_task()
         self._goal_reached_s = None
         self.controller.set_goal(start=self._pose, goal=goal)
         self._navigating = True

@@ -75,6 +75,10 @@ class ScanPerception(Protocol):
         """The robot is at ``map_pose`` on the map while odometry reads ``odom_pose``."""
         ...
 
+    def new_task(self) -> None:
+        """A task starts: forget the people of the last one (tracks and the lost flag)."""
+        ...
+
     def update(
         self, *, dt_s: float, odom_pose: Pose, odom_velocity_body: Twist, scan: ScanData | None
     ) -> PerceptionResult:
@@ -125,6 +129,8 @@ class ScanPerceptionConfig:
     # a detection is the cluster's centroid pushed this far away from the sensor (the scan
     # sees the near side of a body: about half a chest depth)
     body_offset_m: float = 0.1
+    # a track updated this recently means the person is being followed
+    fresh_track_s: float = 0.3
     # scan matching: wall returns within this of the map are used, this fraction of the
     # correction is applied per scan, and corrections above the limit are refused
     matching: bool = True
@@ -154,15 +160,22 @@ class MapScanPerception:
             [(s.x1_m, s.y1_m, s.x2_m, s.y2_m) for s in world.segments], dtype=float
         )
         p = params.perception
-        self._tracker = PeopleTracker(
+        self._tracker = self._new_tracker()
+        self._jumps = JumpDetector(threshold_m=p.localisation_jump_threshold_m, dt_s=dt_s)
+        self.map_from_odom = Pose(0.0, 0.0, 0.0)
+        self.last_detections: list[Detection] = []
+
+    def _new_tracker(self) -> PeopleTracker:
+        p = self.params.perception
+        return PeopleTracker(
             measurement_std_m=p.tracking_position_noise_m,
             accel_noise_mps2=p.tracker_accel_noise_mps2,
             max_coast_s=p.tracker_max_coast_s,
             gate_m=p.tracker_gate_m,
         )
-        self._jumps = JumpDetector(threshold_m=p.localisation_jump_threshold_m, dt_s=dt_s)
-        self.map_from_odom = Pose(0.0, 0.0, 0.0)
-        self.last_detections: list[Detection] = []
+
+    def new_task(self) -> None:
+        self._tracker = self._new_tracker()
 
     def reset(self, *, map_pose: Pose, odom_pose: Pose) -> None:
         self.map_from_odom = compose(map_pose, inverse(odom_pose))
@@ -202,12 +215,15 @@ class MapScanPerception:
         v = odom_velocity_body
         velocity = Twist(c * v.vx_mps - s * v.vy_mps, s * v.vx_mps + c * v.vy_mps, v.omega_radps)
         jumped = self._jumps.check(pose, velocity)
+        # Real scans make short-lived second tracks on one body (a split cluster); dropping
+        # such a track is not losing the person while a fresh track is being followed.
+        fresh = any(p.time_since_detection_s <= self.config.fresh_track_s for p in people)
         return PerceptionResult(
             pose=pose,
             velocity=velocity,
             people=people,
             contacts=contacts,
-            tracking_lost=self._tracker.tracking_lost,
+            tracking_lost=self._tracker.tracking_lost and not fresh,
             localisation_jump=jumped,
             clearance_wall_m=clearance_wall,
         )

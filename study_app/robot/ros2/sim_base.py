@@ -7,7 +7,8 @@ LiDAR (``lidar``) and the social-force pedestrian of ``sim.pedestrian``. No ROS 
 People come as in the in-process simulator's tasks: when the robot sets off from the top of
 an aisle (it stood within ``trigger_radius_m`` of ``top_of_<aisle>_aisle`` and now moves down
 the aisle), a person starts walking that aisle towards it from beyond its far end. Each
-departure brings a new person (seeded); ``people=False`` keeps the store empty.
+departure brings a new person (seeded); one who finished their walk stands where they stopped
+until the robot has come to rest (its task is over). ``people=False`` keeps the store empty.
 
 Odometry is the true motion since start-up, expressed in the ``odom`` frame that coincides
 with the robot's start pose (REP 105), so a controller given the start pose localises exactly;
@@ -51,6 +52,9 @@ class SimulatedBase:
     command_timeout_s: float = 0.5
     trigger_radius_m: float = 0.5
     odom_drift_per_m: float = 0.0
+    # a person who finished their walk leaves once the robot has stood still this long (its
+    # task is over), as the in-process simulator's person goes with its task
+    done_person_leaves_after_rest_s: float = 1.0
 
     def __post_init__(self) -> None:
         self.dt_s = 1.0 / self.params.planner.rate_hz
@@ -66,6 +70,7 @@ class SimulatedBase:
         self._walkers: list[_Walker] = []
         self._armed: str | None = None  # aisle whose top the robot stands at
         self._odom_pose = Pose(0.0, 0.0, 0.0)
+        self._rest_s = 0.0
         self.spawned = 0
 
     # ------------------------------------------------------------------ inputs
@@ -124,8 +129,11 @@ class SimulatedBase:
         self.state = step_robot(before, command, dt_s=self.dt_s, body=self.params.body)
         self._integrate_odometry(before.pose, self.state.pose)
         for walker in self._walkers:
-            walker.person.step(dt_s=self.dt_s, robot=obstacle)
-        self._walkers = [w for w in self._walkers if not w.person.done]
+            if not walker.person.done:
+                walker.person.step(dt_s=self.dt_s, robot=obstacle)
+        self._rest_s = self._rest_s + self.dt_s if self.state.velocity.speed_mps < 0.05 else 0.0
+        if self._rest_s >= self.done_person_leaves_after_rest_s:
+            self._walkers = [w for w in self._walkers if not w.person.done]
         self.t_s += self.dt_s
         self._maybe_spawn()
 
@@ -162,5 +170,8 @@ class SimulatedBase:
         person = Pedestrian(
             spec=self.pedestrian, world=self.world, aisle=self.world.aisle(aisle), rng=rng
         )
+        # whoever finished their walk stays where they stopped (as in the in-process
+        # simulator) until the next person comes
+        self._walkers = [w for w in self._walkers if not w.person.done]
         self._walkers.append(_Walker(aisle=aisle, person=person))
         self.spawned += 1
