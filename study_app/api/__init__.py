@@ -10,6 +10,7 @@ from study_app.api import (
     exports,
     health,
     live,
+    mcap,
     observations,
     participants,
     sessions,
@@ -24,5 +25,6 @@ api_router.include_router(sessions.router)
 api_router.include_router(live.router)
 api_router.include_router(observations.router)
 api_router.include_router(exports.router)
+api_router.include_router(mcap.router)
 api_router.include_router(dashboard.router)
 api_router.include_router(participant_api.router)

@@ -36,6 +36,10 @@ def export_command(
     as_json: bool = typer.Option(
         False, "--json", help='Print {"out": DIR, "files": {name: path}} as one JSON object.'
     ),
+    mcap: bool = typer.Option(
+        False, "--mcap", help="Also write each task's telemetry as DIR/mcap/*.mcap (Foxglove, "
+        "ros2 bag); needs the database."
+    ),
 ) -> None:
     """Export the scores and every other table of the study, with a codebook.
 
@@ -49,6 +53,8 @@ def export_command(
     """
     from analysis.exports import export_dataset
 
+    if mcap and input_path is not None:
+        fail("--mcap exports the telemetry stored in the database; it cannot come with --input")
     dataset, _ = load_dataset(
         input_path=input_path,
         factors=parse_factor_options(factor),
@@ -59,6 +65,11 @@ def export_command(
         written = export_dataset(dataset, out)
     except OSError as exc:
         fail(f"cannot write to {out}: {exc}", code=EXIT_FAILURE)
+    if mcap:
+        from study_app.cli._mcap import export_task_mcaps
+
+        for name, _summary in export_task_mcaps(out=out, database_url=database_url, study_id=study_id):
+            written[f"mcap/{name}"] = out / "mcap" / name
     if as_json:
         print_json({"out": str(out), "files": {name: str(path) for name, path in written.items()}})
         return

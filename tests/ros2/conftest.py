@@ -1,5 +1,6 @@
-"""ROS 2 tests: real processes over Fast DDS. They need the ``[ros2]`` extra; without it they
-are skipped on a developer's machine and fail in CI (which installs it)."""
+"""ROS 2 tests: real processes over Fast DDS. Those marked ``ros2`` need the ``[ros2]`` extra;
+without it they are skipped on a developer's machine and fail in CI (which installs it). The
+MCAP export tests need no ROS."""
 
 from __future__ import annotations
 
@@ -22,8 +23,8 @@ def _ros2_available() -> bool:
 
 
 @pytest.fixture(autouse=True)
-def _needs_ros2() -> None:
-    if _ros2_available():
+def _needs_ros2(request: pytest.FixtureRequest) -> None:
+    if request.node.get_closest_marker("ros2") is None or _ros2_available():
         return
     if os.environ.get("CI"):
         pytest.fail("the [ros2] extra is not installed; CI must install it (scripts/test.sh)")
