@@ -8,6 +8,9 @@ scripts/install-system-deps.sh
 eval "$(scripts/start-postgres.sh)"
 export STUDY_APP_TEST_POSTGRES_URL
 
+# The ROS 2 tests (tests/ros2, marker ros2) need the [ros2] extra (ROS 2 wheels; docs/ros2.md).
+.venv/bin/python -c "import rclpy" 2>/dev/null || .venv/bin/python -m pip install --quiet -e '.[ros2]'
+
 .venv/bin/ruff check .
 # pytest's own exit code is kept: 5 (nothing collected) fails the run like any failure.
 .venv/bin/python -m pytest "$@"

@@ -13,7 +13,7 @@ from fastapi.responses import Response
 
 from study_app.api.auth import ApiUser, is_blind
 from study_app.api.deps import DbDep
-from study_app.services.mcap_export import TaskNotFound, mcap_file_name, write_task_mcap
+from study_app.services.mcap_export import TaskNotFoundError, mcap_file_name, write_task_mcap
 
 router = APIRouter(prefix="/api", tags=["exports"])
 
@@ -29,7 +29,7 @@ def download_task_mcap(task_id: int, request: Request, db: DbDep, _user: ApiUser
     try:
         name = mcap_file_name(db=db, task_id=task_id)
         write_task_mcap(db=db, task_id=task_id, out=buffer)
-    except TaskNotFound as exc:
+    except TaskNotFoundError as exc:
         raise HTTPException(status_code=404, detail=str(exc)) from None
     return Response(
         buffer.getvalue(),

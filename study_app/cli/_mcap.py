@@ -1,4 +1,4 @@
-"""``study-app export --mcap``: one .mcap per task of the study (study_app/services/mcap_export.py)."""
+"""``study-app export --mcap``: one .mcap per task of the study (``services/mcap_export.py``)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,9 @@ def export_task_mcaps(*, out: Path, database_url: str | None, study_id: int | No
 
     url = database_url or get_settings().database_url
     if url.startswith("sqlite:///") and not Path(url.removeprefix("sqlite:///")).is_file():
-        fail(f"--mcap needs the study's database; there is none at {url.removeprefix('sqlite:///')}")
+        fail(
+            f"--mcap needs the study's database; there is none at {url.removeprefix('sqlite:///')}"
+        )
     engine = make_engine(url)
     try:
         with Session(engine) as db:

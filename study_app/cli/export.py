@@ -37,8 +37,10 @@ def export_command(
         False, "--json", help='Print {"out": DIR, "files": {name: path}} as one JSON object.'
     ),
     mcap: bool = typer.Option(
-        False, "--mcap", help="Also write each task's telemetry as DIR/mcap/*.mcap (Foxglove, "
-        "ros2 bag); needs the database."
+        False,
+        "--mcap",
+        help="Also write each task's telemetry as DIR/mcap/*.mcap (Foxglove, "
+        "ros2 bag); needs the database.",
     ),
 ) -> None:
     """Export the scores and every other table of the study, with a codebook.
@@ -68,7 +70,9 @@ def export_command(
     if mcap:
         from study_app.cli._mcap import export_task_mcaps
 
-        for name, _summary in export_task_mcaps(out=out, database_url=database_url, study_id=study_id):
+        for name, _summary in export_task_mcaps(
+            out=out, database_url=database_url, study_id=study_id
+        ):
             written[f"mcap/{name}"] = out / "mcap" / name
     if as_json:
         print_json({"out": str(out), "files": {name: str(path) for name, path in written.items()}})

@@ -84,8 +84,13 @@ def robot(
     params = section.params()
     if ros2:
         _run_ros2(
-            world=world, params=params, host=host, port=port, start_place=start_place,
-            ground_truth_topic=ground_truth_topic, ros_args=list(ctx.args),
+            world=world,
+            params=params,
+            host=host,
+            port=port,
+            start_place=start_place,
+            ground_truth_topic=ground_truth_topic,
+            ros_args=list(ctx.args),
         )
         return
     if ctx.args:
@@ -115,18 +120,24 @@ def robot(
 
 
 def _run_ros2(
-    *, world: Any, params: Any, host: str, port: int, start_place: str | None,
-    ground_truth_topic: str, ros_args: list[str],
+    *,
+    world: Any,
+    params: Any,
+    host: str,
+    port: int,
+    start_place: str | None,
+    ground_truth_topic: str,
+    ros_args: list[str],
 ) -> None:
     """``--ros2``: the node study_app_controller plus the WebSocket link on ``port``."""
     import asyncio
     import signal
 
-    from study_app.robot.ros2 import Ros2Unavailable, require_ros2
+    from study_app.robot.ros2 import Ros2UnavailableError, require_ros2
 
     try:
         require_ros2()
-    except Ros2Unavailable as exc:
+    except Ros2UnavailableError as exc:
         fail(str(exc), code=1)
     from study_app.robot.ros2.node import NodeSettings, run_controller_node
 
@@ -134,8 +145,10 @@ def _run_ros2(
         robots = [n for n in world.place_names if world.place(n).kind == "robot"]
         start_place = robots[0] if robots else world.place_names[0]
     if start_place not in world.place_names:
-        fail(f"--start-place: unknown place {start_place!r}; the map has "
-             f"{', '.join(world.place_names)}")
+        fail(
+            f"--start-place: unknown place {start_place!r}; the map has "
+            f"{', '.join(world.place_names)}"
+        )
     start_pose = world.place(start_place).pose
     settings = NodeSettings(ground_truth_topic=ground_truth_topic)
 
@@ -153,8 +166,15 @@ def _run_ros2(
 
         try:
             await run_controller_node(
-                world=world, params=params, start_pose=start_pose, settings=settings,
-                host=host, port=port, ros_args=ros_args, ready=ready, stop=stop,
+                world=world,
+                params=params,
+                start_pose=start_pose,
+                settings=settings,
+                host=host,
+                port=port,
+                ros_args=ros_args,
+                ready=ready,
+                stop=stop,
             )
         except OSError as exc:
             fail(f"cannot listen on {host}:{port}: {exc}", code=1)

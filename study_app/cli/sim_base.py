@@ -21,8 +21,9 @@ def sim_base(
         "paper's protocol (or STUDY_APP_PROTOCOL_PATH).",
     ),
     start_place: str | None = typer.Option(
-        None, "--start-place", help="Named place where the robot starts (default: the map's "
-        "first robot place)."
+        None,
+        "--start-place",
+        help="Named place where the robot starts (default: the map's first robot place).",
     ),
     no_person: bool = typer.Option(
         False, "--no-person", help="An empty store: nobody walks the aisles."
@@ -48,19 +49,21 @@ def sim_base(
     if not ros2:
         fail("sim-base needs --ros2 (the only way it runs)")
     if scenario is not None:
-        fail("--scenario: scenario files are not supported by this build yet (they come with "
-             "the real-world scenarios, study_app/robot/sim/scenario.py)")
+        fail(
+            "--scenario: scenario files are not supported by this build yet (they come with "
+            "the real-world scenarios, study_app/robot/sim/scenario.py)"
+        )
     from pydantic import ValidationError
 
     from study_app.protocol import ProtocolError, load_protocol
-    from study_app.robot.ros2 import Ros2Unavailable, require_ros2
+    from study_app.robot.ros2 import Ros2UnavailableError, require_ros2
     from study_app.robot.sim.pedestrian import PedestrianSpec
     from study_app.robot.world import load_world
     from study_app.settings import get_settings
 
     try:
         require_ros2()
-    except Ros2Unavailable as exc:
+    except Ros2UnavailableError as exc:
         fail(str(exc), code=1)
     path = protocol or get_settings().protocol_path
     try:
@@ -77,18 +80,35 @@ def sim_base(
         robots = [n for n in world.place_names if world.place(n).kind == "robot"]
         start_place = robots[0] if robots else world.place_names[0]
     if start_place not in world.place_names:
-        fail(f"--start-place: unknown place {start_place!r}; the map has "
-             f"{', '.join(world.place_names)}")
+        fail(
+            f"--start-place: unknown place {start_place!r}; the map has "
+            f"{', '.join(world.place_names)}"
+        )
     try:
-        pedestrian = PedestrianSpec(speed_mps=person_speed, side=person_side)  # type: ignore[arg-type]
+        pedestrian = PedestrianSpec(speed_mps=person_speed, side=person_side)
     except ValidationError as exc:
         fail(f"--person-side: {exc.errors(include_url=False)[0]['msg']}")
-    _run(world=world, params=params, start_place=start_place, people=not no_person,
-         pedestrian=pedestrian, seed=seed, ros_args=list(ctx.args))
+    _run(
+        world=world,
+        params=params,
+        start_place=start_place,
+        people=not no_person,
+        pedestrian=pedestrian,
+        seed=seed,
+        ros_args=list(ctx.args),
+    )
 
 
-def _run(*, world: object, params: object, start_place: str, people: bool,
-         pedestrian: object, seed: int, ros_args: list[str]) -> None:
+def _run(
+    *,
+    world: object,
+    params: object,
+    start_place: str,
+    people: bool,
+    pedestrian: object,
+    seed: int,
+    ros_args: list[str],
+) -> None:
     import signal
     import threading
 
@@ -105,8 +125,14 @@ def _run(*, world: object, params: object, start_place: str, people: bool,
     assert isinstance(world, World) and isinstance(params, RobotParams)
     assert isinstance(pedestrian, PedestrianSpec)
     rclpy.init(args=["study-app", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    base = SimulatedBase(world=world, params=params, start_pose=world.place(start_place).pose,
-                         seed=seed, people=people, pedestrian=pedestrian)
+    base = SimulatedBase(
+        world=world,
+        params=params,
+        start_pose=world.place(start_place).pose,
+        seed=seed,
+        people=people,
+        pedestrian=pedestrian,
+    )
     node = SimBaseNode(base=base, frames=BaseFrames())
     executor = SingleThreadedExecutor()
     executor.add_node(node.node)
@@ -117,8 +143,10 @@ def _run(*, world: object, params: object, start_place: str, people: bool,
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    typer.echo(f"sim-base ready (ROS 2 node study_app_sim_base, store {world.name!r}, start "
-               f"{start_place}, {'people' if people else 'no person'})")
+    typer.echo(
+        f"sim-base ready (ROS 2 node study_app_sim_base, store {world.name!r}, start "
+        f"{start_place}, {'people' if people else 'no person'})"
+    )
     try:
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.05)

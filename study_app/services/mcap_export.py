@@ -5,7 +5,7 @@ each sample's ``t_s``. Channels (map frame, metres, radians):
 
 | topic | schema | what |
 |---|---|---|
-| ``/study_app/robot_pose`` | ``foxglove.PoseInFrame`` | the robot (truth in simulation, else its estimate) |
+| ``/study_app/robot_pose`` | ``foxglove.PoseInFrame`` | the robot (simulation: truth) |
 | ``/study_app/localisation`` | ``foxglove.PoseInFrame`` | the robot's own pose estimate |
 | ``/cmd_vel`` | ``study_app.Twist`` | the velocity command, body frame (as geometry_msgs/Twist) |
 | ``/study_app/people`` | ``foxglove.SceneUpdate`` | tracked people as cylinders (3D panel) |
@@ -14,7 +14,7 @@ each sample's ``t_s``. Channels (map frame, metres, radians):
 | ``/study_app/telemetry`` | ``study_app.TelemetrySample`` | the whole stored sample |
 | ``/scan`` | ``foxglove.LaserScan`` | the scan, where the robot recorded one with the sample |
 | ``/study_app/commands`` | ``study_app.RobotCommand`` | commands sent to the robot for this task |
-| ``/study_app/metrics`` | ``study_app.CrossingMetrics`` | the task's crossing metrics, once, at its end |
+| ``/study_app/metrics`` | ``study_app.CrossingMetrics`` | the crossing metrics, once, at the end |
 
 The metadata record ``study_app.task`` names the study, session, task, aisle and condition.
 """
@@ -39,7 +39,7 @@ from study_app.models import (
 )
 
 
-class TaskNotFound(LookupError):
+class TaskNotFoundError(LookupError):
     """No task with that id."""
 
 
@@ -197,7 +197,7 @@ def mcap_file_name(*, db: Session, task_id: int) -> str:
     """``<participant>-session<k>-task<n>.mcap`` (the participant's pseudonymous code)."""
     task = db.get(Task, task_id)
     if task is None:
-        raise TaskNotFound(f"no task with id {task_id}")
+        raise TaskNotFoundError(f"no task with id {task_id}")
     session = db.get(StudySession, task.session_id)
     participant = db.get(Participant, session.participant_id) if session else None
     code = participant.code if participant is not None else "participant"
@@ -208,14 +208,14 @@ def mcap_file_name(*, db: Session, task_id: int) -> str:
 def write_task_mcap(*, db: Session, task_id: int, out: IO[bytes]) -> McapSummary:
     """Write task ``task_id``'s telemetry, commands and metrics to ``out`` as MCAP.
 
-    Raises `TaskNotFound` for an unknown task. A task without telemetry still gives a valid
+    Raises `TaskNotFoundError` for an unknown task. A task without telemetry still gives a valid
     file (its commands and metadata).
     """
     from mcap.writer import CompressionType, Writer
 
     task = db.get(Task, task_id)
     if task is None:
-        raise TaskNotFound(f"no task with id {task_id}")
+        raise TaskNotFoundError(f"no task with id {task_id}")
     session = db.get(StudySession, task.session_id)
     rows = db.exec(
         select(TelemetrySample)
@@ -264,7 +264,12 @@ def write_task_mcap(*, db: Session, task_id: int, out: IO[bytes]) -> McapSummary
         emit(
             "/study_app/commands",
             ns,
-            {"kind": command.kind, "payload": command.payload, "ok": command.ok, "ack": command.ack},
+            {
+                "kind": command.kind,
+                "payload": command.payload,
+                "ok": command.ok,
+                "ack": command.ack,
+            },
         )
     for row in rows:
         data = row.data
@@ -350,7 +355,9 @@ def write_task_mcap(*, db: Session, task_id: int, out: IO[bytes]) -> McapSummary
     )
 
 
-def export_study_mcaps(*, db: Session, study_id: int, out_dir: Any) -> list[tuple[str, McapSummary]]:
+def export_study_mcaps(
+    *, db: Session, study_id: int, out_dir: Any
+) -> list[tuple[str, McapSummary]]:
     """One ``.mcap`` per finished or failed task of the study in ``out_dir``; (name, summary)."""
     from pathlib import Path
 

@@ -45,24 +45,28 @@ def test_initial_pose_then_goal_pose_is_reached(ros_graph: Callable[..., RosGrap
     goal = probe.publisher(PoseStamped, "/goal_pose")
     probe.wait_for(
         lambda: initial.get_subscription_count() > 0 and goal.get_subscription_count() > 0,
-        timeout_s=20.0, what="the controller subscribing /initialpose and /goal_pose",
+        timeout_s=20.0,
+        what="the controller subscribing /initialpose and /goal_pose",
     )
     initial.publish(_pose_msg(PoseWithCovarianceStamped, start.x_m, start.y_m, start.theta_rad))
     probe.wait_for(
         lambda: abs(_latest(graph, "/study_app/state")["pose"]["x_m"] - start.x_m) < 0.05,
-        timeout_s=5.0, what="the pose estimate moving to /initialpose",
+        timeout_s=5.0,
+        what="the pose estimate moving to /initialpose",
     )
 
     target = (2.4, 8.25, math.pi)  # in the top corridor, facing west
     goal.publish(_pose_msg(PoseStamped, *target))
     probe.wait_for(
         lambda: _latest(graph, "/study_app/state")["activity"] != "idle",
-        timeout_s=5.0, what="the controller taking the goal",
+        timeout_s=5.0,
+        what="the controller taking the goal",
     )
     started = time.monotonic()
     probe.wait_for(
         lambda: _latest(graph, "/study_app/state")["activity"] == "idle",
-        timeout_s=40.0, what="reaching the goal",
+        timeout_s=40.0,
+        what="reaching the goal",
     )
     took_s = time.monotonic() - started
     truth = _latest(graph, "/study_app/sim/people")["robot"]["pose"]
@@ -78,8 +82,11 @@ def test_a_goal_in_another_frame_is_refused(ros_graph: Callable[..., RosGraph]) 
     probe = graph.probe
     assert probe is not None
     goal = probe.publisher(PoseStamped, "/goal_pose")
-    probe.wait_for(lambda: goal.get_subscription_count() > 0, timeout_s=20.0,
-                   what="the controller subscribing /goal_pose")
+    probe.wait_for(
+        lambda: goal.get_subscription_count() > 0,
+        timeout_s=20.0,
+        what="the controller subscribing /goal_pose",
+    )
     msg = _pose_msg(PoseStamped, 2.4, 8.25, 0.0)
     msg.header.frame_id = "odom"  # type: ignore[attr-defined]
     goal.publish(msg)

@@ -16,7 +16,14 @@ from sqlmodel import Session, col, select
 
 from study_app.models import TelemetrySample
 from study_app.settings import Settings
-from tests.dashboard.conftest import answer_questionnaire, enrol, fast_client, login, run_tasks, users  # noqa: F401
+from tests.dashboard.conftest import (  # noqa: F401
+    answer_questionnaire,
+    enrol,
+    fast_client,
+    login,
+    run_tasks,
+    users,
+)
 from tests.robot_link._harness import study_app_command
 
 pytestmark = pytest.mark.slow
@@ -47,7 +54,7 @@ def test_a_task_downloads_as_mcap_with_every_sample(
     client, _headers, state = finished_session
     task = state["tasks"][0]
     page = client.get(f"/sessions/{state['id']}")
-    assert f'/api/tasks/{task["id"]}/telemetry.mcap' in page.text
+    assert f"/api/tasks/{task['id']}/telemetry.mcap" in page.text
 
     response = client.get(f"/api/tasks/{task['id']}/telemetry.mcap")
     assert response.status_code == 200, response.text
@@ -65,8 +72,13 @@ def test_a_task_downloads_as_mcap_with_every_sample(
         ).all()
     engine.dispose()
     assert len(rows) == task["samples"] > 50
-    for topic in ("/study_app/telemetry", "/study_app/robot_pose", "/cmd_vel",
-                  "/study_app/people", "/study_app/phase"):
+    for topic in (
+        "/study_app/telemetry",
+        "/study_app/robot_pose",
+        "/cmd_vel",
+        "/study_app/people",
+        "/study_app/phase",
+    ):
         assert len(topics[topic]) == len(rows), topic
     assert len(topics["/study_app/metrics"]) == 1
     assert topics["/study_app/metrics"][0][1]["reached_goal"] is True
@@ -126,9 +138,18 @@ def test_export_writes_one_mcap_per_task(
     assert not list((out / "mcap").glob("*.part"))
 
     refused = subprocess.run(
-        [*study_app_command(), "export", "--out", str(tmp_path / "x"), "--mcap",
-         "--input", str(tmp_path / "none.csv")],
-        capture_output=True, text=True, timeout=60,
+        [
+            *study_app_command(),
+            "export",
+            "--out",
+            str(tmp_path / "x"),
+            "--mcap",
+            "--input",
+            str(tmp_path / "none.csv"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert refused.returncode == 2 and "--mcap" in refused.stderr
     assert not (tmp_path / "x").exists()

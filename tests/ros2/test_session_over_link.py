@@ -39,8 +39,10 @@ def test_a_whole_session_runs_on_the_ros2_controller(
     for task in tasks:
         assert task["samples"] > 50 and task["condition_shown"], task
         assert not task.get("flagged"), task
-    kinds = [c.kind for c in app_db.exec(select(RobotCommand).where(
-        RobotCommand.session_id == session_id))]
+    kinds = [
+        c.kind
+        for c in app_db.exec(select(RobotCommand).where(RobotCommand.session_id == session_id))
+    ]
     assert kinds[:2] == ["configure", "go_to"] and kinds.count("start_task") == 3
     assert app_db.exec(select(TelemetrySample)).first() is not None
     # the simulated base brought one person per task, in the task's aisle

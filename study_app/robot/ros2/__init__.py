@@ -11,12 +11,12 @@ from __future__ import annotations
 INSTALL_HINT = "pip install -e '.[ros2]'"
 
 
-class Ros2Unavailable(RuntimeError):
+class Ros2UnavailableError(RuntimeError):
     """rclpy (or a message package) cannot be imported."""
 
 
 def require_ros2() -> None:
-    """Raise `Ros2Unavailable` naming the install command when the ROS 2 wheels are missing."""
+    """Raise `Ros2UnavailableError` naming the install command when the ROS 2 wheels are missing."""
     try:
         import geometry_msgs.msg  # noqa: F401
         import nav_msgs.msg  # noqa: F401
@@ -25,7 +25,7 @@ def require_ros2() -> None:
         import std_msgs.msg  # noqa: F401
         import visualization_msgs.msg  # noqa: F401
     except ImportError as exc:
-        raise Ros2Unavailable(
+        raise Ros2UnavailableError(
             f"ROS 2 is not installed in this environment ({exc}); install the extra with "
             f"`{INSTALL_HINT}` (docs/ros2.md)"
         ) from exc

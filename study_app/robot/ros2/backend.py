@@ -245,8 +245,9 @@ class Ros2Backend:
         result = self._perceive()
         self.t_s += self.dt_s
         if result is not None:
-            self.io.report(self._report(result, activity="idle", phase="idle", command=None,
-                                        goal=None))
+            self.io.report(
+                self._report(result, activity="idle", phase="idle", command=None, goal=None)
+            )
 
     def step(self) -> TelemetrySample:
         result = self._perceive()
@@ -254,8 +255,12 @@ class Ros2Backend:
             # no odometry yet: hold still and say so in the telemetry
             self.io.send_command(VelocityCommand())
             sample = TelemetrySample(
-                t_s=round(self.t_s, 6), robot_pose=self._pose, robot_velocity=Twist(),
-                command=VelocityCommand(), phase=str(Phase.IDLE), safety_stop=True,
+                t_s=round(self.t_s, 6),
+                robot_pose=self._pose,
+                robot_velocity=Twist(),
+                command=VelocityCommand(),
+                phase=str(Phase.IDLE),
+                safety_stop=True,
             )
             self.samples.append(sample)
             self.t_s += self.dt_s
@@ -271,11 +276,16 @@ class Ros2Backend:
         self.io.send_command(command)
         plan = out.plan
         truth = self.io.latest_truth()
-        sample = self._sample(result, truth, out.navigation.command, plan, out.navigation.safety_stop)
+        sample = self._sample(
+            result, truth, out.navigation.command, plan, out.navigation.safety_stop
+        )
         self.samples.append(sample)
         activity = "task" if self._task is not None and not self._task.finished else "going_to"
-        self.io.report(self._report(result, activity=activity, phase=str(plan.phase),
-                                    command=command, goal=plan.goal))
+        self.io.report(
+            self._report(
+                result, activity=activity, phase=str(plan.phase), command=command, goal=plan.goal
+            )
+        )
         self.t_s += self.dt_s
         if plan.phase == Phase.IDLE and self.controller.planner.goal is None:
             if self._navigating:
@@ -284,8 +294,14 @@ class Ros2Backend:
         self._update_task(result)
         return sample
 
-    def _sample(self, result: PerceptionResult, truth: GroundTruth | None,
-                command: VelocityCommand, plan: object, safety_stop: bool) -> TelemetrySample:
+    def _sample(
+        self,
+        result: PerceptionResult,
+        truth: GroundTruth | None,
+        command: VelocityCommand,
+        plan: object,
+        safety_stop: bool,
+    ) -> TelemetrySample:
         from study_app.robot.planner import Plan
 
         assert isinstance(plan, Plan)
@@ -301,10 +317,18 @@ class Ros2Backend:
                     key=lambda p: math.hypot(p.x_m - robot_pose.x_m, p.y_m - robot_pose.y_m),
                 )
                 clearance_person = ellipse_circle_clearance(
-                    person.x_m, person.y_m, person.heading_rad + math.pi / 2 + person.shoulder_turn_rad,
-                    person.breadth_m / 2, person.depth_m / 2, robot_pose.x_m, robot_pose.y_m, radius,
+                    person.x_m,
+                    person.y_m,
+                    person.heading_rad + math.pi / 2 + person.shoulder_turn_rad,
+                    person.breadth_m / 2,
+                    person.depth_m / 2,
+                    robot_pose.x_m,
+                    robot_pose.y_m,
+                    radius,
                 )
-            clearance_wall: float | None = self.world.wall_distance(robot_pose.x_m, robot_pose.y_m) - radius
+            clearance_wall: float | None = (
+                self.world.wall_distance(robot_pose.x_m, robot_pose.y_m) - radius
+            )
         else:
             clearance_wall = result.clearance_wall_m
             others = [c.clearance_m for c in result.contacts[1:]]
@@ -360,8 +384,15 @@ class Ros2Backend:
             self._navigating = False
         self.io.send_command(VelocityCommand())
 
-    def _report(self, result: PerceptionResult, *, activity: str, phase: str,
-                command: VelocityCommand | None, goal: Pose | None) -> TickReport:
+    def _report(
+        self,
+        result: PerceptionResult,
+        *,
+        activity: str,
+        phase: str,
+        command: VelocityCommand | None,
+        goal: Pose | None,
+    ) -> TickReport:
         p = self.params.perception
         return TickReport(
             t_s=self.t_s,

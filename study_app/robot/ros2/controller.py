@@ -42,7 +42,11 @@ class Ros2Controller(SimulatedController):
         self.backend.go_to_pose(goal)
         self._activity = "going_to"
         self._goal_place = next(
-            (n for n in self.world.place_names if self.world.place(n).pose.distance_to(goal) < 0.05),
+            (
+                n
+                for n in self.world.place_names
+                if self.world.place(n).pose.distance_to(goal) < 0.05
+            ),
             None,
         )
         self._place = None

@@ -37,7 +37,9 @@ def stamp_to_s(stamp: Any) -> float:
 def pose_from_msg(pose: Any) -> Pose:
     """geometry_msgs/Pose -> Pose."""
     q = pose.orientation
-    return Pose(float(pose.position.x), float(pose.position.y), quaternion_to_yaw(q.x, q.y, q.z, q.w))
+    return Pose(
+        float(pose.position.x), float(pose.position.y), quaternion_to_yaw(q.x, q.y, q.z, q.w)
+    )
 
 
 def odometry_from_msg(msg: Any) -> Odometry:

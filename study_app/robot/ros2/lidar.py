@@ -67,8 +67,13 @@ def _person_segments(people: Sequence[PersonState], sides: int = 16) -> np.ndarr
     return np.array(rows, dtype=float).reshape(-1, 4)
 
 
-def cast_rays(origin_x_m: float, origin_y_m: float, angles_rad: np.ndarray, segments: np.ndarray,
-              range_max_m: float) -> np.ndarray:
+def cast_rays(
+    origin_x_m: float,
+    origin_y_m: float,
+    angles_rad: np.ndarray,
+    segments: np.ndarray,
+    range_max_m: float,
+) -> np.ndarray:
     """Distance along each world-frame ray to the nearest segment (``inf`` beyond range)."""
     dx = np.cos(angles_rad)[:, None]
     dy = np.sin(angles_rad)[:, None]
@@ -90,8 +95,9 @@ def cast_rays(origin_x_m: float, origin_y_m: float, angles_rad: np.ndarray, segm
 class SimulatedLidar:
     """Scans of a world for a robot pose and the people around it."""
 
-    def __init__(self, *, world: World, spec: LidarSpec | None = None,
-                 rng: np.random.Generator | None = None) -> None:
+    def __init__(
+        self, *, world: World, spec: LidarSpec | None = None, rng: np.random.Generator | None = None
+    ) -> None:
         self.world = world
         self.spec = spec or LidarSpec()
         self.rng = rng or np.random.default_rng(0)

@@ -78,9 +78,9 @@ class ControllerNode:
         self.loop = loop
         self.node = Node(NODE_NAME)
         node = self.node
-        self.params = {
-            "rotation": node.declare_parameter("rotation", settings.rotation).value,
-            "slide": node.declare_parameter("slide", settings.slide).value,
+        self.params: dict[str, bool] = {
+            "rotation": bool(node.declare_parameter("rotation", settings.rotation).value),
+            "slide": bool(node.declare_parameter("slide", settings.slide).value),
         }
         self.map_frame = str(node.declare_parameter("map_frame", settings.map_frame).value)
         self.odom_frame = str(node.declare_parameter("odom_frame", settings.odom_frame).value)
@@ -177,8 +177,16 @@ class ControllerNode:
                         successful=False, reason=f"{p.name} must be a bool, got {p.value!r}"
                     )
                 wanted[p.name] = p.value
-            elif p.name in ("map_frame", "odom_frame", "base_frame", "laser_frame",
-                            "ground_truth_topic", "laser_x_m", "laser_y_m", "laser_yaw_rad"):
+            elif p.name in (
+                "map_frame",
+                "odom_frame",
+                "base_frame",
+                "laser_frame",
+                "ground_truth_topic",
+                "laser_x_m",
+                "laser_y_m",
+                "laser_yaw_rad",
+            ):
                 return self._SetParametersResult(
                     successful=False, reason=f"{p.name} is read at start-up; restart the node"
                 )
@@ -204,8 +212,10 @@ class ControllerNode:
             return
         self.params = wanted
         self.node.set_parameters(
-            [Parameter("rotation", value=condition.rotation),
-             Parameter("slide", value=condition.slide)]
+            [
+                Parameter("rotation", value=condition.rotation),
+                Parameter("slide", value=condition.slide),
+            ]
         )
 
     # ------------------------------------------------------------------ messages out
@@ -244,8 +254,15 @@ class ControllerNode:
     def _markers(self, report: TickReport, stamp: Any) -> Any:
         from visualization_msgs.msg import Marker, MarkerArray
 
-        def marker(ns: str, ident: int, kind: int, pose: Pose, scale: tuple[float, float, float],
-                   rgba: tuple[float, float, float, float], z_m: float = 0.0) -> Any:
+        def marker(
+            ns: str,
+            ident: int,
+            kind: int,
+            pose: Pose,
+            scale: tuple[float, float, float],
+            rgba: tuple[float, float, float, float],
+            z_m: float = 0.0,
+        ) -> Any:
             mk = Marker()
             mk.header.stamp = stamp
             mk.header.frame_id = self.map_frame
@@ -258,17 +275,51 @@ class ControllerNode:
 
         d = 2 * report.footprint_radius_m
         out = MarkerArray()
-        out.markers.append(marker("footprint", 0, Marker.CYLINDER, report.pose, (d, d, 0.1),
-                                  (0.2, 0.4, 1.0, 0.6), 0.05))
-        out.markers.append(marker("heading", 0, Marker.ARROW, report.pose, (0.5, 0.06, 0.06),
-                                  (0.2, 0.4, 1.0, 1.0), 0.12))
+        out.markers.append(
+            marker(
+                "footprint",
+                0,
+                Marker.CYLINDER,
+                report.pose,
+                (d, d, 0.1),
+                (0.2, 0.4, 1.0, 0.6),
+                0.05,
+            )
+        )
+        out.markers.append(
+            marker(
+                "heading",
+                0,
+                Marker.ARROW,
+                report.pose,
+                (0.5, 0.06, 0.06),
+                (0.2, 0.4, 1.0, 1.0),
+                0.12,
+            )
+        )
         if report.goal is not None:
-            out.markers.append(marker("goal", 0, Marker.ARROW, report.goal, (0.35, 0.08, 0.08),
-                                      (0.1, 0.8, 0.2, 1.0), 0.05))
+            out.markers.append(
+                marker(
+                    "goal",
+                    0,
+                    Marker.ARROW,
+                    report.goal,
+                    (0.35, 0.08, 0.08),
+                    (0.1, 0.8, 0.2, 1.0),
+                    0.05,
+                )
+            )
         for person in report.people:
             out.markers.append(
-                marker("people", person.track_id, Marker.CYLINDER, Pose(person.x_m, person.y_m),
-                       (0.45, 0.45, 1.7), (1.0, 0.5, 0.1, 0.7), 0.85)
+                marker(
+                    "people",
+                    person.track_id,
+                    Marker.CYLINDER,
+                    Pose(person.x_m, person.y_m),
+                    (0.45, 0.45, 1.7),
+                    (1.0, 0.5, 0.1, 0.7),
+                    0.85,
+                )
             )
         return out
 
@@ -316,15 +367,19 @@ async def run_controller_node(
     perception = MapScanPerception(
         world=world, params=params, dt_s=1.0 / params.planner.rate_hz, laser_mount=io.laser_mount
     )
-    backend = Ros2Backend(world=world, params=params, io=io, start_pose=start_pose,
-                          perception=perception)
+    backend = Ros2Backend(
+        world=world, params=params, io=io, start_pose=start_pose, perception=perception
+    )
     controller = Ros2Controller(backend=backend)
     log = io.node.get_logger()
 
     def configure(condition: Condition) -> str | None:
         reply = controller.handle(
-            m.Configure(type="configure", id="ros-parameters",
-                        condition=m.ConditionBody(rotation=condition.rotation, slide=condition.slide))
+            m.Configure(
+                type="configure",
+                id="ros-parameters",
+                condition=m.ConditionBody(rotation=condition.rotation, slide=condition.slide),
+            )
         )
         return None if reply["ok"] else str(reply["error"])
 
@@ -349,8 +404,9 @@ async def run_controller_node(
 
     io.on_goal, io.on_initial_pose, io.on_condition = on_goal, on_initial_pose, configure
     controller.subscribe(on_event)
-    problem = configure(Condition(rotation=bool(io.params["rotation"]),
-                                  slide=bool(io.params["slide"])))
+    problem = configure(
+        Condition(rotation=bool(io.params["rotation"]), slide=bool(io.params["slide"]))
+    )
     if problem is not None:
         log.error(problem)
     server = ControllerServer(controller)

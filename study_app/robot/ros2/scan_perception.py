@@ -283,9 +283,7 @@ class MapScanPerception:
                     d = math.hypot(dx, dy)
                     if 0 < d <= range_m:
                         k = (d + cfg.body_offset_m) / d
-                        detections.append(
-                            Detection(sensor.x_m + k * dx, sensor.y_m + k * dy)
-                        )
+                        detections.append(Detection(sensor.x_m + k * dx, sensor.y_m + k * dy))
             cluster.clear()
 
         last: np.ndarray | None = None

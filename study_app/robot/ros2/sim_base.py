@@ -72,6 +72,7 @@ class SimulatedBase:
         self._odom_pose = Pose(0.0, 0.0, 0.0)
         self._rest_s = 0.0
         self.spawned = 0
+        self._maybe_spawn()  # standing at the top of an aisle at start-up arms it
 
     # ------------------------------------------------------------------ inputs
     def command(self, command: VelocityCommand) -> None:
@@ -107,9 +108,7 @@ class SimulatedBase:
                 "velocity": self.state.velocity.to_dict(),
                 "command": self._command.to_dict(),
             },
-            "people": [
-                {**w.person.state().to_dict(), "aisle": w.aisle} for w in self._walkers
-            ],
+            "people": [{**w.person.state().to_dict(), "aisle": w.aisle} for w in self._walkers],
         }
 
     # ------------------------------------------------------------------ stepping
@@ -149,9 +148,9 @@ class SimulatedBase:
             if v.speed_mps > 0.05:
                 return
             for name in self.world.aisle_names:
-                top = f"top_of_{name}_aisle"
-                if top in self.world.place_names and (
-                    self.world.place(top).pose.distance_to(pose) <= self.trigger_radius_m
+                top_name = f"top_of_{name}_aisle"
+                if top_name in self.world.place_names and (
+                    self.world.place(top_name).pose.distance_to(pose) <= self.trigger_radius_m
                 ):
                     self._armed = name
             return

@@ -1,0 +1,220 @@
+"""The ROS-free core of the ROS 2 package: LiDAR, scan perception, the backend's loop against
+the simulated base (in one process, no DDS), conversions, and the missing-extra message."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from study_app.robot.metrics import crossing_metrics
+from study_app.robot.params import RobotParams
+from study_app.robot.ros2 import conversions as conv
+from study_app.robot.ros2.backend import GroundTruth, Odometry, Ros2Backend, TickReport
+from study_app.robot.ros2.lidar import LidarSpec, SimulatedLidar
+from study_app.robot.ros2.scan_perception import (
+    MapScanPerception,
+    ScanData,
+    compose,
+    inverse,
+)
+from study_app.robot.ros2.sim_base import SimulatedBase
+from study_app.robot.sim.pedestrian import PedestrianSpec
+from study_app.robot.types import Condition, PersonState, Pose, Twist, VelocityCommand
+from study_app.robot.world import load_world
+
+STORE = load_world("senft2020_store")
+
+
+def test_lidar_ranges_match_the_walls_and_see_a_person() -> None:
+    lidar = SimulatedLidar(world=STORE, spec=LidarSpec(range_noise_std_m=0.0))
+    pose = Pose(0.475, 4.0, -math.pi / 2)  # mid left aisle, facing south
+    ranges = lidar.scan(pose)
+    angles = lidar.spec.angles_rad()
+    left = int(np.argmin(np.abs(angles - math.pi / 2)))  # the robot's left = east: shelves
+    right = int(np.argmin(np.abs(angles + math.pi / 2)))  # west: the outer wall at x = 0
+    assert ranges[left] == pytest.approx(0.95 - 0.475, abs=1e-6)
+    assert ranges[right] == pytest.approx(0.475, abs=1e-6)
+    ahead = int(np.argmin(np.abs(angles)))
+    assert ranges[ahead] == pytest.approx(4.0, abs=1e-6)  # the south wall at y = 0
+    person = PersonState(0.475, 2.0, math.pi / 2, 0.0, 1.0)  # 2 m ahead, facing the robot
+    with_person = lidar.scan(pose, [person])
+    assert with_person[ahead] == pytest.approx(2.0 - person.depth_m / 2, abs=0.01)
+
+
+def test_frames_compose_and_invert() -> None:
+    a, b = Pose(1.0, 2.0, 0.7), Pose(-0.3, 0.5, -1.2)
+    back = compose(inverse(a), compose(a, b))
+    assert (back.x_m, back.y_m, back.theta_rad) == pytest.approx((b.x_m, b.y_m, b.theta_rad))
+    for yaw in (-3.0, -1.0, 0.0, 0.5, 3.1):
+        assert conv.quaternion_to_yaw(*conv.yaw_to_quaternion(yaw)) == pytest.approx(yaw)
+
+
+def _scan(lidar: SimulatedLidar, pose: Pose, people: list[PersonState] = []) -> ScanData:  # noqa: B006
+    spec = lidar.spec
+    return ScanData(
+        lidar.scan(pose, people),
+        spec.angle_min_rad,
+        spec.angle_increment_rad,
+        spec.range_min_m,
+        spec.range_max_m,
+    )
+
+
+def test_scan_matching_pulls_a_wrong_pose_back_to_the_walls() -> None:
+    params = RobotParams()
+    lidar = SimulatedLidar(world=STORE, rng=np.random.default_rng(1))
+    perception = MapScanPerception(world=STORE, params=params, dt_s=0.1)
+    truth = Pose(0.475, 4.0, -math.pi / 2)
+    # believed 12 cm off sideways and 3 degrees off: the walls of the aisle disagree
+    perception.reset(
+        map_pose=Pose(0.595, 4.0, -math.pi / 2 + math.radians(3)), odom_pose=Pose(0.0, 0.0, 0.0)
+    )
+    for _ in range(40):
+        result = perception.update(
+            dt_s=0.1,
+            odom_pose=Pose(0.0, 0.0, 0.0),
+            odom_velocity_body=Twist(),
+            scan=_scan(lidar, truth),
+        )
+    assert abs(result.pose.x_m - truth.x_m) < 0.02
+    assert abs(result.pose.theta_rad - truth.theta_rad) < math.radians(0.5)
+
+
+def test_people_are_tracked_from_the_scan_and_walls_are_not_people() -> None:
+    params = RobotParams()
+    lidar = SimulatedLidar(world=STORE, rng=np.random.default_rng(2))
+    perception = MapScanPerception(world=STORE, params=params, dt_s=0.1)
+    robot = Pose(0.475, 7.0, -math.pi / 2)
+    perception.reset(map_pose=robot, odom_pose=Pose(0.0, 0.0, 0.0))
+    empty = perception.update(
+        dt_s=0.1,
+        odom_pose=Pose(0.0, 0.0, 0.0),
+        odom_velocity_body=Twist(),
+        scan=_scan(lidar, robot),
+    )
+    assert empty.people == () and perception.last_detections == []
+    y = 2.0
+    for _ in range(20):  # walking north at 1 m/s
+        y += 0.1
+        person = PersonState(0.6, y, math.pi / 2, 0.0, 1.0)
+        result = perception.update(
+            dt_s=0.1,
+            odom_pose=Pose(0.0, 0.0, 0.0),
+            odom_velocity_body=Twist(),
+            scan=_scan(lidar, robot, [person]),
+        )
+    assert len(result.people) == 1
+    track = result.people[0]
+    assert math.hypot(track.x_m - 0.6, track.y_m - y) < 0.08
+    assert track.vy_mps == pytest.approx(1.0, abs=0.25)
+    assert not result.tracking_lost
+
+
+@dataclass
+class InMemoryIO:
+    """`RobotIO` wired straight to a `SimulatedBase` (what DDS does between two processes)."""
+
+    base: SimulatedBase
+    commands: list[VelocityCommand] = field(default_factory=list)
+    reports: list[TickReport] = field(default_factory=list)
+
+    def latest_odometry(self) -> Odometry:
+        return Odometry(self.base.odom_pose, self.base.odom_velocity_body)
+
+    def latest_scan(self) -> ScanData:
+        spec = self.base.lidar
+        return ScanData(
+            self.base.scan(),
+            spec.angle_min_rad,
+            spec.angle_increment_rad,
+            spec.range_min_m,
+            spec.range_max_m,
+        )
+
+    def latest_truth(self) -> GroundTruth:
+        s = self.base.state
+        return GroundTruth(s.pose, s.velocity, self.base.people_states())
+
+    def send_command(self, command: VelocityCommand) -> None:
+        self.commands.append(command)
+        self.base.command(command)
+
+    def report(self, report: TickReport) -> None:
+        self.reports.append(report)
+
+
+@pytest.mark.parametrize(
+    ("condition", "side"),
+    [
+        (Condition(rotation=True, slide=True), "left"),
+        (Condition(rotation=False, slide=False), "same"),
+    ],
+)
+def test_backend_and_base_cross_like_the_simulator(condition: Condition, side: str) -> None:
+    params = RobotParams()
+    base = SimulatedBase(
+        world=STORE,
+        params=params,
+        start_pose=STORE.place("top_of_left_aisle").pose,
+        pedestrian=PedestrianSpec(speed_mps=1.2, side=side),
+        seed=3,
+    )
+    io = InMemoryIO(base)
+    backend = Ros2Backend(world=STORE, params=params, io=io, start_pose=base.start_pose)
+    backend.set_condition(condition)
+    backend.idle_tick()
+    backend.start_task(aisle="left", pedestrian=PedestrianSpec())
+    assert base.spawned == 0  # the person comes when the robot sets off
+    for _ in range(900):
+        if not backend.busy:
+            break
+        backend.step()
+        base.step()
+    assert backend.task_done and base.spawned == 1
+    m = crossing_metrics(backend.task_samples(), world=STORE, aisle="left", condition=condition)
+    assert not m.collision and m.reached_goal and m.person_got_past and m.returned_to_middle
+    assert m.step_start_distance_m is not None and 3.5 <= m.step_start_distance_m <= 4.05
+    assert m.tracking_lost_s <= 0.5
+    if condition.rotation:
+        assert m.heading_at_crossing_deg is not None and 55 <= m.heading_at_crossing_deg <= 65
+    else:
+        assert m.max_heading_deg < 5.0 and m.robot_stopped_s >= 0.5 and m.person_waited_s > 0
+    body = params.body
+    assert all(math.hypot(c.vx_mps, c.vy_mps) <= body.max_linear_speed_mps for c in io.commands)
+    assert io.commands[-1] == VelocityCommand()  # the base is left standing still
+
+
+def test_a_stale_command_stops_the_base() -> None:
+    base = SimulatedBase(
+        world=STORE,
+        params=RobotParams(),
+        start_pose=STORE.place("top_of_left_aisle").pose,
+        people=False,
+    )
+    base.command(VelocityCommand(0.5, 0.0, 0.0))
+    for _ in range(30):
+        base.step()
+    assert base.state.velocity.speed_mps < 1e-9  # nobody re-sent the command for 3 s
+    assert base.spawned == 0
+
+
+def test_the_command_line_names_the_extra_when_ros_is_missing(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import builtins
+
+    from study_app.robot.ros2 import Ros2UnavailableError, require_ros2
+
+    real_import = builtins.__import__
+
+    def no_rclpy(name: str, *args: object, **kwargs: object) -> object:
+        if name.split(".")[0] == "rclpy":
+            raise ImportError("No module named 'rclpy'")
+        return real_import(name, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(builtins, "__import__", no_rclpy)
+    with pytest.raises(Ros2UnavailableError, match=r"pip install -e '\.\[ros2\]'"):
+        require_ros2()
