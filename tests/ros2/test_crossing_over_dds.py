@@ -91,12 +91,14 @@ def test_a_crossing_over_dds_passes_the_crossing_properties(
     body = RobotParams().body
     commands = graph.probe.messages("/cmd_vel")
     assert len(commands) > 100
-    moving = [(t, c) for t, c in commands if abs(c.linear.x) + abs(c.linear.y) > 1e-3]
-    span_s = moving[-1][0] - moving[0][0]
-    rate_hz = (len(moving) - 1) / span_s
-    assert 9.0 <= rate_hz <= 11.0, rate_hz
-    gaps = [b[0] - a[0] for a, b in zip(moving, moving[1:], strict=False)]
-    assert sorted(gaps)[int(0.95 * len(gaps))] < 0.2  # no stalls of the loop
+    # every tick of the task sends one, zero commands included (waiting is commanded too)
+    moving = [i for i, (_, c) in enumerate(commands) if abs(c.linear.x) + abs(c.linear.y) > 1e-3]
+    task = commands[moving[0] : moving[-1] + 1]
+    span_s = task[-1][0] - task[0][0]
+    rate_hz = (len(task) - 1) / span_s
+    assert 9.5 <= rate_hz <= 10.5, rate_hz
+    gaps = sorted(b[0] - a[0] for a, b in zip(task, task[1:], strict=False))
+    assert gaps[int(0.95 * len(gaps))] < 0.15  # no stalls of the loop
     for _, c in commands:
         assert math.hypot(c.linear.x, c.linear.y) <= body.max_linear_speed_mps + 1e-9
         assert abs(c.angular.z) <= body.max_angular_speed_radps + 1e-9
