@@ -34,8 +34,13 @@ def sim_base(
     person_side: str = typer.Option(
         "left", help="Side the person walks on as the robot sees them: left, right or same."
     ),
-    scenario: Path | None = typer.Option(
-        None, "--scenario", help="A scenario file of the real-world issue (not supported yet)."
+    scenario: str | None = typer.Option(
+        None,
+        "--scenario",
+        help="A scenario file (or a bundled scenario's name, e.g. two_people): its [[people]] "
+        "walk at each departure instead of the one person; its map must be the protocol's. Set "
+        "the controller's rotation/slide to the scenario's (docs/robot-controller.md).",
+        metavar="FILE",
     ),
     seed: int = typer.Option(0, min=0, help="Seed of the people and the LiDAR noise."),
 ) -> None:
@@ -48,11 +53,6 @@ def sim_base(
     """
     if not ros2:
         fail("sim-base needs --ros2 (the only way it runs)")
-    if scenario is not None:
-        fail(
-            "--scenario: scenario files are not supported by this build yet (they come with "
-            "the real-world scenarios, study_app/robot/sim/scenario.py)"
-        )
     from pydantic import ValidationError
 
     from study_app.protocol import ProtocolError, load_protocol
@@ -76,6 +76,24 @@ def sim_base(
     except (ValueError, OSError) as exc:
         fail(f"map {section.map!r} of {path}: {exc}")
     params = section.params()
+    pedestrians: tuple[PedestrianSpec, ...] | None = None
+    if scenario is not None:
+        from study_app.robot.sim.scenario import ScenarioError, load_scenario, scenario_world
+
+        try:
+            loaded_scenario = load_scenario(scenario)
+            scenario_store = scenario_world(loaded_scenario)
+        except ScenarioError as exc:
+            fail(f"--scenario: {exc}")
+        if scenario_store.name != world.name:
+            fail(
+                f"--scenario: its store {scenario_store.name!r} is not the protocol's map "
+                f"{world.name!r}; the controller would localise on another map"
+            )
+        pedestrians = tuple(p.pedestrian_spec() for p in loaded_scenario.scenario.people)
+        seed = loaded_scenario.scenario.seed
+        if start_place is None:
+            start_place = f"top_of_{loaded_scenario.scenario.aisle}_aisle"
     if start_place is None:
         robots = [n for n in world.place_names if world.place(n).kind == "robot"]
         start_place = robots[0] if robots else world.place_names[0]
@@ -84,16 +102,17 @@ def sim_base(
             f"--start-place: unknown place {start_place!r}; the map has "
             f"{', '.join(world.place_names)}"
         )
-    try:
-        pedestrian = PedestrianSpec(speed_mps=person_speed, side=person_side)
-    except ValidationError as exc:
-        fail(f"--person-side: {exc.errors(include_url=False)[0]['msg']}")
+    if pedestrians is None:
+        try:
+            pedestrians = (PedestrianSpec(speed_mps=person_speed, side=person_side),)
+        except ValidationError as exc:
+            fail(f"--person-side: {exc.errors(include_url=False)[0]['msg']}")
     _run(
         world=world,
         params=params,
         start_place=start_place,
         people=not no_person,
-        pedestrian=pedestrian,
+        pedestrians=pedestrians,
         seed=seed,
         ros_args=list(ctx.args),
     )
@@ -105,7 +124,7 @@ def _run(
     params: object,
     start_place: str,
     people: bool,
-    pedestrian: object,
+    pedestrians: tuple[object, ...],
     seed: int,
     ros_args: list[str],
 ) -> None:
@@ -123,7 +142,7 @@ def _run(
     from study_app.robot.world import World
 
     assert isinstance(world, World) and isinstance(params, RobotParams)
-    assert isinstance(pedestrian, PedestrianSpec)
+    specs = tuple(p for p in pedestrians if isinstance(p, PedestrianSpec))
     rclpy.init(args=["study-app", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     base = SimulatedBase(
         world=world,
@@ -131,7 +150,7 @@ def _run(
         start_pose=world.place(start_place).pose,
         seed=seed,
         people=people,
-        pedestrian=pedestrian,
+        pedestrians=specs,
     )
     node = SimBaseNode(base=base, frames=BaseFrames())
     executor = SingleThreadedExecutor()

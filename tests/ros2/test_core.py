@@ -159,7 +159,7 @@ def test_backend_and_base_cross_like_the_simulator(condition: Condition, side: s
         world=STORE,
         params=params,
         start_pose=STORE.place("top_of_left_aisle").pose,
-        pedestrian=PedestrianSpec(speed_mps=1.2, side=side),
+        pedestrians=(PedestrianSpec(speed_mps=1.2, side=side),),
         seed=3,
     )
     io = InMemoryIO(base)

@@ -308,23 +308,26 @@ class Ros2Backend:
         radius = self.params.body.footprint_radius_m
         robot_pose, robot_velocity = result.pose, result.velocity
         person: PersonState | None = None
+        people_truth: tuple[PersonState, ...] = ()
         clearance_person: float | None = None
         if truth is not None:
             robot_pose, robot_velocity = truth.robot_pose, truth.robot_velocity
             if truth.people:
-                person = min(
-                    truth.people,
-                    key=lambda p: math.hypot(p.x_m - robot_pose.x_m, p.y_m - robot_pose.y_m),
-                )
-                clearance_person = ellipse_circle_clearance(
-                    person.x_m,
-                    person.y_m,
-                    person.heading_rad + math.pi / 2 + person.shoulder_turn_rad,
-                    person.breadth_m / 2,
-                    person.depth_m / 2,
-                    robot_pose.x_m,
-                    robot_pose.y_m,
-                    radius,
+                # as the simulator: the first person, and all of them when there are several
+                person = truth.people[0]
+                people_truth = truth.people if len(truth.people) > 1 else ()
+                clearance_person = min(
+                    ellipse_circle_clearance(
+                        p.x_m,
+                        p.y_m,
+                        p.heading_rad + math.pi / 2 + p.shoulder_turn_rad,
+                        p.breadth_m / 2,
+                        p.depth_m / 2,
+                        robot_pose.x_m,
+                        robot_pose.y_m,
+                        radius,
+                    )
+                    for p in truth.people
                 )
             clearance_wall: float | None = (
                 self.world.wall_distance(robot_pose.x_m, robot_pose.y_m) - radius
@@ -345,6 +348,7 @@ class Ros2Backend:
             step_side=plan.step_side,
             people=result.people,
             person_truth=person,
+            people_truth=people_truth,
             localisation=result.pose,
             clearance_person_m=clearance_person,
             clearance_wall_m=clearance_wall,

@@ -6,7 +6,8 @@ LiDAR (``lidar``) and the social-force pedestrian of ``sim.pedestrian``. No ROS 
 
 People come as in the in-process simulator's tasks: when the robot sets off from the top of
 an aisle (it stood within ``trigger_radius_m`` of ``top_of_<aisle>_aisle`` and now moves down
-the aisle), a person starts walking that aisle towards it from beyond its far end. Each
+the aisle), a person starts walking that aisle towards it from beyond its far end (or a
+scenario's people, ``sim.scenario``, each entering ``enter_s`` after the departure). Each
 departure brings a new person (seeded); one who finished their walk stands where they stopped
 until the robot has come to rest (its task is over). ``people=False`` keeps the store empty.
 
@@ -35,6 +36,7 @@ from study_app.robot.world import World
 class _Walker:
     aisle: str
     person: Pedestrian
+    spawned_s: float
 
 
 @dataclass
@@ -46,7 +48,9 @@ class SimulatedBase:
     start_pose: Pose
     seed: int = 0
     people: bool = True
-    pedestrian: PedestrianSpec = field(default_factory=PedestrianSpec)
+    # who walks towards the robot at each departure: the study's one walker by default, or a
+    # scenario's [[people]] (each with its enter_s counted from the departure)
+    pedestrians: tuple[PedestrianSpec, ...] = (PedestrianSpec(),)
     lidar: LidarSpec = field(default_factory=LidarSpec)
     # a command older than this is dropped (the base stops), as real base drivers do
     command_timeout_s: float = 0.5
@@ -96,7 +100,8 @@ class SimulatedBase:
         return self.scanner.scan(self.state.pose, self.people_states())
 
     def people_states(self) -> tuple[PersonState, ...]:
-        return tuple(w.person.state() for w in self._walkers)
+        """Everyone in the scene (entered; finished ones until they leave)."""
+        return tuple(w.person.state() for w in self._walkers if w.person.entered)
 
     def truth(self) -> dict[str, object]:
         """The ground truth published on ``/study_app/sim/people`` (JSON-able)."""
@@ -108,7 +113,11 @@ class SimulatedBase:
                 "velocity": self.state.velocity.to_dict(),
                 "command": self._command.to_dict(),
             },
-            "people": [{**w.person.state().to_dict(), "aisle": w.aisle} for w in self._walkers],
+            "people": [
+                {**w.person.state().to_dict(), "aisle": w.aisle}
+                for w in self._walkers
+                if w.person.entered
+            ],
         }
 
     # ------------------------------------------------------------------ stepping
@@ -128,8 +137,11 @@ class SimulatedBase:
         self.state = step_robot(before, command, dt_s=self.dt_s, body=self.params.body)
         self._integrate_odometry(before.pose, self.state.pose)
         for walker in self._walkers:
-            if not walker.person.done:
-                walker.person.step(dt_s=self.dt_s, robot=obstacle)
+            walker.person.try_enter(t_s=self.t_s - walker.spawned_s, robot=obstacle)
+        walking = [w.person for w in self._walkers if w.person.entered and not w.person.done]
+        states = [p.state() for p in walking]
+        for i, person in enumerate(walking):
+            person.step(dt_s=self.dt_s, robot=obstacle, others=states[:i] + states[i + 1 :])
         self._rest_s = self._rest_s + self.dt_s if self.state.velocity.speed_mps < 0.05 else 0.0
         if self._rest_s >= self.done_person_leaves_after_rest_s:
             self._walkers = [w for w in self._walkers if not w.person.done]
@@ -165,12 +177,10 @@ class SimulatedBase:
                 self._spawn(lane.name)
 
     def _spawn(self, aisle: str) -> None:
-        rng = np.random.default_rng(self._people_seeds.spawn(1)[0])
-        person = Pedestrian(
-            spec=self.pedestrian, world=self.world, aisle=self.world.aisle(aisle), rng=rng
-        )
-        # whoever finished their walk stays where they stopped (as in the in-process
-        # simulator) until the next person comes
+        # whoever finished their walk and is still standing there goes now
         self._walkers = [w for w in self._walkers if not w.person.done]
-        self._walkers.append(_Walker(aisle=aisle, person=person))
-        self.spawned += 1
+        for spec in self.pedestrians:
+            rng = np.random.default_rng(self._people_seeds.spawn(1)[0])
+            person = Pedestrian(spec=spec, world=self.world, aisle=self.world.aisle(aisle), rng=rng)
+            self._walkers.append(_Walker(aisle=aisle, person=person, spawned_s=self.t_s))
+            self.spawned += 1
