@@ -60,7 +60,9 @@ def dds_cell(condition: Condition, side: str, speed: float) -> tuple[CrossingMet
         graph.probe.record(Twist, "/cmd_vel")
         done = asyncio.run(run_task(graph.url, condition))
         commands = graph.probe.messages("/cmd_vel")
-        moving = [i for i, (_, c) in enumerate(commands) if abs(c.linear.x) + abs(c.linear.y) > 1e-3]
+        moving = [
+            i for i, (_, c) in enumerate(commands) if abs(c.linear.x) + abs(c.linear.y) > 1e-3
+        ]
         task = commands[moving[0] : moving[-1] + 1]
         rate_hz = (len(task) - 1) / (task[-1][0] - task[0][0])
         return CrossingMetrics.from_dict(done["metrics"]), rate_hz
@@ -70,14 +72,15 @@ def dds_cell(condition: Condition, side: str, speed: float) -> tuple[CrossingMet
 
 def backend_tick_ms() -> float:
     """Median wall time of Ros2Backend.step (scan perception + planner + navigator)."""
-    from tests.ros2.test_core import InMemoryIO
-
     from study_app.robot.ros2.backend import Ros2Backend
     from study_app.robot.ros2.sim_base import SimulatedBase
+    from tests.ros2.test_core import InMemoryIO
 
     store = load_world("senft2020_store")
     params = RobotParams()
-    base = SimulatedBase(world=store, params=params, start_pose=store.place("top_of_left_aisle").pose)
+    base = SimulatedBase(
+        world=store, params=params, start_pose=store.place("top_of_left_aisle").pose
+    )
     io = InMemoryIO(base)
     backend = Ros2Backend(world=store, params=params, io=io, start_pose=base.start_pose)
     backend.set_condition(Condition())
@@ -106,14 +109,21 @@ def main() -> None:
         for condition in CONDITIONS:
             dds, rate = dds_cell(condition, side, args.speed)
             local = simulate_crossing(
-                world=store, condition=condition,
-                pedestrian=PedestrianSpec(speed_mps=args.speed, side=side), seed=0,  # type: ignore[arg-type]
+                world=store,
+                condition=condition,
+                pedestrian=PedestrianSpec(speed_mps=args.speed, side=side),
+                seed=0,  # type: ignore[arg-type]
             ).metrics
-            rows.append({
-                "condition": condition.label, "side": side, "cmd_vel_hz": round(rate, 2),
-                "dds": {k: getattr(dds, k) for k in KEYS} | {"collision": dds.collision},
-                "in_process": {k: getattr(local, k) for k in KEYS} | {"collision": local.collision},
-            })
+            rows.append(
+                {
+                    "condition": condition.label,
+                    "side": side,
+                    "cmd_vel_hz": round(rate, 2),
+                    "dds": {k: getattr(dds, k) for k in KEYS} | {"collision": dds.collision},
+                    "in_process": {k: getattr(local, k) for k in KEYS}
+                    | {"collision": local.collision},
+                }
+            )
             if not args.json:
                 print(f"{condition.label:>24} {side:>5}  cmd_vel {rate:5.2f} Hz", file=sys.stderr)
     tick = backend_tick_ms()
@@ -128,8 +138,11 @@ def main() -> None:
     print(" | ".join(header))
     for row in rows:
         for where in ("dds", "in_process"):
-            print(" | ".join([row["condition"], row["side"], where,
-                              *[fmt(row[where][k]) for k in KEYS]]))
+            print(
+                " | ".join(
+                    [row["condition"], row["side"], where, *[fmt(row[where][k]) for k in KEYS]]
+                )
+            )
     print(f"ROS backend tick (scan perception + control), median: {tick:.2f} ms")
 
 

@@ -178,6 +178,8 @@ def _run_ros2(
             )
         except OSError as exc:
             fail(f"cannot listen on {host}:{port}: {exc}", code=1)
+        except ValueError as exc:  # a ROS parameter the node cannot use
+            fail(str(exc))
 
     asyncio.run(main())
 

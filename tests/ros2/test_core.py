@@ -132,6 +132,7 @@ class InMemoryIO:
             spec.angle_increment_rad,
             spec.range_min_m,
             spec.range_max_m,
+            t_s=self.base.t_s,
         )
 
     def latest_truth(self) -> GroundTruth:

@@ -102,3 +102,23 @@ def test_a_crossing_over_dds_passes_the_crossing_properties(
     for _, c in commands:
         assert math.hypot(c.linear.x, c.linear.y) <= body.max_linear_speed_mps + 1e-9
         assert abs(c.angular.z) <= body.max_angular_speed_radps + 1e-9
+
+
+def test_a_crossing_over_dds_with_the_perception_pipeline(
+    ros_graph: Callable[..., RosGraph],
+) -> None:
+    """The same node on the perception issue's Monte Carlo localisation and scan tracker
+    (``-p perception:=pipeline``), where this build has them."""
+    from study_app.robot.ros2.pipeline_perception import pipeline_available
+
+    if not pipeline_available():
+        pytest.skip("the perception pipeline (perception/lidar.py) is not in this build")
+    condition = Condition(rotation=True, slide=False)
+    graph = ros_graph(
+        base_args=["--person-speed", "1.2", "--person-side", "left"],
+        robot_args=["--ros-args", "-p", "perception:=pipeline"],
+    )
+    done = asyncio.run(run_task(graph.url, condition))
+    metrics = CrossingMetrics.from_dict(done["metrics"])
+    print(f"over DDS, pipeline perception, {condition.label}: {metrics.to_dict()}")
+    assert_crossing_properties(metrics, condition, "left")

@@ -208,7 +208,9 @@ class MapScanPerception:
             detections = self._detect(points, unexplained, sensor)
             self.last_detections = detections
             people = self._tracker.update(dt_s=dt_s, detections=detections)
-            contacts, clearance_wall = self._contacts(pose, points, unexplained)
+            contacts, clearance_wall = scan_contacts(
+                pose, points, unexplained, radius_m=self.params.body.footprint_radius_m
+            )
         else:
             people = self._tracker.update(dt_s=dt_s, detections=[])
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
@@ -299,23 +301,25 @@ class MapScanPerception:
         close()
         return detections
 
-    def _contacts(
-        self, pose: Pose, points: np.ndarray, unexplained: np.ndarray
-    ) -> tuple[tuple[Contact, ...], float | None]:
-        radius = self.params.body.footprint_radius_m
-        d = np.hypot(points[:, 0] - pose.x_m, points[:, 1] - pose.y_m)
-        contacts = []
-        clearance_wall = None
-        for mask in (~unexplained, unexplained):
-            if not mask.any():
-                continue
-            i = int(np.flatnonzero(mask)[np.argmin(d[mask])])
-            if d[i] <= 0:
-                continue
-            gap = float(d[i]) - radius
-            contacts.append(
-                Contact(gap, (points[i, 0] - pose.x_m) / d[i], (points[i, 1] - pose.y_m) / d[i])
-            )
-            if mask is not unexplained and clearance_wall is None:
-                clearance_wall = gap
-        return tuple(contacts), clearance_wall
+
+def scan_contacts(
+    pose: Pose, points: np.ndarray, unexplained: np.ndarray, *, radius_m: float
+) -> tuple[tuple[Contact, ...], float | None]:
+    """The navigator's contacts from a scan's world points: the nearest map return first,
+    then the nearest other return; and the gap to the nearest map return (wall clearance)."""
+    d = np.hypot(points[:, 0] - pose.x_m, points[:, 1] - pose.y_m)
+    contacts = []
+    clearance_wall = None
+    for is_wall, mask in ((True, ~unexplained), (False, unexplained)):
+        if not mask.any():
+            continue
+        i = int(np.flatnonzero(mask)[np.argmin(d[mask])])
+        if d[i] <= 0:
+            continue
+        gap = float(d[i]) - radius_m
+        contacts.append(
+            Contact(gap, (points[i, 0] - pose.x_m) / d[i], (points[i, 1] - pose.y_m) / d[i])
+        )
+        if is_wall:
+            clearance_wall = gap
+    return tuple(contacts), clearance_wall
