@@ -83,6 +83,8 @@ def robot(
         fail(f"map {section.map!r} of {path}: {exc}")
     params = section.params()
     if ros2:
+        if not realtime:
+            fail("--fast is for the built-in simulator; a ROS 2 robot runs in real time")
         _run_ros2(
             world=world,
             params=params,

@@ -96,3 +96,33 @@ def test_a_goal_in_another_frame_is_refused(ros_graph: Callable[..., RosGraph]) 
     probe.close()
     log = graph.robot.stop()
     assert "goal_pose in frame 'odom' refused" in log
+
+
+def test_the_controller_stops_commanding_when_the_base_goes_silent(
+    ros_graph: Callable[..., RosGraph],
+) -> None:
+    from geometry_msgs.msg import PoseStamped, Twist
+
+    graph = ros_graph(base_args=["--no-person"])
+    probe = graph.probe
+    assert probe is not None
+    probe.record(Twist, "/cmd_vel")
+    goal = probe.publisher(PoseStamped, "/goal_pose")
+    probe.wait_for(
+        lambda: goal.get_subscription_count() > 0,
+        timeout_s=20.0,
+        what="the controller subscribing /goal_pose",
+    )
+    goal.publish(_pose_msg(PoseStamped, 0.475, 2.0, -math.pi / 2))  # down the left aisle
+
+    def moving() -> bool:
+        return any(abs(c.linear.x) > 0.1 for _, c in probe.messages("/cmd_vel"))
+
+    probe.wait_for(moving, timeout_s=10.0, what="the robot driving")
+    assert graph.base.proc is not None
+    graph.base.proc.kill()  # the base driver dies: no more /odom, no more /scan
+    died = time.monotonic()
+    time.sleep(2.0)
+    late = [c for t, c in probe.messages("/cmd_vel") if t > died + 0.8]
+    assert late, "the controller keeps publishing while its task lasts"
+    assert all(c.linear.x == 0.0 and c.linear.y == 0.0 and c.angular.z == 0.0 for c in late)

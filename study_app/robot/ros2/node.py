@@ -20,6 +20,7 @@ import json
 import logging
 import math
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -41,6 +42,8 @@ from study_app.robot.world import World
 logger = logging.getLogger(__name__)
 
 NODE_NAME = "study_app_controller"
+# odometry or scans older than this are not used (ours: five ticks at 10 Hz)
+SENSOR_TIMEOUT_S = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,6 +101,7 @@ class ControllerNode:
         )
         self.perception = str(node.declare_parameter("perception", settings.perception).value)
         self._odom: Odometry | None = None
+        self._odom_at = self._scan_at = -math.inf
         self._scan: ScanData | None = None
         self._truth: GroundTruth | None = None
         self.on_goal: Callable[[Pose], None] | None = None
@@ -118,9 +122,16 @@ class ControllerNode:
 
     # ------------------------------------------------------------------ RobotIO
     def latest_odometry(self) -> Odometry | None:
+        """The last ``/odom``; None once it is older than ``SENSOR_TIMEOUT_S`` (a dead base
+        driver: the backend then commands zero and flags a safety stop)."""
+        if time.monotonic() - self._odom_at > SENSOR_TIMEOUT_S:
+            return None
         return self._odom
 
     def latest_scan(self) -> ScanData | None:
+        """The last ``/scan``; None once it is stale (people coast, no wall matching)."""
+        if time.monotonic() - self._scan_at > SENSOR_TIMEOUT_S:
+            return None
         return self._scan
 
     def latest_truth(self) -> GroundTruth | None:
@@ -142,9 +153,11 @@ class ControllerNode:
     # ------------------------------------------------------------------ callbacks (rclpy thread)
     def _on_odom(self, msg: Any) -> None:
         self._odom = conv.odometry_from_msg(msg)
+        self._odom_at = time.monotonic()
 
     def _on_scan(self, msg: Any) -> None:
         self._scan = conv.scan_from_msg(msg)
+        self._scan_at = time.monotonic()
 
     def _on_truth(self, msg: Any) -> None:
         try:
