@@ -8,6 +8,7 @@ from typing import Any
 import typer
 
 from study_app.cli._common import fail
+from study_app.cli._ros_args import PARAM_HELP, PARAMS_FILE_HELP, REMAP_HELP, ros_arguments
 
 
 def robot(
@@ -48,6 +49,15 @@ def robot(
         "--ground-truth-topic",
         help="With --ros2 on the simulated base: record its truth (e.g. /study_app/sim/people) "
         "in the telemetry, as the in-process simulator does. Leave empty on a real robot.",
+    ),
+    ros_param: list[str] | None = typer.Option(
+        None, "--param", help=PARAM_HELP + " With --ros2.", metavar="NAME:=VALUE"
+    ),
+    ros_remap: list[str] | None = typer.Option(
+        None, "--remap", help=REMAP_HELP + " With --ros2.", metavar="FROM:=TO"
+    ),
+    ros_params_file: str | None = typer.Option(
+        None, "--params-file", help=PARAMS_FILE_HELP + " With --ros2.", metavar="FILE"
     ),
 ) -> None:
     """Run the robot controller with its store simulator, speaking the robot protocol.
@@ -92,7 +102,12 @@ def robot(
             port=port,
             start_place=start_place,
             ground_truth_topic=ground_truth_topic,
-            ros_args=list(ctx.args),
+            ros_args=ros_arguments(
+                params=ros_param,
+                remaps=ros_remap,
+                params_file=ros_params_file,
+                extra=list(ctx.args),
+            ),
         )
         return
     if ctx.args:

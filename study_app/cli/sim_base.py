@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from study_app.cli._common import fail
+from study_app.cli._ros_args import PARAM_HELP, PARAMS_FILE_HELP, REMAP_HELP, ros_arguments
 
 
 def sim_base(
@@ -43,6 +44,15 @@ def sim_base(
         metavar="FILE",
     ),
     seed: int = typer.Option(0, min=0, help="Seed of the people and the LiDAR noise."),
+    ros_param: list[str] | None = typer.Option(
+        None, "--param", help=PARAM_HELP, metavar="NAME:=VALUE"
+    ),
+    ros_remap: list[str] | None = typer.Option(
+        None, "--remap", help=REMAP_HELP, metavar="FROM:=TO"
+    ),
+    ros_params_file: str | None = typer.Option(
+        None, "--params-file", help=PARAMS_FILE_HELP, metavar="FILE"
+    ),
 ) -> None:
     """Run the simulated store as a ROS 2 base: /cmd_vel in, /odom, /scan and the simulated
     people's truth (/study_app/sim/people, JSON) out at 10 Hz in wall-clock time.
@@ -114,7 +124,9 @@ def sim_base(
         people=not no_person,
         pedestrians=pedestrians,
         seed=seed,
-        ros_args=list(ctx.args),
+        ros_args=ros_arguments(
+            params=ros_param, remaps=ros_remap, params_file=ros_params_file, extra=list(ctx.args)
+        ),
     )
 
 

@@ -116,9 +116,27 @@ def test_a_crossing_over_dds_with_the_perception_pipeline(
     condition = Condition(rotation=True, slide=False)
     graph = ros_graph(
         base_args=["--person-speed", "1.2", "--person-side", "left"],
-        robot_args=["--ros-args", "-p", "perception:=pipeline"],
+        robot_args=["--param", "perception:=pipeline"],
     )
     done = asyncio.run(run_task(graph.url, condition))
     metrics = CrossingMetrics.from_dict(done["metrics"])
     print(f"over DDS, pipeline perception, {condition.label}: {metrics.to_dict()}")
     assert_crossing_properties(metrics, condition, "left")
+
+
+def test_a_scenario_on_the_simulated_base(ros_graph: Callable[..., RosGraph]) -> None:
+    """``sim-base --scenario two_people``: both people walk at the robot's departure, 1.5 s
+    apart; the robot lets both pass without touching anyone."""
+    condition = Condition(rotation=True, slide=True)
+    graph = ros_graph(base_args=["--scenario", "two_people"])
+    done = asyncio.run(run_task(graph.url, condition))
+    metrics = CrossingMetrics.from_dict(done["metrics"])
+    assert not metrics.collision and metrics.reached_goal
+    assert metrics.min_clearance_m is not None and metrics.min_clearance_m > 0.0
+    assert graph.probe is not None
+    import json
+
+    seen = max(
+        len(json.loads(m.data)["people"]) for _, m in graph.probe.messages("/study_app/sim/people")
+    )
+    assert seen == 2
