@@ -219,3 +219,25 @@ def test_the_command_line_names_the_extra_when_ros_is_missing(
     monkeypatch.setattr(builtins, "__import__", no_rclpy)
     with pytest.raises(Ros2UnavailableError, match=r"pip install -e '\.\[ros2\]'"):
         require_ros2()
+
+
+def test_nothing_outside_the_ros2_nodes_imports_ros() -> None:
+    """The app, the command line and the ROS-free core load without rclpy being imported."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "import study_app.app, study_app.cli.main\n"
+        "import study_app.robot.ros2.backend, study_app.robot.ros2.controller\n"
+        "import study_app.robot.ros2.conversions, study_app.robot.ros2.sim_base\n"
+        "import study_app.services.mcap_export, study_app.api.mcap\n"
+        "loaded = sorted(m for m in sys.modules if m.split('.')[0] in "
+        "('rclpy', 'geometry_msgs', 'sensor_msgs', 'nav_msgs', 'std_msgs', 'visualization_msgs'))\n"
+        "print(loaded)\n"
+        "sys.exit(1 if loaded else 0)\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
