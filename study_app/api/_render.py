@@ -14,6 +14,8 @@ from fastapi import Request
 from fastapi.responses import HTMLResponse
 from fastapi.templating import Jinja2Templates
 
+from study_app.api._blind import is_blind
+
 TEMPLATES_DIR = Path(__file__).resolve().parent.parent / "web" / "templates"
 templates = Jinja2Templates(directory=TEMPLATES_DIR)
 
@@ -28,11 +30,22 @@ def _when(value: datetime | None) -> str:
 templates.env.filters["when"] = _when
 
 
+def _kept(form: Any) -> dict[str, dict[str, str]]:
+    if isinstance(form, dict) and isinstance(form.get("values"), dict):
+        return {str(form.get("name")): {str(k): str(v) for k, v in form["values"].items()}}
+    return {}
+
+
 def flash(request: Request, message: str, *, kind: str = "info") -> None:
     """Show ``message`` on the next page rendered for this browser."""
     messages = list(request.session.get("flash", []))
     messages.append({"kind": kind, "text": message})
     request.session["flash"] = messages[-5:]
+
+
+def keep_form(request: Request, name: str, values: dict[str, str]) -> None:
+    """Keep what was typed into a refused form, for the page it goes back to."""
+    request.session["kept_form"] = {"name": name, "values": values}
 
 
 def render(
@@ -43,8 +56,9 @@ def render(
     full = {
         "user": getattr(request.state, "user", None),
         "csrf_token": session.get("csrf", ""),
-        "blind": bool(session.get("blind", False)),
+        "blind": is_blind(request),
         "flashes": session.pop("flash", []),
+        "kept": _kept(session.pop("kept_form", None)),
         **context,
     }
     response = templates.TemplateResponse(

@@ -6,27 +6,44 @@
 * ``GET  /api/participants/{id}``             one participant with their sessions' states
 * ``POST /api/participants/{id}/exclude``     ``{"reason"}`` (a running session is aborted)
 * ``POST /api/participants/{id}/complete``    ``{"final_interview"?}`` after the last session
-* ``GET  /api/audit?limit=``                  the audit log, newest first
+* ``GET  /api/audit?participant=&actor=&action=&limit=&offset=``  the audit log, newest first
+* ``GET  /api/audit.csv?participant=&actor=&action=``  the same as CSV, oldest first
+* ``GET  /api/flags``, ``POST /api/flags/resolve``, ``POST /api/flags/reopen``  flags and states
+* ``POST /api/participants/{id}/withdraw``  ``{"keep_data", "reason"?}``
+* ``POST /api/participants/{id}/delete``    ``{"confirm_code"}``
 
 In blind mode condition labels and orders are left out (``null``).
 """
 
 from __future__ import annotations
 
+import csv
+import io
+import json
+from collections.abc import Iterator
 from datetime import datetime
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
+from fastapi.responses import StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 from sqlmodel import Session, col, select
 
 from study_app.api import _blind
 from study_app.api.auth import ApiExperimenter, ApiUser, is_blind
 from study_app.api.deps import DbDep, StudyDep
-from study_app.api.sessions import RobotDep, SessionStateOut, base_url_of, run_step, session_state
+from study_app.api.sessions import (
+    FlagOut,
+    RobotDep,
+    SessionStateOut,
+    base_url_of,
+    flag_out,
+    session_state,
+)
 from study_app.models import AuditEvent, Participant, Study, StudySession, Task
-from study_app.services import audit, participants
-from study_app.services import session_runner as runner
+from study_app.services import audit, flags, participants
+from study_app.services.sessions import facts as session_facts
+from study_app.services.sessions import runner
 from study_app.services.studies import design_of
 
 router = APIRouter(prefix="/api", tags=["participants"])
@@ -41,12 +58,41 @@ class ParticipantIn(BaseModel):
     code: str = Field(min_length=1, max_length=40)
     age: int | None = Field(None, ge=0, le=130)
     gender: str | None = Field(None, max_length=40)
+    consent_version: str | None = Field(
+        None, max_length=40, description="version of the consent text the participant signed"
+    )
+
+
+class WithdrawIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    keep_data: bool = Field(description="the participant's choice for the data collected so far")
+    reason: str = Field("", max_length=500)
+
+
+class DeleteIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    confirm_code: str = Field(min_length=1, max_length=40, description="the participant's code")
 
 
 class ReasonIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     reason: str = Field(min_length=1, max_length=500)
+
+
+class FlagResolveIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    key: str = Field(min_length=1, max_length=120)
+    note: str = Field(min_length=1, max_length=1000)
+
+
+class FlagKeyIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    key: str = Field(min_length=1, max_length=120)
 
 
 class CompleteIn(BaseModel):
@@ -78,6 +124,10 @@ class ParticipantOut(BaseModel):
     created_at: datetime
     completed_at: datetime | None
     excluded_at: datetime | None
+    consent_version: str | None
+    consented_at: datetime | None
+    withdrawn_at: datetime | None
+    withdrawal_data: str | None = Field(description="kept | deleted, after a withdrawal")
     sessions: list[SessionSummaryOut]
     next_session_id: int | None
     final_interview: str | None
@@ -94,17 +144,9 @@ class AuditOut(BaseModel):
     action: str
     target_type: str
     target_id: int | None
+    target: str = Field("", description="what it was done to, in words: P01 session 2 task 1")
+    summary: str = Field("", description="the details in words")
     details: dict[str, Any]
-
-
-class FlagOut(BaseModel):
-    kind: str  # "task" | "session" | "questionnaire"
-    participant_id: int
-    participant_code: str
-    session_id: int
-    position: int
-    task_number: int | None
-    reason: str
 
 
 class BalanceRowOut(BaseModel):
@@ -157,6 +199,10 @@ def participant_out(db: Session, participant: Participant, *, blind: bool) -> Pa
         created_at=participant.created_at,
         completed_at=participant.completed_at,
         excluded_at=participant.excluded_at,
+        consent_version=participant.consent_version,
+        consented_at=participant.consented_at,
+        withdrawn_at=participant.withdrawn_at,
+        withdrawal_data=participant.withdrawal_data,
         sessions=[
             SessionSummaryOut(
                 id=s.id or 0,
@@ -173,7 +219,15 @@ def participant_out(db: Session, participant: Participant, *, blind: bool) -> Pa
     )
 
 
-def audit_out(event: AuditEvent, *, blind: bool) -> AuditOut:
+def audit_out(
+    event: AuditEvent, *, blind: bool, targets: dict[tuple[str, int], str] | None = None
+) -> AuditOut:
+    details = _blind.audit_details(event.details, blind=blind)
+    target = event.target_type.replace("_", " ")
+    if event.target_id is not None:
+        target = (targets or {}).get(
+            (event.target_type, event.target_id), f"{target} {event.target_id}"
+        )
     return AuditOut(
         id=event.id or 0,
         at=event.at,
@@ -181,72 +235,76 @@ def audit_out(event: AuditEvent, *, blind: bool) -> AuditOut:
         action=event.action,
         target_type=event.target_type,
         target_id=event.target_id,
-        details=_blind.audit_details(event.details, blind=blind),
+        target=target,
+        summary=describe_details(details),
+        details=details,
     )
+
+
+def describe_details(details: dict[str, Any]) -> str:
+    """An event's details as words: ``order 1, reason: lost track`` (not ``order_slot=0``)."""
+    parts = []
+    for key, value in details.items():
+        if key in ("robot_command_id", "response_id") or value is None or value == {}:
+            continue
+        if key == "order_slot" and isinstance(value, int):
+            parts.append(f"order slot {value + 1}")
+            continue
+        words = key.replace("_", " ")
+        if isinstance(value, bool):
+            parts.append(words if value else f"no {words}")
+        elif isinstance(value, list):
+            parts.append(f"{words}: {' → '.join(str(v) for v in value)}")
+        elif isinstance(value, dict):
+            inner = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in value.items())
+            parts.append(f"{words}: {inner}")
+        elif key in ("task", "position"):
+            parts.append(f"{'session' if key == 'position' else 'task'} {value}")
+        else:
+            parts.append(f"{words}: {value}")
+    return "; ".join(parts)
+
+
+def audit_targets(db: Session, events: list[AuditEvent]) -> dict[tuple[str, int], str]:
+    """Words for the rows the events are about: ``P01``, ``P01 session 2``, ``P01 session 2
+    task 1`` (a few queries for a whole page)."""
+    ids: dict[str, set[int]] = {}
+    for event in events:
+        if event.target_id is not None:
+            ids.setdefault(event.target_type, set()).add(event.target_id)
+    words: dict[tuple[str, int], str] = {}
+    tasks = list(db.exec(select(Task).where(col(Task.id).in_(ids.get("task", set())))))
+    session_ids = ids.get("study_session", set()) | {t.session_id for t in tasks}
+    sessions = {
+        s.id: s for s in db.exec(select(StudySession).where(col(StudySession.id).in_(session_ids)))
+    }
+    participant_ids = ids.get("participant", set()) | {s.participant_id for s in sessions.values()}
+    codes = {
+        p.id: p.code
+        for p in db.exec(select(Participant).where(col(Participant.id).in_(participant_ids)))
+    }
+    for pid, code in codes.items():
+        words[("participant", pid or 0)] = code
+    for sid, session in sessions.items():
+        code = codes.get(session.participant_id, "?")
+        words[("study_session", sid or 0)] = f"{code} session {session.position}"
+    for task in tasks:
+        owner = sessions.get(task.session_id)
+        if owner is not None:
+            code = codes.get(owner.participant_id, "?")
+            words[("task", task.id or 0)] = f"{code} session {owner.position} task {task.number}"
+    return words
+
+
+def audit_rows(db: Session, events: list[AuditEvent], *, blind: bool) -> list[AuditOut]:
+    targets = audit_targets(db, events)
+    return [audit_out(e, blind=blind, targets=targets) for e in events]
 
 
 def flags_of(db: Session, study: Study, *, blind: bool) -> list[FlagOut]:
-    """Flagged tasks and sessions (of participants not excluded) for the experimenter to see."""
-    from study_app.services import questionnaire as questionnaires
-
-    statement = (
-        select(StudySession, Participant)
-        .join(Participant, col(Participant.id) == StudySession.participant_id)
-        .where(Participant.study_id == study.id)
-        .order_by(col(Participant.enrolment_index), col(StudySession.position))
-    )
-    flags: list[FlagOut] = []
-    for session, participant in db.exec(statement):
-        if participant.status == "excluded":
-            continue
-        tasks = db.exec(
-            select(Task).where(Task.session_id == session.id).order_by(col(Task.number))
-        ).all()
-        flagged_tasks = [t for t in tasks if t.flag_reason]
-        for task in flagged_tasks:
-            flags.append(
-                FlagOut(
-                    kind="task",
-                    participant_id=participant.id or 0,
-                    participant_code=participant.code,
-                    session_id=session.id or 0,
-                    position=session.position,
-                    task_number=task.number,
-                    reason=_blind.reason(task.flag_reason, blind=blind) or "",
-                )
-            )
-        if session.flag_reason and not flagged_tasks:
-            flags.append(
-                FlagOut(
-                    kind="session",
-                    participant_id=participant.id or 0,
-                    participant_code=participant.code,
-                    session_id=session.id or 0,
-                    position=session.position,
-                    task_number=None,
-                    reason=_blind.reason(session.flag_reason, blind=blind) or "",
-                )
-            )
-        response = questionnaires.response_for_session(db=db, session_id=session.id or 0)
-        if response is not None and response.status == "submitted":
-            summary = questionnaires.summarize(db=db, response=response)
-            if summary.flagged:
-                pages = [
-                    page for page, f in summary.page_flags.items() if f.straightlined or f.too_fast
-                ]
-                flags.append(
-                    FlagOut(
-                        kind="questionnaire",
-                        participant_id=participant.id or 0,
-                        participant_code=participant.code,
-                        session_id=session.id or 0,
-                        position=session.position,
-                        task_number=None,
-                        reason="questionnaire answered too fast or all the same on "
-                        + ", ".join(pages),
-                    )
-                )
-    return flags
+    """Every flag of the study with its state (open, resolved, excluded)."""
+    assert study.id is not None
+    return [flag_out(f, blind=blind) for f in flags.flags_of_study(db=db, study_id=study.id)]
 
 
 def balance_rows(db: Session, study: Study, *, blind: bool) -> list[BalanceRowOut]:
@@ -283,7 +341,7 @@ def overview(
         "completed": sum(1 for p in everyone if p.status == "completed"),
         "excluded": sum(1 for p in everyone if p.status == "excluded"),
     }
-    running = runner.running_session(db=db, study_id=study.id)
+    running = session_facts.running_session(db=db, study_id=study.id)
     return OverviewOut(
         study=study.name,
         title=study.title,
@@ -291,10 +349,9 @@ def overview(
         counts=counts,
         balance=balance_rows(db, study, blind=blind),
         flags=flags_of(db, study, blind=blind),
-        audit=[
-            audit_out(e, blind=blind)
-            for e in audit.recent(db=db, study_id=study.id, limit=audit_limit)
-        ],
+        audit=audit_rows(
+            db, audit.recent(db=db, study_id=study.id, limit=audit_limit), blind=blind
+        ),
         robot=link.status() if link is not None else {"state": "disconnected"},
         running_session_id=running.id if running else None,
     )
@@ -336,19 +393,15 @@ def enrol(
     body: ParticipantIn, request: Request, db: DbDep, study: StudyDep, user: ApiExperimenter
 ) -> ParticipantOut:
     """Enrol a participant; they get the next free counterbalancing order."""
-    try:
-        participant = participants.enrol(
-            db=db,
-            study=study,
-            code=body.code,
-            age=body.age,
-            gender=body.gender,
-            actor=user.username,
-        )
-    except participants.ParticipantError as exc:
-        db.rollback()
-        status = 409 if isinstance(exc, participants.DuplicateCodeError) else 422
-        raise HTTPException(status_code=status, detail=str(exc)) from exc
+    participant = participants.enrol(
+        db=db,
+        study=study,
+        code=body.code,
+        age=body.age,
+        gender=body.gender,
+        consent_version=body.consent_version,
+        actor=user.username,
+    )
     db.commit()
     return participant_out(db, participant, blind=is_blind(request))
 
@@ -374,7 +427,7 @@ def get_participant(
 
 
 @router.post("/participants/{participant_id}/exclude", response_model=ParticipantOut)
-async def exclude(
+def exclude(
     participant_id: int,
     body: ReasonIn,
     request: Request,
@@ -385,11 +438,11 @@ async def exclude(
 ) -> ParticipantOut:
     """Exclude a participant with a reason; the next enrolled takes over their order."""
     _load(db, study, participant_id)
-    participant = await run_step(
-        link=link,
+    participant = runner.committed(
         db=db,
+        link=link,
         session_id=None,
-        step=lambda: runner.exclude_participant(
+        work=lambda: runner.exclude_participant(
             db=db, link=link, participant_id=participant_id, reason=body.reason, actor=user.username
         ),
     )
@@ -398,7 +451,7 @@ async def exclude(
 
 
 @router.post("/participants/{participant_id}/complete", response_model=ParticipantOut)
-async def complete(
+def complete(
     participant_id: int,
     request: Request,
     db: DbDep,
@@ -411,25 +464,203 @@ async def complete(
     _load(db, study, participant_id)
     text = (body or CompleteIn()).final_interview
 
-    async def step() -> Participant:
-        return runner.complete_participant(
+    participant = runner.committed(
+        db=db,
+        link=link,
+        session_id=None,
+        work=lambda: runner.complete_participant(
             db=db, participant_id=participant_id, actor=user.username, final_interview=text
-        )
-
-    participant = await run_step(link=link, db=db, session_id=None, step=step)
+        ),
+    )
     db.refresh(participant)
     return participant_out(db, participant, blind=is_blind(request))
+
+
+AUDIT_CSV_COLUMNS = (
+    "at",
+    "actor",
+    "action",
+    "target",
+    "target_type",
+    "target_id",
+    "summary",
+    "details",
+)
+
+
+def audit_filter(
+    participant: str | None = Query(None, max_length=40, description="a participant's code"),
+    actor: str | None = Query(None, max_length=80),
+    action: str | None = Query(
+        None, max_length=60, description="an action, or a family ending in '.' (session.)"
+    ),
+) -> audit.AuditFilter:
+    return audit.AuditFilter(
+        participant=participant or None, actor=actor or None, action=action or None
+    )
+
+
+AuditFilterDep = Annotated[audit.AuditFilter, Depends(audit_filter)]
 
 
 @router.get("/audit", response_model=list[AuditOut])
 def get_audit(
     request: Request,
+    response: Response,
     db: DbDep,
     study: StudyDep,
     _user: ApiUser,
+    where: AuditFilterDep,
     limit: int = Query(200, ge=1, le=5000),
+    offset: int = Query(0, ge=0),
 ) -> list[AuditOut]:
-    """The audit log of the study, newest first."""
+    """The audit log of the study, newest first, filtered and a page at a time (the total
+    number of matching events in the ``X-Total-Count`` header)."""
     assert study.id is not None
-    blind = is_blind(request)
-    return [audit_out(e, blind=blind) for e in audit.recent(db=db, study_id=study.id, limit=limit)]
+    events, total = audit.search(db=db, study_id=study.id, where=where, limit=limit, offset=offset)
+    response.headers["X-Total-Count"] = str(total)
+    return audit_rows(db, events, blind=is_blind(request))
+
+
+def csv_cell(value: Any) -> str:
+    """A cell a spreadsheet shows as text: a leading = + - @ would start a formula."""
+    text = "" if value is None else str(value)
+    return "'" + text if text[:1] in ("=", "+", "-", "@", "\t", "\r") else text
+
+
+def audit_csv_lines(
+    db: Session, study: Study, where: audit.AuditFilter, *, blind: bool
+) -> Iterator[str]:
+    assert study.id is not None
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(AUDIT_CSV_COLUMNS)
+    chunk: list[AuditEvent] = []
+
+    def flush_rows() -> str:
+        for row in audit_rows(db, chunk, blind=blind):
+            writer.writerow(
+                csv_cell(v)
+                for v in (
+                    row.at.isoformat(),
+                    row.actor,
+                    row.action,
+                    row.target,
+                    row.target_type,
+                    row.target_id,
+                    row.summary,
+                    json.dumps(row.details, ensure_ascii=False),
+                )
+            )
+        chunk.clear()
+        text = buffer.getvalue()
+        buffer.seek(0)
+        buffer.truncate()
+        return text
+
+    yield flush_rows()
+    for event in audit.all_matching(db=db, study_id=study.id, where=where):
+        chunk.append(event)
+        if len(chunk) >= 500:
+            yield flush_rows()
+    yield flush_rows()
+
+
+@router.get("/audit.csv", response_class=StreamingResponse)
+def get_audit_csv(
+    request: Request, db: DbDep, study: StudyDep, _user: ApiUser, where: AuditFilterDep
+) -> StreamingResponse:
+    """The whole (filtered) audit log as CSV, oldest first."""
+    lines = audit_csv_lines(db, study, where, blind=is_blind(request))
+    return StreamingResponse(
+        lines,
+        media_type="text/csv; charset=utf-8",
+        headers={
+            "Content-Disposition": f'attachment; filename="{study.name}-audit.csv"',
+            "Cache-Control": "no-store",
+        },
+    )
+
+
+@router.get("/flags", response_model=list[FlagOut])
+def get_flags(request: Request, db: DbDep, study: StudyDep, _user: ApiUser) -> list[FlagOut]:
+    """Every flag of the study with its state: open, resolved (note, by whom, when), excluded."""
+    return flags_of(db, study, blind=is_blind(request))
+
+
+@router.post("/flags/resolve", response_model=FlagOut)
+def resolve_flag(
+    body: FlagResolveIn, request: Request, db: DbDep, user: ApiExperimenter
+) -> FlagOut:
+    """Resolve a flag with a note: looked at, the data stays (audited)."""
+    flag = flags.resolve(db=db, key=body.key, note=body.note, actor=user.username)
+    db.commit()
+    return flag_out(flag, blind=is_blind(request))
+
+
+@router.post("/flags/reopen", response_model=FlagOut)
+def reopen_flag(body: FlagKeyIn, request: Request, db: DbDep, user: ApiExperimenter) -> FlagOut:
+    """Open a resolved flag again (audited)."""
+    flag = flags.reopen(db=db, key=body.key, actor=user.username)
+    db.commit()
+    return flag_out(flag, blind=is_blind(request))
+
+
+@router.post("/participants/{participant_id}/withdraw", response_model=ParticipantOut)
+def withdraw(
+    participant_id: int,
+    body: WithdrawIn,
+    request: Request,
+    db: DbDep,
+    study: StudyDep,
+    link: RobotDep,
+    user: ApiExperimenter,
+) -> ParticipantOut:
+    """The participant withdraws; a live session is aborted, their order goes to the next
+    enrolled, their data is kept or deleted as they chose (audited)."""
+    _load(db, study, participant_id)
+    participant = runner.committed(
+        db=db,
+        link=link,
+        session_id=None,
+        work=lambda: runner.withdraw_participant(
+            db=db,
+            link=link,
+            participant_id=participant_id,
+            keep_data=body.keep_data,
+            reason=body.reason,
+            actor=user.username,
+        ),
+    )
+    db.refresh(participant)
+    return participant_out(db, participant, blind=is_blind(request))
+
+
+class DeletedOut(BaseModel):
+    deleted: str = Field(description="the code of the participant deleted")
+
+
+@router.post("/participants/{participant_id}/delete", response_model=DeletedOut)
+def delete(
+    participant_id: int,
+    body: DeleteIn,
+    db: DbDep,
+    study: StudyDep,
+    link: RobotDep,
+    user: ApiExperimenter,
+) -> DeletedOut:
+    """Delete a participant and everything recorded about them (the code confirms it)."""
+    participant = _load(db, study, participant_id)
+    if body.confirm_code.strip() != participant.code:
+        raise participants.ParticipantError(
+            f"confirm_code must be the participant's code ({participant.code})"
+        )
+    code = runner.committed(
+        db=db,
+        link=link,
+        session_id=None,
+        work=lambda: runner.delete_participant(
+            db=db, link=link, participant_id=participant_id, actor=user.username
+        ),
+    )
+    return DeletedOut(deleted=code)

@@ -70,7 +70,11 @@ def fast_robot(seed: int = 0) -> Any:
 
 
 def enrol(client: Any, headers: dict[str, str], code: str) -> dict[str, Any]:
-    response = client.post("/api/participants", json={"code": code, "age": 25}, headers=headers)
+    response = client.post(
+        "/api/participants",
+        json={"code": code, "age": 25, "consent_version": "2026-12 v1"},
+        headers=headers,
+    )
     assert response.status_code == 201, response.text
     result: dict[str, Any] = response.json()
     return result
@@ -134,6 +138,6 @@ def any_backend_client(database_url: str) -> Iterator[tuple[Any, str]]:
         db.commit()
     engine.dispose()
     add_user(database_url, "alice", "experimenter")
-    settings = Settings(database_url=database_url, secret_key="test-secret")
+    settings = Settings(database_url=database_url, secret_key="test-secret-0123456789")
     with TestClient(create_app(settings, robot_client=fast_robot())) as test_client:
         yield test_client, database_url
