@@ -8,7 +8,9 @@ ANOVA of ``n_sims`` studies is a handful of array reductions, no loop and no Dat
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import special
@@ -76,14 +78,21 @@ def _contrast_sums(cells: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     ``cells`` is ``(n_sims * n, 4)``. Products run on one BLAS thread: they are memory-bound
     (4 x 4 per row), and BLAS threads fighting over two busy cores made them 5-10 times slower.
     """
-    if cells.shape[0] < _SMALL_ROWS:  # setting the thread limit costs more than it saves
+    controller = _blas_controller() if cells.shape[0] >= _SMALL_ROWS else None
+    if controller is None:  # small: setting the thread limit would cost more than it saves
         return _sums(cells, n)
+    with controller.limit(limits=1, user_api="blas"):
+        return _sums(cells, n)
+
+
+@functools.cache
+def _blas_controller() -> Any:
+    """threadpoolctl's controller, built once (it inspects every loaded library: ~ms)."""
     try:
-        from threadpoolctl import threadpool_limits
+        from threadpoolctl import ThreadpoolController
     except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn / pingouin
-        return _sums(cells, n)
-    with threadpool_limits(limits=1, user_api="blas"):
-        return _sums(cells, n)
+        return None
+    return ThreadpoolController()
 
 
 # Below this many participant rows one study's product is cheap; limiting BLAS threads (~0.5 ms)

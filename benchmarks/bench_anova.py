@@ -67,11 +67,14 @@ def main(argv: list[str] | None = None) -> int:
     scores = simulate(n_sims=args.sims, n=args.n, seed=args.seed)
 
     vector_times = []
+    cpu_times = []
     for _ in range(args.repeats):
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.process_time()
         fast = rm_anova_2x2(scores)
         vector_times.append(time.perf_counter() - started)
+        cpu_times.append(time.process_time() - started_cpu)
     vector_median = statistics.median(vector_times)
+    cpu_median = statistics.median(cpu_times)
     p_times = []
     for _ in range(args.repeats):
         fresh = rm_anova_2x2(scores)
@@ -104,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         "n": args.n,
         "vectorised_median_s": vector_median,
         "vectorised_per_study_us": vector_median / args.sims * 1e6,
+        "vectorised_cpu_median_s": cpu_median,
         "p_values_median_s": p_median,
         "goal_vectorised_s": 0.010,
         "pingouin_studies_timed": loop,
@@ -123,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"vectorised: {report['vectorised_median_s'] * 1e3:.1f} ms for {args.sims} studies "
             f"of N = {args.n} (median of {args.repeats}; "
-            f"{report['vectorised_per_study_us']:.2f} us per study; goal < 10 ms); "
+            f"{report['vectorised_per_study_us']:.2f} us per study; goal < 10 ms; CPU time "
+            f"{cpu_median * 1e3:.1f} ms); "
             f"p values on first use: {p_median * 1e3:.1f} ms more\n"
             f"pingouin.rm_anova loop: {report['pingouin_median_per_study_ms']:.2f} ms per study "
             f"(median of {loop}), {loop_extrapolated:.1f} s extrapolated to {args.sims}\n"
