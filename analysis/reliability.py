@@ -80,7 +80,7 @@ def mcdonald_omega(answers: pd.DataFrame) -> float:
         warnings.simplefilter("ignore")
         try:
             fit = Factor(complete.to_numpy(), n_factor=1, method="ml").fit()
-        except (np.linalg.LinAlgError, ValueError):
+        except (np.linalg.LinAlgError, ValueError, ArithmeticError, IndexError):
             return float("nan")
     loadings = np.asarray(fit.loadings, dtype=float).ravel()
     uniqueness = np.asarray(fit.uniqueness, dtype=float).ravel()

@@ -304,13 +304,10 @@ def build_report(
         )
         extra: dict[str, Any] = {}
         if robustness:
-            extra["bayes"] = bayes_factors(contrasts)
-            extra["mixed"] = item_mixed_model(
-                dataset.items, measure=measure, factors=dataset.factors,
-                scale_points=dataset.scale_points,
-            )  # fmt: skip
             assert sessions is not None
-            extra["order"] = order_effects(rows, sessions, measure=measure)
+            extra = _robustness_checks(
+                dataset, measure=measure, rows=rows, contrasts=contrasts, sessions=sessions
+            )
         results.append(
             MeasureResult(
                 measure=measure,
@@ -358,6 +355,40 @@ def build_report(
         correction=str(method),
         robustness=robustness,
     )
+
+
+def _robustness_checks(
+    dataset: StudyDataset,
+    *,
+    measure: str,
+    rows: pd.DataFrame,
+    contrasts: pd.DataFrame,
+    sessions: pd.DataFrame,
+) -> dict[str, Any]:
+    """The robustness checks of one measure; a check that cannot be computed on these data (too
+    few participants for a mixed model or a sphericity test, say) gives its reason instead of
+    taking the whole report down."""
+    import numpy as np
+
+    failures = (ValueError, ArithmeticError, np.linalg.LinAlgError, KeyError, IndexError)
+    extra: dict[str, Any] = {}
+    try:
+        extra["bayes"] = bayes_factors(contrasts)
+    except failures:
+        extra["bayes"] = pd.DataFrame()
+    try:
+        extra["mixed"] = item_mixed_model(
+            dataset.items, measure=measure, factors=dataset.factors,
+            scale_points=dataset.scale_points,
+        )  # fmt: skip
+    except failures as exc:
+        extra["mixed"] = pd.DataFrame()
+        extra["mixed"].attrs["reason"] = f"the model cannot be fitted to these data ({exc})"
+    try:
+        extra["order"] = order_effects(rows, sessions, measure=measure)
+    except failures as exc:
+        extra["order"] = {"available": False, "reason": f"cannot be computed here ({exc})"}
+    return extra
 
 
 def _add_corrections(results: Sequence[MeasureResult]) -> None:
@@ -1146,7 +1177,9 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]
 def _analysed_text(report: AnalysisReport) -> str:
     counts = {r.label: r.n for r in report.measures}
     with_scores = len(report.dataset.participants)
-    if counts and len(set(counts.values())) == 1 and next(iter(counts.values())) == with_scores:
+    if not counts:
+        return f"Participants analysed: {with_scores}"
+    if len(set(counts.values())) == 1 and next(iter(counts.values())) == with_scores:
         return f"Participants analysed: {with_scores} (every measure)"
     per_measure = ", ".join(f"{label} {n}" for label, n in counts.items())
     return (
