@@ -84,3 +84,15 @@ def test_numbers() -> None:
     assert apa.format_df(22.0) == "22" and apa.format_df(14.476) == "14.48"
     assert apa.format_mean_sd(4.519, 1.1) == "M = 4.52, SD = 1.10"
     assert apa.format_ci(3.951, 5.089) == "95% CI [3.95, 5.09]"
+
+
+def test_the_papers_slide_numbers_need_f_in_a_narrow_window() -> None:
+    # Why the paper-like fixture prints .169: F = 4.46 (two decimals) and eta_p^2 = .168 (three)
+    # hold together only for F in [4.455, 4.4582); the fixture's F is 4.4631.
+    def printed(f_value: float) -> str:
+        return apa.format_f_test(f_value, 1, 22, 0.0462, eta_p2=f_value / (f_value + 22))
+
+    assert printed(4.4560) == "F(1,22) = 4.46, p = .046, eta_p^2 = .168"
+    assert printed(4.4581) == "F(1,22) = 4.46, p = .046, eta_p^2 = .168"
+    assert printed(4.4583) == "F(1,22) = 4.46, p = .046, eta_p^2 = .169"
+    assert printed(4.4631) == "F(1,22) = 4.46, p = .046, eta_p^2 = .169"

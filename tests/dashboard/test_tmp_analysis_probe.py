@@ -1,0 +1,62 @@
+"""The results pages: scores per session and the analysis report of the data so far."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from study_app.settings import Settings
+from tests.dashboard.conftest import answer_questionnaire, enrol, login, run_tasks
+
+
+def test_the_report_of_an_empty_study_says_so(fast_client: Any) -> None:
+    login(fast_client, "bob")
+    page = fast_client.get("/results/report")
+    assert page.status_code == 200
+    assert "Participants analysed: 0" in page.text
+
+
+def test_blind_mode_keeps_the_report_and_the_exports_closed(fast_client: Any) -> None:
+    login(fast_client, "alice", blind=True)
+    page = fast_client.get("/results/report")
+    assert "switch blind mode off" in page.text
+    assert "R+S+" not in page.text
+    assert fast_client.get("/api/exports.zip").status_code == 403
+
+
+@pytest.mark.slow
+def test_tmp_three(
+    fast_client: Any, app_settings: Settings
+) -> None:
+    headers = login(fast_client, "alice")
+    for code in ("P01", "P02", "P03"):
+        participant = enrol(fast_client, headers, code)
+        for summary in participant["sessions"]:
+            state = run_tasks(fast_client, headers, summary["id"])
+            answer_questionnaire(
+                app_settings.database_url, fast_client, state["questionnaire"]["url"]
+            )
+            fast_client.post(
+                f"/api/sessions/{summary['id']}/finish", json={"note": "ok"}, headers=headers
+            )
+        done = fast_client.post(
+            f"/api/participants/{participant['id']}/complete",
+            json={"final_interview": "they differed"},
+            headers=headers,
+        )
+        assert done.status_code == 200, done.text
+    results = fast_client.get("/results")
+    assert results.text.count("R+S+") >= 3
+    report = fast_client.get("/results/report")
+    assert report.status_code == 200
+    import re; print("PAGEERR", re.findall(r"No report yet[^<]*", report.text)); assert "No report yet" not in report.text
+    assert "Participants analysed: 3" in report.text
+    exports = fast_client.get("/api/exports.zip")
+    assert exports.status_code == 200
+    import io
+    import zipfile
+
+    names = zipfile.ZipFile(io.BytesIO(exports.content)).namelist()
+    assert {"scores_long.csv", "scores_wide.sav", "codebook.md", "crossings.csv"} <= set(names)
+    assert "<svg" in report.text and "warmth" in report.text.lower()
