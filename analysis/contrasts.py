@@ -176,12 +176,14 @@ def simple_effects(
             else [{}]
         )  # fmt: skip
         for at in other_cells:
-            family = []
+            family: list[dict[str, Any]] = []
+            p_values: list[float] = []
             for high, low in pairs:
                 diff = _cell(wide, within, {**at, factor: high}) - _cell(
                     wide, within, {**at, factor: low}
                 )
                 result = paired_difference(diff, level=confidence)
+                p_values.append(result["p"])
                 family.append(
                     {
                         "effect": factor,
@@ -191,7 +193,7 @@ def simple_effects(
                                                    "df", "p", "d_z")},
                     }
                 )  # fmt: skip
-            holm = adjust_p([row["p"] for row in family], "holm")
+            holm = adjust_p(p_values, "holm")
             for row, adjusted in zip(family, holm, strict=True):
                 row["p_holm"] = float(adjusted)
             rows.extend(family)

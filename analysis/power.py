@@ -646,7 +646,7 @@ def power_rows(
             observed = rm_anova_2x2(np.asarray(scores, dtype=float))
             eta = np.nan_to_num(observed.eta_p2[0], nan=0.0)
 
-            def run(n, sims, rng, scores=scores, name=name):  # type: ignore[no-untyped-def]
+            def run(n, sims, rng, scores=scores, name=name):
                 return resampled_rejections(
                     scores,
                     n_participants=n,
@@ -661,7 +661,7 @@ def power_rows(
         for index, spec in enumerate(measures or PAPER_MEASURES):
             eta = _effect_vector(spec.effects, settings.factor_names)
 
-            def run(n, sims, rng, spec=spec, eta=eta):  # type: ignore[no-untyped-def]
+            def run(n, sims, rng, spec=spec, eta=eta):
                 return simulated_rejections(
                     n_participants=n,
                     n_sims=sims,
