@@ -209,7 +209,7 @@ def _draw_individuals(
             ax.plot(xs, ys, "o", color="#555555", markersize=2.2, alpha=0.7, zorder=2.6)  # type: ignore[attr-defined]
 
 
-def plot_qq(residuals: Sequence[float], *, title: str) -> Figure:
+def plot_qq(residuals: Sequence[float] | np.ndarray, *, title: str) -> Figure:
     """Normal Q-Q plot of residuals: sample quantiles against standard normal quantiles, with
     the line through the quartiles (as R's ``qqnorm`` + ``qqline``)."""
     from scipy import stats

@@ -14,7 +14,7 @@ import json
 import math
 import re
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -561,6 +561,11 @@ _CORRECTION_NAMES = {
 # ----------------------------------------------------------------------------- sentences
 
 
+def _tuples(table: pd.DataFrame) -> Iterator[Any]:
+    """``table.itertuples()`` with rows typed Any (their columns are known by name only)."""
+    return iter(table.itertuples())
+
+
 def _effect_phrase(effect: str) -> str:
     return " x ".join(effect.split(":"))
 
@@ -673,7 +678,7 @@ def contrast_sentence(
         return ""
     diff, dz = apa.symbol("M_diff", markup), apa.symbol("d_z", markup)
     parts = []
-    for row in result.contrasts.itertuples():
+    for row in _tuples(result.contrasts):
         text = (
             f"{_effect_phrase(row.effect)} {row.contrast if ':' not in row.effect else ''}".strip()
             + f" {diff} = {apa.format_number(row.mean_diff)} "
@@ -700,7 +705,7 @@ def simple_effects_sentence(
         return ""
     diff = apa.symbol("M_diff", markup)
     parts = []
-    for row in result.simple_effects.itertuples():
+    for row in _tuples(result.simple_effects):
         at = ", ".join(f"{f} {lv}" for f, lv in row.at.items())
         text = (
             f"{row.effect} {row.contrast}{' with ' + at if at else ''}: "
@@ -948,7 +953,7 @@ def _contrast_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
             if math.isfinite(row.d_z)
             else "n/a",
         ]
-        for row in result.contrasts.itertuples()
+        for row in _tuples(result.contrasts)
     ]
 
 
@@ -969,7 +974,7 @@ def _simple_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
             _p_cell(row.p_holm, alpha) if math.isfinite(row.p_holm) else "n/a",
             apa.format_number(row.d_z),
         ]
-        for row in result.simple_effects.itertuples()
+        for row in _tuples(result.simple_effects)
     ]
 
 
@@ -1042,7 +1047,7 @@ def _floor_rows(result: MeasureResult, factors: Sequence[str]) -> list[list[str]
             f"{100 * row.ceiling_share:.0f}%",
             row.flag or "-",
         ]
-        for row in result.floor_ceiling.itertuples()
+        for row in _tuples(result.floor_ceiling)
     ]
 
 
@@ -1059,7 +1064,7 @@ def _mixed_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
             _p_cell(row.p, alpha),
             _interval(row.ci_low, row.ci_high),
         ]
-        for row in result.mixed.itertuples()
+        for row in _tuples(result.mixed)
     ]
 
 
@@ -1074,7 +1079,7 @@ def _bayes_rows(result: MeasureResult) -> list[list[str]]:
             apa.format_bayes_factor(row.bf01),
             evidence_label(row.bf10),
         ]
-        for row in result.bayes.itertuples()
+        for row in _tuples(result.bayes)
     ]
 
 
@@ -1101,7 +1106,7 @@ def _mixed_text(result: MeasureResult, *, alpha: float) -> str:
     people = int(result.mixed["n"].iloc[0])
     anova = result.anova.set_index("effect")
     differs = []
-    for row in result.mixed.itertuples():
+    for row in _tuples(result.mixed):
         if row.effect not in anova.index or bool(anova.loc[row.effect].get("undefined", False)):
             continue
         if (row.p < alpha) != (_p_used(anova.loc[row.effect]) < alpha):
@@ -1264,7 +1269,7 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
         [
             [str(v) for v in (r.id, r.text, r.dv, r.effect, r.direction, r.status,
                               r.status_corrected, r.evidence)]
-            for r in report.predictions.itertuples()
+            for r in _tuples(report.predictions)
         ],
     )  # fmt: skip
     lines += ["", "## Robustness", ""]
