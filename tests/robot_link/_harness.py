@@ -36,9 +36,10 @@ def study_app_command() -> list[str]:
 class RobotServerProcess:
     """``study-app robot`` in a subprocess on 127.0.0.1."""
 
-    def __init__(self, *, fast: bool = True, seed: int = 0) -> None:
+    def __init__(self, *, fast: bool = True, seed: int = 0, token: str | None = None) -> None:
         self.fast = fast
         self.seed = seed
+        self.token = token
         self.port: int | None = None
         self.proc: subprocess.Popen[str] | None = None
         self._log: Any = None
@@ -60,6 +61,7 @@ class RobotServerProcess:
             "--seed",
             str(self.seed),
             "-v",
+            *(["--token", self.token] if self.token else []),
         ]
         # stderr to a file: an unread pipe would fill up and block the server's logging.
         # One file for all runs of this server (restarts append); closed in stop().

@@ -27,6 +27,16 @@ from typing import Any
 
 MAP_FILE = Path(__file__).parents[2] / "study_app" / "robot" / "maps" / "senft2020_store.toml"
 TICK_S = 0.1
+# The fields each command may carry besides type and id (the document: unknown ones refused).
+FIELDS: dict[str, set[str]] = {
+    "hello": {"protocol_version", "client_id", "client", "token"},
+    "configure": {"condition"},
+    "go_to": {"place"},
+    "start_task": {"task_ref", "aisle", "robot_waits_at", "pedestrian", "faults", "seed"},
+    "stop": set(),
+    "heartbeat": set(),
+    "resume": {"after_seq"},
+}
 
 
 @dataclass
@@ -239,6 +249,10 @@ class IndependentRobot:
             await self._reply(client, None, False, error="not a JSON command with type and id")
             return
         self.commands.append(kind)
+        unknown = set(message) - {"type", "id"} - FIELDS.get(kind, set())
+        if kind in FIELDS and unknown:
+            await self._reply(client, message_id, False, error=f"unknown fields {sorted(unknown)}")
+            return
         if kind == "heartbeat":
             await self._reply(client, message_id, state=self.state())
         elif kind == "resume":

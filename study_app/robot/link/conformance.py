@@ -139,16 +139,20 @@ class _Wire:
         finally:
             self._waiters.pop(message_id, None)
 
-    async def reply_to_raw(self, text: str | bytes, message_id: Any) -> m.Ack:
-        """Send a deliberately bad message; the reply with ``message_id`` (None for unreadable)."""
-        self.replies.pop(message_id, None)
-        future: asyncio.Future[m.Ack] = asyncio.get_running_loop().create_future()
-        self._waiters[message_id] = future
+    async def reply_to_raw(self, text: str | bytes, *message_ids: Any) -> m.Ack:
+        """Send a deliberately bad message; the reply carrying one of ``message_ids`` (None
+        for a message whose id cannot be read)."""
+        loop = asyncio.get_running_loop()
+        future: asyncio.Future[m.Ack] = loop.create_future()
+        for message_id in message_ids:
+            self.replies.pop(message_id, None)
+            self._waiters[message_id] = future
         await self.ws.send(text)
         try:
             return await asyncio.wait_for(future, self.ack_timeout_s)
         finally:
-            self._waiters.pop(message_id, None)
+            for message_id in message_ids:
+                self._waiters.pop(message_id, None)
 
     async def wait_event(
         self, match: Callable[[_Received], bool], *, timeout_s: float, start: int = 0
@@ -614,20 +618,21 @@ async def _check_stop(s: _Session) -> str:
 async def _check_bad_messages(s: _Session) -> str:
     assert s.wire is not None
     wire = s.wire
-    cases: list[tuple[str, str | bytes, Any]] = [
-        ("not JSON", "not json", None),
-        ("NaN", '{"type": "go_to", "id": "c1", "place": NaN}', None),
-        ("unknown type", m.encode({"type": "fly", "id": "c2"}), "c2"),
-        ("missing field", m.encode({"type": "go_to", "id": "c3"}), "c3"),
-        ("unknown field", m.encode({"type": "heartbeat", "id": "c4", "bogus": 1}), "c4"),
-        ("unknown place", m.encode({"type": "go_to", "id": "c5", "place": "kitchen-xyz"}), "c5"),
+    # (what, text, the ids its refusal may carry: null when the id cannot be read)
+    cases: list[tuple[str, str | bytes, tuple[Any, ...]]] = [
+        ("not JSON", "not json", (None,)),
+        ("NaN", '{"type": "go_to", "id": "c1", "place": NaN}', (None, "c1")),
+        ("unknown type", m.encode({"type": "fly", "id": "c2"}), ("c2",)),
+        ("missing field", m.encode({"type": "go_to", "id": "c3"}), ("c3",)),
+        ("unknown field", m.encode({"type": "heartbeat", "id": "c4", "bogus": 1}), ("c4",)),
+        ("unknown place", m.encode({"type": "go_to", "id": "c5", "place": "kitchen-xyz"}), ("c5",)),
     ]
-    for name, text, message_id in cases:
+    for name, text, message_ids in cases:
         try:
-            reply = await wire.reply_to_raw(text, message_id)
+            reply = await wire.reply_to_raw(text, *message_ids)
         except TimeoutError:
             raise CheckFailedError(
-                f"{name}: no reply with id {message_id!r}",
+                f"{name}: no reply with id {' or '.join(repr(i) for i in message_ids)}",
                 "answer a bad message with ok false and an error (id null if unreadable)",
             ) from None
         if reply.ok or not reply.error:
@@ -643,7 +648,7 @@ async def _check_bad_messages(s: _Session) -> str:
 async def _expect_refused_hello(s: _Session, first: dict[str, Any], what: str) -> None:
     wire = await _open(s.options.url, s.options.ack_timeout_s)
     try:
-        reply = await wire.reply_to_raw(m.encode(first), first.get("id"))
+        reply = await wire.reply_to_raw(m.encode(first), first.get("id"), None)
         if reply.ok:
             raise CheckFailedError(f"{what}: accepted", f"refuse {what} with ok false ({DOC})")
         try:
