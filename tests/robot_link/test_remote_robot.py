@@ -361,3 +361,50 @@ def test_a_condition_the_controller_refuses_on_reconnect_is_reported_not_retried
             await proxy.close()
 
     run(body(), timeout_s=50)
+
+
+@pytest.mark.timeout(60)
+def test_a_refused_client_keeps_trying_and_connects_when_the_first_leaves(
+    fast_server: RobotServerProcess,
+) -> None:
+    from study_app.robot.link.client import RemoteTiming
+
+    async def body() -> None:
+        first = RemoteRobot(fast_server.url, client_name="first app")
+        await first.connect()
+        second = RemoteRobot(fast_server.url, timing=RemoteTiming(reconnect_max_delay_s=0.5))
+        events = second.events()
+        with pytest.raises(RobotError, match="one client at a time"):
+            await second.connect()
+        await asyncio.sleep(1.0)
+        assert not second.connected  # still refused while the first is there
+        await first.close()
+        restored = await next_event(events, "connection_restored", timeout_s=10)
+        assert restored.payload["first_contact"] is True
+        assert restored.payload["instance_id"] == second.instance_id
+        assert second.connected and (await second.heartbeat())["ok"]
+        await second.close()
+
+    run(body(), timeout_s=50)
+
+
+@pytest.mark.timeout(60)
+def test_a_robot_started_after_the_client_is_connected_with_back_off(
+    robot_server_factory: Callable[..., RobotServerProcess],
+) -> None:
+    from tests.robot_link._harness import free_port
+
+    port = free_port()
+
+    async def body() -> None:
+        robot = RemoteRobot(f"ws://127.0.0.1:{port}")
+        events = robot.events()
+        with pytest.raises(RobotError, match="cannot reach"):
+            await robot.connect()
+        await asyncio.to_thread(robot_server_factory, fast=True, port=port)
+        restored = await next_event(events, "connection_restored", timeout_s=15)
+        assert restored.payload["first_contact"] is True
+        await robot.configure(R_ON_S_OFF)  # and it works
+        await robot.close()
+
+    run(body(), timeout_s=50)
