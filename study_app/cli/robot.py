@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 
 from study_app.cli._common import fail
+from study_app.cli._ros_args import PARAM_HELP, PARAMS_FILE_HELP, REMAP_HELP, ros_arguments
 
 
 def robot(
@@ -28,6 +30,13 @@ def robot(
         "as possible (rehearsals, tests).",
     ),
     seed: int = typer.Option(0, min=0, help="Seed of the simulation (sensor noise, people)."),
+    perception: str | None = typer.Option(
+        None,
+        "--perception",
+        help="Sensing of the simulated robot: 'lidar' (simulated LiDAR and odometry through "
+        "the particle filter and the scan tracker), 'model' (truth plus noise, fast) or "
+        "'ground_truth'. Default: the protocol's perception.level (lidar).",
+    ),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="Log every command on stderr."),
     token: str | None = typer.Option(
         None,
@@ -36,6 +45,34 @@ def robot(
         help="Shared secret a client must send in hello (the app's STUDY_APP_ROBOT_TOKEN). "
         "Without one only clients on this machine are served.",
         show_default=False,
+    ),
+    ros2: bool = typer.Option(
+        False,
+        "--ros2",
+        help="Run the controller as the ROS 2 node study_app_controller on a real or simulated "
+        "base (/scan, /odom in; /cmd_vel out) instead of the built-in simulator; arguments "
+        "after --ros-args go to ROS (e.g. --ros-args -p rotation:=false). docs/ros2.md.",
+    ),
+    start_place: str | None = typer.Option(
+        None,
+        "--start-place",
+        help="With --ros2: the named place of the map where the robot stands at start-up "
+        "(default: the map's first robot place; /initialpose re-localises).",
+    ),
+    ground_truth_topic: str = typer.Option(
+        "",
+        "--ground-truth-topic",
+        help="With --ros2 on the simulated base: record its truth (e.g. /study_app/sim/people) "
+        "in the telemetry, as the in-process simulator does. Leave empty on a real robot.",
+    ),
+    ros_param: list[str] | None = typer.Option(
+        None, "--param", help=PARAM_HELP + " With --ros2.", metavar="NAME:=VALUE"
+    ),
+    ros_remap: list[str] | None = typer.Option(
+        None, "--remap", help=REMAP_HELP + " With --ros2.", metavar="FROM:=TO"
+    ),
+    ros_params_file: str | None = typer.Option(
+        None, "--params-file", help=PARAMS_FILE_HELP + " With --ros2.", metavar="FILE"
     ),
 ) -> None:
     """Run the robot controller with its store simulator, speaking the robot protocol.
@@ -82,6 +119,35 @@ def robot(
             f"(listening on {host} anyway)",
             err=True,
         )
+    if perception is not None:
+        if perception not in ("lidar", "model", "ground_truth"):
+            fail(f"--perception must be lidar, model or ground_truth, got {perception!r}")
+        level = params.perception.model_validate(
+            {**params.perception.model_dump(), "level": perception}
+        )
+        params = params.model_copy(update={"perception": level})
+
+    if ros2:
+        if not realtime:
+            fail("--fast is for the built-in simulator; a ROS 2 robot runs in real time")
+        _run_ros2(
+            world=world,
+            params=params,
+            host=host,
+            port=port,
+            start_place=start_place,
+            ground_truth_topic=ground_truth_topic,
+            token=token or None,
+            ros_args=ros_arguments(
+                params=ros_param,
+                remaps=ros_remap,
+                params_file=ros_params_file,
+                extra=list(ctx.args),
+            ),
+        )
+        return
+    if ctx.args:
+        fail(f"unexpected arguments {' '.join(ctx.args)!r} (ROS arguments need --ros2)")
 
     async def main() -> None:
         controller = SimulatedController(
@@ -98,11 +164,81 @@ def robot(
             loop.add_signal_handler(signum, stop.set)
         mode = "real time" if realtime else "fast"
         auth = "token" if token else "loopback only"
-        typer.echo(f"listening on ws://{host}:{bound} (store {world.name!r}, {mode}, {auth})")
+        typer.echo(
+            f"listening on ws://{host}:{bound} (store {world.name!r}, {mode}, {auth}, "
+            f"perception {params.perception.level})"
+        )
         try:
             await stop.wait()
         finally:
             await server.close()
+
+    asyncio.run(main())
+
+
+def _run_ros2(
+    *,
+    world: Any,
+    params: Any,
+    host: str,
+    port: int,
+    start_place: str | None,
+    ground_truth_topic: str,
+    token: str | None,
+    ros_args: list[str],
+) -> None:
+    """``--ros2``: the node study_app_controller plus the WebSocket link on ``port``."""
+    import asyncio
+    import signal
+
+    from study_app.robot.ros2 import Ros2UnavailableError, require_ros2
+
+    try:
+        require_ros2()
+    except Ros2UnavailableError as exc:
+        fail(str(exc), code=1)
+    from study_app.robot.ros2.node import NodeSettings, run_controller_node
+
+    if start_place is None:
+        robots = [n for n in world.place_names if world.place(n).kind == "robot"]
+        start_place = robots[0] if robots else world.place_names[0]
+    if start_place not in world.place_names:
+        fail(
+            f"--start-place: unknown place {start_place!r}; the map has "
+            f"{', '.join(world.place_names)}"
+        )
+    start_pose = world.place(start_place).pose
+    settings = NodeSettings(ground_truth_topic=ground_truth_topic)
+
+    async def main() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(signum, stop.set)
+
+        def ready(bound: int) -> None:
+            typer.echo(
+                f"listening on ws://{host}:{bound} (ROS 2 node study_app_controller, store "
+                f"{world.name!r}, start {start_place})"
+            )
+
+        try:
+            await run_controller_node(
+                world=world,
+                params=params,
+                start_pose=start_pose,
+                settings=settings,
+                host=host,
+                port=port,
+                ros_args=ros_args,
+                token=token,
+                ready=ready,
+                stop=stop,
+            )
+        except OSError as exc:
+            fail(f"cannot listen on {host}:{port}: {exc}", code=1)
+        except ValueError as exc:  # a ROS parameter the node cannot use
+            fail(str(exc))
 
     asyncio.run(main())
 
@@ -141,6 +277,8 @@ def schema(
 
 def register(app: typer.Typer) -> None:
     group = typer.Typer(invoke_without_command=True, no_args_is_help=False)
-    group.callback()(robot)
+    group.callback(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})(
+        robot
+    )
     group.command("schema")(schema)
     app.add_typer(group, name="robot")
