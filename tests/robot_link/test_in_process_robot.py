@@ -49,6 +49,8 @@ def test_a_whole_session_of_three_tasks_as_fast_as_possible() -> None:
                 await robot.start_task(task)
                 seen: list[RobotEvent] = []
                 done = await next_event(events, "task_done", timeout_s=10, keep=seen)
+                # heartbeats (once a second of wall time) may come in between on a busy machine
+                seen = [e for e in seen if e.kind != "heartbeat"]
                 kinds = [e.kind for e in seen]
                 assert kinds[0] == "task_started" and set(kinds[1:]) == {"telemetry"}
                 samples = [TelemetrySample.from_dict(e.payload["sample"]) for e in seen[1:]]
