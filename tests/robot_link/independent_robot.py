@@ -53,6 +53,7 @@ class Misbehaviour:
     skip_seq_once: int = 0  # leave a gap of this many seq numbers once (replayable)
     lose_events_once: int = 0  # ... and cannot replay them (missed in the resume ack)
     partial_metrics: bool = False  # send three metrics instead of null
+    realtime: bool = False  # not a rule broken: ticks 0.1 s apart, as a real robot drives
     token: str | None = None  # the shared secret hello must carry
 
 
@@ -472,7 +473,9 @@ class IndependentRobot:
             yaw += omega * TICK_S
             person["y"] += person["vy"] * TICK_S
             phase_t += TICK_S
-            if samples % 20 == 0:
+            if self.bad.realtime:
+                await asyncio.sleep(TICK_S)
+            elif samples % 20 == 0:
                 await asyncio.sleep(0)
         # At the end of the aisle: stopped, facing along it (the app's "reached the goal").
         self.pose[2] = travel

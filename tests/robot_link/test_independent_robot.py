@@ -298,3 +298,23 @@ def test_a_token_is_required_when_the_robot_has_one(
         login(client, "alice")
         status = lambda: client.get("/api/live/status").json()  # noqa: E731
         _until(lambda: status()["state"] == "connected", timeout_s=5, what="connecting")
+
+
+@pytest.mark.parametrize("step", ["stop", "abort"])
+def test_stop_and_abort_stop_the_robot_mid_task(
+    app_settings: Settings, users: None, robots: Callable[..., IndependentRobot], step: str
+) -> None:
+    robot = robots(Misbehaviour(realtime=True))
+    with _app(app_settings, robot.url) as client:
+        headers = login(client, "alice")
+        session_id = _start_first_task(client, headers)
+        _until(lambda: robot.activity == "task", timeout_s=5, what="the task starting")
+        time.sleep(0.5)
+        response = client.post(
+            f"/api/sessions/{session_id}/{step}", json={"reason": "test"}, headers=headers
+        )
+        assert response.status_code == 200, response.text
+        _until(lambda: robot.activity == "idle", timeout_s=5, what="the robot stopping")
+        assert "stop" in robot.commands
+        task = client.get(f"/api/sessions/{session_id}").json()["tasks"][0]
+        assert task["status"] == "failed"
