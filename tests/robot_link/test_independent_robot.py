@@ -281,6 +281,8 @@ def test_a_swapped_robot_is_noticed_and_shown(
         _until(lambda: status()["instance_id"] == second.instance_id, timeout_s=10, what="the swap")
         changed = status()["instance_changed"]
         assert changed["from"] == first.instance_id and changed["to"] == second.instance_id
+        # the live view has the place the dashboard's script writes it into
+        assert 'id="robot-instance"' in client.get("/live").text
     assert _audit(app_db, "robot.instance_changed")
 
 

@@ -30,6 +30,13 @@
     set("robot-controller", message.controller || "-");
     set("robot-activity", message.activity || "-");
     set("robot-place", message.place || "-");
+    // The robot's identity (a restart or a swapped robot changes it) and its last protocol
+    // problem (a refused message, lost events): docs/robot-protocol.md, "What the app checks".
+    var changed = message.instance_changed;
+    set("robot-instance", (message.instance_id || "-") +
+      (changed ? " (changed from " + changed.from + " at " + changed.at + ")" : ""));
+    var problems = message.problems || [];
+    set("robot-problem", problems.length ? problems[problems.length - 1].reason : "no problem");
   }
 
   function onStatus(message) {
