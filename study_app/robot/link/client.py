@@ -322,7 +322,8 @@ class RemoteRobot(RobotClient):
 
         If the controller cannot be reached, `RobotError` is raised *and* the client keeps
         trying with back-off, so a robot switched on after the app is connected when it comes
-        up (a `ConnectionRestored` with ``first_contact`` says so)."""
+        up (a `ConnectionRestored` with ``first_contact`` says so). Called again while it
+        keeps trying, it returns at once: watch ``connected`` or the events."""
         if self._closed:
             raise RobotError("the robot client is closed")
         if self._supervisor is not None:
