@@ -120,7 +120,9 @@ def main() -> None:
             kept = [
                 t
                 for t, s in zip(
-                    all_ticks, [s for s in result.samples if s.localisation is not None], strict=False
+                    all_ticks,
+                    [s for s in result.samples if s.localisation is not None],
+                    strict=False,
                 )
                 if len(s.people) >= 3
             ]

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
 from study_app.robot.types import (
@@ -238,7 +239,10 @@ def _first_met(views: list[list[TelemetrySample]], lane) -> int:
             if p is None:
                 previous = None
                 continue
-            gap = lane.to_frame(p.x_m, p.y_m)[0] - lane.to_frame(s.robot_pose.x_m, s.robot_pose.y_m)[0]
+            gap = (
+                lane.to_frame(p.x_m, p.y_m)[0]
+                - lane.to_frame(s.robot_pose.x_m, s.robot_pose.y_m)[0]
+            )
             if previous is not None and (previous > 0) != (gap > 0):
                 if s.t_s < best_t:
                     best_t, best = s.t_s, k
@@ -298,7 +302,7 @@ def _person_metrics(
 
 def _social_metrics(
     samples: Sequence[TelemetrySample], radius_m: float, dt: float
-) -> dict[str, float | None]:
+) -> dict[str, Any]:  # keyword arguments of CrossingMetrics (floats or None)
     """Path, smoothness, time to collision and proxemics of the robot over the task."""
     end = next((i for i, s in enumerate(samples) if i > 0 and s.phase == "idle"), len(samples))
     part = samples[: max(2, end)]
@@ -543,8 +547,7 @@ def _crossing_metrics_one(
             window_speeds = [
                 v
                 for i, v in person_speeds[started:]
-                if times[i] <= end_t
-                and getattr(samples[i].person_truth, "behaviour", "") != "done"
+                if times[i] <= end_t and getattr(samples[i].person_truth, "behaviour", "") != "done"
             ]
             person_min_speed = min(window_speeds) if window_speeds else None
             person_waited = dt * sum(

@@ -235,8 +235,7 @@ class StepSlideRotatePlanner:
         self.turn_time_s = turn_duration_s(
             math.radians(params.planner.rotation_angle_deg),
             max_speed_radps=body.max_angular_speed_radps,
-            accel_radps2=body.max_angular_accel_radps2
-            * params.navigator.angular_decel_fraction,
+            accel_radps2=body.max_angular_accel_radps2 * params.navigator.angular_decel_fraction,
         )
         self.note: str | None = None
         self.blocked_reason: str | None = None
@@ -770,9 +769,7 @@ class StepSlideRotatePlanner:
             and t_cross is not None
             and (
                 t_cross < planner.t_cross_threshold_s
-                or self._paper_rule_too_late(
-                    s_p - s_r, abs(l_p - l_r), t_cross, person, lane, t_s
-                )
+                or self._paper_rule_too_late(s_p - s_r, abs(l_p - l_r), t_cross, person, lane, t_s)
             )
         ):
             self.rotation_state = RotationState.ROTATING
@@ -826,11 +823,7 @@ class StepSlideRotatePlanner:
             if behind or gone:
                 if not self._next_person(lane, s_r, t_s):
                     self._end_crossing(t_s)
-            elif (
-                phase == Phase.WAIT
-                and standing
-                and self._waited_s(t_s) > planner.patience_s
-            ):
+            elif phase == Phase.WAIT and standing and self._waited_s(t_s) > planner.patience_s:
                 # no slide: wait for a walker; someone standing never gets behind the robot
                 self._set_phase(Phase.SLIDE, t_s)
         elif phase == Phase.RETURN:
@@ -900,9 +893,9 @@ class StepSlideRotatePlanner:
     ) -> float:
         """Time to the crossing along the aisle (centres level), for the turn's timing.
 
-        The person's approach speed (low-passed) is the fastest of the last 2 s: someone who slows down
-        to squeeze past speeds up again at the gap, and a late turn is worse than an early
-        one.
+        The person's approach speed (low-passed) is the fastest of the last 2 s: someone who
+        slows down to squeeze past speeds up again at the gap, and a late turn is worse than
+        an early one.
         """
         tx, ty = math.cos(lane.heading_rad), math.sin(lane.heading_rad)
         approach = -(person.vx_mps * tx + person.vy_mps * ty)
@@ -1046,12 +1039,15 @@ class StepSlideRotatePlanner:
                     self._set_phase(Phase.YIELD_OUTSIDE, t_s)
                 else:
                     self._reroute(lane, t_s)
-        elif phase == Phase.BLOCKED:
-            if not self._aisle_busy(lane, s_r) and t_s - self._phase_since_s >= 2.0:
-                # the way cleared after all: carry on (the metrics keep the report)
-                self._lane = None
-                self._resume_route(pose)
-                self._set_phase(Phase.FREE, t_s)
+        elif (
+            phase == Phase.BLOCKED
+            and not self._aisle_busy(lane, s_r)
+            and t_s - self._phase_since_s >= 2.0
+        ):
+            # the way cleared after all: carry on (the metrics keep the report)
+            self._lane = None
+            self._resume_route(pose)
+            self._set_phase(Phase.FREE, t_s)
 
     def _resume_route(self, pose: Pose) -> None:
         """A fresh route from where the robot waited (off its old route, beside a corner)."""

@@ -108,8 +108,11 @@ def test_scenario_grid(situation: str, rotation: str, slide: str, seed: int) -> 
     if situation == "turning_back":
         # the avoidance ends at once: no slide or rotation at the back of someone leaving
         turned = next(
-            i for i, s in enumerate(result.samples) if s.person_truth and s.person_truth.vx_mps**2
-            + s.person_truth.vy_mps**2 > 0.04 and _walks_away(s)
+            i
+            for i, s in enumerate(result.samples)
+            if s.person_truth
+            and s.person_truth.vx_mps**2 + s.person_truth.vy_mps**2 > 0.04
+            and _walks_away(s)
         )
         late = [s.rotation_state for s in result.samples[turned + 15 :]]
         assert "rotated" not in late and "rotating" not in late
@@ -155,9 +158,16 @@ def test_blocked_with_a_reason_when_there_is_no_other_way(store) -> None:
         {
             "name": "one_corridor",
             "boundary": {"points": [[0, 0], [0.95, 0], [0.95, 8], [0, 8]]},
-            "aisles": [{"name": "left", "top": [0.475, 7.0], "bottom": [0.475, 1.0], "width_m": 0.95}],
+            "aisles": [
+                {"name": "left", "top": [0.475, 7.0], "bottom": [0.475, 1.0], "width_m": 0.95}
+            ],
             "places": {
-                "top_of_left_aisle": {"x_m": 0.475, "y_m": 7.4, "heading_deg": -90, "kind": "robot"},
+                "top_of_left_aisle": {
+                    "x_m": 0.475,
+                    "y_m": 7.4,
+                    "heading_deg": -90,
+                    "kind": "robot",
+                },
                 "bottom_of_left_aisle": {"x_m": 0.475, "y_m": 0.6, "heading_deg": -90},
             },
         }
@@ -226,5 +236,6 @@ def test_more_people_than_listed_random_scenarios() -> None:
             assert_safe_and_sensible(result)
         except AssertionError as exc:
             raise AssertionError(
-                f"random scenario {k}: {rotation=} {slide=} people={[p.model_dump() for p in people]}"
+                f"random scenario {k}: {rotation=} {slide=} "
+                f"people={[p.model_dump() for p in people]}"
             ) from exc

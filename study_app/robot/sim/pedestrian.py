@@ -125,9 +125,7 @@ class PedestrianSpec(BaseModel):
     stop_after_m: float | None = Field(
         None, gt=0, description="stop after walking this far (a shopper looking at a shelf)"
     )
-    stop_for_s: float | None = Field(
-        None, gt=0, description="... for this long (None: for good)"
-    )
+    stop_for_s: float | None = Field(None, gt=0, description="... for this long (None: for good)")
     turn_back_after_m: float | None = Field(
         None, gt=0, description="turn round after walking this far and leave the way they came"
     )
@@ -416,11 +414,7 @@ class Pedestrian:
         if s_p <= self._end_s:
             self.behaviour = "done"
             return l_p, 0.0, 0.0
-        if (
-            spec.stop_after_m is not None
-            and not self._stood
-            and self.walked_m >= spec.stop_after_m
-        ):
+        if spec.stop_after_m is not None and not self._stood and self.walked_m >= spec.stop_after_m:
             if self._stand_since_s is None:
                 self._stand_since_s = self._elapsed_s
             if spec.stop_for_s is None or self._elapsed_s - self._stand_since_s < spec.stop_for_s:
@@ -539,9 +533,7 @@ class Pedestrian:
                 self.done_at_s = self._elapsed_s
                 break
             if others:
-                target_l, speed, meet_turn = self._mind_others(
-                    s_p, l_p, target_l, speed, others
-                )
+                target_l, speed, meet_turn = self._mind_others(s_p, l_p, target_l, speed, others)
                 turn_target = max(turn_target, meet_turn)
             if self.shoulder_turn_rad > math.radians(60.0):
                 speed = min(speed, params.sideways_speed_mps)
@@ -684,7 +676,6 @@ class Pedestrian:
         params = self.params
         aisle = self.aisle
         ux, uy = aisle.direction
-        half_room = aisle.width_m / 2 - self._a - 0.03
         my_half = ellipse_half_width(self.shoulder_turn_rad, self._a, self._b)
         turn = 0.0
         for other in others:

@@ -20,6 +20,8 @@ A scenario is a small TOML file (format in ``docs/robot-controller.md``; example
     turn_back_after_m = 2.0     # optional: turn round after walking this far
     [robot.planner]             # optional: any robot parameter, as in a protocol file
     patience_s = 10.0
+    [base]                      # optional: the simulated base (sim/base.py)
+    latency_s = 0.02
 
 :func:`load_scenario` validates it (every bad key named, like protocol files);
 :func:`run_scenario` simulates it and returns the telemetry and the metrics, whose
@@ -39,6 +41,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from study_app.robot.metrics import PersonExpectation, crossing_metrics
 from study_app.robot.params import RobotParams
 from study_app.robot.robot_model import RobotState
+from study_app.robot.sim.base import BaseParams
 from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.sim.simulator import StoreSimulation
 from study_app.robot.types import Condition, CrossingMetrics, Pose, TelemetrySample, Twist
@@ -113,6 +116,9 @@ class Scenario(_Model):
         None, ge=0.6, le=3.0, description="the paper's store with aisles this wide (no map)"
     )
     perception: Literal["model", "ground_truth"] = "model"
+    base: BaseParams = Field(
+        BaseParams(), description="the simulated base: latency, jerk, odometry noise"
+    )
     description: str = ""
     people: tuple[ScenarioPerson, ...] = Field(min_length=1)
     robot: RobotParams = RobotParams()
@@ -221,17 +227,40 @@ def store_with_aisle_width(aisle_width_m: float) -> World:
                 "points": [[0.0, 0.0], [2 * w + block, 0.0], [2 * w + block, 9.0], [0.0, 9.0]],
             },
             "shelves": [
-                {"name": "central shelves", "points": [[w, 1.5], [w + block, 1.5], [w + block, 7.5], [w, 7.5]]}
+                {
+                    "name": "central shelves",
+                    "points": [[w, 1.5], [w + block, 1.5], [w + block, 7.5], [w, 7.5]],
+                }
             ],
             "aisles": [
                 {"name": "left", "top": [w / 2, 7.5], "bottom": [w / 2, 1.5], "width_m": w},
                 {"name": "right", "top": [right_x, 7.5], "bottom": [right_x, 1.5], "width_m": w},
             ],
             "places": {
-                "top_of_left_aisle": {"x_m": w / 2, "y_m": 7.9, "heading_deg": -90.0, "kind": "robot"},
-                "bottom_of_left_aisle": {"x_m": w / 2, "y_m": 1.1, "heading_deg": -90.0, "kind": "aisle_end"},
-                "top_of_right_aisle": {"x_m": right_x, "y_m": 7.9, "heading_deg": -90.0, "kind": "robot"},
-                "bottom_of_right_aisle": {"x_m": right_x, "y_m": 1.1, "heading_deg": -90.0, "kind": "aisle_end"},
+                "top_of_left_aisle": {
+                    "x_m": w / 2,
+                    "y_m": 7.9,
+                    "heading_deg": -90.0,
+                    "kind": "robot",
+                },
+                "bottom_of_left_aisle": {
+                    "x_m": w / 2,
+                    "y_m": 1.1,
+                    "heading_deg": -90.0,
+                    "kind": "aisle_end",
+                },
+                "top_of_right_aisle": {
+                    "x_m": right_x,
+                    "y_m": 7.9,
+                    "heading_deg": -90.0,
+                    "kind": "robot",
+                },
+                "bottom_of_right_aisle": {
+                    "x_m": right_x,
+                    "y_m": 1.1,
+                    "heading_deg": -90.0,
+                    "kind": "aisle_end",
+                },
             },
         }
     )
@@ -281,7 +310,11 @@ def run_scenario(
     params = params or scenario.robot
     aisle = world.aisle(scenario.aisle)
     sim = StoreSimulation(
-        world=world, params=params, seed=scenario.seed, perception=scenario.perception
+        world=world,
+        params=params,
+        seed=scenario.seed,
+        perception=scenario.perception,
+        base=scenario.base,
     )
     top = f"top_of_{aisle.name}_aisle"
     if top in world.place_names:

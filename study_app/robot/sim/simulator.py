@@ -172,12 +172,14 @@ class StoreSimulation:
                 raise ValueError(f"map {self.world.name!r} has no place of kind 'robot'")
             start_place = robots[0]
         start = self.world.place(start_place).pose
+        # the study's simulation keeps the exact base its crossing properties were tuned on;
+        # scenarios (sim/scenario.py) run the honest one by default
         self._base = SimulatedBase(
             state=RobotState(start, Twist()),
             body=self.params.body,
             dt_s=self.dt_s,
             rng=np.random.default_rng(root.spawn(1)[0]),
-            params=base,
+            params=base if base is not None else BaseParams(ideal=True),
         )
         self.controller = Controller(world=self.world, params=self.params, condition=Condition())
         perception_params = self.params.perception
@@ -396,11 +398,7 @@ class StoreSimulation:
             return
         f = task.faults
         pose = self._robot.pose
-        d = (
-            math.inf
-            if person is None
-            else math.hypot(person.x_m - pose.x_m, person.y_m - pose.y_m)
-        )
+        d = math.inf if person is None else math.hypot(person.x_m - pose.x_m, person.y_m - pose.y_m)
         if (
             f.tracking_dropout_s > 0
             and task.dropout_window is None
