@@ -449,6 +449,13 @@ class Pedestrian:
                     self._pass_side = 1 if left_w >= right_w else -1
             return target, speed, 0.0
 
+        beside_the_way = not (0.0 <= s_r <= self.aisle.length_m) and (
+            abs(l_r - self._preferred_lateral) > radius + self._a + 0.1
+        )
+        if beside_the_way:
+            # a robot waiting beside the aisle's mouth is not in the way: walk on
+            self.behaviour = "walk"
+            return target, speed, 0.0
         if -(radius + self._b + 0.05) < ahead < 8.0:
             if self._pass_side == 0 or not robot_stepped:
                 if abs(l_r) < 0.02:
