@@ -591,6 +591,7 @@ class Pedestrian:
             cdx = self.x_m - robot.x_m
             cdy = self.y_m - robot.y_m
             cd = math.hypot(cdx, cdy)
+            body_gap: float | None = None  # this sub-step's gap to the robot, computed once
             if cd < robot.radius_m + self._a + 0.3 and cd > 0:
                 body_gap = self.clearance_to(robot)
                 mag = params.wall_force_mps2 * math.exp(-max(body_gap, 0.0) / params.wall_range_m)
@@ -637,7 +638,7 @@ class Pedestrian:
             # never step into the robot
             near = math.hypot(new_x - robot.x_m, new_y - robot.y_m) < robot.radius_m + self._a + 0.1
             if near:
-                old_gap = self.clearance_to(robot)
+                old_gap = body_gap if body_gap is not None else self.clearance_to(robot)
                 new_gap = ellipse_circle_clearance(
                     new_x, new_y, angle, self._a, self._b, robot.x_m, robot.y_m, robot.radius_m
                 )
