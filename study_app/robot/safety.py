@@ -5,8 +5,9 @@ played forward for ``horizon_s`` (1 s) against every obstacle at once - the trac
 the map's walls and shelves seen from the estimated pose, and the bottom range finders'
 nearest points (which do not depend on localisation) - and the time to the first contact
 ``t_c`` is found. If there is one, the command is *scaled* so that the base could still stop
-before it: ``v <= safety_decel * t_c`` (half of what ``sqrt(2 a d)`` allows at the contact
-distance, for the latency of one tick and the estimate's noise).
+before it: towards a wall or range-finder point ``v <= sqrt(2 a v t_c)`` (the braking
+distance fits the distance left), towards a person, who may keep coming, ``v <= a t_c``
+(half that), with ``a = decel_mps2 = 0.8``.
 
 Scaling keeps the commanded direction: the layer only ever slows or stops the robot along
 the motion the navigator chose. It never adds a sideways component, so it cannot push the
@@ -17,9 +18,10 @@ no command change (there is nothing safe to do but stand), and a contact that wo
 no closer than it is now (moving away, or sliding along a wall) does not count.
 
 Body models (discs, because the tracker gives no orientation): a walking person
-``walking_person_radius_m`` (0.125 m, half the chest depth: someone passing in a 95 cm aisle
-turns their shoulders), a standing one ``standing_person_radius_m`` (0.225 m, half the
-shoulder breadth: they may face any way).
+``walking_person_radius_m`` (0.12 m, about half the chest depth: someone passing in a 95 cm
+aisle turns their shoulders; contact = overlap), a standing one ``standing_person_radius_m``
+(0.225 m, half the shoulder breadth: they may face any way; contact = closer than 0.08 m).
+Walls and range-finder points: contact = closer than 0.012 m. All in ``SafetyParams``.
 
 Every change is reported with its reason, e.g. ``"stop: person 3 in 0.2 s"`` or
 ``"slow: wall in 0.6 s"``; the simulator stores it in ``TelemetrySample.safety_reason``.

@@ -95,3 +95,19 @@ def test_spec_validates_speed_and_side() -> None:
         PedestrianSpec(speed_mps=5.0)
     with pytest.raises(ValidationError):
         PedestrianSpec(side="middle")
+
+
+def test_docstring_values_are_the_code_values() -> None:
+    """Every ``name = value`` the module docstring gives for a parameter is its default."""
+    import re
+
+    from study_app.robot.sim import pedestrian
+    from study_app.robot.sim.pedestrian import PedestrianParams
+
+    doc = pedestrian.__doc__ or ""
+    fields = PedestrianParams.model_fields
+    found = re.findall(r"``(\w+) = ([0-9.]+)``", doc)
+    named = [(name, value) for name, value in found if name in fields]
+    assert len(named) >= 20
+    for name, value in named:
+        assert fields[name].default == pytest.approx(float(value)), name

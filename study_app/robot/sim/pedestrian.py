@@ -2,31 +2,39 @@
 
 Our own implementation, after these models (parameters and where they come from):
 
-- **Driving force** towards a desired velocity, ``(v0 e - v) / tau`` with the relaxation time
-  ``tau = 0.5 s`` and a speed cap of ``1.3 v0`` (Helbing & Molnar 1995). ``e`` points at a
-  steering point ``steering_lookahead_m`` ahead on the lateral line the person wants
-  (ours: that is how people line up with a gap in a narrow aisle).
+- **Driving force** towards a desired velocity, ``(v0 - v) / tau`` along the walk with the
+  relaxation time ``relaxation_time_s = 0.5`` and a speed cap ``max_speed_factor = 1.3``
+  times ``v0`` (Helbing & Molnar 1995); across it towards the lateral line the person wants,
+  ``lateral_gain_per_s = 2.0`` per metre off it, relaxed in
+  ``lateral_relaxation_time_s = 0.25`` and capped at ``max_lateral_speed_mps = 0.6`` (ours:
+  that is how people line up with a gap in a narrow aisle).
 - **Robot interaction**: the Moussaid et al. 2009 form used by lightsfm / HuNavSim,
   ``f = -A exp(-d/B) [exp(-(n' B theta)^2) t + exp(-(n B theta)^2) n]`` with the interaction
-  vector ``D = lambda (v_i - v_j) + e_ij``, ``t = D/|D|``, ``B = gamma |D|``, ``A = 4.5 m/s^2``,
-  ``lambda = 2.0``, ``gamma = 0.35``, ``n = 2``, ``n' = 3``; ``d`` is the centre distance, as
-  in the original (contact is handled by the rules below, not by this force).
+  vector ``D = lambda (v_i - v_j) + e_ij``, ``t = D/|D|``, ``B = gamma |D|``,
+  ``interaction_lambda = 2.0``, ``interaction_gamma = 0.35``, ``interaction_n = 2.0``,
+  ``interaction_n_prime = 3.0`` (Moussaid et al. 2009) and ``robot_force_mps2 = 2.0`` (ours:
+  Moussaid's ``A = 4.5 m/s^2`` between pedestrians pushes people off a robot they have to
+  squeeze past); ``d`` is the centre distance, as in the original (contact is handled by the
+  rules below, not by this force).
 - **Walls** (and the robot's footprint at contact range): an exponential repulsion of the
   body gap ``A_w exp(-d / B_w)``; Helbing & Molnar's ``U0 = 10 m^2/s^2, R = 0.2 m`` would push
   a shopper off shelves they walk 10 cm from in a 95 cm aisle, so ours is short-ranged
-  (``A_w = 2 m/s^2``, ``B_w = 0.05 m``).
+  (``wall_force_mps2 = 2.0``, ``wall_range_m = 0.05``).
 - **Elliptical body that turns its shoulders** (Yamamoto et al. 2019): shoulder breadth
   ``breadth_m`` (0.45 m), chest depth ``depth_m`` (0.25 m). When the gap beside the robot is
-  narrower than the body plus a margin on each side, the person turns their shoulders by the
-  smallest angle that fits (up to 90 degrees), starting about 1.4 s before reaching the
-  robot and turning back once past it.
+  narrower than the body plus ``pass_margin_m = 0.06`` on each side, the person turns their
+  shoulders by the smallest angle that fits (up to ``max_shoulder_turn_deg``, 90 degrees, at
+  ``shoulder_turn_rate_degps``, 150 degrees/s), starting ``turn_lead_time_s = 1.4`` before
+  reaching the robot and turning back once past it.
 - **Cannot walk through the robot**: the speed along the walking direction is limited by the
-  free distance ahead, ``(free - stop_margin) / headway`` (a time-headway rule in the spirit of
-  Moussaid et al. 2011); a move that would make the bodies touch is not taken. A person who
-  cannot pass therefore slows down and waits.
+  free distance ahead, ``(free - stop_margin) / headway`` with ``stop_margin_m = 0.12`` and
+  ``headway_s = 0.5`` (a time-headway rule in the spirit of Moussaid et al. 2011); a move
+  that would make the bodies touch is not taken. A person who cannot pass therefore slows
+  down and waits (standing still: no creeping in the pushes of a robot that stands).
 - **Side preference and the "same side" behaviour** the paper saw (Sec. 6.1): the person walks
   on their side; with ``side="same"`` they move over to the side the robot stepped to, stop
-  in front of it, wait ``same_side_wait_s`` and then pass on the other side.
+  ``block_stop_gap_m = 0.45`` in front of it, wait ``same_side_wait_s`` and then pass on the
+  other side.
 - **Narrow gaps** (Warren & Whang 1987, "Visual guidance of walking through apertures":
   walkers turn their shoulders when an aperture is narrower than about 1.3 times their
   shoulder width, the critical ratio ``critical_aperture_ratio = 1.3``, and slow down in
@@ -36,8 +44,8 @@ Our own implementation, after these models (parameters and where they come from)
   bodies at most ``sideways_speed_mps = 0.7`` m/s (ours: a crab-walk is slow; the old
   model kept 81-87 % of its speed fully sideways).
 - **Other people**: Helbing & Molnar 1995 repulsion ``(V0 / sigma) exp(-d / sigma)`` on the
-  centre distance with ``V0 = 2.1 m^2/s^2``, ``sigma = 0.3 m``, weighted ``c = 0.5`` outside
-  a 200 degree field of view; a person ahead in the same lane is followed with the same
+  centre distance with ``person_force_v0_m2ps2 = 2.1``, ``person_force_sigma_m = 0.3``,
+  weighted ``outside_view_weight = 0.5`` outside a ``field_of_view_deg = 200.0`` view; a person ahead in the same lane is followed with the same
   time-headway rule as the robot; bodies never overlap (a move that would is not taken); two
   people meeting head-on both keep to their right (``keep_side_distance_m = 3.0``, ours)
   and, where the aisle is narrower than their two bodies, turn their shoulders to fit.
@@ -48,7 +56,7 @@ Our own implementation, after these models (parameters and where they come from)
   behind the robot (``origin="top"``, walking in its direction), walk on a given
   ``lateral_m``, stop after ``stop_after_m`` for ``stop_for_s`` (half-turned to the shelf by
   ``standing_turn_deg = 45``), or turn round after ``turn_back_after_m`` and leave the way
-  they came.
+  they came (a person from the top starts ``top_start_beyond_m = 1.2`` beyond the aisle).
 
 Deterministic for a seed: the generator draws the person's exact lateral offset, speed and
 reaction distance once.
