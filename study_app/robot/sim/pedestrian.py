@@ -45,7 +45,8 @@ Our own implementation, after these models (parameters and where they come from)
   model kept 81-87 % of its speed fully sideways).
 - **Other people**: Helbing & Molnar 1995 repulsion ``(V0 / sigma) exp(-d / sigma)`` on the
   centre distance with ``person_force_v0_m2ps2 = 2.1``, ``person_force_sigma_m = 0.3``,
-  weighted ``outside_view_weight = 0.5`` outside a ``field_of_view_deg = 200.0`` view; a person ahead in the same lane is followed with the same
+  weighted ``outside_view_weight = 0.5`` outside a ``field_of_view_deg = 200.0`` view; a
+  person ahead in the same lane is followed with the same
   time-headway rule as the robot; bodies never overlap (a move that would is not taken); two
   people meeting head-on both keep to their right (``keep_side_distance_m = 3.0``, ours)
   and, where the aisle is narrower than their two bodies, turn their shoulders to fit.
