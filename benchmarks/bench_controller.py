@@ -68,11 +68,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="seeds per condition")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--perception",
+        choices=("model", "lidar", "ground_truth"),
+        default="model",
+        help="the simulated sensing (default model, as the issue-3 figures; lidar runs the "
+        "scan pipeline)",
+    )
     args = parser.parse_args()
     world = load_world("senft2020_store")
     params = RobotParams()
     simulate_crossing(  # warm up imports and caches
-        world=world, params=params, condition=CONDITIONS[0], pedestrian=PedestrianSpec(), seed=0
+        world=world,
+        params=params,
+        condition=CONDITIONS[0],
+        pedestrian=PedestrianSpec(),
+        seed=0,
+        perception=args.perception,
     )
     cpu0 = time.process_time()
     ticks: list[float] = []
@@ -89,6 +101,7 @@ def main() -> None:
                 condition=condition,
                 pedestrian=PedestrianSpec(speed_mps=1.2, side="left"),
                 seed=seed,
+                perception=args.perception,
             )
             wall = time.perf_counter() - start
             cpu_run = max(time.process_time() - cpu_start, 1e-6)
@@ -103,7 +116,12 @@ def main() -> None:
     for seed in range(args.repeats):
         for rotation, slide in (("on", "on"), ("on", "off"), ("off", "on"), ("off", "off")):
             scenario = loaded.scenario.model_copy(
-                update={"seed": seed, "rotation": rotation, "slide": slide}
+                update={
+                    "seed": seed,
+                    "rotation": rotation,
+                    "slide": slide,
+                    "perception": args.perception,
+                }
             )
             start = time.perf_counter()
             cpu_start = time.process_time()
@@ -132,6 +150,7 @@ def main() -> None:
     tick3_median = statistics.median(ticks3) if ticks3 else float("nan")
     rtf3 = statistics.median(factors3)
     report = {
+        "perception": args.perception,
         "ticks_timed": len(ticks),
         "tick_median_ms": round(tick_median, 4),
         "tick_p95_ms": round(sorted(ticks)[int(0.95 * (len(ticks) - 1))], 4),

@@ -194,3 +194,9 @@ def test_goal_reached_is_idle(store) -> None:
     plan = planner.update(t_s=0.0, pose=goal, velocity=Twist(), people=())
     assert plan.phase == Phase.IDLE
     assert planner.goal is None
+
+
+def test_every_planner_phase_is_a_phase_the_robot_link_accepts() -> None:
+    from study_app.robot.link.messages import PHASES
+
+    assert {str(p) for p in Phase} <= set(PHASES)

@@ -77,6 +77,12 @@ PHASES: tuple[str, ...] = (
     "yield",
     "pass",
     "return",
+    # beyond the scripted crossing (issue 9, study_app.robot.planner.Phase)
+    "let_pass",
+    "wait_standing",
+    "yield_outside",
+    "back_out",
+    "blocked",
 )
 ROTATION_STATES: tuple[str, ...] = ("none", "rotating", "rotated", "unwinding")
 STEP_SIDES: tuple[str, ...] = ("left", "right")

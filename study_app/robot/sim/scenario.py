@@ -115,7 +115,13 @@ class Scenario(_Model):
     aisle_width_m: float | None = Field(
         None, ge=0.6, le=3.0, description="the paper's store with aisles this wide (no map)"
     )
-    perception: Literal["model", "ground_truth"] = "model"
+    perception: Literal["lidar", "model", "ground_truth"] = Field(
+        "model",
+        description=(
+            "the robot's sensing: 'model' (truth plus noise, Kalman tracking; fast, the default "
+            "for scenarios), 'lidar' (simulated scan through the real pipeline), 'ground_truth'"
+        ),
+    )
     base: BaseParams = Field(
         BaseParams(), description="the simulated base: latency, jerk, odometry noise"
     )
