@@ -71,7 +71,8 @@ class ErrorOut(BaseModel):
 
 _ERROR = {"model": ErrorOut}
 # Any route may answer these: the edge middleware (400/413/422), the login and CSRF checks
-# (401/403), unknown ids (404), steps out of order and races (409), throttled logins (429).
+# (401/403), unknown ids (404), steps out of order and races (409), throttled logins (429),
+# a database outage (503).
 COMMON_ERROR_RESPONSES: dict[int | str, dict[str, object]] = {
     400: {**_ERROR, "description": "malformed request (not JSON, NUL in the URL, bad Host)"},
     401: {**_ERROR, "description": "not logged in"},
@@ -81,6 +82,7 @@ COMMON_ERROR_RESPONSES: dict[int | str, dict[str, object]] = {
     413: {**_ERROR, "description": "request body too large"},
     422: {**_ERROR, "description": "a value in the request is not acceptable"},
     429: {**_ERROR, "description": "too many login attempts: wait (Retry-After)"},
+    503: {**_ERROR, "description": "the database is not reachable right now (Retry-After)"},
 }
 
 NOT_STORABLE = (
