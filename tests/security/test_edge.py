@@ -60,6 +60,7 @@ def test_host_allowlist_from_the_public_url() -> None:
     assert host_name("[::1]:8000") == "[::1]"
 
 
+@pytest.mark.slow
 def test_foreign_host_headers_are_refused_and_links_use_the_allowed_host(
     sqlite_url: str,
 ) -> None:
@@ -108,6 +109,7 @@ def _inline_scripts_and_styles(html: str) -> list[str]:
     return found
 
 
+@pytest.mark.slow
 def test_participant_pages_carry_a_strict_csp_and_no_inline_code(sqlite_secured: Any) -> None:
     client, headers, _ = sqlite_secured
     participant = enrol(client, headers, "P01")
@@ -130,6 +132,7 @@ def test_participant_pages_carry_a_strict_csp_and_no_inline_code(sqlite_secured:
         assert asset.headers["x-content-type-options"] == "nosniff"
 
 
+@pytest.mark.slow
 def test_dashboard_pages_allow_no_inline_scripts(sqlite_secured: Any) -> None:
     client, headers, _ = sqlite_secured
     participant = enrol(client, headers, "P01")

@@ -103,6 +103,7 @@ def test_backoff_doubles_and_then_lets_one_try_through(sqlite_url: str) -> None:
     engine.dispose()
 
 
+@pytest.mark.slow
 def test_an_attacker_on_one_address_does_not_lock_the_owner_out(sqlite_url: str) -> None:
     from fastapi.testclient import TestClient
 
@@ -118,6 +119,7 @@ def test_an_attacker_on_one_address_does_not_lock_the_owner_out(sqlite_url: str)
         assert _try(owner, "alice", PASSWORD) == 200
 
 
+@pytest.mark.slow
 def test_one_address_guessing_many_accounts_is_slowed_too(sqlite_url: str) -> None:
     from fastapi.testclient import TestClient
 

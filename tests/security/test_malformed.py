@@ -8,6 +8,7 @@ from __future__ import annotations
 import re
 from typing import Any
 
+import pytest
 from fastapi.routing import APIRoute, iter_route_contexts
 
 from tests.dashboard.conftest import enrol, run_tasks
@@ -66,6 +67,7 @@ def _known_ids(client: Any, headers: dict[str, str]) -> dict[str, Any]:
     }
 
 
+@pytest.mark.slow
 def test_every_changing_route_refuses_malformed_json_naming_the_problem(secured: Any) -> None:
     client, headers, _ = secured
     ids = _known_ids(client, headers)
@@ -83,6 +85,7 @@ def test_every_changing_route_refuses_malformed_json_naming_the_problem(secured:
             assert words in response.json()["detail"], (method, path, name, response.text[:200])
 
 
+@pytest.mark.slow
 def test_every_changing_route_answers_wrong_shapes_with_4xx(secured: Any) -> None:
     client, headers, _ = secured
     ids = _known_ids(client, headers)
@@ -101,6 +104,7 @@ def _form_fields(route: APIRoute) -> list[str]:
     return [field.alias for field in route.dependant.body_params] or ["note", "reason", "code"]
 
 
+@pytest.mark.slow
 def test_form_posts_with_nul_and_surrogates_never_fail_on_the_database(secured: Any) -> None:
     """HTML forms bypass the JSON checks: the database's refusal must still come out as 4xx."""
     client, headers, _ = secured
