@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 from sqlalchemy import Executable, Update, case, delete, literal, select, update
 from sqlalchemy.dialects import postgresql, sqlite
-from sqlalchemy.engine import Engine
+from sqlalchemy.engine import Connection, Engine
 
 from study_app.models import LoginThrottle
 
@@ -98,32 +98,51 @@ def _reserve_statement(key: ThrottleKey, now_s: float) -> Update:
     )
 
 
+def _blocked_for_s(
+    connection: Connection, keys: tuple[ThrottleKey, ...], now_s: float
+) -> float | None:
+    # A read, no write: while a key backs off, a flood of attempts costs the database nothing.
+    rows = connection.execute(
+        select(_TABLE.c.key, _TABLE.c.next_allowed_at_s).where(
+            _TABLE.c.key.in_([k.key for k in keys])
+        )
+    ).all()
+    waits = [float(next_at) - now_s for _key, next_at in rows if float(next_at) > now_s]
+    return max(1.0, max(waits)) if waits else None
+
+
 def reserve_attempt(
     *, engine: Engine, keys: tuple[ThrottleKey, ...], now_s: float | None = None
 ) -> float | None:
     """Count one attempt on every key; None if it may go on, else seconds to wait.
 
-    Keys are tried in order; a refused key stops there (the later keys are not charged).
+    Keys are tried in order; a refused key stops there (the later keys are not charged). All
+    of it is one short transaction; an attempt refused by the first read writes nothing.
     """
     now_s = time.time() if now_s is None else now_s
+    with engine.connect() as connection:
+        wait = _blocked_for_s(connection, keys, now_s)
+    if wait is not None:
+        return wait
     with engine.begin() as connection:
-        connection.execute(
-            delete(_TABLE).where(
-                _TABLE.c.last_attempt_at_s < now_s - FORGET_AFTER_S,
-                _TABLE.c.next_allowed_at_s < now_s,
-            )
-        )
-    for key in keys:
-        with engine.begin() as connection:
-            connection.execute(_insert_if_missing(engine, key.key, now_s))
-        with engine.begin() as connection:
+        for key in keys:
+            created = connection.execute(_insert_if_missing(engine, key.key, now_s))
+            if created.rowcount == 1:
+                # A new key: the moment to forget the keys that have been quiet long enough.
+                connection.execute(
+                    delete(_TABLE).where(
+                        _TABLE.c.last_attempt_at_s < now_s - FORGET_AFTER_S,
+                        _TABLE.c.next_allowed_at_s < now_s,
+                    )
+                )
             reserved = connection.execute(_reserve_statement(key, now_s))
             if reserved.rowcount == 1:
                 continue
+            # Another attempt reserved the last free one in the meantime.
             next_allowed = connection.execute(
                 select(_TABLE.c.next_allowed_at_s).where(_TABLE.c.key == key.key)
             ).scalar_one_or_none()
-        return max(1.0, float(next_allowed or now_s) - now_s)
+            return max(1.0, float(next_allowed or now_s) - now_s)
     return None
 
 
