@@ -16,6 +16,7 @@ from study_app.api import api_router
 from study_app.api.auth import install_sessions
 from study_app.api.edge import EdgeMiddleware, allowed_hosts
 from study_app.api.errors import COMMON_ERROR_RESPONSES, install_error_handlers
+from study_app.api.forwarding import ForwardRobotSteps, Ownership
 from study_app.db import make_engine
 from study_app.robot.link.interface import RobotClient
 from study_app.services.robot_link import RobotLink, build_robot_client
@@ -37,25 +38,38 @@ def create_app(
     settings = settings or get_settings()
     engine = make_engine(settings.database_url, pool_size=settings.db_pool_size)
 
-    @asynccontextmanager
-    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+    def make_link() -> RobotLink:
         client = robot_client or build_robot_client(settings=settings, engine=engine)
         # The link gets the state machine's callbacks here, so it never imports it.
-        app.state.robot_link = RobotLink(
+        return RobotLink(
             client=client,
             engine=engine,
             on_event=session_events.handle_robot_event,
             on_start=session_events.recover_after_restart,
         )
-        await app.state.robot_link.start()
+
+    several_workers = settings.workers > 1
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        if several_workers:
+            # One worker holds the robot link; the others follow it (api/forwarding.py).
+            app.state.ownership = Ownership(app, engine=engine, make_link=make_link)
+            await app.state.ownership.start()
+        else:
+            app.state.robot_link = make_link()
+            await app.state.robot_link.start()
         try:
             yield
         finally:
             # SIGTERM: uvicorn has already cancelled the requests still open after its
             # graceful timeout (long polls, live sockets); the robot link's own tasks stop
             # here, bounded, so a robot that does not answer cannot hold the shutdown.
+            closing = (
+                app.state.ownership.close() if several_workers else app.state.robot_link.close()
+            )
             try:
-                await asyncio.wait_for(app.state.robot_link.close(), SHUTDOWN_ROBOT_TIMEOUT_S)
+                await asyncio.wait_for(closing, SHUTDOWN_ROBOT_TIMEOUT_S)
             except TimeoutError:
                 logger.warning("the robot link did not close within %s s", SHUTDOWN_ROBOT_TIMEOUT_S)
             engine.dispose()
@@ -70,6 +84,8 @@ def create_app(
     app.state.engine = engine
     install_sessions(app, settings)
     install_error_handlers(app)
+    if several_workers:  # inside the edge checks, outside the login: steps go to the holder
+        app.add_middleware(ForwardRobotSteps)
     # Added last, so it is the outermost: nothing behind it sees a refused request.
     app.add_middleware(
         EdgeMiddleware,

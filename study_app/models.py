@@ -14,7 +14,7 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import JSON, Column, DateTime, Text, UniqueConstraint
+from sqlalchemy import JSON, Column, DateTime, LargeBinary, Text, UniqueConstraint
 from sqlmodel import Field, SQLModel
 
 from study_app.statuses import (
@@ -272,3 +272,59 @@ class LoginThrottle(SQLModel, table=True):
     delay_s: float = Field(default=0.0, description="current back-off between attempts")
     next_allowed_at_s: float = Field(default=0.0, description="epoch seconds")
     last_attempt_at_s: float = Field(default=0.0, description="epoch seconds")
+
+
+class WorkerLease(SQLModel, table=True):
+    """Which worker process holds a shared duty (the robot link) when several serve one database.
+
+    A worker holds the lease while ``expires_at_s`` is in the future and renews it every second;
+    another takes it over once it has expired (``services.workers``).
+    """
+
+    __tablename__ = "worker_lease"
+
+    name: str = Field(primary_key=True, max_length=40)
+    holder: str | None = Field(default=None, max_length=120)
+    expires_at_s: float = Field(default=0.0, description="epoch seconds")
+
+
+class RobotStatusRow(SQLModel, table=True):
+    """The robot link's latest status and live sample, written by the worker holding the link
+    for the other workers' dashboards (one row)."""
+
+    __tablename__ = "robot_status"
+
+    id: int = Field(default=1, primary_key=True)
+    holder: str | None = Field(default=None, max_length=120)
+    status: dict[str, Any] = Field(default_factory=dict, sa_column=Column(JSON, nullable=False))
+    sample: dict[str, Any] | None = Field(default=None, sa_column=Column(JSON))
+    sample_seq: int = Field(default=0)
+    session_seq: int = Field(default=0, description="counts session changes")
+    session_id: int | None = Field(default=None, description="the session changed last")
+    updated_at_s: float = Field(default=0.0, description="epoch seconds")
+
+
+class ForwardedRequest(SQLModel, table=True):
+    """A robot step a worker without the robot link hands to the worker that holds it.
+
+    The request (with its login cookie, so the holder checks the login again) is kept only until
+    the holder has answered it; then headers and body are cleared and only the answer stays for
+    the waiting worker, which deletes the row.
+    """
+
+    __tablename__ = "forwarded_request"
+
+    id: int | None = Field(default=None, primary_key=True)
+    method: str = Field(max_length=10)
+    path: str = Field(max_length=2000)
+    query: str = Field(default="", max_length=4000)
+    headers: list[list[str]] = Field(default_factory=list, sa_column=Column(JSON, nullable=False))
+    body: bytes = Field(default=b"", sa_column=Column(LargeBinary, nullable=False))
+    state: str = Field(default="pending", max_length=10, index=True)
+    created_at_s: float = Field(default=0.0)
+    taken_by: str | None = Field(default=None, max_length=120)
+    response_status: int | None = None
+    response_headers: list[list[str]] = Field(
+        default_factory=list, sa_column=Column(JSON, nullable=False)
+    )
+    response_body: bytes = Field(default=b"", sa_column=Column(LargeBinary, nullable=False))

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import logging
 import os
+import sys
 from pathlib import Path
 
 import typer
 
 from study_app.cli._common import fail
 
-GRACEFUL_SHUTDOWN_S = 3
+GRACEFUL_SHUTDOWN_S = 2
 
 
 def serve(
@@ -62,6 +64,13 @@ def serve(
         # still open (long polls, live-view sockets) so the process ends within 5 s.
         timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
     )
+    if n_workers > 1:
+        # The supervisor has stopped its workers and holds nothing to save; its interpreter
+        # teardown alone took 1.7 s here, which would push SIGTERM past 5 s.
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
 
 
 def register(app: typer.Typer) -> None:

@@ -17,7 +17,7 @@ import httpx
 import pytest
 import websockets
 
-from tests.faults._harness import Server, add_user, enrol, login
+from tests.faults._harness import Server, add_user, enrol, load_study, login
 
 STOP_WITHIN_S = 5.0
 N_LONG_POLLS = 6
@@ -67,11 +67,16 @@ async def _hold_sockets(server: Server, cookie: str, opened: threading.Event) ->
     return len(first)
 
 
+@pytest.mark.parametrize(
+    ("database", "workers"), [("sqlite_url", 1), ("postgres_url", 2)], ids=["sqlite-1", "pg-2"]
+)
 def test_sigterm_stops_the_server_with_open_long_polls_and_sockets(
-    sqlite_url: str, tmp_path: Path
+    database: str, workers: int, tmp_path: Path, request: pytest.FixtureRequest
 ) -> None:
-    add_user(sqlite_url, "alice")
-    server = Server(database_url=sqlite_url, workdir=tmp_path)
+    url: str = request.getfixturevalue(database)
+    load_study(url)
+    add_user(url, "alice")
+    server = Server(database_url=url, workdir=tmp_path, workers=workers)
     with server:
         client = httpx.Client(base_url=server.url, timeout=10)
         headers = login(client, "alice")
@@ -102,6 +107,7 @@ def test_sigterm_stops_the_server_with_open_long_polls_and_sockets(
         elapsed_s = time.monotonic() - started
 
         assert code is not None, f"still running {STOP_WITHIN_S + 5:g} s after SIGTERM"
+        print(f"SIGTERM to exit: {elapsed_s:.2f} s")
         assert elapsed_s < STOP_WITHIN_S, f"SIGTERM took {elapsed_s:.1f} s:\n{server.log()}"
         # uvicorn re-raises the signal after its clean shutdown: -SIGTERM is a normal end.
         assert code in (0, -signal.SIGTERM), f"exit code {code}:\n{server.log()}"

@@ -1,0 +1,381 @@
+"""Several worker processes on one database: one holds the robot link, all behave as one.
+
+With ``STUDY_APP_WORKERS`` > 1 (``study-app serve --workers N``) every worker serves every
+route, and nothing a request needs lives in one worker's memory only:
+
+- login sessions and login throttling are rows (``login_session``, ``login_throttle``);
+- **the robot link** is held by one worker at a time, the holder of the ``worker_lease`` row
+  named ``robot`` (taken with one conditional UPDATE, renewed every second, taken over by
+  another worker when it has not been renewed for `LEASE_S`). Only the holder connects to the
+  robot (remote controller or in-process simulator), handles its events and runs session steps;
+- **robot steps** that arrive at another worker are handed over through ``forwarded_request``
+  rows (``study_app.api.forwarding``): the holder replays the request through its own app (the
+  login and CSRF checks run again there) and the waiting worker answers with the holder's reply;
+- **the live view** of the other workers reads the holder's `RobotStatusRow` (connection status,
+  the latest sample, a counter of session changes) ten times a second: `FollowerLink` looks to
+  the routes like the holder's `RobotLink`.
+
+Polling the database keeps this the same on SQLite and PostgreSQL; it costs one small query per
+worker every 100 ms (status) and 50 ms (forwarded steps on the holder).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import functools
+import logging
+import os
+import socket
+import time
+import uuid
+from collections.abc import AsyncIterator, Awaitable, Callable
+from typing import Any
+
+import anyio.to_thread
+from sqlalchemy import delete, or_, update
+from sqlalchemy.engine import Engine
+from sqlalchemy.exc import IntegrityError
+from sqlmodel import Session, col, select
+
+from study_app.models import ForwardedRequest, RobotStatusRow, WorkerLease
+from study_app.robot.link.interface import RobotClient, RobotError, RobotEvent, TaskSpec
+from study_app.robot.types import Condition
+from study_app.services.robot_link import RobotLink, RobotUnavailableError
+
+logger = logging.getLogger(__name__)
+
+ROBOT_LEASE = "robot"
+LEASE_S = 3.0  # a holder silent this long is replaced
+RENEW_EVERY_S = 1.0
+MIRROR_EVERY_S = 0.1  # status row written / read at 10 Hz
+HOLDER_SILENT_S = 3.0  # a status row older than this: the holder is gone
+FORWARD_POLL_S = 0.05
+FORWARD_TIMEOUT_S = 30.0
+
+
+def worker_id() -> str:
+    """This process's name in the lease and status rows (host, pid, a random part)."""
+    return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:6]}"
+
+
+# ----------------------------------------------------------------------------- the lease
+
+
+def hold_lease(*, engine: Engine, holder: str, name: str = ROBOT_LEASE) -> bool:
+    """Take or renew the lease ``name`` for ``holder``; True while ``holder`` has it."""
+    now = time.time()
+    with Session(engine) as db:
+        if db.get(WorkerLease, name) is None:
+            with contextlib.suppress(IntegrityError):  # another worker made it first
+                db.add(WorkerLease(name=name, holder=None, expires_at_s=0.0))
+                db.commit()
+            db.rollback()
+        result = db.exec(
+            update(WorkerLease)
+            .where(
+                col(WorkerLease.name) == name,
+                or_(col(WorkerLease.holder) == holder, col(WorkerLease.expires_at_s) < now),
+            )
+            .values(holder=holder, expires_at_s=now + LEASE_S)
+        )
+        db.commit()
+        return bool(result.rowcount == 1)
+
+
+def release_lease(*, engine: Engine, holder: str, name: str = ROBOT_LEASE) -> None:
+    """Give the lease up at shutdown, so another worker takes over at once."""
+    with Session(engine) as db:
+        db.exec(
+            update(WorkerLease)
+            .where(col(WorkerLease.name) == name, col(WorkerLease.holder) == holder)
+            .values(holder=None, expires_at_s=0.0)
+        )
+        db.commit()
+
+
+# ----------------------------------------------------------------------------- status mirror
+
+
+def _write_status(
+    engine: Engine,
+    *,
+    holder: str,
+    status: dict[str, Any] | None,
+    sample: dict[str, Any] | None,
+    sessions: list[int | None],
+) -> None:
+    with Session(engine) as db:
+        row = db.get(RobotStatusRow, 1)
+        if row is None:
+            row = RobotStatusRow(id=1)
+        row.holder = holder
+        if status is not None:
+            row.status = status
+        if sample is not None:
+            row.sample = sample
+            row.sample_seq += 1
+        if sessions:
+            row.session_seq += len(sessions)
+            row.session_id = sessions[-1] if len(set(sessions)) == 1 else None
+        row.updated_at_s = time.time()
+        db.add(row)
+        try:
+            db.commit()
+        except IntegrityError:  # two holders for a moment: the next write wins
+            db.rollback()
+
+
+async def publish_status(link: RobotLink, *, engine: Engine, holder: str) -> None:
+    """Holder side: mirror the link's live messages into the status row, at most 10 Hz."""
+    queue = link.subscribe()
+    try:
+        while True:
+            status: dict[str, Any] | None = link.status()
+            sample: dict[str, Any] | None = None
+            sessions: list[int | None] = []
+            deadline = time.monotonic() + MIRROR_EVERY_S
+            while (remaining := deadline - time.monotonic()) > 0:
+                try:
+                    message = await asyncio.wait_for(queue.get(), remaining)
+                except TimeoutError:
+                    break
+                kind = message.get("type")
+                if kind == "status":
+                    status = message
+                elif kind == "sample":
+                    sample = message  # only the newest sample of the interval
+                elif kind == "session":
+                    sessions.append(message.get("session_id"))
+            try:
+                write = functools.partial(
+                    _write_status,
+                    engine,
+                    holder=holder,
+                    status=status,
+                    sample=sample,
+                    sessions=sessions,
+                )
+                await anyio.to_thread.run_sync(write)
+            except Exception:  # a database outage: try again next interval
+                logger.warning("could not write the robot status row", exc_info=True)
+                await asyncio.sleep(MIRROR_EVERY_S)
+    finally:
+        link.unsubscribe(queue)
+
+
+class _NoRobot(RobotClient):
+    """The robot of a worker that does not hold the link: never connected, refuses commands."""
+
+    @property
+    def connected(self) -> bool:
+        return False
+
+    async def connect(self) -> None:
+        return None
+
+    async def close(self) -> None:
+        return None
+
+    def _refuse(self) -> RobotError:
+        return RobotError("another worker holds the robot link")
+
+    async def configure(self, condition: Condition) -> dict[str, Any]:
+        raise self._refuse()
+
+    async def go_to(self, place: str) -> dict[str, Any]:
+        raise self._refuse()
+
+    async def start_task(self, task: TaskSpec) -> dict[str, Any]:
+        raise self._refuse()
+
+    async def heartbeat(self) -> dict[str, Any]:
+        raise self._refuse()
+
+    async def stop(self) -> dict[str, Any]:
+        raise self._refuse()
+
+    async def events(self) -> AsyncIterator[RobotEvent]:
+        await asyncio.Event().wait()  # never: this robot sends nothing
+        yield RobotEvent("heartbeat", {})  # pragma: no cover
+
+
+class FollowerLink(RobotLink):
+    """A worker's view of the robot link another worker holds: status and live view from the
+    status row; commands refused (robot steps are forwarded to the holder before they get here).
+    """
+
+    def __init__(self, *, engine: Engine) -> None:
+        super().__init__(client=_NoRobot(), engine=engine)
+        self._row_status: dict[str, Any] = {}
+        self._row_holder: str | None = None
+        self._row_age_s: float | None = None
+        self._sample_seq = -1
+        self._session_seq = -1
+
+    async def start(self) -> None:
+        if self._started:
+            return
+        self._started = True
+        self._loop = asyncio.get_running_loop()
+        self._tasks.append(self._loop.create_task(self._follow()))
+
+    @property
+    def connected(self) -> bool:
+        return bool(self.status()["connected"])
+
+    def status(self) -> dict[str, Any]:
+        silent = self._row_age_s is None or self._row_age_s > HOLDER_SILENT_S
+        if silent:
+            return {
+                "type": "status",
+                "connected": False,
+                "state": "disconnected",
+                "last_event_age_s": None,
+                "controller": None,
+                "activity": None,
+                "place": None,
+                "task_ref": None,
+                "task_id": None,
+                "session_id": None,
+                "error": "no worker holds the robot link (the one that did stopped answering)",
+            }
+        return {**self._row_status, "type": "status"}
+
+    def call(self, command: Callable[[], Awaitable[dict[str, Any]]]) -> dict[str, Any]:
+        raise RobotUnavailableError(
+            f"this worker does not hold the robot link ({self._row_holder or 'nobody'} does)"
+        )
+
+    def _read(self) -> RobotStatusRow | None:
+        with Session(self.engine) as db:
+            row = db.exec(select(RobotStatusRow).where(RobotStatusRow.id == 1)).first()
+            if row is not None:
+                db.expunge(row)
+            return row
+
+    async def _follow(self) -> None:
+        ticks = 0
+        while True:
+            await asyncio.sleep(MIRROR_EVERY_S)
+            ticks += 1
+            try:
+                row = await anyio.to_thread.run_sync(self._read)
+            except Exception:  # a database outage: the status shows the holder silent
+                logger.debug("reading the robot status row failed", exc_info=True)
+                row = None
+            if row is not None:
+                self._row_status = dict(row.status)
+                self._row_holder = row.holder
+                self._row_age_s = max(0.0, time.time() - row.updated_at_s)
+                if row.sample is not None and row.sample_seq != self._sample_seq:
+                    if self._sample_seq >= 0:
+                        self.last_sample = row.sample.get("sample")
+                        self.broadcast(dict(row.sample))
+                    self._sample_seq = row.sample_seq
+                if row.session_seq != self._session_seq:
+                    if self._session_seq >= 0:
+                        self.broadcast({"type": "session", "session_id": row.session_id})
+                    self._session_seq = row.session_seq
+            elif self._row_age_s is not None:
+                self._row_age_s += MIRROR_EVERY_S
+            if ticks % 5 == 0:  # twice a second, like the holder's status ticker
+                self.broadcast(self.status())
+
+
+# ----------------------------------------------------------------------------- forwarded steps
+
+
+def enqueue_request(
+    *,
+    engine: Engine,
+    method: str,
+    path: str,
+    query: str,
+    headers: list[list[str]],
+    body: bytes,
+) -> int:
+    with Session(engine) as db:
+        row = ForwardedRequest(
+            method=method,
+            path=path,
+            query=query,
+            headers=headers,
+            body=body,
+            created_at_s=time.time(),
+        )
+        db.add(row)
+        db.commit()
+        assert row.id is not None
+        return row.id
+
+
+def take_result(*, engine: Engine, request_id: int) -> ForwardedRequest | None:
+    """The answered request (deleted from the table), or None while it is not answered."""
+    with Session(engine) as db:
+        row = db.get(ForwardedRequest, request_id)
+        if row is None or row.state != "done":
+            return None
+        db.expunge(row)
+        db.exec(delete(ForwardedRequest).where(col(ForwardedRequest.id) == request_id))
+        db.commit()
+        return row
+
+
+def give_up(*, engine: Engine, request_id: int) -> bool:
+    """Withdraw a request nobody took; False if the holder took it meanwhile."""
+    with Session(engine) as db:
+        result = db.exec(
+            delete(ForwardedRequest).where(
+                col(ForwardedRequest.id) == request_id, col(ForwardedRequest.state) == "pending"
+            )
+        )
+        db.commit()
+        return bool(result.rowcount == 1)
+
+
+def claim_next(*, engine: Engine, holder: str) -> ForwardedRequest | None:
+    """Holder side: the oldest waiting request, marked taken (None when there is none)."""
+    with Session(engine) as db:
+        stale = time.time() - FORWARD_TIMEOUT_S
+        db.exec(delete(ForwardedRequest).where(col(ForwardedRequest.created_at_s) < stale))
+        db.commit()
+        row = db.exec(
+            select(ForwardedRequest)
+            .where(col(ForwardedRequest.state) == "pending")
+            .order_by(col(ForwardedRequest.id))
+            .limit(1)
+        ).first()
+        if row is None:
+            return None
+        taken = db.exec(
+            update(ForwardedRequest)
+            .where(col(ForwardedRequest.id) == row.id, col(ForwardedRequest.state) == "pending")
+            .values(state="running", taken_by=holder)
+        )
+        db.commit()
+        if taken.rowcount != 1:
+            return None
+        db.refresh(row)
+        db.expunge(row)
+        return row
+
+
+def answer_request(
+    *, engine: Engine, request_id: int, status: int, headers: list[list[str]], body: bytes
+) -> None:
+    """Holder side: store the answer; the request's headers (its cookie) and body are cleared."""
+    with Session(engine) as db:
+        db.exec(
+            update(ForwardedRequest)
+            .where(col(ForwardedRequest.id) == request_id)
+            .values(
+                state="done",
+                headers=[],
+                body=b"",
+                response_status=status,
+                response_headers=headers,
+                response_body=body,
+            )
+        )
+        db.commit()
