@@ -1,7 +1,7 @@
 """several workers: the robot-link lease, its shared status, forwarded robot steps
 
 Revision ID: e919bcaf9418
-Revises: 8674ded714d5
+Revises: c41e7a9d2b63
 Create Date: 2026-12-15 10:05:00
 """
 
@@ -12,7 +12,7 @@ import sqlmodel
 from alembic import op
 
 revision: str = "e919bcaf9418"
-down_revision: str | None = "8674ded714d5"
+down_revision: str | None = "c41e7a9d2b63"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
