@@ -18,6 +18,11 @@ from study_app.api import (
 from study_app.api import participant as participant_api
 
 api_router = APIRouter()
+# The participants' tablets first: their answers are the app's busiest requests, and every route
+# listed before theirs is tried first on each one (routing cost 20 ms of CPU per answer when they
+# came last; issue 11's load benchmark). Their paths (/q/..., /api/q/..., a session's
+# questionnaire and notes) overlap no other router's.
+api_router.include_router(participant_api.router)
 api_router.include_router(health.router)
 api_router.include_router(auth.router)
 api_router.include_router(participants.router)
@@ -27,4 +32,3 @@ api_router.include_router(observations.router)
 api_router.include_router(exports.router)
 api_router.include_router(mcap.router)
 api_router.include_router(dashboard.router)
-api_router.include_router(participant_api.router)
