@@ -130,6 +130,15 @@ def condition_grid(factors: Mapping[str, Sequence[str]]) -> list[dict[str, str]]
     ]
 
 
+def csv_separator(raw: bytes) -> str:
+    """The separator of a CSV file from its header line: comma, semicolon (European
+    spreadsheets) or tab, whichever the header holds most of."""
+    header = raw.split(b"\n", 1)[0].decode("utf-8", errors="replace")
+    counts = {sep: header.count(sep) for sep in (",", ";", "\t")}
+    best = max(counts, key=lambda sep: counts[sep])
+    return best if counts[best] > 0 else ","
+
+
 def _require_columns(table: pd.DataFrame, columns: Sequence[str], *, table_name: str) -> None:
     missing = [name for name in columns if name not in table.columns]
     if missing:
@@ -328,7 +337,13 @@ class StudyDataset:
         raw_bytes = path.read_bytes()
         factor_levels = {k: tuple(v) for k, v in (factors or PAPER_FACTORS).items()}
         try:
-            table = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
+            table = pd.read_csv(
+                path,
+                dtype=str,
+                keep_default_na=False,
+                skipinitialspace=True,
+                sep=csv_separator(raw_bytes),
+            )
         except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
             raise ValueError(f"{path.name} is not a readable CSV file: {exc}") from exc
         table.columns = [str(c).strip() for c in table.columns]

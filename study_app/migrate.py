@@ -5,13 +5,15 @@ from __future__ import annotations
 from alembic import command
 from alembic.config import Config
 
-from study_app.settings import PROJECT_DIR
+from study_app.resources import migrations_dir
 
 
 def alembic_config(database_url: str) -> Config:
-    """Alembic's configuration for ``database_url``, using the project's ``migrations/``."""
-    config = Config(str(PROJECT_DIR / "alembic.ini"))
-    config.set_main_option("script_location", str(PROJECT_DIR / "migrations"))
+    """Alembic's configuration for ``database_url``, with the shipped migrations (inside the
+    installed package, or the repository's ``migrations/``); no alembic.ini needed."""
+    config = Config()
+    config.set_main_option("script_location", str(migrations_dir()))
+    config.set_main_option("path_separator", "os")
     # ConfigParser would read '%' in a password as interpolation.
     config.set_main_option("sqlalchemy.url", database_url.replace("%", "%%"))
     return config

@@ -61,7 +61,11 @@ def default_key_file(database_url: str) -> Path:
     """Where a generated key lives when no file is configured (see the module docstring)."""
     url = make_url(database_url)
     if url.get_backend_name() == "sqlite" and url.database not in (None, "", ":memory:"):
-        return Path(str(url.database)).resolve().with_name(Path(str(url.database)).name + ".secret_key")
+        return (
+            Path(str(url.database))
+            .resolve()
+            .with_name(Path(str(url.database)).name + ".secret_key")
+        )
     state = Path(os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state")
     # One file per database, so two studies on one machine do not share their cookies' key.
     digest = hashlib.sha256(url.render_as_string(hide_password=True).encode()).hexdigest()[:12]
@@ -72,8 +76,7 @@ def _read_key_file(path: Path) -> str:
     mode = path.stat().st_mode
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
         raise SecretKeyError(
-            f"{path} may be read by other users (mode {stat.filemode(mode)}); "
-            f"run: chmod 600 {path}"
+            f"{path} may be read by other users (mode {stat.filemode(mode)}); run: chmod 600 {path}"
         )
     key = path.read_text(encoding="utf-8").strip()
     return check_secret_key(key)

@@ -9,9 +9,12 @@ from typing import Literal
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from study_app.resources import protocol_file
+
 PACKAGE_DIR = Path(__file__).resolve().parent
 PROJECT_DIR = PACKAGE_DIR.parent
-DEFAULT_PROTOCOL_PATH = PROJECT_DIR / "protocols" / "senft2020.toml"
+# Shipped inside the wheel, or the repository's protocols/ (study_app.resources).
+DEFAULT_PROTOCOL_PATH = protocol_file("senft2020.toml")
 
 
 class Settings(BaseSettings):
@@ -85,7 +88,7 @@ class Settings(BaseSettings):
         default_factory=list,
         description=(
             "extra Host names the app answers to, besides the public base URL's host and "
-            "loopback (JSON list, e.g. [\"lab-pc.local\"])"
+            'loopback (JSON list, e.g. ["lab-pc.local"])'
         ),
     )
     max_body_bytes: int = Field(

@@ -73,6 +73,8 @@ def is_blind(connection: HTTPConnection) -> bool:
     if blind_forced(connection):
         return True
     return bool(connection.session.get("blind", False)) if "session" in connection.scope else False
+
+
 _AUDIT_KEYS_HIDDEN = ("condition", "order", "condition_order", "levels", "reasons", "label")
 
 

@@ -236,9 +236,7 @@ async def attempt_login(
     """Throttle, check the password (off the event loop) and open a session; no cookie yet."""
     engine: Engine = request.app.state.engine
     ip = client_ip(request)
-    keys = login_throttle.keys_for(
-        client_ip=ip, account=accounts.normalise_username(username)
-    )
+    keys = login_throttle.keys_for(client_ip=ip, account=accounts.normalise_username(username))
     wait = await run_in_threadpool(login_throttle.reserve_attempt, engine=engine, keys=keys)
     if wait is not None:
         return LoginResult(retry_after_s=wait)

@@ -69,6 +69,12 @@ def _form_step(
     return _back(back)
 
 
+@router.get("/favicon.ico")
+def favicon() -> RedirectResponse:
+    """Browsers ask for /favicon.ico on every page without a link tag (the tablet's too)."""
+    return RedirectResponse("/static/favicon.svg", status_code=301)
+
+
 # ----------------------------------------------------------------------------- overview
 
 

@@ -124,8 +124,9 @@ def _number(kind: str) -> Any:
     def parse(text: str) -> int | float:
         if len(text) > MAX_NUMBER_CHARS:
             raise BodyProblem(
-                422, f"a number in the body has {len(text)} characters; at most "
-                f"{MAX_NUMBER_CHARS} are accepted"
+                422,
+                f"a number in the body has {len(text)} characters; at most "
+                f"{MAX_NUMBER_CHARS} are accepted",
             )
         return int(text) if kind == "int" else float(text)
 
@@ -228,9 +229,11 @@ class EdgeMiddleware:
             await self.app(scope, receive, send)
             return
         raw_path: bytes = scope.get("raw_path") or scope["path"].encode()
-        if b"%00" in raw_path or b"%00" in scope.get("query_string", b"") or "\x00" in scope[
-            "path"
-        ]:
+        if (
+            b"%00" in raw_path
+            or b"%00" in scope.get("query_string", b"")
+            or "\x00" in scope["path"]
+        ):
             await self._send_problem(scope, send, 400, "the URL contains a NUL character (%00)")
             return
         try:

@@ -15,10 +15,12 @@ from __future__ import annotations
 import logging
 
 from fastapi import FastAPI, Request
-from fastapi.responses import JSONResponse
+from fastapi.exception_handlers import http_exception_handler
+from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.exc import DataError, IntegrityError, StatementError
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from study_app.services import flags, participants
 from study_app.services import questionnaire as questionnaires
@@ -160,3 +162,52 @@ def install_error_handlers(app: FastAPI) -> None:
     # Registered for the exact classes, so they win over StatementError (their base class).
     for error_type in UNAVAILABLE_ERRORS:
         app.add_exception_handler(error_type, _unavailable)
+    app.add_exception_handler(StarletteHTTPException, _http_error)
+
+
+# Paths whose errors stay JSON (the API) or are answered by their own pages (participants).
+_NOT_DASHBOARD = ("/api/", "/q/", "/static/")
+
+
+def _wants_page(request: Request) -> bool:
+    path = request.url.path
+    accepts = request.headers.get("accept", "")
+    return not path.startswith(_NOT_DASHBOARD) and "text/html" in accepts
+
+
+def _back_of(request: Request) -> str | None:
+    """The page the browser came from, if it is one of ours (its path only)."""
+    from urllib.parse import urlsplit
+
+    referer = urlsplit(request.headers.get("referer", ""))
+    if referer.netloc and referer.netloc != request.url.netloc:
+        return None
+    path = referer.path
+    return path if path.startswith("/") and not path.startswith("//") else None
+
+
+async def _http_error(request: Request, exc: Exception) -> Response:
+    """A dashboard page's error as a page (an analyst pressing a changing link sees words and
+    a way back, not a JSON 403); the API keeps its JSON answers."""
+    assert isinstance(exc, StarletteHTTPException)
+    if exc.status_code < 400 or not _wants_page(request):
+        return await http_exception_handler(request, exc)
+    from study_app.api._render import render
+
+    user = getattr(request.state, "user", None)
+    analyst = exc.status_code == 403 and getattr(user, "role", None) == "analyst"
+    message = (
+        "Your account is an analyst's: it reads everything but changes nothing. Ask an "
+        "experimenter to do this."
+        if analyst
+        else str(exc.detail)
+    )
+    response = render(
+        request,
+        "error.html",
+        {"nav": "", "status": exc.status_code, "message": message, "back": _back_of(request)},
+        status_code=exc.status_code,
+    )
+    for name, value in (exc.headers or {}).items():
+        response.headers[name] = value
+    return response

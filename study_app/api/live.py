@@ -161,9 +161,9 @@ def origin_allowed(websocket: WebSocket) -> bool:
         return True
     # Behind a reverse proxy the Host may be rewritten; the public address is ours too.
     public = websocket.app.state.settings.public_base_url
-    return bool(public) and urlsplit(public)._replace(path="", query="", fragment="") == parts._replace(
+    return bool(public) and urlsplit(public)._replace(
         path="", query="", fragment=""
-    )
+    ) == parts._replace(path="", query="", fragment="")
 
 
 @router.websocket("/ws")

@@ -137,7 +137,9 @@ def get_table1(
         writer = csv.DictWriter(buffer, fieldnames=["pattern", "clerk", "customer", "total"])
         writer.writeheader()
         for row in table.as_rows():
-            writer.writerow({k: safe_cell(row[k]) for k in ("pattern", "clerk", "customer", "total")})
+            writer.writerow(
+                {k: safe_cell(row[k]) for k in ("pattern", "clerk", "customer", "total")}
+            )
         return Response(
             buffer.getvalue(),
             media_type="text/csv",

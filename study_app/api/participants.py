@@ -247,14 +247,17 @@ def describe_details(details: dict[str, Any]) -> str:
     for key, value in details.items():
         if key in ("robot_command_id", "response_id") or value is None or value == {}:
             continue
-        if key == "order_slot" and isinstance(value, int):
-            parts.append(f"order slot {value + 1}")
+        if key == "order_slot":
+            continue  # internal: the slot of the counterbalancing sequence
+        if key == "order_number":
+            parts.append(f"order {value}")
             continue
         words = key.replace("_", " ")
         if isinstance(value, bool):
             parts.append(words if value else f"no {words}")
         elif isinstance(value, list):
-            parts.append(f"{words}: {' → '.join(str(v) for v in value)}")
+            label = "conditions" if key == "order" else words
+            parts.append(f"{label}: {' → '.join(str(v) for v in value)}")
         elif isinstance(value, dict):
             inner = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in value.items())
             parts.append(f"{words}: {inner}")

@@ -231,7 +231,9 @@ def _run_scenario(ref: str, *, json_out: bool, plot: Path | None, animate: Path 
         if animate is not None:
             from study_app.robot.plotting import animate_scenario
 
-            animate_scenario(result.samples, world=result.world, path=animate, robot_radius_m=radius)
+            animate_scenario(
+                result.samples, world=result.world, path=animate, robot_radius_m=radius
+            )
             written.append(str(animate))
     except OSError as exc:
         fail(f"cannot write output: {exc}", code=1)

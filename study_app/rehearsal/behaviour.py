@@ -1,7 +1,7 @@
 """How simulated participants walk, and which of their tasks suffer sensor faults.
 
 Walking speeds are drawn around a shopper's pace (free walking is about 1.34 m/s, SD 0.26;
-slower in a shop - SPEC sec. 10) and kept to the 0.8-1.6 m/s the pedestrian model is built for.
+slower in a shop - docs/paper.md §10) and kept to the 0.8-1.6 m/s the pedestrian model is built for.
 Sides are drawn left/right; a few participants walk on the robot's side and make it wait, as
 some of the paper's participants did (Sec. 6.1).
 """

@@ -186,7 +186,7 @@ def crossing_metrics(
     )
 
 
-TURN_60_DEG_S = 1.57  # time-optimal 60 degree turn at 1 rad/s, 2 rad/s^2 (SPEC 2)
+TURN_60_DEG_S = 1.57  # time-optimal 60 degree turn at 1 rad/s, 2 rad/s^2 (docs/paper.md §2)
 
 
 def _rotation_timing(m: CrossingMetrics, condition: Condition) -> str | None:
@@ -234,7 +234,10 @@ def _first_met(views: list[list[TelemetrySample]], lane) -> int:
             if p is None:
                 previous = None
                 continue
-            gap = lane.to_frame(p.x_m, p.y_m)[0] - lane.to_frame(s.robot_pose.x_m, s.robot_pose.y_m)[0]
+            gap = (
+                lane.to_frame(p.x_m, p.y_m)[0]
+                - lane.to_frame(s.robot_pose.x_m, s.robot_pose.y_m)[0]
+            )
             if previous is not None and (previous > 0) != (gap > 0):
                 if s.t_s < best_t:
                     best_t, best = s.t_s, k
@@ -539,8 +542,7 @@ def _crossing_metrics_one(
             window_speeds = [
                 v
                 for i, v in person_speeds[started:]
-                if times[i] <= end_t
-                and getattr(samples[i].person_truth, "behaviour", "") != "done"
+                if times[i] <= end_t and getattr(samples[i].person_truth, "behaviour", "") != "done"
             ]
             person_min_speed = min(window_speeds) if window_speeds else None
             person_waited = dt * sum(

@@ -1,4 +1,4 @@
-"""The navigator (paper Sec. 4.4, SPEC section 5): reaches the planner's current goal.
+"""The navigator (paper Sec. 4.4, docs/paper.md §5): reaches the planner's current goal.
 
 A modified PID on the *vector* position error - x and y are coupled, so the robot drives a
 straight line at its goal rather than a dog-leg - with the integral used only within

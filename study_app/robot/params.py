@@ -1,7 +1,7 @@
 """Every number of the robot side in frozen, validated parameter objects.
 
 Values come from the paper (Senft, Satake & Kanda, HRI '20, Sec. 4) where it gives them; the
-rest are ours (see ``../shared/SPEC.md``) and marked so. A protocol file overrides any of them
+rest are ours (see ``docs/paper.md``) and marked so. A protocol file overrides any of them
 under ``[robot.planner]``, ``[robot.navigator]``, ``[robot.perception]`` and ``[robot.body]``;
 unknown keys are refused.
 """
@@ -130,7 +130,9 @@ class PlannerParams(_Params):
         0.2, ge=0, description="ours: a tracked person slower than this is standing"
     )
     standing_person_half_width_m: float = Field(
-        0.225, gt=0, description="ours: half the shoulder breadth (a standing person may face any way)"
+        0.225,
+        gt=0,
+        description="ours: half the shoulder breadth (a standing person may face any way)",
     )
     passing_clearance_m: float = Field(
         0.10, ge=0, description="ours: gap the robot keeps when passing a standing person"
@@ -303,9 +305,7 @@ class SafetyParams(_Params):
         gt=0,
         description="speed allowed per second to the first contact (half of sqrt(2 a d) at 0.8)",
     )
-    stop_speed_mps: float = Field(
-        0.03, ge=0, description="an allowed speed below this is a stop"
-    )
+    stop_speed_mps: float = Field(0.03, ge=0, description="an allowed speed below this is a stop")
     walking_person_radius_m: float = Field(
         0.12,
         gt=0,

@@ -1,4 +1,4 @@
-"""The step-slide-rotate planner (paper Sec. 4.2-4.3, SPEC section 3), updated at 10 Hz.
+"""The step-slide-rotate planner (paper Sec. 4.2-4.3, docs/paper.md §3), updated at 10 Hz.
 
 Two modes:
 
@@ -235,8 +235,7 @@ class StepSlideRotatePlanner:
         self.turn_time_s = turn_duration_s(
             math.radians(params.planner.rotation_angle_deg),
             max_speed_radps=body.max_angular_speed_radps,
-            accel_radps2=body.max_angular_accel_radps2
-            * params.navigator.angular_decel_fraction,
+            accel_radps2=body.max_angular_accel_radps2 * params.navigator.angular_decel_fraction,
         )
         self.note: str | None = None
         self.blocked_reason: str | None = None
@@ -816,11 +815,7 @@ class StepSlideRotatePlanner:
             if behind or gone:
                 if not self._next_person(lane, s_r, t_s):
                     self._end_crossing(t_s)
-            elif (
-                phase == Phase.WAIT
-                and standing
-                and self._waited_s(t_s) > planner.patience_s
-            ):
+            elif phase == Phase.WAIT and standing and self._waited_s(t_s) > planner.patience_s:
                 # no slide: wait for a walker; someone standing never gets behind the robot
                 self._set_phase(Phase.SLIDE, t_s)
         elif phase == Phase.RETURN:

@@ -1,7 +1,7 @@
 """The store as geometry: free-space boundary, shelves, aisles, named places, occupancy grid.
 
 A world is described by a TOML map file (see ``maps/senft2020_store.toml``, the store of the
-paper's Sec. 5.2.2 with the numbers of SPEC section 6) and validated into a frozen
+paper's Sec. 5.2.2 with the numbers of docs/paper.md §6) and validated into a frozen
 :class:`WorldSpec`; :func:`load_world` turns it into a :class:`World` with wall segments, a
 5 cm occupancy grid and the aisle frames the planner and the metrics work in.
 

@@ -1,4 +1,4 @@
-"""Coding of observed human-human crossings and the paper's Table 1 (SPEC section 1).
+"""Coding of observed human-human crossings and the paper's Table 1 (docs/paper.md §1).
 
 In the paper's observation study (Sec. 3) pairs of people - a shop clerk and a customer -
 crossed in a store aisle, and each person of each crossing was coded into one of three

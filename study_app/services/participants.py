@@ -134,8 +134,9 @@ def enrol(
         study_id=study.id,
         details={
             "code": code,
-            "order": order_index + 1,
-            "conditions": participant.condition_order,
+            "order_number": order_index + 1,
+            "order_slot": slot,
+            "order": participant.condition_order,  # hidden in blind mode (_blind)
             "consent_version": consent,
         },
     )

@@ -343,7 +343,9 @@ def _next_answer_seq(db: Session, response: QuestionnaireResponse) -> int:
     ).one()
     seq, status = int(row[0]), str(row[1])
     if status != "open":  # submitted by another request since this one read the response
-        raise QuestionnaireClosedError("this questionnaire was already submitted; answers are final")
+        raise QuestionnaireClosedError(
+            "this questionnaire was already submitted; answers are final"
+        )
     return seq
 
 

@@ -1,6 +1,6 @@
 """Properties of whole simulated crossings over 4 conditions x speeds x sides x seeds.
 
-The issue's acceptance properties (SPEC sections 3-4), checked on every cell of the grid with
+The issue's acceptance properties (docs/paper.md §3-4), checked on every cell of the grid with
 the full system: noisy perception, Kalman tracking, social-force pedestrian.
 """
 

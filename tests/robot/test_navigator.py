@@ -1,4 +1,4 @@
-"""The PID navigator's limits (SPEC sections 2 and 5) and the base's kinematics."""
+"""The PID navigator's limits (docs/paper.md §2 and §5) and the base's kinematics."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The step-slide-rotate planner, phase by phase, on hand-made inputs (SPEC section 3)."""
+"""The step-slide-rotate planner, phase by phase, on hand-made inputs (docs/paper.md §3)."""
 
 from __future__ import annotations
 

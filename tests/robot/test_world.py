@@ -1,4 +1,4 @@
-"""The store map: geometry of SPEC section 6 and validation of map files."""
+"""The store map: geometry of docs/paper.md §6 and validation of map files."""
 
 from __future__ import annotations
 

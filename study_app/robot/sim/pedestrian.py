@@ -124,9 +124,7 @@ class PedestrianSpec(BaseModel):
     stop_after_m: float | None = Field(
         None, gt=0, description="stop after walking this far (a shopper looking at a shelf)"
     )
-    stop_for_s: float | None = Field(
-        None, gt=0, description="... for this long (None: for good)"
-    )
+    stop_for_s: float | None = Field(None, gt=0, description="... for this long (None: for good)")
     turn_back_after_m: float | None = Field(
         None, gt=0, description="turn round after walking this far and leave the way they came"
     )
@@ -387,11 +385,7 @@ class Pedestrian:
         if s_p <= self._end_s:
             self.behaviour = "done"
             return l_p, 0.0, 0.0
-        if (
-            spec.stop_after_m is not None
-            and not self._stood
-            and self.walked_m >= spec.stop_after_m
-        ):
+        if spec.stop_after_m is not None and not self._stood and self.walked_m >= spec.stop_after_m:
             if self._stand_since_s is None:
                 self._stand_since_s = self._elapsed_s
             if spec.stop_for_s is None or self._elapsed_s - self._stand_since_s < spec.stop_for_s:

@@ -208,7 +208,7 @@ def load_scenario(ref: str | Path) -> LoadedScenario:
 
 
 def store_with_aisle_width(aisle_width_m: float) -> World:
-    """The paper's store (SPEC 6) with both aisles ``aisle_width_m`` wide."""
+    """The paper's store (docs/paper.md §6) with both aisles ``aisle_width_m`` wide."""
     w = aisle_width_m
     block = 2.0  # the central shelves, as in the bundled map
     right_x = w + block + w / 2
@@ -221,17 +221,40 @@ def store_with_aisle_width(aisle_width_m: float) -> World:
                 "points": [[0.0, 0.0], [2 * w + block, 0.0], [2 * w + block, 9.0], [0.0, 9.0]],
             },
             "shelves": [
-                {"name": "central shelves", "points": [[w, 1.5], [w + block, 1.5], [w + block, 7.5], [w, 7.5]]}
+                {
+                    "name": "central shelves",
+                    "points": [[w, 1.5], [w + block, 1.5], [w + block, 7.5], [w, 7.5]],
+                }
             ],
             "aisles": [
                 {"name": "left", "top": [w / 2, 7.5], "bottom": [w / 2, 1.5], "width_m": w},
                 {"name": "right", "top": [right_x, 7.5], "bottom": [right_x, 1.5], "width_m": w},
             ],
             "places": {
-                "top_of_left_aisle": {"x_m": w / 2, "y_m": 7.9, "heading_deg": -90.0, "kind": "robot"},
-                "bottom_of_left_aisle": {"x_m": w / 2, "y_m": 1.1, "heading_deg": -90.0, "kind": "aisle_end"},
-                "top_of_right_aisle": {"x_m": right_x, "y_m": 7.9, "heading_deg": -90.0, "kind": "robot"},
-                "bottom_of_right_aisle": {"x_m": right_x, "y_m": 1.1, "heading_deg": -90.0, "kind": "aisle_end"},
+                "top_of_left_aisle": {
+                    "x_m": w / 2,
+                    "y_m": 7.9,
+                    "heading_deg": -90.0,
+                    "kind": "robot",
+                },
+                "bottom_of_left_aisle": {
+                    "x_m": w / 2,
+                    "y_m": 1.1,
+                    "heading_deg": -90.0,
+                    "kind": "aisle_end",
+                },
+                "top_of_right_aisle": {
+                    "x_m": right_x,
+                    "y_m": 7.9,
+                    "heading_deg": -90.0,
+                    "kind": "robot",
+                },
+                "bottom_of_right_aisle": {
+                    "x_m": right_x,
+                    "y_m": 1.1,
+                    "heading_deg": -90.0,
+                    "kind": "aisle_end",
+                },
             },
         }
     )

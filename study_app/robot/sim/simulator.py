@@ -377,11 +377,7 @@ class StoreSimulation:
             return
         f = task.faults
         pose = self._robot.pose
-        d = (
-            math.inf
-            if person is None
-            else math.hypot(person.x_m - pose.x_m, person.y_m - pose.y_m)
-        )
+        d = math.inf if person is None else math.hypot(person.x_m - pose.x_m, person.y_m - pose.y_m)
         if (
             f.tracking_dropout_s > 0
             and task.dropout_window is None
