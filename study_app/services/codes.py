@@ -27,55 +27,22 @@ _REFUSED_CATEGORIES = {
 }
 # Letters that render like Latin ones in common fonts (a small, deliberate subset of Unicode's
 # confusables.txt: the scripts a lab's keyboard is likely to produce by accident).
+# fmt: off
 _CONFUSABLE = str.maketrans(
     {
         # Cyrillic
-        "а": "a",
-        "в": "b",
-        "с": "c",
-        "е": "e",
-        "һ": "h",
-        "і": "i",
-        "ј": "j",
-        "к": "k",
-        "м": "m",
-        "н": "h",
-        "о": "o",
-        "р": "p",
-        "ԛ": "q",
-        "ѕ": "s",
-        "т": "t",
-        "у": "y",
-        "х": "x",
-        "ԝ": "w",
-        "ӏ": "l",
+        "а": "a", "в": "b", "с": "c", "е": "e", "һ": "h", "і": "i", "ј": "j", "к": "k",
+        "м": "m", "н": "h", "о": "o", "р": "p", "ԛ": "q", "ѕ": "s", "т": "t", "у": "y",
+        "х": "x", "ԝ": "w", "ӏ": "l",
         # Greek
-        "α": "a",
-        "β": "b",
-        "ε": "e",
-        "η": "n",
-        "ι": "i",
-        "κ": "k",
-        "μ": "u",
-        "ν": "v",
-        "ο": "o",
-        "ρ": "p",
-        "τ": "t",
-        "υ": "u",
-        "χ": "x",
-        "ω": "w",
-        "ς": "s",
+        "α": "a", "β": "b", "ε": "e", "η": "n", "ι": "i", "κ": "k", "μ": "u", "ν": "v",
+        "ο": "o", "ρ": "p", "τ": "t", "υ": "u", "χ": "x", "ω": "w", "ς": "s",
         # digits and Latin letters that read alike
-        "0": "o",
-        "1": "l",
-        "i": "l",
-        "5": "s",
-        "2": "z",
-        "8": "b",
-        "_": "-",
-        ".": "-",
+        "0": "o", "1": "l", "i": "l", "5": "s", "2": "z", "8": "b",
+        "_": "-", ".": "-",
     }
 )
+# fmt: on
 
 
 class CodeError(ValueError):

@@ -10,6 +10,15 @@ the app. A background task reads the client's events in order:
   in a worker thread so its database work never blocks the event loop;
 - the connection status is broadcast twice a second so a dashboard sees a drop within 2 s.
 
+Before the session code sees an event, the link's edge (the functions under "the link's
+edge" below; ``docs/robot-protocol.md``, "What the app checks") holds the app to what the
+protocol document promises: a ``task_done`` for a task that is not running, or one that comes
+before the crossing, is refused; missing or partial crossing metrics are computed from the
+stored telemetry with the one `crossing_metrics` function; a ``fault`` without ``task_ref``
+fails the running task; messages the client refused (``message_refused``) and events lost for
+good (``events_missed``) go to the audit log and flag the task they belong to; another
+controller instance answering (a restart or a swapped robot) is recorded and shown.
+
 The link knows nothing about sessions: it gets its two callbacks (``on_event``, ``on_start``)
 from the app, so there is no import cycle with the state machine. Session steps and event
 handling are serialised by `RobotLink.lock` (a thread lock): a step takes it in its worker
@@ -26,14 +35,26 @@ import logging
 import threading
 import time
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import anyio.to_thread
 from sqlalchemy.engine import Engine
 from sqlmodel import Session
 
-from study_app.robot.link.interface import RobotClient, RobotError, RobotEvent
+from study_app.models import utcnow
+from study_app.robot.link.interface import (
+    ConnectionRestored,
+    EventsMissed,
+    Fault,
+    Heartbeat,
+    MessageRefused,
+    RobotClient,
+    RobotError,
+    RobotEvent,
+    TaskDone,
+    Telemetry,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -64,6 +85,8 @@ class ActiveTask:
     task_id: int
     session_id: int
     samples: list[dict[str, Any]] = field(default_factory=list)
+    # Protocol problems seen during the task (refused messages, lost events): they flag it.
+    problems: list[str] = field(default_factory=list)
 
 
 class RobotUnavailableError(RuntimeError):
@@ -112,6 +135,11 @@ class RobotLink:
         self._subscribers: set[asyncio.Queue[dict[str, Any]]] = set()
         self._tasks: list[asyncio.Task[None]] = []
         self._started = False
+        # The controller instance last connected, and the last protocol problems (shown on the
+        # dashboard beside the connection state).
+        self.instance_id: str | None = None
+        self.instance_changed: dict[str, Any] | None = None
+        self.problems: list[dict[str, Any]] = []
 
     # ------------------------------------------------------------------------ lifecycle
     async def start(self) -> None:
@@ -175,6 +203,9 @@ class RobotLink:
             "task_id": None if self.active is None else self.active.task_id,
             "session_id": None if self.active is None else self.active.session_id,
             "error": self.connect_error if not connected else None,
+            "instance_id": self.client.instance_id,
+            "instance_changed": self.instance_changed,
+            "problems": self.problems[-5:],
         }
 
     # ------------------------------------------------------------------------ live view
@@ -273,30 +304,177 @@ class RobotLink:
         async for event in self.client.events():
             self._last_event_at = time.monotonic()
             try:
-                if event.kind == "telemetry":
+                if isinstance(event, Telemetry):
                     self._on_telemetry(event)
                     continue
-                if event.kind == "heartbeat":
-                    self.last_state = dict(event.payload)
+                if isinstance(event, Heartbeat):
+                    self.last_state = dict(event.state)
                     self.place = self.last_state.get("place", self.place)
                     continue
-                await anyio.to_thread.run_sync(self._locked, self.on_event, event)
+                await anyio.to_thread.run_sync(self._locked, RobotLink._handle_at_edge, event)
+                if isinstance(event, ConnectionRestored) and event.first_contact:
+                    # The robot came up after the app: recover running sessions now.
+                    await self._recover()
             except Exception:  # one bad event must not stop the link
                 logger.exception("handling robot event %s failed", event.kind)
             if event.kind in ("connection_lost", "connection_restored"):
                 self.broadcast(self.status())
 
-    def _on_telemetry(self, event: RobotEvent) -> None:
-        sample = event.payload.get("sample", event.payload)
-        if not isinstance(sample, dict):
-            return
-        if "activity" in event.payload:
-            self.last_state["activity"] = event.payload["activity"]
+    def _on_telemetry(self, event: Telemetry) -> None:
+        sample = event.sample
+        self.last_state["activity"] = event.activity
         active = self.active
-        if active is not None and event.payload.get("task_ref") == active.task_ref:
+        if active is not None and event.task_ref == active.task_ref:
             active.samples.append(sample)
         self.last_sample = sample
         self.broadcast(self._sample_message(sample))
+
+    # ------------------------------------------------------------------ the link's edge
+    # What the protocol document promises the app does with a robot's events, before the
+    # session code (``on_event``) sees them; runs in the event's worker thread, lock held.
+    def _handle_at_edge(self, event: RobotEvent) -> None:
+        if isinstance(event, MessageRefused | EventsMissed):
+            self._on_protocol_problem(event)
+            return
+        if isinstance(event, ConnectionRestored):
+            self._on_restored(event)
+        checked = self._admit(event)
+        if checked is None:
+            return
+        problems = self._task_problems(checked)
+        self.on_event(self, checked)
+        if problems:
+            self._flag_task_problems(checked, problems)
+
+    def _admit(self, event: RobotEvent) -> RobotEvent | None:
+        """The event to hand to the session code, normalised; None when it is refused."""
+        if isinstance(event, TaskDone):
+            return self._admit_task_done(event)
+        if isinstance(event, Fault) and event.task_ref is None and self.active is not None:
+            # A fault that names no task concerns whatever runs: the running task fails with
+            # the fault's text rather than staying "running" for ever.
+            return replace(event, task_ref=self.active.task_ref)
+        return event
+
+    def _admit_task_done(self, event: TaskDone) -> TaskDone | Fault | None:
+        active = self.active
+        if active is None or event.task_ref != active.task_ref:
+            running = "no task is running" if active is None else f"{active.task_ref!r} is running"
+            self._record_problem(
+                action="robot.task_done_refused",
+                reason=f"task_done for {event.task_ref!r} refused: {running}",
+                task_id=None if active is None else active.task_id,
+            )
+            return None
+        verdict = normalise_task_done(
+            event, samples=active.samples, context=self._task_context(active.task_id)
+        )
+        if isinstance(verdict, str):
+            self._record_problem(
+                action="robot.task_done_refused",
+                reason=f"task_done for {event.task_ref!r} refused: {verdict}",
+                task_id=active.task_id,
+            )
+            # The session code fails the task with this text (it can be repeated).
+            return Fault(
+                message=f"task_done refused by the app: {verdict}", task_ref=event.task_ref
+            )
+        return verdict
+
+    def _task_context(self, task_id: int) -> TaskContext | None:
+        try:
+            with self.new_db() as db:
+                return task_context(db=db, task_id=task_id)
+        except Exception:  # no study or map: the robot's metrics are used as they are
+            logger.warning("no context to compute the metrics of task %s", task_id, exc_info=True)
+            return None
+
+    def _task_problems(self, event: RobotEvent) -> list[str]:
+        active = self.active
+        if active is None or not isinstance(event, TaskDone) or event.task_ref != active.task_ref:
+            return []
+        problems = list(active.problems)
+        if event.metrics_source == "app" and event.robot_metrics is not None:
+            # Not a fault of the crossing: shown so the lab can fix its robot's metrics.
+            logger.info("task %s: the robot's metrics were incomplete", event.task_ref)
+        return problems
+
+    def _flag_task_problems(self, event: RobotEvent, problems: list[str]) -> None:
+        from study_app.models import StudySession, Task
+
+        task_id = _task_id_of(getattr(event, "task_ref", None))
+        if task_id is None:
+            return
+        summary = protocol_problem_summary(problems)
+        with self.new_db() as db:
+            task = db.get(Task, task_id)
+            if task is None or task.status != "done":
+                return
+            check = dict(task.check or {})
+            check["protocol_problems"] = problems[:50]
+            task.check = check
+            task.flag_reason = "; ".join(r for r in (task.flag_reason, summary) if r)[:1000]
+            db.add(task)
+            session = db.get(StudySession, task.session_id)
+            if session is not None:
+                reasons = [r for r in (session.flag_reason or "").split("\n") if r]
+                line = f"task {task.number}: {summary}"
+                if line not in reasons:
+                    reasons.append(line)
+                session.flag_reason = "\n".join(reasons)[:1000]
+                db.add(session)
+            db.commit()
+        self.notify_session(None)
+
+    def _on_protocol_problem(self, event: MessageRefused | EventsMissed) -> None:
+        if isinstance(event, MessageRefused):
+            reason = f"refused a message from the robot: {event.reason}"
+            action = "robot.message_refused"
+        else:
+            reason = (
+                f"{event.count} robot events after #{event.after_seq} were lost (the robot "
+                "could not replay them)"
+            )
+            action = "robot.events_missed"
+        active = self.active
+        belongs = active is not None and event.task_ref in (None, active.task_ref)
+        if active is not None and belongs:
+            active.problems.append(reason)
+        self._record_problem(
+            action=action,
+            reason=reason,
+            task_id=active.task_id if active is not None and belongs else None,
+        )
+
+    def _record_problem(self, *, action: str, reason: str, task_id: int | None) -> None:
+        """Keep a protocol problem for the dashboard and write it to the audit log."""
+        logger.warning("%s", reason)
+        entry = {"action": action, "reason": reason[:500], "task_id": task_id}
+        # The same problem ten times a second would flood the log: count repeats instead.
+        if self.problems and self.problems[-1]["reason"] == entry["reason"]:
+            self.problems[-1]["repeats"] = self.problems[-1].get("repeats", 1) + 1
+            return
+        self.problems = [*self.problems[-19:], entry]
+        audit_link_problem(self, action=action, reason=reason, task_id=task_id)
+        self.broadcast(self.status())
+
+    def _on_restored(self, event: ConnectionRestored) -> None:
+        self.instance_id = event.instance_id or self.client.instance_id
+        if event.controller_restarted and event.previous_instance_id:
+            self.instance_changed = {
+                "from": event.previous_instance_id,
+                "to": event.instance_id,
+                "at": utcnow().isoformat(),
+            }
+            self._record_problem(
+                action="robot.instance_changed",
+                reason=(
+                    f"another robot controller answered at the robot's address (instance "
+                    f"{event.instance_id}, was {event.previous_instance_id}): it restarted or "
+                    "a different robot is connected"
+                ),
+                task_id=None,
+            )
 
     def mark_connection(self, *, lost: bool) -> None:
         """Record a drop or a reconnection reported by the client."""
@@ -316,6 +494,147 @@ def _on_loop(loop: asyncio.AbstractEventLoop) -> bool:
         return False
 
 
+# ------------------------------------------------------------------ the edge, as functions
+@dataclass(frozen=True)
+class TaskContext:
+    """What the app knows of a task to compute its crossing metrics itself."""
+
+    world: Any  # study_app.robot.world.World
+    aisle: str
+    condition: Any  # study_app.robot.types.Condition (the session's)
+    robot_radius_m: float
+
+
+def _task_id_of(ref: Any) -> int | None:
+    if isinstance(ref, str) and ref.startswith("task-") and ref[5:].isdigit():
+        return int(ref[5:])
+    return None
+
+
+def task_context(*, db: Session, task_id: int) -> TaskContext | None:
+    """The map, aisle, condition and robot radius of a task (None if it is gone)."""
+    from study_app.models import Participant, Study, StudySession, Task
+    from study_app.robot.types import Condition
+    from study_app.robot.world import load_world
+    from study_app.services.studies import protocol_of
+
+    task = db.get(Task, task_id)
+    if task is None:
+        return None
+    session = db.get(StudySession, task.session_id)
+    participant = None if session is None else db.get(Participant, session.participant_id)
+    study = None if participant is None else db.get(Study, participant.study_id)
+    if session is None or study is None:
+        return None
+    levels = session.condition_levels or {}
+    if "rotation" not in levels or "slide" not in levels:
+        return None  # not the robot's 2 x 2: the robot's metrics are used as they are
+    robot = protocol_of(study).robot
+    return TaskContext(
+        world=load_world(robot.map),
+        aisle=task.aisle,
+        condition=Condition(rotation=levels["rotation"] == "on", slide=levels["slide"] == "on"),
+        robot_radius_m=robot.params().body.footprint_radius_m,
+    )
+
+
+def normalise_task_done(
+    event: TaskDone, *, samples: list[dict[str, Any]], context: TaskContext | None
+) -> TaskDone | str:
+    """The task_done to store, or why it is refused (a text).
+
+    The app measures the crossing from the telemetry it stored with the one
+    ``crossing_metrics`` function. A task_done is early - refused - when that telemetry shows
+    neither the person getting past the robot nor the robot reaching its goal (the crossing
+    never happened). When the robot sent no metrics or only some of them, the app's are
+    stored and the robot's kept beside them under ``provenance``.
+    """
+    from study_app.robot.link.messages import METRIC_NAMES
+    from study_app.robot.metrics import crossing_metrics
+    from study_app.robot.types import TelemetrySample
+
+    robot_metrics = event.metrics
+    complete = robot_metrics is not None and all(k in robot_metrics for k in METRIC_NAMES)
+    if context is None:
+        return event
+    if len(samples) < 2:
+        return (
+            f"it came with {len(samples)} telemetry sample(s) of the task; the crossing cannot "
+            "have happened"
+        )
+    condition = event.condition or context.condition
+    try:
+        computed = crossing_metrics(
+            [TelemetrySample.from_dict(s) for s in samples],
+            world=context.world,
+            aisle=event.aisle or context.aisle,
+            condition=condition,
+            robot_radius_m=context.robot_radius_m,
+        )
+    except (ValueError, KeyError) as exc:
+        if complete:
+            return event
+        return f"its crossing metrics could not be computed from the telemetry: {exc}"
+    duration_s = float(samples[-1]["t_s"]) - float(samples[0]["t_s"])
+    if not (computed.person_got_past or _at_far_end(samples[-1], context)):
+        return (
+            f"it came after {duration_s:.1f} s and {len(samples)} samples, before the crossing "
+            "was over (the telemetry shows neither the person getting past the robot nor the "
+            "robot at the far end of the aisle)"
+        )
+    if complete:
+        return event
+    app_metrics = computed.to_dict()
+    missing = [k for k in METRIC_NAMES if robot_metrics is None or k not in robot_metrics]
+    app_metrics["provenance"] = {
+        "computed_by": "app",
+        "from_samples": len(samples),
+        "robot_metrics": robot_metrics,
+        "missing_from_robot": missing if robot_metrics is not None else None,
+    }
+    return replace(event, metrics=app_metrics, robot_metrics=robot_metrics, metrics_source="app")
+
+
+def _at_far_end(sample: dict[str, Any], context: TaskContext, *, margin_m: float = 0.5) -> bool:
+    """The robot stands within ``margin_m`` of the end of the aisle (or past it)."""
+    lane = context.world.aisle(context.aisle)
+    pose = sample.get("robot_pose") or {}
+    along_m, _ = lane.to_frame(float(pose.get("x_m", 0.0)), float(pose.get("y_m", 0.0)))
+    return bool(along_m >= lane.length_m - margin_m)
+
+
+def protocol_problem_summary(problems: list[str]) -> str:
+    """One line for a task's flag: how many problems, and the first one."""
+    first = problems[0]
+    if len(problems) == 1:
+        return f"robot protocol problem: {first}"
+    return f"{len(problems)} robot protocol problems, the first: {first}"
+
+
+def audit_link_problem(link: RobotLink, *, action: str, reason: str, task_id: int | None) -> None:
+    """An audit log entry for a protocol problem (on the task if it concerns one)."""
+    from sqlmodel import col, select
+
+    from study_app.models import Study
+    from study_app.services import audit
+
+    try:
+        with link.new_db() as db:
+            study = db.exec(select(Study).order_by(col(Study.id).desc())).first()
+            audit.record(
+                db=db,
+                actor="robot",
+                action=action,
+                target_type="task" if task_id is not None else "robot",
+                target_id=task_id,
+                study_id=study.id if study else None,
+                details={"reason": reason[:500], "instance_id": link.client.instance_id},
+            )
+            db.commit()
+    except Exception:  # no database yet: the log line above is all there is
+        logger.warning("could not write %s to the audit log", action, exc_info=True)
+
+
 def _jsonable(value: Any) -> Any:
     if isinstance(value, dict):
         return {str(k): _jsonable(v) for k, v in value.items()}
@@ -326,10 +645,17 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def build_robot_client(*, settings: Any, engine: Engine, realtime: bool = True) -> RobotClient:
+def build_robot_client(
+    *,
+    settings: Any,
+    engine: Engine,
+    realtime: bool = True,
+    perception_level: str | None = None,
+) -> RobotClient:
     """The robot the settings ask for: remote at ``robot_url``, else the simulator in the
     current study's map with its protocol's robot parameters (the default protocol's if the
-    database has no study yet)."""
+    database has no study yet). ``perception_level`` overrides the protocol's
+    ``perception.level`` of the simulated robot (the rehearsal runs the fast ``model``)."""
     from study_app.protocol import load_protocol
     from study_app.robot.link.client import make_robot_client
     from study_app.robot.world import load_world
@@ -347,10 +673,17 @@ def build_robot_client(*, settings: Any, engine: Engine, realtime: bool = True) 
         protocol = load_protocol(settings.protocol_path).protocol
     robot = protocol.robot
     params = robot.params()
+    if perception_level is not None:
+        # validated like a protocol value: an unknown level is refused here
+        perception = type(params.perception).model_validate(
+            {**params.perception.model_dump(), "level": perception_level}
+        )
+        params = params.model_copy(update={"perception": perception})
     return make_robot_client(
         robot_url=settings.robot_url,
         world=load_world(robot.map),
         params=params,
         # STUDY_APP_ROBOT_SPEED=fast: the simulator as fast as the CPU allows (demos, load).
         realtime=realtime and getattr(settings, "robot_speed", "realtime") != "fast",
+        token=getattr(settings, "robot_token", None),
     )

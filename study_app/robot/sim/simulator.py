@@ -22,10 +22,13 @@ False
 API
 ---
 ``StoreSimulation(*, world="senft2020_store", params=RobotParams(), seed=0,
-start_place=None, perception="model")``
+start_place=None, perception=None, initial_pose="known")``
     ``world`` is a :class:`~study_app.robot.world.World`, a bundled map name or a TOML path.
     The robot starts at ``start_place`` (default: the first place of kind ``"robot"``).
-    ``perception="ground_truth"`` bypasses the sensing model.
+    ``perception`` (default ``params.perception.level``): ``"lidar"`` simulates the LiDAR and
+    odometry and runs the real pipeline on them (``sim.sensors``), ``"model"`` the light
+    sensing model, ``"ground_truth"`` perfect sensing. ``initial_pose="unknown"`` starts the
+    lidar localisation lost (uniform particles).
 ``set_condition(condition)``
     The 2 x 2 cell used from the next task (or free navigation) on.
 ``go_to(place_name)``
@@ -83,8 +86,10 @@ from study_app.robot.perception import (
     detect_people,
 )
 from study_app.robot.planner import Phase
-from study_app.robot.robot_model import RobotState, step_robot
+from study_app.robot.robot_model import RobotState
+from study_app.robot.sim.base import BaseParams, SimulatedBase
 from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
+from study_app.robot.sim.sensors import PerceptionFrame, SimulatedLidarSensing
 from study_app.robot.types import (
     Condition,
     CrossingMetrics,
@@ -95,6 +100,8 @@ from study_app.robot.types import (
     Twist,
 )
 from study_app.robot.world import Aisle, World, load_world
+
+PerceptionLevel = Literal["lidar", "model", "ground_truth"]
 
 __all__ = [
     "Condition",
@@ -114,6 +121,7 @@ class CrossingResult:
 
     samples: list[TelemetrySample]
     metrics: CrossingMetrics
+    perception_frames: tuple[PerceptionFrame, ...] = ()
 
 
 @dataclass
@@ -128,6 +136,7 @@ class _Task:
     jump_window: tuple[float, float] | None = None
     jump_offset: tuple[float, float] = (0.0, 0.0)
     finished: bool = False
+    study_walker: bool = True  # the study's one scripted walker (not a scenario's people)
 
     @property
     def pedestrian(self) -> Pedestrian:
@@ -150,14 +159,22 @@ class StoreSimulation:
         params: RobotParams | None = None,
         seed: int = 0,
         start_place: str | None = None,
-        perception: Literal["model", "ground_truth"] = "model",
+        perception: PerceptionLevel | None = None,
+        initial_pose: Literal["known", "unknown"] = "known",
+        record_perception: bool = False,
+        base: BaseParams | None = None,
     ) -> None:
-        if perception not in ("model", "ground_truth"):
-            raise ValueError(f"perception must be 'model' or 'ground_truth', got {perception!r}")
-        self.world = _resolve_world(world)
         self.params = params or RobotParams()
+        perception = perception or self.params.perception.level
+        if perception not in ("lidar", "model", "ground_truth"):
+            raise ValueError(
+                f"perception must be 'lidar', 'model' or 'ground_truth', got {perception!r}"
+            )
+        if initial_pose not in ("known", "unknown"):
+            raise ValueError(f"initial_pose must be 'known' or 'unknown', got {initial_pose!r}")
+        self.world = _resolve_world(world)
         self.seed = seed
-        self.perception = perception
+        self.perception: PerceptionLevel = perception
         self.dt_s = 1.0 / self.params.planner.rate_hz
         root = np.random.SeedSequence(seed)
         rng_loc, rng_track, self._ped_seeds = root.spawn(3)
@@ -169,7 +186,13 @@ class StoreSimulation:
                 raise ValueError(f"map {self.world.name!r} has no place of kind 'robot'")
             start_place = robots[0]
         start = self.world.place(start_place).pose
-        self._robot = RobotState(start, Twist())
+        self._base = SimulatedBase(
+            state=RobotState(start, Twist()),
+            body=self.params.body,
+            dt_s=self.dt_s,
+            rng=np.random.default_rng(root.spawn(1)[0]),
+            params=base,
+        )
         self.controller = Controller(world=self.world, params=self.params, condition=Condition())
         perception_params = self.params.perception
         self._localisation = LocalisationModel(
@@ -180,6 +203,17 @@ class StoreSimulation:
         )
         self._tracker = self._new_tracker()
         self._delay_queue: deque[list[Detection]] = deque()
+        # perception "lidar": simulated LiDAR + odometry and the real pipeline (one seam)
+        self.lidar: SimulatedLidarSensing | None = None
+        if perception == "lidar":
+            self.lidar = SimulatedLidarSensing(
+                world=self.world,
+                params=self.params,
+                seed=root.spawn(1)[0],
+                start_pose=start,
+                known_start=initial_pose == "known",
+                record_frames=record_perception,
+            )
         self.t_s = 0.0
         self.samples: list[TelemetrySample] = []
         self._task: _Task | None = None
@@ -187,6 +221,15 @@ class StoreSimulation:
         self._task_count = 0
 
     # ------------------------------------------------------------------ properties
+    @property
+    def _robot(self) -> RobotState:
+        """True state of the base (``sim/base.py``)."""
+        return self._base.state
+
+    @_robot.setter
+    def _robot(self, state: RobotState) -> None:
+        self._base.reset(state)
+
     @property
     def condition(self) -> Condition:
         return self.controller.condition
@@ -230,6 +273,8 @@ class StoreSimulation:
         self._robot = RobotState(self.world.place(place_name).pose, Twist())
         self.controller.navigator.reset()
         self.controller.reset_pose()
+        if self.lidar is not None:
+            self.lidar.place(self._robot.pose)
 
     def go_to(self, place_name: str) -> None:
         """Free navigation to a named place."""
@@ -298,6 +343,7 @@ class StoreSimulation:
             start_index=len(self.samples),
             start_s=self.t_s,
             timeout_s=self.task_timeout_s if timeout_s is None else timeout_s,
+            study_walker=pedestrian is not None and not people,
         )
         f = task.faults
         if f.tracking_dropout_s > 0 and f.tracking_dropout_start_s is not None:
@@ -309,6 +355,8 @@ class StoreSimulation:
         self._task = task
         self._tracker = self._new_tracker(noise_scale=f.tracking_noise_scale)
         self._delay_queue.clear()
+        if self.lidar is not None:
+            self.lidar.start_task(task.faults)
         self.controller.set_goal(start=here, goal=goal)
         self._navigating = True
 
@@ -406,7 +454,9 @@ class StoreSimulation:
         running = task is not None and not task.finished
         # people who finished their walk have left the scene: no longer sensed or touched
         persons = (
-            [p for p in task.pedestrians if p.entered and not p.done] if running and task else []
+            [p for p in task.pedestrians if p.entered and (task.study_walker or not p.done)]
+            if running and task
+            else []
         )
         person = persons[0] if persons else None
         faults_active: list[str] = []
@@ -424,17 +474,39 @@ class StoreSimulation:
             faults_active.append("localisation_jump")
         self._localisation.offset_x_m, self._localisation.offset_y_m = offset
         truth = self._robot
-        if self.perception == "ground_truth":
-            estimate = truth.pose
+        odometry = truth.velocity
+        if self.lidar is not None:
+            window = None if task is None else task.dropout_window
+            dropout = window is not None and window[0] <= self.t_s < window[1]
+            if dropout:
+                faults_active.append("tracking_dropout")
+            sensed = self.lidar.sense(
+                t_s=self.t_s,
+                truth=truth.pose,
+                people=[p.state() for p in persons],
+                suppress_people=dropout,
+                faults_active=faults_active,
+            )
+            believed = sensed.pose
+            estimate = Pose(believed.x_m + offset[0], believed.y_m + offset[1], believed.theta_rad)
+            odometry = sensed.odometry
+            people = sensed.people
+            jumped = self._jumps.check(estimate, odometry)
+            tracking_lost = sensed.tracking_lost
         else:
-            estimate = self._localisation.estimate(truth.pose)
-        jumped = self._jumps.check(estimate, truth.velocity)
-        people = self._sense_people(persons, faults_active)
+            if self.perception == "ground_truth":
+                estimate = truth.pose
+            else:
+                estimate = self._localisation.estimate(truth.pose)
+            odometry = self._base.odometry()
+            jumped = self._jumps.check(estimate, odometry)
+            people = self._sense_people(persons, faults_active)
+            tracking_lost = self._tracker.tracking_lost if self.perception == "model" else False
         contacts, clearance_person, clearance_wall = self._range_contacts(persons)
         out = self.controller.tick(
             t_s=self.t_s,
             localisation=estimate,
-            odometry=truth.velocity,
+            odometry=odometry,
             people=people,
             contacts=contacts,
         )
@@ -442,10 +514,10 @@ class StoreSimulation:
         first_truth = None
         people_truth: tuple[PersonState, ...] = ()
         if running and task is not None:
-            first = task.pedestrians[0]
-            first_truth = first.state() if first.entered else None
+            states = [p.state() for p in task.pedestrians]
+            first_truth = states[0] if task.pedestrians[0].entered else None
             if len(task.pedestrians) > 1:
-                people_truth = tuple(p.state() for p in task.pedestrians)
+                people_truth = tuple(states)
         sample = TelemetrySample(
             t_s=round(self.t_s, 6),
             robot_pose=truth.pose,
@@ -462,7 +534,7 @@ class StoreSimulation:
             localisation=estimate,
             clearance_person_m=clearance_person,
             clearance_wall_m=clearance_wall,
-            tracking_lost=self._tracker.tracking_lost if self.perception == "model" else False,
+            tracking_lost=tracking_lost,
             localisation_jump=jumped,
             safety_stop=out.navigation.safety_stop,
             faults_active=tuple(faults_active),
@@ -478,8 +550,11 @@ class StoreSimulation:
             truth.velocity.vy_mps,
             self.params.body.footprint_radius_m,
         )
-        self._robot = step_robot(
-            truth, out.navigation.command, dt_s=self.dt_s, body=self.params.body
+        self._base.step(out.navigation.command)
+        settled_before = (
+            task is not None
+            and not task.study_walker
+            and all(self._person_settled(p) for p in task.pedestrians)
         )
         if running and task is not None:
             self._step_people(task, obstacle)
@@ -489,7 +564,13 @@ class StoreSimulation:
             self._navigating = False
         if task is not None and not task.finished:
             robot_done = not self._navigating or self.controller.planner.gave_up
-            people_done = all(self._person_settled(p) for p in task.pedestrians)
+            # a scenario ends on what this tick's sample shows (everyone's end is in the
+            # telemetry); the study's one walker keeps its old end
+            people_done = (
+                all(self._person_settled(p) for p in task.pedestrians)
+                if task.study_walker
+                else settled_before
+            )
             if (robot_done and people_done) or self.t_s - task.start_s > task.timeout_s:
                 task.finished = True
                 if self._navigating:
@@ -516,7 +597,7 @@ class StoreSimulation:
             return False
         s_r, _ = person.aisle.to_frame(self._robot.pose.x_m, self._robot.pose.y_m)
         s_p, _ = person.aisle.to_frame(person.x_m, person.y_m)
-        if len(self._task.pedestrians if self._task else ()) == 1 and s_p < s_r - 1.0:
+        if self._task is not None and self._task.study_walker and s_p < s_r - 1.0:
             return True  # the study's one walker: past the robot is enough
         return person.behaviour == "stand" and person.spec.stop_for_s is None
 
@@ -570,18 +651,33 @@ def simulate_crossing(
     seed: int = 0,
     faults: SensorFaults | None = None,
     aisle: str = "left",
-    perception: Literal["model", "ground_truth"] = "model",
+    perception: PerceptionLevel | None = None,
+    initial_pose: Literal["known", "unknown"] = "known",
+    record_perception: bool = False,
 ) -> CrossingResult:
-    """One whole crossing task, headless and deterministic for a seed."""
+    """One whole crossing task, headless and deterministic for a seed.
+
+    ``perception`` defaults to ``params.perception.level``; ``initial_pose="unknown"`` starts
+    the lidar localisation lost at the top of the aisle. With ``record_perception`` the
+    result keeps the scan points and particles of every tick (``perception_frames``).
+    """
     resolved = _resolve_world(world)
     probe = resolved.aisle(aisle)
-    sim = StoreSimulation(world=resolved, params=params, seed=seed, perception=perception)
+    sim = StoreSimulation(
+        world=resolved,
+        params=params,
+        seed=seed,
+        perception=perception,
+        record_perception=record_perception,
+    )
     top_name = f"top_of_{probe.name}_aisle"
     if top_name in resolved.place_names:
         sim.place_robot(top_name)
     else:
         x, y = probe.from_frame(-0.4, 0.0)
         sim._robot = RobotState(Pose(x, y, probe.heading_rad), Twist())
+    if sim.lidar is not None:
+        sim.lidar.place(sim.robot_pose, known=initial_pose == "known")
     sim.set_condition(condition)
     sim.start_task(aisle=aisle, pedestrian=pedestrian, faults=faults)
     samples = sim.run_task()
@@ -592,4 +688,5 @@ def simulate_crossing(
         condition=condition,
         robot_radius_m=sim.params.body.footprint_radius_m,
     )
-    return CrossingResult(samples=samples, metrics=metrics)
+    frames = () if sim.lidar is None else tuple(sim.lidar.frames)
+    return CrossingResult(samples=samples, metrics=metrics, perception_frames=frames)
