@@ -244,6 +244,15 @@ def export_dataset(dataset: StudyDataset, out_dir: str | Path) -> dict[str, Path
     csv("crossings.csv", dataset.crossings)
     csv("notes.csv", dataset.notes)
     csv("excluded.csv", dataset.excluded)
+    # The study database's session times, who ran them, the questionnaire language; everybody
+    # enrolled with demographics and consent; every flag with its state.
+    for name, table in (
+        ("sessions.csv", dataset.sessions),
+        ("participants.csv", dataset.roster),
+        ("flags.csv", dataset.flags),
+    ):
+        if not table.empty:
+            csv(name, table)
 
     codebook = build_codebook(dataset, wide_labels=wide_labels)
     (out / "codebook.json").write_text(json.dumps(codebook, indent=2, ensure_ascii=False) + "\n")

@@ -9,6 +9,7 @@ their posts are refused like the API's.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from typing import Annotated, Any
 
@@ -44,6 +45,7 @@ from study_app.services.sessions.steps import step_named
 from study_app.services.studies import design_of, protocol_of
 
 router = APIRouter(include_in_schema=False)
+logger = logging.getLogger(__name__)
 
 
 def _back(path: str) -> RedirectResponse:
@@ -743,6 +745,7 @@ def report_page(request: Request, db: DbDep, study: StudyDep, user: PageUser) ->
         fragment = report_html_fragment(load_study_dataset(db=db, study_id=study.id))
         error = None
     except Exception as exc:  # too little data for an ANOVA, typically
+        logger.info("no analysis report", exc_info=True)
         fragment = None
         error = f"No report yet: {exc}"
     return render(request, "report.html", {"nav": "results", "fragment": fragment, "error": error})

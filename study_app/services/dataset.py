@@ -24,6 +24,7 @@ from analysis.dataset import (
     condition_label,
 )
 from study_app.models import (
+    AuditEvent,
     CrossingMetrics,
     InterviewNote,
     ItemAnswer,
@@ -73,19 +74,132 @@ def _item_texts(study: Study) -> pd.DataFrame:
     return _frame(rows, ITEM_TEXT_COLUMNS)
 
 
+def _when(value: Any) -> str:
+    return value.isoformat() if value is not None else ""
+
+
 def _session_rows(
-    sessions: list[StudySession], included: dict[Any, Participant], factor_ids: list[str]
+    db: Session,
+    sessions: list[StudySession],
+    included: dict[Any, Participant],
+    factor_ids: list[str],
 ) -> pd.DataFrame:
-    """When each included participant had each condition (for the order / period check)."""
+    """When each included participant had each condition (for the order / period check), and
+    for the exports: the session's status, start and end, who ran it, the questionnaire's
+    language and when it was submitted."""
+    session_ids = [s.id for s in sessions]
+    experimenter = {
+        e.target_id: e.actor
+        for e in db.exec(
+            select(AuditEvent)
+            .where(
+                AuditEvent.action == "session.start",
+                AuditEvent.target_type == "study_session",
+                col(AuditEvent.target_id).in_(session_ids),
+            )
+            .order_by(col(AuditEvent.id))
+        )
+    }
+    responses = {
+        r.session_id: r
+        for r in db.exec(
+            select(QuestionnaireResponse).where(
+                col(QuestionnaireResponse.session_id).in_(session_ids)
+            )
+        )
+    }
+    rows = []
+    for s in sessions:
+        response = responses.get(s.id or 0)
+        rows.append(
+            {
+                "participant": included[s.participant_id].code,
+                "session_position": s.position,
+                "condition": condition_label({f: s.condition_levels[f] for f in factor_ids}),
+                "status": str(s.status),
+                "started_at": _when(s.started_at),
+                "ended_at": _when(s.ended_at),
+                "experimenter": experimenter.get(s.id, ""),
+                "questionnaire_language": response.language if response else "",
+                "questionnaire_submitted_at": _when(response.submitted_at if response else None),
+            }
+        )
+    return _frame(rows, SESSION_COLUMNS)
+
+
+ROSTER_COLUMNS = (
+    "participant",
+    "status",
+    "age",
+    "gender",
+    "order",
+    "conditions",
+    "enrolled_at",
+    "consent_version",
+    "consented_at",
+    "completed_at",
+    "excluded_at",
+    "exclusion_reason",
+    "withdrawn_at",
+    "withdrawal_data",
+)
+FLAG_COLUMNS = (
+    "participant",
+    "session",
+    "condition",
+    "task",
+    "kind",
+    "reason",
+    "state",
+    "note",
+    "reviewed_by",
+    "reviewed_at",
+)
+
+
+def _roster(participants: list[Participant]) -> pd.DataFrame:
+    """Everybody enrolled, with demographics, consent and what became of them."""
     rows = [
         {
-            "participant": included[s.participant_id].code,
-            "session_position": s.position,
-            "condition": condition_label({f: s.condition_levels[f] for f in factor_ids}),
+            "participant": p.code,
+            "status": str(p.status),
+            "age": p.age if p.age is not None else "",
+            "gender": p.gender or "",
+            "order": p.order_index + 1,
+            "conditions": " > ".join(p.condition_order),
+            "enrolled_at": _when(p.created_at),
+            "consent_version": p.consent_version or "",
+            "consented_at": _when(p.consented_at),
+            "completed_at": _when(p.completed_at),
+            "excluded_at": _when(p.excluded_at),
+            "exclusion_reason": p.exclusion_reason or "",
+            "withdrawn_at": _when(p.withdrawn_at),
+            "withdrawal_data": str(p.withdrawal_data or ""),
         }
-        for s in sessions
+        for p in participants
     ]
-    return _frame(rows, SESSION_COLUMNS)
+    return _frame(rows, ROSTER_COLUMNS)
+
+
+def _flag_rows(db: Session, study_id: int, label_of: dict[int, str]) -> pd.DataFrame:
+    from study_app.services.flags import flags_of_study
+
+    rows = [
+        {
+            "participant": f.participant_code,
+            "session": f.position,
+            "condition": label_of.get(f.session_id, ""),
+            "task": f.task_number if f.task_number is not None else "",
+            "kind": f.kind,
+            "reason": f.reason,
+            "state": str(f.state),
+            "note": f.note or "",
+            "reviewed_by": f.reviewed_by or "",
+            "reviewed_at": _when(f.reviewed_at),
+        }
+        for f in flags_of_study(db=db, study_id=study_id)
+    ]
+    return _frame(rows, FLAG_COLUMNS)
 
 
 def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
@@ -172,6 +286,7 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
                         "value": answer.value,
                         "reverse_keyed": items_by_id[answer.item_id].reverse_keyed,
                         "answered_at": answer.answered_at.isoformat(),
+                        "language": response.language,
                     }
                 )
             scores = subscale_scores(
@@ -217,6 +332,9 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
         .order_by(col(InterviewNote.participant_id), col(InterviewNote.created_at))
     )
     position_of = {s.id: s.position for s in sessions}
+    label_of = {
+        s.id or 0: condition_label({f: s.condition_levels[f] for f in factor_ids}) for s in sessions
+    }
     for note in notes:
         session_ref: int | str = (
             position_of.get(note.session_id, "") if note.session_id is not None else "final"
@@ -225,7 +343,10 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
             {
                 "participant": included[note.participant_id].code,
                 "session": session_ref,
+                "condition": label_of.get(note.session_id, "") if note.session_id else "",
                 "text": note.text,
+                "author": note.author or "",
+                "written_at": _when(note.updated_at),
             }
         )
 
@@ -243,7 +364,9 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
         item_texts=_item_texts(study),
         measure_labels={"warmth": "Warmth (RoSAS)", "likeability": "Likeability (Godspeed)"},
         source=f"database study '{study.name}'",
-        sessions=_session_rows(sessions, included, factor_ids),
+        sessions=_session_rows(db, sessions, included, factor_ids),
+        roster=_roster(participants),
+        flags=_flag_rows(db, study_id, label_of),
         predictions=tuple(protocol.predictions),
         correction=protocol.analysis.correction,
     )

@@ -14,7 +14,8 @@ def test_the_report_of_an_empty_study_says_so(fast_client: Any) -> None:
     login(fast_client, "bob")
     page = fast_client.get("/results/report")
     assert page.status_code == 200
-    assert "Participants analysed: 0" in page.text
+    assert "Participants analysed" in page.text
+    assert "not tested (no data)" in page.text
 
 
 def test_blind_mode_keeps_the_report_and_the_exports_closed(fast_client: Any) -> None:
