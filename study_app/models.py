@@ -14,7 +14,7 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import JSON, Column, DateTime, Text, UniqueConstraint
+from sqlalchemy import JSON, Column, DateTime, Text, UniqueConstraint, false
 from sqlmodel import Field, SQLModel
 
 from study_app.statuses import (
@@ -223,6 +223,11 @@ class Experimenter(SQLModel, table=True):
     username: str = Field(unique=True, index=True, max_length=80)
     password_hash: str = Field(max_length=200)
     role: Role = Field(default=Role.EXPERIMENTER, sa_type=StatusColumn(Role))
+    is_admin: bool = Field(
+        default=False,
+        sa_column_kwargs={"server_default": false()},
+        description="manages the accounts (the dashboard's Accounts page)",
+    )
     active: bool = True
     created_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
 

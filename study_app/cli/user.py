@@ -87,6 +87,9 @@ def add_command(
         help="Read the password from the first line of standard input instead of a prompt.",
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the new account as JSON."),
+    admin: bool = typer.Option(
+        False, "--admin", help="Also manages the accounts (the dashboard's Accounts page)."
+    ),
 ) -> None:
     """Add a dashboard account to STUDY_APP_DATABASE_URL; the password is asked for twice."""
     from study_app.models import ROLES
@@ -97,13 +100,22 @@ def add_command(
     password = _checked_password(from_stdin=password_stdin)
     with _accounts_db() as db:
         user = create_user(db=db, username=name, password=password, role=role, actor="cli")
+        if admin:
+            user.is_admin = True
+            db.add(user)
         db.commit()
         db.refresh(user)
-        out = {"id": user.id, "username": user.username, "role": user.role}
+        out = {
+            "id": user.id,
+            "username": user.username,
+            "role": user.role,
+            "admin": user.is_admin,
+        }
     if as_json:
         print_json(out)
     else:
-        typer.echo(f"user '{out['username']}' added as {out['role']}", err=True)
+        admin_words = " and admin" if admin else ""
+        typer.echo(f"user '{out['username']}' added as {out['role']}{admin_words}", err=True)
 
 
 @user_app.command("passwd")
