@@ -191,7 +191,7 @@ def crossing_metrics(
     )
 
 
-TURN_60_DEG_S = 1.57  # time-optimal 60 degree turn at 1 rad/s, 2 rad/s^2 (SPEC 2)
+TURN_60_DEG_S = 1.57  # time-optimal 60 degree turn at 1 rad/s, 2 rad/s^2 (docs/paper.md §2)
 
 
 def _rotation_timing(m: CrossingMetrics, condition: Condition) -> str | None:

@@ -1,7 +1,7 @@
 """Every number of the robot side in frozen, validated parameter objects.
 
 Values come from the paper (Senft, Satake & Kanda, HRI '20, Sec. 4) where it gives them; the
-rest are ours (see ``../shared/SPEC.md``) and marked so. A protocol file overrides any of them
+rest are ours (see ``docs/paper.md``) and marked so. A protocol file overrides any of them
 under ``[robot.planner]``, ``[robot.navigator]``, ``[robot.perception]`` and ``[robot.body]``;
 unknown keys are refused.
 """

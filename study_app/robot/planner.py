@@ -1,4 +1,4 @@
-"""The step-slide-rotate planner (paper Sec. 4.2-4.3, SPEC section 3), updated at 10 Hz.
+"""The step-slide-rotate planner (paper Sec. 4.2-4.3, docs/paper.md §3), updated at 10 Hz.
 
 Two modes:
 

@@ -220,7 +220,7 @@ def load_scenario(ref: str | Path) -> LoadedScenario:
 
 
 def store_with_aisle_width(aisle_width_m: float) -> World:
-    """The paper's store (SPEC 6) with both aisles ``aisle_width_m`` wide."""
+    """The paper's store (docs/paper.md §6) with both aisles ``aisle_width_m`` wide."""
     w = aisle_width_m
     block = 2.0  # the central shelves, as in the bundled map
     right_x = w + block + w / 2
