@@ -393,7 +393,10 @@ class PerceptionParams(_Params):
         0.03, gt=0, description="ours: std of a person's centre from one scan"
     )
     scan_tracker_accel_noise_mps2: float = Field(
-        1.0, gt=0, description="ours: constant-velocity filter process noise"
+        2.5,
+        gt=0,
+        description="ours: constant-velocity filter process noise (a shopper's sidestep; "
+        "1.0 lagged it: 0.12 m/s velocity RMS over crossings instead of 0.10)",
     )
     scan_tracker_gate: float = Field(
         11.8, gt=0, description="ours: Mahalanobis gate (chi-square, 2 dof; 11.8 = 99.7%)"
