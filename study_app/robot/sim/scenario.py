@@ -112,7 +112,7 @@ class Scenario(_Model):
     aisle_width_m: float | None = Field(
         None, ge=0.6, le=3.0, description="the paper's store with aisles this wide (no map)"
     )
-    perception: Literal["model", "ground_truth"] = "model"
+    perception: Literal["lidar", "model", "ground_truth"] = "model"
     description: str = ""
     people: tuple[ScenarioPerson, ...] = Field(min_length=1)
     robot: RobotParams = RobotParams()
