@@ -597,7 +597,7 @@ def plot_perception(
     t_trk, e_trk, e_vel = [], [], []
     for s in samples:
         truth = s.person_truth
-        if truth is None or not s.people:
+        if truth is None or not s.people or world.aisle_containing(truth.x_m, truth.y_m) is None:
             continue
         near = min(s.people, key=lambda p: math.hypot(p.x_m - truth.x_m, p.y_m - truth.y_m))
         d = math.hypot(near.x_m - truth.x_m, near.y_m - truth.y_m)
@@ -620,7 +620,7 @@ def plot_perception(
     ax3 = fig.add_subplot(grid[2, 2], sharex=ax1)
     ax3.plot(t_trk, e_trk, color="#555555", label="position (cm)")
     ax3.plot(t_trk, [100 * v for v in e_vel], color="#d62728", label="velocity (cm/s)")
-    ax3.set_ylabel("tracking error")
+    ax3.set_ylabel("tracking error (in the aisle)")
     ax3.set_xlabel("time (s)")
     ax3.legend(loc="upper right", fontsize=8)
     pos_rms = 100 * (acc.tracking_position_rmse_m or 0)

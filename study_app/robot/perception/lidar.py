@@ -205,7 +205,9 @@ class LidarPerception:
             )
         else:
             # no new scan: the tracks coast to now (and may be dropped)
-            people = self.tracker.step(detections=[], scan_t_s=t_s, sensor=sensor, t_s=t_s)
+            people = self.tracker.step(
+                detections=[], scan_t_s=t_s, sensor=sensor, t_s=t_s, field=self.field
+            )
         jumped = False
         if self._last_pose is not None:
             predicted = odom_delta.apply(self._last_pose)

@@ -150,6 +150,12 @@ _RECEDING_NEAR_M = 2.0
 _RECEDING_SPEED_MPS = 0.2
 
 
+def _inside_obstacle(field: LikelihoodField, track: _Track) -> bool:
+    x, y = np.array([track.x[0]]), np.array([track.x[1]])
+    flat, inside = field._flat_index(x, y)
+    return bool(not inside[0] or not field.free.ravel()[flat[0]])
+
+
 def _receding(track: _Track, sensor: Pose) -> bool:
     dx, dy = track.x[0] - sensor.x_m, track.x[1] - sensor.y_m
     d = math.hypot(dx, dy)
@@ -233,7 +239,9 @@ class ScanPeopleTracker:
         )
         detections = [] if suppress else detect_people(pts, groups, sensor, self.params)
         self.last_detections = detections
-        return self.step(detections=detections, scan_t_s=scan.t_s, sensor=sensor, t_s=t_s)
+        return self.step(
+            detections=detections, scan_t_s=scan.t_s, sensor=sensor, t_s=t_s, field=field
+        )
 
     def step(
         self,
@@ -242,8 +250,13 @@ class ScanPeopleTracker:
         scan_t_s: float,
         sensor: Pose,
         t_s: float | None = None,
+        field: LikelihoodField | None = None,
     ) -> list[PersonEstimate]:
-        """Advance the tracks to ``scan_t_s`` and associate ``detections`` with them."""
+        """Advance the tracks to ``scan_t_s`` and associate ``detections`` with them.
+
+        With the map's ``field``, a track coasting into a wall or shelf is dropped (nobody
+        walks through one: they left where the LiDAR cannot see).
+        """
         p = self.params
         if self._t_s is not None and scan_t_s > self._t_s:
             for track in self._tracks:
@@ -290,6 +303,10 @@ class ScanPeopleTracker:
         kept = []
         for track in self._tracks:
             unseen = now - track.last_seen_s
+            if unseen > 0 and field is not None and _inside_obstacle(field, track):
+                if track.confirmed and not track.receding:
+                    self._dropped_at_s = now
+                continue
             limit = (
                 p.scan_tracker_max_coast_s if track.confirmed else p.scan_tracker_tentative_coast_s
             )
