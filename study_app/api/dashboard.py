@@ -12,24 +12,30 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Form, HTTPException, Request
+from fastapi import APIRouter, Form, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 from sqlmodel import col, select
 
-from study_app.api import _blind
-from study_app.api._render import flash, render
+from study_app.api._render import flash, keep_form, render
 from study_app.api.auth import PageExperimenter, PageUser, is_blind
 from study_app.api.deps import DbDep, StudyDep
 from study_app.api.errors import HANDLED, detail_of
 from study_app.api.live import last_task
 from study_app.api.participants import (
-    audit_out,
+    AuditFilterDep,
+    audit_rows,
     overview,
     participant_out,
 )
-from study_app.api.sessions import RobotDep, base_url_of, session_state
+from study_app.api.sessions import (
+    RobotDep,
+    base_url_of,
+    flag_out,
+    session_state,
+    tablet_warning,
+)
 from study_app.models import OBSERVATION_PATTERNS, CrossingMetrics, Participant, StudySession
-from study_app.services import audit, participants
+from study_app.services import audit, flags, participants
 from study_app.services import observations as observation_service
 from study_app.services import questionnaire as questionnaires
 from study_app.services.sessions import facts as session_facts
@@ -83,16 +89,66 @@ def overview_page(
                     db=db, participant_id=session.participant_id
                 ).code,
             }
-    return render(request, "overview.html", {"nav": "overview", "data": data, "running": running})
+    return render(
+        request,
+        "overview.html",
+        {
+            "nav": "overview",
+            "data": data,
+            "running": running,
+        },
+    )
+
+
+AUDIT_PAGE_SIZE = 100
 
 
 @router.get("/audit", response_class=HTMLResponse)
-def audit_page(request: Request, db: DbDep, study: StudyDep, user: PageUser) -> HTMLResponse:
-    """The whole audit log, newest first."""
+def audit_page(
+    request: Request,
+    db: DbDep,
+    study: StudyDep,
+    user: PageUser,
+    where: AuditFilterDep,
+    page: Annotated[int, Query(ge=1)] = 1,
+) -> HTMLResponse:
+    """The audit log, newest first, filtered by participant, actor and action, page by page."""
+    from urllib.parse import urlencode
+
     assert study.id is not None
-    blind = is_blind(request)
-    events = [audit_out(e, blind=blind) for e in audit.recent(db=db, study_id=study.id, limit=2000)]
-    return render(request, "audit.html", {"nav": "audit", "events": events})
+    offset = (page - 1) * AUDIT_PAGE_SIZE
+    events, total = audit.search(
+        db=db, study_id=study.id, where=where, limit=AUDIT_PAGE_SIZE, offset=offset
+    )
+    actions, actors = audit.actions_and_actors(db=db, study_id=study.id)
+    query = urlencode(
+        {
+            k: v
+            for k, v in (
+                ("participant", where.participant),
+                ("actor", where.actor),
+                ("action", where.action),
+            )
+            if v
+        }
+    )
+    return render(
+        request,
+        "audit.html",
+        {
+            "nav": "audit",
+            "events": audit_rows(db, events, blind=is_blind(request)),
+            "where": where,
+            "actions": actions,
+            "families": sorted({a.split(".")[0] + "." for a in actions if "." in a}),
+            "actors": actors,
+            "total": total,
+            "page": page,
+            "first": offset + 1,
+            "last": offset + len(events),
+            "query": query,
+        },
+    )
 
 
 # ----------------------------------------------------------------------------- participants
@@ -103,11 +159,19 @@ def participants_page(request: Request, db: DbDep, study: StudyDep, user: PageUs
     """Every participant, and the enrolment form."""
     assert study.id is not None
     blind = is_blind(request)
-    rows = [
-        participant_out(db, p, blind=blind)
-        for p in participants.list_participants(db=db, study_id=study.id)
-    ]
-    return render(request, "participants.html", {"nav": "participants", "rows": rows})
+    everyone = participants.list_participants(db=db, study_id=study.id)
+    rows = [participant_out(db, p, blind=blind) for p in everyone]
+    versions = [p.consent_version for p in everyone if p.consent_version]
+    return render(
+        request,
+        "participants.html",
+        {
+            "nav": "participants",
+            "rows": rows,
+            "suggested_code": participants.suggest_code([p.code for p in everyone]),
+            "consent_version": versions[-1] if versions else "",
+        },
+    )
 
 
 @router.post("/participants/enrol")
@@ -119,21 +183,39 @@ def enrol_form(
     code: Annotated[str, Form(max_length=40)],
     age: Annotated[str, Form(max_length=3)] = "",
     gender: Annotated[str, Form(max_length=40)] = "",
+    consent: Annotated[str, Form(max_length=10)] = "",
+    consent_version: Annotated[str, Form(max_length=40)] = "",
 ) -> RedirectResponse:
-    """Enrol from the form; the participant's page shows their order."""
+    """Enrol from the form (consent given, with the consent text's version); the participant's
+    page shows their order. A refused form comes back with what was typed."""
+    typed = {"code": code, "age": age, "gender": gender, "consent_version": consent_version}
+
+    def refuse(message: str) -> RedirectResponse:
+        db.rollback()
+        flash(request, message, kind="error")
+        keep_form(request, "enrol", typed)
+        return _back("/participants#enrol")
+
     try:
         age_value = int(age) if age.strip() else None
     except ValueError:
-        flash(request, f"age: {age!r} is not a whole number", kind="error")
-        return _back("/participants")
+        return refuse(f"Age: {age!r} is not a whole number of years.")
+    if not consent:
+        return refuse("Tick that the participant signed the consent form before enrolling them.")
+    if not consent_version.strip():
+        return refuse("Write the version of the consent text the participant signed.")
     try:
         participant = participants.enrol(
-            db=db, study=study, code=code, age=age_value, gender=gender, actor=user.username
+            db=db,
+            study=study,
+            code=code,
+            age=age_value,
+            gender=gender,
+            consent_version=consent_version,
+            actor=user.username,
         )
     except participants.ParticipantError as exc:
-        db.rollback()
-        flash(request, str(exc), kind="error")
-        return _back("/participants")
+        return refuse(str(exc))
     db.commit()
     if is_blind(request):
         order = f"order {participant.order_index + 1}"
@@ -216,6 +298,92 @@ def exclude_form(
     )
 
 
+@router.post("/participants/{participant_id}/withdraw")
+def withdraw_form(
+    participant_id: int,
+    request: Request,
+    db: DbDep,
+    study: StudyDep,
+    link: RobotDep,
+    user: PageExperimenter,
+    data: Annotated[str, Form(max_length=10)] = "",
+    reason: Annotated[str, Form(max_length=500)] = "",
+) -> RedirectResponse:
+    """The participant withdraws; their data is kept or deleted as they chose."""
+    _participant_or_404(db, study, participant_id)
+    back = f"/participants/{participant_id}"
+    if data not in ("keep", "delete"):
+        flash(request, "Choose whether the participant's data is kept or deleted.", kind="error")
+        return _back(back)
+    return _form_step(
+        request,
+        back=back,
+        success="Participant withdrawn"
+        + ("; their data is kept." if data == "keep" else "; their data is deleted.")
+        + " The next participant enrolled takes over their order.",
+        step=lambda: runner.committed(
+            db=db,
+            link=link,
+            session_id=None,
+            work=lambda: runner.withdraw_participant(
+                db=db,
+                link=link,
+                participant_id=participant_id,
+                keep_data=data == "keep",
+                reason=reason,
+                actor=user.username,
+            ),
+        ),
+    )
+
+
+@router.post("/participants/{participant_id}/delete")
+def delete_form(
+    participant_id: int,
+    request: Request,
+    db: DbDep,
+    study: StudyDep,
+    link: RobotDep,
+    user: PageExperimenter,
+    confirm_code: Annotated[str, Form(max_length=40)] = "",
+) -> RedirectResponse:
+    """Delete a participant and all their data (type their code to confirm)."""
+    participant = _participant_or_404(db, study, participant_id)
+    back = f"/participants/{participant_id}"
+    if confirm_code.strip() != participant.code:
+        flash(request, f"Type the code {participant.code} to confirm the deletion.", kind="error")
+        return _back(back)
+    code = participant.code
+    response = _form_step(
+        request,
+        back=back,
+        success=f"Participant {code} and all their data deleted.",
+        step=lambda: runner.committed(
+            db=db,
+            link=link,
+            session_id=None,
+            work=lambda: runner.delete_participant(
+                db=db, link=link, participant_id=participant_id, actor=user.username
+            ),
+        ),
+    )
+    if db.get(Participant, participant_id) is None:
+        return _back("/participants")
+    return response
+
+
+@router.get("/sessions/{session_id}/answers", response_class=HTMLResponse)
+def answers_page(
+    session_id: int, request: Request, db: DbDep, link: RobotDep, user: PageUser
+) -> HTMLResponse:
+    """The session's questionnaire answers: item texts, values, times, changes, page flags."""
+    from study_app.services.answers import answers_view
+
+    context = _session_context(request, db, link, session_id)
+    context["answers"] = answers_view(db=db, session_id=session_id)
+    return render(request, "answers.html", context)
+
+
 @router.post("/participants/{participant_id}/complete")
 def complete_form(
     participant_id: int,
@@ -277,6 +445,7 @@ def _session_context(
     return {
         "nav": "participants",
         "s": state,
+        "tablet_warning": tablet_warning(request),
         "protocol_tasks": tasks_by_number,
         "interview_question": study_protocol.interviews.after_session if study_protocol else "",
     }
@@ -350,6 +519,51 @@ def session_action(
             )
             return _back(target)
     return response
+
+
+# ----------------------------------------------------------------------------- flags
+
+
+def _local(path: str, fallback: str = "/") -> str:
+    """Only paths of this site as redirect targets."""
+    return path if path.startswith("/") and not path.startswith("//") else fallback
+
+
+@router.post("/flags/resolve")
+def resolve_flag_form(
+    request: Request,
+    db: DbDep,
+    user: PageExperimenter,
+    key: Annotated[str, Form(max_length=120)],
+    note: Annotated[str, Form(max_length=1000)] = "",
+    back: Annotated[str, Form(max_length=200)] = "/",
+) -> RedirectResponse:
+    """Resolve a flag with a note (the data stays; the note says why)."""
+
+    def work() -> Any:
+        result = flags.resolve(db=db, key=key, note=note, actor=user.username)
+        db.commit()
+        return result
+
+    return _form_step(request, back=_local(back), step=work, success="Flag resolved.")
+
+
+@router.post("/flags/reopen")
+def reopen_flag_form(
+    request: Request,
+    db: DbDep,
+    user: PageExperimenter,
+    key: Annotated[str, Form(max_length=120)],
+    back: Annotated[str, Form(max_length=200)] = "/",
+) -> RedirectResponse:
+    """Open a resolved flag again."""
+
+    def work() -> Any:
+        result = flags.reopen(db=db, key=key, actor=user.username)
+        db.commit()
+        return result
+
+    return _form_step(request, back=_local(back), step=work, success="Flag open again.")
 
 
 # ----------------------------------------------------------------------------- live view
@@ -475,6 +689,9 @@ def results_page(request: Request, db: DbDep, study: StudyDep, user: PageUser) -
         .where(Participant.study_id == study.id)
         .order_by(col(Participant.enrolment_index), col(StudySession.position))
     )
+    by_session: dict[int, list[Any]] = {}
+    for flag in flags.flags_of_study(db=db, study_id=study.id):
+        by_session.setdefault(flag.session_id, []).append(flag_out(flag, blind=blind))
     rows = []
     for session, participant in db.exec(statement):
         response = questionnaires.response_for_session(db=db, session_id=session.id or 0)
@@ -487,7 +704,7 @@ def results_page(request: Request, db: DbDep, study: StudyDep, user: PageUser) -
                 "session": session,
                 "condition": None if blind else session.condition_label,
                 "scores": scores,
-                "flag": _blind.reason(session.flag_reason, blind=blind),
+                "flags": by_session.get(session.id or 0, []),
             }
         )
     score_names = sorted({k for r in rows if r["scores"] for k in r["scores"]})

@@ -86,7 +86,8 @@ from study_app.robot.perception import (
     detect_people,
 )
 from study_app.robot.planner import Phase
-from study_app.robot.robot_model import RobotState, step_robot
+from study_app.robot.robot_model import RobotState
+from study_app.robot.sim.base import BaseParams, SimulatedBase
 from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
 from study_app.robot.sim.sensors import PerceptionFrame, SimulatedLidarSensing
 from study_app.robot.types import (
@@ -135,6 +136,7 @@ class _Task:
     jump_window: tuple[float, float] | None = None
     jump_offset: tuple[float, float] = (0.0, 0.0)
     finished: bool = False
+    study_walker: bool = True  # the study's one scripted walker (not a scenario's people)
 
     @property
     def pedestrian(self) -> Pedestrian:
@@ -160,6 +162,7 @@ class StoreSimulation:
         perception: PerceptionLevel | None = None,
         initial_pose: Literal["known", "unknown"] = "known",
         record_perception: bool = False,
+        base: BaseParams | None = None,
     ) -> None:
         self.params = params or RobotParams()
         perception = perception or self.params.perception.level
@@ -183,7 +186,13 @@ class StoreSimulation:
                 raise ValueError(f"map {self.world.name!r} has no place of kind 'robot'")
             start_place = robots[0]
         start = self.world.place(start_place).pose
-        self._robot = RobotState(start, Twist())
+        self._base = SimulatedBase(
+            state=RobotState(start, Twist()),
+            body=self.params.body,
+            dt_s=self.dt_s,
+            rng=np.random.default_rng(root.spawn(1)[0]),
+            params=base,
+        )
         self.controller = Controller(world=self.world, params=self.params, condition=Condition())
         perception_params = self.params.perception
         self._localisation = LocalisationModel(
@@ -212,6 +221,15 @@ class StoreSimulation:
         self._task_count = 0
 
     # ------------------------------------------------------------------ properties
+    @property
+    def _robot(self) -> RobotState:
+        """True state of the base (``sim/base.py``)."""
+        return self._base.state
+
+    @_robot.setter
+    def _robot(self, state: RobotState) -> None:
+        self._base.reset(state)
+
     @property
     def condition(self) -> Condition:
         return self.controller.condition
@@ -325,6 +343,7 @@ class StoreSimulation:
             start_index=len(self.samples),
             start_s=self.t_s,
             timeout_s=self.task_timeout_s if timeout_s is None else timeout_s,
+            study_walker=pedestrian is not None and not people,
         )
         f = task.faults
         if f.tracking_dropout_s > 0 and f.tracking_dropout_start_s is not None:
@@ -435,7 +454,9 @@ class StoreSimulation:
         running = task is not None and not task.finished
         # people who finished their walk have left the scene: no longer sensed or touched
         persons = (
-            [p for p in task.pedestrians if p.entered and not p.done] if running and task else []
+            [p for p in task.pedestrians if p.entered and (task.study_walker or not p.done)]
+            if running and task
+            else []
         )
         person = persons[0] if persons else None
         faults_active: list[str] = []
@@ -477,7 +498,8 @@ class StoreSimulation:
                 estimate = truth.pose
             else:
                 estimate = self._localisation.estimate(truth.pose)
-            jumped = self._jumps.check(estimate, truth.velocity)
+            odometry = self._base.odometry()
+            jumped = self._jumps.check(estimate, odometry)
             people = self._sense_people(persons, faults_active)
             tracking_lost = self._tracker.tracking_lost if self.perception == "model" else False
         contacts, clearance_person, clearance_wall = self._range_contacts(persons)
@@ -492,10 +514,10 @@ class StoreSimulation:
         first_truth = None
         people_truth: tuple[PersonState, ...] = ()
         if running and task is not None:
-            first = task.pedestrians[0]
-            first_truth = first.state() if first.entered else None
+            states = [p.state() for p in task.pedestrians]
+            first_truth = states[0] if task.pedestrians[0].entered else None
             if len(task.pedestrians) > 1:
-                people_truth = tuple(p.state() for p in task.pedestrians)
+                people_truth = tuple(states)
         sample = TelemetrySample(
             t_s=round(self.t_s, 6),
             robot_pose=truth.pose,
@@ -528,8 +550,11 @@ class StoreSimulation:
             truth.velocity.vy_mps,
             self.params.body.footprint_radius_m,
         )
-        self._robot = step_robot(
-            truth, out.navigation.command, dt_s=self.dt_s, body=self.params.body
+        self._base.step(out.navigation.command)
+        settled_before = (
+            task is not None
+            and not task.study_walker
+            and all(self._person_settled(p) for p in task.pedestrians)
         )
         if running and task is not None:
             self._step_people(task, obstacle)
@@ -539,7 +564,13 @@ class StoreSimulation:
             self._navigating = False
         if task is not None and not task.finished:
             robot_done = not self._navigating or self.controller.planner.gave_up
-            people_done = all(self._person_settled(p) for p in task.pedestrians)
+            # a scenario ends on what this tick's sample shows (everyone's end is in the
+            # telemetry); the study's one walker keeps its old end
+            people_done = (
+                all(self._person_settled(p) for p in task.pedestrians)
+                if task.study_walker
+                else settled_before
+            )
             if (robot_done and people_done) or self.t_s - task.start_s > task.timeout_s:
                 task.finished = True
                 if self._navigating:
@@ -566,7 +597,7 @@ class StoreSimulation:
             return False
         s_r, _ = person.aisle.to_frame(self._robot.pose.x_m, self._robot.pose.y_m)
         s_p, _ = person.aisle.to_frame(person.x_m, person.y_m)
-        if len(self._task.pedestrians if self._task else ()) == 1 and s_p < s_r - 1.0:
+        if self._task is not None and self._task.study_walker and s_p < s_r - 1.0:
             return True  # the study's one walker: past the robot is enough
         return person.behaviour == "stand" and person.spec.stop_for_s is None
 
