@@ -27,6 +27,16 @@ from typing import Any
 
 MAP_FILE = Path(__file__).parents[2] / "study_app" / "robot" / "maps" / "senft2020_store.toml"
 TICK_S = 0.1
+# The fields each command may carry besides type and id (the document: unknown ones refused).
+FIELDS: dict[str, set[str]] = {
+    "hello": {"protocol_version", "client_id", "client", "token"},
+    "configure": {"condition"},
+    "go_to": {"place"},
+    "start_task": {"task_ref", "aisle", "robot_waits_at", "pedestrian", "faults", "seed"},
+    "stop": set(),
+    "heartbeat": set(),
+    "resume": {"after_seq"},
+}
 
 
 @dataclass
@@ -43,6 +53,7 @@ class Misbehaviour:
     skip_seq_once: int = 0  # leave a gap of this many seq numbers once (replayable)
     lose_events_once: int = 0  # ... and cannot replay them (missed in the resume ack)
     partial_metrics: bool = False  # send three metrics instead of null
+    realtime: bool = False  # not a rule broken: ticks 0.1 s apart, as a real robot drives
     token: str | None = None  # the shared secret hello must carry
 
 
@@ -239,6 +250,10 @@ class IndependentRobot:
             await self._reply(client, None, False, error="not a JSON command with type and id")
             return
         self.commands.append(kind)
+        unknown = set(message) - {"type", "id"} - FIELDS.get(kind, set())
+        if kind in FIELDS and unknown:
+            await self._reply(client, message_id, False, error=f"unknown fields {sorted(unknown)}")
+            return
         if kind == "heartbeat":
             await self._reply(client, message_id, state=self.state())
         elif kind == "resume":
@@ -458,7 +473,9 @@ class IndependentRobot:
             yaw += omega * TICK_S
             person["y"] += person["vy"] * TICK_S
             phase_t += TICK_S
-            if samples % 20 == 0:
+            if self.bad.realtime:
+                await asyncio.sleep(TICK_S)
+            elif samples % 20 == 0:
                 await asyncio.sleep(0)
         # At the end of the aisle: stopped, facing along it (the app's "reached the goal").
         self.pose[2] = travel
