@@ -197,7 +197,8 @@ class _NoRobot(RobotClient):
 
     async def events(self) -> AsyncIterator[RobotEvent]:
         await asyncio.Event().wait()  # never: this robot sends nothing
-        yield RobotEvent("heartbeat", {})  # pragma: no cover
+        return
+        yield  # pragma: no cover - makes this an async generator
 
 
 class FollowerLink(RobotLink):
