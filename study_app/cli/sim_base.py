@@ -38,7 +38,7 @@ def sim_base(
     scenario: str | None = typer.Option(
         None,
         "--scenario",
-        help="A scenario file (or a bundled scenario's name, e.g. two_people): its [[people]] "
+        help="A scenario file (or a bundled scenario's name, e.g. two_people): its people "
         "walk at each departure instead of the one person; its map must be the protocol's. Set "
         "the controller's rotation/slide to the scenario's (docs/robot-controller.md).",
         metavar="FILE",

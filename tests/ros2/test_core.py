@@ -147,21 +147,35 @@ class InMemoryIO:
         self.reports.append(report)
 
 
-@pytest.mark.parametrize(
-    ("condition", "side"),
-    [
-        (Condition(rotation=True, slide=True), "left"),
-        (Condition(rotation=False, slide=False), "same"),
-    ],
-)
-def test_backend_and_base_cross_like_the_simulator(condition: Condition, side: str) -> None:
+GRID = [
+    pytest.param(c, side, seed, id=f"rot{int(c.rotation)}-slide{int(c.slide)}-{side}-{seed}")
+    for c in (
+        Condition(rotation=True, slide=True),
+        Condition(rotation=True, slide=False),
+        Condition(rotation=False, slide=True),
+        Condition(rotation=False, slide=False),
+    )
+    for side in ("left", "right", "same")
+    for seed in (0, 3)
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("condition", "side", "seed"), GRID)
+def test_backend_and_base_cross_like_the_simulator(
+    condition: Condition, side: str, seed: int
+) -> None:
+    """The node's loop (scan perception + control) against the simulated base, in one process
+    (what DDS carries between them), passing the in-process grid's crossing properties."""
+    from tests.ros2.test_crossing_over_dds import assert_crossing_properties
+
     params = RobotParams()
     base = SimulatedBase(
         world=STORE,
         params=params,
         start_pose=STORE.place("top_of_left_aisle").pose,
-        pedestrians=(PedestrianSpec(speed_mps=1.2, side=side),),
-        seed=3,
+        pedestrians=(PedestrianSpec(speed_mps=1.2, side=side),),  # type: ignore[arg-type]
+        seed=seed,
     )
     io = InMemoryIO(base)
     backend = Ros2Backend(world=STORE, params=params, io=io, start_pose=base.start_pose)
@@ -176,13 +190,8 @@ def test_backend_and_base_cross_like_the_simulator(condition: Condition, side: s
         base.step()
     assert backend.task_done and base.spawned == 1
     m = crossing_metrics(backend.task_samples(), world=STORE, aisle="left", condition=condition)
-    assert not m.collision and m.reached_goal and m.person_got_past and m.returned_to_middle
-    assert m.step_start_distance_m is not None and 3.5 <= m.step_start_distance_m <= 4.05
+    assert_crossing_properties(m, condition, side)
     assert m.tracking_lost_s <= 0.5
-    if condition.rotation:
-        assert m.heading_at_crossing_deg is not None and 55 <= m.heading_at_crossing_deg <= 65
-    else:
-        assert m.max_heading_deg < 5.0 and m.robot_stopped_s >= 0.5 and m.person_waited_s > 0
     body = params.body
     assert all(math.hypot(c.vx_mps, c.vy_mps) <= body.max_linear_speed_mps for c in io.commands)
     assert io.commands[-1] == VelocityCommand()  # the base is left standing still

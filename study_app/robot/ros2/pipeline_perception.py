@@ -121,6 +121,8 @@ class PipelinePerception:
                     points,
                     wall_d > self._config.unexplained_m,
                     radius_m=self.params.body.footprint_radius_m,
+                    people=out.people,
+                    world=self.world,
                 )
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
         v = odom_velocity_body

@@ -209,7 +209,12 @@ class MapScanPerception:
             self.last_detections = detections
             people = self._tracker.update(dt_s=dt_s, detections=detections)
             contacts, clearance_wall = scan_contacts(
-                pose, points, unexplained, radius_m=self.params.body.footprint_radius_m
+                pose,
+                points,
+                unexplained,
+                radius_m=self.params.body.footprint_radius_m,
+                people=people,
+                world=self.world,
             )
         else:
             people = self._tracker.update(dt_s=dt_s, detections=[])
@@ -303,10 +308,24 @@ class MapScanPerception:
 
 
 def scan_contacts(
-    pose: Pose, points: np.ndarray, unexplained: np.ndarray, *, radius_m: float
+    pose: Pose,
+    points: np.ndarray,
+    unexplained: np.ndarray,
+    *,
+    radius_m: float,
+    people: tuple[PersonEstimate, ...] = (),
+    person_match_m: float = 0.5,
+    world: World | None = None,
 ) -> tuple[tuple[Contact, ...], float | None]:
     """The navigator's contacts from a scan's world points: the nearest map return first,
-    then the nearest other return; and the gap to the nearest map return (wall clearance)."""
+    then the nearest other return; and the gap to the nearest map return (wall clearance).
+
+    The gap is the scan's; a contact on a tracked person points at the person's centre, as
+    the simulator's range contacts do (the nearest return of a body beside the robot can sit
+    at its front edge, and a direction there would read as "ahead" and brake the slide). With
+    ``world``, the wall contact points along the map's wall normal: the direction to the
+    nearest of a few returns 0.5 degrees apart is off the normal by a few degrees, and sliding
+    at 0.4 m/s 3.5 cm from a shelf that reads as moving into it."""
     d = np.hypot(points[:, 0] - pose.x_m, points[:, 1] - pose.y_m)
     contacts = []
     clearance_wall = None
@@ -317,9 +336,17 @@ def scan_contacts(
         if d[i] <= 0:
             continue
         gap = float(d[i]) - radius_m
-        contacts.append(
-            Contact(gap, (points[i, 0] - pose.x_m) / d[i], (points[i, 1] - pose.y_m) / d[i])
-        )
+        tx, ty = float(points[i, 0]), float(points[i, 1])
+        if is_wall and world is not None:
+            tx, ty = world.nearest_wall_point(pose.x_m, pose.y_m)
+        if not is_wall and people:
+            near = min(people, key=lambda p: math.hypot(p.x_m - tx, p.y_m - ty))
+            if math.hypot(near.x_m - tx, near.y_m - ty) <= person_match_m:
+                tx, ty = near.x_m, near.y_m
+        dist = math.hypot(tx - pose.x_m, ty - pose.y_m)
+        if dist <= 0:
+            continue
+        contacts.append(Contact(gap, (tx - pose.x_m) / dist, (ty - pose.y_m) / dist))
         if is_wall:
             clearance_wall = gap
     return tuple(contacts), clearance_wall
