@@ -6,6 +6,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
+from tests.dashboard.conftest import app_db, users  # noqa: F401  (fixtures for the app tests)
 from tests.robot_link._harness import RobotServerProcess
 
 

@@ -396,12 +396,16 @@ async def run_controller_node(
     ros_args: list[str],
     ready: Callable[[int], None],
     stop: asyncio.Event,
+    token: str | None = None,
 ) -> None:
-    """Run the node and the WebSocket link until ``stop`` is set."""
+    """Run the node and the WebSocket link until ``stop`` is set.
+
+    ``token``: the shared secret the app must send in its hello (None: loopback clients only).
+    """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from study_app.robot.link.server import ControllerServer
+    from study_app.robot.link.server import ControllerServer, ServerConfig
 
     loop = asyncio.get_running_loop()
     # the asyncio loop handles SIGINT/SIGTERM (a clean stop sends a last zero command)
@@ -457,7 +461,7 @@ async def run_controller_node(
     )
     if problem is not None:
         log.error(problem)
-    server = ControllerServer(controller)
+    server = ControllerServer(controller, config=ServerConfig(token=token))
     executor, thread = spin_in_thread(io.node)
 
     async def idle_loop() -> None:
