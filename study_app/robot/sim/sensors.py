@@ -224,25 +224,22 @@ class _FaultState:
     delayed: deque[LaserScan] = field(default_factory=deque)
 
 
-class SimulatedLidarSensing:
-    """Simulated LiDAR + odometry feeding :class:`LidarPerception` (one per simulation).
+@dataclass(frozen=True, slots=True)
+class SensorReading:
+    """One tick of the simulated sensors: the odometry increment and, at the LiDAR's rate, a
+    scan (``None`` between scans, or while a delayed scan is still in transit)."""
 
-    Parameters
-    ----------
-    world, params
-        The store and the robot's parameters (``params.perception`` for the sensors and the
-        pipeline, ``params.planner.people_tracking_range_m`` for the tracker's range).
-    seed
-        Seed sequence of the sensors' noise and the particle filter.
-    start_pose
-        The robot's true pose at the start.
-    known_start
-        ``True``: the filter starts at ``start_pose``; ``False``: it starts lost (uniform
-        particles over the free space) and localises globally.
-    record_frames
-        Keep a :class:`PerceptionFrame` per tick (for ``--animate``).
-    field
-        A prebuilt likelihood field of ``world`` (they are immutable; share them).
+    scan: LaserScan | None
+    odometry: OdometryDelta
+    faults_active: tuple[str, ...]
+
+
+class SimulatedSensors:
+    """The simulated LiDAR and wheel odometry of one robot, with the injected faults.
+
+    What a robot's drivers hand its perception each tick, made from ground truth: the
+    in-process simulation feeds it to :class:`LidarPerception` (:class:`SimulatedLidarSensing`),
+    the ROS 2 simulated base publishes it on ``/scan`` and ``/odom``.
     """
 
     def __init__(
@@ -250,66 +247,42 @@ class SimulatedLidarSensing:
         *,
         world: World,
         params: RobotParams,
-        seed: np.random.SeedSequence,
+        rng_lidar: np.random.Generator,
+        rng_odometry: np.random.Generator,
+        rng_fault: np.random.Generator,
         start_pose: Pose,
-        known_start: bool = True,
-        record_frames: bool = False,
-        field: LikelihoodField | None = None,
     ) -> None:
         p = params.perception
-        self.params = params
         self.dt_s = 1.0 / params.planner.rate_hz
-        rng_lidar, rng_odom, rng_fault, seed_filter = seed.spawn(4)
-        mount = mount_from_params(p)
+        self.mount = mount_from_params(p)
         self.lidar = SimulatedLidar(
             world=world,
             beams=p.lidar_beams,
             range_m=p.lidar_range_m,
             noise_m=p.lidar_range_noise_m,
-            mount=mount,
-            rng=np.random.default_rng(rng_lidar),
+            mount=self.mount,
+            rng=rng_lidar,
         )
         self.odometry = WheelOdometry(
             translation_noise=p.odometry_translation_noise,
             rotation_noise=p.odometry_rotation_noise,
             drift_rad_per_m=p.odometry_drift_rad_per_m,
             scale_error=p.odometry_scale_error,
-            rng=np.random.default_rng(rng_odom),
+            rng=rng_odometry,
         )
-        self._rng_fault = np.random.default_rng(rng_fault)
-        if field is None:
-            field = LikelihoodField.for_world(world, resolution_m=p.mcl_field_resolution_m)
-        self.perception = LidarPerception(
-            field=field,
-            params=p,
-            mount=mount,
-            seed=seed_filter,
-            tracking_range_m=params.planner.people_tracking_range_m,
-            robot_radius_m=params.body.footprint_radius_m,
-        )
-        self._scan_period_s = 1.0 / p.lidar_rate_hz
+        self._rng_fault = rng_fault
+        self.scan_period_s = 1.0 / p.lidar_rate_hz
         self._next_scan_s = 0.0
         self._last_truth = start_pose
         self._faults = _FaultState(SensorFaults())
-        self.record_frames = record_frames
-        self.frames: list[PerceptionFrame] = []
-        if known_start:
-            self.perception.set_pose(start_pose)
-        else:
-            self.perception.set_unknown()
 
-    def place(self, pose: Pose, *, known: bool = True) -> None:
-        """The robot was moved by hand to ``pose``: the operator re-initialises the filter."""
+    def place(self, pose: Pose) -> None:
+        """The robot was moved by hand to ``pose`` (the wheels did not turn)."""
         self._last_truth = pose
-        if known:
-            self.perception.set_pose(pose)
-        else:
-            self.perception.set_unknown()
 
     def start_task(self, faults: SensorFaults | None) -> None:
-        """A new task: its faults from now on, and no people tracked yet."""
+        """A new task: its faults from now on."""
         self._faults = _FaultState(faults or SensorFaults())
-        self.perception.reset_tracks()
 
     def _open_windows(self, t_s: float, distance_m: float | None) -> None:
         fs = self._faults
@@ -345,17 +318,11 @@ class SimulatedLidarSensing:
             behaviour="occluder",
         )
 
-    def sense(
-        self,
-        *,
-        t_s: float,
-        truth: Pose,
-        people: Sequence[PersonState],
-        suppress_people: bool = False,
-        faults_active: list[str] | None = None,
-    ) -> SensedState:
-        """Scan and odometry at ``t_s`` from ground truth, then one pipeline update."""
-        active = faults_active if faults_active is not None else []
+    def measure(
+        self, *, t_s: float, truth: Pose, people: Sequence[PersonState]
+    ) -> SensorReading:
+        """Odometry since the last call and (at the LiDAR's rate) a scan, at ``t_s``."""
+        active: list[str] = []
         fs = self._faults
         f = fs.faults
         nearest = min(
@@ -372,7 +339,7 @@ class SimulatedLidarSensing:
         # the scan, at the LiDAR's own rate
         scan: LaserScan | None = None
         if t_s + 1e-9 >= self._next_scan_s:
-            self._next_scan_s = max(self._next_scan_s + self._scan_period_s, t_s)
+            self._next_scan_s = max(self._next_scan_s + self.scan_period_s, t_s)
             seen = list(people)
             if people and self._in(fs.occlusion_window, t_s):
                 seen.append(self._occluder(truth, people[0]))
@@ -391,9 +358,100 @@ class SimulatedLidarSensing:
                 fs.frozen_scan = scan
             if f.scan_delay_s > 0:
                 fs.delayed.append(scan)
-                lag = round(f.scan_delay_s / self._scan_period_s)
+                lag = round(f.scan_delay_s / self.scan_period_s)
                 scan = fs.delayed.popleft() if len(fs.delayed) > lag else None
                 active.append("scan_delay")
+        return SensorReading(scan=scan, odometry=odom, faults_active=tuple(active))
+
+
+class SimulatedLidarSensing:
+    """Simulated LiDAR + odometry (:class:`SimulatedSensors`) feeding :class:`LidarPerception`.
+
+    Parameters
+    ----------
+    world, params
+        The store and the robot's parameters (``params.perception`` for the sensors and the
+        pipeline, ``params.planner.people_tracking_range_m`` for the tracker's range).
+    seed
+        Seed sequence of the sensors' noise and the particle filter.
+    start_pose
+        The robot's true pose at the start.
+    known_start
+        ``True``: the filter starts at ``start_pose``; ``False``: it starts lost (uniform
+        particles over the free space) and localises globally.
+    record_frames
+        Keep a :class:`PerceptionFrame` per tick (for ``--animate``).
+    field
+        A prebuilt likelihood field of ``world`` (they are immutable; share them).
+    """
+
+    def __init__(
+        self,
+        *,
+        world: World,
+        params: RobotParams,
+        seed: np.random.SeedSequence,
+        start_pose: Pose,
+        known_start: bool = True,
+        record_frames: bool = False,
+        field: LikelihoodField | None = None,
+    ) -> None:
+        p = params.perception
+        self.params = params
+        self.dt_s = 1.0 / params.planner.rate_hz
+        rng_lidar, rng_odom, rng_fault, seed_filter = seed.spawn(4)
+        self.sensors = SimulatedSensors(
+            world=world,
+            params=params,
+            rng_lidar=np.random.default_rng(rng_lidar),
+            rng_odometry=np.random.default_rng(rng_odom),
+            rng_fault=np.random.default_rng(rng_fault),
+            start_pose=start_pose,
+        )
+        if field is None:
+            field = LikelihoodField.for_world(world, resolution_m=p.mcl_field_resolution_m)
+        self.perception = LidarPerception(
+            field=field,
+            params=p,
+            mount=self.sensors.mount,
+            seed=seed_filter,
+            tracking_range_m=params.planner.people_tracking_range_m,
+            robot_radius_m=params.body.footprint_radius_m,
+        )
+        self.record_frames = record_frames
+        self.frames: list[PerceptionFrame] = []
+        if known_start:
+            self.perception.set_pose(start_pose)
+        else:
+            self.perception.set_unknown()
+
+    def place(self, pose: Pose, *, known: bool = True) -> None:
+        """The robot was moved by hand to ``pose``: the operator re-initialises the filter."""
+        self.sensors.place(pose)
+        if known:
+            self.perception.set_pose(pose)
+        else:
+            self.perception.set_unknown()
+
+    def start_task(self, faults: SensorFaults | None) -> None:
+        """A new task: its faults from now on, and no people tracked yet."""
+        self.sensors.start_task(faults)
+        self.perception.reset_tracks()
+
+    def sense(
+        self,
+        *,
+        t_s: float,
+        truth: Pose,
+        people: Sequence[PersonState],
+        suppress_people: bool = False,
+        faults_active: list[str] | None = None,
+    ) -> SensedState:
+        """Scan and odometry at ``t_s`` from ground truth, then one pipeline update."""
+        active = faults_active if faults_active is not None else []
+        reading = self.sensors.measure(t_s=t_s, truth=truth, people=people)
+        active.extend(reading.faults_active)
+        scan, odom = reading.scan, reading.odometry
         out = self.perception.update(scan, odom, t_s, suppress_people=suppress_people)
         if self.record_frames:
             self._record(t_s, scan, out.pose)
