@@ -44,6 +44,14 @@ def sim_base(
         metavar="FILE",
     ),
     seed: int = typer.Option(0, min=0, help="Seed of the people and the LiDAR noise."),
+    sensor_fault: list[str] | None = typer.Option(
+        None,
+        "--sensor-fault",
+        help="Inject a fault into /scan or /odom in every task (repeatable): dropout[:P], "
+        "delay[:S], frozen[:S], slip[:M], occlusion[:S] - the in-process simulator's faults "
+        "(docs/perception.md).",
+        metavar="KIND[:LEVEL]",
+    ),
     ros_param: list[str] | None = typer.Option(
         None, "--param", help=PARAM_HELP, metavar="NAME:=VALUE"
     ),
@@ -86,6 +94,12 @@ def sim_base(
     except (ValueError, OSError) as exc:
         fail(f"map {section.map!r} of {path}: {exc}")
     params = section.params()
+    from study_app.robot.perception.faults import parse_sensor_faults
+
+    try:
+        faults = parse_sensor_faults(sensor_fault or [])
+    except ValueError as exc:
+        fail(f"--sensor-fault: {exc}")
     pedestrians: tuple[PedestrianSpec, ...] | None = None
     if scenario is not None:
         from study_app.robot.sim.scenario import ScenarioError, load_scenario, scenario_world
@@ -124,6 +138,7 @@ def sim_base(
         people=not no_person,
         pedestrians=pedestrians,
         seed=seed,
+        faults=faults,
         ros_args=ros_arguments(
             params=ros_param, remaps=ros_remap, params_file=ros_params_file, extra=list(ctx.args)
         ),
@@ -138,6 +153,7 @@ def _run(
     people: bool,
     pedestrians: tuple[object, ...],
     seed: int,
+    faults: object,
     ros_args: list[str],
 ) -> None:
     import signal
@@ -148,12 +164,14 @@ def _run(
     from rclpy.signals import SignalHandlerOptions
 
     from study_app.robot.params import RobotParams
+    from study_app.robot.perception.faults import SensorFaults
     from study_app.robot.ros2.sim_base import SimulatedBase
     from study_app.robot.ros2.sim_base_node import BaseFrames, SimBaseNode
     from study_app.robot.sim.pedestrian import PedestrianSpec
     from study_app.robot.world import World
 
     assert isinstance(world, World) and isinstance(params, RobotParams)
+    assert faults is None or isinstance(faults, SensorFaults)
     specs = tuple(p for p in pedestrians if isinstance(p, PedestrianSpec))
     rclpy.init(args=["study-app", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     base = SimulatedBase(
@@ -163,6 +181,7 @@ def _run(
         seed=seed,
         people=people,
         pedestrians=specs,
+        faults=faults,
     )
     node = SimBaseNode(base=base, frames=BaseFrames())
     executor = SingleThreadedExecutor()

@@ -1,8 +1,10 @@
 """The store simulator as a robot base: velocity commands in, odometry, scans and truth out.
 
 `SimulatedBase` is what ``study-app sim-base --ros2`` puts on ROS 2 topics (``sim_base_node``):
-the omni base of ``robot_model`` (hardware limits included), the store's walls, a simulated
-LiDAR (``lidar``) and the social-force pedestrian of ``sim.pedestrian``. No ROS import here.
+the omni base of ``robot_model`` (hardware limits included), the store's walls, the
+perception issue's simulated LiDAR and wheel odometry (``sim.sensors.SimulatedSensors``:
+``params.perception``'s beams, range noise, odometry error and the ``--sensor-fault`` faults)
+and the social-force pedestrian of ``sim.pedestrian``. No ROS import here.
 
 People come as in the in-process simulator's tasks: when the robot sets off from the top of
 an aisle (it stood within ``trigger_radius_m`` of ``top_of_<aisle>_aisle`` and now moves down
@@ -11,23 +13,27 @@ scenario's people, ``sim.scenario``, each entering ``enter_s`` after the departu
 departure brings a new person (seeded); one who finished their walk stands where they stopped
 until the robot has come to rest (its task is over). ``people=False`` keeps the store empty.
 
-Odometry is the true motion since start-up, expressed in the ``odom`` frame that coincides
-with the robot's start pose (REP 105), so a controller given the start pose localises exactly;
-``odom_drift_per_m`` adds a heading-free scale error for tests of the scan matching.
+Odometry is the wheel odometry's increments (with their noise, scale error and drift)
+integrated since start-up in the ``odom`` frame that coincides with the robot's start pose
+(REP 105); it drifts from the truth as a real base's does, and the controller's localisation
+on the scan corrects it. Scans come at ``lidar_rate_hz``; a delayed scan keeps the time it was
+taken (``scan_age_s``), which the node stamps so that the controller matches it where the
+robot was then.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from study_app.robot.params import RobotParams
+from study_app.robot.perception.faults import SensorFaults
+from study_app.robot.perception.scan import LaserScan
 from study_app.robot.robot_model import RobotState, step_robot, world_to_body
-from study_app.robot.ros2.lidar import LidarSpec, SimulatedLidar
-from study_app.robot.ros2.scan_perception import compose, inverse
 from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
+from study_app.robot.sim.sensors import SimulatedSensors
 from study_app.robot.types import PersonState, Pose, Twist, VelocityCommand
 from study_app.robot.world import World
 
@@ -51,11 +57,11 @@ class SimulatedBase:
     # who walks towards the robot at each departure: the study's one walker by default, or a
     # scenario's [[people]] (each with its enter_s counted from the departure)
     pedestrians: tuple[PedestrianSpec, ...] = (PedestrianSpec(),)
-    lidar: LidarSpec = field(default_factory=LidarSpec)
+    # the sensor faults of every task (a task starts at each departure), as --sensor-fault
+    faults: SensorFaults | None = None
     # a command older than this is dropped (the base stops), as real base drivers do
     command_timeout_s: float = 0.5
     trigger_radius_m: float = 0.5
-    odom_drift_per_m: float = 0.0
     # a person who finished their walk leaves once the robot has stood still this long (its
     # task is over), as the in-process simulator's person goes with its task
     done_person_leaves_after_rest_s: float = 1.0
@@ -63,10 +69,19 @@ class SimulatedBase:
     def __post_init__(self) -> None:
         self.dt_s = 1.0 / self.params.planner.rate_hz
         root = np.random.SeedSequence(self.seed)
-        lidar_seed, self._people_seeds = root.spawn(2)
-        self.scanner = SimulatedLidar(
-            world=self.world, spec=self.lidar, rng=np.random.default_rng(lidar_seed)
+        sensor_seed, self._people_seeds = root.spawn(2)
+        rng_lidar, rng_odometry, rng_fault = sensor_seed.spawn(3)
+        self.sensors = SimulatedSensors(
+            world=self.world,
+            params=self.params,
+            rng_lidar=np.random.default_rng(rng_lidar),
+            rng_odometry=np.random.default_rng(rng_odometry),
+            rng_fault=np.random.default_rng(rng_fault),
+            start_pose=self.start_pose,
         )
+        self.sensors.start_task(self.faults)
+        self._scan: LaserScan | None = None
+        self.faults_active: tuple[str, ...] = ()
         self.state = RobotState(self.start_pose, Twist())
         self.t_s = 0.0
         self._command = VelocityCommand()
@@ -96,8 +111,14 @@ class SimulatedBase:
         body = world_to_body(v.vx_mps, v.vy_mps, v.omega_radps, self.state.pose.theta_rad)
         return Twist(body.vx_mps, body.vy_mps, body.omega_radps)
 
-    def scan(self) -> np.ndarray:
-        return self.scanner.scan(self.state.pose, self.people_states())
+    def take_scan(self) -> LaserScan | None:
+        """The scan that reached the driver this tick (``None``: none did), once."""
+        scan, self._scan = self._scan, None
+        return scan
+
+    def scan_age_s(self, scan: LaserScan) -> float:
+        """How long ago (simulated seconds) ``scan`` was taken."""
+        return max(0.0, self.t_s - scan.t_s)
 
     def people_states(self) -> tuple[PersonState, ...]:
         """Everyone in the scene (entered; finished ones until they leave)."""
@@ -113,6 +134,7 @@ class SimulatedBase:
                 "velocity": self.state.velocity.to_dict(),
                 "command": self._command.to_dict(),
             },
+            "faults_active": list(self.faults_active),
             "people": [
                 {**w.person.state().to_dict(), "aisle": w.aisle}
                 for w in self._walkers
@@ -135,7 +157,6 @@ class SimulatedBase:
             self.params.body.footprint_radius_m,
         )
         self.state = step_robot(before, command, dt_s=self.dt_s, body=self.params.body)
-        self._integrate_odometry(before.pose, self.state.pose)
         for walker in self._walkers:
             walker.person.try_enter(t_s=self.t_s - walker.spawned_s, robot=obstacle)
         walking = [w.person for w in self._walkers if w.person.entered and not w.person.done]
@@ -146,13 +167,17 @@ class SimulatedBase:
         if self._rest_s >= self.done_person_leaves_after_rest_s:
             self._walkers = [w for w in self._walkers if not w.person.done]
         self.t_s += self.dt_s
+        self._sense()
         self._maybe_spawn()
 
-    def _integrate_odometry(self, before: Pose, after: Pose) -> None:
-        delta = compose(inverse(before), after)
-        scale = 1.0 + self.odom_drift_per_m
-        delta = Pose(delta.x_m * scale, delta.y_m * scale, delta.theta_rad)
-        self._odom_pose = compose(self._odom_pose, delta)
+    def _sense(self) -> None:
+        reading = self.sensors.measure(
+            t_s=self.t_s, truth=self.state.pose, people=self.people_states()
+        )
+        self._odom_pose = reading.odometry.apply(self._odom_pose)
+        if reading.scan is not None:
+            self._scan = reading.scan
+        self.faults_active = reading.faults_active
 
     def _maybe_spawn(self) -> None:
         pose, v = self.state.pose, self.state.velocity
@@ -177,6 +202,7 @@ class SimulatedBase:
                 self._spawn(lane.name)
 
     def _spawn(self, aisle: str) -> None:
+        self.sensors.start_task(self.faults)  # a new task: its faults start afresh
         # whoever finished their walk and is still standing there goes now
         self._walkers = [w for w in self._walkers if not w.person.done]
         for spec in self.pedestrians:

@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from study_app.robot.perception.scan import LaserScan
 from study_app.robot.ros2 import conversions as conv
 from study_app.robot.ros2.sim_base import SimulatedBase
 
@@ -60,7 +61,9 @@ class SimBaseNode:
         self.ticks += 1
         stamp = self.node.get_clock().now().to_msg()
         self.odom_pub.publish(self._odometry(stamp))
-        self.scan_pub.publish(self._scan(stamp))
+        scan = self.base.take_scan()
+        if scan is not None:
+            self.scan_pub.publish(self._scan(scan))
         from std_msgs.msg import String
 
         truth = String()
@@ -81,19 +84,21 @@ class SimBaseNode:
         msg.twist.twist.angular.z = v.omega_radps
         return msg
 
-    def _scan(self, stamp: Any) -> Any:
-        from sensor_msgs.msg import LaserScan
+    def _scan(self, scan: LaserScan) -> Any:
+        from rclpy.duration import Duration
+        from sensor_msgs.msg import LaserScan as LaserScanMsg
 
-        spec = self.base.lidar
-        msg = LaserScan()
-        msg.header.stamp = stamp
+        # stamped when it was taken: a delayed scan arrives with its old stamp, as a driver's
+        taken = self.node.get_clock().now() - Duration(seconds=self.base.scan_age_s(scan))
+        msg = LaserScanMsg()
+        msg.header.stamp = taken.to_msg()
         msg.header.frame_id = self.laser_frame
-        msg.angle_min = spec.angle_min_rad
-        msg.angle_max = spec.angle_max_rad
-        msg.angle_increment = spec.angle_increment_rad
-        msg.scan_time = self.base.dt_s
+        msg.angle_min = scan.angle_min_rad
+        msg.angle_max = scan.angle_min_rad + scan.angle_increment_rad * (scan.ranges_m.size - 1)
+        msg.angle_increment = scan.angle_increment_rad
+        msg.scan_time = self.base.sensors.scan_period_s
         msg.time_increment = 0.0
-        msg.range_min = spec.range_min_m
-        msg.range_max = spec.range_max_m
-        msg.ranges = [float(r) if math.isfinite(r) else math.inf for r in self.base.scan()]
+        msg.range_min = scan.range_min_m
+        msg.range_max = scan.range_max_m
+        msg.ranges = [float(r) if math.isfinite(r) else math.inf for r in scan.ranges_m]
         return msg
