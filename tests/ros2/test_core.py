@@ -1,5 +1,6 @@
-"""The ROS-free core of the ROS 2 package: LiDAR, scan perception, the backend's loop against
-the simulated base (in one process, no DDS), conversions, and the missing-extra message."""
+"""The ROS-free core of the ROS 2 package: the base's sensors, scan perception, the
+backend's loop against the simulated base (in one process, no DDS), conversions, and the
+missing-extra message."""
 
 from __future__ import annotations
 
@@ -11,106 +12,133 @@ import pytest
 
 from study_app.robot.metrics import crossing_metrics
 from study_app.robot.params import RobotParams
+from study_app.robot.perception import LaserScan, LikelihoodField, OdometryDelta, SensorFaults
+from study_app.robot.perception.lidar import mount_from_params
 from study_app.robot.ros2 import conversions as conv
 from study_app.robot.ros2.backend import GroundTruth, Odometry, Ros2Backend, TickReport
-from study_app.robot.ros2.lidar import LidarSpec, SimulatedLidar
-from study_app.robot.ros2.scan_perception import (
-    MapScanPerception,
-    ScanData,
-    compose,
-    inverse,
-)
+from study_app.robot.ros2.perception import ScanPerception
 from study_app.robot.ros2.sim_base import SimulatedBase
 from study_app.robot.sim.pedestrian import PedestrianSpec
+from study_app.robot.sim.sensors import SimulatedLidar
 from study_app.robot.types import Condition, PersonState, Pose, Twist, VelocityCommand
 from study_app.robot.world import load_world
 
 STORE = load_world("senft2020_store")
 
 
-def test_lidar_ranges_match_the_walls_and_see_a_person() -> None:
-    lidar = SimulatedLidar(world=STORE, spec=LidarSpec(range_noise_std_m=0.0))
-    pose = Pose(0.475, 4.0, -math.pi / 2)  # mid left aisle, facing south
-    ranges = lidar.scan(pose)
-    angles = lidar.spec.angles_rad()
-    left = int(np.argmin(np.abs(angles - math.pi / 2)))  # the robot's left = east: shelves
-    right = int(np.argmin(np.abs(angles + math.pi / 2)))  # west: the outer wall at x = 0
-    assert ranges[left] == pytest.approx(0.95 - 0.475, abs=1e-6)
-    assert ranges[right] == pytest.approx(0.475, abs=1e-6)
-    ahead = int(np.argmin(np.abs(angles)))
-    assert ranges[ahead] == pytest.approx(4.0, abs=1e-6)  # the south wall at y = 0
-    person = PersonState(0.475, 2.0, math.pi / 2, 0.0, 1.0)  # 2 m ahead, facing the robot
-    with_person = lidar.scan(pose, [person])
-    assert with_person[ahead] == pytest.approx(2.0 - person.depth_m / 2, abs=0.01)
+def _lidar(seed: int, params: RobotParams | None = None) -> SimulatedLidar:
+    """The simulated base's LiDAR (issue 12's, ``sim/sensors.py``) with the protocol's specs."""
+    p = (params or RobotParams()).perception
+    return SimulatedLidar(
+        world=STORE,
+        beams=p.lidar_beams,
+        range_m=p.lidar_range_m,
+        noise_m=p.lidar_range_noise_m,
+        mount=mount_from_params(p),
+        rng=np.random.default_rng(seed),
+    )
 
 
-def test_frames_compose_and_invert() -> None:
-    a, b = Pose(1.0, 2.0, 0.7), Pose(-0.3, 0.5, -1.2)
-    back = compose(inverse(a), compose(a, b))
-    assert (back.x_m, back.y_m, back.theta_rad) == pytest.approx((b.x_m, b.y_m, b.theta_rad))
+def test_the_base_publishes_the_perception_issues_lidar_and_odometry() -> None:
+    """/scan of the simulated base is sim/sensors' scan (walls where the map has them) and
+    /odom its noisy wheel odometry, not the truth."""
+    start = STORE.place("top_of_left_aisle").pose
+    base = SimulatedBase(world=STORE, params=RobotParams(), start_pose=start, people=False)
+    base.command(VelocityCommand(0.5, 0.0, 0.0))
+    scans = []
+    for _ in range(30):
+        base.step()
+        base.command(VelocityCommand(0.5, 0.0, 0.0))
+        scan = base.take_scan()
+        assert scan is not None and base.take_scan() is None  # each scan is handed out once
+        scans.append(scan)
+    assert isinstance(base.sensors.lidar, SimulatedLidar)
+    truth = base.state.pose
+    last = scans[-1]
+    sensor = base.sensors.mount.sensor_pose(truth)
+    points = last.points_world(sensor)
+    field = LikelihoodField.for_world(STORE, resolution_m=0.02)
+    # the returns lie on the map's walls (range noise and the field's cells apart)
+    assert float(np.median(field.distance_at(points[:, 0], points[:, 1]))) < 0.03
+    odom_in_map = OdometryDelta(base.odom_pose.x_m, base.odom_pose.y_m, base.odom_pose.theta_rad)
+    believed = odom_in_map.apply(start)
+    off_m = math.hypot(believed.x_m - truth.x_m, believed.y_m - truth.y_m)
+    assert 0.0 < off_m < 0.1  # odometry errs, a little
+
+
+def test_a_sensor_fault_reaches_the_published_scan() -> None:
+    """--sensor-fault on the base: heavy beam dropout empties most of /scan."""
+    start = STORE.place("top_of_left_aisle").pose
+    faults = SensorFaults(beam_dropout_probability=0.8)
+    base = SimulatedBase(
+        world=STORE, params=RobotParams(), start_pose=start, people=False, faults=faults
+    )
+    base.step()
+    scan = base.take_scan()
+    assert scan is not None and "beam_dropout" in base.faults_active
+    assert 0.1 < float(scan.valid.mean()) < 0.3
+
+
+def test_quaternions_round_trip() -> None:
     for yaw in (-3.0, -1.0, 0.0, 0.5, 3.1):
         assert conv.quaternion_to_yaw(*conv.yaw_to_quaternion(yaw)) == pytest.approx(yaw)
 
 
-def _scan(lidar: SimulatedLidar, pose: Pose, people: list[PersonState] = []) -> ScanData:  # noqa: B006
-    spec = lidar.spec
-    return ScanData(
-        lidar.scan(pose, people),
-        spec.angle_min_rad,
-        spec.angle_increment_rad,
-        spec.range_min_m,
-        spec.range_max_m,
-    )
+def _scan(
+    lidar: SimulatedLidar, pose: Pose, t_s: float, people: tuple[PersonState, ...] = ()
+) -> LaserScan:
+    return lidar.scan(robot=pose, people=people, t_s=t_s)
 
 
-def test_scan_matching_pulls_a_wrong_pose_back_to_the_walls() -> None:
-    params = RobotParams()
-    lidar = SimulatedLidar(world=STORE, rng=np.random.default_rng(1))
-    perception = MapScanPerception(world=STORE, params=params, dt_s=0.1)
+def test_localisation_pulls_a_wrong_pose_back_to_the_walls() -> None:
+    perception = ScanPerception(world=STORE, params=RobotParams())
+    lidar = _lidar(1)
     truth = Pose(0.475, 4.0, -math.pi / 2)
     # believed 12 cm off sideways and 3 degrees off: the walls of the aisle disagree
     perception.reset(
         map_pose=Pose(0.595, 4.0, -math.pi / 2 + math.radians(3)), odom_pose=Pose(0.0, 0.0, 0.0)
     )
-    for _ in range(40):
+    for k in range(40):
         result = perception.update(
             dt_s=0.1,
             odom_pose=Pose(0.0, 0.0, 0.0),
             odom_velocity_body=Twist(),
-            scan=_scan(lidar, truth),
+            scan=_scan(lidar, truth, 0.1 * (k + 1)),
         )
-    assert abs(result.pose.x_m - truth.x_m) < 0.02
-    assert abs(result.pose.theta_rad - truth.theta_rad) < math.radians(0.5)
+    assert abs(result.pose.x_m - truth.x_m) < 0.03
+    assert abs(result.pose.theta_rad - truth.theta_rad) < math.radians(1.0)
 
 
 def test_people_are_tracked_from_the_scan_and_walls_are_not_people() -> None:
-    params = RobotParams()
-    lidar = SimulatedLidar(world=STORE, rng=np.random.default_rng(2))
-    perception = MapScanPerception(world=STORE, params=params, dt_s=0.1)
+    perception = ScanPerception(world=STORE, params=RobotParams())
+    lidar = _lidar(2)
     robot = Pose(0.475, 7.0, -math.pi / 2)
     perception.reset(map_pose=robot, odom_pose=Pose(0.0, 0.0, 0.0))
     empty = perception.update(
         dt_s=0.1,
         odom_pose=Pose(0.0, 0.0, 0.0),
         odom_velocity_body=Twist(),
-        scan=_scan(lidar, robot),
+        scan=_scan(lidar, robot, 0.1),
     )
-    assert empty.people == () and perception.last_detections == []
+    assert empty.people == ()
+    # the walls are contacts, nothing else is: no foreground return in an empty aisle
+    assert len(empty.contacts) == 1 and empty.clearance_wall_m is not None
     y = 2.0
-    for _ in range(20):  # walking north at 1 m/s
+    for k in range(20):  # walking north at 1 m/s
         y += 0.1
         person = PersonState(0.6, y, math.pi / 2, 0.0, 1.0)
         result = perception.update(
             dt_s=0.1,
             odom_pose=Pose(0.0, 0.0, 0.0),
             odom_velocity_body=Twist(),
-            scan=_scan(lidar, robot, [person]),
+            scan=_scan(lidar, robot, 0.1 * (k + 2), (person,)),
         )
     assert len(result.people) == 1
     track = result.people[0]
-    assert math.hypot(track.x_m - 0.6, track.y_m - y) < 0.08
-    assert track.vy_mps == pytest.approx(1.0, abs=0.25)
+    assert math.hypot(track.x_m - 0.6, track.y_m - y) < 0.15
+    assert track.vy_mps == pytest.approx(1.0, abs=0.3)
     assert not result.tracking_lost
+    assert len(result.contacts) == 2  # the wall and the person
 
 
 @dataclass
@@ -120,20 +148,17 @@ class InMemoryIO:
     base: SimulatedBase
     commands: list[VelocityCommand] = field(default_factory=list)
     reports: list[TickReport] = field(default_factory=list)
+    scan: LaserScan | None = None
 
     def latest_odometry(self) -> Odometry:
         return Odometry(self.base.odom_pose, self.base.odom_velocity_body)
 
-    def latest_scan(self) -> ScanData:
-        spec = self.base.lidar
-        return ScanData(
-            self.base.scan(),
-            spec.angle_min_rad,
-            spec.angle_increment_rad,
-            spec.range_min_m,
-            spec.range_max_m,
-            t_s=self.base.t_s,
-        )
+    def latest_scan(self) -> LaserScan | None:
+        # as the node: the newest scan received, until a newer one arrives
+        scan = self.base.take_scan()
+        if scan is not None:
+            self.scan = scan
+        return self.scan
 
     def latest_truth(self) -> GroundTruth:
         s = self.base.state

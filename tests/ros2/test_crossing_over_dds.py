@@ -4,6 +4,7 @@ processes talking over Fast DDS, commanded like the study app does it (WebSocket
 from __future__ import annotations
 
 import asyncio
+import json
 import math
 from collections.abc import Callable
 from typing import Any
@@ -104,24 +105,33 @@ def test_a_crossing_over_dds_passes_the_crossing_properties(
         assert abs(c.angular.z) <= body.max_angular_speed_radps + 1e-9
 
 
-def test_a_crossing_over_dds_with_the_perception_pipeline(
+def test_a_crossing_over_dds_survives_beam_dropout_on_the_base(
     ros_graph: Callable[..., RosGraph],
 ) -> None:
-    """The same node on the perception issue's Monte Carlo localisation and scan tracker
-    (``-p perception:=pipeline``), where this build has them."""
-    from study_app.robot.ros2.pipeline_perception import pipeline_available
+    """``sim-base --sensor-fault dropout:0.3``: the base's /scan loses 30 % of its beams (issue
+    12's fault, the same sensors as in process); the node's particle filter and scan tracker
+    still give a crossing with the paper's properties."""
+    from std_msgs.msg import String
 
-    if not pipeline_available():
-        pytest.skip("the perception pipeline (perception/lidar.py) is not in this build")
     condition = Condition(rotation=True, slide=False)
     graph = ros_graph(
-        base_args=["--person-speed", "1.2", "--person-side", "left"],
-        robot_args=["--param", "perception:=pipeline"],
+        base_args=[
+            "--person-speed",
+            "1.2",
+            "--person-side",
+            "left",
+            "--sensor-fault",
+            "dropout:0.3",
+        ],
     )
+    assert graph.probe is not None
+    graph.probe.record(String, "/study_app/sim/people")
     done = asyncio.run(run_task(graph.url, condition))
     metrics = CrossingMetrics.from_dict(done["metrics"])
-    print(f"over DDS, pipeline perception, {condition.label}: {metrics.to_dict()}")
+    print(f"over DDS, beam dropout 0.3, {condition.label}: {metrics.to_dict()}")
     assert_crossing_properties(metrics, condition, "left")
+    truths = [json.loads(msg.data) for _, msg in graph.probe.messages("/study_app/sim/people")]
+    assert any("beam_dropout" in t["faults_active"] for t in truths)
 
 
 def test_a_scenario_on_the_simulated_base(ros_graph: Callable[..., RosGraph]) -> None:

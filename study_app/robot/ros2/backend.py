@@ -3,9 +3,9 @@
 The same controller (``robot.controller.Controller``: planner + navigator) that runs inside the
 simulator runs here on what the robot's sensors say: each tick reads the latest ``/odom`` and
 ``/scan`` through a `RobotIO`, turns them into a pose on the map, tracked people and contacts
-(``scan_perception``), plans, and sends the velocity command back. This module does not
-import ROS: the node (``node.py``) implements `RobotIO` with rclpy, tests can implement it
-with plain Python.
+(``perception.ScanPerception``: issue 12's particle filter and scan tracker), plans, and
+sends the velocity command back. This module does not import ROS: the node (``node.py``)
+implements `RobotIO` with rclpy, tests can implement it with plain Python.
 
 Telemetry follows docs/robot-protocol.md: ``robot_pose`` is the best estimate of the robot;
 ``person_truth`` is null. When the robot is the simulated base (``study-app sim-base``), its
@@ -23,13 +23,9 @@ from typing import TYPE_CHECKING, Protocol
 from study_app.robot.controller import Controller
 from study_app.robot.geometry import ellipse_circle_clearance
 from study_app.robot.params import RobotParams
+from study_app.robot.perception.scan import LaserScan
 from study_app.robot.planner import Phase
-from study_app.robot.ros2.scan_perception import (
-    MapScanPerception,
-    PerceptionResult,
-    ScanData,
-    ScanPerception,
-)
+from study_app.robot.ros2.perception import PerceptionResult, ScanPerception
 from study_app.robot.types import (
     Condition,
     PersonEstimate,
@@ -86,7 +82,7 @@ class RobotIO(Protocol):
 
     def latest_odometry(self) -> Odometry | None: ...
 
-    def latest_scan(self) -> ScanData | None: ...
+    def latest_scan(self) -> LaserScan | None: ...
 
     def latest_truth(self) -> GroundTruth | None: ...
 
@@ -129,9 +125,7 @@ class Ros2Backend:
         self.dt_s = 1.0 / self.params.planner.rate_hz
         self.controller = Controller(world=self.world, params=self.params, condition=Condition())
         if self.perception is None:
-            self.perception = MapScanPerception(
-                world=self.world, params=self.params, dt_s=self.dt_s
-            )
+            self.perception = ScanPerception(world=self.world, params=self.params)
         self.t_s = 0.0
         self.samples: list[TelemetrySample] = []
         self._pose = self.start_pose

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from study_app.robot.perception.scan import LaserScan
 from study_app.robot.ros2.backend import GroundTruth, Odometry
-from study_app.robot.ros2.scan_perception import ScanData
 from study_app.robot.types import PersonState, Pose, Twist, VelocityCommand
 
 
@@ -51,9 +51,9 @@ def odometry_from_msg(msg: Any) -> Odometry:
     )
 
 
-def scan_from_msg(msg: Any) -> ScanData:
-    """sensor_msgs/LaserScan -> ScanData."""
-    return ScanData(
+def scan_from_msg(msg: Any) -> LaserScan:
+    """sensor_msgs/LaserScan -> the perception pipeline's LaserScan."""
+    return LaserScan(
         ranges_m=np.asarray(msg.ranges, dtype=float),
         angle_min_rad=float(msg.angle_min),
         angle_increment_rad=float(msg.angle_increment),

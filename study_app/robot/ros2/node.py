@@ -27,6 +27,7 @@ from typing import Any
 
 from study_app.robot.link import messages as m
 from study_app.robot.params import RobotParams
+from study_app.robot.perception.scan import LaserScan
 from study_app.robot.ros2 import conversions as conv
 from study_app.robot.ros2.backend import (
     GroundTruth,
@@ -35,7 +36,7 @@ from study_app.robot.ros2.backend import (
     TickReport,
 )
 from study_app.robot.ros2.controller import Ros2Controller
-from study_app.robot.ros2.scan_perception import MapScanPerception, ScanData, ScanPerception
+from study_app.robot.ros2.perception import ScanPerception
 from study_app.robot.types import Condition, Pose, VelocityCommand
 from study_app.robot.world import World
 
@@ -62,8 +63,6 @@ class NodeSettings:
     laser_x_m: float = 0.0
     laser_y_m: float = 0.0
     laser_yaw_rad: float = 0.0
-    # map: odometry + wall matching (scan_perception); pipeline: the perception issue's MCL
-    perception: str = "map"
 
 
 class ControllerNode:
@@ -99,10 +98,9 @@ class ControllerNode:
             float(node.declare_parameter("laser_y_m", settings.laser_y_m).value),
             float(node.declare_parameter("laser_yaw_rad", settings.laser_yaw_rad).value),
         )
-        self.perception = str(node.declare_parameter("perception", settings.perception).value)
         self._odom: Odometry | None = None
         self._odom_at = self._scan_at = -math.inf
-        self._scan: ScanData | None = None
+        self._scan: LaserScan | None = None
         self._truth: GroundTruth | None = None
         self.on_goal: Callable[[Pose], None] | None = None
         self.on_initial_pose: Callable[[Pose], None] | None = None
@@ -128,7 +126,7 @@ class ControllerNode:
             return None
         return self._odom
 
-    def latest_scan(self) -> ScanData | None:
+    def latest_scan(self) -> LaserScan | None:
         """The last ``/scan``; None once it is stale (people coast, no wall matching)."""
         if time.monotonic() - self._scan_at > SENSOR_TIMEOUT_S:
             return None
@@ -194,7 +192,6 @@ class ControllerNode:
                     )
                 wanted[p.name] = p.value
             elif p.name in (
-                "perception",
                 "map_frame",
                 "odom_frame",
                 "base_frame",
@@ -341,32 +338,6 @@ class ControllerNode:
         return out
 
 
-PERCEPTIONS = ("map", "pipeline")
-
-
-def make_perception(
-    name: str, *, world: World, params: RobotParams, laser_mount: Pose
-) -> ScanPerception:
-    """The node's perception: ``map`` (`MapScanPerception`, odometry + wall matching) or
-    ``pipeline`` (the perception issue's Monte Carlo localisation and scan tracker)."""
-    dt_s = 1.0 / params.planner.rate_hz
-    if name == "map":
-        return MapScanPerception(world=world, params=params, dt_s=dt_s, laser_mount=laser_mount)
-    if name == "pipeline":
-        from study_app.robot.ros2.pipeline_perception import (
-            PipelinePerception,
-            pipeline_available,
-        )
-
-        if not pipeline_available():
-            raise ValueError(
-                "perception 'pipeline' needs the LiDAR pipeline (study_app/robot/perception/"
-                "lidar.py), which this build does not have; use perception:=map"
-            )
-        return PipelinePerception(world=world, params=params, dt_s=dt_s, laser_mount=laser_mount)
-    raise ValueError(f"perception must be one of {', '.join(PERCEPTIONS)}, got {name!r}")
-
-
 def spin_in_thread(node: Any) -> tuple[Any, threading.Thread]:
     """Spin ``node`` in a daemon thread; returns (executor, thread)."""
     from rclpy.executors import SingleThreadedExecutor
@@ -411,14 +382,7 @@ async def run_controller_node(
     # the asyncio loop handles SIGINT/SIGTERM (a clean stop sends a last zero command)
     rclpy.init(args=["study-app", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     io = ControllerNode(settings=settings, loop=loop)
-    try:
-        perception = make_perception(
-            io.perception, world=world, params=params, laser_mount=io.laser_mount
-        )
-    except ValueError:
-        io.node.destroy_node()
-        rclpy.try_shutdown()
-        raise
+    perception = ScanPerception(world=world, params=params, laser_mount=io.laser_mount)
     backend = Ros2Backend(
         world=world, params=params, io=io, start_pose=start_pose, perception=perception
     )
