@@ -318,9 +318,7 @@ class SimulatedSensors:
             behaviour="occluder",
         )
 
-    def measure(
-        self, *, t_s: float, truth: Pose, people: Sequence[PersonState]
-    ) -> SensorReading:
+    def measure(self, *, t_s: float, truth: Pose, people: Sequence[PersonState]) -> SensorReading:
         """Odometry since the last call and (at the LiDAR's rate) a scan, at ``t_s``."""
         active: list[str] = []
         fs = self._faults
