@@ -141,6 +141,7 @@ def scan_contacts(
     people: tuple[PersonEstimate, ...] = (),
     person_match_m: float = 0.5,
     world: World | None = None,
+    wall_beams_each_side: int = 4,
 ) -> tuple[tuple[Contact, ...], float | None]:
     """The navigator's contacts from a scan's world points: the nearest map return first,
     then the nearest foreground return; and the gap to the nearest map return (wall clearance).
@@ -150,7 +151,15 @@ def scan_contacts(
     at its front edge, and a direction there would read as "ahead" and brake the slide). With
     ``world``, the wall contact points along the map's wall normal: the direction to the
     nearest of a few returns 0.5 degrees apart is off the normal by a few degrees, and sliding
-    at 0.4 m/s 3.5 cm from a shelf that reads as moving into it."""
+    at 0.4 m/s 3.5 cm from a shelf that reads as moving into it.
+
+    The wall gap is the mean over the nearest return and its ``wall_beams_each_side``
+    neighbours in beam order, not the single nearest return: the minimum of the hundred
+    noisy returns of a shelf beside the robot reads about 2.5 range-noise sigmas (4 cm at
+    1.5 cm noise) short, which is the whole 3.5 cm gap of a slide, and the navigator would
+    brake for a shelf it is not approaching. The neighbours are picked by beam, not by range,
+    so their noise averages out; a few degrees off the wall normal they are longer by well
+    under a millimetre at these distances."""
     d = np.hypot(points[:, 0] - pose.x_m, points[:, 1] - pose.y_m)
     contacts = []
     clearance_wall = None
@@ -160,7 +169,13 @@ def scan_contacts(
         i = int(np.flatnonzero(mask)[np.argmin(d[mask])])
         if d[i] <= 0:
             continue
-        gap = float(d[i]) - radius_m
+        if is_wall:
+            k = wall_beams_each_side
+            near = np.arange(max(0, i - k), min(len(d), i + k + 1))
+            near = near[mask[near]]
+            gap = float(d[near].mean()) - radius_m
+        else:
+            gap = float(d[i]) - radius_m
         tx, ty = float(points[i, 0]), float(points[i, 1])
         if is_wall and world is not None:
             tx, ty = world.nearest_wall_point(pose.x_m, pose.y_m)
