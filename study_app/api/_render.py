@@ -29,6 +29,22 @@ def _when(value: datetime | None) -> str:
 
 templates.env.filters["when"] = _when
 
+_UNITS = {"m": "m", "s": "s", "mps": "m/s", "deg": "degrees", "rad": "rad", "hz": "Hz"}
+_WORDS = {"min": "minimum", "max": "maximum", "t": "time", "avg": "average", "n": "number of"}
+
+
+def metric_label(name: str) -> str:
+    """A metric's name as a page says it: ``min_clearance_m`` -> ``minimum clearance (m)``."""
+    parts = name.split("_")
+    unit = _UNITS.get(parts[-1]) if len(parts) > 1 else None
+    if unit:
+        parts = parts[:-1]
+    text = " ".join(_WORDS.get(p, p) for p in parts).replace("time cross", "t_cross")
+    return f"{text} ({unit})" if unit else text
+
+
+templates.env.filters["metric_label"] = metric_label
+
 
 def _kept(form: Any) -> dict[str, dict[str, str]]:
     if isinstance(form, dict) and isinstance(form.get("values"), dict):
