@@ -15,6 +15,7 @@ decides it tells nothing about the condition.
 
 from __future__ import annotations
 
+import json
 import re
 from typing import Any
 
@@ -75,7 +76,15 @@ def is_blind(connection: HTTPConnection) -> bool:
     return bool(connection.session.get("blind", False)) if "session" in connection.scope else False
 
 
-_AUDIT_KEYS_HIDDEN = ("condition", "order", "condition_order", "levels", "reasons", "label")
+_AUDIT_KEYS_HIDDEN = (
+    "condition",
+    "conditions",
+    "order",
+    "condition_order",
+    "levels",
+    "reasons",
+    "label",
+)
 
 
 def leaks(text: str) -> bool:
@@ -146,10 +155,10 @@ def audit_details(details: dict[str, Any], *, blind: bool) -> dict[str, Any]:
     for key, value in details.items():
         if key in _AUDIT_KEYS_HIDDEN:
             continue
-        if isinstance(value, str) and leaks(value):
-            out[key] = HIDDEN
-        else:
-            out[key] = value
+        # Lists and objects too: a detail added later ("conditions": ["R+S+", ...]) is read
+        # as text, and hidden when the text would tell.
+        text = value if isinstance(value, str) else json.dumps(value, default=str)
+        out[key] = HIDDEN if isinstance(value, str | list | dict) and leaks(text) else value
     return out
 
 
