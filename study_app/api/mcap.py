@@ -18,7 +18,11 @@ from study_app.services.mcap_export import TaskNotFoundError, mcap_file_name, wr
 router = APIRouter(prefix="/api", tags=["exports"])
 
 
-@router.get("/tasks/{task_id}/telemetry.mcap")
+@router.get(
+    "/tasks/{task_id}/telemetry.mcap",
+    response_class=Response,
+    responses={200: {"content": {"application/octet-stream": {}}, "description": "MCAP file"}},
+)
 def download_task_mcap(task_id: int, request: Request, db: DbDep, _user: ApiUser) -> Response:
     """The task's stored telemetry as one .mcap file."""
     if is_blind(request):

@@ -112,7 +112,8 @@ def _wait_for_answers(base_url: str, token: str, n: int, timeout_s: float = 10.0
 def _full_page_screenshot(page: object, path: Path) -> None:
     # A full-page capture would paint the sticky status bar in the middle of the page; for the
     # picture put it back in the flow, at the end, where the participant sees it after scrolling.
-    page.add_style_tag(content=".q-footer { position: static; }")  # type: ignore[attr-defined]
+    # (Through the CSSOM: the page's CSP refuses an injected <style>, as it should.)
+    page.evaluate("document.querySelector('.q-footer').style.position = 'static'")  # type: ignore[attr-defined]
     page.screenshot(path=str(path), full_page=True)  # type: ignore[attr-defined]
 
 
