@@ -24,6 +24,7 @@ import threading
 import time
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import httpx
 
@@ -43,12 +44,12 @@ def _prepare(database_url: str) -> tuple[str, list[str]]:
 
     from study_app.db import make_engine
     from study_app.migrate import upgrade
-    from study_app.statuses import SessionStatus
     from study_app.protocol import load_protocol
     from study_app.services import accounts, participants
     from study_app.services import questionnaire as service
     from study_app.services.studies import current_study, ensure_study
     from study_app.settings import DEFAULT_PROTOCOL_PATH
+    from study_app.statuses import SessionStatus
 
     upgrade(database_url)
     engine = make_engine(database_url)
@@ -77,9 +78,8 @@ def _answer_latencies_ms(base: str, token: str, items: list[str], n: int) -> lis
     with httpx.Client(base_url=base, timeout=60) as client:
         for k in range(n):
             started = time.perf_counter()
-            response = client.post(
-                f"/api/q/{token}/answers", json={"item_id": items[k % len(items)], "value": k % 7 + 1}
-            )
+            answer = {"item_id": items[k % len(items)], "value": k % 7 + 1}
+            response = client.post(f"/api/q/{token}/answers", json=answer)
             latencies.append((time.perf_counter() - started) * 1000)
             response.raise_for_status()
     return latencies
@@ -158,7 +158,7 @@ def main() -> int:
         finally:
             server.terminate()
             server.wait(timeout=15)
-    result = {
+    result: dict[str, Any] = {
         "answers_alone": _summary(alone),
         "answers_during_login_flood": _summary(flooded),
         "p50_ratio_flood_over_alone": round(
