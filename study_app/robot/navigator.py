@@ -10,7 +10,9 @@ straight line at its goal rather than a dog-leg - with the integral used only wi
   lateral wobble of 5 cm (paper Sec. 7.2): a braking profile that cannot overshoot, a lateral
   speed and acceleration limit, and a short low-pass;
 - the heading follows the goal's theta with a time-optimal profile under the angular speed
-  and acceleration limits (a 60 degree turn takes about 1.55 s);
+  and acceleration limits (a 60 degree turn takes about 1.55 s), computed on the heading
+  predicted ``base_lag_s`` ahead from the measured turn rate, so that a base that executes
+  commands late (``sim/base.py``: latency, velocity loop, jerk limit) does not overshoot;
 - safety: braking to keep ``safety_distance_m`` to a tracked person in the direction of
   motion, and a contact guard (the bottom range finders) that removes any velocity
   component towards something closer than ``contact_guard_m``.
@@ -186,8 +188,10 @@ class Navigator:
         self._vx, self._vy = vx, vy
         self._lateral_v = -vx * ty + vy * tx
 
-        # ---- heading: time-optimal profile under the angular limits
-        e_th = wrap_angle(goal.theta_rad - pose.theta_rad)
+        # ---- heading: time-optimal profile under the angular limits, on the heading the
+        # base will have once what it is turning now has gone through its lag (a real base
+        # reaches a command ~0.1 s late: without this the 60 degree turn overshoots by ~6)
+        e_th = wrap_angle(goal.theta_rad - pose.theta_rad - velocity.omega_radps * nav.base_lag_s)
         w_max = body.max_angular_speed_radps
         alpha = body.max_angular_accel_radps2
         if abs(e_th) < math.radians(1.0):
@@ -197,7 +201,9 @@ class Navigator:
                 min(
                     w_max,
                     math.sqrt(2.0 * nav.angular_decel_fraction * alpha * abs(e_th)),
-                    abs(e_th) / dt,
+                    # close the rest within the tick and the lag, not within one tick:
+                    # a late base would otherwise overshoot and ring around the goal
+                    abs(e_th) / (dt + nav.base_lag_s),
                 ),
                 e_th,
             )

@@ -249,6 +249,15 @@ class NavigatorParams(_Params):
         le=1,
         description="ours: plan heading stops with this share of the angular acceleration",
     )
+    base_lag_s: float = Field(
+        0.1,
+        ge=0,
+        le=1,
+        description=(
+            "ours: how late the base turns as commanded (command latency, velocity loop, jerk "
+            "limit; sim/base.py); the heading control stops the turn this much early"
+        ),
+    )
 
 
 class PerceptionParams(_Params):

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from study_app.robot.navigator import Contact, Navigator
 from study_app.robot.params import RobotParams
 from study_app.robot.planner import Phase, Plan
 from study_app.robot.robot_model import RobotState, body_to_world, step_robot, world_to_body
+from study_app.robot.sim.base import BaseParams, SimulatedBase
 from study_app.robot.types import PersonEstimate, Pose, Twist, VelocityCommand
 
 PARAMS = RobotParams()
@@ -77,6 +79,37 @@ def test_sixty_degree_turn_takes_about_1_55_s_within_the_angular_limits() -> Non
     reached = next(i for i, s in enumerate(states) if s.pose.theta_rad >= 0.95 * target) * DT
     assert 1.1 <= reached <= 1.6  # inside the paper's 1.8 s window
     assert max(s.pose.theta_rad for s in states) <= target + math.radians(2.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("turn_deg", [60.0, -60.0, 30.0])
+def test_turn_on_a_late_jerk_limited_base_does_not_overshoot(turn_deg: float, seed: int) -> None:
+    # the honest base (sim/base.py): 20 ms latency, velocity loop, jerk limit, noisy odometry
+    target = math.radians(turn_deg)
+    base = SimulatedBase(
+        state=RobotState(Pose(0.0, 0.0, 0.0), Twist()),
+        body=PARAMS.body,
+        dt_s=DT,
+        rng=np.random.default_rng(seed),
+        params=BaseParams(),
+    )
+    nav = Navigator(params=PARAMS, dt_s=DT)
+    headings = []
+    for _ in range(40):
+        out = nav.compute(
+            pose=base.state.pose,
+            velocity=base.odometry(),
+            plan=goal_plan(Pose(0.0, 0.0, target), speed=0.0)(base.state.pose),
+        )
+        base.step(out.command)
+        headings.append(base.state.pose.theta_rad)
+    sign = math.copysign(1.0, target)
+    overshoot_deg = math.degrees(max(sign * (h - target) for h in headings))
+    assert overshoot_deg <= 2.0  # tuned for the exact base it was ~6.5 degrees at 60
+    reached = next(i for i, h in enumerate(headings) if sign * h >= 0.95 * abs(target)) * DT
+    assert reached <= 1.7  # still inside the paper's 1.8 s window
+    # settled: no ringing around the goal
+    assert max(abs(h - target) for h in headings[-15:]) <= math.radians(0.5)
 
 
 def test_lateral_step_is_smooth_and_does_not_overshoot() -> None:
