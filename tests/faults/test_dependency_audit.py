@@ -24,7 +24,8 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
 
 def test_the_lock_pins_every_requirement_with_hashes() -> None:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    wanted = {_name(r) for r in project["dependencies"] + project["optional-dependencies"]["dev"]}
+    extras = project["optional-dependencies"]
+    wanted = {_name(r) for r in project["dependencies"] + extras["dev"] + extras["ros2"]}
     text = (ROOT / "requirements.lock").read_text()
     pinned = {
         re.sub(r"[-_.]+", "-", m.group(1)).lower()
