@@ -100,6 +100,13 @@ def sim_base(
         faults = parse_sensor_faults(sensor_fault or [])
     except ValueError as exc:
         fail(f"--sensor-fault: {exc}")
+    if faults is not None and (faults.tracking_dropout_s > 0 or faults.localisation_jump_m > 0):
+        # these act on the perception's output, which runs in the controller, not the base
+        fail(
+            "--sensor-fault: tracking-dropout and localisation-jump are faults of the "
+            "perception model, not of the sensors; the base injects dropout, delay, frozen, "
+            "slip and occlusion"
+        )
     pedestrians: tuple[PedestrianSpec, ...] | None = None
     if scenario is not None:
         from study_app.robot.sim.scenario import ScenarioError, load_scenario, scenario_world

@@ -171,9 +171,9 @@ def scan_contacts(
             continue
         if is_wall:
             k = wall_beams_each_side
-            near = np.arange(max(0, i - k), min(len(d), i + k + 1))
-            near = near[mask[near]]
-            gap = float(d[near].mean()) - radius_m
+            beside = np.arange(max(0, i - k), min(len(d), i + k + 1))
+            beside = beside[mask[beside]]
+            gap = float(d[beside].mean()) - radius_m
         else:
             gap = float(d[i]) - radius_m
         tx, ty = float(points[i, 0]), float(points[i, 1])
