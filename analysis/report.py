@@ -14,7 +14,7 @@ import json
 import math
 import re
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -304,13 +304,10 @@ def build_report(
         )
         extra: dict[str, Any] = {}
         if robustness:
-            extra["bayes"] = bayes_factors(contrasts)
-            extra["mixed"] = item_mixed_model(
-                dataset.items, measure=measure, factors=dataset.factors,
-                scale_points=dataset.scale_points,
-            )  # fmt: skip
             assert sessions is not None
-            extra["order"] = order_effects(rows, sessions, measure=measure)
+            extra = _robustness_checks(
+                dataset, measure=measure, rows=rows, contrasts=contrasts, sessions=sessions
+            )
         results.append(
             MeasureResult(
                 measure=measure,
@@ -358,6 +355,40 @@ def build_report(
         correction=str(method),
         robustness=robustness,
     )
+
+
+def _robustness_checks(
+    dataset: StudyDataset,
+    *,
+    measure: str,
+    rows: pd.DataFrame,
+    contrasts: pd.DataFrame,
+    sessions: pd.DataFrame,
+) -> dict[str, Any]:
+    """The robustness checks of one measure; a check that cannot be computed on these data (too
+    few participants for a mixed model or a sphericity test, say) gives its reason instead of
+    taking the whole report down."""
+    import numpy as np
+
+    failures = (ValueError, ArithmeticError, np.linalg.LinAlgError, KeyError, IndexError)
+    extra: dict[str, Any] = {}
+    try:
+        extra["bayes"] = bayes_factors(contrasts)
+    except failures:
+        extra["bayes"] = pd.DataFrame()
+    try:
+        extra["mixed"] = item_mixed_model(
+            dataset.items, measure=measure, factors=dataset.factors,
+            scale_points=dataset.scale_points,
+        )  # fmt: skip
+    except failures as exc:
+        extra["mixed"] = pd.DataFrame()
+        extra["mixed"].attrs["reason"] = f"the model cannot be fitted to these data ({exc})"
+    try:
+        extra["order"] = order_effects(rows, sessions, measure=measure)
+    except failures as exc:
+        extra["order"] = {"available": False, "reason": f"cannot be computed here ({exc})"}
+    return extra
 
 
 def _add_corrections(results: Sequence[MeasureResult]) -> None:
@@ -530,6 +561,11 @@ _CORRECTION_NAMES = {
 # ----------------------------------------------------------------------------- sentences
 
 
+def _tuples(table: pd.DataFrame) -> Iterator[Any]:
+    """``table.itertuples()`` with rows typed Any (their columns are known by name only)."""
+    return iter(table.itertuples())
+
+
 def _effect_phrase(effect: str) -> str:
     return " x ".join(effect.split(":"))
 
@@ -642,7 +678,7 @@ def contrast_sentence(
         return ""
     diff, dz = apa.symbol("M_diff", markup), apa.symbol("d_z", markup)
     parts = []
-    for row in result.contrasts.itertuples():
+    for row in _tuples(result.contrasts):
         text = (
             f"{_effect_phrase(row.effect)} {row.contrast if ':' not in row.effect else ''}".strip()
             + f" {diff} = {apa.format_number(row.mean_diff)} "
@@ -669,7 +705,7 @@ def simple_effects_sentence(
         return ""
     diff = apa.symbol("M_diff", markup)
     parts = []
-    for row in result.simple_effects.itertuples():
+    for row in _tuples(result.simple_effects):
         at = ", ".join(f"{f} {lv}" for f, lv in row.at.items())
         text = (
             f"{row.effect} {row.contrast}{' with ' + at if at else ''}: "
@@ -917,7 +953,7 @@ def _contrast_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
             if math.isfinite(row.d_z)
             else "n/a",
         ]
-        for row in result.contrasts.itertuples()
+        for row in _tuples(result.contrasts)
     ]
 
 
@@ -938,7 +974,7 @@ def _simple_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
             _p_cell(row.p_holm, alpha) if math.isfinite(row.p_holm) else "n/a",
             apa.format_number(row.d_z),
         ]
-        for row in result.simple_effects.itertuples()
+        for row in _tuples(result.simple_effects)
     ]
 
 
@@ -1011,7 +1047,7 @@ def _floor_rows(result: MeasureResult, factors: Sequence[str]) -> list[list[str]
             f"{100 * row.ceiling_share:.0f}%",
             row.flag or "-",
         ]
-        for row in result.floor_ceiling.itertuples()
+        for row in _tuples(result.floor_ceiling)
     ]
 
 
@@ -1028,7 +1064,7 @@ def _mixed_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
             _p_cell(row.p, alpha),
             _interval(row.ci_low, row.ci_high),
         ]
-        for row in result.mixed.itertuples()
+        for row in _tuples(result.mixed)
     ]
 
 
@@ -1043,7 +1079,7 @@ def _bayes_rows(result: MeasureResult) -> list[list[str]]:
             apa.format_bayes_factor(row.bf01),
             evidence_label(row.bf10),
         ]
-        for row in result.bayes.itertuples()
+        for row in _tuples(result.bayes)
     ]
 
 
@@ -1070,7 +1106,7 @@ def _mixed_text(result: MeasureResult, *, alpha: float) -> str:
     people = int(result.mixed["n"].iloc[0])
     anova = result.anova.set_index("effect")
     differs = []
-    for row in result.mixed.itertuples():
+    for row in _tuples(result.mixed):
         if row.effect not in anova.index or bool(anova.loc[row.effect].get("undefined", False)):
             continue
         if (row.p < alpha) != (_p_used(anova.loc[row.effect]) < alpha):
@@ -1146,7 +1182,9 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]
 def _analysed_text(report: AnalysisReport) -> str:
     counts = {r.label: r.n for r in report.measures}
     with_scores = len(report.dataset.participants)
-    if counts and len(set(counts.values())) == 1 and next(iter(counts.values())) == with_scores:
+    if not counts:
+        return f"Participants analysed: {with_scores}"
+    if len(set(counts.values())) == 1 and next(iter(counts.values())) == with_scores:
         return f"Participants analysed: {with_scores} (every measure)"
     per_measure = ", ".join(f"{label} {n}" for label, n in counts.items())
     return (
@@ -1231,7 +1269,7 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
         [
             [str(v) for v in (r.id, r.text, r.dv, r.effect, r.direction, r.status,
                               r.status_corrected, r.evidence)]
-            for r in report.predictions.itertuples()
+            for r in _tuples(report.predictions)
         ],
     )  # fmt: skip
     lines += ["", "## Robustness", ""]
