@@ -183,7 +183,7 @@ class Navigator:
         vy = v_along * ty + v_lat * tx
 
         # ---- safety
-        vx, vy, safety = self._safety(pose, vx, vy, people, contacts)
+        vx, vy, safety = self._safety(pose, velocity, vx, vy, people, contacts)
 
         self._vx, self._vy = vx, vy
         self._lateral_v = -vx * ty + vy * tx
@@ -220,6 +220,7 @@ class Navigator:
     def _safety(
         self,
         pose: Pose,
+        velocity: Twist,
         vx: float,
         vy: float,
         people: tuple[PersonEstimate, ...],
@@ -251,7 +252,12 @@ class Navigator:
         for contact in contacts:
             # approach speed towards an obstacle: what still lets the base brake before the
             # guard distance, and never more than closes the gap within this tick
-            room = contact.clearance_m - nav.contact_guard_m
+            # the base still moves at its present speed for its lag before a new command
+            # takes hold: that distance is not room to brake in
+            coasting = max(
+                0.0, velocity.vx_mps * contact.direction_x + velocity.vy_mps * contact.direction_y
+            )
+            room = contact.clearance_m - nav.contact_guard_m - coasting * nav.base_lag_s
             allowed = (
                 0.0
                 if room <= 0.0

@@ -7,7 +7,8 @@ nearest points (which do not depend on localisation) - and the time to the first
 ``t_c`` is found. If there is one, the command is *scaled* so that the base could still stop
 before it: towards a wall or range-finder point ``v <= sqrt(2 a v t_c)`` (the braking
 distance fits the distance left), towards a person, who may keep coming, ``v <= a t_c``
-(half that), with ``a = decel_mps2 = 0.8``.
+(half that), with ``a = decel_mps2 = 0.8``; ``t_c`` is first shortened by the base's lag
+(``NavigatorParams.base_lag_s``, 0.1 s), during which the base still moves as before.
 
 Scaling keeps the commanded direction: the layer only ever slows or stops the robot along
 the motion the navigator chose. It never adds a sideways component, so it cannot push the
@@ -139,7 +140,9 @@ class SafetyLayer:
                 break
         if contact_t is None:
             return SafetyVerdict(vx_mps, vy_mps, 1.0, None, None)
-        contact_t = max(0.0, contact_t)
+        # the base reaches a command only after its lag: brake as if the contact came that
+        # much sooner
+        contact_t = max(0.0, contact_t - self.params.navigator.base_lag_s)
         if contact_kind in ("wall", "obstacle"):
             # a static contact: the speed from which the base still stops in the distance
             # left along the commanded motion
