@@ -9,16 +9,19 @@ next instant on. A real omni base (the paper's QFS-02, Sec. 4.1) does not:
   ``max_jerk_mps3`` (ours: 10 m/s^3, so 0.8 m/s^2 is reached in 0.08 s) and
   ``max_angular_jerk_radps3`` (ours: 40 rad/s^3), on top of the body's acceleration limits;
   the velocity follows the command with a time constant of ``tracking_time_s`` (ours:
-  0.05 s), which the jerk limit then shapes. With 0.05 s latency and a 0.1 s loop the
-  navigator (tuned on an exact base) overshoots the 60 degree turn by ~9 degrees: a lab
-  with a slower base should tune ``kp_angular``/``angular_decel_fraction``;
+  0.05 s), which the jerk limit then shapes. Together the base turns ~0.1 s late; the
+  navigator stops its turns that much early (``NavigatorParams.base_lag_s``) - without it
+  the 60 degree turn overshoots by ~6.5 degrees. A lab whose base is slower should measure
+  its lag and set ``base_lag_s``;
 - **odometry noise**: the wheel odometry the controller gets is the true velocity with a
   relative error ``odometry_scale_noise`` (ours: 1 % std, drawn once per run - wheel radius
   and slip) and white noise ``odometry_noise_mps`` (ours: 5 mm/s std) and
   ``odometry_yaw_noise_radps`` (ours: 0.005 rad/s std) per tick.
 
-The base is integrated in ``substeps`` per tick. Deterministic for its generator. With
-``BaseParams(ideal=True)`` it is exactly ``step_robot`` (the old behaviour).
+The base is integrated in ``substeps`` per tick. Deterministic for its generator. It is the
+default of every simulation (``StoreSimulation``, ``simulate_crossing``, scenarios, the app's
+simulated robot); with ``BaseParams(ideal=True)`` it is exactly ``step_robot``, for unit
+tests that need exact execution.
 """
 
 from __future__ import annotations

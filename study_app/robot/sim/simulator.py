@@ -22,7 +22,10 @@ False
 API
 ---
 ``StoreSimulation(*, world="senft2020_store", params=RobotParams(), seed=0,
-start_place=None, perception=None, initial_pose="known")``
+start_place=None, perception=None, initial_pose="known", base=None)``
+    ``base`` (``sim/base.py``) defaults to the honest base - 20 ms command latency, a velocity
+    loop, jerk limits, noisy odometry - that the controller is tuned for;
+    ``BaseParams(ideal=True)`` executes commands exactly (for unit tests of the algorithms).
     ``world`` is a :class:`~study_app.robot.world.World`, a bundled map name or a TOML path.
     The robot starts at ``start_place`` (default: the first place of kind ``"robot"``).
     ``perception`` (default ``params.perception.level``): ``"lidar"`` simulates the LiDAR and
@@ -186,14 +189,14 @@ class StoreSimulation:
                 raise ValueError(f"map {self.world.name!r} has no place of kind 'robot'")
             start_place = robots[0]
         start = self.world.place(start_place).pose
-        # the study's simulation keeps the exact base its crossing properties were tuned on;
-        # scenarios (sim/scenario.py) run the honest one by default
+        # a base that behaves like a real one (late, jerk-limited, noisy odometry) unless a
+        # caller asks for exact execution
         self._base = SimulatedBase(
             state=RobotState(start, Twist()),
             body=self.params.body,
             dt_s=self.dt_s,
             rng=np.random.default_rng(root.spawn(1)[0]),
-            params=base if base is not None else BaseParams(ideal=True),
+            params=base if base is not None else BaseParams(),
         )
         self.controller = Controller(world=self.world, params=self.params, condition=Condition())
         perception_params = self.params.perception
@@ -656,12 +659,15 @@ def simulate_crossing(
     perception: PerceptionLevel | None = None,
     initial_pose: Literal["known", "unknown"] = "known",
     record_perception: bool = False,
+    base: BaseParams | None = None,
 ) -> CrossingResult:
     """One whole crossing task, headless and deterministic for a seed.
 
-    ``perception`` defaults to ``params.perception.level``; ``initial_pose="unknown"`` starts
-    the lidar localisation lost at the top of the aisle. With ``record_perception`` the
-    result keeps the scan points and particles of every tick (``perception_frames``).
+    ``perception`` defaults to ``params.perception.level``, ``base`` to the honest base
+    (``BaseParams()``; ``BaseParams(ideal=True)``: exact execution);
+    ``initial_pose="unknown"`` starts the lidar localisation lost at the top of the aisle.
+    With ``record_perception`` the result keeps the scan points and particles of every tick
+    (``perception_frames``).
     """
     resolved = _resolve_world(world)
     probe = resolved.aisle(aisle)
@@ -671,6 +677,7 @@ def simulate_crossing(
         seed=seed,
         perception=perception,
         record_perception=record_perception,
+        base=base,
     )
     top_name = f"top_of_{probe.name}_aisle"
     if top_name in resolved.place_names:
