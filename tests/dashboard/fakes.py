@@ -75,5 +75,26 @@ class ManualRobot(RobotClient):
         event = event_from_dict(kind, payload)  # typed, through the link's edge checks
         self._loop.call_soon_threadsafe(self._queue.put_nowait, event)
 
+    def cross(self, task_ref: str, *, aisle: str = "left", rotation: bool, slide: bool) -> None:
+        """Do the task as a real robot would: a simulated crossing's telemetry, then task_done
+        (the app measures the crossing from that telemetry; it refuses a task_done without)."""
+        from study_app.robot.sim.pedestrian import PedestrianSpec
+        from study_app.robot.sim.simulator import simulate_crossing
+
+        result = simulate_crossing(
+            condition=Condition(rotation=rotation, slide=slide),
+            pedestrian=PedestrianSpec(),
+            aisle=aisle,
+            perception="model",
+        )
+        for sample in result.samples:
+            self.emit(
+                "telemetry",
+                {"task_ref": task_ref, "activity": "task", "sample": sample.to_dict()},
+            )
+        self.emit(
+            "task_done", {"task_ref": task_ref, "metrics": None, "samples": len(result.samples)}
+        )
+
     def last(self, kind: str) -> Any:
         return [arg for k, arg in self.commands if k == kind][-1]

@@ -11,10 +11,12 @@ tests.browser.screenshot_dir().
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from typing import Any
 
 import pytest
+from playwright.sync_api import expect
 from sqlmodel import Session, col, select
 
 from study_app.db import make_engine
@@ -108,6 +110,15 @@ def _start_task(page: Any, number: int) -> None:
     page.wait_for_load_state()
 
 
+def _wait_until(locator: Any, predicate: str, timeout_s: float = TIMEOUT_MS / 1000) -> None:
+    """Poll ``predicate`` on the element from Python: the dashboard's CSP forbids the in-page
+    eval that ``page.wait_for_function`` needs."""
+    deadline = time.monotonic() + timeout_s
+    while not locator.evaluate(predicate):
+        assert time.monotonic() < deadline, f"still not true after {timeout_s} s: {predicate}"
+        time.sleep(0.1)
+
+
 def test_an_experimenter_runs_a_whole_session_in_the_browser(
     server: tuple[str, str], browser: Any
 ) -> None:
@@ -131,6 +142,8 @@ def test_an_experimenter_runs_a_whole_session_in_the_browser(
     page.fill("input[name=code]", "B01")
     page.fill("input[name=age]", "27")
     page.select_option("select[name=gender]", "female")
+    page.fill("input[name=consent_version]", "2026-12 v1")
+    page.check("input[name=consent]")  # the participant signed that consent form
     page.click("form[action='/participants/enrol'] button[type=submit]")
     page.wait_for_url("**/participants/*")
     assert "B01 enrolled: R+S+ → R+S- → R-S- → R-S+." in page.inner_text("main")
@@ -145,19 +158,13 @@ def test_an_experimenter_runs_a_whole_session_in_the_browser(
     page.wait_for_load_state()
     _start_task(page, 1)
     # the live view follows the robot: samples arrive and the robot is drawn
-    page.wait_for_function(
-        "document.getElementById('live-phase').textContent !== '-'", timeout=TIMEOUT_MS
-    )
+    expect(page.locator("#live-phase")).not_to_have_text("-", timeout=TIMEOUT_MS)
     assert _canvas_ink(page) > 200
     _start_task(page, 2)
     _start_task(page, 3)
     link = page.locator("#questionnaire-link")
     link.wait_for(timeout=TIMEOUT_MS)
-    page.wait_for_function(
-        "(() => { const img = document.getElementById('questionnaire-qr');"
-        " return img && img.complete && img.naturalWidth > 0; })()",
-        timeout=TIMEOUT_MS,
-    )
+    _wait_until(page.locator("#questionnaire-qr"), "img => img.complete && img.naturalWidth > 0")
     assert page.locator("#task-3 .status-done").inner_text() == "done"
     page.screenshot(path=str(screenshot_dir() / "dashboard-session.png"), full_page=True)
 

@@ -76,6 +76,8 @@ def test_stop_retry_send_again_ends_in_a_finished_task(
     page.wait_for_url(f"{base_url}/")
     page.goto(f"{base_url}/participants")
     page.fill("input[name=code]", "F01")
+    page.fill("input[name=consent_version]", "2026-12 v1")
+    page.check("input[name=consent]")  # the participant signed that consent form
     page.click("form[action='/participants/enrol'] button[type=submit]")
     page.wait_for_url("**/participants/*")
     page.click("#run-session-1")
@@ -103,7 +105,8 @@ def test_stop_retry_send_again_ends_in_a_finished_task(
     robot.emit("arrived", {"place": "top_of_left_aisle"})  # the page updates by itself
     _click(page, "#btn-start-task")
     ref = robot.last("start_task")["task_ref"]
-    robot.emit("task_done", {"task_ref": ref, "metrics": {}, "samples": []})
+    condition = robot.last("configure")
+    robot.cross(ref, rotation=condition["rotation"], slide=condition["slide"])
     page.locator("#task-1 .status-done").wait_for(timeout=TIMEOUT_MS)
     assert errors == []
 

@@ -91,7 +91,8 @@ def test_stop_retry_then_the_task_finishes(manual: tuple[Any, ManualRobot]) -> N
     wait(client, session_id, "start_task", timeout_s=10)
     assert client.post(f"/api/sessions/{session_id}/tasks/1/start", headers=headers).is_success
     ref = robot.last("start_task")["task_ref"]
-    robot.emit("task_done", {"task_ref": ref, "metrics": {}, "samples": []})
+    condition = robot.last("configure")
+    robot.cross(ref, rotation=condition["rotation"], slide=condition["slide"])
     deadline = time.monotonic() + 10
     while robot.last("go_to") != "top_of_right_aisle" and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -99,12 +100,12 @@ def test_stop_retry_then_the_task_finishes(manual: tuple[Any, ManualRobot]) -> N
     state = wait(client, session_id, "start_task", timeout_s=10)
     assert state["tasks"][0]["status"] == "done"
     assert state["next"]["task_number"] == 2
-    # the stop stays on record, resolved by the successful repeat
-    # (the hand-driven robot sends no telemetry, so the repeat itself is flagged for that)
+    # the stop stays on record, resolved by the successful repeat (its telemetry showed the
+    # condition, so the repeat itself carries no flag)
     [flag] = [f for f in state["flags"] if f["kind"] == "session"]
     assert flag["task_number"] == 1
     assert flag["reason"] == "task 1: stopped by alice: tripped"
-    assert flag["state"] == "open", "the repeat was flagged itself: the stop stays open"
+    assert flag["state"] == "resolved"
 
 
 def test_aborting_while_the_robot_drives_stops_it(manual: tuple[Any, ManualRobot]) -> None:
