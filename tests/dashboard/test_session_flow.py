@@ -182,18 +182,23 @@ def test_waiting_polls_hold_no_database_connection(app_settings: Settings, users
         def poll() -> None:
             r = client.get(
                 f"/api/sessions/{session_id}/wait",
-                params={"action": ["start_task"], "timeout_s": 3},
+                params={"action": ["start_task"], "timeout_s": 8},
             )
             results.append(r.status_code)
 
         threads = [threading.Thread(target=poll) for _ in range(size + 4)]
         for thread in threads:
             thread.start()
-        time.sleep(1.0)
+        # Each poll reads the session once, then waits without a connection: once they have
+        # all started waiting (a few seconds on a loaded machine), none is checked out.
+        deadline = time.monotonic() + 6.0
+        while app.state.engine.pool.checkedout() and time.monotonic() < deadline:
+            time.sleep(0.1)
         assert app.state.engine.pool.checkedout() == 0
+        assert all(thread.is_alive() for thread in threads), "the polls must still be waiting"
         health = client.get("/healthz")
         assert health.status_code == 200
         assert client.get(f"/api/sessions/{session_id}").status_code == 200
         for thread in threads:
-            thread.join(10)
+            thread.join(15)
         assert results == [408] * len(threads)
