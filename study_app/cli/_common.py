@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from typing import Any, NoReturn
 
@@ -18,6 +19,17 @@ def fail(message: str, *, code: int = EXIT_BAD_INPUT) -> NoReturn:
     raise typer.Exit(code)
 
 
+def _finite(value: Any) -> Any:
+    """NaN and infinity are not JSON (a statistic that is undefined, e.g. with N = 2): null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
 def print_json(payload: Any) -> None:
-    """One JSON document on stdout, nothing else."""
-    sys.stdout.write(json.dumps(payload, ensure_ascii=False, allow_nan=False) + "\n")
+    """One JSON document on stdout, nothing else (undefined numbers as null)."""
+    sys.stdout.write(json.dumps(_finite(payload), ensure_ascii=False, allow_nan=False) + "\n")
