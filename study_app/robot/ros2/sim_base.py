@@ -31,7 +31,9 @@ import numpy as np
 from study_app.robot.params import RobotParams
 from study_app.robot.perception.faults import SensorFaults
 from study_app.robot.perception.scan import LaserScan
-from study_app.robot.robot_model import RobotState, step_robot, world_to_body
+from study_app.robot.robot_model import RobotState, world_to_body
+from study_app.robot.sim.base import BaseParams
+from study_app.robot.sim.base import SimulatedBase as BaseMotion
 from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
 from study_app.robot.sim.sensors import SimulatedSensors
 from study_app.robot.types import PersonState, Pose, Twist, VelocityCommand
@@ -83,6 +85,15 @@ class SimulatedBase:
         self._scan: LaserScan | None = None
         self.faults_active: tuple[str, ...] = ()
         self.state = RobotState(self.start_pose, Twist())
+        # The motion of a real base (command latency, acceleration and jerk limits), as in the
+        # in-process simulator: the controller is tuned for it (NavigatorParams.base_lag_s).
+        self._motion = BaseMotion(
+            state=self.state,
+            body=self.params.body,
+            dt_s=self.dt_s,
+            rng=np.random.default_rng(np.random.SeedSequence([self.seed, 1])),
+            params=BaseParams(),
+        )
         self.t_s = 0.0
         self._command = VelocityCommand()
         self._command_s = -math.inf
@@ -156,7 +167,7 @@ class SimulatedBase:
             before.velocity.vy_mps,
             self.params.body.footprint_radius_m,
         )
-        self.state = step_robot(before, command, dt_s=self.dt_s, body=self.params.body)
+        self.state = self._motion.step(command)
         for walker in self._walkers:
             walker.person.try_enter(t_s=self.t_s - walker.spawned_s, robot=obstacle)
         walking = [w.person for w in self._walkers if w.person.entered and not w.person.done]
