@@ -44,7 +44,11 @@ def run(store, condition, speed, side, seed) -> CrossingResult:
 @pytest.mark.slow
 @pytest.mark.parametrize(("condition", "speed", "side", "seed"), GRID)
 def test_crossing_properties(store, condition, speed, side, seed) -> None:
-    result = run(store, condition, speed, side, seed)
+    assert_crossing_properties(run(store, condition, speed, side, seed), condition, side, store)
+
+
+def assert_crossing_properties(result, condition, side, store) -> None:
+    """The paper's crossing, checked on one simulated run (also used by the lidar grid)."""
     m = result.metrics
     # nobody collides, with the person or the shelves
     assert not m.collision
