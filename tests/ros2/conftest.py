@@ -43,4 +43,7 @@ def ros_graph() -> Iterator[Callable[..., RosGraph]]:
 
     yield start
     for graph in graphs:
-        graph.stop()
+        # the processes' stderr, shown by pytest when the test failed
+        logs = graph.stop()
+        if logs.strip():
+            print(f"--- ROS graph on domain {graph.domain_id}:\n{logs}")

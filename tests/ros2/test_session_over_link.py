@@ -17,12 +17,6 @@ from tests.ros2._harness import RosGraph
 pytestmark = [pytest.mark.ros2, pytest.mark.slow]
 
 
-@pytest.mark.xfail(
-    reason="issue 13 still open: on the last CI runs the ROS controller's session over the "
-    "link failed intermittently (a task flagged; the drive round the loop to task 3 not "
-    "arriving within 60 s); reported in the closing note, to be fixed, not to be hidden",
-    strict=False,
-)
 def test_a_whole_session_runs_on_the_ros2_controller(
     app_settings: Settings,
     users: None,  # noqa: F811

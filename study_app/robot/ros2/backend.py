@@ -17,6 +17,7 @@ in the in-process simulator, so the same crossing metrics measure both.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
@@ -44,10 +45,14 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True, slots=True)
 class Odometry:
-    """The latest ``/odom``: pose in the odometry frame, velocity in the body frame."""
+    """The latest ``/odom``: pose in the odometry frame, velocity in the body frame.
+
+    ``stamp_s``: when the pose was measured, on the robot's clock (the message's header stamp,
+    the same clock as the scans' stamps); None where there is no such clock (in-process tests)."""
 
     pose: Pose
     velocity_body: Twist
+    stamp_s: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -120,6 +125,11 @@ class Ros2Backend:
     start_pose: Pose
     perception: ScanPerception | None = None
     config: BackendConfig = field(default_factory=BackendConfig)
+    # seconds of a steady clock (the node: time.monotonic). With it, the control and telemetry
+    # time is the time that passed, not the ticks counted: a loop that runs late under load
+    # (or is held up) keeps its timers, the telemetry's durations and the task timeout true.
+    # Without it (in-process, stepped with a simulated base) each tick is dt_s.
+    clock: Callable[[], float] | None = None
 
     def __post_init__(self) -> None:
         self.dt_s = 1.0 / self.params.planner.rate_hz
@@ -127,6 +137,7 @@ class Ros2Backend:
         if self.perception is None:
             self.perception = ScanPerception(world=self.world, params=self.params)
         self.t_s = 0.0
+        self._clock_origin_s = None if self.clock is None else self.clock()
         self.samples: list[TelemetrySample] = []
         self._pose = self.start_pose
         self._pose_pending = True  # re-anchor map -> odom at the next odometry reading
@@ -238,6 +249,7 @@ class Ros2Backend:
             odom_pose=odom.pose,
             odom_velocity_body=odom.velocity_body,
             scan=self.io.latest_scan(),
+            odom_stamp_s=odom.stamp_s,
         )
         self._pose = result.pose
         self._last = result
@@ -246,14 +258,25 @@ class Ros2Backend:
     # ------------------------------------------------------------------ ticks
     def idle_tick(self) -> None:
         """Keep the pose and the people up to date while no goal runs (no command sent)."""
+        self._tick_starts()
         result = self._perceive()
-        self.t_s += self.dt_s
+        self._tick_ends()
         if result is not None:
             self.io.report(
                 self._report(result, activity="idle", phase="idle", command=None, goal=None)
             )
 
+    def _tick_starts(self) -> None:
+        if self.clock is not None and self._clock_origin_s is not None:
+            # strictly increasing, for the telemetry's order
+            self.t_s = max(self.t_s + 1e-3, self.clock() - self._clock_origin_s)
+
+    def _tick_ends(self) -> None:
+        if self.clock is None:
+            self.t_s += self.dt_s
+
     def step(self) -> TelemetrySample:
+        self._tick_starts()
         result = self._perceive()
         if result is None:
             # no odometry yet: hold still and say so in the telemetry
@@ -267,7 +290,7 @@ class Ros2Backend:
                 safety_stop=True,
             )
             self.samples.append(sample)
-            self.t_s += self.dt_s
+            self._tick_ends()
             return sample
         out = self.controller.tick(
             t_s=self.t_s,
@@ -290,7 +313,7 @@ class Ros2Backend:
                 result, activity=activity, phase=str(plan.phase), command=command, goal=plan.goal
             )
         )
-        self.t_s += self.dt_s
+        self._tick_ends()
         if plan.phase == Phase.IDLE and self.controller.planner.goal is None:
             if self._navigating:
                 self.io.send_command(VelocityCommand())

@@ -48,6 +48,8 @@ def odometry_from_msg(msg: Any) -> Odometry:
     return Odometry(
         pose=pose_from_msg(msg.pose.pose),
         velocity_body=Twist(float(t.linear.x), float(t.linear.y), float(t.angular.z)),
+        # an unstamped message (zero) says nothing about when: the node's tick clock is used
+        stamp_s=stamp_to_s(msg.header.stamp) or None,
     )
 
 

@@ -384,7 +384,12 @@ async def run_controller_node(
     io = ControllerNode(settings=settings, loop=loop)
     perception = ScanPerception(world=world, params=params, laser_mount=io.laser_mount)
     backend = Ros2Backend(
-        world=world, params=params, io=io, start_pose=start_pose, perception=perception
+        world=world,
+        params=params,
+        io=io,
+        start_pose=start_pose,
+        perception=perception,
+        clock=time.monotonic,
     )
     controller = Ros2Controller(backend=backend)
     log = io.node.get_logger()

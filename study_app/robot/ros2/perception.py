@@ -73,6 +73,7 @@ class ScanPerception:
         self._t_s = 0.0
         # the pipeline predicts people to "now" on the scans' clock; ticks count control time
         self._clock_offset_s: float | None = None
+        self._now_s = -math.inf
 
     def reset(self, *, map_pose: Pose, odom_pose: Pose) -> None:
         """The robot is at ``map_pose`` on the map while odometry reads ``odom_pose``."""
@@ -88,16 +89,35 @@ class ScanPerception:
         self.pipeline.reset_tracks()
 
     def update(
-        self, *, dt_s: float, odom_pose: Pose, odom_velocity_body: Twist, scan: LaserScan | None
+        self,
+        *,
+        dt_s: float,
+        odom_pose: Pose,
+        odom_velocity_body: Twist,
+        scan: LaserScan | None,
+        odom_stamp_s: float | None = None,
     ) -> PerceptionResult:
-        """One tick: the latest odometry and the latest scan (None before the first)."""
+        """One tick: the latest odometry and the latest scan (None before the first).
+
+        ``odom_stamp_s``: when the odometry was measured, on the scans' clock (the ``/odom``
+        header stamp). The pipeline matches a scan where the robot was when it was taken, from
+        the odometry history, so both must be on one clock: with the stamp they are, whatever
+        the node's ticks do. Without it the ticks count the time (``dt_s`` each, anchored on
+        the first scan's stamp) - exact in a simulation that steps with the ticks, but a node
+        whose ticks run late drifts from the base's clock (a tenth of a second is 6 degrees
+        of a 1 rad/s turn: scans matched at the wrong heading, walls seen as people)."""
         last = self._last_odom or odom_pose
         delta = OdometryDelta.between(last, odom_pose)
         self._last_odom = odom_pose
         self._t_s += dt_s
-        if scan is not None and self._clock_offset_s is None:
-            self._clock_offset_s = scan.t_s - self._t_s
-        now_s = self._t_s + (self._clock_offset_s or 0.0)
+        if odom_stamp_s is not None:
+            # never backwards (a reordered message): the pipeline's clock only advances
+            now_s = max(odom_stamp_s, self._now_s)
+        else:
+            if scan is not None and self._clock_offset_s is None:
+                self._clock_offset_s = scan.t_s - self._t_s
+            now_s = self._t_s + (self._clock_offset_s or 0.0)
+        self._now_s = now_s
         out = self.pipeline.update(scan, delta, now_s)
         pose = out.pose
         contacts: tuple[Contact, ...] = ()
