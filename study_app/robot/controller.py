@@ -21,7 +21,7 @@ from study_app.robot.navigator import Contact, Navigator, NavigatorOutput
 from study_app.robot.params import RobotParams
 from study_app.robot.planner import Plan, StepSlideRotatePlanner
 from study_app.robot.robot_model import world_to_body
-from study_app.robot.routing import plan_route
+from study_app.robot.routing import plan_route, prepare_routes
 from study_app.robot.safety import SafetyLayer
 from study_app.robot.types import Condition, PersonEstimate, Pose, Twist
 from study_app.robot.world import World
@@ -50,6 +50,12 @@ class Controller:
         self.navigator = Navigator(params=params, dt_s=self.dt_s)
         self.safety = SafetyLayer(world=world, params=params)
         self._fused: Pose | None = None
+        # the map's routing grid now (a distance field, once per world), not in the first
+        # go_to: that runs in the robot's event loop and would hold up its 10 Hz ticks
+        prepare_routes(world, inflation_m=self._route_inflation_m())
+
+    def _route_inflation_m(self) -> float:
+        return self.params.body.footprint_radius_m + self.params.planner.route_clearance_m
 
     @property
     def condition(self) -> Condition:
@@ -61,12 +67,11 @@ class Controller:
 
     def set_goal(self, *, start: Pose, goal: Pose) -> list[tuple[float, float]]:
         """Route from ``start`` to ``goal`` through the map and drive it; returns the route."""
-        inflation = self.params.body.footprint_radius_m + self.params.planner.route_clearance_m
         route = plan_route(
             world=self.world,
             start=(start.x_m, start.y_m),
             goal=(goal.x_m, goal.y_m),
-            inflation_m=inflation,
+            inflation_m=self._route_inflation_m(),
         )
         self.planner.set_goal(goal, route=route)
         return route
@@ -75,9 +80,12 @@ class Controller:
         self, start: tuple[float, float], goal: tuple[float, float], avoid: frozenset[str]
     ) -> list[tuple[float, float]]:
         """A route that keeps out of the named aisles (the planner's way round a block)."""
-        inflation = self.params.body.footprint_radius_m + self.params.planner.route_clearance_m
         return plan_route(
-            world=self.world, start=start, goal=goal, inflation_m=inflation, avoid_aisles=avoid
+            world=self.world,
+            start=start,
+            goal=goal,
+            inflation_m=self._route_inflation_m(),
+            avoid_aisles=avoid,
         )
 
     def cancel(self) -> None:

@@ -11,10 +11,79 @@ from __future__ import annotations
 
 import heapq
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from study_app.robot.world import Point, World
+
+# A* moves on the 8-connected grid: (row step, column step, cost in cells)
+_MOVES = [(-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0)] + [
+    (dr, dc, math.sqrt(2.0)) for dr in (-1, 1) for dc in (-1, 1)
+]
+
+
+@dataclass(frozen=True)
+class _RouteGrid:
+    """One free mask of a world (an inflation, some aisles closed) and A*'s view of it.
+
+    Built once per world and key, then shared by every plan (the map does not change): the
+    mask padded with a closed border and flattened, so a neighbour is one index offset and
+    needs no bounds check; each padded index's row and column; the free cells, for joining a
+    start or goal that lies in the inflated zone.
+    """
+
+    mask: np.ndarray  # (rows, cols), True = free
+    free: list[bool]  # padded flat mask: (rows + 2) x (cols + 2), border closed
+    row_of: list[int]  # row of the mask of each padded index (-1 on the border)
+    col_of: list[int]
+    width: int  # cols + 2
+    moves: tuple[tuple[int, float], ...]  # padded flat offset and cost of each move
+    free_rows: np.ndarray
+    free_cols: np.ndarray
+    # A*'s answers by (start cell, goal cell): a study drives the same few legs again and again
+    chains: dict[tuple[int, int], list[tuple[int, int]] | None]
+
+    @classmethod
+    def of(cls, mask: np.ndarray) -> _RouteGrid:
+        rows, cols = mask.shape
+        padded = np.zeros((rows + 2, cols + 2), dtype=bool)
+        padded[1:-1, 1:-1] = mask
+        pad_rows, pad_cols = np.indices(padded.shape)
+        width = cols + 2
+        free_rows, free_cols = np.nonzero(mask)
+        return cls(
+            mask=mask,
+            free=padded.ravel().tolist(),
+            row_of=(pad_rows - 1).ravel().tolist(),
+            col_of=(pad_cols - 1).ravel().tolist(),
+            width=width,
+            moves=tuple((dr * width + dc, step) for dr, dc, step in _MOVES),
+            free_rows=free_rows,
+            free_cols=free_cols,
+            chains={},
+        )
+
+    def index(self, row: int, col: int) -> int:
+        return (row + 1) * self.width + col + 1
+
+
+def prepare_routes(world: World, *, inflation_m: float) -> None:
+    """Build what routing needs of ``world`` now (the distance field, the free grid), so the
+    first plan does not pay for it inside a control tick or a command handler. Idempotent;
+    the grids with aisles closed are built on first use (a few milliseconds)."""
+    _route_grid(world, inflation_m)
+
+
+def _route_grid(
+    world: World, inflation_m: float, avoid_aisles: frozenset[str] = frozenset()
+) -> _RouteGrid:
+    cache = world.__dict__.setdefault("_route_grids", {})
+    key = (round(inflation_m, 4), avoid_aisles)
+    if key not in cache:
+        cache[key] = _RouteGrid.of(_free_mask(world, inflation_m, avoid_aisles))
+    grid: _RouteGrid = cache[key]
+    return grid
 
 
 def _free_mask(
@@ -23,41 +92,86 @@ def _free_mask(
     cache = world.__dict__.setdefault("_route_masks", {})
     key = (round(inflation_m, 4), avoid_aisles)
     if key not in cache:
-        distance = world.grid.distance_field_m()
+        distance = cache.get("distance_field")
+        if distance is None:
+            distance = cache["distance_field"] = world.grid.distance_field_m()
         mask = distance >= inflation_m + world.grid.resolution_m * 0.5
         if avoid_aisles:
-            mask = mask.copy()
             grid = world.grid
             rows, cols = mask.shape
-            for name in avoid_aisles:
+            xs = grid.origin_x_m + (np.arange(cols) + 0.5) * grid.resolution_m
+            ys = grid.origin_y_m + (np.arange(rows) + 0.5) * grid.resolution_m
+            gx, gy = np.meshgrid(xs, ys)
+            for name in sorted(avoid_aisles):
                 aisle = world.aisle(name)
                 # close the aisle's middle part (its ends stay open to reach places there)
-                for row in range(rows):
-                    for col in range(cols):
-                        if not mask[row, col]:
-                            continue
-                        s, lateral = aisle.to_frame(*grid.centre_of(row, col))
-                        if 0.5 <= s <= aisle.length_m - 0.5 and abs(lateral) <= aisle.width_m:
-                            mask[row, col] = False
+                # Aisle.to_frame, on every cell centre at once (same arithmetic)
+                ux, uy = aisle.direction
+                dx, dy = gx - aisle.top[0], gy - aisle.top[1]
+                s, lateral = dx * ux + dy * uy, -dx * uy + dy * ux
+                mask = mask & ~(
+                    (s >= 0.5) & (s <= aisle.length_m - 0.5) & (np.abs(lateral) <= aisle.width_m)
+                )
         cache[key] = mask
-    return cache[key]
+    result: np.ndarray = cache[key]
+    return result
+
+
+# below this many samples a line is checked point by point (stopping at the first closed
+# cell); above, all its samples at once with numpy (a long line costs as much as a short one)
+_VECTOR_LINE_SAMPLES = 24
 
 
 def _line_is_free(mask: np.ndarray, world: World, a: Point, b: Point) -> bool:
+    """Is the straight line a -> b free? Sampled every half cell, both ends included."""
     grid = world.grid
     length = math.hypot(b[0] - a[0], b[1] - a[1])
     steps = max(2, int(length / (grid.resolution_m * 0.5)) + 1)
     rows, cols = mask.shape
-    for i in range(steps + 1):
-        t = i / steps
-        row, col = grid.cell_of(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
-        if not (0 <= row < rows and 0 <= col < cols) or not mask[row, col]:
-            return False
-    return True
+    if steps < _VECTOR_LINE_SAMPLES:
+        for i in range(steps + 1):
+            t = i / steps
+            row, col = grid.cell_of(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
+            if not (0 <= row < rows and 0 <= col < cols) or not mask[row, col]:
+                return False
+        return True
+    # the same samples and the same arithmetic as the loop above, as arrays
+    t_all = np.arange(steps + 1) / steps
+    r = np.floor((a[1] + t_all * (b[1] - a[1]) - grid.origin_y_m) / grid.resolution_m)
+    c = np.floor((a[0] + t_all * (b[0] - a[0]) - grid.origin_x_m) / grid.resolution_m)
+    r_i, c_i = r.astype(np.int64), c.astype(np.int64)
+    if r_i.min() < 0 or r_i.max() >= rows or c_i.min() < 0 or c_i.max() >= cols:
+        return False
+    return bool(mask[r_i, c_i].all())
 
 
-def _nearest_free_cell(mask: np.ndarray, row: int, col: int) -> tuple[int, int] | None:
-    free_rows, free_cols = np.nonzero(mask)
+def _lines_free_at(
+    mask: np.ndarray, world: World, a: Point, ends: list[Point], *, stride: int
+) -> np.ndarray:
+    """For each end b: are the samples of the line a -> b that ``_line_is_free`` takes at
+    every ``stride``-th step (and at b) all free? Necessary for the line to be free; with
+    ``stride=1`` the same answer as ``_line_is_free``. All lines in one numpy pass."""
+    grid = world.grid
+    dx = np.array([b[0] - a[0] for b in ends], dtype=float)
+    dy = np.array([b[1] - a[1] for b in ends], dtype=float)
+    lengths = [math.hypot(b[0] - a[0], b[1] - a[1]) for b in ends]
+    steps = np.array([max(2, int(n / (grid.resolution_m * 0.5)) + 1) for n in lengths])
+    counts = steps // stride + 1 + (steps % stride != 0)  # k = 0, stride, 2 stride, ..., steps
+    line = np.repeat(np.arange(len(ends)), counts)
+    first = np.cumsum(counts) - counts
+    k = np.minimum((np.arange(int(counts.sum())) - first[line]) * stride, steps[line])
+    t = k / steps[line]
+    rows = np.floor((a[1] + t * dy[line] - grid.origin_y_m) / grid.resolution_m).astype(np.int64)
+    cols = np.floor((a[0] + t * dx[line] - grid.origin_x_m) / grid.resolution_m).astype(np.int64)
+    n_rows, n_cols = mask.shape
+    ok = (rows >= 0) & (rows < n_rows) & (cols >= 0) & (cols < n_cols)
+    ok[ok] = mask[rows[ok], cols[ok]]
+    free: np.ndarray = np.bincount(line[~ok], minlength=len(ends)) == 0
+    return free
+
+
+def _nearest_free_cell(grid: _RouteGrid, row: int, col: int) -> tuple[int, int] | None:
+    free_rows, free_cols = grid.free_rows, grid.free_cols
     if free_rows.size == 0:
         return None
     k = int(np.argmin((free_rows - row) ** 2 + (free_cols - col) ** 2))
@@ -166,7 +280,8 @@ def _grid_route(
     inflation_m: float,
     avoid: frozenset[str] = frozenset(),
 ) -> list[Point]:
-    mask = _free_mask(world, inflation_m, avoid)
+    route_grid = _route_grid(world, inflation_m, avoid)
+    mask = route_grid.mask
     if _line_is_free(mask, world, start, goal):
         return [start, goal]
     grid = world.grid
@@ -175,53 +290,93 @@ def _grid_route(
     for point in (start, goal):
         row, col = grid.cell_of(*point)
         if not (0 <= row < rows and 0 <= col < cols and mask[row, col]):
-            nearest = _nearest_free_cell(mask, row, col)
+            nearest = _nearest_free_cell(route_grid, row, col)
             if nearest is None:
                 raise ValueError(f"no free space in map {world.name!r} for a route")
             row, col = nearest
         cells.append((row, col))
     (sr, sc), (gr, gc) = cells
-    moves = [(-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0)] + [
-        (dr, dc, math.sqrt(2.0)) for dr in (-1, 1) for dc in (-1, 1)
-    ]
-    g_cost = {(sr, sc): 0.0}
-    parent: dict[tuple[int, int], tuple[int, int]] = {}
-    frontier = [(math.hypot(gr - sr, gc - sc), 0.0, sr, sc)]
-    closed = set()
-    while frontier:
-        _, cost, r, c = heapq.heappop(frontier)
-        if (r, c) in closed:
-            continue
-        if (r, c) == (gr, gc):
-            break
-        closed.add((r, c))
-        for dr, dc, step in moves:
-            nr, nc = r + dr, c + dc
-            if not (0 <= nr < rows and 0 <= nc < cols) or not mask[nr, nc]:
-                continue
-            new_cost = cost + step
-            if new_cost < g_cost.get((nr, nc), math.inf):
-                g_cost[(nr, nc)] = new_cost
-                parent[(nr, nc)] = (r, c)
-                heapq.heappush(
-                    frontier, (new_cost + math.hypot(gr - nr, gc - nc), new_cost, nr, nc)
-                )
-    else:
+    chain = _cached_astar(route_grid, (sr, sc), (gr, gc))
+    if chain is None:
         raise ValueError(f"no route from {start} to {goal} in map {world.name!r}")
-    if (gr, gc) not in parent and (gr, gc) != (sr, sc):
-        raise ValueError(f"no route from {start} to {goal} in map {world.name!r}")
-    chain = [(gr, gc)]
-    while chain[-1] != (sr, sc):
-        chain.append(parent[chain[-1]])
-    chain.reverse()
     points = [start] + [grid.centre_of(r, c) for r, c in chain] + [goal]
-    # keep only the waypoints that break the line of sight
+    # keep only the waypoints that break the line of sight: from each kept point the furthest
+    # one in sight. Every candidate's line is first checked on every 8th of its samples, all
+    # lines in one pass (a closed sample there closes the line); only the furthest lines that
+    # pass are then checked on all their samples - the answer of checking each in full
     route = [points[0]]
     i = 0
     while i < len(points) - 1:
-        j = len(points) - 1
-        while j > i + 1 and not _line_is_free(mask, world, points[i], points[j]):
-            j -= 1
+        j = i + 1
+        if len(points) - 1 > i + 1:
+            ends = points[i + 2 :]
+            maybe = np.flatnonzero(_lines_free_at(mask, world, points[i], ends, stride=8))
+            for k in maybe[::-1]:
+                if _line_is_free(mask, world, points[i], ends[int(k)]):
+                    j = i + 2 + int(k)
+                    break
         route.append(points[j])
         i = j
     return route
+
+
+_MAX_CACHED_CHAINS = 1024
+
+
+def _cached_astar(
+    grid: _RouteGrid, start: tuple[int, int], goal: tuple[int, int]
+) -> list[tuple[int, int]] | None:
+    key = (grid.index(*start), grid.index(*goal))
+    if key not in grid.chains:
+        if len(grid.chains) >= _MAX_CACHED_CHAINS:
+            grid.chains.clear()
+        grid.chains[key] = _astar(grid, start, goal)
+    chain = grid.chains[key]
+    return None if chain is None else list(chain)
+
+
+def _astar(
+    grid: _RouteGrid, start: tuple[int, int], goal: tuple[int, int]
+) -> list[tuple[int, int]] | None:
+    """Cells of the cheapest 8-connected path (both ends included), None if there is none.
+
+    Frontier entries are (f, g, index) with the index growing with (row, col), so ties break
+    as they would on (f, g, row, col)."""
+    (sr, sc), (gr, gc) = start, goal
+    free, row_of, col_of, moves = grid.free, grid.row_of, grid.col_of, grid.moves
+    source, target = grid.index(sr, sc), grid.index(gr, gc)
+    inf = math.inf
+    g_cost = [inf] * len(free)
+    g_cost[source] = 0.0
+    parent = [-1] * len(free)
+    closed = bytearray(len(free))
+    frontier = [(math.hypot(gr - sr, gc - sc), 0.0, source)]
+    hypot, push, pop = math.hypot, heapq.heappush, heapq.heappop
+    while frontier:
+        _, cost, here = pop(frontier)
+        if closed[here]:
+            continue
+        if here == target:
+            break
+        closed[here] = 1
+        for offset, step in moves:
+            there = here + offset
+            if not free[there]:
+                continue
+            new_cost = cost + step
+            if new_cost < g_cost[there]:
+                g_cost[there] = new_cost
+                parent[there] = here
+                push(
+                    frontier,
+                    (new_cost + hypot(gr - row_of[there], gc - col_of[there]), new_cost, there),
+                )
+    else:
+        return None
+    if parent[target] < 0 and target != source:
+        return None
+    chain = [target]
+    while chain[-1] != source:
+        chain.append(parent[chain[-1]])
+    chain.reverse()
+    return [(row_of[n], col_of[n]) for n in chain]

@@ -145,16 +145,7 @@ class Ros2Backend:
         self._task: _Task | None = None
         self._goal_reached_s: float | None = None
         self._last: PerceptionResult | None = None
-        self._warm_up_routing()
-
-    def _warm_up_routing(self) -> None:
-        """Build the map's route masks now (about a second), not on the first goal: that
-        runs in the controller's event loop, and a second without heartbeats drops the app's
-        link (docs/robot-protocol.md, timing rule 2)."""
-        places = [self.world.place(n).pose for n in self.world.place_names]
-        if len(places) >= 2:
-            scratch = Controller(world=self.world, params=self.params, condition=Condition())
-            scratch.set_goal(start=places[0], goal=places[1])
+        # (the Controller built the map's routing grid: the first goal does not wait for it)
 
     # ------------------------------------------------------------------ RobotBackend
     @property
