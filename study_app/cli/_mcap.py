@@ -10,14 +10,17 @@ import typer
 from study_app.cli._common import EXIT_FAILURE, fail
 
 
-def export_task_mcaps(*, out: Path, database_url: str | None, study_id: int | None) -> list[Any]:
-    """Write ``OUT/mcap/<participant>-session<k>-task<n>.mcap`` for every task with telemetry;
-    returns the (name, summary) pairs. Progress goes to stderr."""
+def export_task_mcaps(
+    *, out: Path, database_url: str | None, study_id: int | None, encoding: str = "ros2"
+) -> list[Any]:
+    """Write ``OUT/mcap/<participant>-session<k>-task<n>.mcap`` for every task with telemetry
+    (``encoding``: ros2 or json, ``services.mcap_export.McapEncoding``); returns the (name,
+    summary) pairs. Progress goes to stderr."""
     from sqlalchemy.exc import SQLAlchemyError
     from sqlmodel import Session
 
     from study_app.db import make_engine
-    from study_app.services.mcap_export import export_study_mcaps
+    from study_app.services.mcap_export import McapEncoding, export_study_mcaps
     from study_app.services.studies import current_study
     from study_app.settings import get_settings
 
@@ -35,12 +38,17 @@ def export_task_mcaps(*, out: Path, database_url: str | None, study_id: int | No
                     fail(f"no study in the database at {url}; run 'study-app db init' first")
                 study_id = study.id
             assert study_id is not None
-            written = export_study_mcaps(db=db, study_id=study_id, out_dir=out / "mcap")
+            written = export_study_mcaps(
+                db=db, study_id=study_id, out_dir=out / "mcap", encoding=McapEncoding(encoding)
+            )
     except SQLAlchemyError as exc:
         fail(f"cannot read the database at {url}: {exc}", code=EXIT_FAILURE)
     except OSError as exc:
         fail(f"cannot write to {out / 'mcap'}: {exc}", code=EXIT_FAILURE)
     finally:
         engine.dispose()
-    typer.echo(f"{len(written)} task telemetry files (.mcap) in {out / 'mcap'}", err=True)
+    typer.echo(
+        f"{len(written)} task telemetry files (.mcap, {encoding} messages) in {out / 'mcap'}",
+        err=True,
+    )
     return written

@@ -39,8 +39,15 @@ def export_command(
     mcap: bool = typer.Option(
         False,
         "--mcap",
-        help="Also write each task's telemetry as DIR/mcap/*.mcap (Foxglove, "
-        "ros2 bag); needs the database.",
+        help="Also write each task's telemetry as DIR/mcap/*.mcap (ros2 bag play, Foxglove); "
+        "needs the database.",
+    ),
+    mcap_encoding: str = typer.Option(
+        "ros2",
+        "--mcap-encoding",
+        help="Messages of the --mcap files: ros2 (ROS 2 messages, CDR: ros2 bag play, RViz, "
+        "Foxglove) or json (JSON messages: Foxglove, any JSON reader).",
+        metavar="ros2|json",
     ),
 ) -> None:
     """Export the scores and every other table of the study, with a codebook.
@@ -57,6 +64,8 @@ def export_command(
 
     if mcap and input_path is not None:
         fail("--mcap exports the telemetry stored in the database; it cannot come with --input")
+    if mcap_encoding not in ("ros2", "json"):
+        fail(f"--mcap-encoding must be ros2 or json, not {mcap_encoding!r}")
     dataset, _ = load_dataset(
         input_path=input_path,
         factors=parse_factor_options(factor),
@@ -75,7 +84,7 @@ def export_command(
         from study_app.cli._mcap import export_task_mcaps
 
         for name, _summary in export_task_mcaps(
-            out=out, database_url=database_url, study_id=study_id
+            out=out, database_url=database_url, study_id=study_id, encoding=mcap_encoding
         ):
             written[f"mcap/{name}"] = out / "mcap" / name
     if as_json:

@@ -1,5 +1,6 @@
-"""Stored tasks as MCAP files (no ROS needed): the dashboard download, ``study-app export
---mcap``, both read back with the ``mcap`` reader."""
+"""Stored tasks as MCAP files in JSON messages (no ROS needed): the dashboard download and
+``study-app export --mcap`` with the json encoding, read back with the ``mcap`` reader. The
+ROS 2 encoding (the default) is ``test_mcap_ros2.py``."""
 
 from __future__ import annotations
 
@@ -56,7 +57,7 @@ def test_a_task_downloads_as_mcap_with_every_sample(
     page = client.get(f"/sessions/{state['id']}")
     assert f"/api/tasks/{task['id']}/telemetry.mcap" in page.text
 
-    response = client.get(f"/api/tasks/{task['id']}/telemetry.mcap")
+    response = client.get(f"/api/tasks/{task['id']}/telemetry.mcap", params={"encoding": "json"})
     assert response.status_code == 200, response.text
     assert response.headers["content-disposition"].endswith('-session1-task1.mcap"')
     topics, metadata = _read(response.content)
@@ -122,7 +123,16 @@ def test_export_writes_one_mcap_per_task(
     answer_questionnaire(app_settings.database_url, client, state["questionnaire"]["url"])
     out = tmp_path / "out"
     result = subprocess.run(
-        [*study_app_command(), "export", "--out", str(out), "--mcap", "--json"],
+        [
+            *study_app_command(),
+            "export",
+            "--out",
+            str(out),
+            "--mcap",
+            "--mcap-encoding",
+            "json",
+            "--json",
+        ],
         capture_output=True,
         text=True,
         env={**os.environ, "STUDY_APP_DATABASE_URL": app_settings.database_url},

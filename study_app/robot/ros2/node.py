@@ -36,6 +36,7 @@ from study_app.robot.ros2.backend import (
     TickReport,
 )
 from study_app.robot.ros2.controller import Ros2Controller
+from study_app.robot.ros2.markers import LIFETIME_S, marker_specs
 from study_app.robot.ros2.perception import ScanPerception
 from study_app.robot.types import Condition, Pose, VelocityCommand
 from study_app.robot.world import World
@@ -268,73 +269,22 @@ class ControllerNode:
     def _markers(self, report: TickReport, stamp: Any) -> Any:
         from visualization_msgs.msg import Marker, MarkerArray
 
-        def marker(
-            ns: str,
-            ident: int,
-            kind: int,
-            pose: Pose,
-            scale: tuple[float, float, float],
-            rgba: tuple[float, float, float, float],
-            z_m: float = 0.0,
-        ) -> Any:
+        out = MarkerArray()
+        for spec in marker_specs(
+            pose=report.pose,
+            goal=report.goal,
+            people=report.people,
+            footprint_radius_m=report.footprint_radius_m,
+        ):
             mk = Marker()
             mk.header.stamp = stamp
             mk.header.frame_id = self.map_frame
-            mk.ns, mk.id, mk.type, mk.action = ns, ident, kind, Marker.ADD
-            conv.fill_pose(mk.pose, pose, z_m)
-            mk.scale.x, mk.scale.y, mk.scale.z = scale
-            mk.color.r, mk.color.g, mk.color.b, mk.color.a = rgba
-            mk.lifetime.nanosec = 500_000_000  # gone half a second after the node stops
-            return mk
-
-        d = 2 * report.footprint_radius_m
-        out = MarkerArray()
-        out.markers.append(
-            marker(
-                "footprint",
-                0,
-                Marker.CYLINDER,
-                report.pose,
-                (d, d, 0.1),
-                (0.2, 0.4, 1.0, 0.6),
-                0.05,
-            )
-        )
-        out.markers.append(
-            marker(
-                "heading",
-                0,
-                Marker.ARROW,
-                report.pose,
-                (0.5, 0.06, 0.06),
-                (0.2, 0.4, 1.0, 1.0),
-                0.12,
-            )
-        )
-        if report.goal is not None:
-            out.markers.append(
-                marker(
-                    "goal",
-                    0,
-                    Marker.ARROW,
-                    report.goal,
-                    (0.35, 0.08, 0.08),
-                    (0.1, 0.8, 0.2, 1.0),
-                    0.05,
-                )
-            )
-        for person in report.people:
-            out.markers.append(
-                marker(
-                    "people",
-                    person.track_id,
-                    Marker.CYLINDER,
-                    Pose(person.x_m, person.y_m),
-                    (0.45, 0.45, 1.7),
-                    (1.0, 0.5, 0.1, 0.7),
-                    0.85,
-                )
-            )
+            mk.ns, mk.id, mk.type, mk.action = spec.ns, spec.ident, spec.kind, Marker.ADD
+            conv.fill_pose(mk.pose, spec.pose, spec.z_m)
+            mk.scale.x, mk.scale.y, mk.scale.z = spec.scale
+            mk.color.r, mk.color.g, mk.color.b, mk.color.a = spec.rgba
+            mk.lifetime.nanosec = int(LIFETIME_S * 1e9)
+            out.markers.append(mk)
         return out
 
 
