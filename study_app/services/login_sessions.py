@@ -4,6 +4,9 @@ A login stores the SHA-256 of a fresh 256-bit token (never the token) with its u
 every request looks it up. Logout revokes that session, a password change or deactivation
 revokes every session of the user, at once and in every worker. A cookie signed with a leaked
 secret key is still refused: it would need a token the database knows.
+
+Rows are kept a day past their expiry (so "why was I logged out" can still be answered from the
+table), then each new login deletes them: the table holds the live sessions and the last day's.
 """
 
 from __future__ import annotations
@@ -12,12 +15,13 @@ import hashlib
 import secrets
 from datetime import timedelta
 
-from sqlalchemy import update
+from sqlalchemy import delete, update
 from sqlmodel import Session, col, select
 
 from study_app.models import Experimenter, LoginSession, utcnow
 
 TOKEN_BYTES = 32
+KEEP_EXPIRED_FOR = timedelta(days=1)
 
 
 def _digest(token: str) -> str:
@@ -29,6 +33,7 @@ def open_session(
 ) -> str:
     """A new session of ``user``; the token to put into the cookie."""
     assert user.id is not None
+    purge_expired_sessions(db=db)
     token = secrets.token_urlsafe(TOKEN_BYTES)
     db.add(
         LoginSession(
@@ -40,6 +45,14 @@ def open_session(
     )
     db.flush()
     return token
+
+
+def purge_expired_sessions(*, db: Session) -> int:
+    """Delete sessions that expired more than a day ago; how many went."""
+    result = db.exec(
+        delete(LoginSession).where(col(LoginSession.expires_at) < utcnow() - KEEP_EXPIRED_FOR)
+    )
+    return int(getattr(result, "rowcount", 0) or 0)
 
 
 def user_of_token(*, db: Session, token: str) -> Experimenter | None:

@@ -183,6 +183,37 @@ def test_password_change_and_deactivation_revoke_sessions(secured: Any) -> None:
     engine.dispose()
 
 
+def test_a_login_deletes_sessions_expired_over_a_day_ago(secured: Any) -> None:
+    from datetime import timedelta
+
+    from sqlmodel import select
+
+    from study_app.models import LoginSession, utcnow
+
+    client, _, database_url = secured
+    engine = make_engine(database_url)
+    with Session(engine) as db:
+        user = accounts.get_user(db=db, username="alice")
+        assert user is not None and user.id is not None
+        for age_h, token in ((30, "old"), (2, "recent")):
+            db.add(
+                LoginSession(
+                    token_sha256=f"{token}-".ljust(64, "0"),
+                    experimenter_id=user.id,
+                    expires_at=utcnow() - timedelta(hours=age_h),
+                )
+            )
+        db.commit()
+    login_again = client.post("/api/auth/login", json={"username": "alice", "password": PASSWORD})
+    assert login_again.is_success
+    with Session(engine) as db:
+        kept = {row.token_sha256.split("-")[0] for row in db.exec(select(LoginSession))}
+    engine.dispose()
+    # the day-old expired row is gone; the recently expired one and the live logins stay
+    assert "old" not in kept and "recent" in kept
+    assert len(kept - {"recent"}) >= 1
+
+
 def test_a_cookie_forged_with_the_old_default_key_gets_nothing(sqlite_secured: Any) -> None:
     from itsdangerous import TimestampSigner
 
