@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import base64
 import html
 import io
 import json
@@ -1352,11 +1353,13 @@ def _md_inline_to_html(line: str) -> str:
 def _html_figure(content: str | None, *, alt: str, caption: str, css: str = "") -> str:
     if not content:
         return ""
-    body = (
-        content
-        if content.lstrip().startswith("<svg")
-        else f'<img src="{html.escape(content)}" alt="{html.escape(alt)}">'
-    )
+    if content.lstrip().startswith("<svg"):
+        # As a data URI, not inline markup: matplotlib's SVG carries <style> and style="..."
+        # that the dashboard's Content-Security-Policy (style-src 'self') would refuse.
+        source = "data:image/svg+xml;base64," + base64.b64encode(content.encode()).decode()
+    else:
+        source = content
+    body = f'<img src="{html.escape(source)}" alt="{html.escape(alt)}">'
     klass = f' class="{css}"' if css else ""
     return f"<figure{klass}>{body}<figcaption>{html.escape(caption)}</figcaption></figure>"
 

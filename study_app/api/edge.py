@@ -44,9 +44,10 @@ CSP_STRICT = (
     "connect-src 'self'; font-src 'self'; object-src 'none'; base-uri 'none'; "
     "form-action 'self'; frame-ancestors 'none'"
 )
-# The dashboard's templates (not the participant pages) still carry a few style="..."
-# attributes; scripts stay 'self' only there too.
-CSP_DASHBOARD = CSP_STRICT.replace("style-src 'self'", "style-src 'self' 'unsafe-inline'")
+# The dashboard is as strict as the participant pages: its templates carry no style="..."
+# and the report's figures come as images (tests/dashboard/test_browser.py watches for
+# violations in Chromium).
+CSP_DASHBOARD = CSP_STRICT
 # FastAPI's /docs and /redoc load Swagger UI / ReDoc from their CDN with an inline bootstrap.
 _DOCS_CDN = "https://cdn.jsdelivr.net"
 CSP_API_DOCS = (

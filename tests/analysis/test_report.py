@@ -159,11 +159,18 @@ def test_write_report_files(paper_like_with_items: StudyDataset, tmp_path: Path)
     assert written["figures/warmth.png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_dashboard_fragment_has_inline_svg(paper_like: StudyDataset) -> None:
+def test_dashboard_fragment_embeds_svg_figures_as_images(paper_like: StudyDataset) -> None:
+    import base64
+    import re
+
     fragment = report_html_fragment(paper_like)
     assert fragment.startswith('<section class="analysis-report">')
-    # A means figure and a residuals' Q-Q plot per measure.
-    assert fragment.count("<svg") == 4 and "<!DOCTYPE" not in fragment
+    # A means figure and a residuals' Q-Q plot per measure, each an SVG data URI: inline SVG
+    # markup would carry matplotlib's style attributes, which the dashboard's CSP refuses.
+    sources = re.findall(r'<img src="data:image/svg\+xml;base64,([^"]+)"', fragment)
+    assert len(sources) == 4 and "<svg" not in fragment and "style=" not in fragment
+    assert all(base64.b64decode(s).lstrip().startswith(b"<svg") for s in sources)
+    assert "<!DOCTYPE" not in fragment
     assert "<html" not in render_html(build_report(paper_like), standalone=False)
 
 

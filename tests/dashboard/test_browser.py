@@ -278,3 +278,52 @@ def test_blind_mode_in_the_browser_shows_session_numbers_only(
         assert label not in page.content()
     page.screenshot(path=str(screenshot_dir() / "dashboard-session-blind.png"), full_page=True)
     context.close()
+
+
+def test_no_dashboard_page_breaks_its_content_security_policy(
+    server: tuple[str, str], browser: Any
+) -> None:
+    """Every dashboard page, opened in Chromium, is refused nothing by its CSP (no inline
+    style or script): the policy has no 'unsafe-inline', so a violation is a broken page."""
+    base_url, _database_url = server
+    context = browser.new_context(viewport={"width": 1280, "height": 900})
+    page = context.new_page()
+    violations: list[str] = []
+    page.on(
+        "console",
+        lambda message: (
+            violations.append(f"{page.url}: {message.text}")
+            if "Content Security Policy" in message.text
+            else None
+        ),
+    )
+    page.goto(f"{base_url}/login")
+    page.fill("input[name=username]", "alice")
+    page.fill("input[name=password]", PASSWORD)
+    page.click("button[type=submit]")
+    page.wait_for_url(f"{base_url}/")
+    # a participant of this test's own, so that its pages exist whatever ran before
+    page.goto(f"{base_url}/participants")
+    page.fill("input[name=code]", "C01")
+    page.fill("input[name=age]", "31")
+    page.select_option("select[name=gender]", "male")
+    page.fill("input[name=consent_version]", "2026-12 v1")
+    page.check("input[name=consent]")
+    page.click("form[action='/participants/enrol'] button[type=submit]")
+    page.wait_for_url("**/participants/*")
+    paths = ["/", "/participants", "/live", "/observations", "/results", "/results/report"]
+    paths += ["/audit", "/accounts"]  # alice is no admin: /accounts is its 403 page
+    page.goto(f"{base_url}/participants")
+    for link in page.locator("a[href^='/participants/'], a[href^='/sessions/']").all():
+        href = link.get_attribute("href")
+        if href and "#" not in href and href not in paths:
+            paths.append(href)
+    assert any(p.startswith("/participants/") for p in paths), paths
+    for path in paths:
+        response = page.goto(base_url + path)
+        assert response is not None, path
+        assert response.status < 400 or (path, response.status) == ("/accounts", 403), path
+        page.wait_for_load_state("networkidle")
+        assert "unsafe-inline" not in (response.headers.get("content-security-policy") or "x")
+    assert violations == [], violations
+    context.close()

@@ -60,4 +60,4 @@ def test_the_report_of_three_complete_participants(
 
     names = zipfile.ZipFile(io.BytesIO(exports.content)).namelist()
     assert {"scores_long.csv", "scores_wide.sav", "codebook.md", "crossings.csv"} <= set(names)
-    assert "<svg" in report.text and "warmth" in report.text.lower()
+    assert "data:image/svg+xml;base64," in report.text and "warmth" in report.text.lower()
