@@ -47,6 +47,8 @@ import httpx
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from study_app.services.seeding import OpenLink, open_questionnaire_links  # noqa: E402
+
 RATIO_GOAL = 0.70
 CHANGED_PER_TABLET = 2
 MAX_ATTEMPTS = 8
@@ -91,42 +93,18 @@ def scratch_database(kind: str, directory: Path) -> Iterator[str]:
         admin.dispose()
 
 
-@dataclass(frozen=True)
-class Questionnaire:
-    token: str
-    response_id: int
-    item_ids: tuple[str, ...]
-
-
-def seed_questionnaires(database_url: str, n: int) -> list[Questionnaire]:
+def seed_questionnaires(database_url: str, n: int) -> list[OpenLink]:
     """``n`` participants, each with the questionnaire link of their first session."""
     from sqlmodel import Session
 
     from study_app.db import make_engine
-    from study_app.services import participants
-    from study_app.services import questionnaire as service
-    from study_app.services.studies import current_study
-    from study_app.statuses import SessionStatus
 
     engine = make_engine(database_url)
-    out = []
     with Session(engine) as db:
-        study = current_study(db=db)
-        assert study is not None
-        for k in range(n):
-            participant = participants.enrol(db=db, study=study, code=f"L{k + 1:04d}")
-            first = participants.sessions_of(db=db, participant_id=participant.id or 0)[0]
-            # As if the robot had reported the session's tasks: the link is made after them.
-            first.status = SessionStatus.QUESTIONNAIRE
-            db.add(first)
-            db.flush()
-            response = service.create_link(db=db, session_id=first.id or 0, seed=k)
-            plan = service.plan_of(db=db, response=response)
-            assert response.id is not None
-            out.append(Questionnaire(response.token, response.id, tuple(i.id for i in plan.items)))
+        links = open_questionnaire_links(db=db, n=n, code_prefix="L")
         db.commit()
     engine.dispose()
-    return out
+    return links
 
 
 # ----------------------------------------------------------------------------- servers
@@ -322,7 +300,7 @@ async def _post_answer(
 async def tablet(
     client: httpx.AsyncClient,
     run: Run,
-    questionnaire: Questionnaire,
+    questionnaire: OpenLink,
     all_open: asyncio.Event,
     n_tablets: int,
     rng: random.Random,
@@ -359,9 +337,7 @@ async def tablet(
             run.failures.append(f"submit {response_id}: {response.status_code}")
 
 
-async def drive(
-    base_url: str, questionnaires: list[Questionnaire], *, bare: bool, seed: int
-) -> Run:
+async def drive(base_url: str, questionnaires: list[OpenLink], *, bare: bool, seed: int) -> Run:
     """All tablets at once; the answer phase is timed from the moment every page is open."""
     run = Run()
     n = len(questionnaires)
@@ -384,9 +360,7 @@ async def drive(
 # ----------------------------------------------------------------------------- checks
 
 
-def check_database(
-    database_url: str, questionnaires: list[Questionnaire], run: Run
-) -> dict[str, int]:
+def check_database(database_url: str, questionnaires: list[OpenLink], run: Run) -> dict[str, int]:
     """Compare the stored answers with what the server acknowledged."""
     from sqlalchemy import func
     from sqlmodel import Session, col, select

@@ -23,6 +23,7 @@ from sqlmodel import Session
 
 from study_app.db import make_engine
 from study_app.services import accounts
+from study_app.services.seeding import OpenLink, open_questionnaire_links
 
 ROOT = Path(__file__).resolve().parents[2]
 PASSWORD = "correct horse battery staple"
@@ -163,39 +164,15 @@ def load_study(database_url: str) -> None:
     engine.dispose()
 
 
-@dataclass(frozen=True)
-class Link:
-    """A participant's questionnaire link and the items it asks."""
-
-    token: str
-    response_id: int
-    item_ids: tuple[str, ...]
+Link = OpenLink
 
 
 def questionnaire_links(database_url: str, n: int, *, prefix: str = "Q") -> list[Link]:
     """``n`` participants, each with the questionnaire link of their first session."""
-    from study_app.services import participants
-    from study_app.services import questionnaire as service
-    from study_app.services.studies import current_study
-    from study_app.statuses import SessionStatus
-
     load_study(database_url)
     engine = make_engine(database_url)
-    links = []
     with Session(engine) as db:
-        study = current_study(db=db)
-        assert study is not None
-        for k in range(n):
-            participant = participants.enrol(db=db, study=study, code=f"{prefix}{k + 1:03d}")
-            first = participants.sessions_of(db=db, participant_id=participant.id or 0)[0]
-            # As if the robot had reported the session's tasks: the link is made after them.
-            first.status = SessionStatus.QUESTIONNAIRE
-            db.add(first)
-            db.flush()
-            response = service.create_link(db=db, session_id=first.id or 0, seed=k)
-            plan = service.plan_of(db=db, response=response)
-            assert response.id is not None
-            links.append(Link(response.token, response.id, tuple(i.id for i in plan.items)))
+        links = open_questionnaire_links(db=db, n=n, code_prefix=prefix)
         db.commit()
     engine.dispose()
     return links
