@@ -54,3 +54,12 @@ def require_chromium() -> None:
 def launch_chromium(playwright: Any) -> Any:
     """Debian's Chromium, headless, through Playwright (never a downloaded browser)."""
     return playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+
+
+def log_in(page: Any, base_url: str, *, password: str, username: str = "alice") -> None:
+    """Log in through the dashboard's login form and wait for the overview."""
+    page.goto(f"{base_url}/login")
+    page.fill("input[name=username]", username)
+    page.fill("input[name=password]", password)
+    page.click("button[type=submit]")
+    page.wait_for_url(f"{base_url}/")

@@ -38,7 +38,7 @@ from study_app.rehearsal.server import serve_in_background
 from study_app.services import accounts
 from study_app.services.studies import ensure_study
 from study_app.settings import DEFAULT_PROTOCOL_PATH, Settings
-from tests.browser import ITEM_IDS, require_chromium, screenshot_dir
+from tests.browser import ITEM_IDS, log_in, require_chromium, screenshot_dir
 from tests.dashboard.conftest import PASSWORD, fast_robot
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -297,11 +297,7 @@ def test_no_dashboard_page_breaks_its_content_security_policy(
             else None
         ),
     )
-    page.goto(f"{base_url}/login")
-    page.fill("input[name=username]", "alice")
-    page.fill("input[name=password]", PASSWORD)
-    page.click("button[type=submit]")
-    page.wait_for_url(f"{base_url}/")
+    log_in(page, base_url, password=PASSWORD)
     # a participant of this test's own, so that its pages exist whatever ran before
     page.goto(f"{base_url}/participants")
     page.fill("input[name=code]", "C01")

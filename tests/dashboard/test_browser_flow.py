@@ -22,7 +22,7 @@ from study_app.rehearsal.server import serve_in_background
 from study_app.services import accounts
 from study_app.services.studies import ensure_study
 from study_app.settings import DEFAULT_PROTOCOL_PATH, Settings
-from tests.browser import require_chromium
+from tests.browser import log_in, require_chromium
 from tests.dashboard.conftest import PASSWORD
 from tests.dashboard.fakes import ManualRobot
 
@@ -69,11 +69,7 @@ def test_stop_retry_send_again_ends_in_a_finished_task(
     page = browser.new_context(viewport={"width": 1280, "height": 900}).new_page()
     errors: list[str] = []
     page.on("pageerror", lambda exc: errors.append(str(exc)))
-    page.goto(f"{base_url}/login")
-    page.fill("input[name=username]", "alice")
-    page.fill("input[name=password]", PASSWORD)
-    page.click("button[type=submit]")
-    page.wait_for_url(f"{base_url}/")
+    log_in(page, base_url, password=PASSWORD)
     page.goto(f"{base_url}/participants")
     page.fill("input[name=code]", "F01")
     page.fill("input[name=consent_version]", "2026-12 v1")
