@@ -102,6 +102,11 @@ class Settings(BaseSettings):
         1_000_000, description="largest request body accepted (413 beyond)", gt=0
     )
 
+    @property
+    def protocol_path_named(self) -> bool:
+        """Whether the environment named the protocol (else ``protocol_path`` is the default)."""
+        return "protocol_path" in self.model_fields_set
+
 
 @lru_cache
 def get_settings() -> Settings:

@@ -27,7 +27,10 @@ def upgrade_command(
 @db_app.command("init")
 def init_command(
     protocol: Path | None = typer.Option(
-        None, "--protocol", help="Protocol TOML to load (default: the paper's, senft2020)."
+        None,
+        "--protocol",
+        help="Protocol TOML to load (default: the paper's, senft2020, unless the database "
+        "already holds a study: then that study, with the protocol it stored).",
     ),
 ) -> None:
     """Migrate the database and load the protocol as a study (nothing changes if it is there)."""
@@ -39,7 +42,9 @@ def init_command(
     settings = get_settings()
     try:
         study = prepare_database(
-            database_url=settings.database_url, protocol_path=protocol or settings.protocol_path
+            database_url=settings.database_url,
+            protocol_path=protocol or settings.protocol_path,
+            keep_existing_study=protocol is None and not settings.protocol_path_named,
         )
     except (ProtocolError, StudyConflictError) as exc:
         fail(str(exc))

@@ -53,7 +53,11 @@ def serve(
     bind_port = port or settings.port
     protocol_path = protocol or settings.protocol_path
     try:
-        study = prepare_database(database_url=settings.database_url, protocol_path=protocol_path)
+        study = prepare_database(
+            database_url=settings.database_url,
+            protocol_path=protocol_path,
+            keep_existing_study=protocol is None and not settings.protocol_path_named,
+        )
     except (ProtocolError, StudyConflictError) as exc:
         fail(str(exc))
     n_workers = workers or settings.workers

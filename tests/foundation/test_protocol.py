@@ -116,3 +116,31 @@ def test_factors_the_robot_cannot_show_are_refused(old: str, new: str, expected:
     assert old in PAPER_TEXT
     with pytest.raises(ProtocolError, match=expected):
         parse_protocol(PAPER_TEXT.replace(old, new, 1), source="bad.toml")
+
+
+def test_a_running_study_survives_a_changed_bundled_protocol(tmp_path: Path) -> None:
+    """A study made with an earlier version's bundled protocol keeps being served (with the
+    text it stored) when nobody names a protocol; naming a changed text is still refused."""
+    from sqlalchemy import create_engine, text
+
+    database = tmp_path / "study.db"
+    env = {"STUDY_APP_DATABASE_URL": f"sqlite:///{database}", "PATH": "/usr/bin:/bin"}
+
+    def db_init(*extra: str) -> subprocess.CompletedProcess[str]:
+        command = [sys.executable, "-m", "study_app.cli.main", "db", "init", *extra]
+        return subprocess.run(command, capture_output=True, text=True, env=env, check=False)
+
+    assert db_init().returncode == 0
+    # as if an earlier release had shipped another text: the stored study no longer matches
+    engine = create_engine(f"sqlite:///{database}")
+    with engine.begin() as connection:
+        connection.execute(
+            text("UPDATE study SET protocol_text = protocol_text || '\n# v0', protocol_sha256 = :h"),
+            {"h": "0" * 64},
+        )
+    engine.dispose()
+    kept = db_init()
+    assert kept.returncode == 0, kept.stderr
+    assert "protocol 000000000000" in kept.stderr  # the stored study, not a new one
+    named = db_init("--protocol", str(DEFAULT_PROTOCOL_PATH))
+    assert named.returncode == 2 and "already exists with protocol" in named.stderr
