@@ -19,6 +19,15 @@ fails the running task; messages the client refused (``message_refused``) and ev
 good (``events_missed``) go to the audit log and flag the task they belong to; another
 controller instance answering (a restart or a swapped robot) is recorded and shown.
 
+When the link drops during a task, the task fails at once, but its telemetry is *held*
+(`RobotLink.held`): the robot runs the crossing to its end and replays its events when the link
+is back. A late ``task_done`` of the held task is handed on (marked ``late``) only when it is
+genuine - the same controller instance, within ``late_result_window_s`` of the drop, no events
+lost, the telemetry whole and continuous across the drop (`late_report_problem`) - and the
+session code then asks the state machine whether the task still waits for it
+(``accept_late_result``: not repeated, stopped or aborted since). Every refusal is audited
+(``task.late_result_refused``).
+
 The link knows nothing about sessions: it gets its two callbacks (``on_event``, ``on_start``)
 from the app, so there is no import cycle with the state machine. Session steps and event
 handling are serialised by `RobotLink.lock` (a thread lock): a step takes it in its worker
@@ -31,7 +40,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import logging
+import math
 import threading
 import time
 from collections.abc import Awaitable, Callable
@@ -44,6 +55,7 @@ from sqlmodel import Session
 
 from study_app.models import utcnow
 from study_app.robot.link.interface import (
+    ConnectionLost,
     ConnectionRestored,
     EventsMissed,
     Fault,
@@ -68,9 +80,17 @@ class RobotLinkConfig:
     # No heartbeat or other event for this long while "connected" counts as a stale link.
     stale_after_s: float = 2.0
     subscriber_queue_size: int = 200
+    # How long after a drop the robot's own report of the task that was running still counts
+    # (the rest of a crossing is ~20 s; reconnection takes at most a few seconds more).
+    late_result_window_s: float = 120.0
 
     def __post_init__(self) -> None:
-        for name in ("command_timeout_s", "status_interval_s", "stale_after_s"):
+        for name in (
+            "command_timeout_s",
+            "status_interval_s",
+            "stale_after_s",
+            "late_result_window_s",
+        ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"RobotLinkConfig.{name} must be > 0")
         if self.subscriber_queue_size < 1:
@@ -87,6 +107,13 @@ class ActiveTask:
     samples: list[dict[str, Any]] = field(default_factory=list)
     # Protocol problems seen during the task (refused messages, lost events): they flag it.
     problems: list[str] = field(default_factory=list)
+    # The controller instance that runs it (a late report must come from the same one).
+    instance_id: str | None = None
+    # Set when the link dropped during the task (`RobotLink.held`): when, how many samples
+    # had come, whether events of the task were lost for good afterwards.
+    lost_at_s: float | None = None  # time.monotonic()
+    samples_before_drop: int = 0
+    events_missed: bool = False
 
 
 class RobotUnavailableError(RuntimeError):
@@ -126,6 +153,9 @@ class RobotLink:
         self.lock = threading.Lock()
         self._loop: asyncio.AbstractEventLoop | None = None
         self.active: ActiveTask | None = None
+        # The task whose link dropped while the robot drove it: its telemetry is kept for the
+        # robot's late report (see the module docstring).
+        self.held: ActiveTask | None = None
         self.last_sample: dict[str, Any] | None = None
         self.last_state: dict[str, Any] = {}
         self.place: str | None = None
@@ -286,13 +316,49 @@ class RobotLink:
         return result
 
     def begin_task(self, *, task_ref: str, task_id: int, session_id: int) -> None:
-        """Collect the telemetry of ``task_ref`` from now on."""
-        self.active = ActiveTask(task_ref=task_ref, task_id=task_id, session_id=session_id)
+        """Collect the telemetry of ``task_ref`` from now on.
+
+        A crossing still held from a lost link no longer counts: the robot runs one task at a
+        time, so a new task (or the repeat of the held one) means that crossing is over."""
+        if self.held is not None:
+            logger.info("the held crossing of %s is dropped: a task starts", self.held.task_ref)
+            self.held = None
+        self.active = ActiveTask(
+            task_ref=task_ref,
+            task_id=task_id,
+            session_id=session_id,
+            instance_id=self.client.instance_id,
+        )
 
     def end_task(self) -> list[dict[str, Any]]:
         """Stop collecting; the samples collected."""
         active, self.active = self.active, None
         return [] if active is None else active.samples
+
+    def hold_task(self) -> ActiveTask | None:
+        """The link dropped: keep the running task's telemetry for the robot's late report."""
+        active, self.active = self.active, None
+        if active is not None:
+            active.lost_at_s = time.monotonic()
+            active.samples_before_drop = len(active.samples)
+            self.held = active
+        return active
+
+    def take_samples(self, task_ref: str) -> list[dict[str, Any]]:
+        """The samples of ``task_ref``, running or held; it is no longer collected."""
+        if self.active is not None and self.active.task_ref == task_ref:
+            return self.end_task()
+        if self.held is not None and self.held.task_ref == task_ref:
+            held, self.held = self.held, None
+            return held.samples
+        return []
+
+    def _collecting(self, task_ref: str | None) -> ActiveTask | None:
+        """The running or held task whose events carry ``task_ref`` (None: none)."""
+        for task in (self.active, self.held):
+            if task is not None and task_ref == task.task_ref:
+                return task
+        return None
 
     # ------------------------------------------------------------------------ events
     async def _status_ticker(self) -> None:
@@ -323,9 +389,11 @@ class RobotLink:
     def _on_telemetry(self, event: Telemetry) -> None:
         sample = event.sample
         self.last_state["activity"] = event.activity
-        active = self.active
-        if active is not None and event.task_ref == active.task_ref:
-            active.samples.append(sample)
+        collecting = self._collecting(event.task_ref)
+        if collecting is not None and (
+            collecting is self.active or collecting.instance_id == self.client.instance_id
+        ):
+            collecting.samples.append(sample)
         self.last_sample = sample
         self.broadcast(self._sample_message(sample))
 
@@ -338,6 +406,8 @@ class RobotLink:
             return
         if isinstance(event, ConnectionRestored):
             self._on_restored(event)
+        if isinstance(event, ConnectionLost):
+            self.hold_task()
         checked = self._admit(event)
         if checked is None:
             return
@@ -358,6 +428,9 @@ class RobotLink:
 
     def _admit_task_done(self, event: TaskDone) -> TaskDone | Fault | None:
         active = self.active
+        held = self.held
+        if held is not None and event.task_ref == held.task_ref and active is None:
+            return self._admit_late_task_done(event, held)
         if active is None or event.task_ref != active.task_ref:
             running = "no task is running" if active is None else f"{active.task_ref!r} is running"
             self._record_problem(
@@ -381,6 +454,42 @@ class RobotLink:
             )
         return verdict
 
+    def _admit_late_task_done(self, event: TaskDone, held: ActiveTask) -> TaskDone | None:
+        """The held task's report after a drop: handed on, marked ``late``, when genuine."""
+        context = self._task_context(held.task_id)
+        now_s = time.monotonic()
+        reason = late_report_problem(
+            event,
+            held,
+            instance_id=self.client.instance_id,
+            now_s=now_s,
+            window_s=self.config.late_result_window_s,
+            context=context,
+        )
+        verdict: TaskDone | str | None = None
+        if reason is None:
+            verdict = normalise_task_done(event, samples=held.samples, context=context)
+            if isinstance(verdict, str):
+                reason = verdict
+        if reason is not None or not isinstance(verdict, TaskDone):
+            self.held = None
+            self._record_problem(
+                action="task.late_result_refused",
+                reason=f"the late task_done for {event.task_ref!r} refused: {reason}",
+                task_id=held.task_id,
+            )
+            return None
+        lost_for_s = now_s - (held.lost_at_s or now_s)
+        return replace(
+            verdict,
+            late={
+                "lost_for_s": round(lost_for_s, 3),
+                "samples_before_drop": held.samples_before_drop,
+                "samples_after_drop": len(held.samples) - held.samples_before_drop,
+                "instance_id": held.instance_id,
+            },
+        )
+
     def _task_context(self, task_id: int) -> TaskContext | None:
         try:
             with self.new_db() as db:
@@ -390,8 +499,10 @@ class RobotLink:
             return None
 
     def _task_problems(self, event: RobotEvent) -> list[str]:
-        active = self.active
-        if active is None or not isinstance(event, TaskDone) or event.task_ref != active.task_ref:
+        if not isinstance(event, TaskDone):
+            return []
+        active = self._collecting(event.task_ref)
+        if active is None:
             return []
         problems = list(active.problems)
         if event.metrics_source == "app" and event.robot_metrics is not None:
@@ -436,10 +547,12 @@ class RobotLink:
                 "could not replay them)"
             )
             action = "robot.events_missed"
-        active = self.active
+        active = self.active or self.held
         belongs = active is not None and event.task_ref in (None, active.task_ref)
         if active is not None and belongs:
             active.problems.append(reason)
+            if isinstance(event, EventsMissed):
+                active.events_missed = True
         self._record_problem(
             action=action,
             reason=reason,
@@ -593,6 +706,78 @@ def normalise_task_done(
         "missing_from_robot": missing if robot_metrics is not None else None,
     }
     return replace(event, metrics=app_metrics, robot_metrics=robot_metrics, metrics_source="app")
+
+
+def late_report_problem(
+    event: TaskDone,
+    held: ActiveTask,
+    *,
+    instance_id: str | None,
+    now_s: float,
+    window_s: float,
+    context: TaskContext | None,
+    max_gap_s: float = 1.0,
+    max_speed_mps: float = 5.0,
+) -> str | None:
+    """None when a ``task_done`` that came after the link dropped during its task is the
+    robot's genuine report of that crossing, else why not (a sentence).
+
+    Genuine: the controller instance that ran the task sent it, within ``window_s`` of the
+    drop; no event of the task was lost; the telemetry the app holds - the samples from before
+    the drop and the replayed ones after it - is the whole crossing: as many samples as the
+    robot says it sent, ``t_s`` rising with no hole longer than ``max_gap_s`` (10 Hz telemetry;
+    a hole means samples are missing), no jump faster than ``max_speed_mps`` (the plausible
+    range), and the aisle and condition the task was started with.
+    """
+    if held.instance_id is None or instance_id != held.instance_id:
+        return (
+            f"it came from another controller instance ({instance_id}) than the one that ran "
+            f"the task ({held.instance_id}): that controller restarted or another robot answered"
+        )
+    age_s = now_s - (held.lost_at_s if held.lost_at_s is not None else now_s)
+    if age_s > window_s:
+        return (
+            f"it came {age_s:.0f} s after the link was lost; a late report counts for "
+            f"{window_s:g} s"
+        )
+    if held.events_missed:
+        return "events of the task were lost for good while the link was down"
+    if context is not None:
+        if event.aisle is not None and event.aisle != context.aisle:
+            return f"it names the {event.aisle} aisle; the task ran in the {context.aisle} aisle"
+        if event.condition is not None and event.condition != context.condition:
+            return (
+                f"it ran the condition {event.condition.to_dict()}; the session's is "
+                f"{context.condition.to_dict()}"
+            )
+    samples = held.samples
+    if event.samples is not None and event.samples != len(samples):
+        return (
+            f"the robot says it sent {event.samples} samples of the task; {len(samples)} arrived "
+            f"({held.samples_before_drop} before the drop)"
+        )
+    if len(samples) < 2:
+        return f"only {len(samples)} telemetry sample(s) of the task arrived"
+    for before, after in itertools.pairwise(samples):
+        dt_s = float(after["t_s"]) - float(before["t_s"])
+        if dt_s <= 0.0:
+            return f"its telemetry's t_s went from {before['t_s']} to {after['t_s']} s"
+        if dt_s > max_gap_s:
+            return (
+                f"its telemetry has a hole of {dt_s:.1f} s after t_s {before['t_s']} s (samples "
+                "are missing)"
+            )
+        a, b = before.get("robot_pose") or {}, after.get("robot_pose") or {}
+        jump_m = math.hypot(
+            float(b.get("x_m", 0.0)) - float(a.get("x_m", 0.0)),
+            float(b.get("y_m", 0.0)) - float(a.get("y_m", 0.0)),
+        )
+        if jump_m > max_speed_mps * dt_s + 0.3:
+            return f"the robot jumped {jump_m:.2f} m in {dt_s:.1f} s at t_s {after['t_s']} s"
+    span_s = float(samples[-1]["t_s"]) - float(samples[0]["t_s"])
+    if event.duration_s is not None and abs(event.duration_s - span_s) > 1.0:
+        return f"it says the task took {event.duration_s:g} s; its telemetry spans {span_s:.1f} s"
+    return None
 
 
 def _at_far_end(sample: dict[str, Any], context: TaskContext, *, margin_m: float = 0.5) -> bool:

@@ -7,6 +7,7 @@ from dataclasses import replace
 import pytest
 
 from study_app.services.sessions.machine import (
+    FailureCause,
     SessionFacts,
     TaskFacts,
     place_words,
@@ -57,6 +58,16 @@ NOT_SENT, WAY, ARRIVED, INTERRUPTED = (
     RobotLeg.ARRIVED,
     RobotLeg.INTERRUPTED,
 )
+
+
+def failed_by(cause: FailureCause, *rest: tuple[TaskStatus, RobotLeg]) -> tuple[TaskFacts, ...]:
+    """Task 1 failed with ``cause`` (the robot left its place with the crossing), then ``rest``."""
+    first, *others = tasks((FAILED, INTERRUPTED), *rest)
+    reason = "the connection to the robot was lost during the task"
+    return (replace(first, failure=cause, flag_reason=reason), *others)
+
+
+LOST = FailureCause.LINK_LOST
 
 # (case, facts, the big button (action, task), every step allowed (step, task))
 CASES: list[tuple[str, SessionFacts, tuple[S | None, int | None], set[tuple[S, int | None]]]] = [
@@ -113,6 +124,52 @@ CASES: list[tuple[str, SessionFacts, tuple[S | None, int | None], set[tuple[S, i
         replace(RUNNING, tasks=tasks((FAILED, INTERRUPTED))),
         (S.RETRY_TASK, 1),
         {(S.RETRY_TASK, 1), (S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, task 1 failed by a lost link: the robot's late report may complete it",
+        replace(RUNNING, tasks=failed_by(LOST)),
+        (S.RETRY_TASK, 1),
+        {
+            (S.RETRY_TASK, 1),
+            (S.ACCEPT_LATE_RESULT, 1),
+            (S.STOP, None),
+            (S.ABORT_SESSION, None),
+        },
+    ),
+    (
+        "running, task 1 failed by a lost link, the link still down",
+        replace(RUNNING, tasks=failed_by(LOST), robot_connected=False),
+        (S.RETRY_TASK, 1),
+        {
+            (S.RETRY_TASK, 1),
+            (S.ACCEPT_LATE_RESULT, 1),
+            (S.STOP, None),
+            (S.ABORT_SESSION, None),
+        },
+    ),
+    (
+        "running, task 1 failed by a lost link, then the experimenter stopped the robot",
+        replace(RUNNING, tasks=failed_by(FailureCause.STOPPED)),
+        (S.RETRY_TASK, 1),
+        {(S.RETRY_TASK, 1), (S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "running, task 1 failed by a robot fault: no late report counts",
+        replace(RUNNING, tasks=failed_by(FailureCause.OTHER)),
+        (S.RETRY_TASK, 1),
+        {(S.RETRY_TASK, 1), (S.STOP, None), (S.ABORT_SESSION, None)},
+    ),
+    (
+        "aborted after task 1 failed by a lost link",
+        replace(RUNNING, status=SessionStatus.ABORTED, tasks=failed_by(LOST)),
+        (None, None),
+        set(),
+    ),
+    (
+        "running, task 1 failed by a lost link, participant withdrawn: only stop and abort",
+        replace(RUNNING, participant_status=ParticipantStatus.WITHDRAWN, tasks=failed_by(LOST)),
+        (S.ABORT_SESSION, None),
+        {(S.STOP, None), (S.ABORT_SESSION, None)},
     ),
     (
         "running, task 1 repeated, the robot still driving back",
@@ -212,6 +269,35 @@ def test_allowed_steps_and_the_big_button(
             else:
                 assert sentence and sentence[0].isupper() and sentence.endswith("."), sentence
                 assert "top_of_" not in sentence and "_aisle" not in sentence, sentence
+
+
+@pytest.mark.parametrize(
+    ("facts", "words"),
+    [
+        (replace(RUNNING, tasks=tasks((PENDING, WAY))), "repeated after the link was lost"),
+        (replace(RUNNING, tasks=tasks((RUN, ARRIVED))), "running again"),
+        (replace(RUNNING, tasks=failed_by(FailureCause.STOPPED)), "stopped by the experimenter"),
+        (replace(RUNNING, tasks=failed_by(FailureCause.OTHER)), "another reason than a lost"),
+        (replace(RUNNING, status=SessionStatus.ABORTED, tasks=failed_by(LOST)), "is aborted"),
+        (
+            replace(RUNNING, tasks=tasks((DONE, INTERRUPTED), (PENDING, ARRIVED))),
+            "Task 1 is already done",
+        ),
+    ],
+    ids=["repeated", "repeat running", "stopped", "other failure", "aborted", "done"],
+)
+def test_a_late_report_of_the_robot_is_refused_once_the_task_moved_on(
+    facts: SessionFacts, words: str
+) -> None:
+    sentence = refusal(facts, S.ACCEPT_LATE_RESULT, 1)
+    assert sentence is not None and words in sentence, sentence
+
+
+def test_the_big_button_says_a_late_report_may_still_come() -> None:
+    message = plan(replace(RUNNING, tasks=failed_by(LOST))).next.message
+    assert "own report of the crossing may still come" in message
+    other = plan(replace(RUNNING, tasks=failed_by(FailureCause.OTHER))).next.message
+    assert "may still come" not in other
 
 
 def test_send_robot_is_refused_while_the_robot_is_on_its_way() -> None:

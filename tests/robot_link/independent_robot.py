@@ -19,6 +19,7 @@ import hmac
 import json
 import math
 import threading
+import time
 import tomllib
 import uuid
 from dataclasses import dataclass, field
@@ -55,6 +56,13 @@ class Misbehaviour:
     partial_metrics: bool = False  # send three metrics instead of null
     realtime: bool = False  # not a rule broken: ticks 0.1 s apart, as a real robot drives
     token: str | None = None  # the shared secret hello must carry
+    # Not rules broken either - the world breaking the link during the first task:
+    freeze_at: int | None = None  # the whole robot process hangs at this sample ...
+    freeze_s: float = 3.0  # ... for this long (then carries on, like SIGSTOP / SIGCONT)
+    silent_at: int | None = None  # the current connection goes silent (a dead network)
+    # A rule broken: the robot comes back from the freeze as another instance (a new
+    # instance_id) and still replays the old task's events under the old task_ref.
+    new_instance_after_freeze: bool = False
 
 
 @dataclass
@@ -63,6 +71,7 @@ class _Client:
     client_id: str
     delivering: bool = False
     queue: asyncio.Queue[str] = field(default_factory=asyncio.Queue)
+    silent: bool = False  # nothing it is sent arrives (the network swallows it)
 
 
 def _load_map() -> tuple[dict[str, tuple[float, float, float]], dict[str, dict[str, Any]]]:
@@ -232,12 +241,16 @@ class IndependentRobot:
 
     async def _writer(self, client: _Client) -> None:
         while True:
-            await client.ws.send(await client.queue.get())
+            text = await client.queue.get()
+            if not client.silent:
+                await client.ws.send(text)
 
     async def _reply(
         self, client: _Client, message_id: Any, ok: bool = True, **fields: Any
     ) -> None:
         error = fields.pop("error", None)
+        if client.silent:
+            return
         await client.ws.send(
             json.dumps({"type": "ack", "id": message_id, "ok": ok, "error": error, **fields})
         )
@@ -461,6 +474,13 @@ class IndependentRobot:
             samples += 1
             sample = self._break_sample(sample, samples)
             self.emit("telemetry", {"task_ref": task_ref, "activity": "task", "sample": sample})
+            if first_task and self.bad.freeze_at == samples:
+                # The whole process hangs (its event loop blocked): no replies, no events.
+                time.sleep(self.bad.freeze_s)
+                if self.bad.new_instance_after_freeze:
+                    self.instance_id = uuid.uuid4().hex
+            if first_task and self.bad.silent_at == samples and self.client is not None:
+                self.client.silent = True
             if first_task and self.bad.fault_at == samples:
                 self.emit("fault", {"message": "bumper pressed: the robot stopped"})
                 self.activity, self.task_ref = "idle", None

@@ -146,6 +146,9 @@ class TaskDone(RobotEvent):
     duration_s: float | None = None
     robot_metrics: dict[str, Any] | None = None
     metrics_source: str = "robot"
+    # Set by the app's link when the report came after the link dropped during the task and
+    # was found genuine: lost_for_s, samples_before_drop, samples_after_drop, instance_id.
+    late: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)

@@ -25,11 +25,19 @@ from study_app.models import (
     utcnow,
 )
 from study_app.robot.link.interface import RobotEvent
-from study_app.services import audit
+from study_app.services import audit, flags
 from study_app.services import questionnaire as questionnaires
 from study_app.services.robot_link import RobotLink, RobotUnavailableError
+from study_app.services.sessions import machine
 from study_app.services.sessions.errors import StepRefusedError
-from study_app.services.sessions.facts import GO_TO, participant_of, session_of, tasks_of
+from study_app.services.sessions.facts import (
+    GO_TO,
+    load_facts,
+    participant_of,
+    session_of,
+    tasks_of,
+)
+from study_app.services.sessions.machine import FailureCause
 from study_app.services.sessions.runner import (
     current_task,
     fail_task,
@@ -38,9 +46,12 @@ from study_app.services.sessions.runner import (
     send,
     send_robot_for,
 )
+from study_app.services.sessions.steps import StepName
 from study_app.statuses import SessionStatus, TaskStatus
 
 logger = logging.getLogger(__name__)
+
+LINK_LOST_REASON = "the connection to the robot was lost during the task"
 
 
 def _task_id_of_ref(ref: Any) -> int | None:
@@ -228,6 +239,8 @@ def handle_robot_event(link: RobotLink, event: RobotEvent) -> None:
             _record_arrival(db, payload)
             db.commit()
         link.notify_session(None)
+    elif kind == "task_done" and payload.get("late") is not None:
+        _on_late_task_done(link, payload)
     elif kind == "task_done":
         _on_task_done(link, payload)
     elif kind == "fault":
@@ -241,9 +254,21 @@ def handle_robot_event(link: RobotLink, event: RobotEvent) -> None:
             link.notify_session(None)
     elif kind == "connection_lost":
         link.mark_connection(lost=True)
-        ref = link.active.task_ref if link.active else payload.get("task_ref")
+        # The link's edge has moved the running task to ``link.held`` (its late report).
+        held = link.held if link.active is None else None
+        ref = held.task_ref if held is not None else payload.get("task_ref")
         if ref:
-            _fail_active(link, ref, "the connection to the robot was lost during the task")
+            _fail_active(
+                link,
+                ref,
+                LINK_LOST_REASON,
+                cause=FailureCause.LINK_LOST,
+                details={
+                    "task_ref": ref,
+                    "instance_id": held.instance_id if held is not None else None,
+                    "samples_before_drop": held.samples_before_drop if held is not None else 0,
+                },
+            )
         _audit_link_event(link, "robot.connection_lost", payload)
     elif kind == "connection_restored":
         link.mark_connection(lost=False)
@@ -310,7 +335,14 @@ def _fail_active_in(db: Session, task_id: int, reason: str) -> None:
     db.commit()
 
 
-def _fail_active(link: RobotLink, ref: Any, reason: str) -> None:
+def _fail_active(
+    link: RobotLink,
+    ref: Any,
+    reason: str,
+    *,
+    cause: FailureCause = FailureCause.OTHER,
+    details: dict[str, Any] | None = None,
+) -> None:
     task_id = _task_id_of_ref(ref)
     if task_id is None:
         return
@@ -321,7 +353,15 @@ def _fail_active(link: RobotLink, ref: Any, reason: str) -> None:
         if task is None or task.status != TaskStatus.RUNNING:
             return
         session = session_of(db, task.session_id)
-        fail_task(db, task=task, session=session, reason=reason, actor="robot")
+        fail_task(
+            db,
+            task=task,
+            session=session,
+            reason=reason,
+            actor="robot",
+            cause=cause,
+            details=details,
+        )
         db.commit()
         link.notify_session(session.id)
 
@@ -331,10 +371,24 @@ def _on_task_done(link: RobotLink, payload: dict[str, Any]) -> None:
     if task_id is None:
         return
     samples = link.end_task() if link.active and link.active.task_id == task_id else []
-    expected = payload.get("samples") if isinstance(payload.get("samples"), int) else None
+    expected = _expected_samples(payload)
     if isinstance(payload.get("samples"), list):
         samples = list(payload["samples"])
         expected = len(samples)
+    _store_task_done(link, task_id, payload, samples, expected)
+
+
+def _expected_samples(payload: dict[str, Any]) -> int | None:
+    return payload.get("samples") if isinstance(payload.get("samples"), int) else None
+
+
+def _store_task_done(
+    link: RobotLink,
+    task_id: int,
+    payload: dict[str, Any],
+    samples: list[dict[str, Any]],
+    expected: int | None,
+) -> None:
     with link.new_db() as db:
         task = db.get(Task, task_id)
         if task is None or task.status != TaskStatus.RUNNING:
@@ -358,11 +412,91 @@ def _on_task_done(link: RobotLink, payload: dict[str, Any]) -> None:
             return
         session = session_of(db, task.session_id)
         link.notify_session(session.id)
-        following = current_task(db, session) if session.status == SessionStatus.RUNNING else None
-        if following is None:
+        _send_robot_on(link, db, session)
+
+
+def _send_robot_on(link: RobotLink, db: Session, session: StudySession) -> None:
+    """After a task is done: the robot to the place of the session's next task, if any."""
+    following = current_task(db, session) if session.status == SessionStatus.RUNNING else None
+    if following is None:
+        return
+    # A robot that does not answer shows on the dashboard as "send the robot".
+    with contextlib.suppress(RobotUnavailableError):
+        send_robot_for(db=db, link=link, session=session, task=following, actor="robot")
+    db.commit()
+    link.notify_session(session.id)
+
+
+def _on_late_task_done(link: RobotLink, payload: dict[str, Any]) -> None:
+    """The robot's genuine report of a crossing whose link dropped (the link's edge checked
+    the wire side): it completes the task if the state machine says the task still waits for
+    it, else it is refused - both in the audit log."""
+    ref = str(payload.get("task_ref"))
+    task_id = _task_id_of_ref(ref)
+    samples = link.take_samples(ref)
+    late: dict[str, Any] = dict(payload.get("late") or {})
+    if task_id is None:
+        return
+    with link.new_db() as db:
+        task = db.get(Task, task_id)
+        if task is None:
             return
-        # A robot that does not answer shows on the dashboard as "send the robot".
-        with contextlib.suppress(RobotUnavailableError):
-            send_robot_for(db=db, link=link, session=session, task=following, actor="robot")
+        session = session_of(db, task.session_id)
+        participant = participant_of(db, session.participant_id)
+        facts = load_facts(db=db, session=session, robot_connected=link.connected)
+        sentence = machine.refusal(facts, StepName.ACCEPT_LATE_RESULT, task.number)
+        if sentence is not None:
+            logger.warning("late task_done for %s refused: %s", ref, sentence)
+            audit.record(
+                db=db,
+                actor="system",
+                action="task.late_result_refused",
+                target_type="task",
+                target_id=task.id,
+                study_id=participant.study_id,
+                details={"task": task.number, "position": session.position, "reason": sentence}
+                | late,
+            )
+            db.commit()
+            link.notify_session(session.id)
+            return
+        flag_line = f"task {task.number}: {task.flag_reason}" if task.flag_reason else None
+        try:
+            complete_task(
+                db=db,
+                task=task,
+                metrics=dict(payload.get("metrics") or {}),
+                samples=samples,
+                expected_samples=_expected_samples(payload),
+            )
+        except Exception:
+            # The task stays failed (it can be repeated); the error itself goes to the log.
+            db.rollback()
+            logger.exception("storing the late result of task %s failed", task_id)
+            return
+        note = (
+            f"The link to the robot dropped during task {task.number}, but the robot ran the "
+            f"crossing to its end: its own report came {late.get('lost_for_s', 0):.1f} s after "
+            f"the drop from the same controller instance, with all {len(samples)} telemetry "
+            f"samples ({late.get('samples_before_drop')} before the drop, "
+            f"{late.get('samples_after_drop')} replayed after it, no hole). The task was "
+            "completed from it and its condition checked as usual."
+        )
+        audit.record(
+            db=db,
+            actor="system",
+            action="task.late_result_accepted",
+            target_type="task",
+            target_id=task.id,
+            study_id=participant.study_id,
+            details={"task": task.number, "position": session.position, "note": note} | late,
+        )
+        session = session_of(db, task.session_id)
+        for flag in flags.flags_of_session(db=db, session_id=session.id or 0):
+            # Not one a person has reviewed already (the system's own guess,
+            # "repeated and finished without a flag", would be wrong here).
+            if flag.kind == "session" and flag.reason == flag_line and flag.reviewed_at is None:
+                flags.resolve(db=db, key=flag.key, note=note, actor="system")
         db.commit()
         link.notify_session(session.id)
+        _send_robot_on(link, db, session)

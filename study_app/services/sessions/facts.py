@@ -12,9 +12,9 @@ from study_app.protocol import Protocol
 from study_app.services import participants
 from study_app.services import questionnaire as questionnaires
 from study_app.services.sessions.errors import NotFoundError
-from study_app.services.sessions.machine import SessionFacts, TaskFacts
+from study_app.services.sessions.machine import FailureCause, SessionFacts, TaskFacts
 from study_app.services.studies import protocol_of
-from study_app.statuses import RobotLeg, SessionStatus
+from study_app.statuses import RobotLeg, SessionStatus, TaskStatus
 
 GO_TO = "go_to"
 
@@ -87,6 +87,18 @@ def leg_of(command: RobotCommand | None) -> RobotLeg:
     return RobotLeg.ON_ITS_WAY
 
 
+def failure_of(task: Task) -> FailureCause | None:
+    """Why a failed task failed (stored by `runner.fail_task`); None unless it is failed.
+    A failure stored before causes were kept counts as ``other``."""
+    if task.status != TaskStatus.FAILED:
+        return None
+    cause = ((task.check or {}).get("failure") or {}).get("cause")
+    try:
+        return FailureCause(str(cause))
+    except ValueError:
+        return FailureCause.OTHER
+
+
 def robot_arrived(command: RobotCommand | None) -> bool:
     return leg_of(command) == RobotLeg.ARRIVED
 
@@ -115,6 +127,7 @@ def load_facts(*, db: Session, session: StudySession, robot_connected: bool = Tr
             status=task.status,
             leg=leg_of(last_go_to(db=db, task_id=task.id or 0)),
             flag_reason=task.flag_reason,
+            failure=failure_of(task),
         )
         for task in tasks_of(db=db, session_id=session.id)
     )

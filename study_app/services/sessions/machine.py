@@ -19,12 +19,20 @@ The procedure (paper Sec. 5.2.4, docs/paper.md "Procedure")::
     questionnaire --participant submits--> interview --finish_session (note)--> completed
     after the last session: final_interview -> participant completed
     abort_session: from pending, running, questionnaire or interview (the robot is stopped)
+
+A task whose link to the robot dropped fails at once (``failure`` ``link_lost``), but the robot
+runs the crossing to its end and sends its ``task_done`` when the link is back. While the task
+is still failed that way - nobody repeated it, stopped the robot or gave the session up - the
+system step ``accept_late_result`` is allowed: the link's genuine late report completes the
+task (docs/robot-protocol.md, "A crossing cut off by a lost link"). A retry, a stop or an abort
+takes that away: the retry's crossing is the one that counts.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 from study_app.services.sessions.steps import StepName
 from study_app.statuses import (
@@ -49,6 +57,14 @@ def place_words(place: str | None) -> str:
     return words if words.startswith("the ") else f"the {words}"
 
 
+class FailureCause(StrEnum):
+    """Why a failed task failed (stored with it, ``Task.check["failure"]["cause"]``)."""
+
+    LINK_LOST = "link_lost"  # the link dropped while the robot drove the crossing
+    STOPPED = "stopped"  # the experimenter stopped the robot (also after a lost link)
+    OTHER = "other"  # a fault, a refused report, an app restart ...
+
+
 @dataclass(frozen=True)
 class TaskFacts:
     number: int
@@ -57,6 +73,7 @@ class TaskFacts:
     status: TaskStatus
     leg: RobotLeg = RobotLeg.NOT_SENT  # the robot's way to ``place`` for this task
     flag_reason: str | None = None
+    failure: FailureCause | None = None  # set while the task is failed
 
 
 @dataclass(frozen=True)
@@ -195,6 +212,33 @@ def _task_refusals(facts: SessionFacts, current: TaskFacts | None) -> dict[StepN
     return refusals
 
 
+def _late_result_refusal(current: TaskFacts | None) -> str | None:
+    """None when the robot's late report may complete ``current`` (a running session's current
+    task), else why it no longer counts."""
+    if current is None:
+        return "All tasks of the session are done; a late report of the robot no longer counts."
+    n = current.number
+    if current.status == TaskStatus.FAILED:
+        if current.failure == FailureCause.LINK_LOST:
+            return None
+        if current.failure == FailureCause.STOPPED:
+            return (
+                f"Task {n} was stopped by the experimenter; the robot's late report of its "
+                "crossing does not count."
+            )
+        return (
+            f"Task {n} failed for another reason than a lost link "
+            f"({current.flag_reason or 'no reason given'}); only a crossing cut off by a lost "
+            "link is taken from the robot's late report."
+        )
+    if current.status == TaskStatus.PENDING:
+        return (
+            f"Task {n} was repeated after the link was lost; the repeat's crossing is the one "
+            "that counts."
+        )
+    return f"Task {n} is running again; the repeat's crossing is the one that counts."
+
+
 def _not_running(facts: SessionFacts) -> dict[StepName, str]:
     who = _session_word(facts)
     status = facts.status.value
@@ -205,6 +249,8 @@ def _not_running(facts: SessionFacts) -> dict[StepName, str]:
         StepName.START_TASK: sentence,
         StepName.RETRY_TASK: sentence,
         StepName.STOP: f"Nothing to stop: {who.lower()} is {status}.",
+        StepName.ACCEPT_LATE_RESULT: f"{who} is {status}; a late report of the robot no longer "
+        "counts.",
     }
 
 
@@ -244,6 +290,11 @@ def plan(facts: SessionFacts) -> Plan:
             for step in (StepName.SEND_ROBOT, StepName.START_TASK, StepName.RETRY_TASK):
                 if step not in refusals:
                     allowed.append(Allowed(step, current.number))
+        late = _late_result_refusal(current)
+        if late is None and current is not None:
+            allowed.append(Allowed(StepName.ACCEPT_LATE_RESULT, current.number))
+        elif late is not None:
+            refusals[StepName.ACCEPT_LATE_RESULT] = late
     else:
         refusals.update(_not_running(facts))
 
@@ -313,12 +364,18 @@ def _next(
             return NextStep(None, "robot", None, "Waiting for the robot to report the last task.")
         n, where = current.number, place_words(current.place)
         if current.status == TaskStatus.FAILED:
+            late = (
+                " The robot's own report of the crossing may still come when the link is back; "
+                "it completes the task unless you repeat it first."
+                if current.failure == FailureCause.LINK_LOST
+                else ""
+            )
             return NextStep(
                 StepName.RETRY_TASK,
                 None,
                 n,
                 f"Task {n} failed ({current.flag_reason or 'no reason given'}). Repeat it, "
-                "or abort the session.",
+                f"or abort the session.{late}",
             )
         if current.status == TaskStatus.RUNNING:
             return NextStep(
@@ -383,11 +440,17 @@ def _next(
     return NextStep(None, None, None, f"The session was aborted{': ' + reason if reason else ''}.")
 
 
-TASK_STEPS = (StepName.SEND_ROBOT, StepName.START_TASK, StepName.RETRY_TASK)
+TASK_STEPS = (
+    StepName.SEND_ROBOT,
+    StepName.START_TASK,
+    StepName.RETRY_TASK,
+    StepName.ACCEPT_LATE_RESULT,
+)
 _VERBS = {
     StepName.SEND_ROBOT: "get the robot",
     StepName.START_TASK: "start",
     StepName.RETRY_TASK: "be repeated",
+    StepName.ACCEPT_LATE_RESULT: "be completed from the robot's late report",
 }
 
 

@@ -34,6 +34,7 @@ from study_app.services.sessions import machine
 from study_app.services.sessions.errors import StepRefusedError
 from study_app.services.sessions.facts import (
     GO_TO,
+    failure_of,
     last_go_to,
     load_facts,
     participant_of,
@@ -43,6 +44,7 @@ from study_app.services.sessions.facts import (
     task_of,
     tasks_of,
 )
+from study_app.services.sessions.machine import FailureCause
 from study_app.services.sessions.steps import StepName
 from study_app.services.studies import protocol_of
 from study_app.statuses import ParticipantStatus, SessionStatus, TaskStatus
@@ -298,12 +300,32 @@ def start_task(
     return task
 
 
-def fail_task(db: Session, *, task: Task, session: StudySession, reason: str, actor: str) -> None:
-    """Mark a task failed and flagged with ``reason`` (it can be repeated)."""
+def fail_task(
+    db: Session,
+    *,
+    task: Task,
+    session: StudySession,
+    reason: str,
+    actor: str,
+    cause: FailureCause = FailureCause.OTHER,
+    details: dict[str, Any] | None = None,
+) -> None:
+    """Mark a task failed and flagged with ``reason`` (it can be repeated). ``cause`` (and
+    ``details``) is stored with it: the state machine reads it (``TaskFacts.failure``)."""
     participant = participant_of(db, session.participant_id)
+    now = utcnow()
     task.status = TaskStatus.FAILED
-    task.ended_at = utcnow()
+    task.ended_at = now
     task.flag_reason = reason
+    # A failed task has no condition check: its check holds why it failed (a retry clears it).
+    task.check = {
+        "failure": {
+            "cause": cause.value,
+            "reason": reason,
+            "at": now.isoformat(),
+            **(details or {}),
+        }
+    }
     db.add(task)
     flag_session(session, f"task {task.number}: {reason}")
     db.add(session)
@@ -314,9 +336,29 @@ def fail_task(db: Session, *, task: Task, session: StudySession, reason: str, ac
         target_type="task",
         target_id=task.id,
         study_id=participant.study_id,
-        details={"task": task.number, "position": session.position, "reason": reason},
+        details={
+            "task": task.number,
+            "position": session.position,
+            "reason": reason,
+            "cause": cause.value,
+        },
     )
     db.flush()
+
+
+def mark_stopped_after_lost_link(db: Session, *, session_id: int, actor: str) -> None:
+    """The experimenter stopped the robot after a task's link dropped: the robot's late report
+    of that crossing must not complete the task any more (it failed ``stopped`` now)."""
+    for task in tasks_of(db=db, session_id=session_id):
+        if failure_of(task) == FailureCause.LINK_LOST:
+            check = dict(task.check or {})
+            check["failure"] = {
+                **check.get("failure", {}),
+                "cause": FailureCause.STOPPED.value,
+                "stopped_by": actor,
+            }
+            task.check = check
+            db.add(task)
 
 
 def flag_session(session: StudySession, reason: str) -> None:
@@ -358,7 +400,10 @@ def _stop_robot(
         if running:
             link.end_task()
         for task in running:
-            fail_task(db, task=task, session=session, reason=why, actor=actor)
+            fail_task(
+                db, task=task, session=session, reason=why, actor=actor, cause=FailureCause.STOPPED
+            )
+        mark_stopped_after_lost_link(db, session_id=session.id, actor=actor)
         _interrupt_drive(db, session.id, why)
     return running
 

@@ -22,6 +22,9 @@ class StepName(StrEnum):
     FINISH_SESSION = "finish_session"
     ABORT_SESSION = "abort_session"
     FINAL_INTERVIEW = "final_interview"  # on the participant's page, after the last session
+    # The system's, never a button: a task failed by a lost link completed from the robot's
+    # own late report of its crossing (``events.handle_robot_event``).
+    ACCEPT_LATE_RESULT = "accept_late_result"
 
 
 @dataclass(frozen=True)
@@ -111,6 +114,14 @@ STEPS: dict[StepName, Step] = {
             "Go to the final interview",
             None,
             summary="After the last session: the final interview on the participant's page.",
+        ),
+        Step(
+            StepName.ACCEPT_LATE_RESULT,
+            "Complete task {n} from the robot's late report",
+            None,
+            needs_task=True,
+            summary="The system's step: a task failed because the link to the robot dropped is "
+            "completed from the robot's genuine task_done when the link is back.",
         ),
     )
 }
