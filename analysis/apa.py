@@ -194,16 +194,16 @@ def format_f_test(
     ci_level : float
         Its level.
     p_corrected : tuple of (str, float), optional
-        A corrected p after the uncorrected one: ``("p_holm", 0.092)`` -> ``p_Holm = .092``.
+        A corrected p after the uncorrected one: ``("p_holm", 0.093)`` -> ``p_Holm = .093``.
 
     An undefined test (F NaN: no error variance) reads ``F(1,22) undefined (no error
     variance)``.
 
     Examples
     --------
-    >>> format_f_test(4.463, 1, 22, 0.0462, eta_p2=0.1687, eta_p2_ci=(0.0017, 0.3982),
-    ...               p_corrected=("p_holm", 0.0924))
-    'F(1,22) = 4.46, p = .046, p_Holm = .092, eta_p^2 = .169, 90% CI [.002, .398]'
+    >>> format_f_test(4.4582, 1, 22, 0.0463, eta_p2=0.16849, eta_p2_ci=(0.0017, 0.398),
+    ...               p_corrected=("p_holm", 0.0927))
+    'F(1,22) = 4.46, p = .046, p_Holm = .093, eta_p^2 = .168, 90% CI [.002, .398]'
     >>> format_f_test(32.757, 1, 22, 0.00001, eta_p2=0.5983)
     'F(1,22) = 32.76, p < .001, eta_p^2 = .598'
     >>> format_f_test(0.0061, 1, 22, 0.938, eta_p2=0.0003)

@@ -28,8 +28,8 @@ def adjust_p(p_values: Sequence[float] | np.ndarray, method: Correction | str) -
 
     Examples
     --------
-    >>> adjust_p([0.046, 0.847], "holm").round(3).tolist()
-    [0.092, 0.847]
+    >>> adjust_p([0.0463, 0.847], "holm").round(3).tolist()
+    [0.093, 0.847]
     >>> adjust_p([0.01, 0.02, 0.03], "bonferroni").round(2).tolist()
     [0.03, 0.06, 0.09]
     """

@@ -57,9 +57,9 @@ def eta_p2_ci(
 
     Examples
     --------
-    >>> low, high = eta_p2_ci(4.463, 1, 22)
+    >>> low, high = eta_p2_ci(4.4582, 1, 22)
     >>> round(low, 4), round(high, 4)
-    (0.0017, 0.3982)
+    (0.0017, 0.398)
     """
     if not 0 < level < 1:
         raise ValueError(f"level must be between 0 and 1, got {level}")
@@ -80,8 +80,8 @@ def omega_p2(f_value: float, df1: float, df2: float) -> float:
 
     Examples
     --------
-    >>> round(omega_p2(4.463, 1, 22), 4)
-    0.1261
+    >>> round(omega_p2(4.4582, 1, 22), 4)
+    0.1259
     """
     if not all(math.isfinite(v) for v in (f_value, df1, df2)):
         return math.nan

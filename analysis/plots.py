@@ -6,6 +6,7 @@ so they are safe in a web server and in tests; :func:`save_figure` writes PNG an
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Literal
@@ -166,7 +167,14 @@ def plot_condition_means(
             else ""
         )
     )
-    figure.supxlabel(caption, fontsize="x-small", color="#444444")
+    # Wrapped to the figure's width (x-small text: about 17 characters per inch), or a long
+    # caption runs off both edges of the saved image.
+    line_chars = max(40, int(figure.get_figwidth() * 17))
+    figure.supxlabel(
+        textwrap.fill(caption, width=line_chars, break_on_hyphens=False),
+        fontsize="x-small",
+        color="#444444",
+    )
     return figure
 
 

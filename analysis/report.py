@@ -673,7 +673,7 @@ def contrast_sentence(
     result: MeasureResult, *, markup: apa.Markup = "text", confidence: float = 0.95
 ) -> str:
     """The effects as raw mean differences with CIs and d_z: "In scale points (95% CI): rotation
-    on - off M_diff = 0.87 [0.55, 1.18], d_z = 1.19 [0.65, 1.72]; ..."."""
+    on - off M_diff = 0.88 [0.56, 1.19], d_z = 1.19 [0.65, 1.72]; ..."."""
     if result.contrasts.empty:
         return ""
     diff, dz = apa.symbol("M_diff", markup), apa.symbol("d_z", markup)

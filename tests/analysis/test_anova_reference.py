@@ -89,10 +89,10 @@ def test_the_three_level_fixture_violates_sphericity_and_gets_corrected() -> Non
 
 def test_the_paper_like_fixture_gives_the_paper_numbers() -> None:
     table = ours("paper_like.csv").set_index(["measure", "effect"])
-    paper = {  # Sec. 6.2: F(1,22), p, eta_p^2 (the fixture has .169 for warmth x slide, see
-        # make_fixtures.py: the paper's F = 4.46 with .168 needs 4.455 <= F < 4.4582)
+    # Sec. 6.2: F(1,22), p, eta_p^2 (test_paper_figures.py checks the printed text too).
+    paper = {
         ("warmth", "rotation"): (32.76, None, 0.598),
-        ("warmth", "slide"): (4.46, 0.046, 0.169),
+        ("warmth", "slide"): (4.46, 0.046, 0.168),
         ("warmth", "rotation:slide"): (0.74, 0.398, 0.033),
         ("likeability", "rotation"): (7.12, 0.014, 0.244),
         ("likeability", "slide"): (0.04, 0.847, 0.002),

@@ -87,8 +87,8 @@ def test_numbers() -> None:
 
 
 def test_the_papers_slide_numbers_need_f_in_a_narrow_window() -> None:
-    # Why the paper-like fixture prints .169: F = 4.46 (two decimals) and eta_p^2 = .168 (three)
-    # hold together only for F in [4.455, 4.4582); the fixture's F is 4.4631.
+    # Why the first paper-like fixture printed .169: F = 4.46 (two decimals) and eta_p^2 = .168
+    # (three) hold together only for F in [4.455, 4.4582); its F was 4.4631, the refitted 4.4582.
     def printed(f_value: float) -> str:
         return apa.format_f_test(f_value, 1, 22, 0.0462, eta_p2=f_value / (f_value + 22))
 

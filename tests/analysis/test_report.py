@@ -34,9 +34,9 @@ def test_the_paper_like_report_reads_like_the_paper(paper_like: StudyDataset) ->
     # The paper's numbers, each eta_p^2 with its 90% CI (noncentral F; checked against R's
     # effectsize in test_effect_sizes.py).
     assert "(F(1,22) = 32.76, p < .001, eta_p^2 = .598, 90% CI [" in text
-    # .169 where the paper prints .168: the fixture's F is 4.4631, and F = 4.46 with .168 needs
-    # F in [4.455, 4.4582) (eta_p^2 = F / (F + 22)); see make_fixtures.py.
-    assert "of slide (F(1,22) = 4.46, p = .046, eta_p^2 = .169, 90% CI [.002, .398])" in text
+    # .168 as printed: F = 4.46 with .168 needs F in [4.455, 4.4582) (eta_p^2 = F / (F + 22));
+    # the fixture's F is 4.4582 (make_fixtures.py).
+    assert "of slide (F(1,22) = 4.46, p = .046, eta_p^2 = .168, 90% CI [.002, .398])" in text
     assert (
         "The interaction rotation x slide is not significant "
         "(F(1,22) = 0.74, p = .398, eta_p^2 = .033, 90% CI [.000, " in text
@@ -49,7 +49,7 @@ def test_the_paper_like_report_reads_like_the_paper(paper_like: StudyDataset) ->
     assert "(F(1,22) = 0.01, p = .938, eta_p^2 < .001, 90% CI [.000, " in like
     # With the report's correction, each test also gives its Holm p over the two measures.
     corrected = result_sentences(warmth, correction="holm")
-    assert "of slide (F(1,22) = 4.46, p = .046, p_Holm = .092, eta_p^2 = .169" in corrected
+    assert "of slide (F(1,22) = 4.46, p = .046, p_Holm = .093, eta_p^2 = .168" in corrected
 
 
 def test_predictions_p1_to_p3_supported_p4_not(paper_like: StudyDataset) -> None:
