@@ -8,6 +8,7 @@ ANOVA of ``n_sims`` studies is a handful of array reductions, no loop and no Dat
 
 from __future__ import annotations
 
+import contextlib
 import functools
 from dataclasses import dataclass
 from typing import Any
@@ -93,6 +94,19 @@ def _blas_controller() -> Any:
     except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn / pingouin
         return None
     return ThreadpoolController()
+
+
+def one_blas_thread() -> contextlib.AbstractContextManager[Any]:
+    """Run the block with BLAS on one thread (a no-op without threadpoolctl).
+
+    For loops of memory-bound products such as a power simulation: OpenBLAS's extra threads
+    spin while they wait, which doubled the CPU time of ``study-app power`` (1.1 -> 2.0 s of
+    user time) and bought no wall-clock time on two shared cores.
+    """
+    controller = _blas_controller()
+    if controller is None:  # pragma: no cover - threadpoolctl comes with scikit-learn / pingouin
+        return contextlib.nullcontext()
+    return controller.limit(limits=1, user_api="blas")  # type: ignore[no-any-return]
 
 
 # Below this many participant rows one study's product is cheap; limiting BLAS threads (~0.5 ms)

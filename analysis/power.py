@@ -44,6 +44,7 @@ Only numpy and ``scipy.special`` are imported (no pandas, no ``scipy.stats``), s
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -53,7 +54,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy import special
 
-from analysis.fast_anova import rm_anova_2x2
+from analysis.fast_anova import one_blas_thread, rm_anova_2x2
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -321,7 +322,7 @@ def simulate_likert_scores(
     # generating and rounding millions of them is most of a power analysis's time; every step
     # works in place on one array.
     k = model.n_items
-    answers = rng.standard_normal((n_sims, n_participants * 4, k), dtype=np.float32)
+    answers = _item_noise((n_sims, n_participants * 4, k), rng)
     answers *= np.float32(model.item_noise_sd)
     answers += cells.reshape(n_sims, n_participants * 4, 1).astype(np.float32)
     offsets = model.item_offset_sd * rng.standard_normal((n_sims, 1, k))
@@ -330,6 +331,27 @@ def simulate_likert_scores(
     np.clip(answers, 1, model.scale_points, out=answers)
     totals = answers.reshape(-1, k) @ np.ones(k, dtype=np.float32)  # exact: small integers
     return totals.reshape(n_sims, n_participants, 2, 2).astype(np.float64) / k
+
+
+# Item noise comes from an inverse-CDF table: standard normal quantiles at the midpoints of
+# 2^16 equal-probability bins, indexed by random 16-bit integers. That is 4 times faster than
+# numpy's normal generator, which was half of a power analysis's time. An answer is the noise
+# rounded to a scale point, so the table changes the probability of any answer by at most one
+# bin, 1/65536 = 1.5e-5, and power by far less than its Monte Carlo SE (0.005 at 10,000
+# studies); the tails stop at |z| = 4.3 (probability 1.5e-5, which a 7-point clip absorbs).
+_NOISE_TABLE_BITS = 16
+
+
+@functools.cache
+def _noise_table() -> np.ndarray:
+    bins = 1 << _NOISE_TABLE_BITS
+    return special.ndtri((np.arange(bins) + 0.5) / bins).astype(np.float32)
+
+
+def _item_noise(shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+    """Standard normal noise in float32 from :func:`_noise_table` (see there)."""
+    picks = rng.integers(0, 1 << _NOISE_TABLE_BITS, size=shape, dtype=np.uint16)
+    return np.take(_noise_table(), picks)
 
 
 def _chunks(n_sims: int, values_per_sim: int) -> list[int]:
@@ -356,19 +378,20 @@ def simulated_rejections(
     values_per_sim = n_participants * 4 * (model.n_items if likert else 1)
     hits = np.zeros(3)
     done = 0
-    for size in _chunks(n_sims, values_per_sim):
-        scores = simulate_likert_scores(
-            n_participants=n_participants,
-            n_sims=size,
-            eta_p2=eta_p2,
-            model=model,
-            rng=rng,
-            likert=likert,
-        )
-        hits += _significant(scores, alpha).sum(axis=0)
-        done += size
-        if progress is not None:
-            progress(done, n_sims)
+    with one_blas_thread():  # the item totals are a product too
+        for size in _chunks(n_sims, values_per_sim):
+            scores = simulate_likert_scores(
+                n_participants=n_participants,
+                n_sims=size,
+                eta_p2=eta_p2,
+                model=model,
+                rng=rng,
+                likert=likert,
+            )
+            hits += _significant(scores, alpha).sum(axis=0)
+            done += size
+            if progress is not None:
+                progress(done, n_sims)
     return hits / n_sims
 
 
@@ -399,12 +422,13 @@ def resampled_rejections(
         raise ValueError(f"pilot scores must have shape (n >= 2, 2, 2), got {pilot.shape}")
     hits = np.zeros(3)
     done = 0
-    for size in _chunks(n_sims, n_participants * 4):
-        picks = rng.integers(0, pilot.shape[0], size=(size, n_participants))
-        hits += _significant(pilot[picks], alpha).sum(axis=0)
-        done += size
-        if progress is not None:
-            progress(done, n_sims)
+    with one_blas_thread():
+        for size in _chunks(n_sims, n_participants * 4):
+            picks = rng.integers(0, pilot.shape[0], size=(size, n_participants))
+            hits += _significant(pilot[picks], alpha).sum(axis=0)
+            done += size
+            if progress is not None:
+                progress(done, n_sims)
     return hits / n_sims
 
 

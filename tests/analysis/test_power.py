@@ -190,3 +190,27 @@ def test_ten_thousand_studies_of_23_in_well_under_a_second() -> None:
     started = time.perf_counter()
     rm_anova_2x2(scores)
     assert time.perf_counter() - started < 1.0
+
+
+def test_the_item_noise_table_is_the_normal_to_one_bin() -> None:
+    from analysis.power import _item_noise, _noise_table
+
+    table = _noise_table()
+    bins = table.size
+    assert bins == 65536 and np.all(np.diff(table) > 0)
+    # The share of table entries below any threshold is the normal CDF there, to within one bin
+    # (so the probability of each rounded answer is off by at most 2 / 65536).
+    thresholds = np.linspace(-4.0, 4.0, 801)
+    shares = np.searchsorted(table, thresholds) / bins
+    assert np.max(np.abs(shares - stats.norm.cdf(thresholds))) <= 1.0 / bins
+    noise = _item_noise((2_000_000,), np.random.default_rng(5))
+    assert noise.dtype == np.float32
+    assert abs(noise.mean()) < 4 / math.sqrt(noise.size)
+    assert noise.std() == pytest.approx(1.0, abs=4 / math.sqrt(2 * noise.size))
+    # Answers on a 7-point scale: rounded-normal probabilities, as a chi-square would accept.
+    answers = np.clip(np.rint(3.6 + 0.8 * noise), 1, 7)
+    edges = (np.arange(1, 7) + 0.5 - 3.6) / 0.8
+    expected = np.diff(np.concatenate([[0.0], stats.norm.cdf(edges), [1.0]]))
+    observed = np.bincount(answers.astype(int), minlength=8)[1:] / noise.size
+    se = np.sqrt(expected * (1 - expected) / noise.size)
+    assert np.all(np.abs(observed - expected) < 5 * se + 1e-6)
