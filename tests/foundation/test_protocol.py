@@ -135,8 +135,8 @@ def test_a_running_study_survives_a_changed_bundled_protocol(tmp_path: Path) -> 
     engine = create_engine(f"sqlite:///{database}")
     with engine.begin() as connection:
         connection.execute(
-            text("UPDATE study SET protocol_text = protocol_text || '\n# v0', protocol_sha256 = :h"),
-            {"h": "0" * 64},
+            text("UPDATE study SET protocol_text = protocol_text || :tail, protocol_sha256 = :h"),
+            {"tail": "\n# v0", "h": "0" * 64},
         )
     engine.dispose()
     kept = db_init()
