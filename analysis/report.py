@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import base64
 import html
 import io
 import json
@@ -673,7 +674,7 @@ def contrast_sentence(
     result: MeasureResult, *, markup: apa.Markup = "text", confidence: float = 0.95
 ) -> str:
     """The effects as raw mean differences with CIs and d_z: "In scale points (95% CI): rotation
-    on - off M_diff = 0.87 [0.55, 1.18], d_z = 1.19 [0.65, 1.72]; ..."."""
+    on - off M_diff = 0.88 [0.56, 1.19], d_z = 1.19 [0.65, 1.72]; ..."."""
     if result.contrasts.empty:
         return ""
     diff, dz = apa.symbol("M_diff", markup), apa.symbol("d_z", markup)
@@ -1352,11 +1353,13 @@ def _md_inline_to_html(line: str) -> str:
 def _html_figure(content: str | None, *, alt: str, caption: str, css: str = "") -> str:
     if not content:
         return ""
-    body = (
-        content
-        if content.lstrip().startswith("<svg")
-        else f'<img src="{html.escape(content)}" alt="{html.escape(alt)}">'
-    )
+    if content.lstrip().startswith("<svg"):
+        # As a data URI, not inline markup: matplotlib's SVG carries <style> and style="..."
+        # that the dashboard's Content-Security-Policy (style-src 'self') would refuse.
+        source = "data:image/svg+xml;base64," + base64.b64encode(content.encode()).decode()
+    else:
+        source = content
+    body = f'<img src="{html.escape(source)}" alt="{html.escape(alt)}">'
     klass = f' class="{css}"' if css else ""
     return f"<figure{klass}>{body}<figcaption>{html.escape(caption)}</figcaption></figure>"
 
