@@ -275,3 +275,67 @@ def test_nothing_outside_the_ros2_nodes_imports_ros() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
     )
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.parametrize("scan_late_s", [0.1, 0.3])
+def test_a_late_scan_is_matched_where_the_robot_was_on_the_robots_clock(
+    scan_late_s: float,
+) -> None:
+    """Turning at 1 rad/s with every scan arriving late (stamped when taken, as a driver or DDS
+    delivers it): with the odometry's stamps the pose keeps its heading. Counting ticks from
+    the first scan's stamp took that first delay for a clock offset, matched every later scan
+    at the wrong instant and was 6 degrees off at 0.1 s, 17 at 0.3 s."""
+    params = RobotParams()
+    start = STORE.place("top_of_left_aisle").pose
+    base = SimulatedBase(
+        world=STORE,
+        params=params,
+        start_pose=start,
+        people=False,
+        faults=SensorFaults(scan_delay_s=scan_late_s),
+    )
+    perception = ScanPerception(world=STORE, params=params)
+    perception.reset(map_pose=start, odom_pose=base.odom_pose)
+    latest: LaserScan | None = None
+    errors_deg = []
+    for _ in range(80):
+        base.command(VelocityCommand(0.0, 0.0, 1.0))
+        base.step()
+        latest = base.take_scan() or latest
+        result = perception.update(
+            dt_s=base.dt_s,
+            odom_pose=base.odom_pose,
+            odom_velocity_body=base.odom_velocity_body,
+            scan=latest,
+            odom_stamp_s=base.t_s,  # the /odom header stamp, on the scans' clock
+        )
+        error = math.remainder(result.pose.theta_rad - base.state.pose.theta_rad, math.tau)
+        errors_deg.append(abs(math.degrees(error)))
+    assert base.state.velocity.omega_radps > 0.9  # it was turning fast
+    assert max(errors_deg[10:]) < 1.5
+
+
+def test_the_backends_time_is_its_clocks_not_its_tick_count() -> None:
+    """Ticks that come late (a loaded machine) keep their true spacing in the telemetry and in
+    the controller's timers: the node gives the backend a steady clock."""
+    params = RobotParams()
+    base = SimulatedBase(
+        world=STORE, params=params, start_pose=STORE.place("top_of_left_aisle").pose, people=False
+    )
+    now = [100.0]
+    backend = Ros2Backend(
+        world=STORE,
+        params=params,
+        io=InMemoryIO(base),
+        start_pose=base.start_pose,
+        clock=lambda: now[0],
+    )
+    backend.set_condition(Condition())
+    backend.start_task(aisle="left", pedestrian=PedestrianSpec())
+    gaps_s = [0.1, 0.1, 0.35, 0.1, 0.6, 0.1]
+    for gap in gaps_s:
+        now[0] += gap
+        backend.step()
+        base.step()
+    times = [s.t_s for s in backend.task_samples()]
+    assert times == pytest.approx(list(np.cumsum(gaps_s)))

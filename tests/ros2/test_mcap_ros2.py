@@ -52,6 +52,10 @@ def _decode(data: bytes) -> dict[str, list[tuple[int, Any, bytes]]]:
     encodings and schema on the way; messages must come in log time order in the file."""
     reader = make_reader(io.BytesIO(data), decoder_factories=[DecoderFactory()])
     assert reader.get_header().profile == "ros2"
+    # ros2 bag info/play read the message counts and times from the statistics record
+    summary = reader.get_summary()
+    assert summary is not None and summary.statistics is not None
+    assert summary.statistics.message_count > 0
     topics: dict[str, list[tuple[int, Any, bytes]]] = {}
     last = -1
     for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
