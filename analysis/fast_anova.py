@@ -106,7 +106,7 @@ def one_blas_thread() -> contextlib.AbstractContextManager[Any]:
     controller = _blas_controller()
     if controller is None:  # pragma: no cover - threadpoolctl comes with scikit-learn / pingouin
         return contextlib.nullcontext()
-    return controller.limit(limits=1, user_api="blas")  # type: ignore[no-any-return]
+    return controller.limit(limits=1, user_api="blas")
 
 
 # Below this many participant rows one study's product is cheap; limiting BLAS threads (~0.5 ms)

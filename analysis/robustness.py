@@ -38,6 +38,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.dataset import condition_label
+from analysis.fast_anova import one_blas_thread
 
 # Share of scores at an end of the scale above which a floor or ceiling effect is flagged.
 FLOOR_CEILING_SHARE = 0.15
@@ -125,7 +126,10 @@ def item_mixed_model(
             "item": "0 + C(item)",
         },
     )
-    with warnings.catch_warnings():
+    # One BLAS thread: the fit is hundreds of solves of one answers x answers system (all
+    # answers are one group, so participant and item can be crossed), and OpenBLAS's spinning
+    # threads made it three times slower on two shared cores (12 s -> 3.5 s per report).
+    with warnings.catch_warnings(), one_blas_thread():
         warnings.simplefilter("ignore")  # statsmodels' convergence chatter; converged is kept
         fit = model.fit(reml=True, method=["lbfgs", "cg"])
     effect_names = {f"x{i}": f for i, f in enumerate(names)}

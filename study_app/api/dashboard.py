@@ -832,11 +832,13 @@ def report_page(request: Request, db: DbDep, study: StudyDep, user: PageUser) ->
                 "conditions; switch blind mode off to see it.",
             },
         )
-    from analysis.report import report_html_fragment
+    from analysis.report_cache import cached_report_html_fragment
     from study_app.services.dataset import load_study_dataset
 
     try:
-        fragment = report_html_fragment(load_study_dataset(db=db, study_id=study.id))
+        # Computed once per content of the data (answers, exclusions, protocol): a second view
+        # of unchanged data is served from this worker's cache, any change makes a new report.
+        fragment = cached_report_html_fragment(load_study_dataset(db=db, study_id=study.id))
         error = None
     except Exception as exc:  # too little data for an ANOVA, typically
         logger.info("no analysis report", exc_info=True)

@@ -49,10 +49,29 @@ def test_the_report_of_three_complete_participants(
         assert done.status_code == 200, done.text
     results = fast_client.get("/results")
     assert results.text.count("R+S+") >= 3
+    from analysis.report_cache import REPORT_FRAGMENTS
+
+    before = REPORT_FRAGMENTS.info()
     report = fast_client.get("/results/report")
     assert report.status_code == 200
     assert "No report yet" not in report.text, report.text[:2000]
     assert "Participants analysed: 3" in report.text
+    # A second view of the same data is the cached report, not a new analysis.
+    again = fast_client.get("/results/report")
+    after = REPORT_FRAGMENTS.info()
+    assert after.misses == before.misses + 1 and after.hits == before.hits + 1
+    assert again.text.count("<svg") == report.text.count("<svg")
+    # An exclusion changes the data: a new report, which says so.
+    excluded = fast_client.post(
+        f"/api/participants/{participant['id']}/exclude",
+        json={"reason": "sensor problems"},
+        headers=headers,
+    )
+    assert excluded.status_code == 200, excluded.text
+    report = fast_client.get("/results/report")
+    assert REPORT_FRAGMENTS.info().misses == after.misses + 1
+    assert "Participants analysed: 2" in report.text
+    assert "sensor problems" in report.text
     exports = fast_client.get("/api/exports.zip")
     assert exports.status_code == 200
     import io
