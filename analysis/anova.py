@@ -183,14 +183,22 @@ def rm_anova(
         # pingouin still uses pandas idioms that newer pandas deprecates; not ours to fix.
         warnings.filterwarnings("ignore", category=DeprecationWarning)
         warnings.filterwarnings("ignore", category=FutureWarning)
-        by_np2 = pg.rm_anova(
-            data=complete, dv=dv, within=pingouin_within, subject=subject,
-            correction=True, effsize="np2",
-        )  # fmt: skip
-        by_ng2 = pg.rm_anova(
-            data=complete, dv=dv, within=pingouin_within, subject=subject,
-            correction=True, effsize="ng2",
-        )  # fmt: skip
+        try:
+            by_np2 = pg.rm_anova(
+                data=complete, dv=dv, within=pingouin_within, subject=subject,
+                correction=True, effsize="np2",
+            )  # fmt: skip
+            by_ng2 = pg.rm_anova(
+                data=complete, dv=dv, within=pingouin_within, subject=subject,
+                correction=True, effsize="ng2",
+            )  # fmt: skip
+        except (ZeroDivisionError, np.linalg.LinAlgError) as exc:
+            # Mauchly's chi-square approximation divides by zero for an effect with 2 degrees
+            # of freedom and 2 participants (its correction factor is 0 there).
+            raise ValueError(
+                f"{label}: {n_subjects} participants are too few for the sphericity test of "
+                "these within factors"
+            ) from exc
 
     effects = [*factors, effect_name(factors)] if len(factors) == 2 else factors
     result = pd.DataFrame(
@@ -222,9 +230,15 @@ def rm_anova(
         result["p_mauchly"] = np.where(
             one_df, np.nan, _column(by_np2, "p_spher", len(result), np.nan)
         )
+        # With fewer participants than an effect's degrees of freedom + 1 the covariance of
+        # its contrasts is singular: Mauchly's W is 0 by construction and its p meaningless
+        # (pingouin gives 0 or 1). Sphericity cannot be assumed then; the Greenhouse-Geisser
+        # epsilon is still the sample estimate, so the corrected test is reported.
+        untestable = ~one_df & (result["df1"].to_numpy() > n_subjects - 1)
+        result.loc[untestable, ["W_mauchly", "p_mauchly"]] = np.nan
         result["sphericity"] = [
-            True if single else bool(p > 0.05)
-            for single, p in zip(one_df, result["p_mauchly"], strict=True)
+            True if single else (False if blind else bool(p > 0.05))
+            for single, blind, p in zip(one_df, untestable, result["p_mauchly"], strict=True)
         ]
         result.loc[result["undefined"], ["p_gg", "W_mauchly", "p_mauchly"]] = np.nan
     result.attrs["dv"] = dv

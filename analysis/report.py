@@ -156,7 +156,9 @@ class AnalysisReport:
 
     ``correction`` is the method of the corrected reading (each ANOVA table carries both
     ``p_holm`` and ``p_bonferroni``); ``robustness`` says whether the mixed models, Bayes
-    factors and order checks were computed.
+    factors and order checks were computed. ``not_analysed``: measure -> why it has no ANOVA
+    (fewer than two participants with every condition, say); such a measure is not in
+    ``measures`` and its predictions are "not tested" with that reason.
     """
 
     dataset: StudyDataset
@@ -169,6 +171,7 @@ class AnalysisReport:
     display_factors: dict[str, tuple[str, ...]] = field(default_factory=dict)
     correction: str = "holm"
     robustness: bool = True
+    not_analysed: dict[str, str] = field(default_factory=dict)
 
     def anova_table(self) -> pd.DataFrame:
         """Every measure's ANOVA stacked, with a leading ``measure`` column."""
@@ -209,6 +212,7 @@ class AnalysisReport:
                     }
                     for m in self.measures
                 },
+                "not_analysed": dict(self.not_analysed),
                 "predictions": self.predictions.to_dict("records"),
                 "reliability": self.reliability.to_dict("records"),
             }
@@ -279,13 +283,26 @@ def build_report(
     within = list(factors)
     sessions = dataset.session_order() if robustness else None
     results = []
+    not_analysed: dict[str, str] = {}
     for measure in dataset.measures:
         rows = dataset.scores_of(measure)
+        complete, dropped = complete_cases(rows, dv="score", within=within, subject="participant")
+        n_complete = int(complete["participant"].nunique())
+        if n_complete < 2:  # no error variance can be estimated: say so instead of failing
+            not_analysed[measure] = (
+                f"fewer than two participants with every condition ({n_complete})"
+            )
+            continue
         with warnings.catch_warnings():
             # The report names the dropped participants itself (sentences, results.json).
             warnings.simplefilter("ignore", IncompleteDataWarning)
-            table = rm_anova(rows, dv="score", within=within, subject="participant", label=measure)
-        complete, dropped = complete_cases(rows, dv="score", within=within, subject="participant")
+            try:
+                table = rm_anova(
+                    rows, dv="score", within=within, subject="participant", label=measure
+                )
+            except ValueError as exc:  # a design these data cannot fill
+                not_analysed[measure] = str(exc).removeprefix(f"{measure}: ")
+                continue
         ordered = _order_cells(complete, factors)
         contrasts = effect_contrasts(
             complete, dv="score", within=within, subject="participant",
@@ -346,7 +363,12 @@ def build_report(
         dataset=dataset,
         measures=results,
         predictions=_evaluate_predictions(
-            specs, results, dataset=dataset, alpha=alpha, correction=method
+            specs,
+            results,
+            dataset=dataset,
+            alpha=alpha,
+            correction=method,
+            not_analysed=not_analysed,
         ),
         reliability=alpha_by_subscale(dataset.items, scale_points=dataset.scale_points),
         ci=ci,
@@ -355,6 +377,7 @@ def build_report(
         display_factors=factors,
         correction=str(method),
         robustness=robustness,
+        not_analysed=not_analysed,
     )
 
 
@@ -449,9 +472,11 @@ def _evaluate_predictions(
     dataset: StudyDataset,
     alpha: float,
     correction: Correction = Correction.HOLM,
+    not_analysed: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
     """Each prediction's uncorrected reading (``status``, the paper's) and its reading with p
     corrected across the measures (``status_corrected``)."""
+    not_analysed = not_analysed or {}
     by_measure = {r.measure: r for r in results}
     rows = []
     for spec in specs:
@@ -474,7 +499,11 @@ def _evaluate_predictions(
                     "status": "not tested",
                     "supported": None,
                     "evidence": (
-                        f"no {spec.dv!r} scores" if result is None else f"no effect {spec.effect!r}"
+                        f"{spec.dv} not analysed: {not_analysed[spec.dv]}"
+                        if spec.dv in not_analysed
+                        else f"no {spec.dv!r} scores"
+                        if result is None
+                        else f"no effect {spec.effect!r}"
                     ),
                     "status_corrected": "not tested",
                     "supported_corrected": None,
@@ -769,8 +798,15 @@ def predictions_readings(report: AnalysisReport) -> list[str]:
         lines.append("No correction across the measures (the protocol's choice).")
     else:
         name = _CORRECTION_NAMES[Correction(report.correction)]
+        across = (
+            f"across the {n_measures} measures, per effect"
+            if n_measures != 1
+            else "across the measures (only one analysed, so p is unchanged)"
+        )
+        if n_measures == 0:
+            across = "across the measures (none analysed)"
         lines.append(
-            f"With {name} across the {n_measures} measures, per effect (the protocol's choice): "
+            f"With {name} {across} (the protocol's choice): "
             f"{predictions_sentence(table, corrected=True)}"
         )
     return lines
@@ -1184,6 +1220,8 @@ def _analysed_text(report: AnalysisReport) -> str:
     counts = {r.label: r.n for r in report.measures}
     with_scores = len(report.dataset.participants)
     if not counts:
+        if report.not_analysed:
+            return f"Participants analysed: none ({with_scores} with any score)"
         return f"Participants analysed: {with_scores}"
     if len(set(counts.values())) == 1 and next(iter(counts.values())) == with_scores:
         return f"Participants analysed: {with_scores} (every measure)"
@@ -1201,6 +1239,12 @@ def _provenance(report: AnalysisReport) -> list[str]:
         f"- Protocol: {ds.protocol_name} (`{ds.protocol_hash}`)",
         f"- {_analysed_text(report)}",
     ]
+    if report.not_analysed:
+        reasons = "; ".join(
+            f"{ds.measure_label(measure)}: {reason}"
+            for measure, reason in report.not_analysed.items()
+        )
+        lines.append(f"- Not analysed (no ANOVA): {reasons}")
     if not ds.excluded.empty:
         excluded = "; ".join(f"{r.participant}: {r.reason}" for r in ds.excluded.itertuples())
         lines.append(f"- Excluded before the analysis ({len(ds.excluded)}): {excluded}")
@@ -1228,6 +1272,8 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
     corrected = _correction_column(report)
     lines = [f"# Analysis report: {ds.protocol_name}", "", *_provenance(report), ""]
     lines += ["## Results", ""]
+    for measure, reason in report.not_analysed.items():
+        lines += [f"### {ds.measure_label(measure)}", "", f"No ANOVA: {reason}.", ""]
     for result in report.measures:
         paragraph = result_sentences(
             result, alpha=report.alpha, correction=report.correction if corrected else None
@@ -1396,6 +1442,9 @@ def render_html(
         + "</ul>"
     )
     parts.append("<h2>Results</h2>")
+    for measure, reason in report.not_analysed.items():
+        parts.append(f"<h3>{html.escape(report.dataset.measure_label(measure))}</h3>")
+        parts.append(f"<p>No ANOVA: {html.escape(reason)}.</p>")
     for result in report.measures:
         parts.append(f"<h3>{html.escape(result.label)}</h3>")
         parts.append(

@@ -280,9 +280,17 @@ def order_effects(scores: pd.DataFrame, sessions: pd.DataFrame, *, measure: str)
     merged = merged.assign(order=merged["participant"].map(order_of))
     group_sizes = order_of.value_counts()
     result: dict[str, Any] = {"available": True, "period": period, "orders": int(len(group_sizes))}
-    if len(group_sizes) < 2 or group_sizes.min() < 2:
+    if len(group_sizes) < 2:
         result["order"] = {
-            "reason": "an order group has fewer than two participants (or only one order)"
+            "reason": "every participant had the same order, so order cannot be told apart "
+            "from condition"
+        }
+        return result
+    if group_sizes.min() < 2:
+        sizes = ", ".join(str(int(v)) for v in sorted(group_sizes.to_numpy(), reverse=True))
+        result["order"] = {
+            "reason": f"an order group has fewer than two participants ({len(group_sizes)} "
+            f"orders with {sizes} participants)"
         }
         return result
     import pingouin as pg

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 from pathlib import Path
@@ -111,7 +112,8 @@ def anova_json(report: Any) -> dict[str, dict[str, Any]]:
     factors also ``mean_diff``, ``mean_diff_ci95``, ``d_z``, ``d_z_ci95`` (on - off); effects of
     factors with more than two levels also ``eps_gg``, ``p_gg`` and ``p_mauchly``. Each
     measure's ``simple_effects``: ``{"effect", "at", "contrast", "mean_diff", "ci95", "t",
-    "df", "p", "p_holm", "d_z"}`` per comparison.
+    "df", "p", "p_holm", "d_z"}`` per comparison. A measure without an ANOVA (fewer than two
+    participants with every condition) is ``{"not_analysed": "<why>", "simple_effects": []}``.
     """
     payload: dict[str, dict[str, Any]] = {}
     for result in report.measures:
@@ -156,6 +158,8 @@ def anova_json(report: Any) -> dict[str, dict[str, Any]]:
             for row in result.simple_effects.to_dict(orient="records")
         ]
         payload[result.measure] = entries
+    for measure, reason in report.not_analysed.items():
+        payload[measure] = {"not_analysed": reason, "simple_effects": []}
     return payload
 
 
@@ -226,8 +230,13 @@ def analyze_command(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IncompleteDataWarning)
         try:
-            # For the warnings on stderr (the report names dropped participants in its text).
-            rm_anova_by_measure(dataset.scores, within=dataset.factor_names)
+            # For the warnings on stderr (the report names dropped participants in its text);
+            # a measure without an ANOVA is said in the report, not refused here.
+            for measure in dataset.measures:
+                with contextlib.suppress(ValueError):
+                    rm_anova_by_measure(
+                        dataset.scores, within=dataset.factor_names, measures=[measure]
+                    )
             built = build_report(
                 dataset,
                 predictions=predictions,
