@@ -64,6 +64,7 @@ from study_app.robot.link.interface import (
     RobotClient,
     RobotError,
     RobotEvent,
+    Stopped,
     TaskDone,
     Telemetry,
 )
@@ -420,6 +421,16 @@ class RobotLink:
         """The event to hand to the session code, normalised; None when it is refused."""
         if isinstance(event, TaskDone):
             return self._admit_task_done(event)
+        held = self.held
+        if (
+            isinstance(event, Fault | Stopped)
+            and held is not None
+            and self.active is None
+            and event.task_ref in (None, held.task_ref)
+        ):
+            # The robot gave the held crossing up after all: no report of it will come.
+            logger.info("the held crossing of %s ended with %s", held.task_ref, event.kind)
+            self.held = None
         if isinstance(event, Fault) and event.task_ref is None and self.active is not None:
             # A fault that names no task concerns whatever runs: the running task fails with
             # the fault's text rather than staying "running" for ever.

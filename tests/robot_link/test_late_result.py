@@ -10,6 +10,8 @@ client is back, replays the rest of the telemetry and its ``task_done``.
 
 from __future__ import annotations
 
+import signal
+import time
 from collections.abc import Callable, Iterator
 
 import pytest
@@ -18,6 +20,7 @@ from sqlmodel import Session, col, select
 from study_app.models import AuditEvent, TelemetrySample
 from study_app.settings import Settings
 from tests.dashboard.conftest import login, wait
+from tests.robot_link._harness import RobotServerProcess
 from tests.robot_link.independent_robot import IndependentRobot, Misbehaviour
 from tests.robot_link.test_independent_robot import _app, _start_first_task, _until
 
@@ -169,3 +172,33 @@ def test_a_late_report_from_another_controller_instance_is_refused(
     assert "another controller instance" in reason and first_instance in reason, reason
     assert not _audit(app_db, "task.late_result_accepted")
     assert _audit(app_db, "robot.instance_changed")
+
+
+@pytest.mark.timeout(180)
+def test_our_robot_frozen_mid_crossing_delivers_it_when_it_thaws(
+    app_settings: Settings,
+    users: None,
+    app_db: Session,
+    robot_server_factory: Callable[..., RobotServerProcess],
+) -> None:
+    """The real ``study-app robot`` process stopped with SIGSTOP mid-crossing, then SIGCONT."""
+    server = robot_server_factory(fast=False)  # real time: the crossing takes ~15 s
+    with _app(app_settings, server.url) as client:
+        headers = login(client, "alice")
+        session_id = _start_first_task(client, headers)
+        time.sleep(2.0)
+        server.signal(signal.SIGSTOP)
+        try:
+            wait(client, session_id, "retry_task", timeout_s=15)  # the drop failed the task
+        finally:
+            time.sleep(1.0)
+            server.signal(signal.SIGCONT)
+        state = wait(client, session_id, "start_task", timeout_s=90)
+        assert state["next"]["task_number"] == 2, state["next"]
+        task = state["tasks"][0]
+        assert task["status"] == "done" and task["condition_shown"] is True, task
+        assert not task["flag_reason"], task
+    _failed_by_the_drop(app_db)
+    (accepted,) = _audit(app_db, "task.late_result_accepted")
+    assert accepted.details["samples_before_drop"] >= 10, accepted.details
+    assert accepted.details["samples_after_drop"] > 0
