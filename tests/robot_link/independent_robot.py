@@ -104,6 +104,7 @@ class IndependentRobot:
         self.client: _Client | None = None
         self.commands: list[str] = []
         self.tasks_run = 0
+        self.samples_sent: dict[str, int] = {}  # telemetry events numbered per task_ref
         self._job: asyncio.Task[None] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._server: Any = None
@@ -474,6 +475,7 @@ class IndependentRobot:
             samples += 1
             sample = self._break_sample(sample, samples)
             self.emit("telemetry", {"task_ref": task_ref, "activity": "task", "sample": sample})
+            self.samples_sent[task_ref] = samples
             if first_task and self.bad.freeze_at == samples:
                 # The whole process hangs (its event loop blocked): no replies, no events.
                 time.sleep(self.bad.freeze_s)
@@ -502,6 +504,7 @@ class IndependentRobot:
         final = self._sample(vx=0.0, vy=0.0, omega=0.0, phase="idle")
         samples += 1
         self.emit("telemetry", {"task_ref": task_ref, "activity": "task", "sample": final})
+        self.samples_sent[task_ref] = samples
         metrics = None
         if self.bad.partial_metrics:
             metrics = {"collision": False, "reached_goal": True, "crossing_s": 1.0}

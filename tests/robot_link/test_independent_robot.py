@@ -56,6 +56,16 @@ def _audit(db: Session, action: str) -> list[AuditEvent]:
     return list(db.exec(select(AuditEvent).where(AuditEvent.action == action)).all())
 
 
+def _link_events(db: Session) -> list[tuple[str, dict[str, Any]]]:
+    """What the link went through (drops, refusals, late reports): for failure messages."""
+    db.expire_all()
+    return [
+        (e.action, e.details)
+        for e in db.exec(select(AuditEvent).order_by(col(AuditEvent.id))).all()
+        if e.action.startswith(("robot.", "task.late", "task.flag")) and e.action != "robot.go_to"
+    ]
+
+
 def _connected(client: Any) -> None:
     """Wait until the app's link is up (on a loaded machine the first connect may be retried)."""
     status = lambda: client.get("/api/live/status").json()["state"]  # noqa: E731
@@ -88,10 +98,14 @@ def test_a_whole_session_with_every_task_checked(
             state = run_tasks(client, headers, session["id"])
             assert state["status"] == "questionnaire"
             for task in state["tasks"]:
+                # What the protocol promises, whatever the load: every sample the robot
+                # numbered is stored, in order - seq gaps are resumed, and a drop mid-task
+                # is bridged by the robot's late report (the stored crossing is then whole).
+                sent = robot.samples_sent[f"task-{task['id']}"]
+                assert task["samples"] == sent, (task, _link_events(app_db))
                 # every task checked: the condition was seen in the telemetry, nothing flagged
                 assert task["condition_shown"] is True, task
-                assert not task["flag_reason"], task
-                assert task["samples"] > 50
+                assert not task["flag_reason"], (task, _link_events(app_db))
     assert len(conditions) == 4
     rows = app_db.exec(select(CrossingMetrics)).all()
     assert len(rows) == 12

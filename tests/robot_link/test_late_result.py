@@ -202,3 +202,27 @@ def test_our_robot_frozen_mid_crossing_delivers_it_when_it_thaws(
     (accepted,) = _audit(app_db, "task.late_result_accepted")
     assert accepted.details["samples_before_drop"] >= 10, accepted.details
     assert accepted.details["samples_after_drop"] > 0
+
+
+def test_an_app_starved_mid_crossing_stores_every_sample(
+    app_settings: Settings, users: None, app_db: Session, robots: Callable[..., IndependentRobot]
+) -> None:
+    """The app's own event loop stalls for 2.5 s mid-crossing - what a machine at load 13 does
+    to it: its watchdog may take the silence for a drop. Either way no sample is lost: the
+    task is completed with every sample the robot sent, unflagged."""
+    robot = robots(Misbehaviour(realtime=True))
+    with _app(app_settings, robot.url) as client:
+        headers = login(client, "alice")
+        session_id = _start_first_task(client, headers)
+        time.sleep(3.0)
+
+        async def stall() -> None:
+            time.sleep(2.5)  # blocks the app's event loop, as a starved process would be
+
+        client.portal.call(stall)
+        state = wait(client, session_id, "start_task", timeout_s=60)
+        assert state["next"]["task_number"] == 2, state["next"]
+        task = state["tasks"][0]
+        assert task["samples"] == robot.samples_sent[f"task-{task['id']}"], task
+        assert task["status"] == "done" and task["condition_shown"] is True, task
+        assert not task["flag_reason"], task

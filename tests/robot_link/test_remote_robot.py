@@ -201,8 +201,13 @@ def test_one_client_at_a_time(fast_server: RobotServerProcess) -> None:
     run(body(), timeout_s=40)
 
 
-async def _lost_within(events: Any, started: float, *, limit_s: float) -> RobotEvent:
-    lost = await next_event(events, "connection_lost", timeout_s=limit_s + 3)
+async def _lost_within(
+    events: Any, started: float, *, limit_s: float, keep: list[RobotEvent] | None = None
+) -> RobotEvent:
+    """The ``connection_lost`` event, within ``limit_s`` of ``started``. Events before it go to
+    ``keep``: samples already on their way when the link broke arrive before it (the client
+    will not ask for them again), and a test counting a task's samples must count them."""
+    lost = await next_event(events, "connection_lost", timeout_s=limit_s + 3, keep=keep)
     took_s = time.monotonic() - started
     assert took_s <= limit_s, f"connection_lost after {took_s:.2f} s"
     return lost
@@ -299,9 +304,12 @@ def test_dead_network_mid_task_the_task_runs_on_and_its_events_are_replayed(
             await next_event(events, "task_started", timeout_s=5, keep=seen)
             for _ in range(10):
                 seen.append(await next_event(events, "telemetry", timeout_s=5))
+            # A few samples arrive (and wait in the client's queue) before the network dies,
+            # as on a loaded machine: they count as much as those before and after.
+            await asyncio.sleep(0.35)
             dropped = time.monotonic()
             proxy.black_hole()  # packets vanish, nobody closes anything
-            lost = await _lost_within(events, dropped, limit_s=2.0)
+            lost = await _lost_within(events, dropped, limit_s=2.0, keep=seen)
             assert lost.payload["task_ref"] == LEFT_TASK.task_ref
             restored = await next_event(events, "connection_restored", timeout_s=15, keep=seen)
             assert restored.payload["condition_resent"] == R_ON_S_OFF.to_dict()
