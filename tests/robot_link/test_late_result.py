@@ -10,6 +10,8 @@ client is back, replays the rest of the telemetry and its ``task_done``.
 
 from __future__ import annotations
 
+import signal
+import time
 from collections.abc import Callable, Iterator
 
 import pytest
@@ -18,6 +20,7 @@ from sqlmodel import Session, col, select
 from study_app.models import AuditEvent, TelemetrySample
 from study_app.settings import Settings
 from tests.dashboard.conftest import login, wait
+from tests.robot_link._harness import RobotServerProcess
 from tests.robot_link.independent_robot import IndependentRobot, Misbehaviour
 from tests.robot_link.test_independent_robot import _app, _start_first_task, _until
 
@@ -169,3 +172,57 @@ def test_a_late_report_from_another_controller_instance_is_refused(
     assert "another controller instance" in reason and first_instance in reason, reason
     assert not _audit(app_db, "task.late_result_accepted")
     assert _audit(app_db, "robot.instance_changed")
+
+
+@pytest.mark.timeout(180)
+def test_our_robot_frozen_mid_crossing_delivers_it_when_it_thaws(
+    app_settings: Settings,
+    users: None,
+    app_db: Session,
+    robot_server_factory: Callable[..., RobotServerProcess],
+) -> None:
+    """The real ``study-app robot`` process stopped with SIGSTOP mid-crossing, then SIGCONT."""
+    server = robot_server_factory(fast=False)  # real time: the crossing takes ~15 s
+    with _app(app_settings, server.url) as client:
+        headers = login(client, "alice")
+        session_id = _start_first_task(client, headers)
+        time.sleep(2.0)
+        server.signal(signal.SIGSTOP)
+        try:
+            wait(client, session_id, "retry_task", timeout_s=15)  # the drop failed the task
+        finally:
+            time.sleep(1.0)
+            server.signal(signal.SIGCONT)
+        state = wait(client, session_id, "start_task", timeout_s=90)
+        assert state["next"]["task_number"] == 2, state["next"]
+        task = state["tasks"][0]
+        assert task["status"] == "done" and task["condition_shown"] is True, task
+        assert not task["flag_reason"], task
+    _failed_by_the_drop(app_db)
+    (accepted,) = _audit(app_db, "task.late_result_accepted")
+    assert accepted.details["samples_before_drop"] >= 10, accepted.details
+    assert accepted.details["samples_after_drop"] > 0
+
+
+def test_an_app_starved_mid_crossing_stores_every_sample(
+    app_settings: Settings, users: None, app_db: Session, robots: Callable[..., IndependentRobot]
+) -> None:
+    """The app's own event loop stalls for 2.5 s mid-crossing - what a machine at load 13 does
+    to it: its watchdog may take the silence for a drop. Either way no sample is lost: the
+    task is completed with every sample the robot sent, unflagged."""
+    robot = robots(Misbehaviour(realtime=True))
+    with _app(app_settings, robot.url) as client:
+        headers = login(client, "alice")
+        session_id = _start_first_task(client, headers)
+        time.sleep(3.0)
+
+        async def stall() -> None:
+            time.sleep(2.5)  # blocks the app's event loop, as a starved process would be
+
+        client.portal.call(stall)
+        state = wait(client, session_id, "start_task", timeout_s=60)
+        assert state["next"]["task_number"] == 2, state["next"]
+        task = state["tasks"][0]
+        assert task["samples"] == robot.samples_sent[f"task-{task['id']}"], task
+        assert task["status"] == "done" and task["condition_shown"] is True, task
+        assert not task["flag_reason"], task
