@@ -38,6 +38,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.dataset import condition_label
+from analysis.fast_anova import one_blas_thread
 
 # Share of scores at an end of the scale above which a floor or ceiling effect is flagged.
 FLOOR_CEILING_SHARE = 0.15
@@ -125,7 +126,10 @@ def item_mixed_model(
             "item": "0 + C(item)",
         },
     )
-    with warnings.catch_warnings():
+    # One BLAS thread: the fit is hundreds of solves of one answers x answers system (all
+    # answers are one group, so participant and item can be crossed), and OpenBLAS's spinning
+    # threads made it three times slower on two shared cores (12 s -> 3.5 s per report).
+    with warnings.catch_warnings(), one_blas_thread():
         warnings.simplefilter("ignore")  # statsmodels' convergence chatter; converged is kept
         fit = model.fit(reml=True, method=["lbfgs", "cg"])
     effect_names = {f"x{i}": f for i, f in enumerate(names)}
@@ -276,9 +280,17 @@ def order_effects(scores: pd.DataFrame, sessions: pd.DataFrame, *, measure: str)
     merged = merged.assign(order=merged["participant"].map(order_of))
     group_sizes = order_of.value_counts()
     result: dict[str, Any] = {"available": True, "period": period, "orders": int(len(group_sizes))}
-    if len(group_sizes) < 2 or group_sizes.min() < 2:
+    if len(group_sizes) < 2:
         result["order"] = {
-            "reason": "an order group has fewer than two participants (or only one order)"
+            "reason": "every participant had the same order, so order cannot be told apart "
+            "from condition"
+        }
+        return result
+    if group_sizes.min() < 2:
+        sizes = ", ".join(str(int(v)) for v in sorted(group_sizes.to_numpy(), reverse=True))
+        result["order"] = {
+            "reason": f"an order group has fewer than two participants ({len(group_sizes)} "
+            f"orders with {sizes} participants)"
         }
         return result
     import pingouin as pg
