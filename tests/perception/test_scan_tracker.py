@@ -136,3 +136,21 @@ def test_a_frozen_scan_is_not_taken_as_new(store, field) -> None:
     first = perception.update(scan, OdometryDelta(), 1.0)
     again = perception.update(scan, OdometryDelta(), 1.1)
     assert not first.scan_stale and again.scan_stale
+
+
+def test_a_scan_between_two_odometry_readings_is_matched_at_its_instant(field) -> None:
+    """Turning at 1 rad/s with odometry every 0.1 s, a scan stamped 0.05 s after a reading is
+    matched half-way to the next one (0.05 rad), not at the reading before it (0.1 rad off)."""
+    from study_app.robot.perception import LidarPerception, OdometryDelta
+
+    perception = LidarPerception(field=field, params=PerceptionParams())
+    perception.set_pose(Pose(0.475, 4.0, 0.0))
+    for k in range(4):  # odometry at 0.0, 0.1, 0.2, 0.3 s, each 0.1 rad and 5 cm further
+        delta = OdometryDelta(0.05, 0.0, 0.1) if k else OdometryDelta()
+        perception.update(None, delta, 0.1 * k)
+    offset = perception._offset_since(0.15, 0.3)
+    assert offset is not None
+    # back from 0.3 s to 0.15 s: 0.15 rad of turn, not 0.2 (the reading at 0.1 s)
+    assert offset.dtheta_rad == pytest.approx(-0.15, abs=1e-9)
+    before_first = perception._offset_since(-1.0, 0.3)
+    assert before_first is not None and before_first.dtheta_rad == pytest.approx(-0.3, abs=1e-9)

@@ -153,12 +153,30 @@ class LidarPerception:
         """Odometry from now back to ``scan_t_s`` (None for a scan of this very tick)."""
         if scan_t_s >= t_s - 1e-6:
             return None
-        then = self._odom_history[0][1]
-        for stamp, odom_pose in self._odom_history:
-            if stamp > scan_t_s + 1e-6:
-                break
-            then = odom_pose
-        return OdometryDelta.between(self._odom_pose, then)
+        return OdometryDelta.between(self._odom_pose, self._odom_pose_at(scan_t_s))
+
+    def _odom_pose_at(self, stamp_s: float) -> Pose:
+        """The odometry pose at ``stamp_s``, interpolated between the two recorded poses around
+        it: a scan stamped between two odometry readings (a ROS scan arrives on its own clock)
+        is matched at its instant, not at the previous reading - turning at 1 rad/s, one 0.1 s
+        reading off is 6 deg of heading."""
+        before_t_s, before = self._odom_history[0]
+        if stamp_s <= before_t_s:
+            return before
+        for after_t_s, after in self._odom_history:
+            if after_t_s >= stamp_s:
+                span_s = after_t_s - before_t_s
+                if span_s <= 1e-9:
+                    return after
+                share = (stamp_s - before_t_s) / span_s
+                turn_rad = math.remainder(after.theta_rad - before.theta_rad, math.tau)
+                return Pose(
+                    before.x_m + share * (after.x_m - before.x_m),
+                    before.y_m + share * (after.y_m - before.y_m),
+                    before.theta_rad + share * turn_rad,
+                )
+            before_t_s, before = after_t_s, after
+        return before
 
     @property
     def localised(self) -> bool:
