@@ -33,7 +33,7 @@ from study_app.robot.types import (
     PersonState,
     TelemetrySample,
 )
-from study_app.robot.world import World
+from study_app.robot.world import Aisle, World
 
 STEP_PHASES = ("slow_down", "step")
 JITTER_PHASES = ("free", "approach", "slide", "pass", "wait")
@@ -50,42 +50,103 @@ def _person_clearance(person: PersonState, x: float, y: float, radius_m: float) 
     )
 
 
-def _fine_min_clearance(samples: Sequence[TelemetrySample], radius_m: float) -> float | None:
-    best: float | None = None
-    previous: TelemetrySample | None = None
-    for sample in samples:
-        person = sample.person_truth
+# Slack of the cheap lower bound below: the exact gap is computed in floats, through a rotation
+# and an iteration whose rounding is ~1e-15 m; a bound this much lower is still a true bound.
+_BOUND_SLACK_M = 1e-9
+_REFINE_BELOW_M = 1.0  # sub-steps are evaluated between samples closer than this
+
+
+def _gap_lower_bound(
+    person_x: float, person_y: float, semi_axis_m: float, x: float, y: float, radius_m: float
+) -> float:
+    """A lower bound of the ellipse-disc gap: centre distance less the longer semi-axis.
+
+    Where it is positive the disc's centre lies outside the ellipse's circumscribed circle,
+    so the computed gap (a distance to a point of the ellipse) is at least this large.
+    """
+    return math.hypot(x - person_x, y - person_y) - semi_axis_m - radius_m - _BOUND_SLACK_M
+
+
+def _fine_min_clearance(
+    samples: Sequence[TelemetrySample],
+    radius_m: float,
+    persons: Sequence[PersonState | None] | None = None,
+) -> float | None:
+    """Smallest person-robot gap over the task, with 4 interpolated sub-steps between samples
+    closer than 1 m. ``persons`` (default: each sample's ``person_truth`` and its carried
+    ``clearance_person_m``) is one person's state per sample, for a multi-person task.
+
+    Exactly the minimum over every sample and sub-step: the exact ellipse gap is skipped only
+    where a lower bound shows it cannot be below the smallest gap found (a minimum does not
+    depend on the order it is taken in).
+    """
+    carried: Sequence[float | None]
+    if persons is None:
+        persons = [s.person_truth for s in samples]
+        carried = [s.clearance_person_m for s in samples]
+    else:
+        carried = [None] * len(samples)
+    # pass 1: the gap at every sample (exactly where it may be below the refinement range)
+    gaps: list[float | None] = [None] * len(samples)
+    far: list[tuple[float, int]] = []  # (lower bound, index) of samples known to be >= 1 m
+    best = math.inf
+    for i, (sample, person) in enumerate(zip(samples, persons, strict=True)):
         if person is None or person.behaviour == "done":  # gone: left the scene
-            previous = None
             continue
-        c = sample.clearance_person_m
+        c = carried[i]
         if c is None:
-            c = _person_clearance(person, sample.robot_pose.x_m, sample.robot_pose.y_m, radius_m)
-        best = c if best is None else min(best, c)
-        if previous is not None and previous.person_truth is not None and c < 1.0:
-            p0, p1 = previous.person_truth, person
-            r0, r1 = previous.robot_pose, sample.robot_pose
-            # interpolate the body's axis, modulo pi: an ellipse turned by half a turn is the
-            # same body (a person turning round flips their heading, not their shoulders)
-            body0 = p0.heading_rad + p0.shoulder_turn_rad
-            body1 = p1.heading_rad + p1.shoulder_turn_rad
-            delta = wrap_angle(2.0 * (body1 - body0)) / 2.0
-            for k in range(1, 5):
-                f = k / 5
-                mid = PersonState(
-                    x_m=p0.x_m + f * (p1.x_m - p0.x_m),
-                    y_m=p0.y_m + f * (p1.y_m - p0.y_m),
-                    heading_rad=body0 + f * delta,
-                    vx_mps=0.0,
-                    vy_mps=0.0,
-                    shoulder_turn_rad=0.0,
-                    breadth_m=p1.breadth_m,
-                    depth_m=p1.depth_m,
-                )
-                x = r0.x_m + f * (r1.x_m - r0.x_m)
-                y = r0.y_m + f * (r1.y_m - r0.y_m)
-                best = min(best, _person_clearance(mid, x, y, radius_m))
-        previous = sample
+            pose = sample.robot_pose
+            bound = _gap_lower_bound(
+                person.x_m,
+                person.y_m,
+                max(person.breadth_m, person.depth_m) / 2,
+                pose.x_m,
+                pose.y_m,
+                radius_m,
+            )
+            if bound >= _REFINE_BELOW_M:
+                far.append((bound, i))
+                continue
+            c = _person_clearance(person, pose.x_m, pose.y_m, radius_m)
+        gaps[i] = c
+        best = min(best, c)
+    for bound, i in far:
+        if bound < best:  # nobody came close: the far samples decide the minimum
+            person = persons[i]
+            assert person is not None
+            pose = samples[i].robot_pose
+            c = _person_clearance(person, pose.x_m, pose.y_m, radius_m)
+            best = min(best, c)
+    if math.isinf(best):
+        return None
+    # pass 2: sub-steps between consecutive samples of a present person, where close
+    for i in range(1, len(samples)):
+        c = gaps[i]
+        p0, p1 = persons[i - 1], persons[i]
+        if c is None or c >= _REFINE_BELOW_M or p0 is None or p0.behaviour == "done":
+            continue
+        assert p1 is not None
+        r0, r1 = samples[i - 1].robot_pose, samples[i].robot_pose
+        # interpolate the body's axis, modulo pi: an ellipse turned by half a turn is the
+        # same body (a person turning round flips their heading, not their shoulders)
+        body0 = p0.heading_rad + p0.shoulder_turn_rad
+        body1 = p1.heading_rad + p1.shoulder_turn_rad
+        delta = wrap_angle(2.0 * (body1 - body0)) / 2.0
+        a_m = p1.breadth_m / 2
+        b_m = p1.depth_m / 2
+        semi_axis = max(a_m, b_m)
+        for k in range(1, 5):
+            f = k / 5
+            mx = p0.x_m + f * (p1.x_m - p0.x_m)
+            my = p0.y_m + f * (p1.y_m - p0.y_m)
+            x = r0.x_m + f * (r1.x_m - r0.x_m)
+            y = r0.y_m + f * (r1.y_m - r0.y_m)
+            bound = _gap_lower_bound(mx, my, semi_axis, x, y, radius_m)
+            if bound > 0.0 and bound >= best:
+                continue
+            # the body axis as a PersonState with no shoulder turn would give it
+            angle = (body0 + f * delta) + math.pi / 2 + 0.0
+            best = min(best, ellipse_circle_clearance(mx, my, angle, a_m, b_m, x, y, radius_m))
     return best
 
 
@@ -134,10 +195,16 @@ def crossing_metrics(
         raise ValueError(f"crossing_metrics needs at least 2 samples, got {len(samples)}")
     count = max(len(s.all_people()) for s in samples)
     lane = world.aisle(aisle)
-    views = [_person_view(samples, k) for k in range(count)] if count > 1 else [list(samples)]
-    first = _first_met(views, lane) if count > 1 else 0
+    # one track per person (their state at each sample, None while absent); a one-person
+    # task reads ``person_truth`` and its carried clearance directly
+    tracks = (
+        [_person_track(samples, k) for k in range(count)]
+        if count > 1
+        else [[s.person_truth for s in samples]]
+    )
+    first = _first_met(samples, tracks, lane) if count > 1 else 0
     base = _crossing_metrics_one(
-        views[first],
+        _person_view(samples, tracks[first]) if count > 1 else samples,
         world=world,
         aisle=aisle,
         condition=condition,
@@ -149,7 +216,15 @@ def crossing_metrics(
     dt = samples[1].t_s - samples[0].t_s
     expectations = list(people) + [PersonExpectation()] * max(0, count - len(people))
     per_person = [
-        _person_metrics(k, views[k], expectations[k], robot_radius_m, collision_clearance_m, dt)
+        _person_metrics(
+            k,
+            samples,
+            tracks[k] if count > 1 else None,
+            expectations[k],
+            robot_radius_m,
+            collision_clearance_m,
+            dt,
+        )
         for k in range(count)
     ]
     clearances = [p.min_clearance_m for p in per_person if p.min_clearance_m is not None]
@@ -216,26 +291,37 @@ def _rotation_timing(m: CrossingMetrics, condition: Condition) -> str | None:
     return "late: the person sped up after the rotation started"
 
 
-def _person_view(samples: Sequence[TelemetrySample], k: int) -> list[TelemetrySample]:
-    """The task's samples as if person ``k`` were its only person."""
-    out = []
+def _person_track(samples: Sequence[TelemetrySample], k: int) -> list[PersonState | None]:
+    """Person ``k``'s state at each sample (None where absent)."""
+    out: list[PersonState | None] = []
     for s in samples:
         everyone = s.all_people()
         person = everyone[k] if k < len(everyone) else None
         if person is not None and person.behaviour == "absent":
             person = None
-        out.append(replace(s, person_truth=person, people_truth=(), clearance_person_m=None))
+        out.append(person)
     return out
 
 
-def _first_met(views: list[list[TelemetrySample]], lane) -> int:
+def _person_view(
+    samples: Sequence[TelemetrySample], track: Sequence[PersonState | None]
+) -> list[TelemetrySample]:
+    """The task's samples as if the person of ``track`` were its only person."""
+    return [
+        replace(s, person_truth=person, people_truth=(), clearance_person_m=None)
+        for s, person in zip(samples, track, strict=True)
+    ]
+
+
+def _first_met(
+    samples: Sequence[TelemetrySample], tracks: list[list[PersonState | None]], lane: Aisle
+) -> int:
     """Index of the first person whose centre passed the robot's along the aisle."""
     best_t = math.inf
     best = 0
-    for k, view in enumerate(views):
+    for k, track in enumerate(tracks):
         previous: float | None = None
-        for s in view:
-            p = s.person_truth
+        for s, p in zip(samples, track, strict=True):
             if p is None:
                 previous = None
                 continue
@@ -250,22 +336,27 @@ def _first_met(views: list[list[TelemetrySample]], lane) -> int:
             previous = gap
     if math.isinf(best_t):
         entered = [
-            next((s.t_s for s in view if s.person_truth is not None), math.inf) for view in views
+            next((s.t_s for s, p in zip(samples, track, strict=True) if p is not None), math.inf)
+            for track in tracks
         ]
-        best = min(range(len(views)), key=lambda k: entered[k])
+        best = min(range(len(tracks)), key=lambda k: entered[k])
     return best
 
 
 def _person_metrics(
     index: int,
-    view: list[TelemetrySample],
+    samples: Sequence[TelemetrySample],
+    track: Sequence[PersonState | None] | None,
     expectation: PersonExpectation,
     radius_m: float,
     collision_clearance_m: float,
     dt: float,
 ) -> PersonMetrics:
-    clearance = _fine_min_clearance(view, radius_m)
-    present = [(s.t_s, s.person_truth) for s in view if s.person_truth is not None]
+    """One person's results; ``track`` is their state per sample (None: the samples'
+    ``person_truth``, with its carried clearance)."""
+    clearance = _fine_min_clearance(samples, radius_m, track)
+    persons = track if track is not None else [s.person_truth for s in samples]
+    present = [(s.t_s, p) for s, p in zip(samples, persons, strict=True) if p is not None]
     entered = present[0][0] if present else None
     done_t = next((t for t, p in present if p.behaviour == "done"), None)
     got_past = (done_t is not None) if expectation.passes else None
@@ -280,8 +371,7 @@ def _person_metrics(
         1 for _, p in present if p.speed_mps < 0.05 and p.behaviour not in ("done", "stand")
     )
     personal = intimate = 0.0
-    for s in view:
-        p = s.person_truth
+    for s, p in zip(samples, persons, strict=True):
         if p is None:
             continue
         d = math.hypot(p.x_m - s.robot_pose.x_m, p.y_m - s.robot_pose.y_m)
