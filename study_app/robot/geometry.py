@@ -79,36 +79,53 @@ def ellipse_circle_clearance(
 
 
 def ellipse_wall_clearance(
-    world: World, ex: float, ey: float, angle_rad: float, a_m: float, b_m: float
+    world: World,
+    ex: float,
+    ey: float,
+    angle_rad: float,
+    a_m: float,
+    b_m: float,
+    cutoff_m: float = math.inf,
 ) -> tuple[float, float, float]:
     """Smallest gap between an ellipse and the walls, and the unit normal pushing it away.
 
     Returns ``(clearance_m, nx, ny)``. For each nearby wall segment the gap is the support
     distance to its line when the nearest point falls inside the segment, otherwise the
     distance to the segment's end point.
+
+    ``cutoff_m``: a caller that only acts on gaps below it (a short-ranged force) may pass
+    it; a smallest gap under the cutoff is returned exactly as without one, a larger one as
+    some value of at least ``cutoff_m`` (``inf`` when no segment is that close), its normal
+    then meaningless.
     """
     best = math.inf
     best_nx = 0.0
     best_ny = 0.0
     c = math.cos(angle_rad)
     s = math.sin(angle_rad)
-    for seg in world.nearby_segments(ex, ey):
-        dx = seg.x2_m - seg.x1_m
-        dy = seg.y2_m - seg.y1_m
-        length = math.hypot(dx, dy)
+    # every point of the ellipse lies within its longer semi-axis of the centre, so a segment
+    # whose line (or end point) is further than that plus the gap to beat cannot win (a
+    # bound used only where positive: outside the circumscribed circle the computed gap is a
+    # distance to a point of the ellipse, never below it); the slack covers rounding
+    reach = max(a_m, b_m) + 1e-9
+    for x1, y1, x2, y2, dx, dy, _, length in world.nearby_segment_data(ex, ey):
         if length == 0.0:
             continue
+        limit = best if best < cutoff_m else cutoff_m
         ux = dx / length
         uy = dy / length
         # normal of the segment's line pointing towards the ellipse centre
         nx = -uy
         ny = ux
-        side = (ex - seg.x1_m) * nx + (ey - seg.y1_m) * ny
+        side = (ex - x1) * nx + (ey - y1) * ny
         if side < 0.0:
             nx = -nx
             ny = -ny
             side = -side
-        along = (ex - seg.x1_m) * ux + (ey - seg.y1_m) * uy
+        lower = side - reach  # a true lower bound of the gap where positive (see above)
+        if lower > 0.0 and lower >= limit:
+            continue
+        along = (ex - x1) * ux + (ey - y1) * uy
         # support point of the ellipse towards the wall, expressed along the segment
         lx = -nx * c - ny * s
         ly = nx * s - ny * c
@@ -122,11 +139,14 @@ def ellipse_wall_clearance(
             gap = side - norm
             gx, gy = nx, ny
         else:
-            end_x, end_y = (seg.x1_m, seg.y1_m) if along_support < 0.0 else (seg.x2_m, seg.y2_m)
+            end_x, end_y = (x1, y1) if along_support < 0.0 else (x2, y2)
             rx = end_x - ex
             ry = end_y - ey
-            gap = point_ellipse_distance(rx * c + ry * s, -rx * s + ry * c, a_m, b_m)
             dist = math.hypot(rx, ry)
+            lower = dist - reach
+            if lower > 0.0 and lower >= limit:
+                continue  # the end point lies outside the circumscribed circle, far enough
+            gap = point_ellipse_distance(rx * c + ry * s, -rx * s + ry * c, a_m, b_m)
             gx, gy = (-rx / dist, -ry / dist) if dist > 0 else (nx, ny)
         if gap < best:
             best = gap

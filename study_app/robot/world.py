@@ -32,6 +32,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from study_app.robot.types import Pose
 
 Point = tuple[float, float]
+# A wall segment's numbers, computed once per world for the hot loops (pedestrians, the safety
+# layer, the metrics ask for wall gaps tens of thousands of times per simulated task):
+# (x1, y1, x2, y2, dx, dy, length2, length) with (dx, dy) = (x2 - x1, y2 - y1),
+# length2 = dx^2 + dy^2 and length = hypot(dx, dy), all in metres.
+SegmentData = tuple[float, float, float, float, float, float, float, float]
 
 
 class _Spec(BaseModel):
@@ -272,6 +277,11 @@ class World:
             for name, p in spec.places.items()
         }
         self._buckets = self._build_buckets()
+        data = {seg: _segment_data(seg) for seg in self.segments}
+        self._all_segment_data: tuple[SegmentData, ...] = tuple(data[s] for s in self.segments)
+        self._bucket_data: dict[tuple[int, int], tuple[SegmentData, ...]] = {
+            key: tuple(data[s] for s in segs) for key, segs in self._buckets.items()
+        }
 
     # ----------------------------------------------------------------- names and lookups
     @property
@@ -331,11 +341,20 @@ class World:
         key = (math.floor(x_m / self._bucket_m), math.floor(y_m / self._bucket_m))
         return self._buckets.get(key, self.segments)
 
+    def nearby_segment_data(self, x_m: float, y_m: float) -> tuple[SegmentData, ...]:
+        """:meth:`nearby_segments` as precomputed :data:`SegmentData` (same order)."""
+        key = (math.floor(x_m / self._bucket_m), math.floor(y_m / self._bucket_m))
+        return self._bucket_data.get(key, self._all_segment_data)
+
     def wall_distance(self, x_m: float, y_m: float) -> float:
         """Distance from a point to the nearest wall or shelf face, in metres."""
+        # Segment.distance_to inlined on the precomputed numbers (the same arithmetic, so
+        # the same result to the bit): the safety layer calls this ~10 times per tick
         best = math.inf
-        for seg in self.nearby_segments(x_m, y_m):
-            d = seg.distance_to(x_m, y_m)
+        for x1, y1, _, _, dx, dy, length2, _ in self.nearby_segment_data(x_m, y_m):
+            t = 0.0 if length2 == 0.0 else ((x_m - x1) * dx + (y_m - y1) * dy) / length2
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            d = math.hypot(x_m - (x1 + t * dx), y_m - (y1 + t * dy))
             if d < best:
                 best = d
         return best
@@ -344,11 +363,15 @@ class World:
         """The closest point on any wall or shelf face."""
         best = math.inf
         point: Point = (x_m, y_m)
-        for seg in self.nearby_segments(x_m, y_m):
-            d = seg.distance_to(x_m, y_m)
+        for x1, y1, _, _, dx, dy, length2, _ in self.nearby_segment_data(x_m, y_m):
+            t = 0.0 if length2 == 0.0 else ((x_m - x1) * dx + (y_m - y1) * dy) / length2
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            px = x1 + t * dx
+            py = y1 + t * dy
+            d = math.hypot(x_m - px, y_m - py)
             if d < best:
                 best = d
-                point = seg.closest_point(x_m, y_m)
+                point = (px, py)
         return point
 
     @cached_property
@@ -379,6 +402,12 @@ class World:
                 )
                 buckets[(i, j)] = near if near else self.segments
         return buckets
+
+
+def _segment_data(seg: Segment) -> SegmentData:
+    dx = seg.x2_m - seg.x1_m
+    dy = seg.y2_m - seg.y1_m
+    return (seg.x1_m, seg.y1_m, seg.x2_m, seg.y2_m, dx, dy, dx * dx + dy * dy, math.hypot(dx, dy))
 
 
 # --------------------------------------------------------------------------- loading

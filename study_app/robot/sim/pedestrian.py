@@ -85,6 +85,10 @@ from study_app.robot.types import PersonState
 from study_app.robot.world import Aisle, World
 
 
+# Walls further than this from the body exert no force (2 m/s^2 exp(-0.5 / 0.05) ~ 1e-4 m/s^2)
+WALL_FORCE_CUTOFF_M = 0.5
+
+
 def reversed_aisle(aisle: Aisle) -> Aisle:
     """The same aisle seen from its other end (top and bottom swapped)."""
     return Aisle(aisle.name, aisle.bottom, aisle.top, aisle.width_m, aisle.description)
@@ -610,10 +614,16 @@ class Pedestrian:
             angle = self.body_angle_rad
             if self._wall_cache is None:
                 self._wall_cache = ellipse_wall_clearance(
-                    self.world, self.x_m, self.y_m, angle, self._a, self._b
+                    self.world,
+                    self.x_m,
+                    self.y_m,
+                    angle,
+                    self._a,
+                    self._b,
+                    cutoff_m=WALL_FORCE_CUTOFF_M,
                 )
             gap, wnx, wny = self._wall_cache
-            if gap < 0.5:
+            if gap < WALL_FORCE_CUTOFF_M:
                 mag = params.wall_force_mps2 * math.exp(-max(gap, 0.0) / params.wall_range_m)
                 fx += mag * wnx
                 fy += mag * wny
@@ -661,8 +671,9 @@ class Pedestrian:
                     new_x, new_y = self.x_m, self.y_m
                     break
             # walls are solid: push back out if the body would go through
+            # (only gaps under the force's cutoff matter: this one is the next sub-step's)
             wall_gap, wnx, wny = ellipse_wall_clearance(
-                self.world, new_x, new_y, angle, self._a, self._b
+                self.world, new_x, new_y, angle, self._a, self._b, cutoff_m=WALL_FORCE_CUTOFF_M
             )
             if wall_gap < 0.0:
                 new_x -= wall_gap * wnx
