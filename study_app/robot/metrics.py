@@ -204,7 +204,7 @@ def crossing_metrics(
     )
     first = _first_met(samples, tracks, lane) if count > 1 else 0
     base = _crossing_metrics_one(
-        _person_view(samples, tracks[first]) if count > 1 else samples,
+        samples,
         world=world,
         aisle=aisle,
         condition=condition,
@@ -212,6 +212,7 @@ def crossing_metrics(
         collision_clearance_m=collision_clearance_m,
         stopped_speed_mps=stopped_speed_mps,
         middle_tolerance_m=middle_tolerance_m,
+        track=tracks[first] if count > 1 else None,
     )
     dt = samples[1].t_s - samples[0].t_s
     expectations = list(people) + [PersonExpectation()] * max(0, count - len(people))
@@ -301,16 +302,6 @@ def _person_track(samples: Sequence[TelemetrySample], k: int) -> list[PersonStat
             person = None
         out.append(person)
     return out
-
-
-def _person_view(
-    samples: Sequence[TelemetrySample], track: Sequence[PersonState | None]
-) -> list[TelemetrySample]:
-    """The task's samples as if the person of ``track`` were its only person."""
-    return [
-        replace(s, person_truth=person, people_truth=(), clearance_person_m=None)
-        for s, person in zip(samples, track, strict=True)
-    ]
 
 
 def _first_met(
@@ -471,8 +462,9 @@ def _crossing_metrics_one(
     collision_clearance_m: float = 0.0,
     stopped_speed_mps: float = 0.05,
     middle_tolerance_m: float = 0.03,
+    track: Sequence[PersonState | None] | None = None,
 ) -> CrossingMetrics:
-    """Measure one crossing task (one person: ``person_truth``).
+    """Measure one crossing task (one person: ``person_truth``, or ``track``).
 
     Parameters
     ----------
@@ -499,6 +491,7 @@ def _crossing_metrics_one(
     if len(samples) < 2:
         raise ValueError(f"crossing_metrics needs at least 2 samples, got {len(samples)}")
     lane = world.aisle(aisle)
+    persons = track if track is not None else [s.person_truth for s in samples]
     t0 = samples[0].t_s
     dt = samples[1].t_s - samples[0].t_s
     times = [s.t_s - t0 for s in samples]
@@ -517,7 +510,7 @@ def _crossing_metrics_one(
     if step_i is not None:
         step_start_s = times[step_i]
         step_side = samples[step_i].step_side
-        person = samples[step_i].person_truth
+        person = persons[step_i]
         if person is not None:
             pose = samples[step_i].robot_pose
             step_distance = math.hypot(person.x_m - pose.x_m, person.y_m - pose.y_m)
@@ -536,8 +529,7 @@ def _crossing_metrics_one(
     crossing_s = heading_at_crossing = speed_at_crossing = None
     crossing_i = None
     person_s: list[float | None] = []
-    for s in samples:
-        p = s.person_truth
+    for p in persons:
         person_s.append(None if p is None else sign_s * lane.to_frame(p.x_m, p.y_m)[0])
     for i in range(1, len(samples)):
         a, b = person_s[i - 1], person_s[i]
@@ -629,7 +621,7 @@ def _crossing_metrics_one(
 
     # ---- the person
     person_speeds = [
-        (i, s.person_truth.speed_mps) for i, s in enumerate(samples) if s.person_truth is not None
+        (i, p.speed_mps) for i, p in enumerate(persons) if p is not None
     ]
     person_min_speed = None
     person_waited = 0.0
@@ -643,24 +635,22 @@ def _crossing_metrics_one(
             window_speeds = [
                 v
                 for i, v in person_speeds[started:]
-                if times[i] <= end_t and getattr(samples[i].person_truth, "behaviour", "") != "done"
+                if times[i] <= end_t and getattr(persons[i], "behaviour", "") != "done"
             ]
             person_min_speed = min(window_speeds) if window_speeds else None
             person_waited = dt * sum(
                 1
                 for i, v in person_speeds[started:]
                 if v < stopped_speed_mps
-                and getattr(samples[i].person_truth, "behaviour", "") != "done"
+                and getattr(persons[i], "behaviour", "") != "done"
             )
         max_turn = max(
-            math.degrees(abs(s.person_truth.shoulder_turn_rad))
-            for s in samples
-            if s.person_truth is not None
+            math.degrees(abs(p.shoulder_turn_rad)) for p in persons if p is not None
         )
 
     clearances_wall = [s.clearance_wall_m for s in samples if s.clearance_wall_m is not None]
     min_wall = min(clearances_wall) if clearances_wall else None
-    min_clearance = _fine_min_clearance(samples, robot_radius_m)
+    min_clearance = _fine_min_clearance(samples, robot_radius_m, track)
     collision = (min_clearance is not None and min_clearance <= collision_clearance_m) or (
         min_wall is not None and min_wall <= collision_clearance_m
     )

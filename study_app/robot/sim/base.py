@@ -34,7 +34,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from study_app.robot.geometry import wrap_angle
 from study_app.robot.params import RobotBodyParams
-from study_app.robot.robot_model import RobotState, body_to_world, step_robot
+from study_app.robot.robot_model import RobotState, step_robot
 from study_app.robot.types import Pose, Twist, VelocityCommand
 
 
@@ -105,25 +105,37 @@ class SimulatedBase:
         self._queue.append((self._t + p.latency_s, command))
         h = self.dt_s / p.substeps
         body = self.body
+        pose, vel = self.state.pose, self.state.velocity
+        # the sub-steps run on plain floats; the state is built once per tick
+        motion = (pose.x_m, pose.y_m, pose.theta_rad, vel.vx_mps, vel.vy_mps, vel.omega_radps)
         for _ in range(p.substeps):
             while self._queue and self._queue[0][0] <= self._t + 1e-9:
                 self._active = self._queue.popleft()[1]
-            self._advance(h, body)
+            motion = self._advance(h, body, motion)
             self._t += h
+        x, y, theta, vx, vy, w = motion
+        self.state = RobotState(Pose(x, y, theta), Twist(vx, vy, w))
         return self.state
 
-    def _advance(self, h: float, body: RobotBodyParams) -> None:
+    def _advance(
+        self, h: float, body: RobotBodyParams, motion: tuple[float, float, float, float, float, float]
+    ) -> tuple[float, float, float, float, float, float]:
+        """One sub-step from ``(x, y, theta, vx, vy, omega)``; returns the same after it."""
         p = self.params
-        pose, vel = self.state.pose, self.state.velocity
-        target = body_to_world(self._active, pose.theta_rad)
-        tx, ty = target.vx_mps, target.vy_mps
+        x, y, theta, vel_vx, vel_vy, vel_w = motion
+        # the active command in the world frame (robot_model.body_to_world, inlined)
+        command = self._active
+        c = math.cos(theta)
+        s = math.sin(theta)
+        tx = command.vx_mps * c - command.vy_mps * s
+        ty = command.vx_mps * s + command.vy_mps * c
         speed = math.hypot(tx, ty)
         if speed > body.max_linear_speed_mps:
             tx *= body.max_linear_speed_mps / speed
             ty *= body.max_linear_speed_mps / speed
         # wanted acceleration of the velocity loop, within the acceleration limit
-        ax = (tx - vel.vx_mps) / p.tracking_time_s
-        ay = (ty - vel.vy_mps) / p.tracking_time_s
+        ax = (tx - vel_vx) / p.tracking_time_s
+        ay = (ty - vel_vy) / p.tracking_time_s
         a = math.hypot(ax, ay)
         if a > body.max_linear_accel_mps2:
             ax *= body.max_linear_accel_mps2 / a
@@ -137,27 +149,29 @@ class SimulatedBase:
             day *= max_da / da
         self._ax += dax
         self._ay += day
-        vx = vel.vx_mps + self._ax * h
-        vy = vel.vy_mps + self._ay * h
+        vx = vel_vx + self._ax * h
+        vy = vel_vy + self._ay * h
         # no overshoot past the target from the jerk-limited tail
-        if (tx - vel.vx_mps) * (tx - vx) < 0:
+        if (tx - vel_vx) * (tx - vx) < 0:
             vx, self._ax = tx, 0.0
-        if (ty - vel.vy_mps) * (ty - vy) < 0:
+        if (ty - vel_vy) * (ty - vy) < 0:
             vy, self._ay = ty, 0.0
         w_target = max(
             -body.max_angular_speed_radps,
-            min(body.max_angular_speed_radps, self._active.omega_radps),
+            min(body.max_angular_speed_radps, command.omega_radps),
         )
-        alpha = (w_target - vel.omega_radps) / p.tracking_time_s
+        alpha = (w_target - vel_w) / p.tracking_time_s
         alpha = max(-body.max_angular_accel_radps2, min(body.max_angular_accel_radps2, alpha))
         dalpha = p.max_angular_jerk_radps3 * h
         self._alpha = max(self._alpha - dalpha, min(self._alpha + dalpha, alpha))
-        w = vel.omega_radps + self._alpha * h
-        if (w_target - vel.omega_radps) * (w_target - w) < 0:
+        w = vel_w + self._alpha * h
+        if (w_target - vel_w) * (w_target - w) < 0:
             w, self._alpha = w_target, 0.0
-        new_pose = Pose(
-            pose.x_m + 0.5 * (vel.vx_mps + vx) * h,
-            pose.y_m + 0.5 * (vel.vy_mps + vy) * h,
-            wrap_angle(pose.theta_rad + 0.5 * (vel.omega_radps + w) * h),
+        return (
+            x + 0.5 * (vel_vx + vx) * h,
+            y + 0.5 * (vel_vy + vy) * h,
+            wrap_angle(theta + 0.5 * (vel_w + w) * h),
+            vx,
+            vy,
+            w,
         )
-        self.state = RobotState(new_pose, Twist(vx, vy, w))
