@@ -108,12 +108,10 @@ def ellipse_wall_clearance(
     # bound used only where positive: outside the circumscribed circle the computed gap is a
     # distance to a point of the ellipse, never below it); the slack covers rounding
     reach = max(a_m, b_m) + 1e-9
-    for x1, y1, x2, y2, dx, dy, _, length in world.nearby_segment_data(ex, ey):
+    for x1, y1, x2, y2, _, _, _, length, ux, uy in world.nearby_segment_data(ex, ey):
         if length == 0.0:
             continue
         limit = best if best < cutoff_m else cutoff_m
-        ux = dx / length
-        uy = dy / length
         # normal of the segment's line pointing towards the ellipse centre
         nx = -uy
         ny = ux

@@ -34,9 +34,10 @@ from study_app.robot.types import Pose
 Point = tuple[float, float]
 # A wall segment's numbers, computed once per world for the hot loops (pedestrians, the safety
 # layer, the metrics ask for wall gaps tens of thousands of times per simulated task):
-# (x1, y1, x2, y2, dx, dy, length2, length) with (dx, dy) = (x2 - x1, y2 - y1),
-# length2 = dx^2 + dy^2 and length = hypot(dx, dy), all in metres.
-SegmentData = tuple[float, float, float, float, float, float, float, float]
+# (x1, y1, x2, y2, dx, dy, length2, length, ux, uy) with (dx, dy) = (x2 - x1, y2 - y1),
+# length2 = dx^2 + dy^2, length = hypot(dx, dy) (metres) and (ux, uy) = (dx, dy) / length
+# (0, 0 for a degenerate segment).
+SegmentData = tuple[float, float, float, float, float, float, float, float, float, float]
 
 
 class _Spec(BaseModel):
@@ -212,11 +213,19 @@ class OccupancyGrid:
 
     def is_occupied(self, x_m: float, y_m: float) -> bool:
         """True for occupied cells and anything outside the grid."""
-        row, col = self.cell_of(x_m, y_m)
-        rows, cols = self.shape
+        row = math.floor((y_m - self.origin_y_m) / self.resolution_m)
+        col = math.floor((x_m - self.origin_x_m) / self.resolution_m)
+        rows, cols, cells = self._cells
         if not (0 <= row < rows and 0 <= col < cols):
             return True
-        return bool(self.occupied[row, col])
+        return cells[row * cols + col]
+
+    @cached_property
+    def _cells(self) -> tuple[int, int, tuple[bool, ...]]:
+        """(rows, cols, row-major cells) as Python values: a cell lookup without numpy's
+        per-call overhead (pedestrians look ahead cell by cell)."""
+        rows, cols = self.shape
+        return rows, cols, tuple(bool(v) for v in self.occupied.ravel())
 
     def distance_field_m(self) -> np.ndarray:
         """Distance from every cell centre to the nearest occupied cell, in metres."""
@@ -351,7 +360,7 @@ class World:
         # Segment.distance_to inlined on the precomputed numbers (the same arithmetic, so
         # the same result to the bit): the safety layer calls this ~10 times per tick
         best = math.inf
-        for x1, y1, _, _, dx, dy, length2, _ in self.nearby_segment_data(x_m, y_m):
+        for x1, y1, _, _, dx, dy, length2, _, _, _ in self.nearby_segment_data(x_m, y_m):
             t = 0.0 if length2 == 0.0 else ((x_m - x1) * dx + (y_m - y1) * dy) / length2
             t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
             d = math.hypot(x_m - (x1 + t * dx), y_m - (y1 + t * dy))
@@ -363,7 +372,7 @@ class World:
         """The closest point on any wall or shelf face."""
         best = math.inf
         point: Point = (x_m, y_m)
-        for x1, y1, _, _, dx, dy, length2, _ in self.nearby_segment_data(x_m, y_m):
+        for x1, y1, _, _, dx, dy, length2, _, _, _ in self.nearby_segment_data(x_m, y_m):
             t = 0.0 if length2 == 0.0 else ((x_m - x1) * dx + (y_m - y1) * dy) / length2
             t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
             px = x1 + t * dx
@@ -407,7 +416,9 @@ class World:
 def _segment_data(seg: Segment) -> SegmentData:
     dx = seg.x2_m - seg.x1_m
     dy = seg.y2_m - seg.y1_m
-    return (seg.x1_m, seg.y1_m, seg.x2_m, seg.y2_m, dx, dy, dx * dx + dy * dy, math.hypot(dx, dy))
+    length = math.hypot(dx, dy)
+    ux, uy = (dx / length, dy / length) if length > 0.0 else (0.0, 0.0)
+    return (seg.x1_m, seg.y1_m, seg.x2_m, seg.y2_m, dx, dy, dx * dx + dy * dy, length, ux, uy)
 
 
 # --------------------------------------------------------------------------- loading

@@ -87,6 +87,7 @@ from study_app.robot.world import Aisle, World
 
 # Walls further than this from the body exert no force (2 m/s^2 exp(-0.5 / 0.05) ~ 1e-4 m/s^2)
 WALL_FORCE_CUTOFF_M = 0.5
+_SIDEWAYS_TURN_RAD = math.radians(60.0)  # beyond it a turned body walks at most sideways speed
 
 
 def reversed_aisle(aisle: Aisle) -> Aisle:
@@ -299,6 +300,7 @@ class Pedestrian:
         self.entered_at_s: float | None = None if spec.enter_s > 0 else 0.0
         self.done_at_s: float | None = None
         self._start_xy = (x0, y0)
+        self._cos_half_view = math.cos(math.radians(self.params.field_of_view_deg / 2))
 
     # ------------------------------------------------------------------ scenario helpers
     @property
@@ -545,6 +547,8 @@ class Pedestrian:
         nx, ny = aisle.left_normal
         s_r, l_r = aisle.to_frame(robot.x_m, robot.y_m)
         h = dt_s / params.substeps
+        robot_standing = robot.speed_mps < 0.05
+        max_turn = math.radians(self.spec.shoulder_turn_rate_degps) * h
         for _ in range(params.substeps):
             s_p, l_p = aisle.to_frame(self.x_m, self.y_m)
             target_l, speed, turn_target = self._decide(s_p, l_p, s_r, l_r, robot.radius_m)
@@ -555,10 +559,9 @@ class Pedestrian:
             if others:
                 target_l, speed, meet_turn = self._mind_others(s_p, l_p, target_l, speed, others)
                 turn_target = max(turn_target, meet_turn)
-            if self.shoulder_turn_rad > math.radians(60.0):
+            if self.shoulder_turn_rad > _SIDEWAYS_TURN_RAD:
                 speed = min(speed, params.sideways_speed_mps)
             # shoulder turn, rate limited
-            max_turn = math.radians(self.spec.shoulder_turn_rate_degps) * h
             delta = turn_target - self.shoulder_turn_rad
             self.shoulder_turn_rad += max(-max_turn, min(max_turn, delta))
             # hard speed limit: free distance to the robot along the walking direction
@@ -590,7 +593,7 @@ class Pedestrian:
             fx = -f_along * ux + f_lat * nx
             fy = -f_along * uy + f_lat * ny
             # robot interaction (Moussaid 2009), on the body gap
-            waiting_for_robot = hold and robot.speed_mps < 0.05
+            waiting_for_robot = hold and robot_standing
             if not waiting_for_robot:  # someone waiting for a standing robot is not pushed
                 rfx, rfy = self._robot_force(robot)
                 fx += rfx
@@ -750,12 +753,14 @@ class Pedestrian:
             * math.exp(-dist / params.person_force_sigma_m)
         )
         facing = math.cos(wrap_angle(math.atan2(-dy, -dx) - self._heading))
-        if facing < math.cos(math.radians(params.field_of_view_deg / 2)):
+        if facing < self._cos_half_view:
             mag *= params.outside_view_weight
         return mag * dx / dist, mag * dy / dist
 
     def _would_touch(self, other: PersonState, new_x: float, new_y: float, angle: float) -> bool:
         """True when moving to (new_x, new_y) brings the two bodies into contact, closer."""
+        if math.hypot(other.x_m - new_x, other.y_m - new_y) > 1.0:
+            return False  # the gap is then the centre distance: far from touching
         other_angle = other.heading_rad + math.pi / 2 + other.shoulder_turn_rad
 
         def gap(x: float, y: float) -> float:
