@@ -50,21 +50,12 @@ def _person_clearance(person: PersonState, x: float, y: float, radius_m: float) 
     )
 
 
-# Slack of the cheap lower bound below: the exact gap is computed in floats, through a rotation
-# and an iteration whose rounding is ~1e-15 m; a bound this much lower is still a true bound.
+# Slack of the cheap lower bounds below: the exact gap is computed in floats, through a
+# rotation and an iteration whose rounding is ~1e-15 m; a bound this much lower is still a
+# true bound.
 _BOUND_SLACK_M = 1e-9
 _REFINE_BELOW_M = 1.0  # sub-steps are evaluated between samples closer than this
-
-
-def _gap_lower_bound(
-    person_x: float, person_y: float, semi_axis_m: float, x: float, y: float, radius_m: float
-) -> float:
-    """A lower bound of the ellipse-disc gap: centre distance less the longer semi-axis.
-
-    Where it is positive the disc's centre lies outside the ellipse's circumscribed circle,
-    so the computed gap (a distance to a point of the ellipse) is at least this large.
-    """
-    return math.hypot(x - person_x, y - person_y) - semi_axis_m - radius_m - _BOUND_SLACK_M
+_SUBSTEPS = 4  # interpolated instants between two samples
 
 
 def _fine_min_clearance(
@@ -76,72 +67,89 @@ def _fine_min_clearance(
     closer than 1 m. ``persons`` (default: each sample's ``person_truth`` and its carried
     ``clearance_person_m``) is one person's state per sample, for a multi-person task.
 
-    Exactly the minimum over every sample and sub-step: the exact ellipse gap is skipped only
-    where a lower bound shows it cannot be below the smallest gap found (a minimum does not
-    depend on the order it is taken in).
+    Exactly the minimum over every sample and sub-step: an exact ellipse gap is skipped only
+    where a positive lower bound (centre distance less the longer semi-axis and the radius:
+    the disc's centre is then outside the ellipse's circumscribed circle) shows it cannot be
+    below the smallest gap found. A minimum does not depend on the order it is taken in, so
+    the closest samples go first.
     """
+    count = len(samples)
     carried: Sequence[float | None]
     if persons is None:
         persons = [s.person_truth for s in samples]
         carried = [s.clearance_person_m for s in samples]
     else:
-        carried = [None] * len(samples)
-    # pass 1: the gap at every sample (exactly where it may be below the refinement range)
-    gaps: list[float | None] = [None] * len(samples)
-    far: list[tuple[float, int]] = []  # (lower bound, index) of samples known to be >= 1 m
+        carried = [None] * count
+    gaps: list[float | None] = [None] * count  # exact gaps computed so far
+    centre_m: list[float] = [math.inf] * count  # centre distance person-robot, when present
+    bounds: list[tuple[float, int]] = []
     best = math.inf
     for i, (sample, person) in enumerate(zip(samples, persons, strict=True)):
         if person is None or person.behaviour == "done":  # gone: left the scene
             continue
+        pose = sample.robot_pose
+        centre_m[i] = math.hypot(pose.x_m - person.x_m, pose.y_m - person.y_m)
         c = carried[i]
-        if c is None:
-            pose = sample.robot_pose
-            bound = _gap_lower_bound(
-                person.x_m,
-                person.y_m,
-                max(person.breadth_m, person.depth_m) / 2,
-                pose.x_m,
-                pose.y_m,
-                radius_m,
-            )
-            if bound >= _REFINE_BELOW_M:
-                far.append((bound, i))
-                continue
-            c = _person_clearance(person, pose.x_m, pose.y_m, radius_m)
+        if c is not None:
+            gaps[i] = c
+            best = min(best, c)
+        else:
+            semi = max(person.breadth_m, person.depth_m) / 2
+            bounds.append((centre_m[i] - semi - radius_m - _BOUND_SLACK_M, i))
+    if not bounds and math.isinf(best):
+        return None  # nobody present
+    bounds.sort()
+    for bound, i in bounds:  # closest first; the rest cannot beat the best once one cannot
+        if bound > 0.0 and bound >= best:
+            break
+        person = persons[i]
+        assert person is not None
+        pose = samples[i].robot_pose
+        c = _person_clearance(person, pose.x_m, pose.y_m, radius_m)
         gaps[i] = c
         best = min(best, c)
-    for bound, i in far:
-        if bound < best:  # nobody came close: the far samples decide the minimum
+    # sub-steps between consecutive samples of a present person, where close
+    for i in range(1, count):
+        d0, d1 = centre_m[i - 1], centre_m[i]
+        if math.isinf(d0) or math.isinf(d1):
+            continue  # not present at both ends
+        p0, p1 = persons[i - 1], persons[i]
+        assert p0 is not None and p1 is not None
+        a_m = p1.breadth_m / 2
+        b_m = p1.depth_m / 2
+        reach = max(a_m, b_m) + radius_m + _BOUND_SLACK_M
+        r0, r1 = samples[i - 1].robot_pose, samples[i].robot_pose
+        # the relative position moves on a straight line between the samples: its length
+        # there is at least (d0 + d1 - |change|) / 2
+        change = math.hypot(
+            (r1.x_m - p1.x_m) - (r0.x_m - p0.x_m), (r1.y_m - p1.y_m) - (r0.y_m - p0.y_m)
+        )
+        bound = (d0 + d1 - change) / 2 - reach
+        if bound > 0.0 and bound >= best:
+            continue
+        c = gaps[i]
+        if c is None:
+            if d1 - reach >= _REFINE_BELOW_M:
+                continue  # the sample is at least 1 m away: not refined
             person = persons[i]
             assert person is not None
-            pose = samples[i].robot_pose
-            c = _person_clearance(person, pose.x_m, pose.y_m, radius_m)
+            c = _person_clearance(person, r1.x_m, r1.y_m, radius_m)
+            gaps[i] = c
             best = min(best, c)
-    if math.isinf(best):
-        return None
-    # pass 2: sub-steps between consecutive samples of a present person, where close
-    for i in range(1, len(samples)):
-        c = gaps[i]
-        p0, p1 = persons[i - 1], persons[i]
-        if c is None or c >= _REFINE_BELOW_M or p0 is None or p0.behaviour == "done":
+        if c >= _REFINE_BELOW_M:
             continue
-        assert p1 is not None
-        r0, r1 = samples[i - 1].robot_pose, samples[i].robot_pose
         # interpolate the body's axis, modulo pi: an ellipse turned by half a turn is the
         # same body (a person turning round flips their heading, not their shoulders)
         body0 = p0.heading_rad + p0.shoulder_turn_rad
         body1 = p1.heading_rad + p1.shoulder_turn_rad
         delta = wrap_angle(2.0 * (body1 - body0)) / 2.0
-        a_m = p1.breadth_m / 2
-        b_m = p1.depth_m / 2
-        semi_axis = max(a_m, b_m)
-        for k in range(1, 5):
-            f = k / 5
+        for k in range(1, _SUBSTEPS + 1):
+            f = k / (_SUBSTEPS + 1)
             mx = p0.x_m + f * (p1.x_m - p0.x_m)
             my = p0.y_m + f * (p1.y_m - p0.y_m)
             x = r0.x_m + f * (r1.x_m - r0.x_m)
             y = r0.y_m + f * (r1.y_m - r0.y_m)
-            bound = _gap_lower_bound(mx, my, semi_axis, x, y, radius_m)
+            bound = math.hypot(x - mx, y - my) - reach
             if bound > 0.0 and bound >= best:
                 continue
             # the body axis as a PersonState with no shoulder turn would give it
@@ -424,6 +432,12 @@ def _social_metrics(
             rvy = p.vy_mps - s.robot_velocity.vy_mps
             closing = -(rx * rvx + ry * rvy) / d
             if closing > 0.05:
+                if min_ttc is not None:
+                    # the gap is at least the centre distance less the longer semi-axis and
+                    # the radius: skip the exact gap where that cannot give a shorter time
+                    bound = d - max(p.breadth_m, p.depth_m) / 2 - radius_m - _BOUND_SLACK_M
+                    if bound > 0.0 and bound / closing >= min_ttc:
+                        continue
                 gap = max(0.0, _person_clearance(p, r.x_m, r.y_m, radius_m))
                 ttc = gap / closing
                 min_ttc = ttc if min_ttc is None else min(min_ttc, ttc)
