@@ -354,16 +354,16 @@ class Pedestrian:
 
     def state(self) -> PersonState:
         """Ground truth as a :class:`PersonState`."""
-        return PersonState(
-            x_m=self.x_m,
-            y_m=self.y_m,
-            heading_rad=self._heading,
-            vx_mps=self.vx_mps,
-            vy_mps=self.vy_mps,
-            shoulder_turn_rad=self.shoulder_turn_rad,
-            breadth_m=self.spec.breadth_m,
-            depth_m=self.spec.depth_m,
-            behaviour=self.behaviour if self.entered_at_s is not None else "absent",
+        return PersonState(  # positional: built a few times per person and tick
+            self.x_m,
+            self.y_m,
+            self._heading,
+            self.vx_mps,
+            self.vy_mps,
+            self.shoulder_turn_rad,
+            self.spec.breadth_m,
+            self.spec.depth_m,
+            self.behaviour if self.entered_at_s is not None else "absent",
         )
 
     def clearance_to(self, robot: RobotObstacle) -> float:
@@ -406,9 +406,15 @@ class Pedestrian:
         if len(self._free_runs) > 256:
             self._free_runs.clear()
         run = 0.0
+        aisle = self.aisle
+        ux, uy = aisle.direction
+        # Aisle.from_frame(s_m, lateral) with its s part taken out of the loop (same sums)
+        base_x = aisle.top[0] + s_m * ux
+        base_y = aisle.top[1] + s_m * uy
+        grid = self.world.grid
         while run < 2.0:
-            x, y = self.aisle.from_frame(s_m, lateral_m + sign * (run + 0.05))
-            if self.world.grid.is_occupied(x, y):  # the 5 cm grid: cheap, good enough here
+            lateral = lateral_m + sign * (run + 0.05)
+            if grid.is_occupied(base_x - lateral * uy, base_y + lateral * ux):  # 5 cm grid
                 break
             run += 0.05
         self._free_runs[key] = run
@@ -524,17 +530,28 @@ class Pedestrian:
         others: Sequence[PersonState] = (),
     ) -> PersonState:
         """Advance by ``dt_s`` (in ``params.substeps`` sub-steps) next to ``robot`` and the
-        other people present (their states at the start of the tick)."""
+        other people present (their states at the start of the tick); the state after."""
+        self.move(dt_s=dt_s, robot=robot, others=others)
+        return self.state()
+
+    def move(
+        self,
+        *,
+        dt_s: float,
+        robot: RobotObstacle,
+        others: Sequence[PersonState] = (),
+    ) -> None:
+        """:meth:`step` without building the resulting state (the simulator reads it once)."""
         if dt_s <= 0:
             raise ValueError(f"dt_s must be positive, got {dt_s}")
         if self.entered_at_s is None:
-            return self.state()
+            return
         self._elapsed_s += dt_s
         if self._elapsed_s <= self.spec.start_delay_s or self.done:
             self.vx_mps = self.vy_mps = 0.0
             if self.done and self.done_at_s is None:
                 self.done_at_s = self._elapsed_s
-            return self.state()
+            return
         params = self.params
         if (
             self.spec.turn_back_after_m is not None
@@ -548,6 +565,12 @@ class Pedestrian:
         s_r, l_r = aisle.to_frame(robot.x_m, robot.y_m)
         h = dt_s / params.substeps
         robot_standing = robot.speed_mps < 0.05
+        # the others stand still during the tick (their states at its start): their aisle
+        # frame once, not per sub-step
+        seen = [
+            (other, *aisle.to_frame(other.x_m, other.y_m), -(other.vx_mps * ux + other.vy_mps * uy))
+            for other in others
+        ]
         max_turn = math.radians(self.spec.shoulder_turn_rate_degps) * h
         for _ in range(params.substeps):
             s_p, l_p = aisle.to_frame(self.x_m, self.y_m)
@@ -557,7 +580,7 @@ class Pedestrian:
                 self.done_at_s = self._elapsed_s
                 break
             if others:
-                target_l, speed, meet_turn = self._mind_others(s_p, l_p, target_l, speed, others)
+                target_l, speed, meet_turn = self._mind_others(s_p, l_p, target_l, speed, seen)
                 turn_target = max(turn_target, meet_turn)
             if self.shoulder_turn_rad > _SIDEWAYS_TURN_RAD:
                 speed = min(speed, params.sideways_speed_mps)
@@ -692,7 +715,6 @@ class Pedestrian:
             self.walked_m += max(0.0, -(vx * ux + vy * uy)) * h
             if math.hypot(vx, vy) < 0.05:
                 self.waited_s += h
-        return self.state()
 
     def _mind_others(
         self,
@@ -700,23 +722,23 @@ class Pedestrian:
         l_p: float,
         target_l: float,
         speed: float,
-        others: Sequence[PersonState],
+        seen: Sequence[tuple[PersonState, float, float, float]],
     ) -> tuple[float, float, float]:
         """Follow a person ahead in the same lane; keep to one's side for someone coming and,
-        where the aisle is narrow, turn the shoulders to pass them (both do)."""
+        where the aisle is narrow, turn the shoulders to pass them (both do).
+
+        ``seen``: each other person with their (s, lateral) in this walker's aisle frame and
+        their speed along this walker's direction."""
         params = self.params
         aisle = self.aisle
-        ux, uy = aisle.direction
         my_half = ellipse_half_width(self.shoulder_turn_rad, self._a, self._b)
         turn = 0.0
-        for other in others:
-            s_o, l_o = aisle.to_frame(other.x_m, other.y_m)
+        for other, s_o, l_o, their_along in seen:  # their_along > 0: my direction
             ahead = s_p - s_o  # > 0: they are in front of me
             if ahead <= 0.0 or ahead > 8.0:
                 continue
             other_a = other.breadth_m / 2
             other_b = other.depth_m / 2
-            their_along = -(other.vx_mps * ux + other.vy_mps * uy)  # + = my direction
             lateral_overlap = abs(l_o - l_p) < my_half + other_a
             if their_along < -0.2 and ahead < params.keep_side_distance_m:
                 # head-on: both keep to their side of the aisle, turned as much as the two

@@ -518,6 +518,7 @@ class StoreSimulation:
         plan = out.plan
         first_truth = None
         people_truth: tuple[PersonState, ...] = ()
+        states: list[PersonState] = []
         if running and task is not None:
             states = [p.state() for p in task.pedestrians]
             first_truth = states[0] if task.pedestrians[0].entered else None
@@ -562,7 +563,7 @@ class StoreSimulation:
             and all(self._person_settled(p) for p in task.pedestrians)
         )
         if running and task is not None:
-            self._step_people(task, obstacle)
+            self._step_people(task, obstacle, states)
         self.t_s += self.dt_s
         # bookkeeping
         if plan.phase == Phase.IDLE and self.controller.planner.goal is None:
@@ -583,16 +584,24 @@ class StoreSimulation:
                     self._navigating = False
         return sample
 
-    def _step_people(self, task: _Task, robot: RobotObstacle) -> None:
+    def _step_people(
+        self, task: _Task, robot: RobotObstacle, states_at_start: Sequence[PersonState]
+    ) -> None:
         """Step every person present, each seeing the others as they were at the tick's
-        start (so the order of the list does not matter)."""
+        start (so the order of the list does not matter). ``states_at_start``: this tick's
+        telemetry states of ``task.pedestrians`` (still theirs, except for who enters now)."""
+        entered_before = [p.entered for p in task.pedestrians]
         for person in task.pedestrians:
             person.try_enter(t_s=self.t_s - task.start_s, robot=robot)
-        present = [p for p in task.pedestrians if p.entered and not p.done]
-        states = [p.state() for p in present]
+        present: list[Pedestrian] = []
+        states: list[PersonState] = []
+        for i, person in enumerate(task.pedestrians):
+            if person.entered and not person.done:
+                present.append(person)
+                states.append(states_at_start[i] if entered_before[i] else person.state())
         for i, person in enumerate(present):
             others = states[:i] + states[i + 1 :]
-            person.step(dt_s=self.dt_s, robot=robot, others=others)
+            person.move(dt_s=self.dt_s, robot=robot, others=others)
 
     def _person_settled(self, person: Pedestrian) -> bool:
         """Nothing more to wait for: gone, 1 m past the robot, or standing for good."""
