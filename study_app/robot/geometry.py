@@ -45,8 +45,11 @@ def point_ellipse_distance(px: float, py: float, a_m: float, b_m: float) -> floa
         q = math.hypot(qx, qy)
         if q < 1e-12:
             break
-        tx = min(1.0, max(0.0, (qx * r / q + ex) / a_m))
-        ty = min(1.0, max(0.0, (qy * r / q + ey) / b_m))
+        # clamped to [0, 1] (conditional expressions: min/max calls cost more here)
+        tx = (qx * r / q + ex) / a_m
+        tx = (tx if tx < 1.0 else 1.0) if tx > 0.0 else 0.0
+        ty = (qy * r / q + ey) / b_m
+        ty = (ty if ty < 1.0 else 1.0) if ty > 0.0 else 0.0
         t = math.hypot(tx, ty)
         tx /= t
         ty /= t
