@@ -360,7 +360,10 @@ class World:
         # Segment.distance_to inlined on the precomputed numbers (the same arithmetic, so
         # the same result to the bit): the safety layer calls this ~10 times per tick
         best = math.inf
-        for x1, y1, _, _, dx, dy, length2, _, _, _ in self.nearby_segment_data(x_m, y_m):
+        key = (math.floor(x_m / self._bucket_m), math.floor(y_m / self._bucket_m))
+        for x1, y1, _, _, dx, dy, length2, _, _, _ in self._bucket_data.get(
+            key, self._all_segment_data
+        ):
             t = 0.0 if length2 == 0.0 else ((x_m - x1) * dx + (y_m - y1) * dy) / length2
             t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
             d = math.hypot(x_m - (x1 + t * dx), y_m - (y1 + t * dy))

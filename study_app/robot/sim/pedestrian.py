@@ -366,6 +366,12 @@ class Pedestrian:
             self.behaviour if self.entered_at_s is not None else "absent",
         )
 
+    def _gap_to(self, robot: RobotObstacle, x_m: float, y_m: float, angle_rad: float) -> float:
+        """Gap between this body at (x, y), its shoulders at ``angle_rad``, and the robot."""
+        return ellipse_circle_clearance(
+            x_m, y_m, angle_rad, self._a, self._b, robot.x_m, robot.y_m, robot.radius_m
+        )
+
     def clearance_to(self, robot: RobotObstacle) -> float:
         """Gap between this body and the robot's footprint."""
         return ellipse_circle_clearance(
@@ -572,6 +578,9 @@ class Pedestrian:
             for other in others
         ]
         max_turn = math.radians(self.spec.shoulder_turn_rate_degps) * h
+        contact_range_m = robot.radius_m + self._a + 0.3
+        near_range_m = robot.radius_m + self._a + 0.1
+        v_cap = params.max_speed_factor * self._speed
         for _ in range(params.substeps):
             s_p, l_p = aisle.to_frame(self.x_m, self.y_m)
             target_l, speed, turn_target = self._decide(s_p, l_p, s_r, l_r, robot.radius_m)
@@ -630,14 +639,14 @@ class Pedestrian:
             cdx = self.x_m - robot.x_m
             cdy = self.y_m - robot.y_m
             cd = math.hypot(cdx, cdy)
+            angle = self.body_angle_rad  # the shoulders keep this turn for the sub-step
             body_gap: float | None = None  # this sub-step's gap to the robot, computed once
-            if cd < robot.radius_m + self._a + 0.3 and cd > 0:
-                body_gap = self.clearance_to(robot)
+            if cd < contact_range_m and cd > 0:
+                body_gap = self._gap_to(robot, self.x_m, self.y_m, angle)
                 mag = params.wall_force_mps2 * math.exp(-max(body_gap, 0.0) / params.wall_range_m)
                 fx += mag * cdx / cd
                 fy += mag * cdy / cd
             # walls (the gap of the last sub-step's end, or computed afresh)
-            angle = self.body_angle_rad
             if self._wall_cache is None:
                 self._wall_cache = ellipse_wall_clearance(
                     self.world,
@@ -663,7 +672,6 @@ class Pedestrian:
                 vy -= along_v * uy
             # speed caps: overall (1.3 v0) and along the walk (the free-distance rule)
             v = math.hypot(vx, vy)
-            v_cap = params.max_speed_factor * self._speed
             if v > v_cap:
                 vx *= v_cap / v
                 vy *= v_cap / v
@@ -681,12 +689,12 @@ class Pedestrian:
             new_x = self.x_m + vx * h
             new_y = self.y_m + vy * h
             # never step into the robot
-            near = math.hypot(new_x - robot.x_m, new_y - robot.y_m) < robot.radius_m + self._a + 0.1
+            near = math.hypot(new_x - robot.x_m, new_y - robot.y_m) < near_range_m
             if near:
-                old_gap = body_gap if body_gap is not None else self.clearance_to(robot)
-                new_gap = ellipse_circle_clearance(
-                    new_x, new_y, angle, self._a, self._b, robot.x_m, robot.y_m, robot.radius_m
+                old_gap = (
+                    body_gap if body_gap is not None else self._gap_to(robot, self.x_m, self.y_m, angle)
                 )
+                new_gap = self._gap_to(robot, new_x, new_y, angle)
                 if new_gap < 0.005 and new_gap < old_gap:
                     vx = vy = 0.0
                     new_x, new_y = self.x_m, self.y_m
