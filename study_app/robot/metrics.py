@@ -634,9 +634,7 @@ def _crossing_metrics_one(
     jitter = math.sqrt(sum(r * r for r in residuals) / len(residuals)) if residuals else 0.0
 
     # ---- the person
-    person_speeds = [
-        (i, p.speed_mps) for i, p in enumerate(persons) if p is not None
-    ]
+    person_speeds = [(i, p.speed_mps) for i, p in enumerate(persons) if p is not None]
     person_min_speed = None
     person_waited = 0.0
     max_turn = None
@@ -655,12 +653,9 @@ def _crossing_metrics_one(
             person_waited = dt * sum(
                 1
                 for i, v in person_speeds[started:]
-                if v < stopped_speed_mps
-                and getattr(persons[i], "behaviour", "") != "done"
+                if v < stopped_speed_mps and getattr(persons[i], "behaviour", "") != "done"
             )
-        max_turn = max(
-            math.degrees(abs(p.shoulder_turn_rad)) for p in persons if p is not None
-        )
+        max_turn = max(math.degrees(abs(p.shoulder_turn_rad)) for p in persons if p is not None)
 
     clearances_wall = [s.clearance_wall_m for s in samples if s.clearance_wall_m is not None]
     min_wall = min(clearances_wall) if clearances_wall else None

@@ -118,7 +118,10 @@ class SimulatedBase:
         return self.state
 
     def _advance(
-        self, h: float, body: RobotBodyParams, motion: tuple[float, float, float, float, float, float]
+        self,
+        h: float,
+        body: RobotBodyParams,
+        motion: tuple[float, float, float, float, float, float],
     ) -> tuple[float, float, float, float, float, float]:
         """One sub-step from ``(x, y, theta, vx, vy, omega)``; returns the same after it."""
         p = self.params

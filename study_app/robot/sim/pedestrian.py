@@ -84,7 +84,6 @@ from study_app.robot.geometry import (
 from study_app.robot.types import PersonState
 from study_app.robot.world import Aisle, World
 
-
 # Walls further than this from the body exert no force (2 m/s^2 exp(-0.5 / 0.05) ~ 1e-4 m/s^2)
 WALL_FORCE_CUTOFF_M = 0.5
 _SIDEWAYS_TURN_RAD = math.radians(60.0)  # beyond it a turned body walks at most sideways speed
@@ -692,7 +691,9 @@ class Pedestrian:
             near = math.hypot(new_x - robot.x_m, new_y - robot.y_m) < near_range_m
             if near:
                 old_gap = (
-                    body_gap if body_gap is not None else self._gap_to(robot, self.x_m, self.y_m, angle)
+                    body_gap
+                    if body_gap is not None
+                    else self._gap_to(robot, self.x_m, self.y_m, angle)
                 )
                 new_gap = self._gap_to(robot, new_x, new_y, angle)
                 if new_gap < 0.005 and new_gap < old_gap:
