@@ -105,76 +105,67 @@ class SimulatedBase:
         self._queue.append((self._t + p.latency_s, command))
         h = self.dt_s / p.substeps
         body = self.body
-        pose, vel = self.state.pose, self.state.velocity
-        # the sub-steps run on plain floats; the state is built once per tick
-        motion = (pose.x_m, pose.y_m, pose.theta_rad, vel.vx_mps, vel.vy_mps, vel.omega_radps)
-        for _ in range(p.substeps):
-            while self._queue and self._queue[0][0] <= self._t + 1e-9:
-                self._active = self._queue.popleft()[1]
-            motion = self._advance(h, body, motion)
-            self._t += h
-        x, y, theta, vx, vy, w = motion
-        self.state = RobotState(Pose(x, y, theta), Twist(vx, vy, w))
-        return self.state
-
-    def _advance(
-        self,
-        h: float,
-        body: RobotBodyParams,
-        motion: tuple[float, float, float, float, float, float],
-    ) -> tuple[float, float, float, float, float, float]:
-        """One sub-step from ``(x, y, theta, vx, vy, omega)``; returns the same after it."""
-        p = self.params
-        x, y, theta, vel_vx, vel_vy, vel_w = motion
-        # the active command in the world frame (robot_model.body_to_world, inlined)
-        command = self._active
-        c = math.cos(theta)
-        s = math.sin(theta)
-        tx = command.vx_mps * c - command.vy_mps * s
-        ty = command.vx_mps * s + command.vy_mps * c
-        speed = math.hypot(tx, ty)
-        if speed > body.max_linear_speed_mps:
-            tx *= body.max_linear_speed_mps / speed
-            ty *= body.max_linear_speed_mps / speed
-        # wanted acceleration of the velocity loop, within the acceleration limit
-        ax = (tx - vel_vx) / p.tracking_time_s
-        ay = (ty - vel_vy) / p.tracking_time_s
-        a = math.hypot(ax, ay)
-        if a > body.max_linear_accel_mps2:
-            ax *= body.max_linear_accel_mps2 / a
-            ay *= body.max_linear_accel_mps2 / a
-        # jerk: the acceleration itself changes at a bounded rate
-        dax, day = ax - self._ax, ay - self._ay
-        da = math.hypot(dax, day)
+        # the sub-steps run on plain floats and local constants (this loop runs 40 times per
+        # simulated second); the state is built once per tick
+        max_speed = body.max_linear_speed_mps
+        max_accel = body.max_linear_accel_mps2
+        max_w = body.max_angular_speed_radps
+        max_alpha = body.max_angular_accel_radps2
+        tracking_s = p.tracking_time_s
         max_da = p.max_jerk_mps3 * h
-        if da > max_da:
-            dax *= max_da / da
-            day *= max_da / da
-        self._ax += dax
-        self._ay += day
-        vx = vel_vx + self._ax * h
-        vy = vel_vy + self._ay * h
-        # no overshoot past the target from the jerk-limited tail
-        if (tx - vel_vx) * (tx - vx) < 0:
-            vx, self._ax = tx, 0.0
-        if (ty - vel_vy) * (ty - vy) < 0:
-            vy, self._ay = ty, 0.0
-        w_target = max(
-            -body.max_angular_speed_radps,
-            min(body.max_angular_speed_radps, command.omega_radps),
-        )
-        alpha = (w_target - vel_w) / p.tracking_time_s
-        alpha = max(-body.max_angular_accel_radps2, min(body.max_angular_accel_radps2, alpha))
         dalpha = p.max_angular_jerk_radps3 * h
-        self._alpha = max(self._alpha - dalpha, min(self._alpha + dalpha, alpha))
-        w = vel_w + self._alpha * h
-        if (w_target - vel_w) * (w_target - w) < 0:
-            w, self._alpha = w_target, 0.0
-        return (
-            x + 0.5 * (vel_vx + vx) * h,
-            y + 0.5 * (vel_vy + vy) * h,
-            wrap_angle(theta + 0.5 * (vel_w + w) * h),
-            vx,
-            vy,
-            w,
-        )
+        pose, vel = self.state.pose, self.state.velocity
+        x, y, theta = pose.x_m, pose.y_m, pose.theta_rad
+        vel_vx, vel_vy, vel_w = vel.vx_mps, vel.vy_mps, vel.omega_radps
+        acc_x, acc_y, acc_w = self._ax, self._ay, self._alpha
+        queue = self._queue
+        for _ in range(p.substeps):
+            while queue and queue[0][0] <= self._t + 1e-9:
+                self._active = queue.popleft()[1]
+            command = self._active
+            # the active command in the world frame (robot_model.body_to_world, inlined)
+            c = math.cos(theta)
+            s = math.sin(theta)
+            tx = command.vx_mps * c - command.vy_mps * s
+            ty = command.vx_mps * s + command.vy_mps * c
+            speed = math.hypot(tx, ty)
+            if speed > max_speed:
+                tx *= max_speed / speed
+                ty *= max_speed / speed
+            # wanted acceleration of the velocity loop, within the acceleration limit
+            ax = (tx - vel_vx) / tracking_s
+            ay = (ty - vel_vy) / tracking_s
+            a = math.hypot(ax, ay)
+            if a > max_accel:
+                ax *= max_accel / a
+                ay *= max_accel / a
+            # jerk: the acceleration itself changes at a bounded rate
+            dax, day = ax - acc_x, ay - acc_y
+            da = math.hypot(dax, day)
+            if da > max_da:
+                dax *= max_da / da
+                day *= max_da / da
+            acc_x += dax
+            acc_y += day
+            vx = vel_vx + acc_x * h
+            vy = vel_vy + acc_y * h
+            # no overshoot past the target from the jerk-limited tail
+            if (tx - vel_vx) * (tx - vx) < 0:
+                vx, acc_x = tx, 0.0
+            if (ty - vel_vy) * (ty - vy) < 0:
+                vy, acc_y = ty, 0.0
+            w_target = max(-max_w, min(max_w, command.omega_radps))
+            alpha = (w_target - vel_w) / tracking_s
+            alpha = max(-max_alpha, min(max_alpha, alpha))
+            acc_w = max(acc_w - dalpha, min(acc_w + dalpha, alpha))
+            w = vel_w + acc_w * h
+            if (w_target - vel_w) * (w_target - w) < 0:
+                w, acc_w = w_target, 0.0
+            x = x + 0.5 * (vel_vx + vx) * h
+            y = y + 0.5 * (vel_vy + vy) * h
+            theta = wrap_angle(theta + 0.5 * (vel_w + w) * h)
+            vel_vx, vel_vy, vel_w = vx, vy, w
+            self._t += h
+        self._ax, self._ay, self._alpha = acc_x, acc_y, acc_w
+        self.state = RobotState(Pose(x, y, theta), Twist(vel_vx, vel_vy, vel_w))
+        return self.state
