@@ -25,6 +25,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
+import numpy as np
+
 from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
 from study_app.robot.types import (
     Condition,
@@ -71,7 +73,8 @@ def _fine_min_clearance(
     where a positive lower bound (centre distance less the longer semi-axis and the radius:
     the disc's centre is then outside the ellipse's circumscribed circle) shows it cannot be
     below the smallest gap found. A minimum does not depend on the order it is taken in, so
-    the closest samples go first.
+    the closest samples go first. The bounds are taken over all samples at once (numpy);
+    the exact gaps, where needed, one by one as before.
     """
     count = len(samples)
     carried: Sequence[float | None]
@@ -80,64 +83,67 @@ def _fine_min_clearance(
         carried = [s.clearance_person_m for s in samples]
     else:
         carried = [None] * count
+    here = [p is not None and p.behaviour != "done" for p in persons]  # gone: left the scene
+    if not any(here):
+        return None
+    shown = [p if p is not None else _NOBODY for p in persons]
+    poses = [s.robot_pose for s in samples]
+    px = np.array([p.x_m for p in shown])
+    py = np.array([p.y_m for p in shown])
+    rx = np.array([r.x_m for r in poses])
+    ry = np.array([r.y_m for r in poses])
+    semi = np.array([max(p.breadth_m, p.depth_m) / 2 for p in shown])
+    present = np.array(here)
+    centre = np.hypot(rx - px, ry - py)
+    reach = semi + radius_m + _BOUND_SLACK_M
+    sample_bound = np.where(present, centre - reach, np.inf)
     gaps: list[float | None] = [None] * count  # exact gaps computed so far
-    centre_m: list[float] = [math.inf] * count  # centre distance person-robot, when present
-    bounds: list[tuple[float, int]] = []
     best = math.inf
-    for i, (sample, person) in enumerate(zip(samples, persons, strict=True)):
-        if person is None or person.behaviour == "done":  # gone: left the scene
-            continue
-        pose = sample.robot_pose
-        centre_m[i] = math.hypot(pose.x_m - person.x_m, pose.y_m - person.y_m)
+    uncarried: list[int] = []
+    for i in np.flatnonzero(present).tolist():
         c = carried[i]
         if c is not None:
             gaps[i] = c
             best = min(best, c)
         else:
-            semi = max(person.breadth_m, person.depth_m) / 2
-            bounds.append((centre_m[i] - semi - radius_m - _BOUND_SLACK_M, i))
-    if not bounds and math.isinf(best):
-        return None  # nobody present
-    bounds.sort()
-    for bound, i in bounds:  # closest first; the rest cannot beat the best once one cannot
-        if bound > 0.0 and bound >= best:
-            break
-        person = persons[i]
-        assert person is not None
-        pose = samples[i].robot_pose
-        c = _person_clearance(person, pose.x_m, pose.y_m, radius_m)
-        gaps[i] = c
-        best = min(best, c)
-    # sub-steps between consecutive samples of a present person, where close
-    for i in range(1, count):
-        d0, d1 = centre_m[i - 1], centre_m[i]
-        if math.isinf(d0) or math.isinf(d1):
-            continue  # not present at both ends
-        p0, p1 = persons[i - 1], persons[i]
-        assert p0 is not None and p1 is not None
-        a_m = p1.breadth_m / 2
-        b_m = p1.depth_m / 2
-        reach = max(a_m, b_m) + radius_m + _BOUND_SLACK_M
-        r0, r1 = samples[i - 1].robot_pose, samples[i].robot_pose
-        # the relative position moves on a straight line between the samples: its length
-        # there is at least (d0 + d1 - |change|) / 2
-        change = math.hypot(
-            (r1.x_m - p1.x_m) - (r0.x_m - p0.x_m), (r1.y_m - p1.y_m) - (r0.y_m - p0.y_m)
-        )
-        bound = (d0 + d1 - change) / 2 - reach
+            uncarried.append(i)
+    if uncarried:
+        order = np.asarray(uncarried)[np.argsort(sample_bound[uncarried], kind="stable")]
+        for i in order.tolist():  # closest first; once one cannot beat the best, none can
+            bound = float(sample_bound[i])
+            if bound > 0.0 and bound >= best:
+                break
+            c = _person_clearance(shown[i], poses[i].x_m, poses[i].y_m, radius_m)
+            gaps[i] = c
+            best = min(best, c)
+    if count < 2:
+        return best
+    # sub-steps between consecutive samples of a present person, where close: the relative
+    # position moves on a straight line between two samples, so its length there is at least
+    # (d0 + d1 - |change|) / 2
+    change = np.hypot(np.diff(rx - px), np.diff(ry - py))
+    interval_bound = (centre[:-1] + centre[1:] - change) / 2 - reach[1:]
+    both = present[:-1] & present[1:]
+    candidates = np.flatnonzero(both & ~((interval_bound > 0.0) & (interval_bound >= best)))
+    for j in candidates.tolist():
+        i = j + 1
+        bound = float(interval_bound[j])
         if bound > 0.0 and bound >= best:
             continue
+        p0, p1 = shown[j], shown[i]
+        r0, r1 = poses[j], poses[i]
         c = gaps[i]
         if c is None:
-            if d1 - reach >= _REFINE_BELOW_M:
+            if float(sample_bound[i]) >= _REFINE_BELOW_M:
                 continue  # the sample is at least 1 m away: not refined
-            person = persons[i]
-            assert person is not None
-            c = _person_clearance(person, r1.x_m, r1.y_m, radius_m)
+            c = _person_clearance(p1, r1.x_m, r1.y_m, radius_m)
             gaps[i] = c
             best = min(best, c)
         if c >= _REFINE_BELOW_M:
             continue
+        a_m = p1.breadth_m / 2
+        b_m = p1.depth_m / 2
+        sub_reach = float(reach[i])
         # interpolate the body's axis, modulo pi: an ellipse turned by half a turn is the
         # same body (a person turning round flips their heading, not their shoulders)
         body0 = p0.heading_rad + p0.shoulder_turn_rad
@@ -149,13 +155,17 @@ def _fine_min_clearance(
             my = p0.y_m + f * (p1.y_m - p0.y_m)
             x = r0.x_m + f * (r1.x_m - r0.x_m)
             y = r0.y_m + f * (r1.y_m - r0.y_m)
-            bound = math.hypot(x - mx, y - my) - reach
+            bound = math.hypot(x - mx, y - my) - sub_reach
             if bound > 0.0 and bound >= best:
                 continue
             # the body axis as a PersonState with no shoulder turn would give it
             angle = (body0 + f * delta) + math.pi / 2 + 0.0
             best = min(best, ellipse_circle_clearance(mx, my, angle, a_m, b_m, x, y, radius_m))
     return best
+
+
+# a stand-in for "nobody" in the arrays above (masked out by ``present``)
+_NOBODY = PersonState(0.0, 0.0, 0.0, 0.0, 0.0, behaviour="absent")
 
 
 @dataclass(frozen=True, slots=True)

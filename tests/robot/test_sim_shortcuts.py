@@ -14,9 +14,9 @@ import pytest
 
 from study_app.robot.geometry import ellipse_circle_clearance, ellipse_wall_clearance, wrap_angle
 from study_app.robot.metrics import _fine_min_clearance, _person_track
+from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.sim.scenario import load_scenario, run_scenario
 from study_app.robot.sim.simulator import simulate_crossing
-from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.types import Condition, PersonState, TelemetrySample
 from study_app.robot.world import World
 
