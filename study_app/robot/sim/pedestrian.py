@@ -300,6 +300,12 @@ class Pedestrian:
         self.done_at_s: float | None = None
         self._start_xy = (x0, y0)
         self._cos_half_view = math.cos(math.radians(self.params.field_of_view_deg / 2))
+        self._max_turn_rad = math.radians(spec.max_shoulder_turn_deg)
+        # (l_r, radius, s_r) -> _gaps of the current tick; dropped at every tick's start
+        self._gaps_memo: (
+            tuple[tuple[float, float, float], tuple[tuple[float, float], tuple[float, float]]]
+            | None
+        ) = None
 
     # ------------------------------------------------------------------ scenario helpers
     @property
@@ -450,7 +456,11 @@ class Pedestrian:
         if passed:
             self.behaviour = "walk"
             return self._preferred_lateral, self._speed, 0.0
-        (left_w, left_c), (right_w, right_c) = self._gaps(l_r, radius, s_r)
+        # the same robot all tick long: its gaps once per tick (both sub-steps ask)
+        key = (l_r, radius, s_r)
+        if self._gaps_memo is None or self._gaps_memo[0] != key:
+            self._gaps_memo = (key, self._gaps(l_r, radius, s_r))
+        (left_w, left_c), (right_w, right_c) = self._gaps_memo[1]
         robot_stepped = abs(l_r) > 0.06
         target = self._preferred_lateral
         speed = self._speed
@@ -504,7 +514,7 @@ class Pedestrian:
                 speed = min(speed, self._speed * factor)
             if width < spec.breadth_m + 2 * params.pass_margin_m:
                 needed = min(
-                    math.radians(spec.max_shoulder_turn_deg),
+                    self._max_turn_rad,
                     shoulder_turn_for_width(
                         max(0.0, width / 2 - params.pass_margin_m), self._a, self._b
                     ),
@@ -552,6 +562,7 @@ class Pedestrian:
         if self.entered_at_s is None:
             return
         self._elapsed_s += dt_s
+        self._gaps_memo = None
         if self._elapsed_s <= self.spec.start_delay_s or self.done:
             self.vx_mps = self.vy_mps = 0.0
             if self.done and self.done_at_s is None:
@@ -757,7 +768,7 @@ class Pedestrian:
                     turn = max(
                         turn,
                         min(
-                            math.radians(self.spec.max_shoulder_turn_deg),
+                            self._max_turn_rad,
                             shoulder_turn_for_width(share, self._a, self._b),
                         ),
                     )
