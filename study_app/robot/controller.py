@@ -128,7 +128,12 @@ class Controller:
             return nav
         self.navigator.apply_override(verdict.vx_mps, verdict.vy_mps, plan.travel_heading_rad)
         return NavigatorOutput(
-            command=world_to_body(verdict.vx_mps, verdict.vy_mps, v.omega_radps, pose.theta_rad),
+            command=world_to_body(
+                verdict.vx_mps,
+                verdict.vy_mps,
+                v.omega_radps,
+                self.navigator.command_heading_rad(pose, v.omega_radps),
+            ),
             world_velocity=Twist(verdict.vx_mps, verdict.vy_mps, v.omega_radps),
             safety_stop=True,
             safety_reason=verdict.reason,

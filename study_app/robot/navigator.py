@@ -63,6 +63,10 @@ def brake_speed(distance_m: float, decel_mps2: float, dt_s: float) -> float:
     return max(0.0, math.sqrt(half * half + 2.0 * decel_mps2 * max(0.0, distance_m)) - half)
 
 
+# a range-finder point counts as "on the step side" within 45 degrees of the side's normal
+_SIDE_COS = math.cos(math.radians(45.0))
+
+
 class Navigator:
     """Stateful PID follower; call :meth:`compute` once per tick of ``dt_s``."""
 
@@ -134,6 +138,7 @@ class Navigator:
         tx = math.cos(plan.travel_heading_rad)
         ty = math.sin(plan.travel_heading_rad)
         e_lat = -ex * ty + ey * tx
+        e_lat = self._wall_limited_lateral_error(e_lat, plan, tx, ty, contacts)
         v_along = vx * tx + vy * ty
         if plan.stop_at_goal:
             # come to rest on a braking profile rather than the PID's slow exponential tail
@@ -152,9 +157,17 @@ class Navigator:
         )
         tau = nav.lateral_smoothing_time_s
         self._lat_wanted += (v_lat - self._lat_wanted) * (dt / (tau + dt))
+        # the base is still moving sideways at its present speed for its lag (and the half
+        # tick the odometry is old) before a new command takes hold: that distance is not
+        # room to brake in (without this the step ended 1-3.5 cm past the wall lane,
+        # towards the shelf, on a base with 0.1 s of lag)
+        v_lat_now = -velocity.vx_mps * ty + velocity.vy_mps * tx
+        coasting_m = max(0.0, v_lat_now * math.copysign(1.0, e_lat)) * (
+            nav.base_lag_s + 0.5 * dt
+        )
         lat_cap = min(
             nav.max_lateral_speed_mps,
-            brake_speed(abs(e_lat), 0.8 * nav.max_lateral_accel_mps2, dt),
+            brake_speed(abs(e_lat) - coasting_m, 0.8 * nav.max_lateral_accel_mps2, dt),
         )
         v_lat = max(-lat_cap, min(lat_cap, self._lat_wanted))
         max_dlat = nav.max_lateral_accel_mps2 * dt
@@ -212,10 +225,51 @@ class Navigator:
         self._omega = omega
 
         return NavigatorOutput(
-            command=world_to_body(vx, vy, omega, pose.theta_rad),
+            command=world_to_body(vx, vy, omega, self.command_heading_rad(pose, omega)),
             world_velocity=Twist(vx, vy, omega),
             safety_stop=safety,
         )
+
+    def _wall_limited_lateral_error(
+        self,
+        e_lat: float,
+        plan: Plan,
+        tx: float,
+        ty: float,
+        contacts: tuple[Contact, ...],
+    ) -> float:
+        """The lateral error, bounded by what the bottom range finders see on the step side.
+
+        Stepped aside, the robot keeps ``wall_clearance_m`` to the shelf. The goal is placed
+        from the estimated pose, and the estimate can be off by a centimetre (a LiDAR
+        localisation bias, odometry resolved at a turning heading): the range finders
+        measure the gap itself, so the robot never aims closer than that clearance to
+        anything on the side it stepped to, and moves off again if it got closer than the
+        lane tolerance while holding still (a held goal otherwise freezes the error).
+        """
+        if plan.step_side is None or not contacts:
+            return e_lat
+        side = 1.0 if plan.step_side == "left" else -1.0
+        nx, ny = -ty * side, tx * side  # unit vector towards the step side
+        room = math.inf
+        for contact in contacts:
+            if contact.direction_x * nx + contact.direction_y * ny >= _SIDE_COS:
+                room = min(room, contact.clearance_m - self.params.planner.wall_clearance_m)
+        if not math.isfinite(room):
+            return e_lat
+        if e_lat == 0.0 and room > -self.params.planner.lane_tolerance_m:
+            return e_lat  # holding still, close enough: do not chase millimetres
+        return side * min(side * e_lat, room)
+
+    def command_heading_rad(self, pose: Pose, omega_radps: float) -> float:
+        """Heading to resolve a world velocity into the body frame at.
+
+        An omni base executes the body-frame command while it keeps turning: resolved at
+        the present heading, a 0.4 m/s slide with a 1 rad/s turn would drift ~3 cm/s
+        sideways (towards the shelf, for the open rotation). The middle of the window in
+        which the command acts is ``command_frame_lead_s`` ahead.
+        """
+        return pose.theta_rad + omega_radps * self.params.navigator.command_frame_lead_s
 
     def _safety(
         self,

@@ -255,7 +255,18 @@ class NavigatorParams(_Params):
         le=1,
         description=(
             "ours: how late the base turns as commanded (command latency, velocity loop, jerk "
-            "limit; sim/base.py); the heading control stops the turn this much early"
+            "limit; sim/base.py); the heading control stops the turn this much early, and "
+            "the lateral control brakes for the distance covered meanwhile"
+        ),
+    )
+    command_frame_lead_s: float = Field(
+        0.07,
+        ge=0,
+        le=1,
+        description=(
+            "ours: a body-frame command acts while the base turns on (from the command "
+            "latency, 0.02 s, for a 0.1 s tick): it is resolved at the heading this much "
+            "ahead, the middle of that window, or a turn while sliding drifts sideways"
         ),
     )
 
