@@ -7,8 +7,13 @@ straight line at its goal rather than a dog-leg - with the integral used only wi
 - the speed is limited as a vector (the plan's limit, the body's maximum, and a braking
   profile ``sqrt(2 a d)`` when the goal is a stop), and so is the acceleration;
 - the motion *across* the direction of travel is shaped separately, because people feel
-  lateral wobble of 5 cm (paper Sec. 7.2): a braking profile that cannot overshoot, a lateral
-  speed and acceleration limit, and a short low-pass;
+  lateral wobble of 5 cm (paper Sec. 7.2): a braking profile that cannot overshoot (it
+  counts what a late base still covers), a lateral speed and acceleration limit, and a short
+  low-pass; stepped aside, the error towards the step side is bounded by the bottom range
+  finders' gap less ``wall_clearance_m``, so a biased pose estimate cannot take the robot
+  closer to the shelf than its lane;
+- the command is resolved into the body frame at the heading the base will have while it
+  executes it (``command_frame_lead_s``), so turning while sliding does not drift sideways;
 - the heading follows the goal's theta with a time-optimal profile under the angular speed
   and acceleration limits (a 60 degree turn takes about 1.55 s), computed on the heading
   predicted ``base_lag_s`` ahead from the measured turn rate, so that a base that executes
@@ -121,6 +126,15 @@ class Navigator:
                 ex = ey = dist = 0.0
         else:
             self._held_goal = None
+        # ---- the range finders bound the error across the direction of travel
+        tx = math.cos(plan.travel_heading_rad)
+        ty = math.sin(plan.travel_heading_rad)
+        e_lat = -ex * ty + ey * tx
+        bounded = self._wall_limited_lateral_error(e_lat, plan, tx, ty, contacts)
+        if bounded != e_lat:
+            ex -= (bounded - e_lat) * ty
+            ey += (bounded - e_lat) * tx
+            dist = math.hypot(ex, ey)
         # ---- coupled PID on the vector error
         if dist < nav.integral_zone_m:
             self._ix += ex * dt
@@ -135,10 +149,7 @@ class Navigator:
         vy = nav.kp_linear * ey + nav.ki_linear * self._iy - nav.kd_linear * velocity.vy_mps
 
         # ---- split along / across the direction of travel
-        tx = math.cos(plan.travel_heading_rad)
-        ty = math.sin(plan.travel_heading_rad)
         e_lat = -ex * ty + ey * tx
-        e_lat = self._wall_limited_lateral_error(e_lat, plan, tx, ty, contacts)
         v_along = vx * tx + vy * ty
         if plan.stop_at_goal:
             # come to rest on a braking profile rather than the PID's slow exponential tail
@@ -162,9 +173,7 @@ class Navigator:
         # room to brake in (without this the step ended 1-3.5 cm past the wall lane,
         # towards the shelf, on a base with 0.1 s of lag)
         v_lat_now = -velocity.vx_mps * ty + velocity.vy_mps * tx
-        coasting_m = max(0.0, v_lat_now * math.copysign(1.0, e_lat)) * (
-            nav.base_lag_s + 0.5 * dt
-        )
+        coasting_m = max(0.0, v_lat_now * math.copysign(1.0, e_lat)) * (nav.base_lag_s + 0.5 * dt)
         lat_cap = min(
             nav.max_lateral_speed_mps,
             brake_speed(abs(e_lat) - coasting_m, 0.8 * nav.max_lateral_accel_mps2, dt),

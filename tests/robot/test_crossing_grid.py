@@ -10,6 +10,7 @@ import itertools
 
 import pytest
 
+from study_app.robot.params import RobotParams
 from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.sim.simulator import CrossingResult, simulate_crossing
 from study_app.robot.types import Condition
@@ -25,6 +26,8 @@ SIDES = ("left", "right", "same")
 SEEDS = (0, 1, 2, 3)
 # the tracker's estimate triggers the step; the true distance may exceed 4 m by its error
 TRACKING_TOLERANCE_M = 0.05
+PLANNER = RobotParams().planner
+MIN_WALL_CLEARANCE_M = PLANNER.wall_clearance_m - PLANNER.lane_tolerance_m
 
 GRID = [
     pytest.param(c, v, side, seed, id=f"rot{int(c.rotation)}-slide{int(c.slide)}-{v}-{side}-{seed}")
@@ -53,7 +56,10 @@ def assert_crossing_properties(result, condition, side, store) -> None:
     # nobody collides, with the person or the shelves
     assert not m.collision
     assert m.min_clearance_m is not None and m.min_clearance_m > 0.0
-    assert m.min_wall_clearance_m is not None and m.min_wall_clearance_m > 0.0
+    # stepped aside it keeps its lane off the shelf: the planned clearance, less at most the
+    # lane tolerance (the range finders bound it; on the late base it once came 5.5 mm close)
+    assert m.min_wall_clearance_m is not None
+    assert m.min_wall_clearance_m >= MIN_WALL_CLEARANCE_M
     # the step, in every condition, starts between 3.5 and 4 m
     assert m.step_start_distance_m is not None
     assert 3.5 <= m.step_start_distance_m <= 4.0 + TRACKING_TOLERANCE_M

@@ -168,3 +168,97 @@ def test_base_clamps_to_hardware_limits_and_frames_round_trip() -> None:
     assert (back.vx_mps, back.vy_mps) == pytest.approx((0.3, -0.2))
     with pytest.raises(ValueError, match="dt_s"):
         step_robot(state, cmd, dt_s=0.0, body=PARAMS.body)
+
+
+def honest_drive(plan_for, *, ticks: int, seed: int, contacts_for=lambda pose: ()):
+    """Run navigator + the honest base (latency, velocity loop, jerk limit, noisy odometry)."""
+    base = SimulatedBase(
+        state=RobotState(Pose(0.0, 0.0, 0.0), Twist()),
+        body=PARAMS.body,
+        dt_s=DT,
+        rng=np.random.default_rng(seed),
+        params=BaseParams(),
+    )
+    nav = Navigator(params=PARAMS, dt_s=DT)
+    states = [base.state]
+    for _ in range(ticks):
+        pose = base.state.pose
+        out = nav.compute(
+            pose=pose, velocity=base.odometry(), plan=plan_for(pose), contacts=contacts_for(pose)
+        )
+        base.step(out.command)
+        states.append(base.state)
+    return states
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_lateral_step_on_a_late_base_stops_on_the_lane(seed: int) -> None:
+    # the base moves on for ~0.1 s after each command: braking for it keeps the step from
+    # ending past the lane, towards the shelf (it ended ~1.3 cm past it)
+    lane_y = -0.165
+
+    def plan_for(pose: Pose) -> Plan:
+        return Plan(Phase.STEP, (pose, Pose(pose.x_m + 0.25, lane_y, 0.0)), 0.4, 0.0, False)
+
+    states = honest_drive(plan_for, ticks=40, seed=seed)
+    assert min(s.pose.y_m for s in states) >= lane_y - 0.004
+    assert states[-1].pose.y_m == pytest.approx(lane_y, abs=0.005)
+
+
+@pytest.mark.parametrize("turn_deg", [60.0, -60.0])
+def test_sliding_while_turning_keeps_the_lane_on_a_late_base(turn_deg: float) -> None:
+    # slide along +x at 0.4 m/s and turn 60 degrees: a body-frame command resolved at the
+    # heading of its tick would be executed while the base turns on, i.e. sideways drift
+    target = math.radians(turn_deg)
+
+    def plan_for(pose: Pose) -> Plan:
+        return Plan(Phase.SLIDE, (pose, Pose(pose.x_m + 0.5, 0.0, target)), 0.4, 0.0, False)
+
+    states = honest_drive(plan_for, ticks=40, seed=0)
+    assert max(abs(s.pose.y_m) for s in states) <= 0.004
+
+
+def wall_on_the_right(wall_y_m: float):
+    """The bottom range finders' nearest point of a wall along y = ``wall_y_m`` (< 0)."""
+
+    def contacts_for(pose: Pose) -> tuple[Contact, ...]:
+        gap = pose.y_m - wall_y_m - PARAMS.body.footprint_radius_m
+        return (Contact(clearance_m=gap, direction_x=0.0, direction_y=-1.0),)
+
+    return contacts_for
+
+
+def test_range_finders_bound_the_lane_on_the_step_side() -> None:
+    # the estimate puts the lane 2.5 cm too close to the shelf (a localisation bias): the
+    # robot still stops at the clearance the range finders measure
+    clearance = PARAMS.planner.wall_clearance_m
+    wall_y = -(PARAMS.body.footprint_radius_m + 0.2)  # the lane is at y = -0.2 + clearance
+    biased_lane_y = -0.2 + clearance - 0.025
+
+    def plan_for(pose: Pose) -> Plan:
+        goal = Pose(pose.x_m + 0.5, biased_lane_y, 0.0)
+        return Plan(Phase.SLIDE, (pose, goal), 0.4, 0.0, False, step_side="right")
+
+    states, _ = drive(plan_for, ticks=40, contacts=())
+    assert states[-1].pose.y_m == pytest.approx(biased_lane_y, abs=0.003)  # no sensor: no bound
+    contacts_for = wall_on_the_right(wall_y)
+    states = honest_drive(plan_for, ticks=40, seed=0, contacts_for=contacts_for)
+    gaps = [contacts_for(s.pose)[0].clearance_m for s in states]
+    assert min(gaps) >= clearance - 0.004
+    assert gaps[-1] == pytest.approx(clearance, abs=0.004)
+
+
+def test_held_robot_too_close_to_the_shelf_moves_off_only_beyond_the_lane_tolerance() -> None:
+    nav_params = PARAMS.planner
+    pose = Pose(0.0, 0.0, 0.0)
+    plan = Plan(Phase.WAIT, (pose, pose), 0.4, 0.0, True, step_side="right")
+    for gap, moves in (
+        (nav_params.wall_clearance_m - 0.5 * nav_params.lane_tolerance_m, False),
+        (nav_params.wall_clearance_m - 2.0 * nav_params.lane_tolerance_m, True),
+    ):
+        nav = Navigator(params=PARAMS, dt_s=DT)
+        wall = Contact(clearance_m=gap, direction_x=0.0, direction_y=-1.0)
+        outs = [nav.compute(pose=pose, velocity=Twist(), plan=plan, contacts=(wall,))]
+        outs += [nav.compute(pose=pose, velocity=Twist(), plan=plan, contacts=(wall,))]
+        vy = outs[-1].world_velocity.vy_mps
+        assert (vy > 0.005) if moves else (abs(vy) < 1e-9)

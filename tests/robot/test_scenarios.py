@@ -12,6 +12,7 @@ import itertools
 
 import pytest
 
+from study_app.robot.params import RobotParams
 from study_app.robot.sim.scenario import (
     Scenario,
     ScenarioPerson,
@@ -66,7 +67,9 @@ def assert_safe_and_sensible(result: ScenarioResult) -> None:
     m = result.metrics
     assert not m.collision, "contact with a person or a wall"
     assert m.min_clearance_m is not None and m.min_clearance_m > 0.0
-    assert m.min_wall_clearance_m is not None and m.min_wall_clearance_m > 0.0
+    # never inside the safety layer's contact margin to a wall or shelf
+    assert m.min_wall_clearance_m is not None
+    assert m.min_wall_clearance_m >= RobotParams().safety.wall_margin_m
     for p, spec in zip(m.people, result.scenario.people, strict=True):
         assert not p.collision
         if spec.passes_the_robot:

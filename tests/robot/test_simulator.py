@@ -7,6 +7,7 @@ import json
 import pytest
 
 from study_app.robot.metrics import crossing_metrics
+from study_app.robot.params import RobotParams
 from study_app.robot.perception import SensorFaults
 from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.sim.simulator import StoreSimulation, simulate_crossing
@@ -126,7 +127,9 @@ def test_localisation_jump_is_flagged_and_the_robot_does_not_hit_anything(
     assert m.localisation_jumps >= 1
     assert any(s.localisation_jump for s in result.samples)
     assert not m.collision
-    assert m.min_wall_clearance_m is not None and m.min_wall_clearance_m > 0.0
+    # the contact guard stops it outside the safety layer's wall margin
+    assert m.min_wall_clearance_m is not None
+    assert m.min_wall_clearance_m >= RobotParams().safety.wall_margin_m
 
 
 def test_healthy_run_shows_no_fault_symptoms(store) -> None:
