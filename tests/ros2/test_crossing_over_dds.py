@@ -42,7 +42,10 @@ def assert_crossing_properties(m: CrossingMetrics, condition: Condition, side: s
     """The acceptance properties of the in-process grid (tests/robot/test_crossing_grid.py)."""
     assert not m.collision
     assert m.min_clearance_m is not None and m.min_clearance_m > 0.0
-    assert m.min_wall_clearance_m is not None and m.min_wall_clearance_m > 0.0
+    # never within the contact guard's wall margin of a shelf (in-process the grid keeps
+    # wall_clearance_m - lane_tolerance_m; over DDS the scan and odometry come a little late)
+    assert m.min_wall_clearance_m is not None
+    assert m.min_wall_clearance_m >= RobotParams().safety.wall_margin_m
     assert m.step_start_distance_m is not None
     # over DDS the person is seen up to one scan (0.1 s) late: one tick more of walking
     assert 3.5 <= m.step_start_distance_m <= 4.0 + 0.05 + 0.15
