@@ -453,7 +453,10 @@ class SimulatedLidarSensing:
         out = self.perception.update(scan, odom, t_s, suppress_people=suppress_people)
         if self.record_frames:
             self._record(t_s, scan, out.pose)
-        th = out.pose.theta_rad
+        # The odometry delta is in the body frame of the tick's start; turned into the world
+        # at the middle of the tick's turn (not at its end), a robot turning while it slides
+        # does not report a sideways velocity it never had.
+        th = out.pose.theta_rad - odom.dtheta_rad / 2.0
         c, s = math.cos(th), math.sin(th)
         velocity = Twist(
             (c * odom.dx_m - s * odom.dy_m) / self.dt_s,
