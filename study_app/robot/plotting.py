@@ -163,11 +163,12 @@ def plot_crossing(
     handles.append(plt.Line2D([], [], color="#555555", ls="--", label="person"))
     ax_top.legend(
         handles=handles,
-        loc="upper left",
+        loc="lower left",
         ncol=len(handles),
         fontsize=8,
         frameon=False,
-        bbox_to_anchor=(0, 1.25),
+        bbox_to_anchor=(0, 1.0),  # just above the axes, below the title's pad
+        borderaxespad=0.2,
     )
     ax_top.set_title(title or f"{metrics.condition.label}: crossing in the {aisle} aisle", pad=28)
 
