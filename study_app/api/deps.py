@@ -13,6 +13,12 @@ from study_app.services.studies import current_study
 from study_app.settings import Settings
 
 DbDep = Annotated[Session, Depends(get_db)]
+# The same session, closed as soon as the handler returns instead of after the response is
+# sent: its pooled connection goes back at once. For the tablets' hot routes - under a burst
+# of pages opening, sessions kept open while their responses went out held every connection
+# and the next requests timed out on the pool (benchmarks/load_answers.py). Not for handlers
+# whose response reads the session later (a StreamingResponse over a query).
+HandlerDbDep = Annotated[Session, Depends(get_db, scope="function")]
 
 
 def get_app_settings(request: Request) -> Settings:

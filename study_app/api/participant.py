@@ -39,7 +39,7 @@ from sqlmodel import Session
 from starlette.concurrency import run_in_threadpool
 
 from study_app.api.auth import ApiExperimenter, ApiUser
-from study_app.api.deps import DbDep, SettingsDep
+from study_app.api.deps import DbDep, HandlerDbDep, SettingsDep
 from study_app.models import InterviewNote, QuestionnaireResponse
 from study_app.questionnaires.instruments import LANGUAGES, Language, scale_labels
 from study_app.services import questionnaire as service
@@ -250,7 +250,7 @@ def _page_context(
 def questionnaire_page(
     token: str,
     request: Request,
-    db: DbDep,
+    db: HandlerDbDep,
     lang: Annotated[str | None, Query(max_length=8)] = None,
 ) -> Response:
     """The questionnaire of ``token``; opening it does not use the link up."""
@@ -287,7 +287,7 @@ def questionnaire_page(
 @participant_router.get(
     "/api/q/{token}", response_model=StateOut, tags=["participant"], responses=PARTICIPANT_ERRORS
 )
-def questionnaire_state(token: str, db: DbDep) -> StateOut | JSONResponse:
+def questionnaire_state(token: str, db: HandlerDbDep) -> StateOut | JSONResponse:
     """Status and answers so far (restores a page after a reload)."""
     response = _find(db, token)
     if response is None:
