@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 from typing import Any, NoReturn
 
 import typer
+
+from study_app.json_values import json_safe
 
 EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
@@ -19,17 +20,6 @@ def fail(message: str, *, code: int = EXIT_BAD_INPUT) -> NoReturn:
     raise typer.Exit(code)
 
 
-def _finite(value: Any) -> Any:
-    """NaN and infinity are not JSON (a statistic that is undefined, e.g. with N = 2): null."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
-
-
 def print_json(payload: Any) -> None:
     """One JSON document on stdout, nothing else (undefined numbers as null)."""
-    sys.stdout.write(json.dumps(_finite(payload), ensure_ascii=False, allow_nan=False) + "\n")
+    sys.stdout.write(json.dumps(json_safe(payload), ensure_ascii=False, allow_nan=False) + "\n")

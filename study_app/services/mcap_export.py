@@ -46,6 +46,7 @@ from typing import IO, Any
 
 from sqlmodel import Session, col, select
 
+from study_app.json_values import json_safe
 from study_app.models import (
     CrossingMetrics,
     Participant,
@@ -140,17 +141,6 @@ CHANNELS: dict[str, str] = {
     "/study_app/commands": "study_app.RobotCommand",
     "/study_app/metrics": "study_app.CrossingMetrics",
 }
-
-
-def _clean(value: Any) -> Any:
-    """JSON has no NaN or infinity: null instead."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    return value
 
 
 def _time(ns: int) -> dict[str, int]:
@@ -464,7 +454,7 @@ def _write_json(out: IO[bytes], messages: list[_Message], metadata: dict[str, st
             log_time=ns,
             publish_time=ns,
             sequence=sequence,
-            data=json.dumps(_clean(payload), allow_nan=False).encode(),
+            data=json.dumps(json_safe(payload), allow_nan=False).encode(),
         )
     writer.add_metadata("study_app.task", metadata)
     writer.finish()
@@ -480,7 +470,7 @@ def _header(ns: int, frame_id: str = "map") -> dict[str, Any]:
 
 
 def _string(value: Any) -> dict[str, Any]:
-    return {"data": json.dumps(_clean(value), allow_nan=False)}
+    return {"data": json.dumps(json_safe(value), allow_nan=False)}
 
 
 def _ros2_messages(record: _TaskRecord) -> list[_Message]:

@@ -25,6 +25,7 @@ from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 from typing import Any
 
+from study_app.json_values import json_safe
 from study_app.robot.link import messages as m
 from study_app.robot.link.edge import EventEdge
 from study_app.robot.link.interface import (
@@ -127,7 +128,7 @@ class InProcessRobot(RobotClient):
 
     def _on_event(self, message: dict[str, Any]) -> None:
         # The same checks as for a remote robot: the app never sees an unchecked event.
-        payload = m.clean_json(message["payload"])
+        payload = json_safe(message["payload"])
         self._events.put_nowait(self._edge.admit(message["kind"], payload, message["seq"]))
 
     async def connect(self) -> None:

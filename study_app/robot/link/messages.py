@@ -17,7 +17,6 @@ Both sides parse what they receive with the functions here; whatever fails comes
 from __future__ import annotations
 
 import json
-import math
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -687,15 +686,6 @@ def check_ack(command_type: str, reply: Ack) -> BaseModel:
 
 
 # ----------------------------------------------------------------------------------- building
-def clean_json(value: Any) -> Any:
-    """NaN and infinity are not JSON: a sender turns them into null before encoding."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: clean_json(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [clean_json(v) for v in value]
-    return value
 
 
 def encode(message: dict[str, Any]) -> str:

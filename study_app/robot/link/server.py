@@ -19,6 +19,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
+from study_app.json_values import json_safe
 from study_app.robot.link import messages as m
 from study_app.robot.sim.controller import SimulatedController
 
@@ -102,7 +103,7 @@ class _Connection:
     first_commands: list[str] = field(default_factory=list)
 
     def send_reply(self, message: dict[str, Any]) -> None:
-        self.replies.append(m.encode(m.clean_json(message)))
+        self.replies.append(m.encode(json_safe(message)))
         self.wake.set()
 
     def send_event(self, text: str) -> None:
@@ -142,7 +143,7 @@ class ControllerServer:
 
     # ------------------------------------------------------------------------ events
     def _on_event(self, message: dict[str, Any]) -> None:
-        text = m.encode(m.clean_json(message))
+        text = m.encode(json_safe(message))
         self._buffer.append((message["seq"], text))
         active = self._active
         if active is not None and active.delivering:
