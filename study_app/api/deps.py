@@ -16,8 +16,9 @@ DbDep = Annotated[Session, Depends(get_db)]
 # The same session, closed as soon as the handler returns instead of after the response is
 # sent: its pooled connection goes back at once. For the tablets' hot routes - under a burst
 # of pages opening, sessions kept open while their responses went out held every connection
-# and the next requests timed out on the pool (benchmarks/load_answers.py). Not for handlers
-# whose response reads the session later (a StreamingResponse over a query).
+# and the next requests timed out on the pool (benchmarks/load_answers.py). Not the default:
+# a handler whose response still reads the session after it returns (a StreamingResponse over
+# a query, an ORM object serialised by its response_model) needs the session open until then.
 HandlerDbDep = Annotated[Session, Depends(get_db, scope="function")]
 
 
