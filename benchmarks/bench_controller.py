@@ -28,8 +28,8 @@ import time
 from study_app.robot.controller import Controller
 from study_app.robot.params import RobotParams
 from study_app.robot.sim.pedestrian import PedestrianSpec
-from study_app.robot.sim.scenario import load_scenario, run_scenario
-from study_app.robot.sim.simulator import simulate_crossing
+from study_app.robot.sim.run import SimRun, scenario_run, simulate
+from study_app.robot.sim.scenario import load_scenario
 from study_app.robot.types import Condition, TelemetrySample
 from study_app.robot.world import World, load_world
 
@@ -78,13 +78,15 @@ def main() -> None:
     args = parser.parse_args()
     world = load_world("senft2020_store")
     params = RobotParams()
-    simulate_crossing(  # warm up imports and caches
-        world=world,
-        params=params,
-        condition=CONDITIONS[0],
-        pedestrian=PedestrianSpec(),
-        seed=0,
-        perception=args.perception,
+    simulate(
+        SimRun(  # warm up imports and caches
+            world=world,
+            params=params,
+            condition=CONDITIONS[0],
+            walker=PedestrianSpec(),
+            seed=0,
+            perception=args.perception,
+        )
     )
     cpu0 = time.process_time()
     ticks: list[float] = []
@@ -95,13 +97,15 @@ def main() -> None:
         for condition in CONDITIONS:
             start = time.perf_counter()
             cpu_start = time.process_time()
-            result = simulate_crossing(
-                world=world,
-                params=params,
-                condition=condition,
-                pedestrian=PedestrianSpec(speed_mps=1.2, side="left"),
-                seed=seed,
-                perception=args.perception,
+            result = simulate(
+                SimRun(
+                    world=world,
+                    params=params,
+                    condition=condition,
+                    walker=PedestrianSpec(speed_mps=1.2, side="left"),
+                    seed=seed,
+                    perception=args.perception,
+                )
             )
             wall = time.perf_counter() - start
             cpu_run = max(time.process_time() - cpu_start, 1e-6)
@@ -125,7 +129,7 @@ def main() -> None:
             )
             start = time.perf_counter()
             cpu_start = time.process_time()
-            result = run_scenario(scenario, world=world)  # the map loaded once, as above
+            result = simulate(scenario_run(scenario, world=world))  # the map loaded once, as above
             wall = time.perf_counter() - start
             cpu_run = max(time.process_time() - cpu_start, 1e-6)
             simulated = result.samples[-1].t_s - result.samples[0].t_s + 0.1

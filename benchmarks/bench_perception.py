@@ -27,7 +27,8 @@ from typing import Any
 from study_app.robot.params import PerceptionParams, RobotParams
 from study_app.robot.perception import LaserScan, LidarPerception, OdometryDelta
 from study_app.robot.sim.pedestrian import PedestrianSpec
-from study_app.robot.sim.simulator import StoreSimulation, simulate_crossing
+from study_app.robot.sim.run import SimRun, simulate
+from study_app.robot.sim.simulator import StoreSimulation
 from study_app.robot.types import Condition, Pose
 from study_app.robot.world import World, load_world
 
@@ -102,13 +103,15 @@ def real_time_factors(
         for condition in CONDITIONS:
             t0 = time.perf_counter()
             c0 = time.process_time()
-            result = simulate_crossing(
-                world=world,
-                params=RobotParams(),
-                condition=condition,
-                pedestrian=PedestrianSpec(speed_mps=1.2, side="left"),
-                seed=seed,
-                perception=perception,  # type: ignore[arg-type]
+            result = simulate(
+                SimRun(
+                    world=world,
+                    params=RobotParams(),
+                    condition=condition,
+                    walker=PedestrianSpec(speed_mps=1.2, side="left"),
+                    seed=seed,
+                    perception=perception,  # type: ignore[arg-type]
+                )
             )
             wall = time.perf_counter() - t0
             cpu = time.process_time() - c0

@@ -3,7 +3,7 @@
 Starts ``study-app sim-base --ros2`` and ``study-app robot --ros2`` as two processes on a fresh
 ROS_DOMAIN_ID for each cell of a small grid (4 conditions x person sides), runs one task per
 cell through the WebSocket link as the app does, and prints the crossing properties next to
-those of ``simulate_crossing`` in one process for the same person; also the ``/cmd_vel`` rate,
+those of ``sim.run.simulate`` in one process for the same person; also the ``/cmd_vel`` rate,
 and the median time of one tick of the ROS backend's scan perception + control (in process).
 Needs the ``[ros2]`` extra. Real time: about 25 s per cell.
 
@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from study_app.robot.params import RobotParams  # noqa: E402
 from study_app.robot.sim.pedestrian import PedestrianSpec  # noqa: E402
-from study_app.robot.sim.simulator import simulate_crossing  # noqa: E402
+from study_app.robot.sim.run import SimRun, simulate  # noqa: E402
 from study_app.robot.types import Condition, CrossingMetrics  # noqa: E402
 from study_app.robot.world import load_world  # noqa: E402
 
@@ -108,11 +108,13 @@ def main() -> None:
     for side in args.sides.split(","):
         for condition in CONDITIONS:
             dds, rate = dds_cell(condition, side, args.speed)
-            local = simulate_crossing(
-                world=store,
-                condition=condition,
-                pedestrian=PedestrianSpec(speed_mps=args.speed, side=side),
-                seed=0,  # type: ignore[arg-type]
+            local = simulate(
+                SimRun(
+                    world=store,
+                    condition=condition,
+                    walker=PedestrianSpec(speed_mps=args.speed, side=side),
+                    seed=0,  # type: ignore[arg-type]
+                )
             ).metrics
             rows.append(
                 {

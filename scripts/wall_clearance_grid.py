@@ -20,7 +20,7 @@ from collections import defaultdict
 import numpy as np
 
 from study_app.robot.sim.pedestrian import PedestrianSpec
-from study_app.robot.sim.simulator import simulate_crossing
+from study_app.robot.sim.run import SimRun, simulate
 from study_app.robot.types import Condition
 from study_app.robot.world import load_world
 
@@ -40,12 +40,14 @@ def main() -> int:
     rows = []
     by_phase: dict[str, list[float]] = defaultdict(list)
     for cond, v, side, seed in itertools.product(CONDITIONS, args.speeds, args.sides, args.seeds):
-        res = simulate_crossing(
-            world=store,
-            condition=cond,
-            pedestrian=PedestrianSpec(speed_mps=v, side=side),
-            seed=seed,
-            perception=args.perception,
+        res = simulate(
+            SimRun(
+                world=store,
+                condition=cond,
+                walker=PedestrianSpec(speed_mps=v, side=side),
+                seed=seed,
+                perception=args.perception,
+            )
         )
         samples = [s for s in res.samples if s.clearance_wall_m is not None]
         phase_min: dict[str, float] = {}

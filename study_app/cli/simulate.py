@@ -120,11 +120,12 @@ def simulate(
     """
     from pydantic import ValidationError
 
+    from study_app.robot.metric_rows import run_report
     from study_app.robot.params import PerceptionParams, RobotParams
     from study_app.robot.perception import SensorFaults
     from study_app.robot.perception.faults import parse_sensor_faults
+    from study_app.robot.sim import run as sim_run
     from study_app.robot.sim.pedestrian import PedestrianSpec
-    from study_app.robot.sim.simulator import simulate_crossing
     from study_app.robot.types import Condition
     from study_app.robot.world import load_world
 
@@ -183,17 +184,19 @@ def simulate(
     if initial_pose is InitialPose.unknown and level != "lidar":
         fail("--initial-pose unknown needs --perception lidar")
     condition = Condition(rotation=rotation is OnOff.on, slide=slide is OnOff.on)
-    result = simulate_crossing(
-        world=world,
-        params=params,
-        condition=condition,
-        pedestrian=pedestrian,
-        seed=seed,
-        faults=faults,
-        aisle=aisle,
-        perception=level,
-        initial_pose=initial_pose.value,
-        record_perception=animate is not None and level == "lidar",
+    result = sim_run.simulate(
+        sim_run.SimRun(
+            world=world,
+            params=params,
+            condition=condition,
+            walker=pedestrian,
+            seed=seed,
+            faults=faults,
+            aisle=aisle,
+            perception=level,
+            initial_pose=initial_pose.value,
+            record_perception=animate is not None and level == "lidar",
+        )
     )
     metrics = result.metrics
     written = []
@@ -239,15 +242,7 @@ def simulate(
             written.append(str(animate))
     except OSError as exc:
         fail(f"cannot write output: {exc}", code=1)
-    report = metrics.to_dict()
-    report["perception"] = level
-    if level == "lidar":
-        from study_app.robot.perception.evaluation import perception_accuracy
-
-        accuracy = perception_accuracy(result.samples, world=world).to_dict()
-        if initial_pose is InitialPose.known:
-            accuracy.pop("localisation_converged_s")
-        report.update(accuracy)
+    report = run_report(result)
     if json_out:
         print_json(report)
         return
@@ -263,21 +258,22 @@ def simulate(
 
 
 def _run_scenario(ref: str, *, json_out: bool, plot: Path | None, animate: Path | None) -> None:
-    from study_app.robot.sim.scenario import ScenarioError, load_scenario, run_scenario
+    from study_app.robot.sim import run as sim_run
+    from study_app.robot.sim.scenario import ScenarioError, load_scenario
 
     try:
         loaded = load_scenario(ref)
-        result = run_scenario(loaded)
+        result = sim_run.simulate(sim_run.scenario_run(loaded))
     except ScenarioError as exc:
         fail(str(exc))
     metrics = result.metrics
     written = []
-    radius = result.scenario.robot.body.footprint_radius_m
+    radius = result.run.params.body.footprint_radius_m
     try:
         if plot is not None:
             from study_app.robot.plotting import plot_scenario
 
-            sc = result.scenario
+            sc = loaded.scenario
             plot_scenario(
                 result.samples,
                 metrics,

@@ -79,13 +79,15 @@ class ManualRobot(RobotClient):
         """Do the task as a real robot would: a simulated crossing's telemetry, then task_done
         (the app measures the crossing from that telemetry; it refuses a task_done without)."""
         from study_app.robot.sim.pedestrian import PedestrianSpec
-        from study_app.robot.sim.simulator import simulate_crossing
+        from study_app.robot.sim.run import SimRun, simulate
 
-        result = simulate_crossing(
-            condition=Condition(rotation=rotation, slide=slide),
-            pedestrian=PedestrianSpec(),
-            aisle=aisle,
-            perception="model",
+        result = simulate(
+            SimRun(
+                condition=Condition(rotation=rotation, slide=slide),
+                walker=PedestrianSpec(),
+                aisle=aisle,
+                perception="model",
+            )
         )
         for sample in result.samples:
             self.emit(

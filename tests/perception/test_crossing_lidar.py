@@ -12,7 +12,7 @@ import pytest
 
 from study_app.robot.perception.evaluation import perception_accuracy
 from study_app.robot.sim.pedestrian import PedestrianSpec
-from study_app.robot.sim.simulator import simulate_crossing
+from study_app.robot.sim.run import SimRun, simulate
 from study_app.robot.types import Condition
 from tests.robot.test_crossing_grid import assert_crossing_properties
 
@@ -35,12 +35,14 @@ GRID = [
 @pytest.mark.slow
 @pytest.mark.parametrize(("condition", "speed", "side", "seed"), GRID)
 def test_crossing_properties_with_lidar(store, condition, speed, side, seed) -> None:
-    result = simulate_crossing(
-        world=store,
-        condition=condition,
-        pedestrian=PedestrianSpec(speed_mps=speed, side=side),
-        seed=seed,
-        perception="lidar",
+    result = simulate(
+        SimRun(
+            world=store,
+            condition=condition,
+            walker=PedestrianSpec(speed_mps=speed, side=side),
+            seed=seed,
+            perception="lidar",
+        )
     )
     m = result.metrics
     # the perception held: the robot acted on a good estimate of itself and of the person

@@ -12,7 +12,7 @@ from study_app.cli.main import app
 from study_app.robot.condition_check import check_condition
 from study_app.robot.perception import SensorFaults
 from study_app.robot.sim.pedestrian import PedestrianSpec
-from study_app.robot.sim.simulator import simulate_crossing
+from study_app.robot.sim.run import SimRun, simulate
 from study_app.robot.types import Condition
 
 LIDAR_KEYS = {
@@ -25,13 +25,15 @@ LIDAR_KEYS = {
 
 def crossing(store, faults: SensorFaults | None, seed: int = 0):
     condition = Condition(rotation=True, slide=True)
-    result = simulate_crossing(
-        world=store,
-        condition=condition,
-        pedestrian=PedestrianSpec(speed_mps=1.2),
-        seed=seed,
-        perception="lidar",
-        faults=faults,
+    result = simulate(
+        SimRun(
+            world=store,
+            condition=condition,
+            walker=PedestrianSpec(speed_mps=1.2),
+            seed=seed,
+            perception="lidar",
+            faults=faults,
+        )
     )
     check = check_condition(condition=condition, metrics=result.metrics, samples=result.samples)
     return result, check

@@ -11,8 +11,8 @@ from study_app.robot.params import PerceptionParams, RobotParams
 from study_app.robot.perception import LikelihoodField, MonteCarloLocalisation, OdometryDelta
 from study_app.robot.perception.evaluation import perception_accuracy
 from study_app.robot.sim.pedestrian import PedestrianSpec
+from study_app.robot.sim.run import SimRun, simulate
 from study_app.robot.sim.sensors import SimulatedLidarSensing
-from study_app.robot.sim.simulator import simulate_crossing
 from study_app.robot.types import Condition, PersonState, Pose
 
 SEEDS = (0, 1, 2)
@@ -59,13 +59,15 @@ def test_pose_held_to_3_cm_and_1_degree_rms_in_the_aisle(store, seed: int) -> No
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_a_lost_robot_localises_itself_within_5_s(store, seed: int) -> None:
-    result = simulate_crossing(
-        world=store,
-        condition=Condition(),
-        pedestrian=PedestrianSpec(speed_mps=1.2),
-        seed=seed,
-        perception="lidar",
-        initial_pose="unknown",
+    result = simulate(
+        SimRun(
+            world=store,
+            condition=Condition(),
+            walker=PedestrianSpec(speed_mps=1.2),
+            seed=seed,
+            perception="lidar",
+            initial_pose="unknown",
+        )
     )
     accuracy = perception_accuracy(result.samples, world=store)
     assert accuracy.localisation_converged_s is not None
@@ -108,13 +110,15 @@ def test_kld_uses_few_particles_when_sure_and_many_when_not(store, field) -> Non
 def test_recovers_after_heavy_wheel_slip(store) -> None:
     from study_app.robot.perception import SensorFaults
 
-    result = simulate_crossing(
-        world=store,
-        condition=Condition(),
-        pedestrian=PedestrianSpec(speed_mps=1.2),
-        seed=0,
-        perception="lidar",
-        faults=SensorFaults(odometry_slip_m=1.0),
+    result = simulate(
+        SimRun(
+            world=store,
+            condition=Condition(),
+            walker=PedestrianSpec(speed_mps=1.2),
+            seed=0,
+            perception="lidar",
+            faults=SensorFaults(odometry_slip_m=1.0),
+        )
     )
     errors = [s.localisation.distance_to(s.robot_pose) for s in result.samples if s.localisation]
     assert max(errors) > 0.5  # the slip threw the estimate off ...

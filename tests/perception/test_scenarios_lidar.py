@@ -8,7 +8,8 @@ import dataclasses
 
 import pytest
 
-from study_app.robot.sim.scenario import bundled_scenario_names, load_scenario, run_scenario
+from study_app.robot.sim.run import scenario_run, simulate
+from study_app.robot.sim.scenario import bundled_scenario_names, load_scenario
 
 
 @pytest.mark.slow
@@ -16,7 +17,7 @@ from study_app.robot.sim.scenario import bundled_scenario_names, load_scenario, 
 def test_scenario_holds_with_lidar(name: str) -> None:
     loaded = load_scenario(name)
     scenario = loaded.scenario.model_copy(update={"perception": "lidar"})
-    result = run_scenario(dataclasses.replace(loaded, scenario=scenario))
+    result = simulate(scenario_run(dataclasses.replace(loaded, scenario=scenario)))
     m = result.metrics.to_dict()
     assert m["collision"] is False
     assert m["blocked"] is False

@@ -12,7 +12,7 @@ import pytest
 
 from study_app.robot.params import RobotParams
 from study_app.robot.sim.pedestrian import PedestrianSpec
-from study_app.robot.sim.simulator import CrossingResult, simulate_crossing
+from study_app.robot.sim.run import SimResult, SimRun, simulate
 from study_app.robot.types import Condition
 
 CONDITIONS = [
@@ -35,12 +35,14 @@ GRID = [
 ]
 
 
-def run(store, condition, speed, side, seed) -> CrossingResult:
-    return simulate_crossing(
-        world=store,
-        condition=condition,
-        pedestrian=PedestrianSpec(speed_mps=speed, side=side),
-        seed=seed,
+def run(store, condition, speed, side, seed) -> SimResult:
+    return simulate(
+        SimRun(
+            world=store,
+            condition=condition,
+            walker=PedestrianSpec(speed_mps=speed, side=side),
+            seed=seed,
+        )
     )
 
 

@@ -13,12 +13,8 @@ import itertools
 import pytest
 
 from study_app.robot.params import RobotParams
-from study_app.robot.sim.scenario import (
-    Scenario,
-    ScenarioPerson,
-    ScenarioResult,
-    run_scenario,
-)
+from study_app.robot.sim.run import SimResult, scenario_run, simulate
+from study_app.robot.sim.scenario import Scenario, ScenarioPerson
 
 CONDITIONS = [("on", "on"), ("on", "off"), ("off", "on"), ("off", "off")]
 SEEDS = (0, 1, 2)
@@ -54,25 +50,25 @@ SITUATIONS: dict[str, dict] = {
 }
 
 
-def run(situation: str, rotation: str, slide: str, seed: int) -> ScenarioResult:
+def run(situation: str, rotation: str, slide: str, seed: int) -> SimResult:
     spec = dict(SITUATIONS[situation])
     people = spec.pop("people")
     scenario = Scenario(
         rotation=rotation, slide=slide, seed=seed, max_s=90.0, people=tuple(people), **spec
     )
-    return run_scenario(scenario)
+    return simulate(scenario_run(scenario))
 
 
-def assert_safe_and_sensible(result: ScenarioResult) -> None:
+def assert_safe_and_sensible(result: SimResult) -> None:
     m = result.metrics
     assert not m.collision, "contact with a person or a wall"
     assert m.min_clearance_m is not None and m.min_clearance_m > 0.0
     # never inside the safety layer's contact margin to a wall or shelf
     assert m.min_wall_clearance_m is not None
     assert m.min_wall_clearance_m >= RobotParams().safety.wall_margin_m
-    for p, spec in zip(m.people, result.scenario.people, strict=True):
+    for p, passes in zip(m.people, result.run.people_pass, strict=True):
         assert not p.collision
-        if spec.passes_the_robot:
+        if passes:
             assert p.got_past, f"person {p.index + 1} did not get past"
     if m.reached_goal:
         assert not m.deadlock
@@ -181,7 +177,7 @@ def test_blocked_with_a_reason_when_there_is_no_other_way(store) -> None:
         max_s=40.0,
         people=(person(offset_m=0.0, speed_mps=1.0, stop_after_m=2.0),),
     )
-    result = run_scenario(scenario, world=world)
+    result = simulate(scenario_run(scenario, world=world))
     m = result.metrics
     assert not m.collision
     assert not m.reached_goal and m.blocked
@@ -198,7 +194,7 @@ def test_slow_walker_no_slide_rotation_finishes_before_the_crossing() -> None:
         scenario = Scenario(
             rotation="on", slide="off", seed=seed, people=(person(offset_m=0.12, speed_mps=0.5),)
         )
-        m = run_scenario(scenario).metrics
+        m = simulate(scenario_run(scenario)).metrics
         assert m.rotation_done_before_crossing_s is not None
         assert m.rotation_done_before_crossing_s > 0.0, m.rotation_timing
         assert m.rotation_timing == "in time"
@@ -234,7 +230,7 @@ def test_more_people_than_listed_random_scenarios() -> None:
         scenario = Scenario(
             rotation=rotation, slide=slide, seed=k, max_s=120.0, people=tuple(people)
         )
-        result = run_scenario(scenario)
+        result = simulate(scenario_run(scenario))
         try:
             assert_safe_and_sensible(result)
         except AssertionError as exc:

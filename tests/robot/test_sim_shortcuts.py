@@ -15,8 +15,8 @@ import pytest
 from study_app.robot.geometry import ellipse_circle_clearance, ellipse_wall_clearance, wrap_angle
 from study_app.robot.metrics import _fine_min_clearance, _person_track
 from study_app.robot.sim.pedestrian import PedestrianSpec
-from study_app.robot.sim.scenario import load_scenario, run_scenario
-from study_app.robot.sim.simulator import simulate_crossing
+from study_app.robot.sim.run import SimRun, scenario_run, simulate
+from study_app.robot.sim.scenario import load_scenario
 from study_app.robot.types import Condition, PersonState, TelemetrySample
 from study_app.robot.world import World
 
@@ -77,7 +77,7 @@ def _plain_fine_min_clearance(
 def test_fine_min_clearance_equals_the_plain_minimum(name: str) -> None:
     loaded = load_scenario(name)
     for seed in (0, 1):
-        result = run_scenario(loaded.scenario.model_copy(update={"seed": seed}))
+        result = simulate(scenario_run(loaded.scenario.model_copy(update={"seed": seed})))
         samples = result.samples
         count = max(len(s.all_people()) for s in samples)
         for k in range(count):
@@ -89,12 +89,14 @@ def test_fine_min_clearance_equals_the_plain_minimum(name: str) -> None:
 
 def test_fine_min_clearance_with_carried_clearances_equals_the_plain_minimum(store) -> None:
     for seed, side in ((0, "left"), (1, "same")):
-        samples = simulate_crossing(
-            world=store,
-            condition=Condition(rotation=True, slide=True),
-            pedestrian=PedestrianSpec(side=side),
-            seed=seed,
-            perception="model",
+        samples = simulate(
+            SimRun(
+                world=store,
+                condition=Condition(rotation=True, slide=True),
+                walker=PedestrianSpec(side=side),
+                seed=seed,
+                perception="model",
+            )
         ).samples
         persons = [s.person_truth for s in samples]
         fast = _fine_min_clearance(samples, RADIUS_M)

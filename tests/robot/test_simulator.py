@@ -10,7 +10,8 @@ from study_app.robot.metrics import crossing_metrics
 from study_app.robot.params import RobotParams
 from study_app.robot.perception import SensorFaults
 from study_app.robot.sim.pedestrian import PedestrianSpec
-from study_app.robot.sim.simulator import StoreSimulation, simulate_crossing
+from study_app.robot.sim.run import SimRun, simulate
+from study_app.robot.sim.simulator import StoreSimulation
 from study_app.robot.types import Condition, TelemetrySample
 
 
@@ -89,22 +90,24 @@ def test_same_seed_same_run_other_seed_other_run(store) -> None:
     kwargs = {
         "world": store,
         "condition": Condition(rotation=True, slide=True),
-        "pedestrian": PedestrianSpec(speed_mps=1.3),
+        "walker": PedestrianSpec(speed_mps=1.3),
     }
-    a = simulate_crossing(seed=11, **kwargs)
-    b = simulate_crossing(seed=11, **kwargs)
-    c = simulate_crossing(seed=12, **kwargs)
+    a = simulate(SimRun(seed=11, **kwargs))
+    b = simulate(SimRun(seed=11, **kwargs))
+    c = simulate(SimRun(seed=12, **kwargs))
     assert a.samples == b.samples and a.metrics == b.metrics
     assert a.samples != c.samples
 
 
 def test_tracking_dropout_is_visible_in_telemetry(store) -> None:
-    result = simulate_crossing(
-        world=store,
-        condition=Condition(rotation=True, slide=True),
-        pedestrian=PedestrianSpec(),
-        seed=0,
-        faults=SensorFaults(tracking_dropout_s=1.5),
+    result = simulate(
+        SimRun(
+            world=store,
+            condition=Condition(rotation=True, slide=True),
+            walker=PedestrianSpec(),
+            seed=0,
+            faults=SensorFaults(tracking_dropout_s=1.5),
+        )
     )
     lost = [s for s in result.samples if s.tracking_lost]
     assert lost and all("tracking_dropout" in s.faults_active for s in lost[:5])
@@ -116,12 +119,14 @@ def test_tracking_dropout_is_visible_in_telemetry(store) -> None:
 def test_localisation_jump_is_flagged_and_the_robot_does_not_hit_anything(
     store, direction: str
 ) -> None:
-    result = simulate_crossing(
-        world=store,
-        condition=Condition(rotation=False, slide=True),
-        pedestrian=PedestrianSpec(),
-        seed=0,
-        faults=SensorFaults(localisation_jump_m=0.3, localisation_jump_direction=direction),
+    result = simulate(
+        SimRun(
+            world=store,
+            condition=Condition(rotation=False, slide=True),
+            walker=PedestrianSpec(),
+            seed=0,
+            faults=SensorFaults(localisation_jump_m=0.3, localisation_jump_direction=direction),
+        )
     )
     m = result.metrics
     assert m.localisation_jumps >= 1
@@ -133,7 +138,7 @@ def test_localisation_jump_is_flagged_and_the_robot_does_not_hit_anything(
 
 
 def test_healthy_run_shows_no_fault_symptoms(store) -> None:
-    m = simulate_crossing(
-        world=store, condition=Condition(), pedestrian=PedestrianSpec(), seed=3
+    m = simulate(
+        SimRun(world=store, condition=Condition(), walker=PedestrianSpec(), seed=3)
     ).metrics
     assert m.tracking_lost_s == 0.0 and m.localisation_jumps == 0

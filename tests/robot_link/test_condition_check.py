@@ -9,7 +9,8 @@ import pytest
 
 from study_app.robot.condition_check import ConditionCheckConfig, check_condition
 from study_app.robot.metrics import crossing_metrics
-from study_app.robot.sim.simulator import PedestrianSpec, SensorFaults, simulate_crossing
+from study_app.robot.sim.run import SimRun, simulate
+from study_app.robot.sim.simulator import PedestrianSpec, SensorFaults
 from study_app.robot.types import Condition
 from study_app.robot.world import load_world
 
@@ -23,8 +24,10 @@ WORLD = load_world("senft2020_store")
 
 def _crossing(condition: Condition, *, seed: int = 0, aisle: str = "left", **kwargs: object):
     pedestrian = kwargs.pop("pedestrian", PedestrianSpec(speed_mps=1.25, side="left"))
-    return simulate_crossing(
-        world=WORLD, condition=condition, pedestrian=pedestrian, seed=seed, aisle=aisle, **kwargs
+    return simulate(
+        SimRun(
+            world=WORLD, condition=condition, walker=pedestrian, seed=seed, aisle=aisle, **kwargs
+        )
     )
 
 

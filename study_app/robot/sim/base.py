@@ -19,7 +19,7 @@ next instant on. A real omni base (the paper's QFS-02, Sec. 4.1) does not:
   ``odometry_yaw_noise_radps`` (ours: 0.005 rad/s std) per tick.
 
 The base is integrated in ``substeps`` per tick. Deterministic for its generator. It is the
-default of every simulation (``StoreSimulation``, ``simulate_crossing``, scenarios, the app's
+default of every simulation (``StoreSimulation``, ``sim.run.simulate``, scenarios, the app's
 simulated robot); with ``BaseParams(ideal=True)`` it is exactly ``step_robot``, for unit
 tests that need exact execution.
 """

@@ -24,8 +24,8 @@ A scenario is a small TOML file (format in ``docs/robot-controller.md``; example
     latency_s = 0.02
 
 :func:`load_scenario` validates it (every bad key named, like protocol files);
-:func:`run_scenario` simulates it and returns the telemetry and the metrics, whose
-``people`` list has one entry per ``[[people]]`` table, in order.
+``simulate(scenario_run(loaded))`` (``sim/run.py``) simulates it and returns the telemetry
+and the metrics, whose ``people`` list has one entry per ``[[people]]`` table, in order.
 """
 
 from __future__ import annotations
@@ -38,13 +38,10 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from study_app.robot.metrics import PersonExpectation, crossing_metrics
 from study_app.robot.params import RobotParams
-from study_app.robot.robot_model import RobotState
 from study_app.robot.sim.base import BaseParams
 from study_app.robot.sim.pedestrian import PedestrianSpec
-from study_app.robot.sim.simulator import StoreSimulation
-from study_app.robot.types import Condition, CrossingMetrics, Pose, TelemetrySample, Twist
+from study_app.robot.types import Condition
 from study_app.robot.world import World, WorldSpec, load_world
 
 
@@ -147,16 +144,6 @@ class LoadedScenario:
     scenario: Scenario
     source: str
     base_dir: Path | None
-
-
-@dataclass(frozen=True)
-class ScenarioResult:
-    """One simulated scenario: telemetry, metrics, and the world it ran in."""
-
-    scenario: Scenario
-    world: World
-    samples: list[TelemetrySample]
-    metrics: CrossingMetrics
 
 
 # --------------------------------------------------------------------------- loading
@@ -295,57 +282,3 @@ def scenario_world(loaded: LoadedScenario) -> World:
     except ValueError as exc:
         raise ScenarioError(f"invalid scenario {loaded.source}:\n  aisle: {exc}") from None
     return world
-
-
-# --------------------------------------------------------------------------- running
-def run_scenario(
-    loaded: LoadedScenario | Scenario,
-    *,
-    world: World | None = None,
-    params: RobotParams | None = None,
-) -> ScenarioResult:
-    """Simulate a scenario: the robot from the aisle's top to its bottom, the people as given.
-
-    Deterministic for the scenario's seed. ``params`` (default: the scenario's ``[robot]``)
-    overrides the robot parameters.
-    """
-    if isinstance(loaded, Scenario):
-        loaded = LoadedScenario(loaded, "<scenario>", None)
-    scenario = loaded.scenario
-    world = world or scenario_world(loaded)
-    params = params or scenario.robot
-    aisle = world.aisle(scenario.aisle)
-    sim = StoreSimulation(
-        world=world,
-        params=params,
-        seed=scenario.seed,
-        perception=scenario.perception,
-        base=scenario.base,
-    )
-    top = f"top_of_{aisle.name}_aisle"
-    if top in world.place_names:
-        sim.place_robot(top)
-    else:
-        x, y = aisle.from_frame(-0.4, 0.0)
-        sim._robot = RobotState(Pose(x, y, aisle.heading_rad), Twist())
-    sim.set_condition(scenario.condition)
-    sim.start_task(
-        aisle=aisle.name,
-        people=[p.pedestrian_spec() for p in scenario.people],
-        timeout_s=scenario.max_s,
-    )
-    samples = sim.run_task(max_s=scenario.max_s + 1.0)
-    expectations = [
-        PersonExpectation(passes=p.passes_the_robot, alone_s=ped.free_walk_time_s())
-        for p, ped in zip(scenario.people, sim.pedestrians, strict=True)
-    ]
-    metrics = crossing_metrics(
-        samples,
-        world=world,
-        aisle=aisle.name,
-        condition=scenario.condition,
-        robot_radius_m=params.body.footprint_radius_m,
-        people=expectations,
-        max_s=scenario.max_s,
-    )
-    return ScenarioResult(scenario=scenario, world=world, samples=samples, metrics=metrics)

@@ -51,11 +51,10 @@ start_place=None, perception=None, initial_pose="known", base=None)``
     Drop the goal (the robot brakes to a stop) and end the running task.
 ``task_samples()`` / ``samples``
     Telemetry of the current/last task; of everything since creation.
-``place_robot(place_name)``
+``place_robot(place_name)`` / ``place_robot_at(pose)``
     Teleport the robot (simulation only), e.g. to reset between rehearsals.
 
-``simulate_crossing(*, world, params, condition, pedestrian, seed, faults=None, aisle="left")``
-runs one whole task and returns a :class:`CrossingResult` (samples and metrics).
+One whole headless task (set up, run, measured) is :func:`study_app.robot.sim.run.simulate`.
 
 Real time (a live view): pace the same ``step`` with the controller's clock::
 
@@ -92,10 +91,9 @@ from study_app.robot.planner import Phase
 from study_app.robot.robot_model import RobotState
 from study_app.robot.sim.base import BaseParams, SimulatedBase
 from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
-from study_app.robot.sim.sensors import PerceptionFrame, SimulatedLidarSensing
+from study_app.robot.sim.sensors import SimulatedLidarSensing
 from study_app.robot.types import (
     Condition,
-    CrossingMetrics,
     PersonEstimate,
     PersonState,
     Pose,
@@ -108,23 +106,12 @@ PerceptionLevel = Literal["lidar", "model", "ground_truth"]
 
 __all__ = [
     "Condition",
-    "CrossingResult",
     "PedestrianSpec",
     "RobotParams",
     "SensorFaults",
     "StoreSimulation",
     "crossing_metrics",
-    "simulate_crossing",
 ]
-
-
-@dataclass(frozen=True)
-class CrossingResult:
-    """One simulated crossing: the telemetry and its metrics."""
-
-    samples: list[TelemetrySample]
-    metrics: CrossingMetrics
-    perception_frames: tuple[PerceptionFrame, ...] = ()
 
 
 @dataclass
@@ -231,10 +218,6 @@ class StoreSimulation:
         """True state of the base (``sim/base.py``)."""
         return self._base.state
 
-    @_robot.setter
-    def _robot(self, state: RobotState) -> None:
-        self._base.reset(state)
-
     @property
     def condition(self) -> Condition:
         return self.controller.condition
@@ -273,9 +256,14 @@ class StoreSimulation:
 
     def place_robot(self, place_name: str) -> None:
         """Teleport the robot to a place, at rest (simulation only)."""
+        self.place_robot_at(self.world.place(place_name).pose)
+
+    def place_robot_at(self, pose: Pose) -> None:
+        """Teleport the robot to ``pose``, at rest (simulation only); the localisation is
+        re-initialised there, as an operator would after moving the robot by hand."""
         if self.busy:
             raise ValueError("cannot move the robot while it is busy")
-        self._robot = RobotState(self.world.place(place_name).pose, Twist())
+        self._base.reset(RobotState(pose, Twist()))
         self.controller.navigator.reset()
         self.controller.reset_pose()
         if self.lidar is not None:
@@ -654,57 +642,3 @@ class StoreSimulation:
                 break
             self.step()
         return self.task_samples()
-
-
-def simulate_crossing(
-    *,
-    world: World | str | Path = "senft2020_store",
-    params: RobotParams | None = None,
-    condition: Condition,
-    pedestrian: PedestrianSpec,
-    seed: int = 0,
-    faults: SensorFaults | None = None,
-    aisle: str = "left",
-    perception: PerceptionLevel | None = None,
-    initial_pose: Literal["known", "unknown"] = "known",
-    record_perception: bool = False,
-    base: BaseParams | None = None,
-) -> CrossingResult:
-    """One whole crossing task, headless and deterministic for a seed.
-
-    ``perception`` defaults to ``params.perception.level``, ``base`` to the honest base
-    (``BaseParams()``; ``BaseParams(ideal=True)``: exact execution);
-    ``initial_pose="unknown"`` starts the lidar localisation lost at the top of the aisle.
-    With ``record_perception`` the result keeps the scan points and particles of every tick
-    (``perception_frames``).
-    """
-    resolved = _resolve_world(world)
-    probe = resolved.aisle(aisle)
-    sim = StoreSimulation(
-        world=resolved,
-        params=params,
-        seed=seed,
-        perception=perception,
-        record_perception=record_perception,
-        base=base,
-    )
-    top_name = f"top_of_{probe.name}_aisle"
-    if top_name in resolved.place_names:
-        sim.place_robot(top_name)
-    else:
-        x, y = probe.from_frame(-0.4, 0.0)
-        sim._robot = RobotState(Pose(x, y, probe.heading_rad), Twist())
-    if sim.lidar is not None:
-        sim.lidar.place(sim.robot_pose, known=initial_pose == "known")
-    sim.set_condition(condition)
-    sim.start_task(aisle=aisle, pedestrian=pedestrian, faults=faults)
-    samples = sim.run_task()
-    metrics = crossing_metrics(
-        samples,
-        world=resolved,
-        aisle=aisle,
-        condition=condition,
-        robot_radius_m=sim.params.body.footprint_radius_m,
-    )
-    frames = () if sim.lidar is None else tuple(sim.lidar.frames)
-    return CrossingResult(samples=samples, metrics=metrics, perception_frames=frames)

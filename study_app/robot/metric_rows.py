@@ -1,0 +1,124 @@
+"""The metrics of one simulated run as flat rows: one schema for ``--json``, tables and sweeps.
+
+:func:`run_report` is the object ``study-app simulate --json`` prints for a crossing: the
+:class:`~study_app.robot.types.CrossingMetrics` of the run (``to_dict``), the perception it
+used, and with LiDAR perception its accuracy. :func:`metric_row` flattens such a report (or
+a scenario's metrics) into one row of scalars, :func:`person_rows` its ``people`` into one
+row per person; ``RUN_COLUMNS`` and ``PERSON_COLUMNS`` name and type every column, derived
+from the metric dataclasses so a metric added there is a column here without more code.
+
+Flattening: ``condition`` becomes the two columns ``rotation`` and ``slide``;
+``safety_stop_reasons`` one string, the reasons joined by ``"; "`` (``""``: none);
+``people`` goes to :func:`person_rows`. Every other value is already a scalar (``None``
+where a metric did not happen, or a report leaves it out, e.g. the LiDAR accuracy of a
+model-perception run).
+"""
+
+from __future__ import annotations
+
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Any, Literal
+
+from study_app.robot.perception.evaluation import PerceptionAccuracy, perception_accuracy
+from study_app.robot.types import CrossingMetrics, PersonMetrics
+
+if TYPE_CHECKING:
+    from study_app.robot.sim.run import SimResult
+
+Kind = Literal["bool", "int", "float", "str"]
+Scalar = bool | int | float | str | None
+
+__all__ = [
+    "PERSON_COLUMNS",
+    "RUN_COLUMNS",
+    "Column",
+    "metric_row",
+    "person_rows",
+    "run_report",
+]
+
+REASONS_SEPARATOR = "; "
+
+
+@dataclass(frozen=True, slots=True)
+class Column:
+    """One column of a metric table: its name and the kind of its values (``None`` allowed)."""
+
+    name: str
+    kind: Kind
+
+
+_KINDS: dict[type, Kind] = {bool: "bool", int: "int", float: "float", str: "str"}
+
+
+def _kind_of(annotation: Any) -> Kind:
+    """``float | None`` -> ``"float"``; a tuple of strings -> ``"str"`` (joined)."""
+    options = (
+        typing.get_args(annotation)
+        if isinstance(annotation, types.UnionType) or typing.get_origin(annotation) is typing.Union
+        else (annotation,)
+    )
+    for option in options:
+        if option is type(None):
+            continue
+        if typing.get_origin(option) is tuple:
+            return "str"
+        if option in _KINDS:
+            return _KINDS[option]
+    raise TypeError(f"no column kind for {annotation!r}")
+
+
+def _columns(cls: type, *, skip: tuple[str, ...]) -> tuple[Column, ...]:
+    hints = typing.get_type_hints(cls)
+    return tuple(Column(f.name, _kind_of(hints[f.name])) for f in fields(cls) if f.name not in skip)
+
+
+RUN_COLUMNS: tuple[Column, ...] = (
+    Column("rotation", "bool"),
+    Column("slide", "bool"),
+    *_columns(CrossingMetrics, skip=("condition", "people")),
+    Column("perception", "str"),
+    *_columns(PerceptionAccuracy, skip=()),
+)
+PERSON_COLUMNS: tuple[Column, ...] = _columns(PersonMetrics, skip=())
+
+
+def run_report(result: SimResult) -> dict[str, Any]:
+    """What ``study-app simulate --json`` prints for a crossing: the metrics, the perception
+    level, and with LiDAR perception its accuracy (``localisation_converged_s`` only for a
+    robot that started lost)."""
+    report = result.metrics.to_dict()
+    level = result.run.level
+    report["perception"] = level
+    if level == "lidar":
+        accuracy = perception_accuracy(result.samples, world=result.world).to_dict()
+        if result.run.initial_pose != "unknown":
+            accuracy.pop("localisation_converged_s")
+        report.update(accuracy)
+    return report
+
+
+def metric_row(report: Mapping[str, Any]) -> dict[str, Scalar]:
+    """One flat row (``RUN_COLUMNS``, in order) of a report or of ``CrossingMetrics.to_dict``.
+
+    A key the report lacks is ``None``; a key the schema does not know is an error (a metric
+    that would silently be dropped from every table)."""
+    unknown = set(report) - {c.name for c in RUN_COLUMNS} - {"condition", "people"}
+    if unknown:
+        raise ValueError(f"metric report keys with no column: {sorted(unknown)}")
+    flat: dict[str, Any] = dict(report)
+    condition = flat.pop("condition", None) or {}
+    flat["rotation"] = condition.get("rotation")
+    flat["slide"] = condition.get("slide")
+    reasons = flat.get("safety_stop_reasons")
+    if reasons is not None:
+        flat["safety_stop_reasons"] = REASONS_SEPARATOR.join(reasons)
+    return {c.name: flat.get(c.name) for c in RUN_COLUMNS}
+
+
+def person_rows(report: Mapping[str, Any]) -> list[dict[str, Scalar]]:
+    """One row (``PERSON_COLUMNS``) per entry of the report's ``people`` (scenario runs)."""
+    return [{c.name: person.get(c.name) for c in PERSON_COLUMNS} for person in report["people"]]
