@@ -169,6 +169,202 @@ class PlannerParams(_Params):
             "turn's duration plus this, if the paper's t_cross rule has not started it yet"
         ),
     )
+    # ---- the rest of the planner's numbers (issue 21: no literal left in robot/planner/)
+    aisle_heading_tolerance_deg: float = Field(
+        20.0,
+        gt=0,
+        lt=90,
+        description="ours: a route segment runs along an aisle when within this of its axis",
+    )
+    lane_band_margin_m: float = Field(
+        0.3,
+        ge=0,
+        description=(
+            "ours: people this far beyond an aisle's side walls still count as in it (a "
+            "shopper leaning into a shelf's bay, a tracked centre off by the body's depth)"
+        ),
+    )
+    overtaker_entry_margin_m: float = Field(
+        1.0,
+        ge=0,
+        description=(
+            "ours: someone behind is watched this much further back than aisle_entry_margin_m "
+            "(an overtaker at 1.5 m/s covers it in well under a second)"
+        ),
+    )
+    leader_lane_margin_m: float = Field(
+        0.3,
+        ge=0,
+        description=(
+            "ours: a person walking ahead is followed when their centre is closer than "
+            "footprint radius + this to the robot's line (half a shoulder breadth and 7 cm)"
+        ),
+    )
+    goal_stopped_speed_mps: float = Field(
+        0.05, gt=0, description="ours: at the goal the robot counts as stopped below this"
+    )
+    goal_heading_tolerance_deg: float = Field(
+        3.0, gt=0, description="ours: at the goal its heading counts as reached this close"
+    )
+    final_heading_distance_m: float = Field(
+        0.6,
+        gt=0,
+        description="ours: this close to the final goal the robot turns to the goal's heading",
+    )
+    person_lost_timeout_s: float = Field(
+        2.0,
+        gt=0,
+        description=(
+            "ours: the person being crossed counts as gone after this long untracked (longer "
+            "than the trackers' 1-1.5 s coast, so an occlusion is not a departure)"
+        ),
+    )
+    step_slowdown_tolerance_mps: float = Field(
+        0.05,
+        ge=0,
+        description="ours: the slow-down ends this close above step_slowdown_speed_mps",
+    )
+    step_slowdown_max_s: float = Field(
+        1.0,
+        gt=0,
+        description=(
+            "ours: the slow-down ends after this long anyway (0.3 m/s shed at 0.8 m/s^2 "
+            "takes 0.4 s; the base's lag adds to it)"
+        ),
+    )
+    rotation_min_person_speed_mps: float = Field(
+        0.1,
+        ge=0,
+        description=(
+            "ours: the open rotation is for someone walking, if slowly (squeezing past); "
+            "not for someone standing"
+        ),
+    )
+    centred_person_tolerance_m: float = Field(
+        1e-3,
+        ge=0,
+        description="ours: a person this close to the robot's line is exactly in the middle",
+    )
+    watch_behind_m: float = Field(
+        3.0,
+        gt=0,
+        description="ours: once stepped, the person crossed is watched until this far behind",
+    )
+    approach_smoothing: float = Field(
+        0.2,
+        gt=0,
+        le=1,
+        description=(
+            "ours: weight of each tick's approach speed in its low-pass (0.2 per 0.1 s tick: "
+            "a time constant of about 0.5 s against the tracker's velocity noise)"
+        ),
+    )
+    approach_memory_s: float = Field(
+        2.0,
+        gt=0,
+        description=(
+            "ours: the turn's timing takes the fastest approach speed of this long (someone "
+            "slowing to squeeze past speeds up again at the gap)"
+        ),
+    )
+    follow_range_m: float = Field(
+        3.0, gt=0, description="ours: a slower person ahead is followed from this close"
+    )
+    follow_gain_per_s: float = Field(
+        0.8,
+        gt=0,
+        description="ours: speed given up per metre of gap short of follow_gap_m (1/s)",
+    )
+    let_pass_clear_m: float = Field(
+        0.6,
+        ge=0,
+        description=(
+            "ours: the overtaker is by once their centre is this far ahead of the robot's "
+            "(a person's depth and the robot's radius)"
+        ),
+    )
+    walking_again_factor: float = Field(
+        2.0,
+        ge=1,
+        description=(
+            "ours: a standing person walks on again when faster than this times "
+            "standing_speed_mps (hysteresis on a noisy tracked speed)"
+        ),
+    )
+    hold_back_max_m: float = Field(
+        0.05,
+        ge=0,
+        description="ours: behind a standing person the robot reverses at most this to its hold",
+    )
+    aisle_mouth_depth_m: float = Field(
+        0.3,
+        ge=0,
+        description=(
+            "ours: the robot is still at the aisle's mouth (waits beside it rather than "
+            "backing out) this far into the aisle"
+        ),
+    )
+    aisle_busy_margin_m: float = Field(
+        0.3,
+        ge=0,
+        description="ours: people this far beyond an aisle's ends keep it busy for the robot",
+    )
+    yield_outside_patience_s: float = Field(
+        30.0,
+        gt=0,
+        description=(
+            "ours: beside an aisle kept busy only by people standing, the robot takes "
+            "another route after this long (or patience_s if longer)"
+        ),
+    )
+    back_out_distance_m: float = Field(
+        0.45,
+        gt=0,
+        description=(
+            "ours: when re-routing, the robot backs out to this far outside the aisle's end "
+            "(its radius and a margin off the shelf ends)"
+        ),
+    )
+    back_out_tolerance_m: float = Field(
+        0.06, gt=0, description="ours: the back-out's target counts as reached this close"
+    )
+    back_out_corner_margin_m: float = Field(
+        0.05,
+        ge=0,
+        description=(
+            "ours: further into the aisle than this past the waiting spot, the robot first "
+            "backs straight out (a diagonal would cut the shelf's corner)"
+        ),
+    )
+    blocked_recheck_s: float = Field(
+        2.0,
+        gt=0,
+        description="ours: after giving up, carry on if the aisle has been free this long",
+    )
+    yield_spot_back_m: tuple[float, ...] = Field(
+        (0.3, 0.5, 0.8),
+        min_length=1,
+        description=(
+            "ours: waiting spots tried outside an aisle, this far (beyond the robot's "
+            "radius) back from its end, nearest first"
+        ),
+    )
+    yield_spot_side_gap_m: float = Field(
+        0.15,
+        ge=0,
+        description=(
+            "ours: a waiting spot is beside the aisle's mouth, its footprint this far "
+            "outside the aisle's side, out of the way of people leaving"
+        ),
+    )
+    yield_spot_clearance_m: float = Field(
+        0.08, ge=0, description="ours: a waiting spot keeps this gap to the map's walls"
+    )
+    yield_spot_fallback_back_m: float = Field(
+        1.0,
+        gt=0,
+        description="ours: no free spot beside the mouth: wait this far straight back",
+    )
 
 
 class NavigatorParams(_Params):

@@ -1,0 +1,124 @@
+"""The planner's state and its bookkeeping, shared by the paper's core and the crowd policy.
+
+:class:`PlannerState` holds what the step-slide-rotate core (``step_slide_rotate.py``) and the
+multi-person policy (``crowd.py``) both read and change during a crossing: the phase and when it
+began, the side stepped to, the body rotation, the held stop goal, the person being crossed, the
+route. It owns the changes of phase, so every phase change resets the same things.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from study_app.robot.params import RobotParams
+from study_app.robot.planner.lanes import LaneFrame, LaneScan
+from study_app.robot.planner.phases import UNWIND_PHASES, Phase, RotationState
+from study_app.robot.types import Condition, Pose
+from study_app.robot.world import Point, World
+
+Router = Callable[[Point, Point, frozenset[str]], list[Point]]
+"""Route from a point to a point avoiding the named aisles (``routing.plan_route``)."""
+
+
+class PlannerState:
+    """Goal, route and crossing state of the planner, and the commands that set them."""
+
+    def __init__(
+        self,
+        *,
+        world: World,
+        params: RobotParams,
+        condition: Condition,
+        router: Router | None = None,
+    ) -> None:
+        self.world = world
+        self.params = params
+        self.condition = condition
+        self.router = router
+        self.note: str | None = None
+        self.blocked_reason: str | None = None
+        self._route: list[Point] = []
+        self._final: Pose | None = None
+        self._index = 1
+        self._avoided_aisles: set[str] = set()
+        self._reset_crossing()
+        self.phase = Phase.IDLE
+
+    # ------------------------------------------------------------------ commands
+    def set_condition(self, condition: Condition) -> None:
+        """Switch the 2 x 2 condition (takes effect at the next crossing)."""
+        self.condition = condition
+
+    def set_goal(self, goal: Pose, *, route: list[Point]) -> None:
+        """Drive to ``goal`` along ``route`` (waypoints from the current position to the goal)."""
+        if len(route) < 2:
+            raise ValueError("a route needs at least a start and a goal point")
+        self._route = list(route)
+        self._final = goal
+        self._index = 1
+        self._reset_crossing()
+        self.phase = Phase.FREE
+        self.note = None
+        self.blocked_reason = None
+        self._avoided_aisles = set()
+
+    def cancel(self) -> None:
+        """Drop the goal; the robot stops."""
+        self._final = None
+        self._route = []
+        self._reset_crossing()
+        self.phase = Phase.IDLE
+
+    @property
+    def goal(self) -> Pose | None:
+        return self._final
+
+    @property
+    def gave_up(self) -> bool:
+        """The robot stopped for good: no room in the aisle and no other route."""
+        return self.phase == Phase.BLOCKED
+
+    # ------------------------------------------------------------------ bookkeeping
+    def _reset_crossing(self) -> None:
+        self.step_side: str | None = None
+        self.rotation_state = RotationState.NONE
+        self._hold: Point | None = None
+        self._lane: LaneFrame | None = None
+        self._rotation_target_rad = 0.0
+        self._phase_since_s = 0.0
+        self._lost_since_s: float | None = None
+        self._primary_id: int | None = None
+        self._yield_left_s = -math.inf
+        self._robot_along_mps = 0.0
+        self._approach_memory: list[tuple[float, float]] = []
+        self._wait_since_s: float | None = None
+        self._clear_since_s: float | None = None
+        self._back_out_target: Point | None = None
+        self._after_back_out: str = "yield"
+        self._scan: LaneScan | None = None
+
+    def _set_phase(self, phase: Phase, t_s: float) -> None:
+        if phase != self.phase:
+            self.phase = phase
+            self._phase_since_s = t_s
+            self._hold = None
+            self._wait_since_s = None
+            if phase in UNWIND_PHASES and self.rotation_state in (
+                RotationState.ROTATING,
+                RotationState.ROTATED,
+            ):
+                self.rotation_state = RotationState.UNWINDING
+
+    def _end_crossing(self, t_s: float) -> None:
+        """The person (or the last of several) is crossed: unwind and return to the middle."""
+        self._primary_id = None
+        self._wait_since_s = None
+        if self.rotation_state != RotationState.NONE:
+            self.rotation_state = RotationState.UNWINDING
+        self._set_phase(Phase.RETURN, t_s)
+
+    def _waited_s(self, t_s: float) -> float:
+        if self._wait_since_s is None:
+            self._wait_since_s = t_s
+        return t_s - self._wait_since_s
