@@ -11,7 +11,7 @@ from study_app.robot.params import PlannerParams
 
 # arithmetic, not behaviour: halves and doubles of a formula, signs, zero, and the numerical
 # guard DEGENERATE_SEGMENT_M (a named constant)
-ARITHMETIC = {0, 0.0, 1.0, 2.0, 0.5, 1e-6}
+ARITHMETIC = {0.0, 1.0, 2.0, 0.5, 1e-6}
 MODULES = ("crowd.py", "lanes.py", "phases.py", "state.py", "step_slide_rotate.py")
 
 
