@@ -34,7 +34,7 @@ import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -184,26 +184,46 @@ def parse_scenario(text: str, *, source: str = "<scenario>") -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"invalid scenario {source}: not valid TOML ({exc})") from None
+    return validate_scenario(data, source=source)
+
+
+def validate_scenario(data: dict[str, Any], *, source: str = "<scenario>") -> Scenario:
+    """Validate a scenario's parsed TOML (e.g. with a sweep's overrides applied)."""
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(f"invalid scenario {source}:\n{_describe(exc)}") from None
 
 
-def load_scenario(ref: str | Path) -> LoadedScenario:
-    """Read a scenario file, or a bundled example by name (``"standing_shopper"``)."""
+@dataclass(frozen=True)
+class ScenarioText:
+    """A scenario file's text, what to call it in errors, and where relative paths start."""
+
+    text: str
+    source: str
+    label: str
+    base_dir: Path | None
+
+
+def read_scenario_text(ref: str | Path) -> ScenarioText:
+    """The text of a scenario file, or of a bundled example by name (``"standing_shopper"``)."""
     path = Path(str(ref))
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise ScenarioError(f"scenario file not found: {path}")
-        text = path.read_text(encoding="utf-8")
-        return LoadedScenario(parse_scenario(text, source=str(path)), str(path), path.parent)
+        return ScenarioText(path.read_text(encoding="utf-8"), str(path), str(path), path.parent)
     names = bundled_scenario_names()
     if str(ref) not in names:
         raise ScenarioError(f"unknown scenario {str(ref)!r}: not a file; bundled: {names}")
     resource = resources.files("study_app.robot") / "scenarios" / f"{ref}.toml"
-    text = resource.read_text(encoding="utf-8")
-    return LoadedScenario(parse_scenario(text, source=repr(str(ref))), str(ref), None)
+    return ScenarioText(resource.read_text(encoding="utf-8"), str(ref), repr(str(ref)), None)
+
+
+def load_scenario(ref: str | Path) -> LoadedScenario:
+    """Read a scenario file, or a bundled example by name (``"standing_shopper"``)."""
+    found = read_scenario_text(ref)
+    scenario = parse_scenario(found.text, source=found.label)
+    return LoadedScenario(scenario, found.source, found.base_dir)
 
 
 def store_with_aisle_width(aisle_width_m: float) -> World:

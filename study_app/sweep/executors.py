@@ -1,0 +1,113 @@
+"""Where a sweep's cells run: in this process, on a local process pool, or as Ray tasks.
+
+Every executor takes the cells and yields :class:`~study_app.sweep.cells.CellOutcome` as
+cells finish (in any order); the caller writes and counts them. Cells go out in batches
+(:func:`batches`) so that each job or task carries enough work to dwarf its overhead - a
+process-pool job costs a pickle round trip, a Ray task ~10 ms or more on a cluster - while
+leaving enough batches to keep every worker busy to the end.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any, Literal
+
+from study_app.sweep.cells import CellOutcome, run_cell, run_cells
+from study_app.sweep.spec import Cell
+
+ExecutorName = Literal["local", "ray", "serial"]
+# batches per worker: small enough to balance the load at the end of the sweep, large
+# enough that a Ray task runs well above its per-task floor (a crossing is ~0.05-0.5 s)
+BATCHES_PER_WORKER = 4
+MAX_BATCH = 32
+
+__all__ = ["ExecutorError", "batches", "default_workers", "run_local", "run_ray", "run_serial"]
+
+
+class ExecutorError(RuntimeError):
+    """An executor that cannot start (e.g. Ray not installed); the message says why."""
+
+
+def default_workers() -> int:
+    """The CPUs this process may use (the affinity mask, not the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def batches(cells: Sequence[Cell], workers: int) -> list[list[Cell]]:
+    """Consecutive cells in batches: about ``BATCHES_PER_WORKER`` per worker, at most
+    ``MAX_BATCH`` cells each."""
+    if not cells:
+        return []
+    size = max(1, min(MAX_BATCH, math.ceil(len(cells) / (max(1, workers) * BATCHES_PER_WORKER))))
+    return [list(cells[i : i + size]) for i in range(0, len(cells), size)]
+
+
+def run_serial(cells: Sequence[Cell]) -> Iterator[CellOutcome]:
+    """One after another in this process (debugging, profiling, tiny sweeps)."""
+    for cell in cells:
+        yield run_cell(cell)
+
+
+def run_local(cells: Sequence[Cell], *, workers: int) -> Iterator[CellOutcome]:
+    """A pool of ``workers`` processes on this machine."""
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        pending: set[Future[list[CellOutcome]]] = {
+            pool.submit(run_cells, batch) for batch in batches(cells, workers)
+        }
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    yield from future.result()
+        finally:
+            for future in pending:  # interrupted: drop what has not started
+                future.cancel()
+
+
+def _ray() -> Any:
+    try:
+        import ray
+    except ImportError:
+        raise ExecutorError(
+            "the Ray executor needs Ray: install the 'ray' extra "
+            "(pip install 'study-app[ray]'), or use --executor local"
+        ) from None
+    return ray
+
+
+def run_ray(
+    cells: Sequence[Cell], *, address: str | None, workers: int | None
+) -> Iterator[CellOutcome]:
+    """Ray tasks, one per batch: a local Ray instance (``address`` None) or a cluster.
+
+    ``workers`` caps the CPUs of a local instance; on a cluster the batches are sized to
+    its CPUs. Every node needs study-app installed (the same version) - see docs/sweep.md.
+    """
+    ray = _ray()
+    started_here = not ray.is_initialized()
+    if started_here:
+        options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address is None and workers is not None:
+            options["num_cpus"] = workers
+        try:
+            ray.init(address=address, **options)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            where = address or "a local instance"
+            raise ExecutorError(f"cannot start or reach Ray at {where}: {exc}") from None
+    try:
+        cpus = int(ray.cluster_resources().get("CPU", 1))
+        task = ray.remote(num_cpus=1)(run_cells)
+        pending = [task.remote(batch) for batch in batches(cells, cpus)]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                yield from ray.get(ref)
+    finally:
+        if started_here:
+            ray.shutdown()
