@@ -21,7 +21,7 @@ from study_app.robot.sim.scenario import LoadedScenario, Scenario, scenario_worl
 from study_app.robot.world import World, load_world
 from study_app.sweep.spec import Cell, CrossingDocument, validate_document
 
-__all__ = ["CellOutcome", "cell_run", "run_cell", "run_cells"]
+__all__ = ["CellOutcome", "cell_inputs", "cell_run", "run_cell", "run_cells"]
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,20 @@ def cell_run(cell: Cell) -> SimRun:
         )
     world = _scenario_world(model.map, model.aisle_width_m, model.aisle, cell.base_dir)
     return scenario_run(model, world=world)
+
+
+def cell_inputs(cell: Cell) -> dict[str, Scalar]:
+    """The condition and perception a cell asks for (what a failed cell's row still says)."""
+    try:
+        model = validate_document(cell.kind, cell.document, source=f"(cell {cell.key})")
+    except ValueError:
+        return {}
+    condition = model.condition
+    if isinstance(model, CrossingDocument):
+        level = model.perception or model.robot.perception.level
+    else:
+        level = model.perception
+    return {"rotation": condition.rotation, "slide": condition.slide, "perception": level}
 
 
 def run_cell(cell: Cell) -> CellOutcome:

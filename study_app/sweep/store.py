@@ -29,7 +29,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from study_app.robot.metric_rows import PERSON_COLUMNS, RUN_COLUMNS, Column, Scalar
-from study_app.sweep.cells import CellOutcome, cell_run
+from study_app.sweep.cells import CellOutcome, cell_inputs
 from study_app.sweep.spec import REPORTED_INPUTS, Cell, Sweep, SweepError
 
 RUNS = "runs.parquet"
@@ -103,7 +103,7 @@ class SweepTables:
             row.update(outcome.row)
         else:
             row.update({c.name: None for c in RUN_COLUMNS})
-            row.update(_inputs_of(cell))
+            row.update(cell_inputs(cell))
         row["error"] = outcome.error
         row["wall_s"] = outcome.wall_s
         return row
@@ -111,19 +111,6 @@ class SweepTables:
     def people_rows(self, cell: Cell, outcome: CellOutcome) -> list[dict[str, Scalar]]:
         identity = self._identity(cell)
         return [{**identity, **person} for person in outcome.people]
-
-
-def _inputs_of(cell: Cell) -> dict[str, Scalar]:
-    """The condition and perception of a failed cell (what its row can still say)."""
-    try:
-        run = cell_run(cell)
-    except Exception:  # the cell's own failure is in its error column
-        return {}
-    return {
-        "rotation": run.condition.rotation,
-        "slide": run.condition.slide,
-        "perception": run.level,
-    }
 
 
 def _read_rows(path: Path, schema: pa.Schema) -> list[dict[str, Any]]:

@@ -116,7 +116,16 @@ def _plot_axis(
     if len(scenarios) > 1:
         panels.flat[0].legend(fontsize=7)
     fig.suptitle(title, fontsize=11)
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    # fixed margins: tight_layout costs seconds on a figure of 30 panels
+    height_in = fig.get_size_inches()[1]
+    fig.subplots_adjust(
+        left=0.05,
+        right=0.98,
+        bottom=0.4 / height_in,
+        top=1 - 1.0 / height_in,
+        wspace=0.28,
+        hspace=0.55,
+    )
     fig.savefig(path, dpi=80)
     plt.close(fig)
 

@@ -1,0 +1,254 @@
+"""``study-app sweep`` end to end: rows equal ``study-app simulate``, failures, resume, Ray.
+
+The oracle for a row is the CLI's own ``simulate --json`` of the same cell, run separately;
+for scenario cells the scenario file each cell stands for is written out by hand here.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from study_app.cli.main import app
+from study_app.sweep import runner as sweep_runner
+from study_app.sweep.spec import load_sweep
+from study_app.sweep.store import CHECKPOINT, OutputFolder, SweepTables
+
+SCENARIO = """
+description = "two people in the lab's aisle"
+aisle_width_m = 1.0
+max_s = 60
+[[people]]
+speed_mps = {first}
+offset_m = 0.1
+[[people]]
+enter_s = 4.0
+speed_mps = 1.1
+offset_m = -0.1
+"""
+
+
+def sweep(*args: str):
+    return CliRunner().invoke(app, ["sweep", *args])
+
+
+def simulate_json(*args: str) -> dict:
+    printed = CliRunner().invoke(app, ["simulate", "--json", *args])
+    assert printed.exit_code == 0, printed.output
+    return json.loads(printed.stdout)
+
+
+def assert_row_is(row: pd.Series, report: dict) -> None:
+    for key, value in report.items():
+        if key == "condition":
+            assert (bool(row["rotation"]), bool(row["slide"])) == (
+                value["rotation"],
+                value["slide"],
+            )
+        elif key == "safety_stop_reasons":
+            assert row[key] == "; ".join(value)
+        elif key == "people":
+            continue
+        elif value is None:
+            assert row[key] is None or (isinstance(row[key], float) and math.isnan(row[key])), key
+        else:
+            assert row[key] == value, key  # bit for bit: the floats as printed
+
+
+def test_crossing_rows_equal_simulate_json(tmp_path: Path) -> None:
+    file = tmp_path / "crossing.toml"
+    file.write_text(
+        'scenarios = ["crossing"]\nseeds = [3]\n[axes]\n'
+        'condition = ["rotation=on,slide=off", "rotation=off,slide=on"]\n'
+        '"walker.side" = ["left", "same"]\n[fixed]\nperception = "lidar"\n'
+        '"walker.speed_mps" = 1.3\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    done = sweep(str(file), "--out", str(out), "--workers", "2", "--json")
+    assert done.exit_code == 0, done.output
+    summary = json.loads(done.stdout)
+    assert summary["cells"] == summary["ran"] == 4 and summary["failed"] == 0
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert len(runs) == 4 and runs["error"].isna().all()
+    for _, row in runs.iterrows():
+        rotation, slide = (part.split("=")[1] for part in row["condition"].split(","))
+        report = simulate_json(
+            "--rotation",
+            rotation,
+            "--slide",
+            slide,
+            "--human-side",
+            row["walker.side"],
+            "--human-speed",
+            "1.3",
+            "--seed",
+            "3",
+            "--perception",
+            "lidar",
+        )
+        assert_row_is(row, report)
+        assert row["localisation_rmse_m"] == report["localisation_rmse_m"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["executor"] == "local" and manifest["workers"] == 2
+    assert manifest["cells"] == 4 and manifest["versions"]["pyarrow"]
+    assert (out / "plots" / "condition.png").stat().st_size > 10_000
+    assert (out / "plots" / "walker.side.png").exists()
+    text = (out / "summary.md").read_text()
+    assert "## condition" in text and "rotation=off,slide=on" in text
+    assert not (out / CHECKPOINT).exists()
+
+
+def test_scenario_rows_and_people_equal_simulate_json(tmp_path: Path) -> None:
+    (tmp_path / "lab.toml").write_text(SCENARIO.format(first=1.2), encoding="utf-8")
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["lab.toml"]\nseeds = [5]\n[axes]\n"people[0].speed_mps" = [0.9, 1.4]\n'
+        '[fixed]\n"planner.patience_s" = 12.0\ncondition = "rotation=on,slide=off"\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    done = sweep(str(file), "--out", str(out), "--executor", "serial")
+    assert done.exit_code == 0, done.output
+    runs = pd.read_parquet(out / "runs.parquet")
+    people = pd.read_parquet(out / "people.parquet")
+    assert len(runs) == 2 and len(people) == 4
+    for speed in (0.9, 1.4):
+        # the scenario file this cell stands for, written out by hand
+        cell_file = tmp_path / f"cell-{speed}.toml"
+        cell_file.write_text(
+            'rotation = "on"\nslide = "off"\nseed = 5\n'
+            + SCENARIO.format(first=speed)
+            + "[robot.planner]\npatience_s = 12.0\n",
+            encoding="utf-8",
+        )
+        report = simulate_json("--scenario", str(cell_file))
+        row = runs[runs["people[0].speed_mps"] == speed].iloc[0]
+        assert_row_is(row, report)
+        mine = people[people["cell"] == row["cell"]].sort_values("index")
+        for (_, person), expected in zip(mine.iterrows(), report["people"], strict=True):
+            for key, value in expected.items():
+                if value is None:
+                    assert person[key] is None or math.isnan(person[key]), key
+                else:
+                    assert person[key] == value, key
+
+
+def test_a_failing_cell_is_a_row_with_its_error_and_the_rest_run(tmp_path: Path) -> None:
+    (tmp_path / "broken_map.toml").write_text('name = "half a map"\n', encoding="utf-8")
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing"]\nseeds = [1, 2]\n[axes]\n'
+        'map = ["senft2020_store", "broken_map.toml"]\n[fixed]\nperception = "ground_truth"\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    done = sweep(str(file), "--out", str(out), "--workers", "2")
+    assert done.exit_code == 1, done.output
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert len(runs) == 4
+    bad = runs[runs["map"] == "broken_map.toml"]
+    good = runs[runs["map"] == "senft2020_store"]
+    assert bad["error"].notna().all() and good["error"].isna().all()
+    assert all("map" in e.lower() or "boundary" in e for e in bad["error"])
+    assert bad["collision"].isna().all() and (bad["perception"] == "ground_truth").all()
+    assert good["reached_goal"].all()
+    assert "## Failed cells (2)" in (out / "summary.md").read_text()
+
+
+def test_resume_runs_only_what_did_not_finish(tmp_path: Path) -> None:
+    file = tmp_path / "sweep.toml"
+    text = 'scenarios = ["crossing"]\nseeds = [1, 2]\n[fixed]\nperception = "model"\n'
+    file.write_text(text, encoding="utf-8")
+    out = tmp_path / "out"
+    assert sweep(str(file), "--out", str(out), "--executor", "serial").exit_code == 0
+    first = pd.read_parquet(out / "runs.parquet")
+    again = sweep(str(file), "--out", str(out))
+    assert again.exit_code == 2 and "--resume" in again.stderr
+    file.write_text(text.replace("[1, 2]", "[1, 2, 3]"), encoding="utf-8")
+    resumed = sweep(str(file), "--out", str(out), "--resume", "--executor", "serial", "--json")
+    assert resumed.exit_code == 0, resumed.output
+    assert json.loads(resumed.stdout) | {"files": []} == json.loads(resumed.stdout) | {
+        "ran": 1,
+        "kept": 2,
+        "cells": 3,
+        "files": [],
+    }
+    after = pd.read_parquet(out / "runs.parquet")
+    assert list(after["seed"]) == [1, 2, 3]
+    pd.testing.assert_frame_equal(after.iloc[:2], first)  # kept rows unchanged
+
+
+def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing"]\nseeds = { from = 0, count = 4 }\n[fixed]\n'
+        'perception = "ground_truth"\n',
+        encoding="utf-8",
+    )
+    loaded = load_sweep(file)
+    out = tmp_path / "out"
+    real = sweep_runner.run_serial
+    calls = {"n": 0}
+
+    def interrupted(cells):
+        for outcome in real(cells):
+            calls["n"] += 1
+            if calls["n"] == 3:
+                raise KeyboardInterrupt
+            yield outcome
+
+    monkeypatch.setattr(sweep_runner, "run_serial", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        sweep_runner.run_sweep(loaded, out, executor="serial", workers=1)
+    assert (out / CHECKPOINT).exists() and not (out / "runs.parquet").exists()
+    folder = OutputFolder(out, SweepTables(loaded))
+    assert len(folder.prepare(resume=True)) == 2
+    monkeypatch.setattr(sweep_runner, "run_serial", real)
+    report = sweep_runner.run_sweep(loaded, out, executor="serial", workers=1, resume=True)
+    assert (report.ran, report.kept, report.failed) == (2, 2, 0)
+    assert list(pd.read_parquet(out / "runs.parquet")["seed"]) == [0, 1, 2, 3]
+
+
+def test_without_ray_the_ray_executor_is_refused_naming_the_extra(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    file = tmp_path / "sweep.toml"
+    file.write_text('scenarios = ["crossing"]\nseeds = [1]\n', encoding="utf-8")
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    done = sweep(str(file), "--out", str(tmp_path / "out"), "--executor", "ray")
+    assert done.exit_code == 2
+    assert "'ray' extra" in done.stderr
+    assert not (tmp_path / "out").exists()
+    done = sweep(str(file), "--out", str(tmp_path / "out"), "--address", "auto")
+    assert done.exit_code == 2 and "--executor ray" in done.stderr
+
+
+@pytest.mark.slow
+def test_a_small_sweep_on_a_local_ray_equals_the_local_pool(tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing", "two_people"]\nseeds = [1, 2]\n[axes]\n'
+        'condition = ["rotation=on,slide=on", "rotation=off,slide=off"]\n'
+        '[fixed]\nperception = "model"\n',
+        encoding="utf-8",
+    )
+    on_ray = sweep(str(file), "--out", str(tmp_path / "ray"), "--executor", "ray", "--workers", "2")
+    assert on_ray.exit_code == 0, on_ray.output
+    local = sweep(str(file), "--out", str(tmp_path / "local"), "--workers", "2")
+    assert local.exit_code == 0, local.output
+    a = pd.read_parquet(tmp_path / "ray" / "runs.parquet").drop(columns="wall_s")
+    b = pd.read_parquet(tmp_path / "local" / "runs.parquet").drop(columns="wall_s")
+    assert len(a) == 8
+    pd.testing.assert_frame_equal(a, b)
+    manifest = json.loads((tmp_path / "ray" / "manifest.json").read_text())
+    assert manifest["executor"] == "ray" and manifest["versions"]["ray"]
