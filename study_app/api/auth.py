@@ -210,12 +210,11 @@ def _check_and_open(
         token = login_sessions.open_session(
             db=db, user=user, lifetime_s=SESSION_MAX_AGE_S, client_ip=ip
         )
-        audit.record(
-            db=db,
+        audit.log(
+            db,
             actor=user.username,
             action="user.login",
-            target_type="experimenter",
-            target_id=user.id,
+            about=user,
             details={"blind": blind, "via": via},
         )
         db.commit()

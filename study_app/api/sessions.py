@@ -28,7 +28,9 @@ waits on the event loop without a database connection and reads the state in a w
 from __future__ import annotations
 
 import asyncio
+import inspect
 import time
+from collections.abc import Callable
 from datetime import datetime
 from typing import Annotated, Any
 
@@ -47,7 +49,7 @@ from study_app.services import questionnaire as questionnaires
 from study_app.services.robot_link import RobotLink
 from study_app.services.sessions import facts as session_facts
 from study_app.services.sessions import machine, runner
-from study_app.services.sessions.steps import STEPS, StepName
+from study_app.services.sessions.steps import STEPS, Step, StepName
 from study_app.statuses import (
     FlagState,
     ParticipantStatus,
@@ -324,38 +326,49 @@ def _state(request: Request, db: Session, link: RobotLink, session_id: int) -> S
 # ----------------------------------------------------------------------------- bodies
 
 
-class StartTaskIn(BaseModel):
-    """Simulation only: how the simulated person walks, sensor faults, the task's seed."""
+class StepBodyIn(BaseModel):
+    """The JSON body of a step's route; ``inputs`` is what the step is given from it."""
 
     model_config = ConfigDict(extra="forbid")
+
+    def inputs(self) -> runner.StepInputs:
+        raise NotImplementedError
+
+
+class StartTaskIn(StepBodyIn):
+    """Simulation only: how the simulated person walks, sensor faults, the task's seed."""
 
     pedestrian: dict[str, Any] | None = None
     faults: dict[str, Any] | None = None
     seed: int | None = Field(None, ge=0)
 
+    def inputs(self) -> runner.StepInputs:
+        return runner.StepInputs(pedestrian=self.pedestrian, faults=self.faults, seed=self.seed)
 
-class ReasonIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
+class ReasonIn(StepBodyIn):
     reason: str = Field("", max_length=500)
 
+    def inputs(self) -> runner.StepInputs:
+        return runner.StepInputs(reason=self.reason)
 
-class RequiredReasonIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
+class RequiredReasonIn(ReasonIn):
     reason: str = Field(min_length=1, max_length=500)
 
 
-class NoteIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
+class NoteIn(StepBodyIn):
     note: str = Field(min_length=1, max_length=questionnaires.MAX_NOTE_CHARS)
 
+    def inputs(self) -> runner.StepInputs:
+        return runner.StepInputs(note=self.note)
 
-class FinishIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
+class FinishIn(StepBodyIn):
     note: str | None = Field(None, max_length=questionnaires.MAX_NOTE_CHARS)
+
+    def inputs(self) -> runner.StepInputs:
+        return runner.StepInputs(note=self.note)
 
 
 # ----------------------------------------------------------------------------- routes
@@ -467,169 +480,78 @@ def _take_step(
     return _state(request, db, link, session_id)
 
 
-def _path(step: StepName) -> str:
-    path = STEPS[step].api_path
-    assert path is not None
-    return "/sessions/{session_id}" + path
+# A step's ``body`` in the table -> the JSON body its route takes, and whether it is required.
+STEP_BODIES: dict[str, tuple[type[StepBodyIn], bool]] = {
+    "task_options": (StartTaskIn, False),
+    "reason": (ReasonIn, False),
+    "required_reason": (RequiredReasonIn, True),
+    "note": (NoteIn, True),
+    "optional_note": (FinishIn, False),
+}
 
 
-@router.post(
-    _path(StepName.START_SESSION),
-    response_model=SessionStateOut,
-    summary=STEPS[StepName.START_SESSION].summary,
-)
-def start_session(
-    session_id: int, request: Request, db: DbDep, link: RobotDep, user: ApiExperimenter
-) -> SessionStateOut:
-    """Send the session's condition to the robot (acknowledged), then the robot to task 1."""
-    return _take_step(request, db, link, user, step=StepName.START_SESSION, session_id=session_id)
+def _step_route(step: Step) -> Callable[..., SessionStateOut]:
+    """The JSON route of one step of the table: its path parameters and body from the row.
 
+    FastAPI reads a route's parameters from its signature, so the signature is built from the
+    row (``number`` for a task's step, the body's model) instead of written once per step.
+    """
 
-@router.post(
-    _path(StepName.SEND_ROBOT),
-    response_model=SessionStateOut,
-    summary=STEPS[StepName.SEND_ROBOT].summary,
-)
-def send_robot(
-    session_id: int,
-    number: int,
-    request: Request,
-    db: DbDep,
-    link: RobotDep,
-    user: ApiExperimenter,
-) -> SessionStateOut:
-    """Send the robot (again) to the top of task ``number``'s aisle, unless it is on its way."""
-    return _take_step(
-        request, db, link, user, step=StepName.SEND_ROBOT, session_id=session_id, task_number=number
+    def take(
+        session_id: int,
+        request: Request,
+        db: Session,
+        link: RobotLink,
+        user: Any,
+        number: int | None = None,
+        body: StepBodyIn | None = None,
+    ) -> SessionStateOut:
+        return _take_step(
+            request,
+            db,
+            link,
+            user,
+            step=step.name,
+            session_id=session_id,
+            task_number=number,
+            inputs=body.inputs() if body is not None else None,
+        )
+
+    keyword = inspect.Parameter.POSITIONAL_OR_KEYWORD
+    parameters = [
+        inspect.Parameter("session_id", keyword, annotation=int),
+        inspect.Parameter("request", keyword, annotation=Request),
+        inspect.Parameter("db", keyword, annotation=DbDep),
+        inspect.Parameter("link", keyword, annotation=RobotDep),
+        inspect.Parameter("user", keyword, annotation=ApiExperimenter),
+    ]
+    if step.needs_task:
+        parameters.append(inspect.Parameter("number", keyword, annotation=int))
+    if step.body != "none":
+        model, required = STEP_BODIES[step.body]
+        parameters.append(
+            inspect.Parameter("body", keyword, annotation=model)
+            if required
+            else inspect.Parameter("body", keyword, annotation=model | None, default=None)
+        )
+    take.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
+        parameters, return_annotation=SessionStateOut
     )
+    take.__name__ = step.name.value
+    take.__doc__ = step.summary
+    return take
 
 
-@router.post(
-    _path(StepName.START_TASK),
-    response_model=SessionStateOut,
-    summary=STEPS[StepName.START_TASK].summary,
-)
-def start_task(
-    session_id: int,
-    number: int,
-    request: Request,
-    db: DbDep,
-    link: RobotDep,
-    user: ApiExperimenter,
-    body: StartTaskIn | None = None,
-) -> SessionStateOut:
-    """Start task ``number``'s crossing (the robot must wait at its place)."""
-    options = body or StartTaskIn()
-    inputs = runner.StepInputs(
-        pedestrian=options.pedestrian, faults=options.faults, seed=options.seed
-    )
-    return _take_step(
-        request,
-        db,
-        link,
-        user,
-        step=StepName.START_TASK,
-        session_id=session_id,
-        task_number=number,
-        inputs=inputs,
-    )
-
-
-@router.post(
-    _path(StepName.RETRY_TASK),
-    response_model=SessionStateOut,
-    summary=STEPS[StepName.RETRY_TASK].summary,
-)
-def retry_task(
-    session_id: int,
-    number: int,
-    request: Request,
-    db: DbDep,
-    link: RobotDep,
-    user: ApiExperimenter,
-) -> SessionStateOut:
-    """Repeat a failed task: its partial data is dropped and the robot sent back."""
-    return _take_step(
-        request, db, link, user, step=StepName.RETRY_TASK, session_id=session_id, task_number=number
-    )
-
-
-@router.post(
-    _path(StepName.STOP), response_model=SessionStateOut, summary=STEPS[StepName.STOP].summary
-)
-def stop(
-    session_id: int,
-    request: Request,
-    db: DbDep,
-    link: RobotDep,
-    user: ApiExperimenter,
-    body: ReasonIn | None = None,
-) -> SessionStateOut:
-    """Stop the robot; the running task fails and is flagged, a drive is interrupted."""
-    inputs = runner.StepInputs(reason=(body or ReasonIn()).reason)
-    return _take_step(
-        request, db, link, user, step=StepName.STOP, session_id=session_id, inputs=inputs
-    )
-
-
-@router.post(
-    _path(StepName.SAVE_NOTE),
-    response_model=SessionStateOut,
-    summary=STEPS[StepName.SAVE_NOTE].summary,
-)
-def save_note(
-    session_id: int,
-    body: NoteIn,
-    request: Request,
-    db: DbDep,
-    link: RobotDep,
-    user: ApiExperimenter,
-) -> SessionStateOut:
-    """Save (or replace) the session's interview note."""
-    inputs = runner.StepInputs(note=body.note)
-    return _take_step(
-        request, db, link, user, step=StepName.SAVE_NOTE, session_id=session_id, inputs=inputs
-    )
-
-
-@router.post(
-    _path(StepName.FINISH_SESSION),
-    response_model=SessionStateOut,
-    summary=STEPS[StepName.FINISH_SESSION].summary,
-)
-def finish_session(
-    session_id: int,
-    request: Request,
-    db: DbDep,
-    link: RobotDep,
-    user: ApiExperimenter,
-    body: FinishIn | None = None,
-) -> SessionStateOut:
-    """Close the session after the questionnaire, with the interview note."""
-    inputs = runner.StepInputs(note=(body or FinishIn()).note)
-    return _take_step(
-        request, db, link, user, step=StepName.FINISH_SESSION, session_id=session_id, inputs=inputs
-    )
-
-
-@router.post(
-    _path(StepName.ABORT_SESSION),
-    response_model=SessionStateOut,
-    summary=STEPS[StepName.ABORT_SESSION].summary,
-)
-def abort_session(
-    session_id: int,
-    request: Request,
-    db: DbDep,
-    link: RobotDep,
-    user: ApiExperimenter,
-    body: RequiredReasonIn,
-) -> SessionStateOut:
-    """Give the session up (the robot is stopped; the questionnaire link withdrawn)."""
-    inputs = runner.StepInputs(reason=body.reason)
-    return _take_step(
-        request, db, link, user, step=StepName.ABORT_SESSION, session_id=session_id, inputs=inputs
-    )
+for _step in STEPS.values():
+    if _step.api_path is not None:
+        router.add_api_route(
+            "/sessions/{session_id}" + _step.api_path,
+            _step_route(_step),
+            methods=["POST"],
+            response_model=SessionStateOut,
+            summary=_step.summary,
+            name=_step.name.value,
+        )
 
 
 # ----------------------------------------------------------------------------- answers

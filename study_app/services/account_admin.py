@@ -36,12 +36,11 @@ def set_role(*, db: Session, username: str, role: str, actor: str) -> Experiment
     old = user.role
     user.role = new_role
     db.add(user)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="user.role",
-        target_type="experimenter",
-        target_id=user.id,
+        about=user,
         details={"username": username, "from": str(old), "to": new_role.value},
     )
     db.flush()
@@ -55,12 +54,11 @@ def set_admin(*, db: Session, username: str, admin: bool, actor: str) -> Experim
         raise AccountError(f"{username!r} is the only admin; make another admin first")
     user.is_admin = admin
     db.add(user)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="user.admin" if admin else "user.not_admin",
-        target_type="experimenter",
-        target_id=user.id,
+        about=user,
         details={"username": username},
     )
     db.flush()

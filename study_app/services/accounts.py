@@ -99,12 +99,11 @@ def create_user(
     user = Experimenter(username=username, password_hash=hash_password(password), role=Role(role))
     db.add(user)
     db.flush()
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="user.create",
-        target_type="experimenter",
-        target_id=user.id,
+        about=user,
         details={"username": username, "role": role},
     )
     return user
@@ -120,12 +119,11 @@ def set_password(*, db: Session, username: str, password: str, actor: str = "sys
     assert user.id is not None
     # Whoever knew the old password may hold a session: every session of the user ends.
     login_sessions.revoke_user_sessions(db=db, experimenter_id=user.id)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="user.password",
-        target_type="experimenter",
-        target_id=user.id,
+        about=user,
         details={"username": username},
     )
     db.flush()
@@ -141,12 +139,11 @@ def set_active(*, db: Session, username: str, active: bool, actor: str = "system
     if not active:
         assert user.id is not None
         login_sessions.revoke_user_sessions(db=db, experimenter_id=user.id)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="user.activate" if active else "user.deactivate",
-        target_type="experimenter",
-        target_id=user.id,
+        about=user,
         details={"username": username},
     )
     db.flush()

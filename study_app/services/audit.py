@@ -8,9 +8,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy import and_, false, func, or_
-from sqlmodel import Session, col, select
+from sqlmodel import Session, SQLModel, col, select
 
-from study_app.models import AuditEvent
+from study_app.models import AuditEvent, Participant, Study, StudySession, Task
 
 
 def record(
@@ -34,6 +34,58 @@ def record(
     )
     db.add(event)
     return event
+
+
+# The target of an event that is no row: the robot (its link, its connection).
+ROBOT = "robot"
+
+
+def study_id_of(db: Session, row: SQLModel) -> int | None:
+    """The study a row belongs to, followed up its parents (a task's session's participant's
+    study); None for rows of no study (accounts)."""
+    if isinstance(row, Study):
+        return row.id
+    study_id = getattr(row, "study_id", None)
+    if study_id is not None:
+        return int(study_id)
+    for key, parent_type in (
+        ("participant_id", Participant),
+        ("session_id", StudySession),
+    ):
+        parent_id = getattr(row, key, None)
+        if parent_id is not None:
+            parent = db.get(parent_type, parent_id)
+            return study_id_of(db, parent) if parent is not None else None
+    return None
+
+
+def log(
+    db: Session,
+    *,
+    actor: str,
+    action: str,
+    about: SQLModel | str,
+    details: dict[str, Any] | None = None,
+    study_id: int | None = None,
+) -> AuditEvent:
+    """Record that ``actor`` did ``action`` to the row ``about`` (its table and id name the
+    target, its study is found from it) or to `ROBOT`; ``study_id`` only where the row cannot
+    say (the robot's events)."""
+    if isinstance(about, str):
+        target_type, target_id = about, None
+    else:
+        target_type, target_id = str(about.__tablename__), getattr(about, "id", None)
+        if study_id is None:
+            study_id = study_id_of(db, about)
+    return record(
+        db=db,
+        actor=actor,
+        action=action,
+        target_type=target_type,
+        target_id=target_id,
+        study_id=study_id,
+        details=details,
+    )
 
 
 def recent(*, db: Session, study_id: int, limit: int = 100) -> list[AuditEvent]:
@@ -62,8 +114,6 @@ class AuditFilter:
 
 
 def _filtered(db: Session, *, study_id: int, where: AuditFilter) -> Any:
-    from study_app.models import Participant, StudySession, Task
-
     statement = select(AuditEvent).where(AuditEvent.study_id == study_id)
     if where.actor:
         statement = statement.where(AuditEvent.actor == where.actor.strip())

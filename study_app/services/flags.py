@@ -200,6 +200,13 @@ def _find(db: Session, key: str) -> Flag:
     raise FlagError(f"no flag {key!r} (it may have been cleared by a repeated task)")
 
 
+def _session_of(db: Session, flag: Flag) -> StudySession:
+    session = db.get(StudySession, flag.session_id)
+    if session is None:
+        raise FlagError(f"no flag {flag.key!r}: its session is gone")
+    return session
+
+
 def resolve(*, db: Session, key: str, note: str, actor: str) -> Flag:
     """Mark a flag looked at and kept in the data, with a note saying why."""
     note = note.strip()
@@ -222,13 +229,11 @@ def resolve(*, db: Session, key: str, note: str, actor: str) -> Flag:
     review.reviewed_by = actor
     review.reviewed_at = utcnow()
     db.add(review)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="flag.resolve",
-        target_type="study_session",
-        target_id=flag.session_id,
-        study_id=participant.study_id,
+        about=_session_of(db, flag),
         details={
             "participant": flag.participant_code,
             "position": flag.position,
@@ -248,15 +253,11 @@ def reopen(*, db: Session, key: str, actor: str) -> Flag:
     review = db.exec(select(FlagReview).where(FlagReview.flag_key == key)).first()
     if review is not None:
         db.delete(review)
-    participant = db.get(Participant, flag.participant_id)
-    assert participant is not None
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="flag.reopen",
-        target_type="study_session",
-        target_id=flag.session_id,
-        study_id=participant.study_id,
+        about=_session_of(db, flag),
         details={
             "participant": flag.participant_code,
             "position": flag.position,

@@ -83,13 +83,11 @@ def record(
     )
     db.add(row)
     db.flush()
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=observer or "system",
         action="observation.record",
-        target_type="observed_crossing",
-        target_id=row.id,
-        study_id=study_id,
+        about=row,
         details={"pair": pair, "crossing": crossing_number, "role": role, "pattern": pattern},
     )
     return row
@@ -100,13 +98,11 @@ def delete(*, db: Session, study_id: int, observation_id: int, actor: str = "sys
     row = db.get(ObservedCrossing, observation_id)
     if row is None or row.study_id != study_id:
         raise ObservationError(f"no observation with id {observation_id}")
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="observation.delete",
-        target_type="observed_crossing",
-        target_id=row.id,
-        study_id=study_id,
+        about=row,
         details={
             "pair": row.pair,
             "crossing": row.crossing_number,

@@ -125,13 +125,11 @@ def enrol(
         db.flush()
         for task in protocol.session.tasks:
             db.add(Task(session_id=session.id, number=task.number, aisle=task.aisle))  # type: ignore[arg-type]
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="participant.enrol",
-        target_type="participant",
-        target_id=participant.id,
-        study_id=study.id,
+        about=participant,
         details={
             "code": code,
             "order_number": order_index + 1,
@@ -158,13 +156,11 @@ def exclude(*, db: Session, participant_id: int, reason: str, actor: str = "syst
     participant.exclusion_reason = reason
     participant.excluded_at = utcnow()
     db.add(participant)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="participant.exclude",
-        target_type="participant",
-        target_id=participant.id,
-        study_id=participant.study_id,
+        about=participant,
         details={"code": participant.code, "reason": reason},
     )
     db.flush()
@@ -274,13 +270,11 @@ def withdraw(
     participant.withdrawn_at = now
     participant.withdrawal_data = WithdrawalData.KEPT if keep_data else WithdrawalData.DELETED
     db.add(participant)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="participant.withdraw",
-        target_type="participant",
-        target_id=participant.id,
-        study_id=participant.study_id,
+        about=participant,
         details={
             "code": participant.code,
             "data": participant.withdrawal_data.value,
@@ -304,7 +298,7 @@ def delete_participant(*, db: Session, participant_id: int, actor: str = "system
         raise ParticipantStateError(
             f"session {live[0].position} of {participant.code} is {live[0].status}; abort it first"
         )
-    code, study_id = participant.code, participant.study_id
+    code = participant.code
     counts = _delete_collected_data(db, participant)
     session_ids = [s.id for s in sessions]
     task_ids = list(db.exec(select(Task.id).where(col(Task.session_id).in_(session_ids))))
@@ -316,13 +310,11 @@ def delete_participant(*, db: Session, participant_id: int, actor: str = "system
     db.exec(delete(Task).where(col(Task.id).in_(task_ids)))
     db.exec(delete(StudySession).where(col(StudySession.id).in_(session_ids)))
     db.delete(participant)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="participant.delete",
-        target_type="participant",
-        target_id=participant_id,
-        study_id=study_id,
+        about=participant,
         details={"code": code, "deleted": {**counts, "sessions": len(sessions)}},
     )
     db.flush()

@@ -225,13 +225,11 @@ def create_link(
     )
     db.add(response)
     db.flush()
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="questionnaire.link",
-        target_type="study_session",
-        target_id=session_id,
-        study_id=participant.study_id,
+        about=session,
         details={"response_id": response.id},
     )
     return response
@@ -460,13 +458,11 @@ def submit(
     if session.status == "questionnaire":
         session.status = SessionStatus.INTERVIEW
         db.add(session)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor="participant",
         action="questionnaire.submit",
-        target_type="study_session",
-        target_id=session.id,
-        study_id=participant.study_id,
+        about=session,
         details={"response_id": response.id, "answers": len(answered)},
     )
     db.flush()
@@ -634,13 +630,11 @@ def _upsert_note(
         note.updated_at = utcnow()
     db.add(note)
     db.flush()
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=author or "system",
         action=action,
-        target_type="interview_note",
-        target_id=note.id,
-        study_id=participant.study_id,
+        about=note,
         details={"kind": kind, "session_id": session_id, "chars": len(cleaned)},
     )
     return note

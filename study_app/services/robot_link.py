@@ -811,18 +811,18 @@ def audit_link_problem(link: RobotLink, *, action: str, reason: str, task_id: in
     """An audit log entry for a protocol problem (on the task if it concerns one)."""
     from sqlmodel import col, select
 
-    from study_app.models import Study
+    from study_app.models import Study, Task
     from study_app.services import audit
 
     try:
         with link.new_db() as db:
             study = db.exec(select(Study).order_by(col(Study.id).desc())).first()
-            audit.record(
-                db=db,
+            task = db.get(Task, task_id) if task_id is not None else None
+            audit.log(
+                db,
                 actor="robot",
                 action=action,
-                target_type="task" if task_id is not None else "robot",
-                target_id=task_id,
+                about=task or audit.ROBOT,
                 study_id=study.id if study else None,
                 details={"reason": reason[:500], "instance_id": link.client.instance_id},
             )

@@ -41,13 +41,11 @@ def ensure_study(*, db: Session, loaded: LoadedProtocol, actor: str = "system") 
     )
     db.add(study)
     db.flush()
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="study.create",
-        target_type="study",
-        target_id=study.id,
-        study_id=study.id,
+        about=study,
         details={"protocol_sha256": loaded.sha256, "source": loaded.source},
     )
     return study

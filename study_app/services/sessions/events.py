@@ -33,7 +33,6 @@ from study_app.services.sessions.errors import StepRefusedError
 from study_app.services.sessions.facts import (
     GO_TO,
     load_facts,
-    participant_of,
     session_of,
     tasks_of,
 )
@@ -140,7 +139,6 @@ def complete_task(
     from study_app.robot.types import TelemetrySample as Sample
 
     session = session_of(db, task.session_id)
-    participant = participant_of(db, session.participant_id)
     t0 = float(samples[0].get("t_s", 0.0)) if samples else 0.0
     for sample in samples:
         t_s = float(sample.get("t_s", 0.0)) - t0
@@ -175,13 +173,11 @@ def complete_task(
     task.check = check
     task.flag_reason = "; ".join(reasons)[:1000] if flagged else None
     db.add(task)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor="robot",
         action="task.done",
-        target_type="task",
-        target_id=task.id,
-        study_id=participant.study_id,
+        about=task,
         details={
             "task": task.number,
             "position": session.position,
@@ -193,13 +189,11 @@ def complete_task(
     if flagged:
         flag_session(session, f"task {task.number}: {task.flag_reason}")
         db.add(session)
-        audit.record(
-            db=db,
+        audit.log(
+            db,
             actor="robot",
             action="task.flag",
-            target_type="task",
-            target_id=task.id,
-            study_id=participant.study_id,
+            about=task,
             details={"task": task.number, "position": session.position, "reasons": reasons},
         )
     remaining = [
@@ -213,13 +207,11 @@ def complete_task(
         questionnaires.create_link(
             db=db, session_id=session.id or 0, seed=secrets.randbits(31), actor="robot"
         )
-        audit.record(
-            db=db,
+        audit.log(
+            db,
             actor="robot",
             action="session.questionnaire",
-            target_type="study_session",
-            target_id=session.id,
-            study_id=participant.study_id,
+            about=session,
             details={"position": session.position},
         )
     db.flush()
@@ -315,12 +307,11 @@ def _record_go_to_fault(db: Session, message: str) -> None:
 def _audit_link_event(link: RobotLink, action: str, payload: dict[str, Any]) -> None:
     with link.new_db() as db:
         study = db.exec(select(Study).order_by(col(Study.id).desc())).first()
-        audit.record(
-            db=db,
+        audit.log(
+            db,
             actor="robot",
             action=action,
-            target_type="robot",
-            target_id=None,
+            about=audit.ROBOT,
             study_id=study.id if study else None,
             details={k: v for k, v in payload.items() if k in ("url", "reason", "downtime_s")},
         )
@@ -442,18 +433,15 @@ def _on_late_task_done(link: RobotLink, payload: dict[str, Any]) -> None:
         if task is None:
             return
         session = session_of(db, task.session_id)
-        participant = participant_of(db, session.participant_id)
         facts = load_facts(db=db, session=session, robot_connected=link.connected)
         sentence = machine.refusal(facts, StepName.ACCEPT_LATE_RESULT, task.number)
         if sentence is not None:
             logger.warning("late task_done for %s refused: %s", ref, sentence)
-            audit.record(
-                db=db,
+            audit.log(
+                db,
                 actor="system",
                 action="task.late_result_refused",
-                target_type="task",
-                target_id=task.id,
-                study_id=participant.study_id,
+                about=task,
                 details={"task": task.number, "position": session.position, "reason": sentence}
                 | late,
             )
@@ -482,13 +470,11 @@ def _on_late_task_done(link: RobotLink, payload: dict[str, Any]) -> None:
             f"{late.get('samples_after_drop')} replayed after it, no hole). The task was "
             "completed from it and its condition checked as usual."
         )
-        audit.record(
-            db=db,
+        audit.log(
+            db,
             actor="system",
             action="task.late_result_accepted",
-            target_type="task",
-            target_id=task.id,
-            study_id=participant.study_id,
+            about=task,
             details={"task": task.number, "position": session.position, "note": note} | late,
         )
         session = session_of(db, task.session_id)

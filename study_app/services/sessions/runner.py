@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import inspect
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, TypeVar
 
 from sqlmodel import Session, col, delete
@@ -156,13 +157,11 @@ def start_session(*, db: Session, link: RobotLink, session_id: int, actor: str) 
     if participant.status == ParticipantStatus.ENROLLED:
         participant.status = ParticipantStatus.ACTIVE
         db.add(participant)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="session.start",
-        target_type="study_session",
-        target_id=session.id,
-        study_id=participant.study_id,
+        about=session,
         details={
             "participant": participant.code,
             "position": session.position,
@@ -191,13 +190,11 @@ def send_robot_for(
         session_id=session.id,
         task_id=task.id,
     )
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="robot.go_to",
-        target_type="task",
-        target_id=task.id,
-        study_id=participant.study_id,
+        about=task,
         details={"place": place, "task": task.number, "robot_command_id": command.id},
     )
     db.flush()
@@ -279,13 +276,11 @@ def start_task(
     task.status = TaskStatus.RUNNING
     task.started_at = now
     db.add(task)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="task.start",
-        target_type="task",
-        target_id=task.id,
-        study_id=participant.study_id,
+        about=task,
         details={
             "participant": participant.code,
             "position": session.position,
@@ -312,7 +307,6 @@ def fail_task(
 ) -> None:
     """Mark a task failed and flagged with ``reason`` (it can be repeated). ``cause`` (and
     ``details``) is stored with it: the state machine reads it (``TaskFacts.failure``)."""
-    participant = participant_of(db, session.participant_id)
     now = utcnow()
     task.status = TaskStatus.FAILED
     task.ended_at = now
@@ -329,13 +323,11 @@ def fail_task(
     db.add(task)
     flag_session(session, f"task {task.number}: {reason}")
     db.add(session)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="task.flag",
-        target_type="task",
-        target_id=task.id,
-        study_id=participant.study_id,
+        about=task,
         details={
             "task": task.number,
             "position": session.position,
@@ -417,14 +409,11 @@ def stop(
     reason = reason.strip()
     why = f"stopped by {actor}" + (f": {reason}" if reason else "")
     _stop_robot(db=db, link=link, session=session, reason=reason, actor=actor, why=why)
-    participant = participant_of(db, session.participant_id)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="robot.stop",
-        target_type="study_session",
-        target_id=session.id,
-        study_id=participant.study_id,
+        about=session,
         details={"position": session.position, "reason": reason},
     )
     db.flush()
@@ -442,7 +431,6 @@ def retry_task(
     )
     if not link.connected:
         raise RobotUnavailableError("retry: the robot controller is not connected")
-    participant = participant_of(db, session.participant_id)
     old_reason = task.flag_reason
     db.exec(delete(TelemetrySample).where(col(TelemetrySample.task_id) == task.id))
     db.exec(delete(CrossingMetrics).where(col(CrossingMetrics.task_id) == task.id))
@@ -453,13 +441,11 @@ def retry_task(
     task.check = None
     task.flag_reason = None
     db.add(task)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="task.retry",
-        target_type="task",
-        target_id=task.id,
-        study_id=participant.study_id,
+        about=task,
         details={"task": task.number, "position": session.position, "previous_flag": old_reason},
     )
     db.flush()
@@ -467,11 +453,15 @@ def retry_task(
     return task
 
 
-def save_note(*, db: Session, link: RobotLink, session_id: int, note: str, actor: str) -> Any:
+def save_note(
+    *, db: Session, link: RobotLink, session_id: int, actor: str, note: str | None = None
+) -> Any:
     """Save (or replace) the session's interview note."""
     session = session_of(db, session_id)
     check_allowed(db=db, link=link, session=session, step=StepName.SAVE_NOTE)
-    return questionnaires.save_session_note(db=db, session_id=session_id, text=note, author=actor)
+    return questionnaires.save_session_note(
+        db=db, session_id=session_id, text=note or "", author=actor
+    )
 
 
 def finish_session(
@@ -496,13 +486,11 @@ def finish_session(
     session.status = SessionStatus.COMPLETED
     session.ended_at = utcnow()
     db.add(session)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="session.complete",
-        target_type="study_session",
-        target_id=session.id,
-        study_id=participant.study_id,
+        about=session,
         details={"participant": participant.code, "position": session.position},
     )
     db.flush()
@@ -534,13 +522,11 @@ def abort_session(
     session.ended_at = utcnow()
     flag_session(session, f"aborted: {reason}")
     db.add(session)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="session.abort",
-        target_type="study_session",
-        target_id=session.id,
-        study_id=participant.study_id,
+        about=session,
         details={"participant": participant.code, "position": session.position, "reason": reason},
     )
     db.flush()
@@ -577,13 +563,11 @@ def complete_participant(
     participant.status = ParticipantStatus.COMPLETED
     participant.completed_at = utcnow()
     db.add(participant)
-    audit.record(
-        db=db,
+    audit.log(
+        db,
         actor=actor,
         action="participant.complete",
-        target_type="participant",
-        target_id=participant.id,
-        study_id=participant.study_id,
+        about=participant,
         details={"code": participant.code},
     )
     db.flush()
@@ -655,6 +639,22 @@ def delete_participant(*, db: Session, link: RobotLink, participant_id: int, act
 # ----------------------------------------------------------------------------- the table
 
 
+# The function that runs each session step; `run_step` gives each the inputs it names.
+RUNNERS: dict[StepName, Callable[..., Any]] = {
+    StepName.START_SESSION: start_session,
+    StepName.SEND_ROBOT: send_robot,
+    StepName.START_TASK: start_task,
+    StepName.RETRY_TASK: retry_task,
+    StepName.STOP: stop,
+    StepName.SAVE_NOTE: save_note,
+    StepName.FINISH_SESSION: finish_session,
+    StepName.ABORT_SESSION: abort_session,
+}
+_TAKES: dict[StepName, frozenset[str]] = {
+    name: frozenset(inspect.signature(function).parameters) for name, function in RUNNERS.items()
+}
+
+
 def run_step(
     *,
     db: Session,
@@ -666,43 +666,17 @@ def run_step(
     inputs: StepInputs,
 ) -> Any:
     """Run the step called ``step`` (the JSON routes and the dashboard forms both come here)."""
-    number = task_number or 0
-    runners: dict[StepName, Callable[[], Any]] = {
-        StepName.START_SESSION: lambda: start_session(
-            db=db, link=link, session_id=session_id, actor=actor
-        ),
-        StepName.SEND_ROBOT: lambda: send_robot(
-            db=db, link=link, session_id=session_id, task_number=number, actor=actor
-        ),
-        StepName.START_TASK: lambda: start_task(
-            db=db,
-            link=link,
-            session_id=session_id,
-            task_number=number,
-            actor=actor,
-            pedestrian=inputs.pedestrian,
-            faults=inputs.faults,
-            seed=inputs.seed,
-        ),
-        StepName.RETRY_TASK: lambda: retry_task(
-            db=db, link=link, session_id=session_id, task_number=number, actor=actor
-        ),
-        StepName.STOP: lambda: stop(
-            db=db, link=link, session_id=session_id, actor=actor, reason=inputs.reason
-        ),
-        StepName.SAVE_NOTE: lambda: save_note(
-            db=db, link=link, session_id=session_id, note=inputs.note or "", actor=actor
-        ),
-        StepName.FINISH_SESSION: lambda: finish_session(
-            db=db, link=link, session_id=session_id, actor=actor, note=inputs.note
-        ),
-        StepName.ABORT_SESSION: lambda: abort_session(
-            db=db, link=link, session_id=session_id, reason=inputs.reason, actor=actor
-        ),
-    }
-    if step not in runners:
+    if step not in RUNNERS:
         raise StepRefusedError(f"{step.value.replace('_', ' ')} is not a session step.")
-    return runners[step]()
+    offered: dict[str, Any] = {
+        "db": db,
+        "link": link,
+        "session_id": session_id,
+        "actor": actor,
+        "task_number": task_number or 0,
+        **{f.name: getattr(inputs, f.name) for f in fields(inputs)},
+    }
+    return RUNNERS[step](**{k: v for k, v in offered.items() if k in _TAKES[step]})
 
 
 def committed(*, db: Session, link: RobotLink, session_id: int | None, work: Callable[[], T]) -> T:

@@ -3,7 +3,8 @@ forms, the big button and the state machine alike.
 
 A step's ``name`` is what ``next.action`` says, what ``allowed`` lists, the last part of the
 dashboard form's URL (``/sessions/{id}/action/{name}``) and the key of the function that runs it
-(``runner.RUNNERS``); ``api_path`` is its JSON route under ``/api/sessions/{session_id}``.
+(``runner.RUNNERS``); ``api_path`` is its JSON route under ``/api/sessions/{session_id}``, built
+from the row (``api.sessions`` makes one route per step with a path).
 """
 
 from __future__ import annotations
@@ -35,7 +36,9 @@ class Step:
     label: str  # the button's words; ``{n}`` is the task number
     api_path: str | None  # JSON route under /api/sessions/{session_id}; None: not a session route
     needs_task: bool = False
-    body: str = "none"  # "none" | "task_options" | "reason" | "required_reason" | "note"
+    # The JSON body its route takes (``api.sessions.STEP_BODIES``): "none" | "task_options" |
+    # "reason" | "required_reason" | "note" | "optional_note".
+    body: str = "none"
     summary: str = ""
     done_message: str | None = None  # flashed on the dashboard after the form post
     danger: bool = False
@@ -96,7 +99,7 @@ STEPS: dict[StepName, Step] = {
             StepName.FINISH_SESSION,
             "Save note and finish the session",
             "/finish",
-            body="note",
+            body="optional_note",
             summary="Close the session after the questionnaire, with the interview note.",
             done_message="Session completed.",
         ),
