@@ -31,6 +31,11 @@ su postgres -c "psql -qtAc \"DO \\\$\\\$ BEGIN
     IF NOT EXISTS (SELECT FROM pg_roles WHERE rolname = 'study_app') THEN
         CREATE ROLE study_app LOGIN CREATEDB PASSWORD 'study_app';
     END IF;
+    IF NOT EXISTS (SELECT FROM pg_roles WHERE rolname = 'study_app_runtime') THEN
+        CREATE ROLE study_app_runtime LOGIN PASSWORD 'study_app_runtime';
+    END IF;
 END \\\$\\\$;\"" >&2
 
 echo "export STUDY_APP_TEST_POSTGRES_URL=postgresql+psycopg://study_app:study_app@127.0.0.1:5432/postgres"
+# The role the app serves with in tests/security/test_audit_chain.py: it owns nothing.
+echo "export STUDY_APP_TEST_POSTGRES_APP_ROLE=study_app_runtime"

@@ -19,6 +19,7 @@ from study_app.api.errors import COMMON_ERROR_RESPONSES, install_error_handlers
 from study_app.api.forwarding import ForwardRobotSteps, Ownership
 from study_app.db import make_engine
 from study_app.robot.link.interface import RobotClient
+from study_app.services.audit_chain import check_audit_log
 from study_app.services.robot_link import RobotLink, build_robot_client
 from study_app.services.sessions import events as session_events
 from study_app.settings import Settings, get_settings
@@ -52,6 +53,7 @@ def create_app(
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        app.state.audit_log = await asyncio.to_thread(check_audit_log, engine)
         if several_workers:
             # One worker holds the robot link; the others follow it (api/forwarding.py).
             app.state.ownership = Ownership(app, engine=engine, make_link=make_link)

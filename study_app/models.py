@@ -245,6 +245,23 @@ class AuditEvent(SQLModel, table=True):
     target_type: str = Field(max_length=40)
     target_id: int | None = None
     details: dict[str, Any] = Field(default_factory=dict, sa_column=Column(JSON, nullable=False))
+    # The hash chain (services/audit_chain.py): the event's place in the chain, the hash of the
+    # event before it and its own hash over both and every field above.
+    seq: int | None = Field(default=None, unique=True, index=True)
+    prev_hash: str = Field(default="", max_length=64)
+    hash: str = Field(default="", max_length=64)
+
+
+class AuditChainHead(SQLModel, table=True):
+    """The chain's last link (one row): its ``seq`` and ``hash``. Taking the next link updates
+    this row, which serialises writers of the audit log; a deleted or added last event no
+    longer matches it."""
+
+    __tablename__ = "audit_chain_head"
+
+    id: int = Field(default=1, primary_key=True)
+    seq: int = Field(default=0)
+    last_hash: str = Field(max_length=64)
 
 
 class ObservedCrossing(SQLModel, table=True):

@@ -40,7 +40,7 @@ from starlette.concurrency import run_in_threadpool
 
 from study_app.api.auth import ApiExperimenter, ApiUser
 from study_app.api.deps import DbDep, HandlerDbDep, SettingsDep
-from study_app.models import InterviewNote, QuestionnaireResponse
+from study_app.models import Experimenter, InterviewNote, QuestionnaireResponse
 from study_app.questionnaires.instruments import LANGUAGES, Language, scale_labels
 from study_app.services import questionnaire as service
 
@@ -416,7 +416,13 @@ class NoteIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     text: str = Field(max_length=service.MAX_NOTE_CHARS)
-    author: str | None = Field(default=None, max_length=80)
+    # Older pages sent the author; it is always the logged-in account now (the audit log's
+    # actor must be who was logged in), so another name is refused rather than stored.
+    author: str | None = Field(
+        default=None,
+        max_length=80,
+        description="optional; if given, the logged-in account's user name",
+    )
 
 
 class NoteOut(BaseModel):
@@ -523,8 +529,14 @@ def get_qr(
     )
 
 
-async def _note_body(request: Request) -> NoteIn:
+async def _note_body(request: Request, user: Experimenter) -> NoteIn:
     parsed: NoteIn = _parse(NoteIn, await _json_body(request))
+    if parsed.author is not None and parsed.author != user.username:
+        raise HTTPException(
+            status_code=422,
+            detail=f"author: a note's author is the logged-in account ({user.username!r}); "
+            "omit the field",
+        )
     return parsed
 
 
@@ -550,12 +562,12 @@ async def put_session_note(
     session_id: int, request: Request, db: DbDep, user: ApiExperimenter
 ) -> NoteOut:
     """Write or replace the short interview note after a session."""
-    body = await _note_body(request)
+    body = await _note_body(request, user)
     return await run_in_threadpool(
         _saved_note,
         db,
         lambda: service.save_session_note(
-            db=db, session_id=session_id, text=body.text, author=body.author or user.username
+            db=db, session_id=session_id, text=body.text, author=user.username
         ),
     )
 
@@ -569,7 +581,7 @@ async def put_final_interview(
     participant_id: int, request: Request, db: DbDep, user: ApiExperimenter
 ) -> NoteOut:
     """Write or replace the final comparative interview of a participant."""
-    body = await _note_body(request)
+    body = await _note_body(request, user)
     return await run_in_threadpool(
         _saved_note,
         db,
@@ -577,7 +589,7 @@ async def put_final_interview(
             db=db,
             participant_id=participant_id,
             text=body.text,
-            author=body.author or user.username,
+            author=user.username,
         ),
     )
 

@@ -6,10 +6,15 @@ A backup is a folder::
         study.sqlite      SQLite's online backup (a consistent copy taken while the app writes)
      or study.pgdump      pg_dump's custom format (one consistent snapshot), for pg_restore
         manifest.json     kind, source database, Alembic revision, protocol SHA-256 of every
-                          study, the app version, the SHA-256 of the dump
+                          study, the app version, the SHA-256 of the dump, the audit chain's
+                          head, signed (HMAC-SHA256 with a key derived from the study's key)
         SHA256SUMS        the same checksum for ``sha256sum -c``
 
-``restore`` checks the checksums first and refuses a damaged or edited backup; it refuses a
+``backup`` verifies the audit log's hash chain of what it copied and records its head (a
+broken chain is still backed up, and said so: exit 1). ``restore`` checks the signature and
+every checksum (``SHA256SUMS`` too) first and refuses a damaged, edited or unsigned backup,
+or one signed with another key (``--key-file`` names the key of the study it came from); it
+refuses a
 target that already holds a study unless ``--force``; and it never leaves a half-restored
 database: SQLite is restored into a temporary file that replaces the target in one rename,
 PostgreSQL in one transaction (``pg_restore --single-transaction``). Restoring into a different
@@ -30,6 +35,14 @@ import typer
 
 from study_app.cli._common import EXIT_FAILURE, fail, print_json
 
+KEY_FILE_OPTION = typer.Option(
+    None,
+    "--key-file",
+    help="The study's secret key file (default: STUDY_APP_SECRET_KEY, or the key file the app "
+    "uses for the database). Backups are signed, and checked on restore, with a key derived "
+    "from it.",
+    metavar="FILE",
+)
 SQLITE_DUMP = "study.sqlite"
 POSTGRES_DUMP = "study.pgdump"
 
@@ -99,6 +112,67 @@ def _describe(url: str) -> dict[str, Any]:
     }
 
 
+def _signing_key(database_url: str, key_file: Path | None, *, create: bool) -> bytes:
+    """The manifest key of the study at ``database_url``: from its secret key (the setting, or
+    ``key_file``, or the key file the app uses for that database)."""
+    from study_app.secret_key import (
+        SecretKeyError,
+        check_secret_key,
+        default_key_file,
+        load_or_create_key_file,
+    )
+    from study_app.services.manifest import signing_key
+    from study_app.settings import get_settings
+
+    settings = get_settings()
+    try:
+        if key_file is None and settings.secret_key:
+            return signing_key(check_secret_key(settings.secret_key))
+        path = key_file or settings.secret_key_file or default_key_file(database_url)
+        if not create and not path.is_file():
+            raise BackupError(
+                f"no secret key at {path} to check the backup's signature: name the key file "
+                "of the study it was taken from with --key-file (or set STUDY_APP_SECRET_KEY)"
+            )
+        return signing_key(load_or_create_key_file(path))
+    except (SecretKeyError, OSError) as error:
+        raise BackupError(str(error)) from error
+
+
+def signed_manifest(
+    folder: Path, *, database_url: str, key_file: Path | None = None
+) -> dict[str, Any]:
+    """The manifest of the backup ``folder`` once its signature and every checksum hold."""
+    from study_app.services import manifest
+
+    key = _signing_key(database_url, key_file, create=False)
+    try:
+        meta = manifest.verify(folder, key=key)
+    except manifest.ManifestError as error:
+        raise BackupError(str(error)) from error
+    if meta.get("kind") != "backup":
+        raise BackupError(f"{folder} is a {meta.get('kind')}, not a backup")
+    return meta
+
+
+def _chain_of(url: str) -> dict[str, Any]:
+    """The audit chain's report of the database at ``url`` (`audit_chain.verify`)."""
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from study_app.db import make_engine
+    from study_app.services import audit_chain
+
+    engine = make_engine(url)
+    try:
+        with engine.connect() as connection:
+            report = audit_chain.verify(connection)
+    except SQLAlchemyError as error:
+        raise BackupError(f"cannot read the audit log: {type(error).__name__}: {error}") from error
+    finally:
+        engine.dispose()
+    return {**audit_chain.anchor(report), "report": report.describe()}
+
+
 def _public(url: str) -> str:
     from sqlalchemy.engine import make_url
 
@@ -108,10 +182,13 @@ def _public(url: str) -> str:
 # ----------------------------------------------------------------------------- backup
 
 
-def make_backup(*, database_url: str, out: Path) -> dict[str, Any]:
-    """Write a backup folder ``out`` (must not exist yet); its manifest."""
+def make_backup(
+    *, database_url: str, out: Path, key_file: Path | None = None
+) -> dict[str, Any]:
+    """Write a signed backup folder ``out`` (must not exist yet); its manifest."""
     from study_app.services import manifest
 
+    key = _signing_key(database_url, key_file, create=True)
     if out.exists():
         raise BackupError(f"{out} already exists; name a new folder")
     if database_url.startswith("sqlite") and not _sqlite_path(database_url).is_file():
@@ -131,8 +208,10 @@ def make_backup(*, database_url: str, out: Path) -> dict[str, Any]:
             finally:
                 target.close()
                 source.close()
+            chain = _chain_of(f"sqlite:///{partial / SQLITE_DUMP}")  # exactly what was copied
         elif database_url.startswith("postgresql"):
             engine_kind = "postgresql"
+            chain = _chain_of(database_url)  # just before the snapshot: its head is in the dump
             uri, env = _libpq(database_url)
             _run(
                 [
@@ -151,7 +230,13 @@ def make_backup(*, database_url: str, out: Path) -> dict[str, Any]:
             partial,
             kind="backup",
             protocol_sha256=[s["protocol_sha256"] for s in described["studies"]],
-            details={"engine": engine_kind, "source": _public(database_url), **described},
+            details={
+                "engine": engine_kind,
+                "source": _public(database_url),
+                **described,
+                "audit_chain": chain,
+            },
+            key=key,
         )
         partial.rename(out)  # the folder appears only when complete
     except BaseException:
@@ -180,16 +265,11 @@ def _target_has_study(url: str) -> bool:
         engine.dispose()
 
 
-def restore_backup(*, folder: Path, database_url: str, force: bool = False) -> dict[str, Any]:
-    """Restore the backup ``folder`` into ``database_url``; the backup's manifest."""
-    from study_app.services import manifest
-
-    try:
-        meta = manifest.verify(folder)
-    except manifest.ManifestError as error:
-        raise BackupError(str(error)) from error
-    if meta.get("kind") != "backup":
-        raise BackupError(f"{folder} is a {meta.get('kind')}, not a backup")
+def restore_backup(
+    *, folder: Path, database_url: str, force: bool = False, key_file: Path | None = None
+) -> dict[str, Any]:
+    """Restore the signed backup ``folder`` into ``database_url``; the backup's manifest."""
+    meta = signed_manifest(folder, database_url=database_url, key_file=key_file)
     kind = meta.get("engine")
     wanted = "sqlite" if database_url.startswith("sqlite") else "postgresql"
     if kind != wanted:
@@ -209,6 +289,7 @@ def restore_backup(*, folder: Path, database_url: str, force: bool = False) -> d
             finally:
                 copy.close()
                 source.close()
+            _check_restored_chain(f"sqlite:///{temporary}", meta)
             for suffix in ("-wal", "-shm"):  # an old WAL must not be replayed onto the copy
                 target.with_name(target.name + suffix).unlink(missing_ok=True)
             os.replace(temporary, target)
@@ -236,6 +317,18 @@ def restore_backup(*, folder: Path, database_url: str, force: bool = False) -> d
     return meta
 
 
+def _check_restored_chain(url: str, meta: dict[str, Any]) -> None:
+    """Refuse a copy whose audit chain is not the one the signed manifest recorded."""
+    recorded = meta.get("audit_chain") or {}
+    found = _chain_of(url)
+    if recorded and (
+        found["head_hash"] != recorded.get("head_hash") or found["ok"] != recorded.get("ok")
+    ):
+        raise BackupError(
+            f"the backup's audit log is not the one its manifest recorded: {found['report']}"
+        )
+
+
 # ----------------------------------------------------------------------------- commands
 
 
@@ -256,27 +349,34 @@ def backup_command(
     database_url: str | None = typer.Option(
         None, "--database", help="Database URL (default: STUDY_APP_DATABASE_URL)."
     ),
+    key_file: Path | None = KEY_FILE_OPTION,
     as_json: bool = typer.Option(False, "--json", help="Print the manifest as one JSON object."),
 ) -> None:
-    """Back up the whole database while the app keeps serving.
+    """Back up the whole database while the app keeps serving; signed, audit log verified.
 
     SQLite: the online backup API; PostgreSQL: pg_dump (custom format). The folder holds the
-    dump, manifest.json (protocol SHA-256, Alembic revision, checksums) and SHA256SUMS.
+    dump, manifest.json (protocol SHA-256, Alembic revision, checksums, the audit chain's head,
+    an HMAC signature with the study's key) and SHA256SUMS. Exit 1 when the audit log's chain
+    is broken (the backup is written all the same, and its manifest says so).
     """
     folder = out or Path(f"backup-{datetime.now(UTC).strftime('%Y%m%d-%H%M%S')}")
     try:
-        meta = make_backup(database_url=_database(database_url), out=folder)
+        meta = make_backup(database_url=_database(database_url), out=folder, key_file=key_file)
     except BackupError as error:
         fail(str(error), code=EXIT_FAILURE)
+    chain = meta["audit_chain"]
     if as_json:
         print_json({"out": str(folder), **meta})
-        return
-    typer.echo(str(folder))
-    typer.echo(
-        f"backup of {meta['source']} at revision {meta['alembic_revision']}, "
-        f"{len(meta['studies'])} study(ies), checksums in {folder / 'SHA256SUMS'}",
-        err=True,
-    )
+    else:
+        typer.echo(str(folder))
+        typer.echo(
+            f"backup of {meta['source']} at revision {meta['alembic_revision']}, "
+            f"{len(meta['studies'])} study(ies), signed; checksums in {folder / 'SHA256SUMS'}; "
+            f"{chain['report']}",
+            err=True,
+        )
+    if not chain["ok"]:
+        fail(f"backup written, but {chain['report']}", code=EXIT_FAILURE)
 
 
 def restore_command(
@@ -285,11 +385,13 @@ def restore_command(
         None, "--database", help="Database URL to restore into (default: STUDY_APP_DATABASE_URL)."
     ),
     force: bool = typer.Option(False, "--force", help="Replace a database that holds a study."),
+    key_file: Path | None = KEY_FILE_OPTION,
     as_json: bool = typer.Option(False, "--json", help="Print the backup's manifest as JSON."),
 ) -> None:
-    """Restore a backup after checking its checksums; all or nothing.
+    """Restore a backup after checking its signature and checksums; all or nothing.
 
-    Stop the app first. A damaged or edited backup is refused (exit 1), and so is a target
+    Stop the app first. A damaged, edited or unsigned backup, or one signed with another
+    study's key, is refused (exit 1), and so is a target
     database that already holds a study, unless --force. Then run 'study-app db upgrade' if
     the backup is of an older version.
     """
@@ -297,7 +399,7 @@ def restore_command(
         fail(f"{folder} is not a folder")
     target = _database(database_url)
     try:
-        meta = restore_backup(folder=folder, database_url=target, force=force)
+        meta = restore_backup(folder=folder, database_url=target, force=force, key_file=key_file)
     except BackupError as error:
         fail(str(error), code=EXIT_FAILURE)
     if as_json:

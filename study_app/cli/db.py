@@ -51,5 +51,33 @@ def init_command(
     typer.echo(f"study '{study.name}' ready (protocol {study.protocol_sha256[:12]})", err=True)
 
 
+@db_app.command("grant")
+def grant_command(
+    role: str = typer.Argument(..., help="The role the app serves with (not the owner)."),
+) -> None:
+    """PostgreSQL: give the app's role what serving needs, and no power over the audit log.
+
+    Run as the owner role that ran 'db upgrade' (STUDY_APP_DATABASE_URL naming it), again
+    after every upgrade. The role may then read and write the study's tables but only read and
+    append to audit_event: it cannot change, delete or truncate events, nor drop or disable
+    the triggers (docs/security.md).
+    """
+    from study_app.db import make_engine
+    from study_app.services.db_roles import RoleError, grant_app_role
+    from study_app.settings import get_settings
+
+    engine = make_engine(get_settings().database_url)
+    try:
+        with engine.begin() as connection:
+            statements = grant_app_role(connection, role)
+    except RoleError as error:
+        fail(str(error))
+    finally:
+        engine.dispose()
+    typer.echo(
+        f"granted {role}: {len(statements)} statements; audit_event: SELECT, INSERT", err=True
+    )
+
+
 def register(app: typer.Typer) -> None:
     app.add_typer(db_app, name="db")

@@ -10,7 +10,8 @@ from typing import Any
 from sqlalchemy import and_, false, func, or_
 from sqlmodel import Session, col, select
 
-from study_app.models import AuditEvent
+from study_app.models import AuditEvent, utcnow
+from study_app.services import audit_chain
 
 
 def record(
@@ -23,15 +24,18 @@ def record(
     study_id: int | None = None,
     details: dict[str, Any] | None = None,
 ) -> AuditEvent:
-    """Add one audit event to ``db`` (committed with the change it describes)."""
+    """Add one audit event to ``db`` (committed with the change it describes), chained to the
+    event before it (``audit_chain``)."""
     event = AuditEvent(
         study_id=study_id,
+        at=utcnow(),
         actor=actor,
         action=action,
         target_type=target_type,
         target_id=target_id,
         details=details or {},
     )
+    audit_chain.seal(db, event)
     db.add(event)
     return event
 

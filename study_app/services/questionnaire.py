@@ -609,7 +609,7 @@ def _upsert_note(
     session_id: int | None,
     kind: str,
     text: str,
-    author: str | None,
+    author: str,
 ) -> InterviewNote:
     cleaned = _clean_note(text)
     assert participant.id is not None
@@ -630,13 +630,13 @@ def _upsert_note(
         )
     else:
         note.text = cleaned
-        note.author = author or note.author
+        note.author = author  # the account that wrote it last
         note.updated_at = utcnow()
     db.add(note)
     db.flush()
     audit.record(
         db=db,
-        actor=author or "system",
+        actor=author,
         action=action,
         target_type="interview_note",
         target_id=note.id,
@@ -646,10 +646,9 @@ def _upsert_note(
     return note
 
 
-def save_session_note(
-    *, db: Session, session_id: int, text: str, author: str | None = None
-) -> InterviewNote:
-    """Write (or replace) the short interview note after one session."""
+def save_session_note(*, db: Session, session_id: int, text: str, author: str) -> InterviewNote:
+    """Write (or replace) the short interview note after one session; ``author`` is the
+    logged-in account (the note's author and the audit event's actor)."""
     session = db.get(StudySession, session_id)
     if session is None:
         raise InterviewTargetNotFoundError(f"no study session with id {session_id}")
@@ -667,9 +666,10 @@ def save_session_note(
 
 
 def save_final_interview(
-    *, db: Session, participant_id: int, text: str, author: str | None = None
+    *, db: Session, participant_id: int, text: str, author: str
 ) -> InterviewNote:
-    """Write (or replace) the final comparative interview of a participant."""
+    """Write (or replace) the final comparative interview of a participant (``author``: as
+    `save_session_note`)."""
     participant = db.get(Participant, participant_id)
     if participant is None:
         raise InterviewTargetNotFoundError(f"no participant with id {participant_id}")

@@ -102,7 +102,10 @@ def test_interview_notes_are_written_replaced_and_listed(
     experimenter: Any, client: Any, links: list[Link]
 ) -> None:
     session_url = f"/api/sessions/{links[0].session_id}/interview-note"
-    first = client.put(session_url, json={"text": "  It was kind.  ", "author": "exp1"})
+    # The audit log's actor is who is logged in: another author is refused, not stored.
+    forged = client.put(session_url, json={"text": "Forged.", "author": "alice"})
+    assert forged.status_code == 422 and "logged-in account" in forged.json()["detail"]
+    first = client.put(session_url, json={"text": "  It was kind.  ", "author": "exp"})
     assert first.status_code == 200
     assert first.json()["text"] == "It was kind." and first.json()["kind"] == "session"
     replaced = client.put(session_url, json={"text": "It was kind; it looked at me."})
@@ -117,6 +120,8 @@ def test_interview_notes_are_written_replaced_and_listed(
         ("final", "Preferred the rotating robot."),
     ]
     assert client.get(f"/api/participants/{links[1].participant_id}/interview-notes").json() == []
+    audit = client.get("/api/audit", params={"action": "interview."}).json()
+    assert {e["actor"] for e in audit} == {"exp"} and len(audit) == 3
 
 
 @pytest.mark.parametrize(

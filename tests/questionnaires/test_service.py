@@ -66,13 +66,18 @@ def test_order_is_seeded_per_response(db: Session) -> None:
 def test_notes_and_bad_notes(db: Session) -> None:
     session_id = _first_session(db, "S02")
     note = service.save_session_note(db=db, session_id=session_id, text="Rushed.", author="e")
-    again = service.save_session_note(db=db, session_id=session_id, text="Rushed, kind.")
-    assert again.id == note.id and again.text == "Rushed, kind."
+    again = service.save_session_note(
+        db=db, session_id=session_id, text="Rushed, kind.", author="f"
+    )
+    assert again.id == note.id and again.text == "Rushed, kind." and again.author == "f"
     with pytest.raises(service.InterviewNoteError, match="empty"):
-        service.save_session_note(db=db, session_id=session_id, text=" \n ")
+        service.save_session_note(db=db, session_id=session_id, text=" \n ", author="e")
     with pytest.raises(service.InterviewNoteError, match="longer"):
         service.save_final_interview(
-            db=db, participant_id=note.participant_id, text="x" * (service.MAX_NOTE_CHARS + 1)
+            db=db,
+            participant_id=note.participant_id,
+            text="x" * (service.MAX_NOTE_CHARS + 1),
+            author="e",
         )
     with pytest.raises(service.QuestionnaireNotFoundError):
         service.find_by_token(db=db, token="nope")
