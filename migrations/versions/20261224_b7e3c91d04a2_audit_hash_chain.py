@@ -71,7 +71,9 @@ def upgrade() -> None:
     op.add_column(
         "audit_event", sa.Column("prev_hash", sa.String(64), nullable=False, server_default="")
     )
-    op.add_column("audit_event", sa.Column("hash", sa.String(64), nullable=False, server_default=""))
+    op.add_column(
+        "audit_event", sa.Column("hash", sa.String(64), nullable=False, server_default="")
+    )
     op.create_table(
         "audit_chain_head",
         sa.Column("id", sa.Integer(), primary_key=True),
@@ -100,9 +102,9 @@ def upgrade() -> None:
         )
     op.create_index("ix_audit_event_seq", "audit_event", ["seq"], unique=True)
     op.execute(
-        sa.text("INSERT INTO audit_chain_head (id, seq, last_hash) VALUES (1, :seq, :hash)").bindparams(
-            seq=seq, hash=last_hash
-        )
+        sa.text(
+            "INSERT INTO audit_chain_head (id, seq, last_hash) VALUES (1, :seq, :hash)"
+        ).bindparams(seq=seq, hash=last_hash)
     )
 
 

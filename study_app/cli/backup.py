@@ -182,9 +182,7 @@ def _public(url: str) -> str:
 # ----------------------------------------------------------------------------- backup
 
 
-def make_backup(
-    *, database_url: str, out: Path, key_file: Path | None = None
-) -> dict[str, Any]:
+def make_backup(*, database_url: str, out: Path, key_file: Path | None = None) -> dict[str, Any]:
     """Write a signed backup folder ``out`` (must not exist yet); its manifest."""
     from study_app.services import manifest
 
