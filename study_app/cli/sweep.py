@@ -56,6 +56,13 @@ def sweep(
         help="Continue the sweep in DIR: keep the cells that finished, run "
         "the rest (failed cells again).",
     ),
+    telemetry: bool = typer.Option(
+        False,
+        "--telemetry",
+        help="Also write DIR/telemetry.parquet (the robot at every 10 Hz tick: pose, velocity, "
+        "command, phase, belief) and DIR/telemetry_people.parquet (every person at every "
+        "tick); ~150 rows per crossing.",
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print what was done as one JSON object."),
     progress: bool | None = typer.Option(
         None,
@@ -102,6 +109,7 @@ def sweep(
             address=address,
             resume=resume,
             progress=sys.stderr.isatty() if progress is None else progress,
+            telemetry=telemetry,
         )
     except SweepError as exc:
         fail(str(exc))

@@ -20,19 +20,22 @@ from study_app.robot.sim.run import SimRun, scenario_run, simulate
 from study_app.robot.sim.scenario import LoadedScenario, Scenario, scenario_world
 from study_app.robot.world import World, load_world
 from study_app.sweep.spec import Cell, CrossingDocument, validate_document
+from study_app.sweep.telemetry import Columns, telemetry_columns
 
 __all__ = ["CellOutcome", "cell_inputs", "cell_run", "run_cell", "run_cells"]
 
 
 @dataclass(frozen=True)
 class CellOutcome:
-    """What a cell gave: its metric row and people rows, or the error it failed with."""
+    """What a cell gave: its metric row and people rows, or the error it failed with;
+    with ``telemetry`` also the robot's and the people's telemetry columns."""
 
     key: str
     row: dict[str, Scalar] | None
     people: list[dict[str, Scalar]]
     error: str | None
     wall_s: float
+    telemetry: tuple[Columns, Columns] | None = None
 
 
 @functools.lru_cache(maxsize=32)
@@ -88,21 +91,22 @@ def cell_inputs(cell: Cell) -> dict[str, Scalar]:
     return {"rotation": condition.rotation, "slide": condition.slide, "perception": level}
 
 
-def run_cell(cell: Cell) -> CellOutcome:
+def run_cell(cell: Cell, telemetry: bool = False) -> CellOutcome:
     """Simulate one cell; a failure becomes an outcome with the error, never an exception."""
     start = time.perf_counter()
     try:
         result = simulate(cell_run(cell))
         report = run_report(result)
         row, people = metric_row(report), person_rows(report)
+        ticks = telemetry_columns(cell.key, result.samples) if telemetry else None
     except Exception as exc:  # a failing cell is a row with its error, the sweep goes on
         frame = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
         where = f" (at {Path(frame.filename).name}:{frame.lineno})" if frame else ""
         message = f"{type(exc).__name__}: {exc}{where}"
         return CellOutcome(cell.key, None, [], message, time.perf_counter() - start)
-    return CellOutcome(cell.key, row, people, None, time.perf_counter() - start)
+    return CellOutcome(cell.key, row, people, None, time.perf_counter() - start, ticks)
 
 
-def run_cells(cells: Sequence[Cell]) -> list[CellOutcome]:
+def run_cells(cells: Sequence[Cell], telemetry: bool = False) -> list[CellOutcome]:
     """A batch of cells in one task (a process-pool job or one Ray task)."""
-    return [run_cell(cell) for cell in cells]
+    return [run_cell(cell, telemetry) for cell in cells]

@@ -48,17 +48,19 @@ def batches(cells: Sequence[Cell], workers: int) -> list[list[Cell]]:
     return [list(cells[i : i + size]) for i in range(0, len(cells), size)]
 
 
-def run_serial(cells: Sequence[Cell]) -> Iterator[CellOutcome]:
+def run_serial(cells: Sequence[Cell], *, telemetry: bool = False) -> Iterator[CellOutcome]:
     """One after another in this process (debugging, profiling, tiny sweeps)."""
     for cell in cells:
-        yield run_cell(cell)
+        yield run_cell(cell, telemetry)
 
 
-def run_local(cells: Sequence[Cell], *, workers: int) -> Iterator[CellOutcome]:
+def run_local(
+    cells: Sequence[Cell], *, workers: int, telemetry: bool = False
+) -> Iterator[CellOutcome]:
     """A pool of ``workers`` processes on this machine."""
     with ProcessPoolExecutor(max_workers=workers) as pool:
         pending: set[Future[list[CellOutcome]]] = {
-            pool.submit(run_cells, batch) for batch in batches(cells, workers)
+            pool.submit(run_cells, batch, telemetry) for batch in batches(cells, workers)
         }
         try:
             while pending:
@@ -82,7 +84,7 @@ def _ray() -> Any:
 
 
 def run_ray(
-    cells: Sequence[Cell], *, address: str | None, workers: int | None
+    cells: Sequence[Cell], *, address: str | None, workers: int | None, telemetry: bool = False
 ) -> Iterator[CellOutcome]:
     """Ray tasks, one per batch: a local Ray instance (``address`` None) or a cluster.
 
@@ -103,7 +105,7 @@ def run_ray(
     try:
         cpus = int(ray.cluster_resources().get("CPU", 1))
         task = ray.remote(num_cpus=1)(run_cells)
-        pending = [task.remote(batch) for batch in batches(cells, cpus)]
+        pending = [task.remote(batch, telemetry) for batch in batches(cells, cpus)]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:

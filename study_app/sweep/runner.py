@@ -15,7 +15,14 @@ from typing import Any
 from study_app.sweep.cells import CellOutcome
 from study_app.sweep.executors import ExecutorName, batches, run_local, run_ray, run_serial
 from study_app.sweep.spec import Sweep
-from study_app.sweep.store import PEOPLE, RUNS, OutputFolder, SweepTables
+from study_app.sweep.store import (
+    PEOPLE,
+    RUNS,
+    TELEMETRY,
+    TELEMETRY_PEOPLE,
+    OutputFolder,
+    SweepTables,
+)
 
 __all__ = ["SweepProgress", "SweepReport", "run_sweep"]
 
@@ -95,13 +102,18 @@ def _version(package: str) -> str | None:
 
 
 def _outcomes(
-    executor: ExecutorName, cells: list[Any], *, workers: int, address: str | None
+    executor: ExecutorName,
+    cells: list[Any],
+    *,
+    workers: int,
+    address: str | None,
+    telemetry: bool,
 ) -> Iterator[CellOutcome]:
     if executor == "serial":
-        return run_serial(cells)
+        return run_serial(cells, telemetry=telemetry)
     if executor == "ray":
-        return run_ray(cells, address=address, workers=workers)
-    return run_local(cells, workers=workers)
+        return run_ray(cells, address=address, workers=workers, telemetry=telemetry)
+    return run_local(cells, workers=workers, telemetry=telemetry)
 
 
 def run_sweep(
@@ -113,6 +125,7 @@ def run_sweep(
     address: str | None = None,
     resume: bool = False,
     progress: bool = False,
+    telemetry: bool = False,
 ) -> SweepReport:
     """Run every cell not already finished in ``out``; write the tables, manifest, summary.
 
@@ -124,7 +137,7 @@ def run_sweep(
     started = time.monotonic()
     started_utc = datetime.now(UTC)
     tables = SweepTables(sweep)
-    folder = OutputFolder(out, tables)
+    folder = OutputFolder(out, tables, telemetry=telemetry)
     finished = folder.prepare(resume=resume)
     todo = [cell for cell in sweep.cells if cell.key not in finished]
     by_key = {cell.key: cell for cell in todo}
@@ -132,7 +145,10 @@ def run_sweep(
     cell_s = 0.0
     try:
         if todo:
-            for outcome in _outcomes(executor, todo, workers=workers, address=address):
+            outcomes = _outcomes(
+                executor, todo, workers=workers, address=address, telemetry=telemetry
+            )
+            for outcome in outcomes:
                 folder.add(by_key[outcome.key], outcome)
                 cell_s += outcome.wall_s
                 bar.update(outcome)
@@ -174,7 +190,8 @@ def run_sweep(
             "ray": _version("ray") if executor == "ray" else None,
         },
         "platform": platform.platform(),
-        "tables": {"runs": RUNS, "people": PEOPLE},
+        "tables": {"runs": RUNS, "people": PEOPLE}
+        | ({"telemetry": TELEMETRY, "telemetry_people": TELEMETRY_PEOPLE} if telemetry else {}),
     }
     folder.finish(manifest)
     import pandas as pd
@@ -192,5 +209,8 @@ def run_sweep(
         + f"; {failed} failed.",
     ]
     written = write_summary(out, runs, axes=dict(spec.axes), header=header)
-    files = (out / RUNS, out / PEOPLE, out / "manifest.json", *written)
+    tables_written = [out / RUNS, out / PEOPLE]
+    if telemetry:
+        tables_written += [out / TELEMETRY, out / TELEMETRY_PEOPLE]
+    files = (*tables_written, out / "manifest.json", *written)
     return SweepReport(out, len(sweep.cells), len(todo), folder.kept, failed, wall_s, files)

@@ -26,14 +26,19 @@ from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
+import pyarrow.compute
 import pyarrow.parquet as pq
 
 from study_app.robot.metric_rows import PERSON_COLUMNS, RUN_COLUMNS, Column, Scalar
 from study_app.sweep.cells import CellOutcome, cell_inputs
 from study_app.sweep.spec import REPORTED_INPUTS, Cell, Sweep, SweepError
+from study_app.sweep.telemetry import PEOPLE_COLUMNS as TELEMETRY_PEOPLE_COLUMNS
+from study_app.sweep.telemetry import ROBOT_COLUMNS, Columns
 
 RUNS = "runs.parquet"
 PEOPLE = "people.parquet"
+TELEMETRY = "telemetry.parquet"
+TELEMETRY_PEOPLE = "telemetry_people.parquet"
 MANIFEST = "manifest.json"
 CHECKPOINT = ".checkpoint"
 FLUSH_EVERY = 50
@@ -127,12 +132,72 @@ def _write_atomic(rows: Sequence[Mapping[str, Any]], schema: pa.Schema, path: Pa
     os.replace(temporary, path)
 
 
-class OutputFolder:
-    """``--out DIR``: what an earlier run left there, checkpoints, the final tables."""
+class _Telemetry:
+    """One telemetry table: Arrow tables kept from earlier, columns still to flush, parts.
 
-    def __init__(self, path: Path, tables: SweepTables) -> None:
+    Unlike the small run tables, telemetry (~150 rows per crossing) is never rewritten: each
+    flush adds a part file of the cells since the last one, and the end joins the parts."""
+
+    def __init__(self, name: str, columns: Sequence[Column], checkpoint: Path) -> None:
+        self.name = name
+        self.schema = _schema(columns)
+        self.checkpoint = checkpoint
+        self.kept: list[pa.Table] = []
+        self.pending: Columns = {n: [] for n in self.schema.names}
+        self.parts: list[Path] = []
+
+    def part_paths(self) -> list[Path]:
+        return sorted(self.checkpoint.glob(f"{self.name}-*.parquet"))
+
+    def keep(self, folder: Path, cells: set[str]) -> None:
+        """From an earlier run: the final table and the parts, rows of ``cells`` only."""
+        sources = [folder / f"{self.name}.parquet", *self.part_paths()]
+        for path in sources:
+            if path.exists():
+                table = pq.read_table(path)
+                mask = pa.compute.is_in(table["cell"], value_set=pa.array(sorted(cells)))
+                self.kept.append(table.filter(mask).select(self.schema.names).cast(self.schema))
+
+    def add(self, columns: Columns) -> None:
+        for name, values in columns.items():
+            self.pending[name].extend(values)
+
+    def flush(self, number: int) -> None:
+        if not self.pending["cell"]:
+            return
+        path = self.checkpoint / f"{self.name}-{number:05d}.parquet"
+        temporary = path.with_name(f".{path.name}.tmp")
+        pq.write_table(pa.Table.from_pydict(self.pending, schema=self.schema), temporary)
+        os.replace(temporary, path)
+        self.kept.append(pq.read_table(path))
+        self.pending = {n: [] for n in self.schema.names}
+
+    def write(self, path: Path, order: Mapping[str, int]) -> None:
+        tables = [*self.kept, pa.Table.from_pydict(self.pending, schema=self.schema)]
+        table = pa.concat_tables(tables)
+        rank = pa.array([order[c] for c in table["cell"].to_pylist()], type=pa.int64())
+        table = table.append_column("_order", rank).sort_by(
+            [("_order", "ascending"), ("t_s", "ascending")]
+        )
+        temporary = path.with_name(f".{path.name}.tmp")
+        pq.write_table(table.drop_columns(["_order"]), temporary)
+        os.replace(temporary, path)
+
+
+class OutputFolder:
+    """``--out DIR``: what an earlier run left there, checkpoints, the final tables.
+
+    ``telemetry``: also the robot's and the people's telemetry of every cell it runs."""
+
+    def __init__(self, path: Path, tables: SweepTables, *, telemetry: bool = False) -> None:
         self.path = path
         self.tables = tables
+        self.telemetry = telemetry
+        checkpoint = path / CHECKPOINT
+        self._ticks = _Telemetry(TELEMETRY.removesuffix(".parquet"), ROBOT_COLUMNS, checkpoint)
+        self._people_ticks = _Telemetry(
+            TELEMETRY_PEOPLE.removesuffix(".parquet"), TELEMETRY_PEOPLE_COLUMNS, checkpoint
+        )
         self._checkpoint = path / CHECKPOINT
         self._runs: list[dict[str, Any]] = []
         self._people: list[dict[str, Any]] = []
@@ -146,6 +211,11 @@ class OutputFolder:
 
     def prepare(self, *, resume: bool) -> set[str]:
         """Create the folder; with ``resume``, keep what finished and return those cells."""
+        # number new checkpoint parts after any an interrupted run left (never overwrite)
+        self._parts = max(
+            (int(p.stem.rsplit("-", 1)[-1]) for p in self._checkpoint.glob("*-*.parquet")),
+            default=0,
+        )
         if self.has_output() and not resume:
             raise SweepError(
                 f"{self.path} already holds a sweep's output: add --resume to continue it, "
@@ -176,11 +246,18 @@ class OutputFolder:
         self._runs = list(runs.values())
         self._people = [row for key in runs for row in people[key]]
         self.kept = len(self._runs)
+        if self.telemetry:
+            for table in (self._ticks, self._people_ticks):
+                table.keep(self.path, set(runs))
         return set(runs)
 
     def add(self, cell: Cell, outcome: CellOutcome) -> None:
         self._runs.append(self.tables.run_row(cell, outcome))
         self._people.extend(self.tables.people_rows(cell, outcome))
+        if self.telemetry and outcome.telemetry is not None:
+            robot, people = outcome.telemetry
+            self._ticks.add(robot)
+            self._people_ticks.add(people)
         self._since_flush += 1
         if self._since_flush >= FLUSH_EVERY or time.monotonic() - self._flushed_at > FLUSH_S:
             self.flush()
@@ -195,9 +272,13 @@ class OutputFolder:
         people = self._checkpoint / f"people-{self._parts:05d}.parquet"
         _write_atomic(self._people, self.tables.people_schema, people)
         _write_atomic(self._runs, self.tables.runs_schema, runs)
-        for old in self._checkpoint.glob("*.parquet"):
-            if old not in (runs, people):
-                old.unlink()
+        for pattern in ("runs-*.parquet", "people-*.parquet"):
+            for old in self._checkpoint.glob(pattern):
+                if old not in (runs, people):
+                    old.unlink()
+        if self.telemetry:  # parts after the run tables: a part's cells are in them
+            self._ticks.flush(self._parts)
+            self._people_ticks.flush(self._parts)
         self._flushed_at = time.monotonic()
         self._since_flush = 0
 
@@ -208,6 +289,9 @@ class OutputFolder:
         people = sorted(self._people, key=lambda r: (order[r["cell"]], r["index"]))
         _write_atomic(people, self.tables.people_schema, self.path / PEOPLE)
         _write_atomic(runs, self.tables.runs_schema, self.path / RUNS)
+        if self.telemetry:
+            self._ticks.write(self.path / TELEMETRY, order)
+            self._people_ticks.write(self.path / TELEMETRY_PEOPLE, order)
         temporary = self.path / f".{MANIFEST}.tmp"
         temporary.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
         os.replace(temporary, self.path / MANIFEST)

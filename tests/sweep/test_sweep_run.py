@@ -16,6 +16,10 @@ import pytest
 from typer.testing import CliRunner
 
 from study_app.cli.main import app
+from study_app.robot.sim.pedestrian import PedestrianSpec
+from study_app.robot.sim.run import SimRun, scenario_run, simulate
+from study_app.robot.sim.scenario import load_scenario
+from study_app.robot.types import Condition
 from study_app.sweep import runner as sweep_runner
 from study_app.sweep.spec import load_sweep
 from study_app.sweep.store import CHECKPOINT, OutputFolder, SweepTables
@@ -199,8 +203,8 @@ def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
     real = sweep_runner.run_serial
     calls = {"n": 0}
 
-    def interrupted(cells):
-        for outcome in real(cells):
+    def interrupted(cells, telemetry=False):
+        for outcome in real(cells, telemetry=telemetry):
             calls["n"] += 1
             if calls["n"] == 3:
                 raise KeyboardInterrupt
@@ -208,14 +212,61 @@ def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
 
     monkeypatch.setattr(sweep_runner, "run_serial", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        sweep_runner.run_sweep(loaded, out, executor="serial", workers=1)
+        sweep_runner.run_sweep(loaded, out, executor="serial", workers=1, telemetry=True)
     assert (out / CHECKPOINT).exists() and not (out / "runs.parquet").exists()
     folder = OutputFolder(out, SweepTables(loaded))
     assert len(folder.prepare(resume=True)) == 2
     monkeypatch.setattr(sweep_runner, "run_serial", real)
-    report = sweep_runner.run_sweep(loaded, out, executor="serial", workers=1, resume=True)
+    report = sweep_runner.run_sweep(
+        loaded, out, executor="serial", workers=1, resume=True, telemetry=True
+    )
     assert (report.ran, report.kept, report.failed) == (2, 2, 0)
-    assert list(pd.read_parquet(out / "runs.parquet")["seed"]) == [0, 1, 2, 3]
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert list(runs["seed"]) == [0, 1, 2, 3]
+    # the telemetry of the cells from before the interruption survived it, tick by tick
+    ticks = pd.read_parquet(out / "telemetry.parquet")
+    fresh = tmp_path / "fresh"
+    sweep_runner.run_sweep(loaded, fresh, executor="serial", workers=1, telemetry=True)
+    pd.testing.assert_frame_equal(ticks, pd.read_parquet(fresh / "telemetry.parquet"))
+    assert list(dict.fromkeys(ticks["cell"])) == list(runs["cell"])
+
+
+def test_telemetry_is_the_runs_samples(tmp_path: Path) -> None:
+    """Oracle: the samples of the same run from the simulator's entry point, in process."""
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing", "two_people"]\nseeds = [2]\n[fixed]\nperception = "model"\n'
+        'condition = "rotation=on,slide=off"\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    done = sweep(str(file), "--out", str(out), "--workers", "2", "--telemetry")
+    assert done.exit_code == 0, done.output
+    ticks = pd.read_parquet(out / "telemetry.parquet")
+    people = pd.read_parquet(out / "telemetry_people.parquet")
+    runs = pd.read_parquet(out / "runs.parquet").set_index("scenario")
+    condition = Condition(rotation=True, slide=False)
+    crossing = simulate(
+        SimRun(condition=condition, walker=PedestrianSpec(), seed=2, perception="model")
+    ).samples
+    loaded = load_scenario("two_people")
+    scenario = loaded.scenario.model_copy(update={"seed": 2, "rotation": "on", "slide": "off"})
+    two = simulate(scenario_run(scenario)).samples
+    for name, samples in (("crossing", crossing), ("two_people", two)):
+        mine = ticks[ticks["cell"] == runs.loc[name, "cell"]]
+        assert len(mine) == len(samples)
+        assert list(mine["robot_x_m"]) == [s.robot_pose.x_m for s in samples]
+        assert list(mine["phase"]) == [s.phase for s in samples]
+        assert list(mine["command_vy_mps"]) == [s.command.vy_mps for s in samples]
+        theirs = people[people["cell"] == runs.loc[name, "cell"]]
+        present = [
+            (round(s.t_s - samples[0].t_s, 6), k, p.x_m)
+            for s in samples
+            for k, p in enumerate(s.all_people())
+            if p.behaviour != "absent"
+        ]
+        assert list(zip(theirs["t_s"], theirs["index"], theirs["x_m"], strict=True)) == present
+    assert set(people.loc[people["cell"] == runs.loc["two_people", "cell"], "index"]) == {0, 1}
 
 
 def test_without_ray_the_ray_executor_is_refused_naming_the_extra(
