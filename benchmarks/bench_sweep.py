@@ -11,7 +11,9 @@ Runs the same 40 cells - the study's crossing with LiDAR perception, 4 condition
    instance on its own.
 
 Each executor runs ``--repeats`` times; the medians are reported, and the ratio of the
-medians. The machine is shared with other jobs, so the process CPU time is reported too.
+medians. The machine is shared with other jobs, so the CPU time of this process and its pool
+workers (Ray's workers are not its children: not counted) and the load average are reported
+too: with more runnable processes than cores, no pool reaches 2x.
 
 Run: ``.venv/bin/python benchmarks/bench_sweep.py [--repeats N] [--json]``.
 """
@@ -94,6 +96,9 @@ def main() -> None:
     measure("serial", lambda: run_serial(cells))
     measure("local", lambda: run_local(cells, workers=WORKERS))
     out: dict[str, object] = {"cells": len(cells), "workers": WORKERS, "executors": results}
+    # other jobs' load: with more runnable processes than cores no pool can reach 2x
+    out["load_average_1min"] = round(os.getloadavg()[0], 2)
+    out["cpus"] = os.cpu_count()
     speedup = results["serial"]["wall_s"] / results["local"]["wall_s"]
     out["local_speedup"] = round(speedup, 2)
     out["local_speedup_goal"] = SPEEDUP_GOAL
@@ -119,6 +124,7 @@ def main() -> None:
             f"  {name:7s} {figures['wall_s']:7.2f} s wall  {figures['cpu_s']:7.2f} s CPU  "
             f"{figures['per_cell_ms']:6.1f} ms per cell"
         )
+    print(f"load average {out['load_average_1min']} on {out['cpus']} CPUs (other jobs count)")
     verdict = "met" if out["local_speedup_met"] else "NOT met"
     print(
         f"local pool ({WORKERS} workers) / serial: {speedup:.2f}x "
