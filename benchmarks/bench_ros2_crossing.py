@@ -84,7 +84,7 @@ def backend_tick_ms() -> float:
     io = InMemoryIO(base)
     backend = Ros2Backend(world=store, params=params, io=io, start_pose=base.start_pose)
     backend.set_condition(Condition())
-    backend.start_task(aisle="left", pedestrian=PedestrianSpec())
+    backend.start_task(aisle="left")
     times = []
     while backend.busy and len(times) < 600:
         scan = io.latest_scan()  # the scan is the base's work, not the controller's

@@ -91,8 +91,9 @@ def robot(
     import signal
 
     from study_app.protocol import ProtocolError, load_protocol
+    from study_app.robot.link.command_controller import ControllerConfig
     from study_app.robot.link.server import ControllerServer, ServerConfig
-    from study_app.robot.sim.controller import ControllerConfig, SimulatedController
+    from study_app.robot.link.transports.in_process import simulated_controller
     from study_app.robot.world import load_world
     from study_app.settings import get_settings
 
@@ -150,7 +151,7 @@ def robot(
         fail(f"unexpected arguments {' '.join(ctx.args)!r} (ROS arguments need --ros2)")
 
     async def main() -> None:
-        controller = SimulatedController(
+        controller = simulated_controller(
             world=world, params=params, seed=seed, config=ControllerConfig(realtime=realtime)
         )
         server = ControllerServer(controller, config=ServerConfig(token=token or None))

@@ -1,20 +1,19 @@
 """The seam between the robot controller and the robot it drives.
 
-`SimulatedController` (``study_app.robot.sim.controller``) turns the app's commands into calls on
-a `RobotBackend` and reads back one telemetry sample per 10 Hz tick. Two implementations stand
-behind it: the store simulator (``sim.simulator.StoreSimulation``) and a bridge to a real robot
-(the ROS 2 adapter). The Protocol holds exactly the members the controller uses, nothing more.
+`CommandController` (``study_app.robot.link.command_controller``) turns the app's commands into
+calls on a `RobotBackend` and reads back one telemetry sample per 10 Hz tick. Two
+implementations stand behind it: the store simulator (``sim.simulator.StoreSimulation``) and a
+bridge to a real robot (the ROS 2 adapter). The Protocol holds exactly the members the
+controller uses, nothing more, and names nothing of the simulator: a task's simulated person
+and sensor faults come as the JSON objects the app sent, and only a simulation reads them.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from collections.abc import Mapping
+from typing import Any, Protocol, runtime_checkable
 
 from study_app.robot.types import Condition, Pose, TelemetrySample
-
-if TYPE_CHECKING:
-    from study_app.robot.perception.faults import SensorFaults
-    from study_app.robot.sim.pedestrian import PedestrianSpec
 
 
 @runtime_checkable
@@ -45,17 +44,19 @@ class RobotBackend(Protocol):
         """Free navigation to a named place of the map."""
         ...
 
-    def start_task(
+    def start_commanded_task(
         self,
         *,
         aisle: str,
-        pedestrian: PedestrianSpec,
-        faults: SensorFaults | None = None,
+        pedestrian: Mapping[str, Any] | None,
+        faults: Mapping[str, Any] | None,
     ) -> None:
         """Drive from the top to the bottom of ``aisle``, meeting whoever comes.
 
-        ``pedestrian`` and ``faults`` describe the simulated person and sensor faults; a real
-        robot ignores them (its people are real).
+        ``pedestrian`` and ``faults`` (the ``start_task`` fields, JSON objects or null)
+        describe the simulated person and sensor faults: a simulation validates them
+        (`ValueError` naming the bad field, nothing started); a real robot ignores them (its
+        people are real).
         """
         ...
 

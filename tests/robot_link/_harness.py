@@ -221,3 +221,20 @@ def run(coro: Any, *, timeout_s: float = 60.0) -> Any:
         return await asyncio.wait_for(coro, timeout_s)
 
     return asyncio.run(guarded())
+
+
+def measured_metrics(samples: list[Any], *, aisle: str, condition: Any) -> Any:
+    """The crossing metrics of a task as the app measures them from its telemetry (the robot's
+    ``task_done`` sends none: ``services.robot_link.normalise_task_done``), on the paper's
+    store with the default robot."""
+    from study_app.robot.metrics import crossing_metrics
+    from study_app.robot.params import RobotParams
+    from study_app.robot.world import load_world
+
+    return crossing_metrics(
+        samples,
+        world=load_world("senft2020_store"),
+        aisle=aisle,
+        condition=condition,
+        robot_radius_m=RobotParams().body.footprint_radius_m,
+    )

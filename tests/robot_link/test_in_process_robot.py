@@ -11,9 +11,9 @@ from study_app.robot.condition_check import check_condition
 from study_app.robot.link.client import InProcessRobot, RemoteRobot, make_robot_client
 from study_app.robot.link.interface import RobotError, RobotEvent, TaskSpec
 from study_app.robot.params import RobotParams
-from study_app.robot.types import Condition, CrossingMetrics, TelemetrySample
+from study_app.robot.types import Condition, TelemetrySample
 from study_app.robot.world import load_world
-from tests.robot_link._harness import next_event, run
+from tests.robot_link._harness import measured_metrics, next_event, run
 
 WORLD = load_world("senft2020_store")
 SESSION = [
@@ -56,7 +56,8 @@ def test_a_whole_session_of_three_tasks_as_fast_as_possible() -> None:
                 samples = [TelemetrySample.from_dict(e.payload["sample"]) for e in seen[1:]]
                 assert all(e.payload["task_ref"] == task.task_ref for e in seen[1:])
                 assert len(samples) == done.payload["samples"]
-                metrics = CrossingMetrics.from_dict(done.payload["metrics"])
+                assert done.payload["metrics"] is None  # the app measures the crossing
+                metrics = measured_metrics(samples, aisle=aisle, condition=condition)
                 check = check_condition(condition=condition, metrics=metrics, samples=samples)
                 assert check.shown, (number, check.reasons)
             state = (await robot.heartbeat())["state"]

@@ -17,8 +17,14 @@ from websockets.asyncio.client import connect
 from study_app.robot.condition_check import check_condition
 from study_app.robot.link.client import RemoteRobot
 from study_app.robot.link.interface import RobotError, RobotEvent, TaskSpec
-from study_app.robot.types import Condition, CrossingMetrics, TelemetrySample
-from tests.robot_link._harness import FlakyProxy, RobotServerProcess, next_event, run
+from study_app.robot.types import Condition, TelemetrySample
+from tests.robot_link._harness import (
+    FlakyProxy,
+    RobotServerProcess,
+    measured_metrics,
+    next_event,
+    run,
+)
 
 R_ON_S_OFF = Condition(rotation=True, slide=False)
 LEFT_TASK = TaskSpec(
@@ -74,8 +80,8 @@ def test_a_task_end_to_end_over_the_wire(fast_server: RobotServerProcess) -> Non
             assert len(samples) == done.payload["samples"] > 50
             gaps = {round(b.t_s - a.t_s, 3) for a, b in zip(samples, samples[1:], strict=False)}
             assert gaps == {0.1}
-            metrics = CrossingMetrics.from_dict(done.payload["metrics"])
-            assert metrics.condition == R_ON_S_OFF
+            assert done.payload["metrics"] is None  # the app measures the crossing
+            metrics = measured_metrics(samples, aisle=LEFT_TASK.aisle, condition=R_ON_S_OFF)
             check = check_condition(condition=R_ON_S_OFF, metrics=metrics, samples=samples)
             assert check.shown, check.reasons
             # a heartbeat event comes once a second, and heartbeat() reports the state

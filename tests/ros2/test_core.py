@@ -206,7 +206,7 @@ def test_backend_and_base_cross_like_the_simulator(
     backend = Ros2Backend(world=STORE, params=params, io=io, start_pose=base.start_pose)
     backend.set_condition(condition)
     backend.idle_tick()
-    backend.start_task(aisle="left", pedestrian=PedestrianSpec())
+    backend.start_task(aisle="left")
     assert base.spawned == 0  # the person comes when the robot sets off
     for _ in range(900):
         if not backend.busy:
@@ -331,7 +331,7 @@ def test_the_backends_time_is_its_clocks_not_its_tick_count() -> None:
         clock=lambda: now[0],
     )
     backend.set_condition(Condition())
-    backend.start_task(aisle="left", pedestrian=PedestrianSpec())
+    backend.start_task(aisle="left")
     gaps_s = [0.1, 0.1, 0.35, 0.1, 0.6, 0.1]
     for gap in gaps_s:
         now[0] += gap

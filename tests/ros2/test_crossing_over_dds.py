@@ -7,21 +7,23 @@ import asyncio
 import json
 import math
 from collections.abc import Callable
-from typing import Any
 
 import pytest
 
 from study_app.robot.link.client import RemoteRobot
 from study_app.robot.link.interface import TaskSpec
 from study_app.robot.params import RobotParams
-from study_app.robot.types import Condition, CrossingMetrics
+from study_app.robot.types import Condition, CrossingMetrics, TelemetrySample
+from tests.robot_link._harness import measured_metrics
 from tests.ros2._harness import RosGraph
 
 pytestmark = [pytest.mark.ros2, pytest.mark.slow]
 
 
-async def run_task(url: str, condition: Condition, *, aisle: str = "left") -> dict[str, Any]:
+async def run_task(url: str, condition: Condition, *, aisle: str = "left") -> CrossingMetrics:
+    """Run one task; its crossing metrics as the app measures them from the telemetry."""
     robot = RemoteRobot(url)
+    samples: list[TelemetrySample] = []
     await robot.connect()
     try:
         await robot.configure(condition)
@@ -30,8 +32,11 @@ async def run_task(url: str, condition: Condition, *, aisle: str = "left") -> di
         )
         async with asyncio.timeout(90):
             async for event in robot.events():
+                if event.kind == "telemetry" and event.payload["task_ref"] == "dds-1":
+                    samples.append(TelemetrySample.from_dict(event.payload["sample"]))
                 if event.kind == "task_done":
-                    return dict(event.payload)
+                    assert event.payload["samples"] == len(samples)
+                    return measured_metrics(samples, aisle=aisle, condition=condition)
                 assert event.kind != "fault", event.payload
     finally:
         await robot.close()
@@ -85,10 +90,8 @@ def test_a_crossing_over_dds_passes_the_crossing_properties(
     graph = ros_graph(base_args=["--person-speed", "1.2", "--person-side", side])
     assert graph.probe is not None
     graph.probe.record(Twist, "/cmd_vel")
-    done = asyncio.run(run_task(graph.url, condition))
-    metrics = CrossingMetrics.from_dict(done["metrics"])
+    metrics = asyncio.run(run_task(graph.url, condition))
     print(f"over DDS {condition.label}, person {side}: {metrics.to_dict()}")
-    assert metrics.condition == condition
     assert_crossing_properties(metrics, condition, side)
 
     # /cmd_vel: 10 Hz while the robot drives, within the body's limits
@@ -129,8 +132,7 @@ def test_a_crossing_over_dds_survives_beam_dropout_on_the_base(
     )
     assert graph.probe is not None
     graph.probe.record(String, "/study_app/sim/people")
-    done = asyncio.run(run_task(graph.url, condition))
-    metrics = CrossingMetrics.from_dict(done["metrics"])
+    metrics = asyncio.run(run_task(graph.url, condition))
     print(f"over DDS, beam dropout 0.3, {condition.label}: {metrics.to_dict()}")
     assert_crossing_properties(metrics, condition, "left")
     truths = [json.loads(msg.data) for _, msg in graph.probe.messages("/study_app/sim/people")]
@@ -142,8 +144,7 @@ def test_a_scenario_on_the_simulated_base(ros_graph: Callable[..., RosGraph]) ->
     apart; the robot lets both pass without touching anyone."""
     condition = Condition(rotation=True, slide=True)
     graph = ros_graph(base_args=["--scenario", "two_people"])
-    done = asyncio.run(run_task(graph.url, condition))
-    metrics = CrossingMetrics.from_dict(done["metrics"])
+    metrics = asyncio.run(run_task(graph.url, condition))
     assert not metrics.collision and metrics.reached_goal
     assert metrics.min_clearance_m is not None and metrics.min_clearance_m > 0.0
     assert graph.probe is not None

@@ -1,6 +1,6 @@
 """The robot controller's WebSocket server (``study-app robot --port 8765``).
 
-`ControllerServer` puts a controller (``sim.controller.SimulatedController``) on a WebSocket: one
+`ControllerServer` puts a controller (``command_controller.CommandController``) on a WebSocket: one
 client at a time, hello handshake with the protocol version, replies ahead of events, and a replay
 buffer so that a client that drops and comes back gets what it missed (the task keeps running while
 nobody is connected). A lab replaces the simulated controller with its real robot by speaking the
@@ -21,7 +21,7 @@ from typing import Any
 
 from study_app.json_values import json_safe
 from study_app.robot.link import messages as m
-from study_app.robot.sim.controller import SimulatedController
+from study_app.robot.link.command_controller import CommandController
 
 logger = logging.getLogger(__name__)
 
@@ -121,7 +121,7 @@ class _Connection:
 
 
 class ControllerServer:
-    """A `SimulatedController` (or anything with its ``handle/state/subscribe`` methods) on a
+    """A `CommandController` (or anything with its ``handle/state/subscribe`` methods) on a
     WebSocket, one client at a time.
 
     Every connection starts with ``hello`` (protocol version, client id). A second client is
@@ -132,7 +132,7 @@ class ControllerServer:
     happened while it was away, in order.
     """
 
-    def __init__(self, controller: SimulatedController, *, config: ServerConfig | None = None):
+    def __init__(self, controller: CommandController, *, config: ServerConfig | None = None):
         self.controller = controller
         self.config = config or ServerConfig()
         self._buffer: deque[tuple[int, str]] = deque(maxlen=self.config.replay_buffer_events)

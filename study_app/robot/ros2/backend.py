@@ -17,9 +17,9 @@ in the in-process simulator, so the same crossing metrics measure both.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol
+from typing import Any, Protocol
 
 from study_app.robot.controller import Controller
 from study_app.robot.geometry import ellipse_circle_clearance
@@ -37,10 +37,6 @@ from study_app.robot.types import (
     VelocityCommand,
 )
 from study_app.robot.world import World
-
-if TYPE_CHECKING:
-    from study_app.robot.perception.faults import SensorFaults
-    from study_app.robot.sim.pedestrian import PedestrianSpec
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,15 +175,19 @@ class Ros2Backend:
         self.controller.set_goal(start=self._pose, goal=goal)
         self._navigating = True
 
-    def start_task(
+    def start_commanded_task(
         self,
         *,
         aisle: str,
-        pedestrian: PedestrianSpec,
-        faults: SensorFaults | None = None,
+        pedestrian: Mapping[str, Any] | None,
+        faults: Mapping[str, Any] | None,
     ) -> None:
         # pedestrian and faults describe a simulated person: a robot's people are real
         del pedestrian, faults
+        self.start_task(aisle=aisle)
+
+    def start_task(self, *, aisle: str) -> None:
+        """Drive ``aisle`` from top to bottom, perceiving whoever comes."""
         if self.busy:
             raise ValueError("the robot is busy; wait until it is idle before starting a task")
         lane = self.world.aisle(aisle)

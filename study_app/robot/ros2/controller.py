@@ -1,35 +1,29 @@
 """`Ros2Controller`: the protocol's controller driving a `Ros2Backend`.
 
-It is the `SimulatedController` of the WebSocket link (same commands, events, replay), with
+It is the `CommandController` of the WebSocket link (same commands, events, replay), with
 the two things a ROS robot adds: a goal that is any pose of the map (``/goal_pose``, RViz's
 "2D Goal Pose") and a pose set by hand (``/initialpose``). No ROS import here either.
 """
 
 from __future__ import annotations
 
-from typing import Any
-
+from study_app.robot.link.command_controller import CommandController, ControllerConfig
 from study_app.robot.ros2.backend import Ros2Backend
-from study_app.robot.sim.controller import ControllerConfig, SimulatedController
 from study_app.robot.types import Condition, Pose
 
 
-class Ros2Controller(SimulatedController):
+class Ros2Controller(CommandController):
     """The protocol's controller on a ROS 2 robot."""
 
     def __init__(self, *, backend: Ros2Backend, config: ControllerConfig | None = None) -> None:
         super().__init__(
+            backend=backend,
             world=backend.world,
             params=backend.params,
+            kind="ros2",
             config=config or ControllerConfig(realtime=True),
-            simulation=backend,
         )
         self.backend = backend
-
-    def state(self) -> dict[str, Any]:
-        state = super().state()
-        state["controller"] = "ros2"
-        return state
 
     @property
     def condition(self) -> Condition | None:
@@ -50,7 +44,7 @@ class Ros2Controller(SimulatedController):
             None,
         )
         self._place = None
-        self._activity_started_s = self._sim_time_s()
+        self._activity_started_s = self._telemetry_time_s()
         self._wake.set()
 
     def set_pose(self, pose: Pose) -> None:

@@ -68,10 +68,10 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -93,6 +93,7 @@ from study_app.robot.robot_model import RobotState
 from study_app.robot.sim.base import BaseParams, SimulatedBase
 from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
 from study_app.robot.sim.sensors import PerceptionFrame, SimulatedLidarSensing
+from study_app.robot.sim.task_inputs import simulation_inputs
 from study_app.robot.types import (
     Condition,
     CrossingMetrics,
@@ -288,6 +289,18 @@ class StoreSimulation:
         goal = self.world.place(place_name).pose
         self.controller.set_goal(start=self._robot.pose, goal=goal)
         self._navigating = True
+
+    def start_commanded_task(
+        self,
+        *,
+        aisle: str,
+        pedestrian: Mapping[str, Any] | None,
+        faults: Mapping[str, Any] | None,
+    ) -> None:
+        """`start_task` for the task the app commanded (``RobotBackend``): its simulated person
+        and faults, JSON objects, validated first (`ValueError` naming the bad field)."""
+        person, injected = simulation_inputs(pedestrian, faults)
+        self.start_task(aisle=aisle, pedestrian=person, faults=injected)
 
     def _aisle_end_place(self, aisle: Aisle, end: str) -> Pose:
         name = f"{end}_of_{aisle.name}_aisle"

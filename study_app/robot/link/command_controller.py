@@ -1,12 +1,17 @@
-"""The simulated store robot behind the protocol: `SimulatedController`.
+"""The robot side of the protocol: `CommandController` turns commands into backend calls.
 
-It owns a robot backend (by default a `StoreSimulation` of the store; a lab's bridge or the ROS 2
-adapter can pass any object that satisfies `study_app.robot.backend.RobotBackend`) and runs its
-10 Hz loop as an asyncio task, in real time (the dashboard's live view) or as fast as possible
-(rehearsals, tests). It takes validated commands (``study_app.robot.link.messages``) and returns
-reply dicts; what happens later goes to its listeners as numbered events. The in-process robot
-(``link.client.InProcessRobot``) uses it directly; ``link.server.ControllerServer`` puts it on a
-WebSocket.
+It drives one robot backend - any object that satisfies `study_app.robot.backend.RobotBackend`:
+the store simulator (``sim.simulator.StoreSimulation``), the ROS 2 adapter
+(``ros2.backend.Ros2Backend``, through ``ros2.controller.Ros2Controller``) or a lab's own
+bridge - and runs its 10 Hz loop as an asyncio task, in real time (the dashboard's live view)
+or as fast as possible (rehearsals, tests). It takes validated commands
+(``study_app.robot.link.messages``) and returns reply dicts; what happens later goes to its
+listeners as numbered events. The in-process robot (``link.transports.in_process``) uses it
+directly; ``link.server.ControllerServer`` puts it on a WebSocket.
+
+It does not measure the crossing: ``task_done`` carries ``metrics: null`` and the app computes
+the metrics once, from the telemetry it stored (``services.robot_link.normalise_task_done``),
+exactly as it does for a lab's robot that sends none.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ EventListener = Callable[[dict[str, Any]], None]
 
 @dataclass(frozen=True, slots=True)
 class ControllerConfig:
-    """Timing of the simulated controller."""
+    """Timing of the command controller."""
 
     realtime: bool = True
     # Simulated seconds after which a task that has not finished is abandoned.
@@ -53,40 +58,36 @@ class ControllerConfig:
             raise ValueError("ControllerConfig.fast_ticks_per_yield must be >= 1")
 
 
-class SimulatedController:
-    """The simulated store robot, commanded by protocol messages.
+class CommandController:
+    """A robot backend commanded by protocol messages.
 
     Parameters
     ----------
+    backend
+        The robot to drive (`RobotBackend`): the simulator, the ROS 2 adapter, a lab's bridge.
     world, params
         The store and the robot's parameters (a protocol's ``[robot]`` section).
-    seed
-        Seed of the simulation's random generator (sensor noise, pedestrians).
+    kind
+        What the heartbeat state calls this controller (``"simulated"``, ``"ros2"``, ...).
     config
         Real time or as fast as possible, timeouts.
-    simulation
-        The robot backend to drive (default: a ``StoreSimulation`` of ``world``); a lab's bridge
-        to a real robot passes its own `RobotBackend`.
     """
 
     def __init__(
         self,
         *,
+        backend: RobotBackend,
         world: World,
         params: RobotParams,
-        seed: int = 0,
+        kind: str,
         config: ControllerConfig | None = None,
-        simulation: RobotBackend | None = None,
     ) -> None:
         self.world = world
         self.params = params
+        self.kind = kind
         self.config = config or ControllerConfig()
         self.instance_id = uuid.uuid4().hex
-        if simulation is None:
-            from study_app.robot.sim.simulator import StoreSimulation
-
-            simulation = StoreSimulation(world=world, params=params, seed=seed)
-        self._sim: RobotBackend = simulation
+        self._backend: RobotBackend = backend
         self._tick_s = 1.0 / params.planner.rate_hz
         self._condition: Condition | None = None
         self._activity = "idle"  # idle | going_to | task
@@ -154,7 +155,7 @@ class SimulatedController:
         """What the controller is doing (the body of heartbeat replies)."""
         sample = self._last_sample
         return {
-            "controller": "simulated",
+            "controller": self.kind,
             "instance_id": self.instance_id,
             "world": self.world.name,
             "realtime": self.config.realtime,
@@ -172,7 +173,7 @@ class SimulatedController:
         }
 
     def _robot_pose(self) -> Pose:
-        pose: Pose = self._sim.robot_pose
+        pose: Pose = self._backend.robot_pose
         return pose
 
     # ------------------------------------------------------------------------- commands
@@ -202,7 +203,7 @@ class SimulatedController:
             )
         unchanged = condition == self._condition
         self._condition = condition
-        self._sim.set_condition(condition)
+        self._backend.set_condition(condition)
         self._emit("condition_set", {"condition": condition.to_dict(), "label": condition.label})
         return m.ack(command.id, condition=condition.to_dict(), unchanged=unchanged)
 
@@ -221,11 +222,11 @@ class SimulatedController:
             raise ValueError(
                 f"unknown place {command.place!r}; the map has {', '.join(self.world.place_names)}"
             )
-        self._sim.go_to(command.place)
+        self._backend.go_to(command.place)
         self._activity = "going_to"
         self._goal_place = command.place
         self._place = None
-        self._activity_started_s = self._sim_time_s()
+        self._activity_started_s = self._telemetry_time_s()
         self._wake.set()
         return m.ack(command.id, place=command.place)
 
@@ -247,12 +248,13 @@ class SimulatedController:
                 f"the robot is {distance_m:.1f} m from {task.robot_waits_at!r}; "
                 f"send go_to {task.robot_waits_at!r} first"
             )
-        pedestrian, faults = self._simulation_inputs(task)
-        self._sim.start_task(aisle=task.aisle, pedestrian=pedestrian, faults=faults)
+        self._backend.start_commanded_task(
+            aisle=task.aisle, pedestrian=task.pedestrian, faults=task.faults
+        )
         self._task = task
         self._activity = "task"
         self._place = None
-        self._activity_started_s = self._sim_time_s()
+        self._activity_started_s = self._telemetry_time_s()
         self._emit(
             "task_started",
             {
@@ -264,40 +266,14 @@ class SimulatedController:
         self._wake.set()
         return m.ack(command.id, task_ref=task.task_ref)
 
-    def _simulation_inputs(self, task: TaskSpec) -> tuple[Any, Any]:
-        """The simulated person and sensor faults of a task, validated."""
-        from pydantic import ValidationError
-
-        from study_app.robot.perception import SensorFaults
-        from study_app.robot.sim.pedestrian import PedestrianSpec
-
-        inputs: list[Any] = []
-        models: tuple[tuple[str, type[Any], dict[str, Any] | None], ...] = (
-            ("pedestrian", PedestrianSpec, task.pedestrian or {}),
-            ("faults", SensorFaults, task.faults),
-        )
-        for name, model, data in models:
-            if data is None:
-                inputs.append(None)
-                continue
-            try:
-                inputs.append(model.model_validate(data))
-            except ValidationError as exc:
-                problems = "; ".join(
-                    f"'{'.'.join(str(p) for p in e['loc'])}' {e['msg']}"
-                    for e in exc.errors(include_url=False)
-                )
-                raise ValueError(f"{name}: {problems}") from None
-        return inputs[0], inputs[1]
-
-    def _halt_simulation(self) -> None:
-        """Stop the simulated robot where it is and end its task or navigation."""
-        self._sim.stop()
+    def _halt_backend(self) -> None:
+        """Stop the robot where it is and end its task or navigation."""
+        self._backend.stop()
 
     def _stop(self, command: m.Stop) -> dict[str, Any]:
         was = self._activity
         task_ref = self._task_ref()
-        self._halt_simulation()
+        self._halt_backend()
         self._activity = "idle"
         self._task = None
         self._goal_place = None
@@ -308,7 +284,7 @@ class SimulatedController:
         return m.ack(command.id, state=self.state())
 
     # ------------------------------------------------------------------------------ loop
-    def _sim_time_s(self) -> float:
+    def _telemetry_time_s(self) -> float:
         return 0.0 if self._last_sample is None else self._last_sample.t_s
 
     async def _run(self) -> None:
@@ -324,11 +300,13 @@ class SimulatedController:
             try:
                 self._tick()
             except Exception as exc:  # report, abandon the activity, keep serving
-                logger.exception("simulation step failed")
+                logger.exception("robot backend step failed")
                 task_ref = self._task_ref()
                 self._activity = "idle"
                 self._task = None
-                self._emit("fault", {"message": f"simulation failed: {exc}", "task_ref": task_ref})
+                self._emit(
+                    "fault", {"message": f"the robot backend failed: {exc}", "task_ref": task_ref}
+                )
             ticks += 1
             if self.config.realtime:
                 next_tick += self._tick_s
@@ -340,7 +318,7 @@ class SimulatedController:
                 await asyncio.sleep(0)
 
     def _tick(self) -> None:
-        sample = self._sim.step()
+        sample = self._backend.step()
         self._last_sample = sample
         self._emit(
             "telemetry",
@@ -348,7 +326,7 @@ class SimulatedController:
         )
         elapsed_s = sample.t_s - self._activity_started_s
         if self._activity == "going_to":
-            if not self._sim.busy:
+            if not self._backend.busy:
                 self._place = self._goal_place
                 self._goal_place = None
                 self._activity = "idle"
@@ -356,33 +334,24 @@ class SimulatedController:
             elif elapsed_s > self.config.go_to_timeout_s:
                 self._abandon(f"did not reach {self._goal_place!r} in {elapsed_s:.0f} s")
         elif self._activity == "task":
-            if self._sim.task_done:
+            if self._backend.task_done:
                 self._finish_task()
             elif elapsed_s > self.config.task_timeout_s:
                 self._abandon(f"task did not finish in {elapsed_s:.0f} s")
 
     def _abandon(self, message: str) -> None:
         task_ref = self._task_ref()
-        self._halt_simulation()
+        self._halt_backend()
         self._activity = "idle"
         self._task = None
         self._goal_place = None
         self._emit("fault", {"message": message, "task_ref": task_ref})
 
     def _finish_task(self) -> None:
-        from study_app.robot.metrics import crossing_metrics
-
         task, condition = self._task, self._condition
         if task is None or condition is None:
             return
-        samples = self._sim.task_samples()
-        metrics = crossing_metrics(
-            samples,
-            world=self.world,
-            aisle=task.aisle,
-            condition=condition,
-            robot_radius_m=self.params.body.footprint_radius_m,
-        )
+        samples = self._backend.task_samples()
         self._activity = "idle"
         self._task = None
         self._tasks_done += 1
@@ -394,6 +363,7 @@ class SimulatedController:
                 "condition": condition.to_dict(),
                 "samples": len(samples),
                 "duration_s": samples[-1].t_s - samples[0].t_s if samples else 0.0,
-                "metrics": metrics.to_dict(),
+                # measured once, by the app, from the telemetry (see the module docstring)
+                "metrics": None,
             },
         )
