@@ -120,7 +120,6 @@ def simulate(
     """
     from pydantic import ValidationError
 
-    from study_app.robot.metric_rows import run_report
     from study_app.robot.params import PerceptionParams, RobotParams
     from study_app.robot.perception import SensorFaults
     from study_app.robot.perception.faults import parse_sensor_faults
@@ -242,7 +241,7 @@ def simulate(
             written.append(str(animate))
     except OSError as exc:
         fail(f"cannot write output: {exc}", code=1)
-    report = run_report(result)
+    report = result.report()
     if json_out:
         print_json(report)
         return

@@ -63,6 +63,11 @@ def sweep(
         "command, phase, belief) and DIR/telemetry_people.parquet (every person at every "
         "tick); ~150 rows per crossing.",
     ),
+    summary: bool = typer.Option(
+        True,
+        "--summary/--no-summary",
+        help="Write DIR/plots/ and DIR/summary.md after the tables (default: yes).",
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print what was done as one JSON object."),
     progress: bool | None = typer.Option(
         None,
@@ -110,6 +115,7 @@ def sweep(
             resume=resume,
             progress=sys.stderr.isatty() if progress is None else progress,
             telemetry=telemetry,
+            summary=summary,
         )
     except SweepError as exc:
         fail(str(exc))

@@ -1,10 +1,11 @@
 """The metrics of one simulated run as flat rows: one schema for ``--json``, tables and sweeps.
 
-:func:`run_report` is the object ``study-app simulate --json`` prints for a crossing: the
-:class:`~study_app.robot.types.CrossingMetrics` of the run (``to_dict``), the perception it
-used, and with LiDAR perception its accuracy. :func:`metric_row` flattens such a report (or
-a scenario's metrics) into one row of scalars, :func:`person_rows` its ``people`` into one
-row per person; ``RUN_COLUMNS`` and ``PERSON_COLUMNS`` name and type every column, derived
+A run's report - what ``study-app simulate --json`` prints for a crossing
+(``SimResult.report()`` in ``sim/run.py``: the
+:class:`~study_app.robot.types.CrossingMetrics` of the run, the perception it used, and with
+LiDAR perception its accuracy) - or a scenario's metrics (``CrossingMetrics.to_dict``) is
+what :func:`metric_row` flattens into one row of scalars, :func:`person_rows` its ``people``
+into one row per person; ``RUN_COLUMNS`` and ``PERSON_COLUMNS`` name and type every column, derived
 from the metric dataclasses so a metric added there is a column here without more code.
 
 Flattening: ``condition`` becomes the two columns ``rotation`` and ``slide``;
@@ -20,13 +21,10 @@ import types
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
-from study_app.robot.perception.evaluation import PerceptionAccuracy, perception_accuracy
+from study_app.robot.perception.evaluation import PerceptionAccuracy
 from study_app.robot.types import CrossingMetrics, PersonMetrics
-
-if TYPE_CHECKING:
-    from study_app.robot.sim.run import SimResult
 
 Kind = Literal["bool", "int", "float", "str"]
 Scalar = bool | int | float | str | None
@@ -37,7 +35,6 @@ __all__ = [
     "Column",
     "metric_row",
     "person_rows",
-    "run_report",
 ]
 
 REASONS_SEPARATOR = "; "
@@ -84,21 +81,6 @@ RUN_COLUMNS: tuple[Column, ...] = (
     *_columns(PerceptionAccuracy, skip=()),
 )
 PERSON_COLUMNS: tuple[Column, ...] = _columns(PersonMetrics, skip=())
-
-
-def run_report(result: SimResult) -> dict[str, Any]:
-    """What ``study-app simulate --json`` prints for a crossing: the metrics, the perception
-    level, and with LiDAR perception its accuracy (``localisation_converged_s`` only for a
-    robot that started lost)."""
-    report = result.metrics.to_dict()
-    level = result.run.level
-    report["perception"] = level
-    if level == "lidar":
-        accuracy = perception_accuracy(result.samples, world=result.world).to_dict()
-        if result.run.initial_pose != "unknown":
-            accuracy.pop("localisation_converged_s")
-        report.update(accuracy)
-    return report
 
 
 def metric_row(report: Mapping[str, Any]) -> dict[str, Scalar]:

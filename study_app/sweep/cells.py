@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from study_app.robot.metric_rows import Scalar, metric_row, person_rows, run_report
+from study_app.robot.metric_rows import Scalar, metric_row, person_rows
 from study_app.robot.sim.run import SimRun, scenario_run, simulate
 from study_app.robot.sim.scenario import LoadedScenario, Scenario, scenario_world
 from study_app.robot.world import World, load_world
@@ -96,7 +96,7 @@ def run_cell(cell: Cell, telemetry: bool = False) -> CellOutcome:
     start = time.perf_counter()
     try:
         result = simulate(cell_run(cell))
-        report = run_report(result)
+        report = result.report()
         row, people = metric_row(report), person_rows(report)
         ticks = telemetry_columns(cell.key, result.samples) if telemetry else None
     except Exception as exc:  # a failing cell is a row with its error, the sweep goes on

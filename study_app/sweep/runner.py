@@ -7,7 +7,7 @@ import platform
 import sys
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -126,13 +126,14 @@ def run_sweep(
     resume: bool = False,
     progress: bool = False,
     telemetry: bool = False,
+    summary: bool = True,
 ) -> SweepReport:
     """Run every cell not already finished in ``out``; write the tables, manifest, summary.
 
-    Interrupted (Ctrl-C), what finished is flushed to the checkpoint first, so ``resume``
-    goes on from there. :class:`~study_app.sweep.spec.SweepError` for an ``out`` that
-    holds an earlier sweep without ``resume``; ``ExecutorError`` for an executor that cannot
-    start.
+    ``summary``: also the plots and summary.md. Interrupted (Ctrl-C), what finished is
+    flushed to the checkpoint first, so ``resume`` goes on from there.
+    :class:`~study_app.sweep.spec.SweepError` for an ``out`` that holds an earlier sweep
+    without ``resume``; ``ExecutorError`` for an executor that cannot start.
     """
     started = time.monotonic()
     started_utc = datetime.now(UTC)
@@ -194,6 +195,20 @@ def run_sweep(
         | ({"telemetry": TELEMETRY, "telemetry_people": TELEMETRY_PEOPLE} if telemetry else {}),
     }
     folder.finish(manifest)
+    tables_written = [out / RUNS, out / PEOPLE]
+    if telemetry:
+        tables_written += [out / TELEMETRY, out / TELEMETRY_PEOPLE]
+    report = SweepReport(
+        out,
+        len(sweep.cells),
+        len(todo),
+        folder.kept,
+        failed,
+        wall_s,
+        (*tables_written, out / "manifest.json"),
+    )
+    if not summary:
+        return report
     import pandas as pd
 
     from study_app.sweep.summary import write_summary
@@ -209,8 +224,4 @@ def run_sweep(
         + f"; {failed} failed.",
     ]
     written = write_summary(out, runs, axes=dict(spec.axes), header=header)
-    tables_written = [out / RUNS, out / PEOPLE]
-    if telemetry:
-        tables_written += [out / TELEMETRY, out / TELEMETRY_PEOPLE]
-    files = (*tables_written, out / "manifest.json", *written)
-    return SweepReport(out, len(sweep.cells), len(todo), folder.kept, failed, wall_s, files)
+    return replace(report, files=(*report.files, *written))

@@ -18,7 +18,6 @@ from study_app.robot.metric_rows import (
     RUN_COLUMNS,
     metric_row,
     person_rows,
-    run_report,
 )
 from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.sim.run import SimRun, scenario_run, simulate
@@ -71,11 +70,11 @@ def test_row_equals_simulate_json(args: list[str]) -> None:
             initial_pose="unknown" if "unknown" in args else "known",
         )
     )
-    ours = json.loads(json.dumps(run_report(result)))  # the CLI prints NaN-free JSON
+    ours = json.loads(json.dumps(result.report()))  # the CLI prints NaN-free JSON
     assert ours == report
-    _assert_row_matches_report(metric_row(run_report(result)), report)
+    _assert_row_matches_report(metric_row(result.report()), report)
     lidar = args[1] == "lidar"
-    row = metric_row(run_report(result))
+    row = metric_row(result.report())
     assert (row["localisation_rmse_m"] is not None) == lidar
     assert (row["localisation_converged_s"] is not None) == ("unknown" in args)
 

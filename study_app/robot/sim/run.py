@@ -27,11 +27,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from study_app.robot.metrics import PersonExpectation, crossing_metrics
 from study_app.robot.params import RobotParams
 from study_app.robot.perception import SensorFaults
+from study_app.robot.perception.evaluation import perception_accuracy
 from study_app.robot.sim.base import BaseParams
 from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.sim.sensors import PerceptionFrame
@@ -102,6 +103,20 @@ class SimResult:
     samples: list[TelemetrySample]
     metrics: CrossingMetrics
     perception_frames: tuple[PerceptionFrame, ...] = ()
+
+    def report(self) -> dict[str, Any]:
+        """What ``study-app simulate --json`` prints for a crossing: the metrics, the
+        perception level, and with LiDAR perception its accuracy (``localisation_converged_s``
+        only for a robot that started lost). ``metric_rows.metric_row`` flattens it."""
+        report = self.metrics.to_dict()
+        level = self.run.level
+        report["perception"] = level
+        if level == "lidar":
+            accuracy = perception_accuracy(self.samples, world=self.world).to_dict()
+            if self.run.initial_pose != "unknown":
+                accuracy.pop("localisation_converged_s")
+            report.update(accuracy)
+        return report
 
 
 def _top_of_aisle(world: World, aisle: str) -> Pose:
