@@ -173,7 +173,10 @@ class CrossingDocument(_Model):
 
 @dataclass(frozen=True)
 class Cell:
-    """One run of a sweep: a scenario document (overrides applied, seed set) and its hash."""
+    """One run of a sweep: a scenario document (overrides applied, seed set) and its hash.
+
+    ``base_dir``: where the scenario file's own relative paths start (``None`` for a bundled
+    scenario and the crossing); a ``map`` the sweep file sets is already absolute."""
 
     key: str
     scenario: str
@@ -298,7 +301,7 @@ def cell_hash(kind: CellKind, scenario: str, document: Mapping[str, Any]) -> str
 
 def _base_document(ref: str, sweep_dir: Path) -> tuple[CellKind, dict[str, Any], str | None]:
     if ref == CROSSING:
-        return "crossing", {}, str(sweep_dir)
+        return "crossing", {}, None
     path = Path(ref)
     target: str | Path = ref
     if path.suffix == ".toml" or (sweep_dir / path).exists():
@@ -313,14 +316,17 @@ def _base_document(ref: str, sweep_dir: Path) -> tuple[CellKind, dict[str, Any],
     return "scenario", document, None if found.base_dir is None else str(found.base_dir)
 
 
-def _fix_relative_map(document: dict[str, Any], base_dir: str | None) -> None:
-    """A crossing's relative ``map`` is relative to the sweep file: make it absolute."""
+def _sweep_relative_map(document: dict[str, Any], sweep_dir: Path) -> dict[str, Any]:
+    """A ``map`` the sweep file sets is a path relative to the sweep file (or a bundled name):
+    the document to run gets it absolute; the cell's hash keeps it as written, so that it
+    does not depend on where the sweep's folder is."""
     ref = document.get("map")
-    if base_dir is None or not isinstance(ref, str):
-        return
-    candidate = Path(base_dir) / ref
+    if not isinstance(ref, str):
+        return document
+    candidate = sweep_dir / ref
     if ref.endswith(".toml") or candidate.exists():
-        document["map"] = str(candidate.resolve())
+        return {**document, "map": str(candidate.resolve())}
+    return document
 
 
 def expand(spec: SweepFile, *, sweep_dir: Path, source: str) -> tuple[Cell, ...]:
@@ -339,12 +345,12 @@ def expand(spec: SweepFile, *, sweep_dir: Path, source: str) -> tuple[Cell, ...]
                 except SweepError as exc:
                     table = "axes" if key in spec.axes else "fixed"
                     raise SweepError(f"invalid sweep {source}: {table}.{exc}") from None
-            if kind == CROSSING:
-                _fix_relative_map(document, base_dir)
+            sets_map = "map" in spec.fixed or "map" in spec.axes
             for seed in spec.seed_list:
                 seeded = {**document, "seed": seed}
+                runs = _sweep_relative_map(seeded, sweep_dir) if sets_map else seeded
                 label = ", ".join([ref, *(f"{k}={v}" for k, v in values), f"seed {seed}"])
-                validate_document(kind, seeded, source=f"{source} (cell {label})")
+                validate_document(kind, runs, source=f"{source} (cell {label})")
                 cells.append(
                     Cell(
                         key=cell_hash(kind, ref, seeded),
@@ -352,7 +358,7 @@ def expand(spec: SweepFile, *, sweep_dir: Path, source: str) -> tuple[Cell, ...]
                         kind=kind,
                         seed=seed,
                         values=values,
-                        document=seeded,
+                        document=runs,
                         base_dir=base_dir,
                     )
                 )

@@ -137,3 +137,22 @@ def test_scenario_files_and_maps_are_relative_to_the_sweep_file(tmp_path: Path) 
         )
     with pytest.raises(SweepError, match="not found"):
         load_sweep(tmp_path / "none.toml")
+
+
+def test_a_map_path_in_the_sweep_is_relative_to_it_and_not_part_of_the_hash(
+    tmp_path: Path,
+) -> None:
+    """The same sweep in two folders: the same hashes, each running its own folder's map."""
+    keys = []
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "store.toml").write_text("# a map\n", encoding="utf-8")
+        sweep_file = tmp_path / folder / "sweep.toml"
+        sweep_file.write_text(
+            'scenarios = ["crossing"]\nseeds = [1]\n[fixed]\nmap = "store.toml"\n',
+            encoding="utf-8",
+        )
+        cell = load_sweep(sweep_file).cells[0]
+        assert cell.document["map"] == str((tmp_path / folder / "store.toml").resolve())
+        keys.append(cell.key)
+    assert keys[0] == keys[1]
