@@ -55,6 +55,7 @@ from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.sim.scenario import (
     Scenario,
     ScenarioError,
+    describe_problems,
     read_scenario_text,
     validate_scenario,
 )
@@ -280,7 +281,7 @@ def validate_document(
         try:
             return CrossingDocument.model_validate(document)
         except ValidationError as exc:
-            problems = _describe(exc, unknown="unknown key (not an option of the crossing)")
+            problems = describe_problems(exc, unknown="unknown key (not an option of the crossing)")
             raise SweepError(f"invalid crossing {source}:\n{problems}") from None
     try:
         return validate_scenario(dict(document), source=source)
@@ -366,20 +367,6 @@ def expand(spec: SweepFile, *, sweep_dir: Path, source: str) -> tuple[Cell, ...]
 
 
 # --------------------------------------------------------------------------- loading
-def _describe(error: ValidationError, *, unknown: str) -> str:
-    """One line per problem: the dotted key, then what is wrong with it."""
-    lines = []
-    for problem in error.errors(include_url=False):
-        where = ".".join(str(p) for p in problem["loc"]) or "(top level)"
-        message = str(problem["msg"]).removeprefix("Value error, ")
-        if problem["type"] == "extra_forbidden":
-            message = unknown
-        elif problem["type"] == "missing":
-            message = "required key is missing"
-        lines.append(f"  {where}: {message}")
-    return "\n".join(lines)
-
-
 def parse_sweep(text: str, *, source: str = "<sweep>", sweep_dir: Path | None = None) -> Sweep:
     """Validate and expand sweep TOML text; :class:`SweepError` names every bad key."""
     try:
@@ -390,7 +377,9 @@ def parse_sweep(text: str, *, source: str = "<sweep>", sweep_dir: Path | None = 
         spec = SweepFile.model_validate(data)
     except ValidationError as exc:
         unknown = "unknown key (a sweep file has description, scenarios, seeds, axes, fixed)"
-        raise SweepError(f"invalid sweep {source}:\n{_describe(exc, unknown=unknown)}") from None
+        raise SweepError(
+            f"invalid sweep {source}:\n{describe_problems(exc, unknown=unknown)}"
+        ) from None
     cells = expand(spec, sweep_dir=sweep_dir or Path.cwd(), source=source)
     digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
     return Sweep(source=source, text_sha256=digest, spec=spec, cells=cells)

@@ -157,13 +157,17 @@ def _format_location(location: tuple[int | str, ...]) -> str:
     return "".join(parts) or "(top level)"
 
 
-def _describe(error: ValidationError) -> str:
+def describe_problems(
+    error: ValidationError, *, unknown: str = "unknown key (not part of the scenario format)"
+) -> str:
+    """One line per problem of a TOML document: its key (``people[0].speed_mps``), then what
+    is wrong; ``unknown`` is said of a key the format does not have."""
     lines = []
     for problem in error.errors(include_url=False):
         key = _format_location(tuple(problem["loc"]))
         message = str(problem["msg"]).removeprefix("Value error, ")
         if problem["type"] == "extra_forbidden":
-            message = "unknown key (not part of the scenario format)"
+            message = unknown
         elif problem["type"] == "missing":
             message = "required key is missing"
         lines.append(f"  {key}: {message}")
@@ -192,7 +196,7 @@ def validate_scenario(data: dict[str, Any], *, source: str = "<scenario>") -> Sc
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(f"invalid scenario {source}:\n{_describe(exc)}") from None
+        raise ScenarioError(f"invalid scenario {source}:\n{describe_problems(exc)}") from None
 
 
 @dataclass(frozen=True)
