@@ -5,10 +5,14 @@ from __future__ import annotations
 import sys
 from enum import StrEnum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from study_app.cli._common import EXIT_FAILURE, fail, print_json
+
+if TYPE_CHECKING:
+    from study_app.sweep.spec import Sweep
 
 EXIT_INTERRUPTED = 130
 
@@ -25,8 +29,8 @@ def sweep(
         help="The sweep file (TOML): scenarios, seeds, axes, fixed (docs/sweep.md).",
         metavar="FILE",
     ),
-    out: Path = typer.Option(
-        ...,
+    out: Path | None = typer.Option(
+        None,
         "--out",
         help="Folder for runs.parquet, people.parquet, manifest.json, plots, summary.md.",
         metavar="DIR",
@@ -68,6 +72,12 @@ def sweep(
         "--summary/--no-summary",
         help="Write DIR/plots/ and DIR/summary.md after the tables (default: yes).",
     ),
+    dry_run: bool = typer.Option(
+        False,
+        "--dry-run",
+        help="Check the file and list its cells without running any (no --out needed); with "
+        "--json every cell's hash, scenario, seed, axis values and the document it runs.",
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print what was done as one JSON object."),
     progress: bool | None = typer.Option(
         None,
@@ -96,6 +106,11 @@ def sweep(
         loaded = load_sweep(file)
     except SweepError as exc:
         fail(str(exc))
+    if dry_run:
+        _list_cells(loaded, json_out=json_out)
+        return
+    if out is None:
+        fail("--out DIR is required (the folder for the tables), except with --dry-run")
     count = workers or default_workers()
     if executor is Executor.ray:
         try:
@@ -139,6 +154,36 @@ def sweep(
             typer.echo(f"wrote {path}")
     if report.failed:
         raise typer.Exit(EXIT_FAILURE)
+
+
+def _list_cells(loaded: Sweep, *, json_out: bool) -> None:
+    spec = loaded.spec
+    cells = loaded.cells
+    combos = len(cells) // max(1, len(spec.scenarios) * len(spec.seed_list))
+    if json_out:
+        print_json(
+            {
+                "cells": [
+                    {
+                        "cell": c.key,
+                        "scenario": c.scenario,
+                        "seed": c.seed,
+                        "values": dict(c.values),
+                        "document": c.document,
+                    }
+                    for c in cells
+                ]
+            }
+        )
+        return
+    typer.echo(
+        f"{len(cells)} cells = {len(spec.scenarios)} scenario(s) x {combos} axis "
+        f"combination(s) x {len(spec.seed_list)} seed(s); nothing run (--dry-run)"
+    )
+    for cell in cells[:20]:
+        typer.echo(f"  {cell.key}  {cell.label()}")
+    if len(cells) > 20:
+        typer.echo(f"  ... {len(cells) - 20} more (--json lists them all)")
 
 
 def register(app: typer.Typer) -> None:

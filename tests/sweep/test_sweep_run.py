@@ -303,3 +303,22 @@ def test_a_small_sweep_on_a_local_ray_equals_the_local_pool(tmp_path: Path) -> N
     pd.testing.assert_frame_equal(a, b)
     manifest = json.loads((tmp_path / "ray" / "manifest.json").read_text())
     assert manifest["executor"] == "ray" and manifest["versions"]["ray"]
+
+
+def test_dry_run_lists_the_cells_a_run_then_makes(tmp_path: Path) -> None:
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing"]\nseeds = [1, 2]\n[axes]\n"walker.speed_mps" = [1.0, 1.4]\n'
+        '[fixed]\nperception = "ground_truth"\n',
+        encoding="utf-8",
+    )
+    listed = sweep(str(file), "--dry-run", "--json")
+    assert listed.exit_code == 0, listed.output
+    cells = json.loads(listed.stdout)["cells"]
+    assert len(cells) == 4 and not (tmp_path / "out").exists()
+    assert cells[0]["document"]["walker"] == {"speed_mps": 1.0}
+    assert "4 cells = 1 scenario(s) x 2 axis" in sweep(str(file), "--dry-run").stdout
+    assert sweep(str(file)).exit_code == 2  # no --out, no --dry-run
+    assert sweep(str(file), "--out", str(tmp_path / "out"), "--executor", "serial").exit_code == 0
+    ran = pd.read_parquet(tmp_path / "out" / "runs.parquet")
+    assert list(ran["cell"]) == [c["cell"] for c in cells]
