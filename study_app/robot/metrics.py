@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from study_app.robot.contacts import contact_events
 from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
 from study_app.robot.types import (
     Condition,
@@ -270,8 +271,12 @@ def crossing_metrics(
             short = sample.safety_reason.split(" in ")[0]
             if short not in reasons and len(reasons) < 10:
                 reasons.append(short)
+    touches = contact_events(samples, robot_radius_m=robot_radius_m)
     return replace(
         base,
+        contacts=len(touches),
+        moving_contacts=sum(1 for c in touches if c.moving),
+        contact_robot_speeds_mps=tuple(c.robot_speed_mps for c in touches),
         collision=bool(collision),
         min_clearance_m=min_clearance,
         blocked=blocked_reason is not None,

@@ -710,6 +710,15 @@ class SafetyParams(_Params):
     wall_margin_m: float = Field(
         0.012, ge=0, description="contact = closer than this to a wall or range-finder point"
     )
+    sensor_age_s: float = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description=(
+            "how old the range readings and tracks are when the layer reads them (a lab "
+            "measures it; the [sensors] profile sets it); the layer brakes that much sooner"
+        ),
+    )
 
 
 class RobotParams(_Params):

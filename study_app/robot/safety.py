@@ -142,14 +142,17 @@ class SafetyLayer:
             return SafetyVerdict(vx_mps, vy_mps, 1.0, None, None)
         # the base reaches a command only after its lag: brake as if the contact came that
         # much sooner
-        contact_t = max(0.0, contact_t - self.params.navigator.base_lag_s)
+        # (and the readings it acts on are sensor_age_s old)
+        contact_t = max(0.0, contact_t - self.params.navigator.base_lag_s - sp.sensor_age_s)
+        # the base brakes no harder than its acceleration limit
+        decel = min(sp.decel_mps2, self.params.body.max_linear_accel_mps2)
         if contact_kind in ("wall", "obstacle"):
             # a static contact: the speed from which the base still stops in the distance
             # left along the commanded motion
-            allowed = math.sqrt(2.0 * sp.decel_mps2 * speed * contact_t)
+            allowed = math.sqrt(2.0 * decel * speed * contact_t)
         else:
-            # a person may keep coming: stop well before (half the braking distance)
-            allowed = sp.decel_mps2 * contact_t
+            # a person may keep coming: be at rest when they arrive (passive safety)
+            allowed = decel * contact_t
         if allowed >= speed:
             return SafetyVerdict(vx_mps, vy_mps, 1.0, None, contact_t)
         scale = allowed / speed if allowed > sp.stop_speed_mps else 0.0

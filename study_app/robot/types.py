@@ -381,6 +381,11 @@ class CrossingMetrics:
     person_delay_s: float | None = None
     safety_stop_reasons: tuple[str, ...] = ()
     people: tuple[PersonMetrics, ...] = ()
+    # ---- passive safety (issue 21, study_app.robot.contacts): contacts with people, the
+    # robot's fastest speed during each, and how many had it moving faster than 0.05 m/s
+    contacts: int = 0
+    moving_contacts: int = 0
+    contact_robot_speeds_mps: tuple[float, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -390,7 +395,7 @@ class CrossingMetrics:
                 value = value.to_dict()
             elif f.name == "people":
                 value = [p.to_dict() for p in value]
-            elif f.name == "safety_stop_reasons":
+            elif f.name in ("safety_stop_reasons", "contact_robot_speeds_mps"):
                 value = list(value)
             out[f.name] = value
         return out
@@ -410,6 +415,7 @@ class CrossingMetrics:
         kwargs["condition"] = Condition.from_dict(data["condition"])
         if "people" in kwargs:
             kwargs["people"] = tuple(PersonMetrics.from_dict(p) for p in kwargs["people"])
-        if "safety_stop_reasons" in kwargs:
-            kwargs["safety_stop_reasons"] = tuple(kwargs["safety_stop_reasons"])
+        for name in ("safety_stop_reasons", "contact_robot_speeds_mps"):
+            if name in kwargs:
+                kwargs[name] = tuple(kwargs[name])
         return cls(**kwargs)

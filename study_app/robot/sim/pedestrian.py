@@ -59,6 +59,36 @@ Our own implementation, after these models (parameters and where they come from)
   ``standing_turn_deg = 45``), or turn round after ``turn_back_after_m`` and leave the way
   they came (a person from the top starts ``top_start_beyond_m = 1.2`` beyond the aisle).
 
+- **Behaviours towards the robot** (``PedestrianSpec.behaviour``), after HuNavSim
+  (Pérez-Higueras et al. 2023, "HuNavSim: A ROS 2 Human Navigation Simulator for Benchmarking
+  Human-Aware Robot Navigation", RA-L 8(11); its ``AgentManager`` in
+  ``hunav_agent_manager/src/agent_manager.cpp``). Each reacts once the robot is in view
+  (ahead, within ``reaction_distance_m``; HuNavSim's ``isRobotVisible``) and goes back to
+  ``regular`` after its reaction:
+
+  - ``regular``: everything above - the robot is an obstacle to go round;
+  - ``impassive``: the robot is not an obstacle to them (HuNavSim: it "does not react to
+    the robot"): they walk their line at their speed, no social force, no slowing, no
+    side-step, until their body touches it; bodies stay solid, so then they go round it as
+    a regular person would;
+  - ``surprised``: stop and look at the robot for ``surprised_s`` (HuNavSim
+    ``lookAtTheRobot``), then walk on;
+  - ``scared``: keep away from it (HuNavSim ``avoidRobot``): at most ``scared_speed_factor``
+    of their speed, an extra repulsion ``scared_force_m2ps2 / gap`` (HuNavSim's
+    ``factor * sigma / distance``), the far side of the aisle, and they do not squeeze past
+    - they wait until the gap beside the robot is ``scared_gap_margin_m`` wider than the one
+    a regular person takes;
+  - ``curious``: approach it slowly, at ``v0 * d / curious_view_m`` (HuNavSim
+    ``approximateRobot``: ``max_vel * dist / max_dist_view``, 10 m) but at least
+    ``curious_min_speed_mps``, on its line, stop ``curious_stop_distance_m`` (centres;
+    HuNavSim's ``closest_dist``, 1.5 m) from it, look for ``curious_s``, then walk on;
+  - ``threatening``: walk at it, on its line, and stand in its way ``threat_gap_m`` from
+    its footprint (HuNavSim ``blockRobot``: a goal just in front of the robot), following it
+    if it moves, for ``threat_s``; then walk on.
+
+  The durations and distances are ours (HuNavSim leaves them to each scenario's
+  ``behavior.duration`` and ``dist``), sized for a 10 m aisle.
+
 Deterministic for a seed: the generator draws the person's exact lateral offset, speed and
 reaction distance once.
 """
@@ -87,6 +117,14 @@ from study_app.robot.world import Aisle, World
 # Walls further than this from the body exert no force (2 m/s^2 exp(-0.5 / 0.05) ~ 1e-4 m/s^2)
 WALL_FORCE_CUTOFF_M = 0.5
 _SIDEWAYS_TURN_RAD = math.radians(60.0)  # beyond it a turned body walks at most sideways speed
+_WALL_GAP_M = 0.03  # a walker's line keeps their shoulder this far off the shelf
+_ARRIVED_M = 0.05  # a curious or threatening person is where they wanted this close
+_SCARED_MIN_GAP_M = 0.1  # the scared push stops growing this close (1 / gap is unbounded)
+
+
+Behaviour = Literal["regular", "impassive", "surprised", "scared", "curious", "threatening"]
+"""How a person reacts to the robot (HuNavSim's behaviours; the module docstring)."""
+BEHAVIOURS: tuple[str, ...] = Behaviour.__args__  # type: ignore[attr-defined]
 
 
 def reversed_aisle(aisle: Aisle) -> Aisle:
@@ -141,6 +179,10 @@ class PedestrianSpec(BaseModel):
     stop_for_s: float | None = Field(None, gt=0, description="... for this long (None: for good)")
     turn_back_after_m: float | None = Field(
         None, gt=0, description="turn round after walking this far and leave the way they came"
+    )
+    behaviour: Behaviour = Field(
+        "regular",
+        description="how they react to the robot, after HuNavSim (see the module docstring)",
     )
 
 
@@ -204,6 +246,36 @@ class PedestrianParams(BaseModel):
         1.2, ge=0, description="ours: a person from the top starts this far beyond the aisle's top"
     )
     substeps: int = Field(2, ge=1, le=20, description="integration steps per tick")
+    # ---- behaviours towards the robot (after HuNavSim; the values are ours)
+    reaction_distance_m: float = Field(
+        4.0, gt=0, description="ours: the robot ahead closer than this (centres) is noticed"
+    )
+    surprised_s: float = Field(2.0, ge=0, description="ours: a surprised person stops this long")
+    scared_speed_factor: float = Field(
+        0.6, gt=0, le=1, description="ours: a scared person's share of their speed"
+    )
+    scared_force_m2ps2: float = Field(
+        0.3, ge=0, description="ours: extra repulsion (m^2/s^2) over the body gap, scared"
+    )
+    scared_gap_margin_m: float = Field(
+        0.15,
+        ge=0,
+        description="ours: a scared person passes only where the gap is this much wider",
+    )
+    curious_view_m: float = Field(
+        10.0, gt=0, description="HuNavSim max_dist_view: the approach slows in proportion"
+    )
+    curious_min_speed_mps: float = Field(
+        0.2, gt=0, description="ours: a curious person approaches at least this fast"
+    )
+    curious_stop_distance_m: float = Field(
+        1.5, gt=0, description="HuNavSim closest_dist: stop this far from the robot (centres)"
+    )
+    curious_s: float = Field(4.0, ge=0, description="ours: how long they look at the robot")
+    threat_gap_m: float = Field(
+        0.15, ge=0, description="ours: a threatening person stands this far from the footprint"
+    )
+    threat_s: float = Field(4.0, ge=0, description="ours: how long they stand in its way")
 
 
 @dataclass(frozen=True, slots=True)
@@ -296,6 +368,11 @@ class Pedestrian:
         self._stand_since_s: float | None = None
         self._stood = False
         self.turned_back = False
+        # the behaviour towards the robot: reacting since (None: not yet), reaction over
+        self._reaction_since_s: float | None = None
+        self._reaction_over = spec.behaviour == "regular"
+        self._touched_robot = False
+        self._looking_since_s: float | None = None  # curious/threatening: arrived at
         self.entered_at_s: float | None = None if spec.enter_s > 0 else 0.0
         self.done_at_s: float | None = None
         self._start_xy = (x0, y0)
@@ -453,6 +530,9 @@ class Pedestrian:
                 self.behaviour = "stand"
                 return l_p, 0.0, math.radians(params.standing_turn_deg)
             self._stood = True
+        reaction = self._react(s_p, l_p, s_r, l_r, radius, ahead, long_half)
+        if reaction is not None:
+            return reaction
         if passed:
             self.behaviour = "walk"
             return self._preferred_lateral, self._speed, 0.0
@@ -523,6 +603,101 @@ class Pedestrian:
                 if time_to_robot < self._turn_lead_s:
                     turn_target = needed
         return target, speed, turn_target
+
+    def _react(
+        self,
+        s_p: float,
+        l_p: float,
+        s_r: float,
+        l_r: float,
+        radius: float,
+        ahead: float,
+        long_half: float,
+    ) -> tuple[float, float, float] | None:
+        """This tick's (lateral target, speed, shoulder turn) of a behaviour towards the
+        robot (HuNavSim's, see the module docstring); ``None``: behave as a regular person."""
+        kind = self.spec.behaviour
+        if self._reaction_over:
+            return None
+        params = self.params
+        if kind == "impassive":
+            if self._touched_robot:  # bodies are solid: from now on they go round it
+                self._reaction_over = True
+                return None
+            self.behaviour = "impassive"
+            return self._preferred_lateral, self._speed, 0.0
+        distance = math.hypot(ahead, l_p - l_r)
+        if self._reaction_since_s is None:
+            if ahead <= 0.0 or distance > params.reaction_distance_m:
+                return None  # not noticed yet
+            self._reaction_since_s = self._elapsed_s
+        if ahead < -(radius + self._b):  # the robot is behind them: the reaction is over
+            self._reaction_over = True
+            return None
+        since = self._elapsed_s - self._reaction_since_s
+        room = self.aisle.width_m / 2 - self._a - _WALL_GAP_M
+        on_its_line = max(-room, min(room, l_r))
+        if kind == "surprised":
+            if since >= params.surprised_s:
+                self._reaction_over = True
+                return None
+            self.behaviour = "surprised"
+            return l_p, 0.0, 0.0
+        if kind == "scared":
+            self.behaviour = "scared"
+            (left_w, left_c), (right_w, right_c) = self._gaps(l_r, radius, s_r)
+            width, centre = (left_w, left_c) if left_w >= right_w else (right_w, right_c)
+            speed = self._speed * params.scared_speed_factor
+            wide_enough = (
+                self.spec.breadth_m + 2 * params.pass_margin_m + params.scared_gap_margin_m
+            )
+            if width < wide_enough:
+                # they will not squeeze past: wait well short of the robot until it moves on
+                keep = params.curious_stop_distance_m
+                speed = min(speed, max(0.0, distance - keep) / params.headway_s)
+            return centre, speed, 0.0
+        gap = distance - radius - self._b  # facing it: their chest towards the footprint
+        if kind == "curious":
+            if self._looking_since_s is None:
+                approach = max(
+                    params.curious_min_speed_mps, self._speed * distance / params.curious_view_m
+                )
+                left = distance - params.curious_stop_distance_m
+                speed = min(approach, max(0.0, left) / params.headway_s)
+                self.behaviour = "curious"
+                if left <= _ARRIVED_M:
+                    self._looking_since_s = self._elapsed_s
+                return on_its_line, speed, 0.0
+            if self._elapsed_s - self._looking_since_s >= params.curious_s:
+                self._reaction_over = True
+                return None
+            self.behaviour = "curious"
+            return l_p, 0.0, 0.0
+        # threatening: walk at it and stand in its way, following it if it moves
+        if self._looking_since_s is not None and (
+            self._elapsed_s - self._looking_since_s >= params.threat_s
+        ):
+            self._reaction_over = True
+            return None
+        left = gap - params.threat_gap_m
+        if self._looking_since_s is None and left <= _ARRIVED_M:
+            self._looking_since_s = self._elapsed_s
+        self.behaviour = "threatening"
+        return on_its_line, min(self._speed, max(0.0, left) / params.headway_s), 0.0
+
+    @property
+    def ignores_robot(self) -> bool:
+        """No social force from the robot and no slowing for it (impassive, untouched)."""
+        return self.spec.behaviour == "impassive" and not self._touched_robot
+
+    @property
+    def seeks_robot(self) -> bool:
+        """Walking at the robot on purpose (curious, threatening): its push does not apply."""
+        return (
+            self.spec.behaviour in ("curious", "threatening")
+            and self._reaction_since_s is not None
+            and not self._reaction_over
+        )
 
     # ------------------------------------------------------------------ dynamics
     def _turn_round(self) -> None:
@@ -618,7 +793,8 @@ class Pedestrian:
                 self._b * math.cos(self.shoulder_turn_rad),
             )
             ahead = s_p - s_r
-            if ahead > 0 and abs(l_p - l_r) < robot.radius_m + half_w:
+            ignoring = self.ignores_robot
+            if not ignoring and ahead > 0 and abs(l_p - l_r) < robot.radius_m + half_w:
                 free = ahead - robot.radius_m - long_half
                 speed = min(speed, max(0.0, free - params.stop_margin_m) / params.headway_s)
             # someone who cannot go on stands still rather than sway in the pushes
@@ -636,10 +812,16 @@ class Pedestrian:
             fy = -f_along * uy + f_lat * ny
             # robot interaction (Moussaid 2009), on the body gap
             waiting_for_robot = hold and robot_standing
-            if not waiting_for_robot:  # someone waiting for a standing robot is not pushed
+            # someone waiting for a standing robot is not pushed; nor is someone who ignores
+            # it or walks at it on purpose
+            if not (waiting_for_robot or ignoring or self.seeks_robot):
                 rfx, rfy = self._robot_force(robot)
                 fx += rfx
                 fy += rfy
+            if self.behaviour == "scared":
+                sfx, sfy = self._scared_force(robot)
+                fx += sfx
+                fy += sfy
             for other in others:
                 pfx, pfy = self._person_force(other)
                 fx += pfx
@@ -710,6 +892,7 @@ class Pedestrian:
                 if new_gap < 0.005 and new_gap < old_gap:
                     vx = vy = 0.0
                     new_x, new_y = self.x_m, self.y_m
+                    self._touched_robot = True
             # nor into another person
             for other in others:
                 if self._would_touch(other, new_x, new_y, angle):
@@ -816,6 +999,17 @@ class Pedestrian:
 
         new_gap = gap(new_x, new_y)
         return new_gap < 0.01 and new_gap < gap(self.x_m, self.y_m)
+
+    def _scared_force(self, robot: RobotObstacle) -> tuple[float, float]:
+        """HuNavSim's extra push of a scared person from the robot: ``k / gap``, away."""
+        dx = self.x_m - robot.x_m
+        dy = self.y_m - robot.y_m
+        dist = math.hypot(dx, dy)
+        if dist < 1e-9:
+            return 0.0, 0.0
+        gap = max(dist - robot.radius_m - self._a, _SCARED_MIN_GAP_M)
+        mag = self.params.scared_force_m2ps2 / gap
+        return mag * dx / dist, mag * dy / dist
 
     def _robot_force(self, robot: RobotObstacle) -> tuple[float, float]:
         params = self.params

@@ -42,7 +42,8 @@ from study_app.robot.metrics import PersonExpectation, crossing_metrics
 from study_app.robot.params import RobotParams
 from study_app.robot.robot_model import RobotState
 from study_app.robot.sim.base import BaseParams
-from study_app.robot.sim.pedestrian import PedestrianSpec
+from study_app.robot.sim.pedestrian import Behaviour, PedestrianSpec
+from study_app.robot.sim.sensor_profile import SensorProfile
 from study_app.robot.sim.simulator import StoreSimulation
 from study_app.robot.types import Condition, CrossingMetrics, Pose, TelemetrySample, Twist
 from study_app.robot.world import World, WorldSpec, load_world
@@ -76,6 +77,14 @@ class ScenarioPerson(_Model):
     )
     breadth_m: float = Field(0.45, gt=0.2, le=0.7, description="shoulder breadth")
     depth_m: float = Field(0.25, gt=0.1, le=0.5, description="chest depth")
+    behaviour: Behaviour = Field(
+        "regular",
+        description=(
+            "how they react to the robot, after HuNavSim: regular, impassive (ignores it), "
+            "surprised (stops), scared (keeps away), curious (comes to look), threatening "
+            "(walks at it and blocks its way); see sim/pedestrian.py"
+        ),
+    )
 
     @model_validator(mode="after")
     def _stop_needs_a_distance(self) -> ScenarioPerson:
@@ -94,6 +103,7 @@ class ScenarioPerson(_Model):
             turn_back_after_m=self.turn_back_after_m,
             breadth_m=self.breadth_m,
             depth_m=self.depth_m,
+            behaviour=self.behaviour,
         )
 
     @property
@@ -124,6 +134,13 @@ class Scenario(_Model):
     )
     base: BaseParams = Field(
         BaseParams(), description="the simulated base: latency, jerk, odometry noise"
+    )
+    sensors: SensorProfile = Field(
+        SensorProfile(),
+        description=(
+            "how honest the range finders, base and localisation are: profile = "
+            "'nominal' | 'pessimistic' and single values (sim/sensor_profile.py)"
+        ),
     )
     description: str = ""
     people: tuple[ScenarioPerson, ...] = Field(min_length=1)
@@ -321,6 +338,7 @@ def run_scenario(
         seed=scenario.seed,
         perception=scenario.perception,
         base=scenario.base,
+        sensors=scenario.sensors,
     )
     top = f"top_of_{aisle.name}_aisle"
     if top in world.place_names:

@@ -76,7 +76,7 @@ from typing import Literal
 import numpy as np
 
 from study_app.robot.controller import Controller
-from study_app.robot.geometry import ellipse_circle_clearance
+from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
 from study_app.robot.metrics import crossing_metrics
 from study_app.robot.navigator import Contact
 from study_app.robot.params import RobotParams
@@ -92,6 +92,8 @@ from study_app.robot.planner import Phase
 from study_app.robot.robot_model import RobotState
 from study_app.robot.sim.base import BaseParams, SimulatedBase
 from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
+from study_app.robot.sim.range_finders import RangeFinderParams, SimulatedRangeFinders
+from study_app.robot.sim.sensor_profile import SensorProfile, apply_sensor_profile
 from study_app.robot.sim.sensors import PerceptionFrame, SimulatedLidarSensing
 from study_app.robot.types import (
     Condition,
@@ -166,8 +168,13 @@ class StoreSimulation:
         initial_pose: Literal["known", "unknown"] = "known",
         record_perception: bool = False,
         base: BaseParams | None = None,
+        sensors: SensorProfile | None = None,
     ) -> None:
-        self.params = params or RobotParams()
+        # an honest sensor profile changes the base and what the robot knows of it
+        honest = apply_sensor_profile(
+            sensors, params=params or RobotParams(), base=base if base is not None else BaseParams()
+        )
+        self.params = honest.params
         perception = perception or self.params.perception.level
         if perception not in ("lidar", "model", "ground_truth"):
             raise ValueError(
@@ -196,7 +203,7 @@ class StoreSimulation:
             body=self.params.body,
             dt_s=self.dt_s,
             rng=np.random.default_rng(root.spawn(1)[0]),
-            params=base if base is not None else BaseParams(),
+            params=honest.base,
         )
         self.controller = Controller(world=self.world, params=self.params, condition=Condition())
         perception_params = self.params.perception
@@ -218,6 +225,22 @@ class StoreSimulation:
                 start_pose=start,
                 known_start=initial_pose == "known",
                 record_frames=record_perception,
+            )
+        # seeded last, and only when used: runs without a sensor profile keep their streams
+        self._range_finders: SimulatedRangeFinders | None = None
+        if honest.range_finders != RangeFinderParams():
+            self._range_finders = SimulatedRangeFinders(
+                params=honest.range_finders,
+                dt_s=self.dt_s,
+                rng=np.random.default_rng(root.spawn(1)[0]),
+            )
+        self._pose_error: LocalisationModel | None = None
+        if honest.localisation_error_m > 0.0:
+            error = perception_params.model_copy(
+                update={"localisation_noise_m": honest.localisation_error_m}
+            )
+            self._pose_error = LocalisationModel(
+                params=error, dt_s=self.dt_s, rng=np.random.default_rng(root.spawn(1)[0])
             )
         self.t_s = 0.0
         self.samples: list[TelemetrySample] = []
@@ -507,7 +530,11 @@ class StoreSimulation:
             jumped = self._jumps.check(estimate, odometry)
             people = self._sense_people(persons, faults_active)
             tracking_lost = self._tracker.tracking_lost if self.perception == "model" else False
+        if self._pose_error is not None:
+            estimate = _with_error(estimate, self._pose_error)
         contacts, clearance_person, clearance_wall = self._range_contacts(persons)
+        if self._range_finders is not None:
+            contacts = self._range_finders.read(contacts)
         out = self.controller.tick(
             t_s=self.t_s,
             localisation=estimate,
@@ -656,6 +683,16 @@ class StoreSimulation:
         return self.task_samples()
 
 
+def _with_error(estimate: Pose, error_model: LocalisationModel) -> Pose:
+    """The estimate with a sensor profile's extra localisation error (AR(1), one tick on)."""
+    error = error_model.estimate(Pose(0.0, 0.0, 0.0))
+    return Pose(
+        estimate.x_m + error.x_m,
+        estimate.y_m + error.y_m,
+        wrap_angle(estimate.theta_rad + error.theta_rad),
+    )
+
+
 def simulate_crossing(
     *,
     world: World | str | Path = "senft2020_store",
@@ -669,6 +706,7 @@ def simulate_crossing(
     initial_pose: Literal["known", "unknown"] = "known",
     record_perception: bool = False,
     base: BaseParams | None = None,
+    sensors: SensorProfile | None = None,
 ) -> CrossingResult:
     """One whole crossing task, headless and deterministic for a seed.
 
@@ -687,6 +725,7 @@ def simulate_crossing(
         perception=perception,
         record_perception=record_perception,
         base=base,
+        sensors=sensors,
     )
     top_name = f"top_of_{probe.name}_aisle"
     if top_name in resolved.place_names:
