@@ -682,7 +682,14 @@ class PerceptionParams(_Params):
 class SafetyParams(_Params):
     """The footprint-aware safety layer (``study_app.robot.safety``); all ours (issue 9)."""
 
-    horizon_s: float = Field(1.0, gt=0, description="the commanded motion is checked this far")
+    horizon_s: float = Field(
+        2.0,
+        gt=0,
+        description=(
+            "the commanded motion is checked this far ahead (Nav2 collision monitor: a 2 s "
+            "approach horizon); never shorter than the time to stop from the current speed"
+        ),
+    )
     time_step_s: float = Field(0.1, gt=0, description="resolution of that check")
     decel_mps2: float = Field(
         0.8,
@@ -709,6 +716,14 @@ class SafetyParams(_Params):
     )
     wall_margin_m: float = Field(
         0.012, ge=0, description="contact = closer than this to a wall or range-finder point"
+    )
+    tracking_margin_m: float = Field(
+        0.03,
+        ge=0,
+        description=(
+            "added to every person's contact margin: the tracker's position error (1 std of "
+            "scan_tracker_measurement_std_m, 3 cm)"
+        ),
     )
     sensor_age_s: float = Field(
         0.0,

@@ -73,7 +73,11 @@ class SafetyLayer:
             return SafetyVerdict(vx_mps, vy_mps, 1.0, None, None)
         sp = self.params.safety
         radius = self.params.body.footprint_radius_m
-        horizon = sp.horizon_s
+        decel = min(sp.decel_mps2, self.params.body.max_linear_accel_mps2)
+        lag = self.params.navigator.base_lag_s + sp.sensor_age_s
+        # far enough ahead to see a contact the robot could still be at rest for: its lag,
+        # its braking from this speed and one step of the check
+        horizon = max(sp.horizon_s, lag + speed / decel + sp.time_step_s)
         reach = speed * horizon
         x, y = pose.x_m, pose.y_m
         # what could be touched within the horizon: (kind, x, y, vx, vy, radius, margin)
@@ -91,7 +95,8 @@ class SafetyLayer:
                     0.0 if standing else person.vx_mps,
                     0.0 if standing else person.vy_mps,
                     sp.standing_person_radius_m if standing else sp.walking_person_radius_m,
-                    sp.standing_person_margin_m if standing else sp.walking_person_margin_m,
+                    sp.tracking_margin_m
+                    + (sp.standing_person_margin_m if standing else sp.walking_person_margin_m),
                 )
             )
         for contact in contacts:
@@ -142,10 +147,9 @@ class SafetyLayer:
             return SafetyVerdict(vx_mps, vy_mps, 1.0, None, None)
         # the base reaches a command only after its lag: brake as if the contact came that
         # much sooner
-        # (and the readings it acts on are sensor_age_s old)
-        contact_t = max(0.0, contact_t - self.params.navigator.base_lag_s - sp.sensor_age_s)
-        # the base brakes no harder than its acceleration limit
-        decel = min(sp.decel_mps2, self.params.body.max_linear_accel_mps2)
+        # (and the readings it acts on are sensor_age_s old); it brakes no harder than its
+        # acceleration limit
+        contact_t = max(0.0, contact_t - lag)
         if contact_kind in ("wall", "obstacle"):
             # a static contact: the speed from which the base still stops in the distance
             # left along the commanded motion

@@ -97,8 +97,10 @@ def test_scenario_grid(situation: str, rotation: str, slide: str, seed: int) -> 
         # waits, then backs out and takes the other aisle (the store is a loop)
         assert "wait_standing" in phases or "yield" in phases
         assert "back_out" in phases and m.reached_goal
-        waited = sum(1 for p in phases if p in ("wait_standing", "yield")) * 0.1
-        assert waited == pytest.approx(10.0, abs=1.5)  # the patience, not 56 s
+        # the patience in total, whatever phases the wait went through (a phase change
+        # used to restart it: 20 s without slide)
+        waited = sum(1 for p in phases if p in ("wait", "wait_standing", "yield")) * 0.1
+        assert waited == pytest.approx(10.0, abs=1.5)
     if situation == "corridor_0_80_m":
         # never enters while the person is in the aisle: yields at its end
         assert "yield_outside" in phases

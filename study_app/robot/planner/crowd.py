@@ -230,7 +230,11 @@ class CrowdPolicy(PlannerState):
                 else:
                     self._lane = None
                     self._set_phase(Phase.FREE, t_s)
-            elif still and self._waited_s(t_s) > planner.patience_s:
+            elif (
+                still
+                and person is not None
+                and self._waited_for_s(person, t_s) > planner.patience_s
+            ):
                 self._start_back_out(lane, then="reroute", t_s=t_s)
         elif phase == Phase.YIELD_OUTSIDE:
             if self._aisle_busy(lane, s_r):

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from study_app.robot.params import RobotParams
 from study_app.robot.planner.lanes import LaneFrame, LaneScan
 from study_app.robot.planner.phases import UNWIND_PHASES, Phase, RotationState
-from study_app.robot.types import Condition, Pose
+from study_app.robot.types import Condition, PersonEstimate, Pose
 from study_app.robot.world import Point, World
 
 Router = Callable[[Point, Point, frozenset[str]], list[Point]]
@@ -93,6 +93,9 @@ class PlannerState:
         self._robot_along_mps = 0.0
         self._approach_memory: list[tuple[float, float]] = []
         self._wait_since_s: float | None = None
+        # when the robot began waiting for each standing person (track id): its patience
+        # with them runs across phase changes, not afresh from each
+        self._blocked_since_s: dict[int, float] = {}
         self._clear_since_s: float | None = None
         self._back_out_target: Point | None = None
         self._after_back_out: str = "yield"
@@ -122,3 +125,9 @@ class PlannerState:
         if self._wait_since_s is None:
             self._wait_since_s = t_s
         return t_s - self._wait_since_s
+
+    def _waited_for_s(self, person: PersonEstimate, t_s: float) -> float:
+        """How long the robot has been held up by this standing person, whatever phases it
+        went through meanwhile (a phase change does not restart the patience)."""
+        since = self._blocked_since_s.setdefault(person.track_id, t_s)
+        return t_s - since

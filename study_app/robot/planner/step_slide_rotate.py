@@ -379,6 +379,10 @@ class StepSlideRotatePlanner(CrowdPolicy):
             self._lost_since_s = None
         lost_for = 0.0 if self._lost_since_s is None else t_s - self._lost_since_s
         standing = person is not None and person.speed_mps < planner.standing_speed_mps
+        if person is not None and person.speed_mps >= planner.walking_again_factor * (
+            planner.standing_speed_mps
+        ):
+            self._blocked_since_s.pop(person.track_id, None)  # walking on: patience afresh
 
         if phase in (Phase.FREE, Phase.APPROACH):
             if lane is None or scan is None:
@@ -501,13 +505,22 @@ class StepSlideRotatePlanner(CrowdPolicy):
             elif gone or (not in_lane and dwell_ok):
                 self._yield_left_s = t_s
                 self._set_phase(Phase.SLIDE if self.condition.slide else Phase.WAIT, t_s)
-            elif standing and self._waited_s(t_s) > planner.patience_s:
+            elif (
+                standing
+                and person is not None
+                and self._waited_for_s(person, t_s) > planner.patience_s
+            ):
                 self._start_back_out(lane, then="reroute", t_s=t_s)
         elif phase in (Phase.WAIT, Phase.PASS):
             if behind or gone:
                 if not self._next_person(lane, s_r, t_s):
                     self._end_crossing(t_s)
-            elif phase == Phase.WAIT and standing and self._waited_s(t_s) > planner.patience_s:
+            elif (
+                phase == Phase.WAIT
+                and standing
+                and person is not None
+                and self._waited_for_s(person, t_s) > planner.patience_s
+            ):
                 # no slide: wait for a walker; someone standing never gets behind the robot
                 self._set_phase(Phase.SLIDE, t_s)
         elif phase == Phase.RETURN:

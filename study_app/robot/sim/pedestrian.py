@@ -119,6 +119,7 @@ WALL_FORCE_CUTOFF_M = 0.5
 _SIDEWAYS_TURN_RAD = math.radians(60.0)  # beyond it a turned body walks at most sideways speed
 _WALL_GAP_M = 0.03  # a walker's line keeps their shoulder this far off the shelf
 _ARRIVED_M = 0.05  # a curious or threatening person is where they wanted this close
+_TOUCH_GAP_M = 0.005  # a body this close to the robot's touches it (it moves no closer)
 _SCARED_MIN_GAP_M = 0.1  # the scared push stops growing this close (1 / gap is unbounded)
 
 
@@ -889,9 +890,10 @@ class Pedestrian:
                     else self._gap_to(robot, self.x_m, self.y_m, angle)
                 )
                 new_gap = self._gap_to(robot, new_x, new_y, angle)
-                if new_gap < 0.005 and new_gap < old_gap:
+                if new_gap < _TOUCH_GAP_M and new_gap < old_gap:
+                    # bodies are solid: they bump into the robot (up to touching) and stop
+                    new_x, new_y = self._up_to_touch(robot, angle, old_gap, new_x, new_y)
                     vx = vy = 0.0
-                    new_x, new_y = self.x_m, self.y_m
                     self._touched_robot = True
             # nor into another person
             for other in others:
@@ -999,6 +1001,24 @@ class Pedestrian:
 
         new_gap = gap(new_x, new_y)
         return new_gap < 0.01 and new_gap < gap(self.x_m, self.y_m)
+
+    def _up_to_touch(
+        self, robot: RobotObstacle, angle: float, old_gap: float, new_x: float, new_y: float
+    ) -> tuple[float, float]:
+        """Where a move towards (new_x, new_y) first touches the robot (bisection on the
+        share of the move; the gap then is under 1 cm, as close as a bump comes)."""
+        if old_gap < _TOUCH_GAP_M:
+            return self.x_m, self.y_m  # touching already: no closer
+        low, high = 0.0, 1.0  # gap(low) >= touch, gap(high) < touch
+        for _ in range(8):
+            mid = 0.5 * (low + high)
+            x = self.x_m + mid * (new_x - self.x_m)
+            y = self.y_m + mid * (new_y - self.y_m)
+            if self._gap_to(robot, x, y, angle) >= _TOUCH_GAP_M:
+                low = mid
+            else:
+                high = mid
+        return self.x_m + low * (new_x - self.x_m), self.y_m + low * (new_y - self.y_m)
 
     def _scared_force(self, robot: RobotObstacle) -> tuple[float, float]:
         """HuNavSim's extra push of a scared person from the robot: ``k / gap``, away."""
