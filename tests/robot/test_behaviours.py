@@ -21,7 +21,8 @@ from study_app.robot.sim.pedestrian import (
     PedestrianSpec,
     RobotObstacle,
 )
-from study_app.robot.sim.scenario import parse_scenario, run_scenario
+from study_app.robot.sim.run import scenario_run, simulate
+from study_app.robot.sim.scenario import parse_scenario
 
 RADIUS = 0.27
 PARAMS = PedestrianParams()
@@ -159,6 +160,10 @@ behaviour = "{behaviour}"
 """
 
 
+def run_scenario_text(scenario):
+    return simulate(scenario_run(scenario))
+
+
 CONDITIONS = list(itertools.product(("on", "off"), ("on", "off")))
 
 
@@ -166,7 +171,7 @@ CONDITIONS = list(itertools.product(("on", "off"), ("on", "off")))
 @pytest.mark.parametrize(("rotation", "slide"), CONDITIONS)
 def test_the_robot_never_moves_into_anyone(behaviour, rotation, slide) -> None:
     for speed, offset in itertools.product((0.8, 1.6), (0.12, -0.12, 0.0)):
-        result = run_scenario(
+        result = run_scenario_text(
             parse_scenario(
                 scenario(behaviour, speed=speed, offset=offset, rotation=rotation, slide=slide)
             )
@@ -196,6 +201,6 @@ def test_passive_safety_with_people_who_do_not_avoid_it(behaviour, rotation, sli
             extra=f'[sensors]\nprofile = "{profile}"',
             person=f'from = "{origin}"',
         )
-        m = run_scenario(parse_scenario(text)).metrics
+        m = run_scenario_text(parse_scenario(text)).metrics
         assert m.moving_contacts == 0, (seed, origin, profile, m.contact_robot_speeds_mps)
         assert m.reached_goal and not m.deadlock, (seed, origin, profile)

@@ -14,9 +14,9 @@ from study_app.robot.params import RobotParams
 from study_app.robot.sim.base import BaseParams
 from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.sim.range_finders import RangeFinderParams, SimulatedRangeFinders
+from study_app.robot.sim.run import SimRun, simulate
 from study_app.robot.sim.scenario import ScenarioError, parse_scenario
 from study_app.robot.sim.sensor_profile import SensorProfile, apply_sensor_profile
-from study_app.robot.sim.simulator import simulate_crossing
 from study_app.robot.types import Condition
 
 CONDITIONS = [Condition(rotation=r, slide=s) for r in (True, False) for s in (True, False)]
@@ -100,13 +100,14 @@ def test_pessimistic_crossing_keeps_its_properties(condition) -> None:
     3 cm extra localisation error."""
     profile = SensorProfile(profile="pessimistic")
     for speed, side, seed in itertools.product((0.8, 1.6), ("left", "right", "same"), (0,)):
-        m = simulate_crossing(
+        run = SimRun(
             condition=condition,
-            pedestrian=PedestrianSpec(speed_mps=speed, side=side),
+            walker=PedestrianSpec(speed_mps=speed, side=side),
             seed=seed,
             perception="lidar",
             sensors=profile,
-        ).metrics
+        )
+        m = simulate(run).metrics
         label = (speed, side, seed)
         assert not m.collision and m.contacts == 0, label
         assert m.min_wall_clearance_m is not None and m.min_wall_clearance_m >= 0.02, label
