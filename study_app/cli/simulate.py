@@ -32,7 +32,34 @@ class InitialPose(StrEnum):
     unknown = "unknown"
 
 
+class SensorsProfile(StrEnum):
+    nominal = "nominal"
+    pessimistic = "pessimistic"
+
+
+# with --scenario: the flags that override the file's value (flag -> scenario key), and the
+# ones that cannot apply (the file gives its people, map and faults)
+_SCENARIO_OVERRIDES = {
+    "rotation": "rotation",
+    "slide": "slide",
+    "seed": "seed",
+    "aisle": "aisle",
+    "perception": "perception",
+}
+_SCENARIO_REFUSED = (
+    "human_speed",
+    "human_side",
+    "map_ref",
+    "protocol",
+    "initial_pose",
+    "sensor_fault",
+    "tracking_dropout_s",
+    "localisation_jump_m",
+)
+
+
 def simulate(
+    ctx: typer.Context,
     rotation: OnOff = typer.Option(
         OnOff.on, "--rotation", help="Rotation factor: 'on' = 60 degree open rotation just in time."
     ),
@@ -106,8 +133,16 @@ def simulate(
         "--scenario",
         help="Run a scenario file (TOML: any number of people, see docs/robot-controller.md) "
         "or a bundled example by name (e.g. standing_shopper); the file sets the aisle, "
-        "condition, seed and people, so --rotation/--slide/--human-*/--seed/--aisle are not "
-        "used.",
+        "condition, seed and people; --rotation/--slide/--seed/--aisle/--perception/--sensors "
+        "given as well override the file's values, the flags that cannot apply to a file's "
+        "people (--human-*, --map, --protocol, faults, --initial-pose) are refused.",
+    ),
+    sensors: SensorsProfile | None = typer.Option(
+        None,
+        "--sensors",
+        help="How honest the range finders, base and localisation are: 'pessimistic' = 1 cm "
+        "range noise, 0.1 s old readings, 0.15 s base latency, 3 cm localisation error "
+        "(docs/robot-controller.md). Default: nominal (a scenario: its [sensors] table).",
     ),
 ) -> None:
     """Simulate one crossing of the step-slide-rotate robot and a person in an aisle.
@@ -126,6 +161,7 @@ def simulate(
     from study_app.robot.perception.faults import parse_sensor_faults
     from study_app.robot.sim import run as sim_run
     from study_app.robot.sim.pedestrian import PedestrianSpec
+    from study_app.robot.sim.sensor_profile import SensorProfile
     from study_app.robot.types import Condition
     from study_app.robot.world import load_world
 
@@ -134,7 +170,28 @@ def simulate(
     if animate is not None and animate.suffix.lower() not in (".gif", ".html"):
         fail(f"--animate must name a .gif or .html file, got {animate.name!r}")
     if scenario is not None:
-        _run_scenario(scenario, json_out=json_out, plot=plot, animate=animate)
+        given = {
+            name
+            for name in ctx.params
+            if getattr(ctx.get_parameter_source(name), "name", None) == "COMMANDLINE"
+        }
+        refused = [name for name in _SCENARIO_REFUSED if name in given]
+        if refused:
+            flags = ", ".join(_flag(ctx, name) for name in refused)
+            fail(f"--scenario gives its own people, map and faults: {flags} cannot apply")
+        overrides: dict[str, object] = {
+            key: _plain(ctx.params[name])
+            for name, key in _SCENARIO_OVERRIDES.items()
+            if name in given
+        }
+        _run_scenario(
+            scenario,
+            json_out=json_out,
+            plot=plot,
+            animate=animate,
+            overrides=overrides,
+            sensors=None if sensors is None else sensors.value,
+        )
         return
     params = RobotParams()
     world_ref: str | Path = "senft2020_store"
@@ -196,6 +253,7 @@ def simulate(
             perception=level,
             initial_pose=initial_pose.value,
             record_perception=animate is not None and level == "lidar",
+            sensors=None if sensors is None else SensorProfile(profile=sensors.value),
         )
     )
     metrics = result.metrics
@@ -257,12 +315,38 @@ def simulate(
         typer.echo(f"wrote {path}")
 
 
-def _run_scenario(ref: str, *, json_out: bool, plot: Path | None, animate: Path | None) -> None:
+def _plain(value: object) -> object:
+    return value.value if isinstance(value, StrEnum) else value
+
+
+def _flag(ctx: typer.Context, name: str) -> str:
+    option = next(p for p in ctx.command.params if p.name == name)
+    return max(option.opts, key=len)
+
+
+def _run_scenario(
+    ref: str,
+    *,
+    json_out: bool,
+    plot: Path | None,
+    animate: Path | None,
+    overrides: dict[str, object],
+    sensors: str | None,
+) -> None:
+    from dataclasses import replace
+
     from study_app.robot.sim import run as sim_run
-    from study_app.robot.sim.scenario import ScenarioError, load_scenario
+    from study_app.robot.sim.scenario import ScenarioError, load_scenario, validate_scenario
 
     try:
         loaded = load_scenario(ref)
+        if overrides or sensors is not None:
+            # the command line over the file, validated as the file is
+            data = loaded.scenario.model_dump(by_alias=True, exclude_unset=True)
+            data.update(overrides)
+            if sensors is not None:
+                data["sensors"] = {**data.get("sensors", {}), "profile": sensors}
+            loaded = replace(loaded, scenario=validate_scenario(data, source=loaded.source))
         result = sim_run.simulate(sim_run.scenario_run(loaded))
     except ScenarioError as exc:
         fail(str(exc))

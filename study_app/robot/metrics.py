@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
@@ -166,6 +166,11 @@ def _fine_min_clearance(
 
 
 # a stand-in for "nobody" in the arrays above (masked out by ``present``)
+def _in_scene(person: PersonState | None) -> TypeGuard[PersonState]:
+    """Present: entered and not yet gone (someone who left is nobody's neighbour)."""
+    return person is not None and person.behaviour not in ("absent", "done")
+
+
 _NOBODY = PersonState(0.0, 0.0, 0.0, 0.0, 0.0, behaviour="absent")
 
 
@@ -386,7 +391,7 @@ def _person_metrics(
     )
     personal = intimate = 0.0
     for s, p in zip(samples, persons, strict=True):
-        if p is None:
+        if not _in_scene(p):
             continue
         d = math.hypot(p.x_m - s.robot_pose.x_m, p.y_m - s.robot_pose.y_m)
         personal += dt if d < PERSONAL_SPACE_M else 0.0
@@ -436,7 +441,7 @@ def _social_metrics(
         r = s.robot_pose
         nearest = math.inf
         for p in s.all_people():
-            if p.behaviour == "absent":
+            if not _in_scene(p):
                 continue
             rx, ry = p.x_m - r.x_m, p.y_m - r.y_m
             d = math.hypot(rx, ry)

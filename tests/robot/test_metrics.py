@@ -109,3 +109,75 @@ def test_bad_input(store) -> None:
         crossing_metrics([], world=store, aisle="left", condition=Condition())
     with pytest.raises(ValueError, match="unknown aisle"):
         crossing_metrics(synthetic(store), world=store, aisle="x", condition=Condition())
+
+
+def beside(store, *, robot_speed_mps: float, gap_m: float, behaviour: str, ticks: int = 30):
+    """The robot on the aisle's centre line, a person square to it ``gap_m`` ahead of its
+    footprint (chest towards it), the robot moving along the aisle at ``robot_speed_mps``."""
+    aisle = store.aisle("left")
+    samples = []
+    for k in range(ticks):
+        s_r = 3.0 + robot_speed_mps * 0.1 * k
+        x, y = aisle.from_frame(s_r, 0.0)
+        px, py = aisle.from_frame(s_r + 0.27 + 0.125 + gap_m, 0.0)
+        person = PersonState(
+            px, py, aisle.heading_rad + math.pi, 0.0, 0.0, 0.0, 0.45, 0.25, behaviour
+        )
+        samples.append(
+            TelemetrySample(
+                t_s=0.1 * k,
+                robot_pose=Pose(x, y, aisle.heading_rad),
+                robot_velocity=Twist(*[robot_speed_mps * c for c in aisle.direction], 0.0),
+                command=VelocityCommand(robot_speed_mps, 0.0, 0.0),
+                phase="slide",
+                person_truth=person,
+            )
+        )
+    return samples
+
+
+def test_a_contact_while_the_robot_moves_is_a_moving_contact(store) -> None:
+    moving = crossing_metrics(
+        beside(store, robot_speed_mps=0.2, gap_m=0.005, behaviour="walk"),
+        world=store,
+        aisle="left",
+        condition=Condition(),
+    )
+    assert (moving.contacts, moving.moving_contacts) == (1, 1)  # one episode, not 30 ticks
+    assert moving.contact_robot_speeds_mps == pytest.approx((0.2,))
+    standing = crossing_metrics(
+        beside(store, robot_speed_mps=0.0, gap_m=0.005, behaviour="walk"),
+        world=store,
+        aisle="left",
+        condition=Condition(),
+    )
+    assert (standing.contacts, standing.moving_contacts) == (1, 0)
+    apart = crossing_metrics(
+        beside(store, robot_speed_mps=0.2, gap_m=0.03, behaviour="walk"),
+        world=store,
+        aisle="left",
+        condition=Condition(),
+    )
+    assert apart.contacts == 0
+    back = CrossingMetrics.from_dict(moving.to_dict())
+    assert back == moving
+
+
+def test_people_who_have_left_are_nobodys_neighbour(store) -> None:
+    # regression (issue 21): someone whose walk is over counted into personal and intimate
+    # space, and as a contact, for as long as the robot stood beside where they ended
+    gone = crossing_metrics(
+        beside(store, robot_speed_mps=0.0, gap_m=0.005, behaviour="done"),
+        world=store,
+        aisle="left",
+        condition=Condition(),
+    )
+    assert gone.personal_space_s == gone.intimate_space_s == 0.0
+    assert gone.contacts == 0
+    here = crossing_metrics(
+        beside(store, robot_speed_mps=0.0, gap_m=0.005, behaviour="walk"),
+        world=store,
+        aisle="left",
+        condition=Condition(),
+    )
+    assert here.personal_space_s == pytest.approx(3.0)

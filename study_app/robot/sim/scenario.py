@@ -64,7 +64,7 @@ class ScenarioPerson(_Model):
         description="'bottom': walks towards the robot; 'top': starts behind it, same direction",
     )
     offset_m: float = Field(
-        0.12, ge=-0.7, le=0.7, description="lateral offset of their path, + = the robot's left"
+        0.12, ge=-0.5, le=0.5, description="lateral offset of their path, + = the robot's left"
     )
     speed_mps: float = Field(1.2, ge=0.3, le=2.0, description="desired walking speed")
     stop_after_m: float | None = Field(None, gt=0, description="stop after walking this far")
@@ -87,6 +87,19 @@ class ScenarioPerson(_Model):
     def _stop_needs_a_distance(self) -> ScenarioPerson:
         if self.stop_for_s is not None and self.stop_after_m is None:
             raise ValueError("stop_for_s needs stop_after_m (where they stop)")
+        return self
+
+    @model_validator(mode="after")
+    def _makes_a_walker(self) -> ScenarioPerson:
+        # every value the file accepts must make a simulated person: refused here, with the
+        # key named, rather than a crash when the run starts (offset_m 0.6 once did)
+        try:
+            self.pedestrian_spec()
+        except ValidationError as exc:
+            problems = "; ".join(
+                f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']}" for e in exc.errors()
+            )
+            raise ValueError(f"not a person the simulation can walk ({problems})") from None
         return self
 
     def pedestrian_spec(self) -> PedestrianSpec:
@@ -176,8 +189,15 @@ def _format_location(location: tuple[int | str, ...]) -> str:
 
 def _describe(error: ValidationError) -> str:
     lines = []
-    for problem in error.errors(include_url=False):
-        key = _format_location(tuple(problem["loc"]))
+    problems = error.errors(include_url=False)
+    failed = [tuple(p["loc"]) for p in problems]
+    for problem in problems:
+        loc = tuple(problem["loc"])
+        if problem["type"] == "too_short" and any(
+            len(other) > len(loc) and other[: len(loc)] == loc for other in failed
+        ):
+            continue  # "at least 1 item" only because its bad items were dropped: said above
+        key = _format_location(loc)
         message = str(problem["msg"]).removeprefix("Value error, ")
         if problem["type"] == "extra_forbidden":
             message = "unknown key (not part of the scenario format)"
