@@ -26,6 +26,9 @@ from study_app.services.studies import ensure_study
 from study_app.settings import DEFAULT_PROTOCOL_PATH, Settings
 
 POSTGRES_ENV = "STUDY_APP_TEST_POSTGRES_URL"
+# Starlette's TestClient calls itself "testserver"; the app answers to that name only when
+# allowed, as here (a deployment that does not list it refuses it like any unknown host).
+os.environ.setdefault("STUDY_APP_ALLOWED_HOSTS", '["testserver"]')
 
 
 @pytest.fixture(scope="session")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Depends
 
 from study_app.api import (
     auth,
@@ -16,8 +16,10 @@ from study_app.api import (
     sessions,
 )
 from study_app.api import participant as participant_api
+from study_app.api.roles import authorize
 
-api_router = APIRouter()
+# Every route's callers are checked against one table (api/roles.py) before the route runs.
+api_router = APIRouter(dependencies=[Depends(authorize)])
 # The participants' tablets first: their answers are the app's busiest requests, and every route
 # listed before theirs is tried first on each one (routing cost 20 ms of CPU per answer when they
 # came last; issue 11's load benchmark). Their paths (/q/..., /api/q/..., a session's

@@ -3,15 +3,24 @@
 One pure ASGI middleware (``EdgeMiddleware``), outermost in the stack, so that nothing behind it
 sees a request it would have to defend against:
 
-* **Host allowlist**: the host of ``STUDY_APP_PUBLIC_BASE_URL``, ``STUDY_APP_ALLOWED_HOSTS``,
-  loopback names and Starlette's ``testserver``; any other ``Host`` gets 400 (a WebSocket is
-  closed with 1008). Links and QR codes are built from the request only after this check.
+* **Host allowlist**: the host of ``STUDY_APP_PUBLIC_BASE_URL``, ``STUDY_APP_ALLOWED_HOSTS`` and
+  loopback names; any other ``Host`` (Starlette's ``testserver`` too, unless a test allows
+  it) gets 400 (a WebSocket is closed with 1008). Links and QR codes are built from the
+  request only after this check.
 * **Body size**: a body over ``STUDY_APP_MAX_BODY_BYTES`` (1 MB) is refused with 413 before it is
   read into memory (by ``Content-Length``) or as soon as it grows past the limit (chunked).
-* **JSON sanity** (``application/json`` bodies): not JSON or not UTF-8 -> 400; nested deeper
-  than ``MAX_JSON_DEPTH``, a number longer than ``MAX_NUMBER_CHARS``, ``NaN``/``Infinity``, a
-  lone UTF-16 surrogate or a NUL character in any string -> 422, each with a message naming
-  the problem. Both databases then store exactly what the routes validated.
+* **One header of each kind that decides how a request is read**: two ``Host``,
+  ``Content-Type``, ``Content-Length`` or ``Transfer-Encoding`` headers -> 400 (the checks here
+  and the app behind would otherwise read different ones).
+* **One body parser, whatever the Content-Type says**: a form (``x-www-form-urlencoded``) is
+  decoded and refused (422) with a NUL or a lone surrogate in a name or value, not UTF-8 ->
+  400; ``multipart/form-data`` with a NUL byte -> 422. Every other body - JSON, ``text/plain``,
+  no Content-Type, anything - is parsed as JSON once, here: not JSON or not UTF-8 -> 400;
+  nested deeper than ``MAX_JSON_DEPTH``, a number longer than ``MAX_NUMBER_CHARS``,
+  ``NaN``/``Infinity``, a lone UTF-16 surrogate or a NUL character in any string or key -> 422,
+  each with a message naming the problem. The parsed value goes to the routes
+  (`parsed_json`), so no route parses a body the edge has not checked. Both databases then
+  store exactly what the routes validated.
 * **NUL in the URL**: a ``%00`` in the path or query -> 400 (PostgreSQL cannot store it).
 * **Security headers** on every response: a Content-Security-Policy without inline scripts,
   ``X-Frame-Options: DENY`` and ``frame-ancestors 'none'``, ``X-Content-Type-Options: nosniff``,
@@ -25,19 +34,20 @@ import json
 import re
 from collections.abc import Iterable
 from typing import Any
-from urllib.parse import urlsplit
+from urllib.parse import parse_qsl, urlsplit
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 MAX_JSON_DEPTH = 32  # the deepest body of the API is 3 levels
 MAX_NUMBER_CHARS = 40  # longer than any int64 or double written out
 LOOPBACK_HOSTS = ("localhost", "127.0.0.1", "::1", "[::1]")
-# Starlette's TestClient sends this name; it resolves nowhere, so a link built from it is
-# merely broken, never the attacker's.
-TEST_CLIENT_HOST = "testserver"
+# Headers whose second copy would let this middleware and the app read different requests.
+SINGLE_HEADERS = (b"host", b"content-type", b"content-length", b"transfer-encoding")
+# Where the edge leaves the parsed JSON body for the routes (``scope["state"]``).
+PARSED_JSON_KEY = "edge_json_body"
+NO_BODY = object()
 
 _BAD_CHARACTER = re.compile("[\x00\ud800-\udfff]")
-_JSON_CONTENT = re.compile(r"^application/(?:[\w.+-]+\+)?json\b", re.IGNORECASE)
 
 CSP_STRICT = (
     "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
@@ -78,7 +88,7 @@ class BodyRefusedError(ValueError):
 
 def allowed_hosts(*, public_base_url: str | None, extra: Iterable[str] = ()) -> frozenset[str]:
     """Host names (without port, lower case) the app answers to."""
-    names = {*LOOPBACK_HOSTS, TEST_CLIENT_HOST, *(h.strip().lower() for h in extra if h.strip())}
+    names = {*LOOPBACK_HOSTS, *(h.strip().lower() for h in extra if h.strip())}
     if public_base_url:
         host = urlsplit(public_base_url).hostname
         if host:
@@ -153,10 +163,11 @@ def _check_strings(value: Any, where: str = "body") -> None:
             _check_strings(item, f"{where}[{index}]")
 
 
-def check_json_body(raw: bytes) -> None:
-    """Raise ``BodyRefusedError`` when ``raw`` is not JSON every route and database can take."""
+def parse_json_body(raw: bytes) -> Any:
+    """The JSON value of ``raw`` (`NO_BODY` for an empty body); ``BodyRefusedError`` when it is
+    not JSON every route and database can take."""
     if not raw.strip():
-        return  # routes say themselves whether they need a body
+        return NO_BODY  # routes say themselves whether they need a body
     if json_depth_exceeds(raw, MAX_JSON_DEPTH):
         raise BodyRefusedError(422, f"the JSON body is nested deeper than {MAX_JSON_DEPTH} levels")
     try:
@@ -177,6 +188,55 @@ def check_json_body(raw: bytes) -> None:
     except RecursionError as error:  # unreachable after the depth check; kept as a guard
         raise BodyRefusedError(422, "the JSON body is nested too deeply") from error
     _check_strings(data)
+    return data
+
+
+def check_json_body(raw: bytes) -> None:
+    """Raise ``BodyRefusedError`` when ``raw`` is not JSON every route and database can take."""
+    parse_json_body(raw)
+
+
+def check_form_body(raw: bytes) -> None:
+    """Refuse an url-encoded form with a NUL or lone surrogate in it, or not UTF-8."""
+    try:
+        text = raw.decode("utf-8")
+        fields = parse_qsl(text, keep_blank_values=True, encoding="utf-8", errors="strict")
+    except UnicodeDecodeError as error:
+        raise BodyRefusedError(400, f"the form is not UTF-8 ({error.reason})") from error
+    for name, value in fields:
+        _check_strings(name, "the form: a field name")
+        _check_strings(value, f"the form field {name!r}" if "\x00" not in name else "the form")
+
+
+def check_body(content_type: str, raw: bytes) -> Any:
+    """The one parser of every request body (see the module docstring): the parsed JSON value,
+    or `NO_BODY` for an empty body or a form."""
+    kind = content_type.split(";", 1)[0].strip().lower()
+    if kind == "application/x-www-form-urlencoded":
+        check_form_body(raw)
+        return NO_BODY
+    if kind == "multipart/form-data":
+        if b"\x00" in raw:
+            raise BodyRefusedError(422, "the form contains a NUL byte")
+        return NO_BODY
+    return parse_json_body(raw)
+
+
+def parsed_json(scope_state: Any) -> Any:
+    """The body the edge parsed for this request (`NO_BODY` when it had none)."""
+    if isinstance(scope_state, dict):
+        return scope_state.get(PARSED_JSON_KEY, NO_BODY)
+    return getattr(scope_state, PARSED_JSON_KEY, NO_BODY)
+
+
+def _repeated(raw_headers: Iterable[tuple[bytes, bytes]]) -> str | None:
+    seen: set[bytes] = set()
+    for name, _value in raw_headers:
+        lower = name.lower()
+        if lower in SINGLE_HEADERS and lower in seen:
+            return lower.decode().title()
+        seen.add(lower)
+    return None
 
 
 def _problem_response(status: int, message: str) -> tuple[Message, Message]:
@@ -214,7 +274,17 @@ class EdgeMiddleware:
         if scope["type"] not in ("http", "websocket"):
             await self.app(scope, receive, send)
             return
-        headers = {k.lower(): v for k, v in scope.get("headers", [])}
+        raw_headers = scope.get("headers", [])
+        headers = {k.lower(): v for k, v in raw_headers}
+        if len(headers) != len(raw_headers):
+            twice = _repeated(raw_headers)
+            if twice:
+                message = f"the request has two {twice} headers; send one"
+                if scope["type"] == "websocket":
+                    await send({"type": "websocket.close", "code": 1008, "reason": message})
+                    return
+                await self._send_problem(scope, send, 400, message)
+                return
         host = host_name(headers.get(b"host", b"").decode("latin-1"))
         if host not in self.hosts:
             message = (
@@ -273,8 +343,9 @@ class EdgeMiddleware:
                 break
         body = b"".join(chunks)
         content_type = headers.get(b"content-type", b"").decode("latin-1")
-        if _JSON_CONTENT.match(content_type):
-            check_json_body(body)
+        parsed = check_body(content_type, body)
+        if parsed is not NO_BODY:
+            scope.setdefault("state", {})[PARSED_JSON_KEY] = parsed
         replayed = False
 
         async def replay() -> Message:

@@ -40,6 +40,8 @@ from starlette.concurrency import run_in_threadpool
 
 from study_app.api.auth import ApiExperimenter, ApiUser
 from study_app.api.deps import DbDep, HandlerDbDep, SettingsDep
+from study_app.api.edge import NO_BODY, parsed_json
+from study_app.api.roles import may_see_tokens
 from study_app.models import Experimenter, InterviewNote, QuestionnaireResponse
 from study_app.questionnaires.instruments import LANGUAGES, Language, scale_labels
 from study_app.services import questionnaire as service
@@ -111,19 +113,21 @@ def _find(db: DbDep, token: str) -> QuestionnaireResponse | None:
         return None
 
 
-def _decode_json(raw: bytes) -> Any:
-    if not raw.strip():
-        raise HTTPException(status_code=400, detail="the request body is empty; send JSON")
-    try:
-        return json.loads(raw)
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+def _json_of(request: Request) -> Any:
+    """The body as the edge parsed and checked it (``api/edge.py``); 400 without one."""
+    return _required(parsed_json(request.scope.get("state")))
+
+
+def _required(data: Any) -> Any:
+    if data is NO_BODY:
         raise HTTPException(
-            status_code=400, detail=f"the request body is not JSON: {error}"
-        ) from error
+            status_code=400, detail="the request body is not JSON (it is empty or a form)"
+        )
+    return data
 
 
 async def _json_body(request: Request) -> Any:
-    return _decode_json(await request.body())
+    return _json_of(request)
 
 
 def _validation_message(error: ValidationError) -> str:
@@ -320,13 +324,13 @@ def _service_errors(db: Session, call: Callable[[], Any]) -> Any:
         raise HTTPException(status_code=422, detail=str(error)) from error
 
 
-def _save_answer(engine: Engine, token: str, raw: bytes) -> AnswerOut | None:
+def _save_answer(engine: Engine, token: str, data: Any) -> AnswerOut | None:
     # Runs in a worker thread: one short transaction, committed before the answer is sent.
     with Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return None  # before looking at the body: a made-up link learns nothing more
-        body: AnswerIn = _parse(AnswerIn, _decode_json(raw))
+        body: AnswerIn = _parse(AnswerIn, _required(data))
         saved: service.SavedAnswer = _service_errors(
             db,
             lambda: service.save_answer(
@@ -359,17 +363,17 @@ def _save_answer(engine: Engine, token: str, raw: bytes) -> AnswerOut | None:
 )
 async def post_answer(token: str, request: Request) -> AnswerOut | JSONResponse:
     """Save one answer the moment it is chosen."""
-    raw = await request.body()
-    out = await run_in_threadpool(_save_answer, request.app.state.engine, token, raw)
+    data = parsed_json(request.scope.get("state"))
+    out = await run_in_threadpool(_save_answer, request.app.state.engine, token, data)
     return _not_found() if out is None else out
 
 
-def _submit(engine: Engine, token: str, raw: bytes) -> bool:
+def _submit(engine: Engine, token: str, data: Any) -> bool:
     with Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return False
-        body: SubmitIn = _parse(SubmitIn, _decode_json(raw))
+        body: SubmitIn = _parse(SubmitIn, _required(data))
         _service_errors(db, lambda: service.submit(db=db, response=response, body_token=body.token))
         db.commit()
         return True
@@ -387,8 +391,8 @@ class SubmittedOut(BaseModel):
 )
 async def post_submit(token: str, request: Request) -> SubmittedOut | JSONResponse:
     """Final submit; a second one changes nothing and gets 409."""
-    raw = await request.body()
-    found = await run_in_threadpool(_submit, request.app.state.engine, token, raw)
+    data = parsed_json(request.scope.get("state"))
+    found = await run_in_threadpool(_submit, request.app.state.engine, token, data)
     return SubmittedOut(status="submitted") if found else _not_found()
 
 
@@ -398,9 +402,9 @@ async def post_submit(token: str, request: Request) -> SubmittedOut | JSONRespon
 class LinkOut(BaseModel):
     session_id: int
     response_id: int
-    token: str
-    url: str
-    qr_svg_url: str
+    token: str | None = Field(description="the link's token; null for an analyst")
+    url: str | None = Field(description="the link (it carries the token); null for an analyst")
+    qr_svg_url: str | None = Field(description="the link's QR code; null for an analyst")
     status: str
     language: str
     n_items: int
@@ -444,12 +448,15 @@ def _link_out(
     db: DbDep, response: QuestionnaireResponse, request: Request, settings: SettingsDep
 ) -> LinkOut:
     summary = service.summarize(db=db, response=response)
+    shown = may_see_tokens(request)  # an analyst reads progress and scores, never the token
     return LinkOut(
         session_id=response.session_id,
         response_id=summary.response_id,
-        token=response.token,
-        url=service.link_url(base_url=_base_url(request, settings), token=response.token),
-        qr_svg_url=f"/api/sessions/{response.session_id}/questionnaire/qr.svg",
+        token=response.token if shown else None,
+        url=service.link_url(base_url=_base_url(request, settings), token=response.token)
+        if shown
+        else None,
+        qr_svg_url=f"/api/sessions/{response.session_id}/questionnaire/qr.svg" if shown else None,
         status=response.status,
         language=response.language,
         n_items=summary.n_items,
@@ -513,7 +520,7 @@ def get_link(
     responses={200: {"content": {"image/svg+xml": {}}, "description": "the QR code"}},
 )
 def get_qr(
-    session_id: int, request: Request, db: DbDep, settings: SettingsDep, _user: ApiUser
+    session_id: int, request: Request, db: DbDep, settings: SettingsDep, _user: ApiExperimenter
 ) -> Response:
     """The QR code of a session's questionnaire link, as SVG (embed with ``<img src=...>``)."""
     response = service.response_for_session(db=db, session_id=session_id)

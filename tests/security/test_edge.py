@@ -8,7 +8,14 @@ from typing import Any
 import pytest
 from starlette.websockets import WebSocketDisconnect
 
-from study_app.api.edge import allowed_hosts, host_name, json_depth_exceeds
+from study_app.api.edge import (
+    NO_BODY,
+    BodyRefusedError,
+    allowed_hosts,
+    check_body,
+    host_name,
+    json_depth_exceeds,
+)
 from tests.dashboard.conftest import enrol, run_tasks
 
 
@@ -153,3 +160,62 @@ def test_nul_in_the_url_is_a_400(sqlite_secured: Any) -> None:
         response = client.get(path)
         assert response.status_code == 400, path
         assert "NUL" in response.json()["detail"]
+
+
+def test_two_host_or_content_headers_are_refused(sqlite_secured: Any) -> None:
+    """With two Host headers the app once built links from the first (``evil.example``) while
+    the allowlist checked the last; now neither is read."""
+    client, headers, _ = sqlite_secured
+    for name, values in (
+        ("Host", ("evil.example", "localhost")),
+        ("Content-Length", ("2", "2")),
+        ("Content-Type", ("application/json", "application/json")),
+    ):
+        response = client.post(
+            "/api/participants",
+            content=b"{}",
+            headers=[*headers.items(), *((name, value) for value in values)],
+        )
+        assert response.status_code == 400, (name, response.text)
+        assert f"two {name} headers" in response.json()["detail"]
+
+
+def test_testserver_is_refused_unless_allowed(sqlite_url: str) -> None:
+    from fastapi.testclient import TestClient
+
+    from study_app.app import create_app
+    from tests.security.conftest import prepared_settings
+
+    settings = prepared_settings(sqlite_url, allowed_hosts=[])
+    with TestClient(create_app(settings)) as client:
+        refused = client.get("/healthz")
+        assert refused.status_code == 400 and "'testserver'" in refused.json()["detail"]
+        assert client.get("/healthz", headers={"Host": "127.0.0.1:8000"}).status_code == 200
+    assert "testserver" not in allowed_hosts(public_base_url=None)
+
+
+@pytest.mark.parametrize(
+    ("content_type", "body", "status", "words"),
+    [
+        ("application/x-www-form-urlencoded", b"note=a%00b", 422, "NUL"),
+        ("application/x-www-form-urlencoded", b"n%00ote=ab", 422, "NUL"),
+        ("application/x-www-form-urlencoded", b"note=%ED%A0%80", 400, "not UTF-8"),
+        ("application/x-www-form-urlencoded; charset=utf-8", b"note=%FF", 400, "not UTF-8"),
+        ("multipart/form-data; boundary=x", b"--x\r\n\x00", 422, "NUL"),
+        ("text/plain", b"[" * 100_000, 422, "nested deeper"),
+        ("", b'{"n": ' + b"9" * 5000 + b"}", 422, "5000 characters"),
+        ("application/xml", b"<a/>", 400, "not JSON"),
+    ],
+)
+def test_one_parser_for_every_content_type(
+    content_type: str, body: bytes, status: int, words: str
+) -> None:
+    with pytest.raises(BodyRefusedError) as refused:
+        check_body(content_type, body)
+    assert refused.value.status == status and words in str(refused.value)
+
+
+def test_good_bodies_pass_the_parser() -> None:
+    assert check_body("application/x-www-form-urlencoded", b"note=caf%C3%A9&x=") is NO_BODY
+    assert check_body("text/plain", b'{"a": [1, 2.5, "\\u00e9"]}') == {"a": [1, 2.5, "é"]}
+    assert check_body("", b"  ") is NO_BODY

@@ -5,6 +5,7 @@ The routes are enumerated from ``app.routes``: a route added later is swept auto
 
 from __future__ import annotations
 
+import json
 import re
 from typing import Any
 
@@ -25,6 +26,15 @@ MALFORMED_JSON: dict[str, tuple[bytes, str]] = {
     "not JSON": (b"{'code': 1", "not JSON"),
     "not UTF-8": (b'{"code": "\xff\xfe"}', "not JSON"),
 }
+# The edge parses every body that is not a form as JSON, whatever its Content-Type says, and
+# refuses a second Content-Type: each of these must meet the same checks as application/json.
+CONTENT_TYPES: dict[str, list[tuple[str, str]]] = {
+    "none": [],
+    "text/plain": [("Content-Type", "text/plain")],
+    "octet-stream": [("Content-Type", "application/octet-stream")],
+    "json, charset": [("Content-Type", "application/json; charset=utf-8")],
+}
+TWO_CONTENT_TYPES = [("Content-Type", "text/plain"), ("Content-Type", "application/json")]
 WRONG_SHAPES = [b"[]", b'"text"', b"null", b"17", b"{}", b'{"unexpected": [1, {"a": 2}]}']
 
 
@@ -83,6 +93,59 @@ def test_every_changing_route_refuses_malformed_json_naming_the_problem(secured:
             )
             assert 400 <= response.status_code < 500, (method, path, name, response.text[:200])
             assert words in response.json()["detail"], (method, path, name, response.text[:200])
+
+
+@pytest.mark.slow
+def test_every_content_type_meets_the_same_checks(secured: Any) -> None:
+    """Missing, text/plain, octet-stream or two Content-Type headers: no 500, nothing stored."""
+    client, headers, _ = secured
+    ids = _known_ids(client, headers)
+    bodies = {k: MALFORMED_JSON[k] for k in ("1000-deep", "5000 digits", "NUL", "lone surrogate")}
+    bodies["100000-deep"] = (b"[" * 100_000 + b"]" * 100_000, "nested deeper than")
+    swept = 0
+    for method, path, _route in _changing_routes(client.app):
+        if path in ("/api/auth/logout", "/logout"):
+            continue
+        url = _fill(path, ids)
+        for kind, content_type in CONTENT_TYPES.items():
+            for name, (body, words) in bodies.items():
+                response = client.request(
+                    method, url, content=body, headers=[*headers.items(), *content_type]
+                )
+                where = (method, path, kind, name, response.text[:200])
+                assert 400 <= response.status_code < 500, where
+                assert words in response.json()["detail"], where
+                swept += 1
+        twice = client.request(
+            method, url, content=b'{"code": "P09"}', headers=[*headers.items(), *TWO_CONTENT_TYPES]
+        )
+        assert twice.status_code == 400 and "two Content-Type" in twice.json()["detail"], path
+    assert swept > 500
+    # Nothing of it was stored: the NUL never reached a table.
+    notes = client.get(f"/api/participants/{ids['participant_id']}/interview-notes").json()
+    assert all("\x00" not in n["text"] for n in notes)
+
+
+def test_the_answer_route_takes_json_without_a_content_type_and_refuses_nul(
+    secured: Any,
+) -> None:
+    """The issue's case: a questionnaire token suffices to reach POST /api/q/{token}/answers."""
+    client, headers, _ = secured
+    ids = _known_ids(client, headers)
+    url = f"/api/q/{ids['token']}/answers"
+    for value, content_type in enumerate(CONTENT_TYPES.values(), start=1):
+        body = json.dumps({"item_id": "warmth_happy", "value": value}).encode()
+        ok = client.post(url, content=body, headers=content_type)
+        assert ok.status_code == 200 and ok.json()["value"] == value, ok.text
+    nul = client.post(
+        url,
+        content=b'{"item_id": "a\\u0000", "value": 3}',
+        headers=[("Content-Type", "text/plain")],
+    )
+    assert nul.status_code == 422 and "NUL" in nul.json()["detail"]
+    empty = client.post(url, content=b"", headers=[("Content-Type", "text/plain")])
+    assert empty.status_code == 400 and "not JSON" in empty.json()["detail"]
+    assert client.get(f"/api/q/{ids['token']}").json()["answers"] == {"warmth_happy": 4}
 
 
 @pytest.mark.slow

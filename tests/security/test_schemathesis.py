@@ -2,7 +2,9 @@
 
 Logged in as an experimenter (cookie and CSRF token), with a real questionnaire link for the
 participant routes. Checks: no 5xx, every status code, content type and response body as the
-spec declares it. Fixed seed and example budget: about a minute per database on 2 cores.
+spec declares it. Every body goes out in turn with its declared Content-Type and with wrong or
+empty ones (``schemathesis_hooks.py``). Fixed seed and example budget: about a minute per
+database on 2 cores.
 """
 
 from __future__ import annotations
@@ -118,13 +120,28 @@ def _run_schemathesis(client: httpx.Client, server: str, tmp_path: Path) -> None
     for path in EXCLUDED_PATHS:
         command += ["--exclude-path", path]
     started = time.monotonic()
+    hooks_env = {
+        **os.environ,
+        "PYTHONPATH": str(PROJECT_DIR),
+        "SCHEMATHESIS_HOOKS": "tests.security.schemathesis_hooks",
+        "STUDY_APP_SCHEMATHESIS_HOOK_LOG": str(tmp_path / "content-types.log"),
+    }
     result = subprocess.run(
-        command, cwd=tmp_path, capture_output=True, text=True, timeout=400, check=False
+        command,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=400,
+        check=False,
+        env=hooks_env,
     )
     elapsed_s = time.monotonic() - started
     output = result.stdout + result.stderr
     assert result.returncode == 0, output[-6000:]
     assert "generated" in output
+    changed = (tmp_path / "content-types.log").read_text().splitlines()
+    for wrong in ("'text/plain'", "''", "'application/octet-stream'"):
+        assert sum(line.endswith(wrong) for line in changed) > 20, wrong
     # the login stayed valid all along (a logged-out run would only have tested the 401s)
     assert client.get("/api/auth/me").status_code == 200
     print(f"schemathesis: {elapsed_s:.0f} s; " + output.strip().splitlines()[-1])
