@@ -84,10 +84,10 @@ def create_app(
     )
     app.state.settings = settings
     app.state.engine = engine
-    install_sessions(app, settings)
     install_error_handlers(app)
-    if several_workers:  # inside the edge checks, outside the login: steps go to the holder
+    if several_workers:  # inside the login cookie, so that only logged-in steps are forwarded
         app.add_middleware(ForwardRobotSteps)
+    install_sessions(app, settings)
     # Added last, so it is the outermost: nothing behind it sees a refused request.
     app.add_middleware(
         EdgeMiddleware,

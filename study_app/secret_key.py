@@ -12,14 +12,22 @@ read is refused, as ssh refuses a readable private key.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import secrets
 import stat
+from collections import Counter
 from pathlib import Path
 
 from sqlalchemy.engine import make_url
 
 MIN_SECRET_KEY_CHARS = 16
+# A long key can still be guessable ("aaaaaaaaaaaaaaaa", "abababab..."): its characters'
+# empirical entropy (Shannon, bits per character x length) must reach this, and it must use
+# this many different characters. 16 random URL-safe characters carry 60 bits here (the
+# lowest of 100000 draws: 44).
+MIN_SECRET_KEY_BITS = 40.0
+MIN_DISTINCT_CHARS = 8
 # Values that were shipped as defaults or appear in examples: signing with them is no secret.
 KNOWN_WEAK_KEYS = frozenset(
     {
@@ -54,7 +62,22 @@ def check_secret_key(key: str) -> str:
             f"STUDY_APP_SECRET_KEY has {len(key)} characters; use at least "
             f"{MIN_SECRET_KEY_CHARS} random ones (or unset it to have one generated)"
         )
+    distinct, bits = len(set(key)), estimated_bits(key)
+    if distinct < MIN_DISTINCT_CHARS or bits < MIN_SECRET_KEY_BITS:
+        raise SecretKeyError(
+            f"STUDY_APP_SECRET_KEY is too regular to be secret: {distinct} different "
+            f"characters, about {bits:.0f} bits (at least {MIN_DISTINCT_CHARS} and "
+            f"{MIN_SECRET_KEY_BITS:.0f} needed). Use a random one, e.g. "
+            "python -c 'import secrets; print(secrets.token_urlsafe(48))'"
+        )
     return key
+
+
+def estimated_bits(key: str) -> float:
+    """The key's empirical entropy: length x Shannon entropy of its character frequencies."""
+    counts = Counter(key)
+    n = len(key)
+    return -n * sum(c / n * math.log2(c / n) for c in counts.values()) if n else 0.0
 
 
 def default_key_file(database_url: str) -> Path:

@@ -101,6 +101,14 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(
         1_000_000, description="largest request body accepted (413 beyond)", gt=0
     )
+    trusted_proxies: list[str] = Field(
+        default_factory=list,
+        description=(
+            "addresses of reverse proxies whose X-Forwarded-For names the client (JSON list); "
+            "empty: the header is ignored, even from loopback, so the login throttle counts "
+            "the address that really connected"
+        ),
+    )
 
     @property
     def protocol_path_named(self) -> bool:

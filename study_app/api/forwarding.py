@@ -9,8 +9,12 @@ lets it expire), another worker takes the lease and connects to the robot.
 `ForwardRobotSteps` (ASGI middleware) sends every changing request to a session
 (``/api/sessions/...`` and the dashboard's ``/sessions/...`` forms) that reaches a worker without
 the link to the holder through the database, and answers with the holder's reply - so a step is
-refused (409) or taken exactly as with one worker, whichever worker the browser reached. Every
-answer names the worker that produced it in ``X-Study-App-Worker`` (for tests and logs).
+refused (409) or taken exactly as with one worker, whichever worker the browser reached. Only
+requests with an experimenter's live login are forwarded (the others are refused here, as
+with one worker), and a waiting worker answers 503 as soon as the worker that took its step
+has lost the lease (it died while running it) instead of waiting for an answer that will never
+come; it polls for the answer ever more slowly, at most twice a second. Every answer names the
+worker that produced it in ``X-Study-App-Worker`` (for tests and logs).
 """
 
 from __future__ import annotations
@@ -190,7 +194,10 @@ class ForwardRobotSteps:
             or scope.get(FORWARD_MARK)
             or scope["method"] in SAFE_METHODS
             or not FORWARDED_PATHS.match(scope["path"])
+            or not await _may_change(ownership.engine, scope)
         ):
+            # Served here - a request without an experimenter's login too: this worker's own
+            # login check refuses it, and nothing reaches the holder's queue.
             await self.app(scope, receive, named)
             return
         await self._forward(ownership, scope, receive, named)
@@ -219,29 +226,70 @@ class ForwardRobotSteps:
             )
         )
         deadline = time.monotonic() + workers.FORWARD_TIMEOUT_S
+        next_check = time.monotonic() + workers.RENEW_EVERY_S
+        delay_s = workers.FORWARD_POLL_S
         while True:
             row = await anyio.to_thread.run_sync(
                 lambda: workers.take_result(engine=engine, request_id=request_id)
             )
             if row is not None:
                 break
-            if time.monotonic() > deadline:
-                given_up = await anyio.to_thread.run_sync(
-                    lambda: workers.give_up(engine=engine, request_id=request_id)
-                )
-                if given_up:
-                    await _answer(
-                        send,
-                        503,
-                        [["content-type", "application/json"], ["retry-after", "2"]],
-                        json.dumps(
-                            {"detail": "no worker holds the robot link right now; try again"}
-                        ).encode(),
+            now = time.monotonic()
+            if now > deadline or now > next_check:
+                # Each second: did the worker that took the step die? At the deadline also:
+                # has nobody taken it?
+                pending_too = now > deadline
+                why = await anyio.to_thread.run_sync(
+                    functools.partial(
+                        workers.give_up,
+                        engine=engine,
+                        request_id=request_id,
+                        pending_too=pending_too,
                     )
+                )
+                if why is not None:
+                    await _answer(send, 503, *_unanswered(why))
                     return
-                deadline = time.monotonic() + workers.FORWARD_TIMEOUT_S  # taken: wait for it
-            await asyncio.sleep(workers.FORWARD_POLL_S)
+                next_check = now + workers.RENEW_EVERY_S
+                if pending_too:
+                    deadline = now + workers.FORWARD_TIMEOUT_S  # a live holder runs it: wait
+            await asyncio.sleep(delay_s)
+            delay_s = min(delay_s * 1.5, workers.FORWARD_POLL_MAX_S)
         await _answer(send, row.response_status or 500, row.response_headers, row.response_body)
+
+
+def _unanswered(why: str) -> tuple[list[list[str]], bytes]:
+    """The 503 of a forwarded step nobody will answer (headers, body)."""
+    if why == workers.NOT_TAKEN:
+        detail = "no worker holds the robot link right now; try again"
+        return [["content-type", "application/json"], ["retry-after", "2"]], json.dumps(
+            {"detail": detail}
+        ).encode()
+    # No Retry-After: the step may have reached the robot before its worker stopped.
+    detail = (
+        "the worker holding the robot link stopped while it ran this step; it may have been "
+        "done - reload the session page and look before you repeat it"
+    )
+    return [["content-type", "application/json"]], json.dumps({"detail": detail}).encode()
+
+
+async def _may_change(engine: Engine, scope: Scope) -> bool:
+    """Whether the request carries a live login that may run steps (``roles.CHANGE``)."""
+    from sqlmodel import Session
+    from starlette.requests import HTTPConnection
+
+    from study_app.api.auth import user_of_connection
+    from study_app.api.roles import CHANGE, admits
+
+    if "session" not in scope:
+        return False
+    connection = HTTPConnection(scope)
+
+    def check() -> bool:
+        with Session(engine) as db:
+            return admits(CHANGE, user_of_connection(connection, db))
+
+    return await anyio.to_thread.run_sync(check)
 
 
 async def _answer(send: Send, status: int, headers: list[list[str]], body: bytes) -> None:

@@ -228,6 +228,8 @@ def _page_context(
         )
     config = {
         "token": response.token,
+        "lang": language,
+        "openUrl": f"/api/q/{response.token}/open",
         "answerUrl": f"/api/q/{response.token}/answers",
         "submitUrl": f"/api/q/{response.token}/submit",
         "stateUrl": f"/api/q/{response.token}",
@@ -257,12 +259,14 @@ def questionnaire_page(
     db: HandlerDbDep,
     lang: Annotated[str | None, Query(max_length=8)] = None,
 ) -> Response:
-    """The questionnaire of ``token``; opening it does not use the link up."""
+    """The questionnaire of ``token``; opening it does not use the link up.
+
+    A GET changes nothing (a link preview, a prefetch or an experimenter's look must not set
+    ``opened_at`` or the language): the page itself reports its opening (``POST .../open``).
+    """
     response = _find(db, token)
     if response is None:
         return HTMLResponse("<!doctype html><title>Not Found</title><h1>Not Found</h1>", 404)
-    service.mark_opened(db=db, response=response, language=lang)
-    db.commit()
     language: Language = "en" if response.language == "en" else "ja"
     if lang in LANGUAGES:
         language = "en" if lang == "en" else "ja"
@@ -292,13 +296,18 @@ def questionnaire_page(
     "/api/q/{token}", response_model=StateOut, tags=["participant"], responses=PARTICIPANT_ERRORS
 )
 def questionnaire_state(token: str, db: HandlerDbDep) -> StateOut | JSONResponse:
-    """Status and answers so far (restores a page after a reload)."""
+    """Status and answers so far (restores a page after a reload); once submitted, the status
+    only: whoever holds the link later (a shared tablet) reads no answers."""
     response = _find(db, token)
     if response is None:
         return _not_found()
     plan = service.plan_of(db=db, response=response)
     assert response.id is not None
-    answers = {a.item_id: a.value for a in service.answers_of(db=db, response_id=response.id)}
+    answers = (
+        {a.item_id: a.value for a in service.answers_of(db=db, response_id=response.id)}
+        if response.status == "open"
+        else {}
+    )
     return StateOut(
         status=response.status,
         language=response.language,
@@ -307,6 +316,48 @@ def questionnaire_state(token: str, db: HandlerDbDep) -> StateOut | JSONResponse
         answers=answers,
         seq=response.answer_seq,
     )
+
+
+class OpenIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    language: str | None = Field(default=None, max_length=8)
+
+
+class OpenedOut(BaseModel):
+    status: str
+    language: str
+    opened_at: str | None
+
+
+def _mark_opened(engine: Engine, token: str, data: Any) -> OpenedOut | None:
+    with Session(engine) as db:
+        response = _find(db, token)
+        if response is None:
+            return None
+        body: OpenIn = _parse(OpenIn, _required(data))
+        service.mark_opened(db=db, response=response, language=body.language)
+        out = OpenedOut(
+            status=response.status,
+            language=response.language,
+            opened_at=response.opened_at.isoformat() if response.opened_at else None,
+        )
+        db.commit()
+        return out
+
+
+@participant_router.post(
+    "/api/q/{token}/open",
+    response_model=OpenedOut,
+    responses=PARTICIPANT_ERRORS,
+    openapi_extra=_json_body_schema(OpenIn),
+)
+async def post_opened(token: str, request: Request) -> OpenedOut | JSONResponse:
+    """The page reports that it was opened (the first time sets ``opened_at``) and in which
+    language it is shown (kept while the questionnaire is open)."""
+    data = parsed_json(request.scope.get("state"))
+    out = await run_in_threadpool(_mark_opened, request.app.state.engine, token, data)
+    return _not_found() if out is None else out
 
 
 def _service_errors(db: Session, call: Callable[[], Any]) -> Any:

@@ -32,6 +32,7 @@ from sqlmodel import Session, col, select
 from study_app.api import _blind
 from study_app.api.auth import ApiExperimenter, ApiUser, is_blind
 from study_app.api.deps import DbDep, StudyDep
+from study_app.api.roles import may_see_tokens
 from study_app.api.sessions import (
     FlagOut,
     RobotDep,
@@ -423,7 +424,14 @@ def get_participant(
     blind = is_blind(request)
     base = participant_out(db, participant, blind=blind)
     states = [
-        session_state(db=db, session=s, link=link, blind=blind, base_url=base_url_of(request))
+        session_state(
+            db=db,
+            session=s,
+            link=link,
+            blind=blind,
+            base_url=base_url_of(request),
+            show_link=may_see_tokens(request),
+        )
         for s in participants.sessions_of(db=db, participant_id=participant_id)
     ]
     return ParticipantDetailOut(**base.model_dump(), session_states=states)

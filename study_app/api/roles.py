@@ -50,6 +50,7 @@ ROUTE_ACCESS: dict[str, Access] = {
     "GET /api/q/{token}": PUBLIC,
     "POST /api/q/{token}/answers": PUBLIC,
     "POST /api/q/{token}/submit": PUBLIC,
+    "POST /api/q/{token}/open": PUBLIC,
     "GET /healthz": PUBLIC,
     "GET /favicon.ico": PUBLIC,
     # logging in and out

@@ -42,6 +42,7 @@ from sqlmodel import Session, col, select
 from study_app.api import _blind
 from study_app.api.auth import ApiExperimenter, ApiUser, is_blind
 from study_app.api.deps import DbDep
+from study_app.api.roles import may_see_tokens
 from study_app.models import CrossingMetrics, Participant, StudySession, Task, TelemetrySample
 from study_app.services import flags as flag_service
 from study_app.services import participants
@@ -139,8 +140,8 @@ def flag_out(flag: flag_service.Flag, *, blind: bool) -> FlagOut:
 
 
 class QuestionnaireOut(BaseModel):
-    url: str
-    qr_svg_url: str
+    url: str | None = Field(description="the link (it carries the token); null for an analyst")
+    qr_svg_url: str | None = Field(description="its QR code; null for an analyst")
     status: ResponseStatus
     n_items: int
     n_answered: int
@@ -237,9 +238,16 @@ def task_out(task: Task, *, db: Session, blind: bool, samples: int) -> TaskOut:
 
 
 def session_state(
-    *, db: Session, session: StudySession, link: RobotLink, blind: bool, base_url: str
+    *,
+    db: Session,
+    session: StudySession,
+    link: RobotLink,
+    blind: bool,
+    base_url: str,
+    show_link: bool,
 ) -> SessionStateOut:
-    """Everything the session page shows, blinded if asked."""
+    """Everything the session page shows, blinded if asked; the questionnaire link (its token)
+    only with ``show_link`` (`roles.may_see_tokens`: never for an analyst)."""
     assert session.id is not None
     participant = db.get(Participant, session.participant_id)
     assert participant is not None and participant.id is not None
@@ -251,8 +259,10 @@ def session_state(
     if response is not None:
         summary = questionnaires.summarize(db=db, response=response)
         questionnaire = QuestionnaireOut(
-            url=questionnaires.link_url(base_url=base_url, token=response.token),
-            qr_svg_url=f"/api/sessions/{session.id}/questionnaire/qr.svg",
+            url=questionnaires.link_url(base_url=base_url, token=response.token)
+            if show_link
+            else None,
+            qr_svg_url=f"/api/sessions/{session.id}/questionnaire/qr.svg" if show_link else None,
             status=response.status,
             n_items=summary.n_items,
             n_answered=summary.n_answered,
@@ -320,6 +330,7 @@ def _state(request: Request, db: Session, link: RobotLink, session_id: int) -> S
         link=link,
         blind=is_blind(request),
         base_url=base_url_of(request),
+        show_link=may_see_tokens(request),
     )
 
 
@@ -402,6 +413,7 @@ async def wait_for(
     db.close()  # the login check's connection goes back to the pool before the wait
     blind = is_blind(request)
     base_url = base_url_of(request)
+    show_link = may_see_tokens(request)
     engine = request.app.state.engine
 
     def read() -> SessionStateOut:
@@ -412,6 +424,7 @@ async def wait_for(
                 link=link,
                 blind=blind,
                 base_url=base_url,
+                show_link=show_link,
             )
 
     deadline = time.monotonic() + timeout_s

@@ -50,7 +50,8 @@ LEASE_S = 3.0  # a holder silent this long is replaced
 RENEW_EVERY_S = 1.0
 MIRROR_EVERY_S = 0.1  # status row written / read at 10 Hz
 HOLDER_SILENT_S = 3.0  # a status row older than this: the holder is gone
-FORWARD_POLL_S = 0.05
+FORWARD_POLL_S = 0.05  # the first polls of a forwarded step's answer; then slower
+FORWARD_POLL_MAX_S = 0.5  # a long step costs the database at most 2 reads a second
 FORWARD_TIMEOUT_S = 30.0
 
 
@@ -323,16 +324,42 @@ def take_result(*, engine: Engine, request_id: int) -> ForwardedRequest | None:
         return row
 
 
-def give_up(*, engine: Engine, request_id: int) -> bool:
-    """Withdraw a request nobody took; False if the holder took it meanwhile."""
+NOT_TAKEN = "not taken"
+HOLDER_GONE = "holder gone"
+
+
+def give_up(*, engine: Engine, request_id: int, pending_too: bool = True) -> str | None:
+    """Withdraw a request no live worker will answer, and say why: `NOT_TAKEN` (still waiting,
+    withdrawn only with ``pending_too``) or `HOLDER_GONE` (the worker that took it no longer
+    holds the lease, or the row was cleared). None while a live holder runs it or has answered.
+    """
     with Session(engine) as db:
-        result = db.exec(
+        row = db.get(ForwardedRequest, request_id)
+        if row is None:
+            return HOLDER_GONE  # cleared as stale after its taker died
+        if row.state == "done" or (row.state == "pending" and not pending_too):
+            return None
+        if row.state == "running" and _holds_lease(db, row.taken_by):
+            return None
+        withdrawn = db.exec(
             delete(ForwardedRequest).where(
-                col(ForwardedRequest.id) == request_id, col(ForwardedRequest.state) == "pending"
+                col(ForwardedRequest.id) == request_id, col(ForwardedRequest.state) == row.state
             )
         )
         db.commit()
-        return bool(result.rowcount == 1)
+        if withdrawn.rowcount != 1:
+            return None  # answered or taken meanwhile: look again
+        return NOT_TAKEN if row.state == "pending" else HOLDER_GONE
+
+
+def _holds_lease(db: Session, holder: str | None, name: str = ROBOT_LEASE) -> bool:
+    lease = db.get(WorkerLease, name)
+    return (
+        holder is not None
+        and lease is not None
+        and lease.holder == holder
+        and lease.expires_at_s > time.time()
+    )
 
 
 def claim_next(*, engine: Engine, holder: str) -> ForwardedRequest | None:

@@ -73,11 +73,20 @@ def test_language_switch(client: Any, links: list[Link]) -> None:
 
 
 def test_opening_does_not_use_the_link_up(client: Any, links: list[Link], app_db: Session) -> None:
-    for _ in range(3):
-        assert client.get(f"/q/{links[0].token}").status_code == 200
-    response = _response(app_db, links[0].token)
-    assert response.status == "open" and response.opened_at is not None
-    assert _answer(client, links[0].token, "warmth_happy", 3).status_code == 200
+    token = links[0].token
+    for lang in ("en", "ja", None):  # a preview, a prefetch: GETs change nothing
+        assert client.get(f"/q/{token}" + (f"?lang={lang}" if lang else "")).status_code == 200
+    response = _response(app_db, token)
+    assert response.opened_at is None and response.language == "ja"
+    opened = client.post(f"/api/q/{token}/open", json={"language": "en"}).json()
+    assert opened["language"] == "en" and opened["opened_at"] is not None
+    again = client.post(f"/api/q/{token}/open", json={}).json()
+    assert again["opened_at"] == opened["opened_at"]  # the first opening counts
+    app_db.expire_all()
+    response = _response(app_db, token)
+    assert response.status == "open" and response.language == "en"
+    assert _answer(client, token, "warmth_happy", 3).status_code == 200
+    assert client.get(f"/api/q/{token}").json()["answers"] == {"warmth_happy": 3}
 
 
 def test_answers_are_saved_changed_and_restored(
@@ -121,6 +130,9 @@ def test_submit_then_thank_you_and_no_more_changes(
 
     second = client.post(f"/api/q/{token}/submit", json={})
     assert second.status_code == 409 and "already submitted" in second.json()["detail"]
+    # whoever holds the link after the submit reads the status, not the answers
+    state = client.get(f"/api/q/{token}").json()
+    assert state["status"] == "submitted" and state["answers"] == {}
     late = _answer(client, token, "warmth_happy", 1)
     assert late.status_code == 409
     response = _response(app_db, token)
@@ -223,12 +235,18 @@ def test_unknown_tokens_get_a_bare_404(client: Any, links: list[Link], token: st
         client.get(f"/q/{token}"),
         client.get(f"/api/q/{token}"),
         client.post(f"/api/q/{token}/answers", json={"item_id": "warmth_happy", "value": 3}),
-        client.post(f"/api/q/{token}/answers", content=b"not json"),
         client.post(f"/api/q/{token}/submit", json={}),
+        client.post(f"/api/q/{token}/open", json={}),
     ):
         assert response.status_code == 404
         assert "questionnaire" not in response.text.lower()
     assert client.get(f"/api/q/{token}").json() == unknown_route.json()
+    # A body that is not JSON is refused at the edge, before any token is looked up: the
+    # answer is the same for a real link, so it tells nothing about the token either.
+    made_up = client.post(f"/api/q/{token}/answers", content=b"not json")
+    real = client.post(f"/api/q/{links[0].token}/answers", content=b"not json")
+    assert made_up.status_code == real.status_code == 400
+    assert made_up.json() == real.json()
 
 
 def test_withdrawn_link_gets_404(client: Any, links: list[Link], app_db: Session) -> None:

@@ -271,12 +271,19 @@ def test_the_websocket_refuses_a_foreign_origin(sqlite_secured: Any) -> None:
 
 def test_known_and_short_keys_are_refused(sqlite_url: str) -> None:
     from study_app.app import create_app
-    from study_app.secret_key import SecretKeyError
+    from study_app.secret_key import SecretKeyError, check_secret_key
     from study_app.settings import Settings
 
-    for weak in ("dev-only-change-me", "changeme", "short-key"):
+    for weak in ("dev-only-change-me", "changeme", "short-key", "a" * 16, "ab" * 40, "0123" * 8):
         with pytest.raises(SecretKeyError, match="STUDY_APP_SECRET_KEY"):
             create_app(Settings(database_url=sqlite_url, secret_key=weak))
+    with pytest.raises(SecretKeyError, match="too regular"):
+        check_secret_key("aaaaaaaaaaaaaaaa")
+    # random keys of the shortest allowed length pass (1000 draws: no flaky refusal)
+    import secrets
+
+    for _ in range(1000):
+        assert check_secret_key(secrets.token_urlsafe(12))
 
 
 def test_an_unset_key_is_generated_once_with_mode_0600(sqlite_url: str, tmp_path: Path) -> None:
@@ -315,3 +322,61 @@ def test_sessions_survive_a_restart_with_the_generated_key(sqlite_url: str) -> N
         login(first, "alice")
         cookie = first.cookies["study_app_session"]
     assert _replay(create_app(settings), cookie) == 200
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("trusted", [False, True], ids=["no-proxy", "proxy-trusted"])
+def test_serve_believes_x_forwarded_for_only_from_a_trusted_proxy(
+    sqlite_url: str, tmp_path: Path, trusted: bool
+) -> None:
+    """Before: uvicorn believed X-Forwarded-For from loopback, so a local process named a new
+    address for every guess and the throttle never stopped it."""
+    import json
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    import httpx
+
+    from tests.security.conftest import SECRET, prepared_settings
+
+    prepared_settings(sqlite_url)
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    env = {
+        **os.environ,
+        "STUDY_APP_DATABASE_URL": sqlite_url,
+        "STUDY_APP_SECRET_KEY": SECRET,
+        "STUDY_APP_TRUSTED_PROXIES": json.dumps(["127.0.0.1"] if trusted else []),
+    }
+    command = [str(Path(sys.executable).with_name("study-app")), "serve", "--port", str(port)]
+    log = (tmp_path / "serve.log").open("w")
+    server = subprocess.Popen(command, env=env, cwd=tmp_path, stdout=log, stderr=log)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                if httpx.get(base + "/healthz", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                time.sleep(0.2)
+        statuses = [
+            httpx.post(
+                base + "/api/auth/login",
+                json={"username": "alice", "password": "wrong-password"},
+                headers={"X-Forwarded-For": f"203.0.113.{n}"},
+                timeout=30,
+            ).status_code
+            for n in range(7)
+        ]
+    finally:
+        server.terminate()
+        server.wait(timeout=20)
+        log.close()
+    if trusted:
+        assert statuses == [401] * 7  # seven addresses, each with its free tries
+    else:
+        assert statuses[:5] == [401] * 5 and statuses[5:] == [429, 429], statuses

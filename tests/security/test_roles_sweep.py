@@ -30,8 +30,11 @@ ENDS_THE_LOGIN = ("/logout", "/api/auth/logout")
 
 
 def _refused(response: Any) -> bool:
-    if response.status_code in (401, 403):
+    """Refused for who the caller is (a CSRF refusal is about the request, not the caller)."""
+    if response.status_code == 401:
         return True
+    if response.status_code == 403:
+        return "CSRF" not in response.text
     return response.status_code == 303 and response.headers["location"].startswith("/login")
 
 

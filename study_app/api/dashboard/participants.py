@@ -12,6 +12,7 @@ from study_app.api.auth import PageExperimenter, PageUser, is_blind
 from study_app.api.dashboard._forms import back, committed_step, participant_or_404
 from study_app.api.deps import DbDep, StudyDep
 from study_app.api.participants import participant_out
+from study_app.api.roles import may_see_tokens
 from study_app.api.sessions import RobotDep, base_url_of, session_state
 from study_app.models import Participant
 from study_app.services import participants
@@ -107,7 +108,14 @@ def participant_page(
     blind = is_blind(request)
     info = participant_out(db, participant, blind=blind)
     states = [
-        session_state(db=db, session=s, link=link, blind=blind, base_url=base_url_of(request))
+        session_state(
+            db=db,
+            session=s,
+            link=link,
+            blind=blind,
+            base_url=base_url_of(request),
+            show_link=may_see_tokens(request),
+        )
         for s in participants.sessions_of(db=db, participant_id=participant_id)
     ]
     notes = questionnaires.notes_of(db=db, participant_id=participant_id)

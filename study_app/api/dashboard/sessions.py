@@ -11,6 +11,7 @@ from study_app.api._render import render
 from study_app.api.auth import PageExperimenter, PageUser, is_blind
 from study_app.api.dashboard._forms import back, committed_step
 from study_app.api.deps import DbDep
+from study_app.api.roles import may_see_tokens
 from study_app.api.sessions import RobotDep, base_url_of, session_state, tablet_warning
 from study_app.models import Participant, Study, StudySession
 from study_app.services import participants
@@ -39,6 +40,7 @@ def _session_context(
         link=link,
         blind=is_blind(request),
         base_url=base_url_of(request),
+        show_link=may_see_tokens(request),
     )
     tasks_by_number = {}
     if study_protocol is not None:

@@ -273,5 +273,7 @@
   document.addEventListener("visibilitychange", function () {
     if (document.visibilityState === "visible" && queue.length === 0) { refreshFromServer(); }
   });
+  // The page, not the GET that served it, says it was opened (a link preview sets nothing).
+  postJson(config.openUrl, { language: config.lang }).catch(function () { return undefined; });
   if (queue.length > 0) { flush(); }
 })();
