@@ -17,9 +17,11 @@ from study_app.api import (
 )
 from study_app.api import participant as participant_api
 from study_app.api.roles import authorize
+from study_app.api.scope import in_current_study
 
-# Every route's callers are checked against one table (api/roles.py) before the route runs.
-api_router = APIRouter(dependencies=[Depends(authorize)])
+# Before any route runs: its callers are checked against one table (api/roles.py), then the
+# ids in its path against the study the app serves (api/scope.py).
+api_router = APIRouter(dependencies=[Depends(authorize), Depends(in_current_study)])
 # The participants' tablets first: their answers are the app's busiest requests, and every route
 # listed before theirs is tried first on each one (routing cost 20 ms of CPU per answer when they
 # came last; issue 11's load benchmark). Their paths (/q/..., /api/q/..., a session's

@@ -94,7 +94,8 @@ def serve(
         timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
         # uvicorn believes X-Forwarded-For from 127.0.0.1 by default: any local process could
         # then pick a new "client address" for every guess and never meet the login throttle.
-        **proxy_options(settings.trusted_proxies),
+        proxy_headers=bool(settings.trusted_proxies),
+        forwarded_allow_ips=",".join(settings.trusted_proxies) or None,
     )
     if n_workers > 1:
         # The supervisor has stopped its workers and holds nothing to save; its interpreter
@@ -103,13 +104,6 @@ def serve(
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(0)
-
-
-def proxy_options(trusted_proxies: list[str]) -> dict[str, object]:
-    """uvicorn's proxy settings: X-Forwarded-For believed only from the listed proxies."""
-    if not trusted_proxies:
-        return {"proxy_headers": False, "forwarded_allow_ips": ""}
-    return {"proxy_headers": True, "forwarded_allow_ips": ",".join(trusted_proxies)}
 
 
 def _count_accounts(database_url: str) -> int:

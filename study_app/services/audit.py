@@ -139,6 +139,17 @@ def _filtered(db: Session, *, study_id: int, where: AuditFilter) -> Any:
             db.exec(select(StudySession.id).where(StudySession.participant_id == participant.id))
         )
         task_ids = list(db.exec(select(Task.id).where(col(Task.session_id).in_(session_ids))))
+        # SQLite reuses the ids of deleted rows: events about an earlier participant (and its
+        # sessions and tasks) with the same ids come before this one's enrolment in the chain.
+        enrolled_at_seq = db.exec(
+            select(func.max(AuditEvent.seq)).where(
+                AuditEvent.action == "participant.enrol",
+                AuditEvent.target_type == "participant",
+                AuditEvent.target_id == participant.id,
+            )
+        ).one()
+        if enrolled_at_seq is not None:
+            statement = statement.where(col(AuditEvent.seq) >= enrolled_at_seq)
         statement = statement.where(
             or_(
                 and_(

@@ -75,3 +75,22 @@ def test_filter_page_and_export(fast_client: Any, app_db: Session) -> None:
         )
     )
     assert [r["target"] for r in only_p02] == ["P02"]
+
+
+def test_a_new_participant_with_a_reused_id_lists_only_its_own_events(fast_client: Any) -> None:
+    """SQLite gives a deleted participant's id (and its sessions' ids) to the next one: the
+    filter must not list the deleted participant's events under the new code."""
+    headers = login(fast_client, "alice")
+    gone = enrol(fast_client, headers, "P01")
+    fast_client.post(f"/api/sessions/{gone['sessions'][0]['id']}/start", headers=headers)
+    deleted = fast_client.post(
+        f"/api/participants/{gone['id']}/delete", json={"confirm_code": "P01"}, headers=headers
+    )
+    assert deleted.status_code == 200, deleted.text
+    new = enrol(fast_client, headers, "P02")
+    events = fast_client.get("/api/audit", params={"participant": "P02"}).json()
+    assert [e["action"] for e in events] == ["participant.enrol"]
+    assert all("P01" not in e["target"] for e in events)
+    if new["id"] != gone["id"]:  # PostgreSQL never reuses ids: nothing to show there
+        return
+    assert new["sessions"][0]["id"] == gone["sessions"][0]["id"]  # the case of the issue
