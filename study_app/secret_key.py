@@ -66,7 +66,7 @@ def check_secret_key(key: str) -> str:
     if distinct < MIN_DISTINCT_CHARS or bits < MIN_SECRET_KEY_BITS:
         raise SecretKeyError(
             f"STUDY_APP_SECRET_KEY is too regular to be secret: {distinct} different "
-            f"characters, about {bits:.0f} bits (at least {MIN_DISTINCT_CHARS} and "
+            f"characters, about {abs(bits):.0f} bits (at least {MIN_DISTINCT_CHARS} and "
             f"{MIN_SECRET_KEY_BITS:.0f} needed). Use a random one, e.g. "
             "python -c 'import secrets; print(secrets.token_urlsafe(48))'"
         )

@@ -24,7 +24,9 @@ def test_healthz_reports_an_unreachable_database(tmp_path) -> None:  # type: ign
     # A folder where the database file should be: SQLite cannot open it.
     not_a_file = tmp_path / "study.db"
     not_a_file.mkdir()
-    settings = Settings(database_url=f"sqlite:///{not_a_file}", secret_key="k" * 32)
+    settings = Settings(
+        database_url=f"sqlite:///{not_a_file}", secret_key="healthz-test-key-0123456789"
+    )
     with TestClient(create_app(settings)) as test_client:
         response = test_client.get("/healthz")
     assert response.status_code == 503
