@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import typer
+from typer.core import TyperGroup
 
 from study_app.cli._common import fail
 from study_app.cli._ros_args import PARAM_HELP, PARAMS_FILE_HELP, REMAP_HELP, ros_arguments
@@ -276,8 +277,21 @@ def schema(
     typer.echo(f"wrote {len(schemas)} schemas to {out}")
 
 
+class _RobotGroup(TyperGroup):
+    """``study-app robot`` with its ``schema`` subcommand: everything from ``--ros-args`` on is
+    ROS's (``study-app robot --ros2 --ros-args -p rotation:=false``), never a subcommand."""
+
+    def parse_args(self, ctx: Any, args: list[str]) -> list[str]:  # typer's click Context
+        if "--ros-args" not in args:
+            return super().parse_args(ctx, args)
+        cut = args.index("--ros-args")
+        super().parse_args(ctx, args[:cut])
+        ctx.args = [*ctx.args, *args[cut:]]
+        return ctx.args
+
+
 def register(app: typer.Typer) -> None:
-    group = typer.Typer(invoke_without_command=True, no_args_is_help=False)
+    group = typer.Typer(invoke_without_command=True, no_args_is_help=False, cls=_RobotGroup)
     group.callback(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})(
         robot
     )

@@ -369,6 +369,8 @@ def check_condition(
         "crossing_s": metrics.crossing_s,
         "collision": metrics.collision,
         "min_clearance_m": metrics.min_clearance_m,
+        "person_source": metrics.person_source,
+        "crossing_std_s": metrics.crossing_std_s,
     }
     behaviour: list[str] = []
     if metrics.condition != condition:
@@ -378,7 +380,13 @@ def check_condition(
         )
     sensing = _check_sensing(samples=samples, metrics=metrics, config=config, details=details)
 
-    if metrics.crossing_s is None:
+    if metrics.crossing_undecided is not None:
+        # tracked too thinly to tell (issue 20): said as such, never as "no crossing"
+        details["crossing_undecided"] = metrics.crossing_undecided
+        behaviour.append(
+            f"{metrics.crossing_undecided}, too little to decide whether the condition was shown"
+        )
+    elif metrics.crossing_s is None:
         behaviour.append(
             "no crossing happened (the person never passed the robot), so the condition "
             "could not be seen"

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
+from study_app.robot.observed_person import judged_on, observed_person
 from study_app.robot.types import (
     Condition,
     CrossingMetrics,
@@ -214,7 +215,9 @@ def crossing_metrics(
     count = max(len(s.all_people()) for s in samples)
     lane = world.aisle(aisle)
     # one track per person (their state at each sample, None while absent); a one-person
-    # task reads ``person_truth`` and its carried clearance directly
+    # task reads ``person_truth`` and its carried clearance directly; without outside truth
+    # the person is rebuilt from the robot's people tracker
+    observed = observed_person(samples, lane) if count == 0 else None
     tracks = (
         [_person_track(samples, k) for k in range(count)]
         if count > 1
@@ -230,7 +233,7 @@ def crossing_metrics(
         collision_clearance_m=collision_clearance_m,
         stopped_speed_mps=stopped_speed_mps,
         middle_tolerance_m=middle_tolerance_m,
-        track=tracks[first] if count > 1 else None,
+        track=tracks[first] if count > 1 else (None if observed is None else observed.states),
     )
     dt = samples[1].t_s - samples[0].t_s
     expectations = list(people) + [PersonExpectation()] * max(0, count - len(people))
@@ -270,7 +273,7 @@ def crossing_metrics(
             short = sample.safety_reason.split(" in ")[0]
             if short not in reasons and len(reasons) < 10:
                 reasons.append(short)
-    return replace(
+    measured = replace(
         base,
         collision=bool(collision),
         min_clearance_m=min_clearance,
@@ -283,6 +286,7 @@ def crossing_metrics(
         people=tuple(per_person) if people else (),
         **social,
     )
+    return judged_on(observed, samples, lane, measured)
 
 
 TURN_60_DEG_S = 1.57  # time-optimal 60 degree turn at 1 rad/s, 2 rad/s^2 (docs/paper.md §2)

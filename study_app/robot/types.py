@@ -363,6 +363,13 @@ class CrossingMetrics:
     tracking_lost_s: float
     localisation_jumps: int
     safety_stops_s: float
+    # ---- who the crossing was measured on (issue 20, ``robot.observed_person``): "truth"
+    # (the simulator's or a motion capture's ``person_truth``), "tracked" (the robot's
+    # ``people[]``) or "none"; how well the crossing time is known; why the telemetry is too
+    # thin to decide the crossing (None: it is not)
+    person_source: str | None = None
+    crossing_std_s: float | None = None
+    crossing_undecided: str | None = None
     # ---- beyond the scripted crossing (issue 9); defaults keep older producers valid
     blocked: bool = False
     blocked_reason: str | None = None

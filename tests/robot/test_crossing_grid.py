@@ -1,7 +1,9 @@
 """Properties of whole simulated crossings over 4 conditions x speeds x sides x seeds.
 
 The issue's acceptance properties (docs/paper.md §3-4), checked on every cell of the grid with
-the full system: noisy perception, Kalman tracking, social-force pedestrian.
+the full system: noisy perception, Kalman tracking, social-force pedestrian. On every cell the
+app's verdict from the telemetry without ``person_truth`` (what a real robot sends: its tracked
+``people[]``) is the verdict with it (issue 20: 240 of 240 cells agree).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from study_app.robot.params import RobotParams
 from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.sim.run import SimResult, SimRun, simulate
 from study_app.robot.types import Condition
+from tests.robot._verdicts import judge, without_truth
 
 CONDITIONS = [
     Condition(rotation=True, slide=True),
@@ -49,7 +52,24 @@ def run(store, condition, speed, side, seed) -> SimResult:
 @pytest.mark.slow
 @pytest.mark.parametrize(("condition", "speed", "side", "seed"), GRID)
 def test_crossing_properties(store, condition, speed, side, seed) -> None:
-    assert_crossing_properties(run(store, condition, speed, side, seed), condition, side, store)
+    result = run(store, condition, speed, side, seed)
+    assert_crossing_properties(result, condition, side, store)
+    assert_same_verdict_without_truth(result, condition, store)
+
+
+def assert_same_verdict_without_truth(result, condition, store) -> None:
+    """The tracked people alone decide the task as the ground truth does."""
+    truth, with_truth, _ = judge(result.samples, world=store, aisle="left", condition=condition)
+    tracked, from_tracks, check = judge(
+        without_truth(result.samples), world=store, aisle="left", condition=condition
+    )
+    assert with_truth.person_source == "truth" and from_tracks.person_source == "tracked"
+    assert tracked == truth, check.reasons
+    assert from_tracks.crossing_undecided is None
+    # the clearance to a tracked person (a 0.25 m circle) finds no contact the truth does not
+    assert from_tracks.collision == with_truth.collision
+    # the crossing itself within a tick of the truth's (the tracker's error over the speed)
+    assert abs(from_tracks.crossing_s - with_truth.crossing_s) < 0.1
 
 
 def assert_crossing_properties(result, condition, side, store) -> None:

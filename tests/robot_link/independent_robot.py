@@ -18,6 +18,7 @@ import asyncio
 import hmac
 import json
 import math
+import random
 import threading
 import time
 import tomllib
@@ -55,6 +56,11 @@ class Misbehaviour:
     lose_events_once: int = 0  # ... and cannot replay them (missed in the resume ack)
     partial_metrics: bool = False  # send three metrics instead of null
     realtime: bool = False  # not a rule broken: ticks 0.1 s apart, as a real robot drives
+    # Not a rule broken either: what a real robot has (the document's "Putting a real robot
+    # behind it"): person_truth null, people[] from a leg tracker - position noise with its
+    # std, the track id changing now and then, a sighting missed for a few ticks, and nobody
+    # seen once the person is behind the robot (its lasers look forward).
+    people_only: bool = False
     token: str | None = None  # the shared secret hello must carry
     # Not rules broken either - the world breaking the link during the first task:
     freeze_at: int | None = None  # the whole robot process hangs at this sample ...
@@ -387,6 +393,7 @@ class IndependentRobot:
         turned_side = 1.0  # towards the open side (east = counter-clockwise from south)
         rotation = "none"
         done = False
+        noise = random.Random(self.tasks_run)
         while not done:
             x, y, _ = self.pose
             gap = y - person["y"]  # along the aisle, person ahead of the robot
@@ -451,17 +458,10 @@ class IndependentRobot:
                 rotation_state=rotation,
                 t_cross_s=t_cross,
                 step_side="right" if phase not in ("free", "approach") else None,
-                people=[
-                    {
-                        "track_id": 1,
-                        "x_m": person["x"],
-                        "y_m": person["y"],
-                        "vx_mps": 0.0,
-                        "vy_mps": person["vy"],
-                        "position_std_m": 0.05,
-                    }
-                ],
-                person_truth={
+                people=self._tracked(person, gap, samples, noise),
+                person_truth=None
+                if self.bad.people_only
+                else {
                     "x_m": person["x"],
                     "y_m": person["y"],
                     "heading_rad": math.pi / 2,
@@ -520,6 +520,35 @@ class IndependentRobot:
                 "metrics": metrics,
             },
         )
+
+    def _tracked(
+        self, person: dict[str, float], gap: float, number: int, noise: random.Random
+    ) -> list[dict[str, Any]]:
+        """The people tracker's view of the scripted person (see ``people_only``)."""
+        if not self.bad.people_only:
+            return [
+                {
+                    "track_id": 1,
+                    "x_m": person["x"],
+                    "y_m": person["y"],
+                    "vx_mps": 0.0,
+                    "vy_mps": person["vy"],
+                    "position_std_m": 0.05,
+                }
+            ]
+        if gap < -0.3 or number % 17 in (5, 6, 7):
+            return []  # behind the robot, or missed for 0.3 s
+        return [
+            {
+                "track_id": 100 + number // 25,  # a new id every 2.5 s
+                "x_m": person["x"] + noise.gauss(0.0, 0.03),
+                "y_m": person["y"] + noise.gauss(0.0, 0.03),
+                "vx_mps": noise.gauss(0.0, 0.05),
+                "vy_mps": person["vy"] + noise.gauss(0.0, 0.05),
+                "position_std_m": 0.04,
+                "time_since_detection_s": 0.0,
+            }
+        ]
 
     def _break_sample(self, sample: dict[str, Any], number: int) -> dict[str, Any]:
         if self.bad.nan_sample_at == number:

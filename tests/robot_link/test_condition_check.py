@@ -3,6 +3,7 @@ flagged with a plain reason when it does not or when its sensing failed."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import pytest
@@ -11,7 +12,7 @@ from study_app.robot.condition_check import ConditionCheckConfig, check_conditio
 from study_app.robot.metrics import crossing_metrics
 from study_app.robot.sim.run import SimRun, simulate
 from study_app.robot.sim.simulator import PedestrianSpec, SensorFaults
-from study_app.robot.types import Condition
+from study_app.robot.types import Condition, PersonState
 from study_app.robot.world import load_world
 
 CONDITIONS = [
@@ -124,12 +125,29 @@ def test_a_fault_that_spoils_the_slide_off_wait_flags_both() -> None:
 def test_no_crossing_means_the_condition_could_not_be_seen() -> None:
     condition = Condition(rotation=True, slide=True)
     result = _crossing(condition)
-    # the same run as a real robot that never saw anybody come
-    samples = [replace(s, person_truth=None, people=()) for s in result.samples]
+    # the same run with the person standing beyond the aisle's far end: never passed
+    aisle = WORLD.aisle("left")
+    x, y = aisle.from_frame(aisle.length_m + 1.5, 0.0)
+    still = PersonState(x, y, aisle.heading_rad + math.pi, 0.0, 0.0, behaviour="stand")
+    samples = [replace(s, person_truth=still) for s in result.samples]
     metrics = crossing_metrics(samples, world=WORLD, aisle="left", condition=condition)
     check = check_condition(condition=condition, metrics=metrics, samples=samples)
     assert not check.shown
     assert check.reasons[0].startswith("no crossing happened")
+
+
+def test_a_robot_that_tracked_nobody_is_told_so_not_no_crossing() -> None:
+    """The same run as a real robot whose tracker never saw anybody (issue 20)."""
+    condition = Condition(rotation=True, slide=True)
+    result = _crossing(condition)
+    samples = [replace(s, person_truth=None, people=()) for s in result.samples]
+    metrics = crossing_metrics(samples, world=WORLD, aisle="left", condition=condition)
+    check = check_condition(condition=condition, metrics=metrics, samples=samples)
+    assert not check.shown
+    assert check.reasons[0] == (
+        "the robot tracked nobody in the aisle during the task, too little to decide whether "
+        "the condition was shown"
+    )
 
 
 def test_stricter_thresholds_flag_a_normal_task() -> None:

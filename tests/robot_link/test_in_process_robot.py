@@ -111,6 +111,10 @@ def test_commands_are_refused_with_the_reason() -> None:
             stopped = await next_event(events, "stopped", timeout_s=5)
             assert stopped.payload["task_ref"] == "t1"
             await robot.go_to("top_of_left_aisle")
+            # any drive was planned with its condition: a change waits for the robot to stop
+            with pytest.raises(RobotError, match="while the robot is going to 'top_of_left_aisle'"):
+                await robot.configure(Condition(rotation=False))
+            assert (await robot.configure(Condition()))["unchanged"] is True
             await next_event(events, "arrived", timeout_s=10)
             await robot.start_task(
                 TaskSpec(task_ref="t2", aisle="left", robot_waits_at="top_of_left_aisle")

@@ -83,10 +83,17 @@ def _start_first_task(client: Any, headers: dict[str, str]) -> int:
     return session_id
 
 
+@pytest.mark.parametrize("people_only", [False, True], ids=["with-truth", "people-only"])
 def test_a_whole_session_with_every_task_checked(
-    app_settings: Settings, users: None, app_db: Session, robots: Callable[..., IndependentRobot]
+    app_settings: Settings,
+    users: None,
+    app_db: Session,
+    robots: Callable[..., IndependentRobot],
+    people_only: bool,
 ) -> None:
-    robot = robots()
+    """people-only: what a real robot sends - no person_truth, no metrics, a tracker's
+    people[] with changing ids, missed ticks and nobody seen behind the robot (issue 20)."""
+    robot = robots(Misbehaviour(people_only=people_only))
     conditions = set()
     with _app(app_settings, robot.url) as client:
         headers = login(client, "alice")
@@ -114,6 +121,8 @@ def test_a_whole_session_with_every_task_checked(
         assert row.metrics["provenance"]["computed_by"] == "app"
         assert row.metrics["provenance"]["robot_metrics"] is None
         assert row.metrics["person_got_past"] and row.metrics["reached_goal"]
+        assert row.metrics["person_source"] == ("tracked" if people_only else "truth")
+        assert row.metrics["crossing_undecided"] is None
     kinds = [c.kind for c in app_db.exec(select(RobotCommand).order_by(col(RobotCommand.id)))]
     assert kinds[:2] == ["configure", "go_to"] and kinds.count("start_task") == 12
 

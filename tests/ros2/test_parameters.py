@@ -92,3 +92,34 @@ def test_parameters_set_the_condition_and_follow_the_app(
         timeout_s=5.0,
         what="the state showing the app's condition",
     )
+
+
+def test_ros_args_form_and_param_over_params_file(
+    ros_graph: Callable[..., RosGraph], tmp_path: Any
+) -> None:
+    """``--params-file`` first, ``--param`` over it, and ``--ros-args -p`` (the form ROS users
+    type, given after the options) over both (issue 20)."""
+    params = tmp_path / "controller.yaml"
+    params.write_text(
+        "study_app_controller:\n  ros__parameters:\n    rotation: true\n    slide: true\n",
+        encoding="utf-8",
+    )
+    graph = ros_graph(
+        base_args=["--no-person"],
+        robot_args=[
+            "--params-file",
+            str(params),
+            "--param",
+            "rotation:=false",
+            "--ros-args",
+            "-p",
+            "slide:=false",
+        ],
+    )
+    assert _get(graph, "rotation", "slide") == {"rotation": False, "slide": False}
+    assert graph.probe is not None
+    graph.probe.wait_for(
+        lambda: _state_condition(graph) == {"rotation": False, "slide": False},
+        timeout_s=5.0,
+        what="the state showing both overrides",
+    )

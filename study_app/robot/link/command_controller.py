@@ -196,11 +196,20 @@ class CommandController:
 
     def _configure(self, command: m.Configure) -> dict[str, Any]:
         condition = command.condition.to_condition()
-        if self._activity == "task" and condition != self._condition:
-            raise ValueError(
-                f"cannot change the condition while task {self._task_ref()!r} is running; "
-                "send stop first"
-            )
+        if condition != self._condition:
+            # a drive under way was planned with the old condition (a go_to or a goal_pose
+            # drive too): a change would show half of each
+            if self._activity == "task":
+                raise ValueError(
+                    f"cannot change the condition while task {self._task_ref()!r} is running; "
+                    "send stop first"
+                )
+            if self._activity == "going_to" and self._condition is not None:
+                where = "a goal pose" if self._goal_place is None else repr(self._goal_place)
+                raise ValueError(
+                    f"cannot change the condition while the robot is going to {where}; "
+                    "send stop first"
+                )
         unchanged = condition == self._condition
         self._condition = condition
         self._backend.set_condition(condition)

@@ -536,7 +536,7 @@ def _check_metrics(s: _Session, record: _TaskRecord) -> str:
     if not (metrics.person_got_past or metrics.reached_goal):
         raise CheckFailedError(
             f"{sent}; the telemetry shows no crossing: the app would refuse this task_done",
-            "fill person_truth (where the person is) in every sample and end the task with "
+            "send the tracked person in people[] of every sample and end the task with "
             "the robot at its goal (phase idle) after the person got past",
         )
     check = check_condition(condition=s.options.condition, metrics=metrics, samples=samples)
@@ -544,7 +544,7 @@ def _check_metrics(s: _Session, record: _TaskRecord) -> str:
         raise CheckFailedError(
             f"{sent}; the app's check says: {'; '.join(check.reasons)}",
             "show the condition's behaviour (docs: What the app checks) and report it in "
-            "phase, rotation_state, robot_pose and person_truth",
+            "phase, rotation_state, robot_pose and people[]",
         )
     return f"{sent}; the app's check: condition {s.options.condition.label} shown"
 
