@@ -9,7 +9,8 @@ into one row per person; ``RUN_COLUMNS`` and ``PERSON_COLUMNS`` name and type ev
 from the metric dataclasses so a metric added there is a column here without more code.
 
 Flattening: ``condition`` becomes the two columns ``rotation`` and ``slide``;
-``safety_stop_reasons`` one string, the reasons joined by ``"; "`` (``""``: none);
+``safety_stop_reasons`` one string, the reasons joined by ``"; "`` (``""``: none), and so
+every tuple-valued metric (``contact_robot_speeds_mps``: ``"0.0; 0.02"``);
 ``people`` goes to :func:`person_rows`. Every other value is already a scalar (``None``
 where a metric did not happen, or a report leaves it out, e.g. the LiDAR accuracy of a
 model-perception run).
@@ -95,9 +96,10 @@ def metric_row(report: Mapping[str, Any]) -> dict[str, Scalar]:
     condition = flat.pop("condition", None) or {}
     flat["rotation"] = condition.get("rotation")
     flat["slide"] = condition.get("slide")
-    reasons = flat.get("safety_stop_reasons")
-    if reasons is not None:
-        flat["safety_stop_reasons"] = REASONS_SEPARATOR.join(reasons)
+    for column in RUN_COLUMNS:  # tuples (reasons, contact speeds): one joined string
+        value = flat.get(column.name)
+        if column.kind == "str" and isinstance(value, list | tuple):
+            flat[column.name] = REASONS_SEPARATOR.join(str(v) for v in value)
     return {c.name: flat.get(c.name) for c in RUN_COLUMNS}
 
 

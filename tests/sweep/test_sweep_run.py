@@ -55,8 +55,8 @@ def assert_row_is(row: pd.Series, report: dict) -> None:
                 value["rotation"],
                 value["slide"],
             )
-        elif key == "safety_stop_reasons":
-            assert row[key] == "; ".join(value)
+        elif key in ("safety_stop_reasons", "contact_robot_speeds_mps"):
+            assert row[key] == "; ".join(str(v) for v in value)
         elif key == "people":
             continue
         elif value is None:

@@ -35,6 +35,7 @@ from study_app.robot.perception import SensorFaults
 from study_app.robot.perception.evaluation import perception_accuracy
 from study_app.robot.sim.base import BaseParams
 from study_app.robot.sim.pedestrian import PedestrianSpec
+from study_app.robot.sim.sensor_profile import SensorProfile
 from study_app.robot.sim.sensors import PerceptionFrame
 from study_app.robot.sim.simulator import PerceptionLevel, StoreSimulation
 from study_app.robot.types import Condition, CrossingMetrics, Pose, TelemetrySample
@@ -58,6 +59,8 @@ class SimRun:
     ``None`` keeps the cloud drawn when the robot was placed there (scenario files). The
     two known starts are kept apart so that earlier results stay bit-identical.
     ``record_perception`` keeps the scan points and particles of every tick (lidar).
+    ``sensors`` makes the range finders, base and localisation honest
+    (``sim/sensor_profile.py``; ``None``: nominal).
     """
 
     condition: Condition = field(default_factory=Condition)
@@ -72,6 +75,7 @@ class SimRun:
     perception: PerceptionLevel | None = None
     initial_pose: Literal["known", "unknown"] | None = "known"
     base: BaseParams | None = None
+    sensors: SensorProfile | None = None
     max_s: float | None = None
     record_perception: bool = False
 
@@ -140,6 +144,7 @@ def simulate(run: SimRun) -> SimResult:
         perception=run.perception,
         record_perception=run.record_perception,
         base=run.base,
+        sensors=run.sensors,
     )
     start = _top_of_aisle(world, run.aisle)
     sim.place_robot_at(start)
@@ -205,5 +210,6 @@ def scenario_run(
         perception=scenario.perception,
         initial_pose=None,
         base=scenario.base,
+        sensors=scenario.sensors,
         max_s=scenario.max_s,
     )

@@ -40,7 +40,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from study_app.robot.params import RobotParams
 from study_app.robot.sim.base import BaseParams
-from study_app.robot.sim.pedestrian import PedestrianSpec
+from study_app.robot.sim.pedestrian import Behaviour, PedestrianSpec
+from study_app.robot.sim.sensor_profile import SensorProfile
 from study_app.robot.types import Condition
 from study_app.robot.world import World, WorldSpec, load_world
 
@@ -63,7 +64,7 @@ class ScenarioPerson(_Model):
         description="'bottom': walks towards the robot; 'top': starts behind it, same direction",
     )
     offset_m: float = Field(
-        0.12, ge=-0.7, le=0.7, description="lateral offset of their path, + = the robot's left"
+        0.12, ge=-0.5, le=0.5, description="lateral offset of their path, + = the robot's left"
     )
     speed_mps: float = Field(1.2, ge=0.3, le=2.0, description="desired walking speed")
     stop_after_m: float | None = Field(None, gt=0, description="stop after walking this far")
@@ -73,11 +74,32 @@ class ScenarioPerson(_Model):
     )
     breadth_m: float = Field(0.45, gt=0.2, le=0.7, description="shoulder breadth")
     depth_m: float = Field(0.25, gt=0.1, le=0.5, description="chest depth")
+    behaviour: Behaviour = Field(
+        "regular",
+        description=(
+            "how they react to the robot, after HuNavSim: regular, impassive (ignores it), "
+            "surprised (stops), scared (keeps away), curious (comes to look), threatening "
+            "(walks at it and blocks its way); see sim/pedestrian.py"
+        ),
+    )
 
     @model_validator(mode="after")
     def _stop_needs_a_distance(self) -> ScenarioPerson:
         if self.stop_for_s is not None and self.stop_after_m is None:
             raise ValueError("stop_for_s needs stop_after_m (where they stop)")
+        return self
+
+    @model_validator(mode="after")
+    def _makes_a_walker(self) -> ScenarioPerson:
+        # every value the file accepts must make a simulated person: refused here, with the
+        # key named, rather than a crash when the run starts (offset_m 0.6 once did)
+        try:
+            self.pedestrian_spec()
+        except ValidationError as exc:
+            problems = "; ".join(
+                f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']}" for e in exc.errors()
+            )
+            raise ValueError(f"not a person the simulation can walk ({problems})") from None
         return self
 
     def pedestrian_spec(self) -> PedestrianSpec:
@@ -91,6 +113,7 @@ class ScenarioPerson(_Model):
             turn_back_after_m=self.turn_back_after_m,
             breadth_m=self.breadth_m,
             depth_m=self.depth_m,
+            behaviour=self.behaviour,
         )
 
     @property
@@ -121,6 +144,13 @@ class Scenario(_Model):
     )
     base: BaseParams = Field(
         BaseParams(), description="the simulated base: latency, jerk, odometry noise"
+    )
+    sensors: SensorProfile = Field(
+        SensorProfile(),
+        description=(
+            "how honest the range finders, base and localisation are: profile = "
+            "'nominal' | 'pessimistic' and single values (sim/sensor_profile.py)"
+        ),
     )
     description: str = ""
     people: tuple[ScenarioPerson, ...] = Field(min_length=1)
@@ -163,8 +193,15 @@ def describe_problems(
     """One line per problem of a TOML document: its key (``people[0].speed_mps``), then what
     is wrong; ``unknown`` is said of a key the format does not have."""
     lines = []
-    for problem in error.errors(include_url=False):
-        key = _format_location(tuple(problem["loc"]))
+    problems = error.errors(include_url=False)
+    failed = [tuple(p["loc"]) for p in problems]
+    for problem in problems:
+        loc = tuple(problem["loc"])
+        if problem["type"] == "too_short" and any(
+            len(other) > len(loc) and other[: len(loc)] == loc for other in failed
+        ):
+            continue  # "at least 1 item" only because its bad items were dropped: said above
+        key = _format_location(loc)
         message = str(problem["msg"]).removeprefix("Value error, ")
         if problem["type"] == "extra_forbidden":
             message = unknown

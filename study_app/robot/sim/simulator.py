@@ -75,7 +75,7 @@ from typing import Any, Literal
 import numpy as np
 
 from study_app.robot.controller import Controller
-from study_app.robot.geometry import ellipse_circle_clearance
+from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
 from study_app.robot.metrics import crossing_metrics
 from study_app.robot.navigator import Contact
 from study_app.robot.params import RobotParams
@@ -91,6 +91,8 @@ from study_app.robot.planner import Phase
 from study_app.robot.robot_model import RobotState
 from study_app.robot.sim.base import BaseParams, SimulatedBase
 from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
+from study_app.robot.sim.range_finders import RangeFinderParams, SimulatedRangeFinders
+from study_app.robot.sim.sensor_profile import SensorProfile, apply_sensor_profile
 from study_app.robot.sim.sensors import SimulatedLidarSensing
 from study_app.robot.sim.task_inputs import simulation_inputs
 from study_app.robot.types import (
@@ -154,8 +156,13 @@ class StoreSimulation:
         initial_pose: Literal["known", "unknown"] = "known",
         record_perception: bool = False,
         base: BaseParams | None = None,
+        sensors: SensorProfile | None = None,
     ) -> None:
-        self.params = params or RobotParams()
+        # an honest sensor profile changes the base and what the robot knows of it
+        honest = apply_sensor_profile(
+            sensors, params=params or RobotParams(), base=base if base is not None else BaseParams()
+        )
+        self.params = honest.params
         perception = perception or self.params.perception.level
         if perception not in ("lidar", "model", "ground_truth"):
             raise ValueError(
@@ -184,7 +191,7 @@ class StoreSimulation:
             body=self.params.body,
             dt_s=self.dt_s,
             rng=np.random.default_rng(root.spawn(1)[0]),
-            params=base if base is not None else BaseParams(),
+            params=honest.base,
         )
         self.controller = Controller(world=self.world, params=self.params, condition=Condition())
         perception_params = self.params.perception
@@ -206,6 +213,22 @@ class StoreSimulation:
                 start_pose=start,
                 known_start=initial_pose == "known",
                 record_frames=record_perception,
+            )
+        # seeded last, and only when used: runs without a sensor profile keep their streams
+        self._range_finders: SimulatedRangeFinders | None = None
+        if honest.range_finders != RangeFinderParams():
+            self._range_finders = SimulatedRangeFinders(
+                params=honest.range_finders,
+                dt_s=self.dt_s,
+                rng=np.random.default_rng(root.spawn(1)[0]),
+            )
+        self._pose_error: LocalisationModel | None = None
+        if honest.localisation_error_m > 0.0:
+            error = perception_params.model_copy(
+                update={"localisation_noise_m": honest.localisation_error_m}
+            )
+            self._pose_error = LocalisationModel(
+                params=error, dt_s=self.dt_s, rng=np.random.default_rng(root.spawn(1)[0])
             )
         self.t_s = 0.0
         self.samples: list[TelemetrySample] = []
@@ -508,7 +531,11 @@ class StoreSimulation:
             jumped = self._jumps.check(estimate, odometry)
             people = self._sense_people(persons, faults_active)
             tracking_lost = self._tracker.tracking_lost if self.perception == "model" else False
+        if self._pose_error is not None:
+            estimate = _with_error(estimate, self._pose_error)
         contacts, clearance_person, clearance_wall = self._range_contacts(persons)
+        if self._range_finders is not None:
+            contacts = self._range_finders.read(contacts)
         out = self.controller.tick(
             t_s=self.t_s,
             localisation=estimate,
@@ -655,3 +682,13 @@ class StoreSimulation:
                 break
             self.step()
         return self.task_samples()
+
+
+def _with_error(estimate: Pose, error_model: LocalisationModel) -> Pose:
+    """The estimate with a sensor profile's extra localisation error (AR(1), one tick on)."""
+    error = error_model.estimate(Pose(0.0, 0.0, 0.0))
+    return Pose(
+        estimate.x_m + error.x_m,
+        estimate.y_m + error.y_m,
+        wrap_angle(estimate.theta_rad + error.theta_rad),
+    )
