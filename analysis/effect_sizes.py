@@ -14,6 +14,9 @@ omega_p^2
 d_z and its CI
     A paired contrast's mean divided by its SD (``effectsize::cohens_d(x, y, paired = TRUE)``),
     with the interval from the noncentral t (bounds of the noncentrality divided by sqrt(n)).
+
+Both intervals invert the noncentral distributions with :mod:`analysis.noncentral`, whose root
+searches hold for every t, F and df (scipy's functions give NaN in the far tails).
 """
 
 from __future__ import annotations
@@ -21,33 +24,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import optimize, special, stats
+from scipy import stats
 
-
-def _ncf_cdf(f_value: float, df1: float, df2: float, ncp: float) -> float:
-    if ncp <= 0:
-        return float(special.fdtr(df1, df2, f_value))
-    return float(special.ncfdtr(df1, df2, ncp, f_value))
-
-
-def _ncp_bound(f_value: float, df1: float, df2: float, probability: float) -> float:
-    """The noncentrality with ``P(F' <= f_value) = probability`` (0 if already below at 0)."""
-    if _ncf_cdf(f_value, df1, df2, 0.0) <= probability:
-        return 0.0
-    high = max(1.0, f_value * df1)
-    while _ncf_cdf(f_value, df1, df2, high) > probability:
-        high *= 2.0
-        if high > 1e9:
-            return math.inf
-    return float(
-        optimize.brentq(
-            lambda ncp: _ncf_cdf(f_value, df1, df2, ncp) - probability,
-            0.0,
-            high,
-            xtol=1e-12,
-            rtol=1e-12,
-        )
-    )
+from analysis.noncentral import ncf_ncp_bound, nct_ncp_bound
 
 
 def eta_p2_ci(
@@ -67,8 +46,8 @@ def eta_p2_ci(
         return (math.nan, math.nan)
     f_value = max(0.0, float(f_value))
     tail = (1 - level) / 2
-    low_ncp = _ncp_bound(f_value, df1, df2, 1 - tail)
-    high_ncp = _ncp_bound(f_value, df1, df2, tail)
+    low_ncp = ncf_ncp_bound(f_value, df1, df2, 1 - tail)
+    high_ncp = ncf_ncp_bound(f_value, df1, df2, tail)
     return (
         low_ncp / (low_ncp + df2),
         high_ncp / (high_ncp + df2) if math.isfinite(high_ncp) else 1.0,
@@ -86,20 +65,6 @@ def omega_p2(f_value: float, df1: float, df2: float) -> float:
     if not all(math.isfinite(v) for v in (f_value, df1, df2)):
         return math.nan
     return max(0.0, (f_value - 1) * df1 / (f_value * df1 + df2 + 1))
-
-
-def _nct_ncp(t_value: float, df: float, probability: float) -> float:
-    """The noncentrality with ``P(T' <= t_value) = probability``."""
-
-    def gap(ncp: float) -> float:
-        return float(special.nctdtr(df, ncp, t_value)) - probability
-
-    low, high = t_value - 10.0, t_value + 10.0
-    while gap(low) < 0:
-        low -= 10.0
-    while gap(high) > 0:
-        high += 10.0
-    return float(optimize.brentq(gap, low, high, xtol=1e-12, rtol=1e-12))
 
 
 def paired_difference(diff: np.ndarray, *, level: float = 0.95) -> dict[str, float]:
@@ -153,8 +118,8 @@ def paired_difference(diff: np.ndarray, *, level: float = 0.95) -> dict[str, flo
             t=t_value,
             p=float(2 * stats.t.sf(abs(t_value), df)),
             d_z=mean / sd,
-            d_z_ci_low=_nct_ncp(t_value, df, 1 - tail) / math.sqrt(n),
-            d_z_ci_high=_nct_ncp(t_value, df, tail) / math.sqrt(n),
+            d_z_ci_low=nct_ncp_bound(t_value, df, 1 - tail) / math.sqrt(n),
+            d_z_ci_high=nct_ncp_bound(t_value, df, tail) / math.sqrt(n),
         )
     else:
         result.update(ci_low=mean, ci_high=mean)
