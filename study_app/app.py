@@ -19,6 +19,7 @@ from study_app.api.errors import COMMON_ERROR_RESPONSES, install_error_handlers
 from study_app.api.forwarding import ForwardRobotSteps, Ownership
 from study_app.db import make_engine
 from study_app.robot.link.interface import RobotClient
+from study_app.services.audit_chain import check_audit_log
 from study_app.services.robot_link import RobotLink, build_robot_client
 from study_app.services.sessions import events as session_events
 from study_app.settings import Settings, get_settings
@@ -52,6 +53,7 @@ def create_app(
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        app.state.audit_log = await asyncio.to_thread(check_audit_log, engine)
         if several_workers:
             # One worker holds the robot link; the others follow it (api/forwarding.py).
             app.state.ownership = Ownership(app, engine=engine, make_link=make_link)
@@ -82,10 +84,10 @@ def create_app(
     )
     app.state.settings = settings
     app.state.engine = engine
-    install_sessions(app, settings)
     install_error_handlers(app)
-    if several_workers:  # inside the edge checks, outside the login: steps go to the holder
+    if several_workers:  # inside the login cookie, so that only logged-in steps are forwarded
         app.add_middleware(ForwardRobotSteps)
+    install_sessions(app, settings)
     # Added last, so it is the outermost: nothing behind it sees a refused request.
     app.add_middleware(
         EdgeMiddleware,

@@ -40,7 +40,9 @@ from starlette.concurrency import run_in_threadpool
 
 from study_app.api.auth import ApiExperimenter, ApiUser
 from study_app.api.deps import DbDep, HandlerDbDep, SettingsDep
-from study_app.models import InterviewNote, QuestionnaireResponse
+from study_app.api.edge import NO_BODY, parsed_json
+from study_app.api.roles import may_see_tokens
+from study_app.models import Experimenter, InterviewNote, QuestionnaireResponse
 from study_app.questionnaires.instruments import LANGUAGES, Language, scale_labels
 from study_app.services import questionnaire as service
 
@@ -111,19 +113,21 @@ def _find(db: DbDep, token: str) -> QuestionnaireResponse | None:
         return None
 
 
-def _decode_json(raw: bytes) -> Any:
-    if not raw.strip():
-        raise HTTPException(status_code=400, detail="the request body is empty; send JSON")
-    try:
-        return json.loads(raw)
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+def _json_of(request: Request) -> Any:
+    """The body as the edge parsed and checked it (``api/edge.py``); 400 without one."""
+    return _required(parsed_json(request.scope.get("state")))
+
+
+def _required(data: Any) -> Any:
+    if data is NO_BODY:
         raise HTTPException(
-            status_code=400, detail=f"the request body is not JSON: {error}"
-        ) from error
+            status_code=400, detail="the request body is not JSON (it is empty or a form)"
+        )
+    return data
 
 
 async def _json_body(request: Request) -> Any:
-    return _decode_json(await request.body())
+    return _json_of(request)
 
 
 def _validation_message(error: ValidationError) -> str:
@@ -224,6 +228,8 @@ def _page_context(
         )
     config = {
         "token": response.token,
+        "lang": language,
+        "openUrl": f"/api/q/{response.token}/open",
         "answerUrl": f"/api/q/{response.token}/answers",
         "submitUrl": f"/api/q/{response.token}/submit",
         "stateUrl": f"/api/q/{response.token}",
@@ -253,12 +259,14 @@ def questionnaire_page(
     db: HandlerDbDep,
     lang: Annotated[str | None, Query(max_length=8)] = None,
 ) -> Response:
-    """The questionnaire of ``token``; opening it does not use the link up."""
+    """The questionnaire of ``token``; opening it does not use the link up.
+
+    A GET changes nothing (a link preview, a prefetch or an experimenter's look must not set
+    ``opened_at`` or the language): the page itself reports its opening (``POST .../open``).
+    """
     response = _find(db, token)
     if response is None:
         return HTMLResponse("<!doctype html><title>Not Found</title><h1>Not Found</h1>", 404)
-    service.mark_opened(db=db, response=response, language=lang)
-    db.commit()
     language: Language = "en" if response.language == "en" else "ja"
     if lang in LANGUAGES:
         language = "en" if lang == "en" else "ja"
@@ -288,13 +296,18 @@ def questionnaire_page(
     "/api/q/{token}", response_model=StateOut, tags=["participant"], responses=PARTICIPANT_ERRORS
 )
 def questionnaire_state(token: str, db: HandlerDbDep) -> StateOut | JSONResponse:
-    """Status and answers so far (restores a page after a reload)."""
+    """Status and answers so far (restores a page after a reload); once submitted, the status
+    only: whoever holds the link later (a shared tablet) reads no answers."""
     response = _find(db, token)
     if response is None:
         return _not_found()
     plan = service.plan_of(db=db, response=response)
     assert response.id is not None
-    answers = {a.item_id: a.value for a in service.answers_of(db=db, response_id=response.id)}
+    answers = (
+        {a.item_id: a.value for a in service.answers_of(db=db, response_id=response.id)}
+        if response.status == "open"
+        else {}
+    )
     return StateOut(
         status=response.status,
         language=response.language,
@@ -303,6 +316,48 @@ def questionnaire_state(token: str, db: HandlerDbDep) -> StateOut | JSONResponse
         answers=answers,
         seq=response.answer_seq,
     )
+
+
+class OpenIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    language: str | None = Field(default=None, max_length=8)
+
+
+class OpenedOut(BaseModel):
+    status: str
+    language: str
+    opened_at: str | None
+
+
+def _mark_opened(engine: Engine, token: str, data: Any) -> OpenedOut | None:
+    with Session(engine) as db:
+        response = _find(db, token)
+        if response is None:
+            return None
+        body: OpenIn = _parse(OpenIn, _required(data))
+        service.mark_opened(db=db, response=response, language=body.language)
+        out = OpenedOut(
+            status=response.status,
+            language=response.language,
+            opened_at=response.opened_at.isoformat() if response.opened_at else None,
+        )
+        db.commit()
+        return out
+
+
+@participant_router.post(
+    "/api/q/{token}/open",
+    response_model=OpenedOut,
+    responses=PARTICIPANT_ERRORS,
+    openapi_extra=_json_body_schema(OpenIn),
+)
+async def post_opened(token: str, request: Request) -> OpenedOut | JSONResponse:
+    """The page reports that it was opened (the first time sets ``opened_at``) and in which
+    language it is shown (kept while the questionnaire is open)."""
+    data = parsed_json(request.scope.get("state"))
+    out = await run_in_threadpool(_mark_opened, request.app.state.engine, token, data)
+    return _not_found() if out is None else out
 
 
 def _service_errors(db: Session, call: Callable[[], Any]) -> Any:
@@ -320,13 +375,13 @@ def _service_errors(db: Session, call: Callable[[], Any]) -> Any:
         raise HTTPException(status_code=422, detail=str(error)) from error
 
 
-def _save_answer(engine: Engine, token: str, raw: bytes) -> AnswerOut | None:
+def _save_answer(engine: Engine, token: str, data: Any) -> AnswerOut | None:
     # Runs in a worker thread: one short transaction, committed before the answer is sent.
     with Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return None  # before looking at the body: a made-up link learns nothing more
-        body: AnswerIn = _parse(AnswerIn, _decode_json(raw))
+        body: AnswerIn = _parse(AnswerIn, _required(data))
         saved: service.SavedAnswer = _service_errors(
             db,
             lambda: service.save_answer(
@@ -359,17 +414,17 @@ def _save_answer(engine: Engine, token: str, raw: bytes) -> AnswerOut | None:
 )
 async def post_answer(token: str, request: Request) -> AnswerOut | JSONResponse:
     """Save one answer the moment it is chosen."""
-    raw = await request.body()
-    out = await run_in_threadpool(_save_answer, request.app.state.engine, token, raw)
+    data = parsed_json(request.scope.get("state"))
+    out = await run_in_threadpool(_save_answer, request.app.state.engine, token, data)
     return _not_found() if out is None else out
 
 
-def _submit(engine: Engine, token: str, raw: bytes) -> bool:
+def _submit(engine: Engine, token: str, data: Any) -> bool:
     with Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return False
-        body: SubmitIn = _parse(SubmitIn, _decode_json(raw))
+        body: SubmitIn = _parse(SubmitIn, _required(data))
         _service_errors(db, lambda: service.submit(db=db, response=response, body_token=body.token))
         db.commit()
         return True
@@ -387,8 +442,8 @@ class SubmittedOut(BaseModel):
 )
 async def post_submit(token: str, request: Request) -> SubmittedOut | JSONResponse:
     """Final submit; a second one changes nothing and gets 409."""
-    raw = await request.body()
-    found = await run_in_threadpool(_submit, request.app.state.engine, token, raw)
+    data = parsed_json(request.scope.get("state"))
+    found = await run_in_threadpool(_submit, request.app.state.engine, token, data)
     return SubmittedOut(status="submitted") if found else _not_found()
 
 
@@ -398,9 +453,9 @@ async def post_submit(token: str, request: Request) -> SubmittedOut | JSONRespon
 class LinkOut(BaseModel):
     session_id: int
     response_id: int
-    token: str
-    url: str
-    qr_svg_url: str
+    token: str | None = Field(description="the link's token; null for an analyst")
+    url: str | None = Field(description="the link (it carries the token); null for an analyst")
+    qr_svg_url: str | None = Field(description="the link's QR code; null for an analyst")
     status: str
     language: str
     n_items: int
@@ -416,7 +471,13 @@ class NoteIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     text: str = Field(max_length=service.MAX_NOTE_CHARS)
-    author: str | None = Field(default=None, max_length=80)
+    # Older pages sent the author; it is always the logged-in account now (the audit log's
+    # actor must be who was logged in), so another name is refused rather than stored.
+    author: str | None = Field(
+        default=None,
+        max_length=80,
+        description="optional; if given, the logged-in account's user name",
+    )
 
 
 class NoteOut(BaseModel):
@@ -438,12 +499,15 @@ def _link_out(
     db: DbDep, response: QuestionnaireResponse, request: Request, settings: SettingsDep
 ) -> LinkOut:
     summary = service.summarize(db=db, response=response)
+    shown = may_see_tokens(request)  # an analyst reads progress and scores, never the token
     return LinkOut(
         session_id=response.session_id,
         response_id=summary.response_id,
-        token=response.token,
-        url=service.link_url(base_url=_base_url(request, settings), token=response.token),
-        qr_svg_url=f"/api/sessions/{response.session_id}/questionnaire/qr.svg",
+        token=response.token if shown else None,
+        url=service.link_url(base_url=_base_url(request, settings), token=response.token)
+        if shown
+        else None,
+        qr_svg_url=f"/api/sessions/{response.session_id}/questionnaire/qr.svg" if shown else None,
         status=response.status,
         language=response.language,
         n_items=summary.n_items,
@@ -507,7 +571,7 @@ def get_link(
     responses={200: {"content": {"image/svg+xml": {}}, "description": "the QR code"}},
 )
 def get_qr(
-    session_id: int, request: Request, db: DbDep, settings: SettingsDep, _user: ApiUser
+    session_id: int, request: Request, db: DbDep, settings: SettingsDep, _user: ApiExperimenter
 ) -> Response:
     """The QR code of a session's questionnaire link, as SVG (embed with ``<img src=...>``)."""
     response = service.response_for_session(db=db, session_id=session_id)
@@ -523,8 +587,14 @@ def get_qr(
     )
 
 
-async def _note_body(request: Request) -> NoteIn:
+async def _note_body(request: Request, user: Experimenter) -> NoteIn:
     parsed: NoteIn = _parse(NoteIn, await _json_body(request))
+    if parsed.author is not None and parsed.author != user.username:
+        raise HTTPException(
+            status_code=422,
+            detail=f"author: a note's author is the logged-in account ({user.username!r}); "
+            "omit the field",
+        )
     return parsed
 
 
@@ -550,12 +620,12 @@ async def put_session_note(
     session_id: int, request: Request, db: DbDep, user: ApiExperimenter
 ) -> NoteOut:
     """Write or replace the short interview note after a session."""
-    body = await _note_body(request)
+    body = await _note_body(request, user)
     return await run_in_threadpool(
         _saved_note,
         db,
         lambda: service.save_session_note(
-            db=db, session_id=session_id, text=body.text, author=body.author or user.username
+            db=db, session_id=session_id, text=body.text, author=user.username
         ),
     )
 
@@ -569,7 +639,7 @@ async def put_final_interview(
     participant_id: int, request: Request, db: DbDep, user: ApiExperimenter
 ) -> NoteOut:
     """Write or replace the final comparative interview of a participant."""
-    body = await _note_body(request)
+    body = await _note_body(request, user)
     return await run_in_threadpool(
         _saved_note,
         db,
@@ -577,7 +647,7 @@ async def put_final_interview(
             db=db,
             participant_id=participant_id,
             text=body.text,
-            author=body.author or user.username,
+            author=user.username,
         ),
     )
 

@@ -23,11 +23,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
+from study_app.robot.contacts import contact_events
 from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
+from study_app.robot.observed_person import judged_on, observed_person
 from study_app.robot.types import (
     Condition,
     CrossingMetrics,
@@ -165,6 +167,11 @@ def _fine_min_clearance(
 
 
 # a stand-in for "nobody" in the arrays above (masked out by ``present``)
+def _in_scene(person: PersonState | None) -> TypeGuard[PersonState]:
+    """Present: entered and not yet gone (someone who left is nobody's neighbour)."""
+    return person is not None and person.behaviour not in ("absent", "done")
+
+
 _NOBODY = PersonState(0.0, 0.0, 0.0, 0.0, 0.0, behaviour="absent")
 
 
@@ -214,7 +221,9 @@ def crossing_metrics(
     count = max(len(s.all_people()) for s in samples)
     lane = world.aisle(aisle)
     # one track per person (their state at each sample, None while absent); a one-person
-    # task reads ``person_truth`` and its carried clearance directly
+    # task reads ``person_truth`` and its carried clearance directly; without outside truth
+    # the person is rebuilt from the robot's people tracker
+    observed = observed_person(samples, lane) if count == 0 else None
     tracks = (
         [_person_track(samples, k) for k in range(count)]
         if count > 1
@@ -230,7 +239,7 @@ def crossing_metrics(
         collision_clearance_m=collision_clearance_m,
         stopped_speed_mps=stopped_speed_mps,
         middle_tolerance_m=middle_tolerance_m,
-        track=tracks[first] if count > 1 else None,
+        track=tracks[first] if count > 1 else (None if observed is None else observed.states),
     )
     dt = samples[1].t_s - samples[0].t_s
     expectations = list(people) + [PersonExpectation()] * max(0, count - len(people))
@@ -270,8 +279,12 @@ def crossing_metrics(
             short = sample.safety_reason.split(" in ")[0]
             if short not in reasons and len(reasons) < 10:
                 reasons.append(short)
-    return replace(
+    touches = contact_events(samples, robot_radius_m=robot_radius_m)
+    measured = replace(
         base,
+        contacts=len(touches),
+        moving_contacts=sum(1 for c in touches if c.moving),
+        contact_robot_speeds_mps=tuple(c.robot_speed_mps for c in touches),
         collision=bool(collision),
         min_clearance_m=min_clearance,
         blocked=blocked_reason is not None,
@@ -283,6 +296,7 @@ def crossing_metrics(
         people=tuple(per_person) if people else (),
         **social,
     )
+    return judged_on(observed, samples, lane, measured)
 
 
 TURN_60_DEG_S = 1.57  # time-optimal 60 degree turn at 1 rad/s, 2 rad/s^2 (docs/paper.md §2)
@@ -381,7 +395,7 @@ def _person_metrics(
     )
     personal = intimate = 0.0
     for s, p in zip(samples, persons, strict=True):
-        if p is None:
+        if not _in_scene(p):
             continue
         d = math.hypot(p.x_m - s.robot_pose.x_m, p.y_m - s.robot_pose.y_m)
         personal += dt if d < PERSONAL_SPACE_M else 0.0
@@ -431,7 +445,7 @@ def _social_metrics(
         r = s.robot_pose
         nearest = math.inf
         for p in s.all_people():
-            if p.behaviour == "absent":
+            if not _in_scene(p):
                 continue
             rx, ry = p.x_m - r.x_m, p.y_m - r.y_m
             d = math.hypot(rx, ry)

@@ -3,14 +3,16 @@ flagged with a plain reason when it does not or when its sensing failed."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import pytest
 
 from study_app.robot.condition_check import ConditionCheckConfig, check_condition
 from study_app.robot.metrics import crossing_metrics
-from study_app.robot.sim.simulator import PedestrianSpec, SensorFaults, simulate_crossing
-from study_app.robot.types import Condition
+from study_app.robot.sim.run import SimRun, simulate
+from study_app.robot.sim.simulator import PedestrianSpec, SensorFaults
+from study_app.robot.types import Condition, PersonState
 from study_app.robot.world import load_world
 
 CONDITIONS = [
@@ -23,8 +25,10 @@ WORLD = load_world("senft2020_store")
 
 def _crossing(condition: Condition, *, seed: int = 0, aisle: str = "left", **kwargs: object):
     pedestrian = kwargs.pop("pedestrian", PedestrianSpec(speed_mps=1.25, side="left"))
-    return simulate_crossing(
-        world=WORLD, condition=condition, pedestrian=pedestrian, seed=seed, aisle=aisle, **kwargs
+    return simulate(
+        SimRun(
+            world=WORLD, condition=condition, walker=pedestrian, seed=seed, aisle=aisle, **kwargs
+        )
     )
 
 
@@ -121,12 +125,29 @@ def test_a_fault_that_spoils_the_slide_off_wait_flags_both() -> None:
 def test_no_crossing_means_the_condition_could_not_be_seen() -> None:
     condition = Condition(rotation=True, slide=True)
     result = _crossing(condition)
-    # the same run as a real robot that never saw anybody come
-    samples = [replace(s, person_truth=None, people=()) for s in result.samples]
+    # the same run with the person standing beyond the aisle's far end: never passed
+    aisle = WORLD.aisle("left")
+    x, y = aisle.from_frame(aisle.length_m + 1.5, 0.0)
+    still = PersonState(x, y, aisle.heading_rad + math.pi, 0.0, 0.0, behaviour="stand")
+    samples = [replace(s, person_truth=still) for s in result.samples]
     metrics = crossing_metrics(samples, world=WORLD, aisle="left", condition=condition)
     check = check_condition(condition=condition, metrics=metrics, samples=samples)
     assert not check.shown
     assert check.reasons[0].startswith("no crossing happened")
+
+
+def test_a_robot_that_tracked_nobody_is_told_so_not_no_crossing() -> None:
+    """The same run as a real robot whose tracker never saw anybody (issue 20)."""
+    condition = Condition(rotation=True, slide=True)
+    result = _crossing(condition)
+    samples = [replace(s, person_truth=None, people=()) for s in result.samples]
+    metrics = crossing_metrics(samples, world=WORLD, aisle="left", condition=condition)
+    check = check_condition(condition=condition, metrics=metrics, samples=samples)
+    assert not check.shown
+    assert check.reasons[0] == (
+        "the robot tracked nobody in the aisle during the task, too little to decide whether "
+        "the condition was shown"
+    )
 
 
 def test_stricter_thresholds_flag_a_normal_task() -> None:

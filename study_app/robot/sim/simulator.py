@@ -51,11 +51,10 @@ start_place=None, perception=None, initial_pose="known", base=None)``
     Drop the goal (the robot brakes to a stop) and end the running task.
 ``task_samples()`` / ``samples``
     Telemetry of the current/last task; of everything since creation.
-``place_robot(place_name)``
+``place_robot(place_name)`` / ``place_robot_at(pose)``
     Teleport the robot (simulation only), e.g. to reset between rehearsals.
 
-``simulate_crossing(*, world, params, condition, pedestrian, seed, faults=None, aisle="left")``
-runs one whole task and returns a :class:`CrossingResult` (samples and metrics).
+One whole headless task (set up, run, measured) is :func:`study_app.robot.sim.run.simulate`.
 
 Real time (a live view): pace the same ``step`` with the controller's clock::
 
@@ -68,15 +67,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from study_app.robot.controller import Controller
-from study_app.robot.geometry import ellipse_circle_clearance
+from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
 from study_app.robot.metrics import crossing_metrics
 from study_app.robot.navigator import Contact
 from study_app.robot.params import RobotParams
@@ -92,10 +91,12 @@ from study_app.robot.planner import Phase
 from study_app.robot.robot_model import RobotState
 from study_app.robot.sim.base import BaseParams, SimulatedBase
 from study_app.robot.sim.pedestrian import Pedestrian, PedestrianSpec, RobotObstacle
-from study_app.robot.sim.sensors import PerceptionFrame, SimulatedLidarSensing
+from study_app.robot.sim.range_finders import RangeFinderParams, SimulatedRangeFinders
+from study_app.robot.sim.sensor_profile import SensorProfile, apply_sensor_profile
+from study_app.robot.sim.sensors import SimulatedLidarSensing
+from study_app.robot.sim.task_inputs import simulation_inputs
 from study_app.robot.types import (
     Condition,
-    CrossingMetrics,
     PersonEstimate,
     PersonState,
     Pose,
@@ -108,23 +109,12 @@ PerceptionLevel = Literal["lidar", "model", "ground_truth"]
 
 __all__ = [
     "Condition",
-    "CrossingResult",
     "PedestrianSpec",
     "RobotParams",
     "SensorFaults",
     "StoreSimulation",
     "crossing_metrics",
-    "simulate_crossing",
 ]
-
-
-@dataclass(frozen=True)
-class CrossingResult:
-    """One simulated crossing: the telemetry and its metrics."""
-
-    samples: list[TelemetrySample]
-    metrics: CrossingMetrics
-    perception_frames: tuple[PerceptionFrame, ...] = ()
 
 
 @dataclass
@@ -166,8 +156,13 @@ class StoreSimulation:
         initial_pose: Literal["known", "unknown"] = "known",
         record_perception: bool = False,
         base: BaseParams | None = None,
+        sensors: SensorProfile | None = None,
     ) -> None:
-        self.params = params or RobotParams()
+        # an honest sensor profile changes the base and what the robot knows of it
+        honest = apply_sensor_profile(
+            sensors, params=params or RobotParams(), base=base if base is not None else BaseParams()
+        )
+        self.params = honest.params
         perception = perception or self.params.perception.level
         if perception not in ("lidar", "model", "ground_truth"):
             raise ValueError(
@@ -196,7 +191,7 @@ class StoreSimulation:
             body=self.params.body,
             dt_s=self.dt_s,
             rng=np.random.default_rng(root.spawn(1)[0]),
-            params=base if base is not None else BaseParams(),
+            params=honest.base,
         )
         self.controller = Controller(world=self.world, params=self.params, condition=Condition())
         perception_params = self.params.perception
@@ -219,6 +214,22 @@ class StoreSimulation:
                 known_start=initial_pose == "known",
                 record_frames=record_perception,
             )
+        # seeded last, and only when used: runs without a sensor profile keep their streams
+        self._range_finders: SimulatedRangeFinders | None = None
+        if honest.range_finders != RangeFinderParams():
+            self._range_finders = SimulatedRangeFinders(
+                params=honest.range_finders,
+                dt_s=self.dt_s,
+                rng=np.random.default_rng(root.spawn(1)[0]),
+            )
+        self._pose_error: LocalisationModel | None = None
+        if honest.localisation_error_m > 0.0:
+            error = perception_params.model_copy(
+                update={"localisation_noise_m": honest.localisation_error_m}
+            )
+            self._pose_error = LocalisationModel(
+                params=error, dt_s=self.dt_s, rng=np.random.default_rng(root.spawn(1)[0])
+            )
         self.t_s = 0.0
         self.samples: list[TelemetrySample] = []
         self._task: _Task | None = None
@@ -230,10 +241,6 @@ class StoreSimulation:
     def _robot(self) -> RobotState:
         """True state of the base (``sim/base.py``)."""
         return self._base.state
-
-    @_robot.setter
-    def _robot(self, state: RobotState) -> None:
-        self._base.reset(state)
 
     @property
     def condition(self) -> Condition:
@@ -273,9 +280,14 @@ class StoreSimulation:
 
     def place_robot(self, place_name: str) -> None:
         """Teleport the robot to a place, at rest (simulation only)."""
+        self.place_robot_at(self.world.place(place_name).pose)
+
+    def place_robot_at(self, pose: Pose) -> None:
+        """Teleport the robot to ``pose``, at rest (simulation only); the localisation is
+        re-initialised there, as an operator would after moving the robot by hand."""
         if self.busy:
             raise ValueError("cannot move the robot while it is busy")
-        self._robot = RobotState(self.world.place(place_name).pose, Twist())
+        self._base.reset(RobotState(pose, Twist()))
         self.controller.navigator.reset()
         self.controller.reset_pose()
         if self.lidar is not None:
@@ -288,6 +300,18 @@ class StoreSimulation:
         goal = self.world.place(place_name).pose
         self.controller.set_goal(start=self._robot.pose, goal=goal)
         self._navigating = True
+
+    def start_commanded_task(
+        self,
+        *,
+        aisle: str,
+        pedestrian: Mapping[str, Any] | None,
+        faults: Mapping[str, Any] | None,
+    ) -> None:
+        """`start_task` for the task the app commanded (``RobotBackend``): its simulated person
+        and faults, JSON objects, validated first (`ValueError` naming the bad field)."""
+        person, injected = simulation_inputs(pedestrian, faults)
+        self.start_task(aisle=aisle, pedestrian=person, faults=injected)
 
     def _aisle_end_place(self, aisle: Aisle, end: str) -> Pose:
         name = f"{end}_of_{aisle.name}_aisle"
@@ -507,7 +531,11 @@ class StoreSimulation:
             jumped = self._jumps.check(estimate, odometry)
             people = self._sense_people(persons, faults_active)
             tracking_lost = self._tracker.tracking_lost if self.perception == "model" else False
+        if self._pose_error is not None:
+            estimate = _with_error(estimate, self._pose_error)
         contacts, clearance_person, clearance_wall = self._range_contacts(persons)
+        if self._range_finders is not None:
+            contacts = self._range_finders.read(contacts)
         out = self.controller.tick(
             t_s=self.t_s,
             localisation=estimate,
@@ -656,55 +684,11 @@ class StoreSimulation:
         return self.task_samples()
 
 
-def simulate_crossing(
-    *,
-    world: World | str | Path = "senft2020_store",
-    params: RobotParams | None = None,
-    condition: Condition,
-    pedestrian: PedestrianSpec,
-    seed: int = 0,
-    faults: SensorFaults | None = None,
-    aisle: str = "left",
-    perception: PerceptionLevel | None = None,
-    initial_pose: Literal["known", "unknown"] = "known",
-    record_perception: bool = False,
-    base: BaseParams | None = None,
-) -> CrossingResult:
-    """One whole crossing task, headless and deterministic for a seed.
-
-    ``perception`` defaults to ``params.perception.level``, ``base`` to the honest base
-    (``BaseParams()``; ``BaseParams(ideal=True)``: exact execution);
-    ``initial_pose="unknown"`` starts the lidar localisation lost at the top of the aisle.
-    With ``record_perception`` the result keeps the scan points and particles of every tick
-    (``perception_frames``).
-    """
-    resolved = _resolve_world(world)
-    probe = resolved.aisle(aisle)
-    sim = StoreSimulation(
-        world=resolved,
-        params=params,
-        seed=seed,
-        perception=perception,
-        record_perception=record_perception,
-        base=base,
+def _with_error(estimate: Pose, error_model: LocalisationModel) -> Pose:
+    """The estimate with a sensor profile's extra localisation error (AR(1), one tick on)."""
+    error = error_model.estimate(Pose(0.0, 0.0, 0.0))
+    return Pose(
+        estimate.x_m + error.x_m,
+        estimate.y_m + error.y_m,
+        wrap_angle(estimate.theta_rad + error.theta_rad),
     )
-    top_name = f"top_of_{probe.name}_aisle"
-    if top_name in resolved.place_names:
-        sim.place_robot(top_name)
-    else:
-        x, y = probe.from_frame(-0.4, 0.0)
-        sim._robot = RobotState(Pose(x, y, probe.heading_rad), Twist())
-    if sim.lidar is not None:
-        sim.lidar.place(sim.robot_pose, known=initial_pose == "known")
-    sim.set_condition(condition)
-    sim.start_task(aisle=aisle, pedestrian=pedestrian, faults=faults)
-    samples = sim.run_task()
-    metrics = crossing_metrics(
-        samples,
-        world=resolved,
-        aisle=aisle,
-        condition=condition,
-        robot_radius_m=sim.params.body.footprint_radius_m,
-    )
-    frames = () if sim.lidar is None else tuple(sim.lidar.frames)
-    return CrossingResult(samples=samples, metrics=metrics, perception_frames=frames)
