@@ -67,6 +67,14 @@ def sweep(
         "command, phase, belief) and DIR/telemetry_people.parquet (every person at every "
         "tick); ~150 rows per crossing.",
     ),
+    extra: str | None = typer.Option(
+        None,
+        "--extra",
+        help="A Python function MODULE:FUNCTION that takes each run's SimResult (samples, "
+        "metrics, world) in the worker and returns a dict of scalars, written as columns "
+        "extra.KEY (its module must be importable on every worker).",
+        metavar="MODULE:FUNCTION",
+    ),
     summary: bool = typer.Option(
         True,
         "--summary/--no-summary",
@@ -111,6 +119,13 @@ def sweep(
         return
     if out is None:
         fail("--out DIR is required (the folder for the tables), except with --dry-run")
+    if extra is not None:
+        from study_app.sweep.cells import resolve_extra
+
+        try:
+            resolve_extra(extra)
+        except ValueError as exc:
+            fail(str(exc))
     count = workers or default_workers()
     if executor is Executor.ray:
         try:
@@ -130,6 +145,7 @@ def sweep(
             resume=resume,
             progress=sys.stderr.isatty() if progress is None else progress,
             telemetry=telemetry,
+            extra=extra,
             summary=summary,
         )
     except SweepError as exc:

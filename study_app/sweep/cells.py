@@ -9,20 +9,44 @@ makes for the same scenario, options and seed, which is why a row equals its ``-
 from __future__ import annotations
 
 import functools
+import importlib
 import time
 import traceback
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from study_app.robot.metric_rows import Scalar, metric_row, person_rows
-from study_app.robot.sim.run import SimRun, scenario_run, simulate
+from study_app.robot.sim.run import SimResult, SimRun, scenario_run, simulate
 from study_app.robot.sim.scenario import LoadedScenario, Scenario, scenario_world
 from study_app.robot.world import World, load_world
 from study_app.sweep.spec import Cell, CrossingDocument, validate_document
 from study_app.sweep.telemetry import Columns, telemetry_columns
 
-__all__ = ["CellOutcome", "cell_inputs", "cell_run", "run_cell", "run_cells"]
+__all__ = [
+    "CellOptions",
+    "CellOutcome",
+    "cell_inputs",
+    "cell_run",
+    "resolve_extra",
+    "run_cell",
+    "run_cells",
+]
+
+EXTRA_PREFIX = "extra."
+Extra = Callable[[SimResult], Mapping[str, Any]]
+
+
+@dataclass(frozen=True)
+class CellOptions:
+    """What a worker adds to each row: ``telemetry`` (every tick) and ``extra``, a function
+    named ``"module:function"`` that takes the run's
+    :class:`~study_app.robot.sim.run.SimResult` (samples, metrics, world) and returns scalars,
+    stored as columns ``extra.<key>`` - computed where the samples are, in the worker."""
+
+    telemetry: bool = False
+    extra: str | None = None
 
 
 @dataclass(frozen=True)
@@ -36,6 +60,7 @@ class CellOutcome:
     error: str | None
     wall_s: float
     telemetry: tuple[Columns, Columns] | None = None
+    extra: dict[str, Scalar] | None = None
 
 
 @functools.lru_cache(maxsize=32)
@@ -91,22 +116,50 @@ def cell_inputs(cell: Cell) -> dict[str, Scalar]:
     return {"rotation": condition.rotation, "slide": condition.slide, "perception": level}
 
 
-def run_cell(cell: Cell, telemetry: bool = False) -> CellOutcome:
+@functools.lru_cache(maxsize=8)
+def resolve_extra(name: str) -> Extra:
+    """The function ``"package.module:function"`` names; ``ValueError`` saying what is wrong."""
+    module_name, _, attribute = name.partition(":")
+    if not module_name or not attribute:
+        raise ValueError(f"--extra {name!r}: give MODULE:FUNCTION, e.g. mylab.metrics:extra")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"--extra {name!r}: cannot import {module_name!r} ({exc})") from None
+    function = getattr(module, attribute, None)
+    if not callable(function):
+        raise ValueError(f"--extra {name!r}: {module_name} has no function {attribute!r}")
+    return function
+
+
+def _extra_columns(name: str, result: SimResult) -> dict[str, Scalar]:
+    values = resolve_extra(name)(result)
+    out: dict[str, Scalar] = {}
+    for key, value in dict(values).items():
+        if value is not None and not isinstance(value, bool | int | float | str):
+            raise TypeError(f"{name} gave {key!r} = {value!r}: columns take scalars only")
+        out[f"{EXTRA_PREFIX}{key}"] = value
+    return out
+
+
+def run_cell(cell: Cell, options: CellOptions = CellOptions()) -> CellOutcome:
     """Simulate one cell; a failure becomes an outcome with the error, never an exception."""
     start = time.perf_counter()
     try:
         result = simulate(cell_run(cell))
         report = result.report()
         row, people = metric_row(report), person_rows(report)
-        ticks = telemetry_columns(cell.key, result.samples) if telemetry else None
+        ticks = telemetry_columns(cell.key, result.samples) if options.telemetry else None
+        extra = None if options.extra is None else _extra_columns(options.extra, result)
     except Exception as exc:  # a failing cell is a row with its error, the sweep goes on
         frame = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
         where = f" (at {Path(frame.filename).name}:{frame.lineno})" if frame else ""
         message = f"{type(exc).__name__}: {exc}{where}"
         return CellOutcome(cell.key, None, [], message, time.perf_counter() - start)
-    return CellOutcome(cell.key, row, people, None, time.perf_counter() - start, ticks)
+    wall_s = time.perf_counter() - start
+    return CellOutcome(cell.key, row, people, None, wall_s, ticks, extra)
 
 
-def run_cells(cells: Sequence[Cell], telemetry: bool = False) -> list[CellOutcome]:
+def run_cells(cells: Sequence[Cell], options: CellOptions = CellOptions()) -> list[CellOutcome]:
     """A batch of cells in one task (a process-pool job or one Ray task)."""
-    return [run_cell(cell, telemetry) for cell in cells]
+    return [run_cell(cell, options) for cell in cells]

@@ -15,7 +15,7 @@ from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Literal
 
-from study_app.sweep.cells import CellOutcome, run_cell, run_cells
+from study_app.sweep.cells import CellOptions, CellOutcome, run_cell, run_cells
 from study_app.sweep.spec import Cell
 
 ExecutorName = Literal["local", "ray", "serial"]
@@ -48,19 +48,21 @@ def batches(cells: Sequence[Cell], workers: int) -> list[list[Cell]]:
     return [list(cells[i : i + size]) for i in range(0, len(cells), size)]
 
 
-def run_serial(cells: Sequence[Cell], *, telemetry: bool = False) -> Iterator[CellOutcome]:
+def run_serial(
+    cells: Sequence[Cell], *, options: CellOptions = CellOptions()
+) -> Iterator[CellOutcome]:
     """One after another in this process (debugging, profiling, tiny sweeps)."""
     for cell in cells:
-        yield run_cell(cell, telemetry)
+        yield run_cell(cell, options)
 
 
 def run_local(
-    cells: Sequence[Cell], *, workers: int, telemetry: bool = False
+    cells: Sequence[Cell], *, workers: int, options: CellOptions = CellOptions()
 ) -> Iterator[CellOutcome]:
     """A pool of ``workers`` processes on this machine."""
     with ProcessPoolExecutor(max_workers=workers) as pool:
         pending: set[Future[list[CellOutcome]]] = {
-            pool.submit(run_cells, batch, telemetry) for batch in batches(cells, workers)
+            pool.submit(run_cells, batch, options) for batch in batches(cells, workers)
         }
         try:
             while pending:
@@ -84,7 +86,11 @@ def _ray() -> Any:
 
 
 def run_ray(
-    cells: Sequence[Cell], *, address: str | None, workers: int | None, telemetry: bool = False
+    cells: Sequence[Cell],
+    *,
+    address: str | None,
+    workers: int | None,
+    options: CellOptions = CellOptions(),
 ) -> Iterator[CellOutcome]:
     """Ray tasks, one per batch: a local Ray instance (``address`` None) or a cluster.
 
@@ -94,18 +100,18 @@ def run_ray(
     ray = _ray()
     started_here = not ray.is_initialized()
     if started_here:
-        options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        settings: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
         if address is None and workers is not None:
-            options["num_cpus"] = workers
+            settings["num_cpus"] = workers
         try:
-            ray.init(address=address, **options)
+            ray.init(address=address, **settings)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             where = address or "a local instance"
             raise ExecutorError(f"cannot start or reach Ray at {where}: {exc}") from None
     try:
         cpus = int(ray.cluster_resources().get("CPU", 1))
         task = ray.remote(num_cpus=1)(run_cells)
-        pending = [task.remote(batch, telemetry) for batch in batches(cells, cpus)]
+        pending = [task.remote(batch, options) for batch in batches(cells, cpus)]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:

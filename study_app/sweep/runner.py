@@ -12,7 +12,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from study_app.sweep.cells import CellOutcome
+from study_app.sweep.cells import CellOptions, CellOutcome
 from study_app.sweep.executors import ExecutorName, batches, run_local, run_ray, run_serial
 from study_app.sweep.spec import Sweep
 from study_app.sweep.store import (
@@ -107,13 +107,13 @@ def _outcomes(
     *,
     workers: int,
     address: str | None,
-    telemetry: bool,
+    options: CellOptions,
 ) -> Iterator[CellOutcome]:
     if executor == "serial":
-        return run_serial(cells, telemetry=telemetry)
+        return run_serial(cells, options=options)
     if executor == "ray":
-        return run_ray(cells, address=address, workers=workers, telemetry=telemetry)
-    return run_local(cells, workers=workers, telemetry=telemetry)
+        return run_ray(cells, address=address, workers=workers, options=options)
+    return run_local(cells, workers=workers, options=options)
 
 
 def run_sweep(
@@ -126,12 +126,15 @@ def run_sweep(
     resume: bool = False,
     progress: bool = False,
     telemetry: bool = False,
+    extra: str | None = None,
     summary: bool = True,
 ) -> SweepReport:
     """Run every cell not already finished in ``out``; write the tables, manifest, summary.
 
-    ``summary``: also the plots and summary.md. Interrupted (Ctrl-C), what finished is
-    flushed to the checkpoint first, so ``resume`` goes on from there.
+    ``extra``: ``"module:function"`` adding columns ``extra.<key>`` to each row
+    (:class:`~study_app.sweep.cells.CellOptions`). ``summary``: also the plots and
+    summary.md. Interrupted (Ctrl-C), what finished is flushed to the checkpoint first, so
+    ``resume`` goes on from there.
     :class:`~study_app.sweep.spec.SweepError` for an ``out`` that holds an earlier sweep
     without ``resume``; ``ExecutorError`` for an executor that cannot start.
     """
@@ -147,7 +150,11 @@ def run_sweep(
     try:
         if todo:
             outcomes = _outcomes(
-                executor, todo, workers=workers, address=address, telemetry=telemetry
+                executor,
+                todo,
+                workers=workers,
+                address=address,
+                options=CellOptions(telemetry=telemetry, extra=extra),
             )
             for outcome in outcomes:
                 folder.add(by_key[outcome.key], outcome)
@@ -174,6 +181,7 @@ def run_sweep(
         "kept_from_earlier_run": folder.kept,
         "failed": failed,
         "executor": executor,
+        "extra": extra,
         "workers": workers,
         "address": address,
         "batches": len(batches(todo, workers)) if executor != "serial" else len(todo),

@@ -30,7 +30,7 @@ import pyarrow.compute
 import pyarrow.parquet as pq
 
 from study_app.robot.metric_rows import PERSON_COLUMNS, RUN_COLUMNS, Column, Scalar
-from study_app.sweep.cells import CellOutcome, cell_inputs
+from study_app.sweep.cells import EXTRA_PREFIX, CellOutcome, cell_inputs
 from study_app.sweep.spec import REPORTED_INPUTS, Cell, Sweep, SweepError
 from study_app.sweep.telemetry import PEOPLE_COLUMNS as TELEMETRY_PEOPLE_COLUMNS
 from study_app.sweep.telemetry import ROBOT_COLUMNS, Columns
@@ -111,6 +111,7 @@ class SweepTables:
             row.update(cell_inputs(cell))
         row["error"] = outcome.error
         row["wall_s"] = outcome.wall_s
+        row.update(outcome.extra or {})
         return row
 
     def people_rows(self, cell: Cell, outcome: CellOutcome) -> list[dict[str, Scalar]]:
@@ -119,16 +120,29 @@ class SweepTables:
 
 
 def _read_rows(path: Path, schema: pa.Schema) -> list[dict[str, Any]]:
-    """Rows of an earlier table, in today's columns (a column added since reads as None)."""
+    """Rows of an earlier table, in today's columns (a column added since reads as None),
+    with their ``extra.*`` columns."""
     table = pq.read_table(path)
+    extras = [n for n in table.column_names if n.startswith(EXTRA_PREFIX)]
     names = set(table.column_names)
     rows = table.to_pylist()
-    return [{n: row.get(n) if n in names else None for n in schema.names} for row in rows]
+    wanted = [*schema.names, *extras]
+    return [{n: row.get(n) if n in names else None for n in wanted} for row in rows]
+
+
+def _table(rows: Sequence[Mapping[str, Any]], schema: pa.Schema) -> pa.Table:
+    """The rows in ``schema``, then any ``extra.*`` columns, typed by their values."""
+    extras = list(dict.fromkeys(k for row in rows for k in row if k.startswith(EXTRA_PREFIX)))
+    fields = list(schema)
+    for name in extras:
+        kind = pa.array([row.get(name) for row in rows]).type
+        fields.append(pa.field(name, pa.string() if pa.types.is_null(kind) else kind))
+    return pa.Table.from_pylist(list(rows), schema=pa.schema(fields))
 
 
 def _write_atomic(rows: Sequence[Mapping[str, Any]], schema: pa.Schema, path: Path) -> None:
     temporary = path.with_name(f".{path.name}.tmp")
-    pq.write_table(pa.Table.from_pylist(list(rows), schema=schema), temporary)
+    pq.write_table(_table(rows, schema), temporary)
     os.replace(temporary, path)
 
 

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
@@ -203,8 +204,8 @@ def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
     real = sweep_runner.run_serial
     calls = {"n": 0}
 
-    def interrupted(cells, telemetry=False):
-        for outcome in real(cells, telemetry=telemetry):
+    def interrupted(cells, **options):
+        for outcome in real(cells, **options):
             calls["n"] += 1
             if calls["n"] == 3:
                 raise KeyboardInterrupt
@@ -322,3 +323,53 @@ def test_dry_run_lists_the_cells_a_run_then_makes(tmp_path: Path) -> None:
     assert sweep(str(file), "--out", str(tmp_path / "out"), "--executor", "serial").exit_code == 0
     ran = pd.read_parquet(tmp_path / "out" / "runs.parquet")
     assert list(ran["cell"]) == [c["cell"] for c in cells]
+
+
+def test_extra_columns_come_from_a_function_of_the_whole_run(tmp_path: Path) -> None:
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing"]\nseeds = [1]\n[axes]\n'
+        'condition = ["rotation=on,slide=on", "rotation=on,slide=off"]\n'
+        '[fixed]\nperception = "model"\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    done = sweep(
+        str(file),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--extra",
+        "tests.sweep.extras:ticks_and_waiting",
+        "--telemetry",
+    )
+    assert done.exit_code == 0, done.output
+    runs = pq.read_table(out / "runs.parquet").to_pylist()
+    ticks = pd.read_parquet(out / "telemetry.parquet")
+    for row in runs:
+        mine = ticks[ticks["cell"] == row["cell"]]
+        assert row["extra.ticks"] == len(mine)
+        assert row["extra.wait_s"] == round(0.1 * int((mine["phase"] == "wait").sum()), 6)
+        assert row["extra.last_phase"] == mine["phase"].iloc[-1]
+        assert row["extra.never"] is None
+    assert runs[0]["extra.wait_s"] == 0.0 and runs[1]["extra.wait_s"] > 0.0  # slide off waits
+    bad = sweep(
+        str(file),
+        "--out",
+        str(tmp_path / "bad"),
+        "--executor",
+        "serial",
+        "--extra",
+        "tests.sweep.extras:not_a_scalar",
+    )
+    assert bad.exit_code == 1
+    errors = pd.read_parquet(tmp_path / "bad" / "runs.parquet")["error"]
+    assert all("scalars only" in e for e in errors)
+    for name, problem in (
+        ("no_such_module:f", "cannot import"),
+        ("tests.sweep.extras:nope", "no function"),
+        ("justaname", "MODULE:FUNCTION"),
+    ):
+        refused = sweep(str(file), "--out", str(tmp_path / "x"), "--extra", name)
+        assert refused.exit_code == 2 and problem in refused.stderr
