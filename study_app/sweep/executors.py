@@ -13,6 +13,7 @@ import math
 import os
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Literal
 
 from study_app.sweep.cells import CellOptions, CellOutcome, run_cell, run_cells
@@ -68,7 +69,14 @@ def run_local(
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for future in done:
-                    yield from future.result()
+                    try:
+                        outcomes = future.result()
+                    except BrokenProcessPool:  # a worker died (killed, out of memory)
+                        raise ExecutorError(
+                            "a worker process died (killed, or out of memory?); the finished "
+                            "cells are kept: --resume goes on"
+                        ) from None
+                    yield from outcomes
         finally:
             for future in pending:  # interrupted: drop what has not started
                 future.cancel()
@@ -115,7 +123,14 @@ def run_ray(
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:
-                yield from ray.get(ref)
+                try:
+                    outcomes = ray.get(ref)
+                except ray.exceptions.RayError as exc:  # a node, not a cell: stop, keep
+                    raise ExecutorError(
+                        f"a Ray task failed ({type(exc).__name__}); is the same study-app "
+                        f"installed on every node? {str(exc).splitlines()[0]}"
+                    ) from None
+                yield from outcomes
     finally:
         if started_here:
             ray.shutdown()

@@ -184,7 +184,14 @@ def run_sweep(
         "extra": extra,
         "workers": workers,
         "address": address,
-        "batches": len(batches(todo, workers)) if executor != "serial" else len(todo),
+        # a cluster sizes its batches to its own CPUs (unknown here)
+        "batches": (
+            len(todo)
+            if executor == "serial"
+            else None
+            if executor == "ray" and address is not None
+            else len(batches(todo, workers))
+        ),
         "started_utc": started_utc.isoformat(timespec="seconds"),
         "finished_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         "wall_s": round(wall_s, 3),

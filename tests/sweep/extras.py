@@ -20,3 +20,12 @@ def ticks_and_waiting(result: SimResult) -> dict[str, Any]:
 
 def not_a_scalar(result: SimResult) -> dict[str, Any]:
     return {"phases": [s.phase for s in result.samples]}
+
+
+def dies_on_seed_2(result: SimResult) -> dict[str, Any]:
+    """A worker that dies (as if killed or out of memory) on one cell."""
+    if result.run.seed == 2:
+        import os
+
+        os._exit(3)
+    return {}

@@ -373,3 +373,29 @@ def test_extra_columns_come_from_a_function_of_the_whole_run(tmp_path: Path) -> 
     ):
         refused = sweep(str(file), "--out", str(tmp_path / "x"), "--extra", name)
         assert refused.exit_code == 2 and problem in refused.stderr
+
+
+def test_a_dead_worker_stops_the_sweep_with_a_message_and_keeps_what_finished(
+    tmp_path: Path,
+) -> None:
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing"]\nseeds = [1, 2]\n[fixed]\nperception = "ground_truth"\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    died = sweep(
+        str(file),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--extra",
+        "tests.sweep.extras:dies_on_seed_2",
+    )
+    assert died.exit_code == 1
+    assert "worker process died" in died.stderr and "--resume" in died.stderr
+    assert not (out / "runs.parquet").exists()  # nothing half-written as if finished
+    resumed = sweep(str(file), "--out", str(out), "--resume", "--executor", "serial")
+    assert resumed.exit_code == 0, resumed.output
+    assert len(pd.read_parquet(out / "runs.parquet")) == 2
