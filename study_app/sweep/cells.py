@@ -97,6 +97,7 @@ def cell_run(cell: Cell) -> SimRun:
             perception=model.perception,
             initial_pose=model.initial_pose,
             base=model.base,
+            sensors=model.sensors,
         )
     world = _scenario_world(model.map, model.aisle_width_m, model.aisle, cell.base_dir)
     return scenario_run(model, world=world)

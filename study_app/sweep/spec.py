@@ -59,6 +59,7 @@ from study_app.robot.sim.scenario import (
     read_scenario_text,
     validate_scenario,
 )
+from study_app.robot.sim.sensor_profile import SensorProfile
 from study_app.robot.types import Condition
 
 CROSSING = "crossing"
@@ -156,6 +157,9 @@ class CrossingDocument(_Model):
     walker: PedestrianSpec = PedestrianSpec()
     faults: SensorFaults = SensorFaults()
     base: BaseParams = BaseParams()
+    sensors: SensorProfile | None = Field(
+        None, description="how honest the range finders, base, localisation (--sensors)"
+    )
     robot: RobotParams = RobotParams()
 
     @model_validator(mode="after")
