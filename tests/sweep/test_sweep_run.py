@@ -399,3 +399,26 @@ def test_a_dead_worker_stops_the_sweep_with_a_message_and_keeps_what_finished(
     resumed = sweep(str(file), "--out", str(out), "--resume", "--executor", "serial")
     assert resumed.exit_code == 0, resumed.output
     assert len(pd.read_parquet(out / "runs.parquet")) == 2
+
+
+def test_a_pessimistic_sensors_cell_equals_simulate_with_sensors(tmp_path: Path) -> None:
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing"]\nseeds = [3]\n[fixed]\nperception = "model"\n'
+        '"sensors.profile" = "pessimistic"\n"walker.side" = "right"\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    assert sweep(str(file), "--out", str(out), "--executor", "serial").exit_code == 0
+    row = pd.read_parquet(out / "runs.parquet").iloc[0]
+    report = simulate_json(
+        "--seed",
+        "3",
+        "--perception",
+        "model",
+        "--sensors",
+        "pessimistic",
+        "--human-side",
+        "right",
+    )
+    assert_row_is(row, report)
