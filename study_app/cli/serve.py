@@ -75,7 +75,8 @@ def serve(
         host=bind_host,
         port=bind_port,
         public_base_url=settings.public_base_url,
-        n_accounts=_count_accounts(settings.database_url),
+        accounts=_count_accounts(settings.database_url),
+        blind_forced=settings.blind_mode,
     ):
         typer.echo(line, err=True)
     # The app reads its settings again: tell it where it listens (for the tablet warning).
@@ -102,7 +103,8 @@ def serve(
         os._exit(0)
 
 
-def _count_accounts(database_url: str) -> int:
+def _count_accounts(database_url: str) -> tuple[int, int]:
+    """How many accounts are active, and how many of them are admins."""
     from sqlmodel import Session, col, func, select
 
     from study_app.db import make_engine
@@ -111,8 +113,12 @@ def _count_accounts(database_url: str) -> int:
     engine = make_engine(database_url)
     try:
         with Session(engine) as db:
-            statement = select(func.count()).where(col(Experimenter.active).is_(True))
-            return int(db.exec(statement.select_from(Experimenter)).one())
+            active = select(func.count()).where(col(Experimenter.active).is_(True))
+            admins = active.where(col(Experimenter.is_admin).is_(True))
+            return (
+                int(db.exec(active.select_from(Experimenter)).one()),
+                int(db.exec(admins.select_from(Experimenter)).one()),
+            )
     finally:
         engine.dispose()
 
@@ -128,7 +134,8 @@ def startup_summary(
     host: str,
     port: int,
     public_base_url: str | None,
-    n_accounts: int,
+    accounts: tuple[int, int],
+    blind_forced: bool = False,
 ) -> list[str]:
     """The lines ``serve`` prints before it starts: what it serves, and what is still missing."""
     from sqlalchemy.engine import make_url
@@ -179,12 +186,23 @@ def startup_summary(
         )
     if warning:
         lines.append(f"  warning    {warning}")
-    if n_accounts:
-        lines.append(f"  accounts   {n_accounts} active")
+    n_accounts, n_admins = accounts
+    if n_accounts and n_admins:
+        lines.append(f"  accounts   {n_accounts} active, {n_admins} of them admin")
+    elif n_accounts:
+        lines.append(
+            f"  accounts   {n_accounts} active, none an admin (nobody can manage the accounts): "
+            "`study-app user promote NAME --to admin`"
+        )
     else:
         lines.append(
-            "  accounts   none yet: make one with "
-            "`study-app user add NAME --role experimenter`, then log in"
+            "  accounts   none yet: make yours with `study-app user add NAME` "
+            "(the first experimenter is the admin), then log in"
+        )
+    if blind_forced:
+        lines.append(
+            "  blind      forced (STUDY_APP_BLIND_MODE): every login is blind and nobody can "
+            "switch it off"
         )
     return lines
 

@@ -69,3 +69,32 @@ def check_can_deactivate(*, db: Session, username: str) -> None:
     user = _user(db, username)
     if user.is_admin and [a.username for a in _active_admins(db)] == [user.username]:
         raise AccountError(f"{username!r} is the only active admin; make another admin first")
+
+
+# What an account may do, least first: read; also run sessions and change data; also manage
+# the accounts. ``study-app user promote/demote`` move an account along it.
+LEVELS = ("analyst", "experimenter", "admin")
+
+
+def has_active_admin(*, db: Session) -> bool:
+    return bool(_active_admins(db))
+
+
+def level_of(user: Experimenter) -> str:
+    if user.is_admin and user.role == Role.EXPERIMENTER:
+        return "admin"
+    return str(Role(user.role).value)
+
+
+def set_level(*, db: Session, username: str, level: str, actor: str) -> Experimenter:
+    """Make an account an analyst, an experimenter or an admin (an experimenter who also
+    manages the accounts); the last active admin cannot be made less."""
+    if level not in LEVELS:
+        raise AccountError(f"unknown level {level!r}; choose one of {', '.join(LEVELS)}")
+    user = _user(db, username)
+    role = Role.ANALYST if level == "analyst" else Role.EXPERIMENTER
+    if user.is_admin != (level == "admin"):
+        set_admin(db=db, username=username, admin=level == "admin", actor=actor)
+    if user.role != role:
+        set_role(db=db, username=username, role=role.value, actor=actor)
+    return user

@@ -82,6 +82,8 @@ def test_cli_changes_passwords_and_deactivates(app_settings, monkeypatch, tmp_pa
     get_settings.cache_clear()
     try:
         runner = CliRunner()
+        # The first account is the admin, which cannot be deactivated while it is the only one.
+        runner.invoke(app, ["user", "add", "ivy", "--password-stdin"], input="ivy-pass-11\n")
         added = runner.invoke(
             app, ["user", "add", "hana", "--password-stdin"], input="first-pass-1\n"
         )
@@ -212,3 +214,87 @@ def test_repeated_wrong_passwords_are_throttled(client, users) -> None:  # type:
     assert "too many failed logins" in blocked.json()["detail"]
     # another account is not affected
     assert client.post("/api/auth/login", json={"username": "bob", "password": PASSWORD}).is_success
+
+
+def test_the_first_account_is_an_admin_and_promote_demote_move_along_the_roles(  # type: ignore[no-untyped-def]
+    app_settings, monkeypatch
+) -> None:
+    """The README's first command makes an account that can manage the others; `user list`
+    shows each one's role; promote/demote move an account, audited, never the last admin."""
+    import json
+
+    from sqlmodel import Session as DbSession
+    from sqlmodel import select
+
+    from study_app.cli.main import app
+    from study_app.db import make_engine
+    from study_app.models import AuditEvent
+    from study_app.settings import get_settings
+
+    monkeypatch.setenv("STUDY_APP_DATABASE_URL", app_settings.database_url)
+    get_settings.cache_clear()
+    runner = CliRunner()
+
+    def users() -> dict[str, dict[str, object]]:
+        listed = runner.invoke(app, ["user", "list", "--json"])
+        assert listed.exit_code == 0, listed.output
+        return {u["username"]: u for u in json.loads(listed.stdout)["users"]}
+
+    try:
+        first = runner.invoke(
+            app, ["user", "add", "alice", "--password-stdin"], input="pw-alice-1\n"
+        )
+        assert first.exit_code == 0, first.output
+        assert "experimenter and admin" in first.output
+        second = runner.invoke(app, ["user", "add", "bob", "--password-stdin"], input="pw-bob-12\n")
+        assert second.exit_code == 0 and "admin" not in second.output
+        assert users()["alice"]["level"] == "admin" and users()["bob"]["level"] == "experimenter"
+        text = runner.invoke(app, ["user", "list"]).stdout
+        assert "alice  experimenter and admin" in text and "bob    experimenter" in text
+
+        down = runner.invoke(app, ["user", "demote", "bob"])
+        assert down.exit_code == 0, down.output
+        assert "experimenter -> analyst" in down.output
+        assert users()["bob"]["role"] == "analyst"
+        assert runner.invoke(app, ["user", "demote", "bob"]).exit_code == 2  # nothing below
+        up = runner.invoke(app, ["user", "promote", "bob", "--to", "admin"])
+        assert up.exit_code == 0, up.output
+        assert users()["bob"] == users()["bob"] | {"role": "experimenter", "admin": True}
+        wrong_way = runner.invoke(app, ["user", "promote", "bob", "--to", "analyst"])
+        assert wrong_way.exit_code == 2 and "use `demote`" in wrong_way.output
+
+        assert runner.invoke(app, ["user", "demote", "alice", "--to", "analyst"]).exit_code == 0
+        last = runner.invoke(app, ["user", "demote", "bob"])
+        assert last.exit_code == 2 and "only admin" in last.output
+        assert users()["bob"]["admin"] is True
+        alone = runner.invoke(app, ["user", "deactivate", "bob"])
+        assert alone.exit_code == 2 and "only active admin" in alone.output
+        assert runner.invoke(app, ["user", "promote", "nobody"]).exit_code == 2
+
+        engine = make_engine(app_settings.database_url)
+        with DbSession(engine) as db:
+            actions = [
+                e.action for e in db.exec(select(AuditEvent).where(AuditEvent.actor == "cli"))
+            ]
+        engine.dispose()
+        assert actions.count("user.role") == 3 and "user.not_admin" in actions
+    finally:
+        get_settings.cache_clear()
+
+
+def test_a_first_analyst_account_is_told_how_to_make_an_admin(app_settings, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from study_app.cli.main import app
+    from study_app.settings import get_settings
+
+    monkeypatch.setenv("STUDY_APP_DATABASE_URL", app_settings.database_url)
+    get_settings.cache_clear()
+    try:
+        added = CliRunner().invoke(
+            app,
+            ["user", "add", "ann", "--role", "analyst", "--password-stdin"],
+            input="pw-ann-123\n",
+        )
+        assert added.exit_code == 0, added.output
+        assert "user promote NAME --to admin" in added.output
+    finally:
+        get_settings.cache_clear()

@@ -83,7 +83,7 @@ def _summary(**changes: Any) -> str:
         "host": "0.0.0.0",
         "port": 8000,
         "public_base_url": "http://192.168.1.20:8000",
-        "n_accounts": 2,
+        "accounts": (2, 1),
     }
     arguments.update(changes)
     return "\n".join(startup_summary(**arguments))
@@ -95,10 +95,13 @@ def test_the_startup_summary_names_database_protocol_robot_url_and_accounts() ->
     assert "senft2020.toml" in text and "simulated robot" in text
     assert "every network interface" in text
     assert "links start with http://192.168.1.20:8000" in text
-    assert "2 active" in text and "warning" not in text
+    assert "2 active, 1 of them admin" in text and "warning" not in text
+    assert "blind" not in text
+    assert "promote NAME --to admin" in _summary(accounts=(2, 0))
+    assert "blind      forced" in _summary(blind_forced=True)
     first_day = _summary(
-        host="127.0.0.1", public_base_url=None, n_accounts=0, robot_url="ws://robot.lab:8765"
+        host="127.0.0.1", public_base_url=None, accounts=(0, 0), robot_url="ws://robot.lab:8765"
     )
     assert "remote controller at ws://robot.lab:8765" in first_day
     assert "this computer only" in first_day and "warning" in first_day
-    assert "none yet: make one with `study-app user add" in first_day
+    assert "none yet: make yours with `study-app user add NAME` (the first" in first_day
