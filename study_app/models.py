@@ -91,11 +91,23 @@ class StudySession(SQLModel, table=True):
     """One experimental session: one condition, three tasks, one questionnaire."""
 
     __tablename__ = "study_session"
-    __table_args__ = (UniqueConstraint("participant_id", "position"),)
+    __table_args__ = (
+        UniqueConstraint(
+            "participant_id",
+            "position",
+            "attempt",
+            name="uq_study_session_participant_position_attempt",
+        ),
+    )
 
     id: int | None = Field(default=None, primary_key=True)
     participant_id: int = Field(foreign_key="participant.id", index=True)
     position: int = Field(description="1-based position in the participant's order")
+    # An aborted session is run again as a new attempt at the same position and condition.
+    attempt: int = Field(default=1, sa_column_kwargs={"server_default": "1"})
+    rerun_of_id: int | None = Field(
+        default=None, foreign_key="study_session.id", description="the aborted attempt it replaces"
+    )
     condition_label: str = Field(max_length=40)
     condition_levels: dict[str, str] = Field(sa_column=Column(JSON, nullable=False))
     status: SessionStatus = Field(

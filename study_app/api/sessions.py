@@ -154,6 +154,9 @@ class SessionStateOut(BaseModel):
     participant_status: ParticipantStatus
     position: int
     n_sessions: int
+    attempt: int = Field(description="1, or the how-manieth run of an aborted session")
+    rerun_of_id: int | None = Field(description="the aborted attempt this one runs again")
+    rerun_id: int | None = Field(description="the attempt that runs this aborted one again")
     title: str
     condition: str | None = Field(description="null in blind mode")
     condition_levels: dict[str, str] | None
@@ -243,7 +246,9 @@ def session_state(
     assert session.id is not None
     participant = db.get(Participant, session.participant_id)
     assert participant is not None and participant.id is not None
-    n_sessions = len(participants.sessions_of(db=db, participant_id=participant.id))
+    attempts = participants.sessions_of(db=db, participant_id=participant.id)
+    n_sessions = len(participants.latest_attempts(attempts))
+    rerun = next((s for s in attempts if s.rerun_of_id == session.id), None)
     tasks = session_facts.tasks_of(db=db, session_id=session.id)
     counts = sample_counts(db, [t.id for t in tasks if t.id is not None])
     response = questionnaires.response_for_session(db=db, session_id=session.id)
@@ -274,7 +279,11 @@ def session_state(
         participant_status=participant.status,
         position=session.position,
         n_sessions=n_sessions,
-        title=f"Session {session.position} of {n_sessions}",
+        attempt=session.attempt,
+        rerun_of_id=session.rerun_of_id,
+        rerun_id=rerun.id if rerun is not None else None,
+        title=f"Session {session.position} of {n_sessions}"
+        + (f", attempt {session.attempt}" if session.attempt > 1 else ""),
         condition=None if blind else session.condition_label,
         condition_levels=None if blind else dict(session.condition_levels),
         status=session.status,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import typer
 
@@ -175,7 +175,7 @@ def list_command(
     from study_app.services.accounts import list_users
 
     with _accounts_db() as db:
-        users = [
+        users: list[dict[str, Any]] = [
             {
                 "username": u.username,
                 "role": u.role,

@@ -37,6 +37,7 @@ from study_app.models import (
 from study_app.questionnaires.instruments import item_index, select_items
 from study_app.questionnaires.scoring import subscale_scores
 from study_app.services.studies import protocol_of
+from study_app.statuses import SessionStatus
 
 
 class DatasetError(ValueError):
@@ -271,7 +272,13 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
         participant = included[session.participant_id]
         levels = {factor: session.condition_levels[factor] for factor in factor_ids}
         label = condition_label(levels)
-        response = submitted.get(session.id)  # type: ignore[arg-type]
+        # An aborted attempt's answers are not analysed: its rerun (a new attempt of the same
+        # position and condition) is the one that counts.
+        response = (
+            submitted.get(session.id)  # type: ignore[arg-type]
+            if session.status != SessionStatus.ABORTED
+            else None
+        )
         if response is not None:
             answers = answers_of[response.id]  # type: ignore[index]
             for answer in answers:

@@ -169,7 +169,9 @@ def flags_of_study(*, db: Session, study_id: int) -> list[Flag]:
         select(StudySession, Participant)
         .join(Participant, col(Participant.id) == StudySession.participant_id)
         .where(Participant.study_id == study_id)
-        .order_by(col(Participant.enrolment_index), col(StudySession.position))
+        .order_by(
+            col(Participant.enrolment_index), col(StudySession.position), col(StudySession.attempt)
+        )
     )
     return _flags_of(db, db.exec(statement))
 

@@ -168,12 +168,62 @@ def exclude(*, db: Session, participant_id: int, reason: str, actor: str = "syst
 
 
 def sessions_of(*, db: Session, participant_id: int) -> list[StudySession]:
+    """Every session of a participant, every attempt, in order (position, then attempt)."""
     statement = (
         select(StudySession)
         .where(StudySession.participant_id == participant_id)
-        .order_by(col(StudySession.position))
+        .order_by(col(StudySession.position), col(StudySession.attempt))
     )
     return list(db.exec(statement))
+
+
+def latest_attempts(sessions: list[StudySession]) -> list[StudySession]:
+    """One session per position: its latest attempt (a rerun replaces an aborted attempt)."""
+    latest: dict[int, StudySession] = {}
+    for session in sessions:
+        if session.position not in latest or session.attempt > latest[session.position].attempt:
+            latest[session.position] = session
+    return [latest[p] for p in sorted(latest)]
+
+
+def current_sessions_of(*, db: Session, participant_id: int) -> list[StudySession]:
+    """A participant's sessions as their order has them: the latest attempt of each position."""
+    return latest_attempts(sessions_of(db=db, participant_id=participant_id))
+
+
+def rerun_session(*, db: Session, session: StudySession, reason: str, actor: str) -> StudySession:
+    """A new attempt of an aborted session: same position and condition, fresh tasks (no state
+    check: the state machine's ``rerun_session`` step decides; ``runner.rerun_session``)."""
+    participant = get_participant(db=db, participant_id=session.participant_id)
+    protocol = protocol_of(db.get(Study, participant.study_id))  # type: ignore[arg-type]
+    again = StudySession(
+        participant_id=session.participant_id,
+        position=session.position,
+        attempt=session.attempt + 1,
+        rerun_of_id=session.id,
+        condition_label=session.condition_label,
+        condition_levels=dict(session.condition_levels),
+    )
+    db.add(again)
+    db.flush()
+    for task in protocol.session.tasks:
+        db.add(Task(session_id=again.id, number=task.number, aisle=task.aisle))  # type: ignore[arg-type]
+    audit.log(
+        db,
+        actor=actor,
+        action="session.rerun",
+        about=again,
+        details={
+            "participant": participant.code,
+            "position": session.position,
+            "attempt": again.attempt,
+            "rerun_of": session.id,
+            "condition": session.condition_label,  # hidden in blind mode (_blind)
+            "reason": reason.strip()[:500],
+        },
+    )
+    db.flush()
+    return again
 
 
 def balance(*, db: Session, study: Study) -> dict[int, int]:

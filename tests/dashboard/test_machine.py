@@ -160,10 +160,10 @@ CASES: list[tuple[str, SessionFacts, tuple[S | None, int | None], set[tuple[S, i
         {(S.RETRY_TASK, 1), (S.STOP, None), (S.ABORT_SESSION, None)},
     ),
     (
-        "aborted after task 1 failed by a lost link",
+        "aborted after task 1 failed by a lost link: it can be run again",
         replace(RUNNING, status=SessionStatus.ABORTED, tasks=failed_by(LOST)),
-        (None, None),
-        set(),
+        (S.RERUN_SESSION, None),
+        {(S.RERUN_SESSION, None)},
     ),
     (
         "running, task 1 failed by a lost link, participant withdrawn: only stop and abort",
@@ -229,7 +229,26 @@ CASES: list[tuple[str, SessionFacts, tuple[S | None, int | None], set[tuple[S, i
         (None, None),
         set(),
     ),
-    ("aborted", replace(RUNNING, status=SessionStatus.ABORTED), (None, None), set()),
+    (
+        "aborted: run it again",
+        replace(RUNNING, status=SessionStatus.ABORTED),
+        (S.RERUN_SESSION, None),
+        {(S.RERUN_SESSION, None)},
+    ),
+    (
+        "aborted and already run again",
+        replace(RUNNING, status=SessionStatus.ABORTED, rerun_attempt=2),
+        (None, None),
+        set(),
+    ),
+    (
+        "aborted, participant withdrawn: not run again",
+        replace(
+            RUNNING, status=SessionStatus.ABORTED, participant_status=ParticipantStatus.WITHDRAWN
+        ),
+        (None, None),
+        set(),
+    ),
     (
         "pending, participant excluded",
         replace(BASE, participant_status=ParticipantStatus.EXCLUDED),
@@ -346,3 +365,20 @@ def test_every_step_has_one_name_and_a_label() -> None:
     assert all(s.label for s in STEPS.values())
     paths = [s.api_path for s in STEPS.values() if s.api_path]
     assert len(paths) == len(set(paths))
+
+
+def test_an_aborted_session_says_aborted_once_and_offers_to_run_it_again() -> None:
+    aborted = replace(
+        RUNNING,
+        status=SessionStatus.ABORTED,
+        flag_reason="task 1: aborted: fire alarm\naborted: fire alarm",
+    )
+    message = plan(aborted).next.message
+    assert message.startswith("The session was aborted: fire alarm. Run it again")
+    assert "aborted: aborted" not in message
+    again = plan(replace(aborted, rerun_attempt=2)).next.message
+    assert again.endswith("It is run again (attempt 2).")
+    assert refusal(replace(aborted, rerun_attempt=2), S.RERUN_SESSION) == (
+        "Session 1 is already run again (attempt 2)."
+    )
+    assert "only once it is aborted" in (refusal(RUNNING, S.RERUN_SESSION) or "")

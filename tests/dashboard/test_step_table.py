@@ -44,7 +44,7 @@ def test_every_step_with_a_path_has_the_route_its_row_describes(app_settings: Se
             assert model.__name__ in str(body["content"]["application/json"]["schema"]), path
         assert operation["summary"] == step.summary
         routed += 1
-    assert routed == 8
+    assert routed == 9  # start, send robot, start/retry task, stop, note, finish, abort, rerun
 
 
 def test_the_runners_are_given_every_input_they_take() -> None:

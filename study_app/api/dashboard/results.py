@@ -30,7 +30,9 @@ def results_page(request: Request, db: DbDep, study: StudyDep, user: PageUser) -
         select(StudySession, Participant)
         .join(Participant, col(Participant.id) == StudySession.participant_id)
         .where(Participant.study_id == study.id)
-        .order_by(col(Participant.enrolment_index), col(StudySession.position))
+        .order_by(
+            col(Participant.enrolment_index), col(StudySession.position), col(StudySession.attempt)
+        )
     )
     by_session: dict[int, list[Any]] = {}
     for flag in flags.flags_of_study(db=db, study_id=study.id):

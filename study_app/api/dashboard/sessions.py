@@ -6,6 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
+from sqlmodel import select
 
 from study_app.api._render import render
 from study_app.api.auth import PageExperimenter, PageUser, is_blind
@@ -80,15 +81,21 @@ def answers_page(
     return render(request, "answers.html", context)
 
 
-def _after_finish(db: DbDep, session_id: int) -> str | None:
-    """Where a completed session's page goes next: the participant's next session, or their
-    page after the last one."""
+def _after(db: DbDep, session_id: int, step: StepName) -> str | None:
+    """Where the page goes after a step that leaves it: a completed session to the
+    participant's next session (or their page after the last one), a rerun to the new
+    attempt."""
     session = db.get(StudySession, session_id)
-    if session is None or session.status != "completed":
+    if session is None:
+        return None
+    if step == StepName.RERUN_SESSION:
+        rerun = db.exec(select(StudySession).where(StudySession.rerun_of_id == session_id)).first()
+        return f"/sessions/{rerun.id}" if rerun is not None else None
+    if step != StepName.FINISH_SESSION or session.status != "completed":
         return None
     later = [
         s
-        for s in participants.sessions_of(db=db, participant_id=session.participant_id)
+        for s in participants.current_sessions_of(db=db, participant_id=session.participant_id)
         if s.status == "pending"
     ]
     return f"/sessions/{later[0].id}" if later else f"/participants/{session.participant_id}"
@@ -130,8 +137,5 @@ def session_action(
             inputs=inputs,
         ),
     )
-    if step.name == StepName.FINISH_SESSION:
-        target = _after_finish(db, session_id)
-        if target is not None:
-            return back(target)
-    return response
+    target = _after(db, session_id, step.name)
+    return back(target) if target is not None else response

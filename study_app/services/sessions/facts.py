@@ -118,7 +118,9 @@ def load_facts(*, db: Session, session: StudySession, robot_connected: bool = Tr
     assert session.id is not None
     participant = participant_of(db, session.participant_id)
     protocol = protocol_of(study_of(db, participant))
-    siblings = participants.sessions_of(db=db, participant_id=participant.id or 0)
+    attempts = participants.sessions_of(db=db, participant_id=participant.id or 0)
+    siblings = participants.latest_attempts(attempts)
+    rerun = next((s for s in attempts if s.rerun_of_id == session.id), None)
     tasks = tuple(
         TaskFacts(
             number=task.number,
@@ -157,4 +159,6 @@ def load_facts(*, db: Session, session: StudySession, robot_connected: bool = Tr
         later_pending=later[0].position if later else None,
         all_sessions_completed=all(s.status == SessionStatus.COMPLETED for s in siblings),
         flag_reason=session.flag_reason,
+        attempt=session.attempt,
+        rerun_attempt=rerun.attempt if rerun is not None else None,
     )

@@ -19,6 +19,8 @@ The procedure (paper Sec. 5.2.4, docs/paper.md "Procedure")::
     questionnaire --participant submits--> interview --finish_session (note)--> completed
     after the last session: final_interview -> participant completed
     abort_session: from pending, running, questionnaire or interview (the robot is stopped)
+    aborted --rerun_session--> a new attempt (pending) of the same position and condition; the
+                               participant's order waits for it like for any earlier session
 
 A task whose link to the robot dropped fails at once (``failure`` ``link_lost``), but the robot
 runs the crossing to its end and sends its ``task_done`` when the link is back. While the task
@@ -95,6 +97,8 @@ class SessionFacts:
     later_pending: int | None = None  # position of the participant's next pending session
     all_sessions_completed: bool = False
     flag_reason: str | None = None
+    attempt: int = 1
+    rerun_attempt: int | None = None  # the attempt that runs this aborted session again
 
 
 @dataclass(frozen=True)
@@ -267,6 +271,19 @@ def _finish_refusal(facts: SessionFacts) -> str | None:
     return f"{_session_word(facts)} cannot be finished: {hint}."
 
 
+def _rerun_refusal(facts: SessionFacts) -> str | None:
+    who = _session_word(facts)
+    if facts.status != SessionStatus.ABORTED:
+        return f"{who} can be run again only once it is aborted (it is {facts.status.value})."
+    if facts.rerun_attempt is not None:
+        return f"{who} is already run again (attempt {facts.rerun_attempt})."
+    if (gone := _gone(facts)) is not None:
+        return f"{who} cannot be run again: {gone}."
+    if facts.participant_status == ParticipantStatus.COMPLETED:
+        return f"{who} cannot be run again: the participant has completed the study."
+    return None
+
+
 def plan(facts: SessionFacts) -> Plan:
     """Every step allowed in ``facts``' state, the one to do next, and why the others are not."""
     allowed: list[Allowed] = []
@@ -317,6 +334,13 @@ def plan(facts: SessionFacts) -> Plan:
         refusals[StepName.ABORT_SESSION] = f"{_session_word(facts)} is already {status.value}."
     else:
         allowed.append(Allowed(StepName.ABORT_SESSION))
+
+    # -- run an aborted session again
+    rerun = _rerun_refusal(facts)
+    if rerun is None:
+        allowed.append(Allowed(StepName.RERUN_SESSION))
+    else:
+        refusals[StepName.RERUN_SESSION] = rerun
 
     # -- final interview
     if (
@@ -436,8 +460,22 @@ def _next(
                 )
             return NextStep(None, None, None, "Session done.")
         return NextStep(None, None, None, "The participant has completed the study.")
-    reason = (facts.flag_reason or "").split("\n")[-1] if facts.flag_reason else ""
-    return NextStep(None, None, None, f"The session was aborted{': ' + reason if reason else ''}.")
+    line = (facts.flag_reason or "").split("\n")[-1] if facts.flag_reason else ""
+    # The stored line says "aborted: <reason>"; the sentence says "aborted" once.
+    reason = line.removeprefix("aborted:").strip()
+    said = f"The session was aborted{': ' + reason if reason else ''}."
+    if facts.rerun_attempt is not None:
+        again = f" It is run again (attempt {facts.rerun_attempt})."
+        return NextStep(None, None, None, said + again)
+    if StepName.RERUN_SESSION not in refusals:
+        return NextStep(
+            StepName.RERUN_SESSION,
+            None,
+            None,
+            f"{said} Run it again: the same condition, a new attempt, so the participant keeps "
+            "all their conditions.",
+        )
+    return NextStep(None, None, None, said)
 
 
 TASK_STEPS = (

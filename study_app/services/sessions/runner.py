@@ -533,6 +533,15 @@ def abort_session(
     return session
 
 
+def rerun_session(
+    *, db: Session, link: RobotLink, session_id: int, actor: str, reason: str = ""
+) -> StudySession:
+    """Run an aborted session again: a new attempt, same position and condition (audited)."""
+    session = session_of(db, session_id)
+    check_allowed(db=db, link=link, session=session, step=StepName.RERUN_SESSION)
+    return participants.rerun_session(db=db, session=session, reason=reason, actor=actor)
+
+
 def complete_participant(
     *, db: Session, participant_id: int, actor: str, final_interview: str | None = None
 ) -> Participant:
@@ -544,7 +553,7 @@ def complete_participant(
         raise StepRefusedError(f"Participant {participant.code} has already completed the study.")
     open_sessions = [
         s
-        for s in participants.sessions_of(db=db, participant_id=participant_id)
+        for s in participants.current_sessions_of(db=db, participant_id=participant_id)
         if s.status != SessionStatus.COMPLETED
     ]
     if open_sessions:
@@ -649,6 +658,7 @@ RUNNERS: dict[StepName, Callable[..., Any]] = {
     StepName.SAVE_NOTE: save_note,
     StepName.FINISH_SESSION: finish_session,
     StepName.ABORT_SESSION: abort_session,
+    StepName.RERUN_SESSION: rerun_session,
 }
 _TAKES: dict[StepName, frozenset[str]] = {
     name: frozenset(inspect.signature(function).parameters) for name, function in RUNNERS.items()

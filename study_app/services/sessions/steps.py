@@ -22,6 +22,7 @@ class StepName(StrEnum):
     SAVE_NOTE = "save_note"
     FINISH_SESSION = "finish_session"
     ABORT_SESSION = "abort_session"
+    RERUN_SESSION = "rerun_session"  # an aborted session again: same condition, a new attempt
     FINAL_INTERVIEW = "final_interview"  # on the participant's page, after the last session
     # The system's, never a button: a task failed by a lost link completed from the robot's
     # own late report of its crossing (``events.handle_robot_event``).
@@ -111,6 +112,15 @@ STEPS: dict[StepName, Step] = {
             summary="Give the session up (the robot is stopped; the questionnaire link withdrawn).",
             done_message="Session aborted.",
             danger=True,
+        ),
+        Step(
+            StepName.RERUN_SESSION,
+            "Run this session again",
+            "/rerun",
+            body="reason",
+            summary="Run an aborted session again: a new attempt with the same condition at the "
+            "same place in the participant's order, so they keep all their conditions.",
+            done_message="A new attempt of the session is ready to start.",
         ),
         Step(
             StepName.FINAL_INTERVIEW,
