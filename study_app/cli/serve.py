@@ -93,6 +93,10 @@ def serve(
         # SIGTERM: stop accepting, let requests finish for this long, then cancel what is
         # still open (long polls, live-view sockets) so the process ends within 5 s.
         timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
+        # uvicorn believes X-Forwarded-For from 127.0.0.1 by default: any local process could
+        # then pick a new "client address" for every guess and never meet the login throttle.
+        proxy_headers=bool(settings.trusted_proxies),
+        forwarded_allow_ips=",".join(settings.trusted_proxies) or None,
     )
     if n_workers > 1:
         # The supervisor has stopped its workers and holds nothing to save; its interpreter

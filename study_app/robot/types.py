@@ -363,6 +363,13 @@ class CrossingMetrics:
     tracking_lost_s: float
     localisation_jumps: int
     safety_stops_s: float
+    # ---- who the crossing was measured on (issue 20, ``robot.observed_person``): "truth"
+    # (the simulator's or a motion capture's ``person_truth``), "tracked" (the robot's
+    # ``people[]``) or "none"; how well the crossing time is known; why the telemetry is too
+    # thin to decide the crossing (None: it is not)
+    person_source: str | None = None
+    crossing_std_s: float | None = None
+    crossing_undecided: str | None = None
     # ---- beyond the scripted crossing (issue 9); defaults keep older producers valid
     blocked: bool = False
     blocked_reason: str | None = None
@@ -381,6 +388,11 @@ class CrossingMetrics:
     person_delay_s: float | None = None
     safety_stop_reasons: tuple[str, ...] = ()
     people: tuple[PersonMetrics, ...] = ()
+    # ---- passive safety (issue 21, study_app.robot.contacts): contacts with people, the
+    # robot's fastest speed during each, and how many had it moving faster than 0.05 m/s
+    contacts: int = 0
+    moving_contacts: int = 0
+    contact_robot_speeds_mps: tuple[float, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -390,7 +402,7 @@ class CrossingMetrics:
                 value = value.to_dict()
             elif f.name == "people":
                 value = [p.to_dict() for p in value]
-            elif f.name == "safety_stop_reasons":
+            elif f.name in ("safety_stop_reasons", "contact_robot_speeds_mps"):
                 value = list(value)
             out[f.name] = value
         return out
@@ -410,6 +422,7 @@ class CrossingMetrics:
         kwargs["condition"] = Condition.from_dict(data["condition"])
         if "people" in kwargs:
             kwargs["people"] = tuple(PersonMetrics.from_dict(p) for p in kwargs["people"])
-        if "safety_stop_reasons" in kwargs:
-            kwargs["safety_stop_reasons"] = tuple(kwargs["safety_stop_reasons"])
+        for name in ("safety_stop_reasons", "contact_robot_speeds_mps"):
+            if name in kwargs:
+                kwargs[name] = tuple(kwargs[name])
         return cls(**kwargs)

@@ -34,8 +34,8 @@ def _assert_row_matches_report(row: dict, report: dict) -> None:
     for key, value in report.items():
         if key == "condition":
             assert (row["rotation"], row["slide"]) == (value["rotation"], value["slide"])
-        elif key == "safety_stop_reasons":
-            assert row[key] == "; ".join(value)
+        elif key != "people" and isinstance(value, list):  # reasons, contact speeds
+            assert row[key] == "; ".join(str(v) for v in value), key
         elif key != "people":
             assert row[key] == value, key
             assert type(row[key]) is type(value), key

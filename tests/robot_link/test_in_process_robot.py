@@ -11,9 +11,9 @@ from study_app.robot.condition_check import check_condition
 from study_app.robot.link.client import InProcessRobot, RemoteRobot, make_robot_client
 from study_app.robot.link.interface import RobotError, RobotEvent, TaskSpec
 from study_app.robot.params import RobotParams
-from study_app.robot.types import Condition, CrossingMetrics, TelemetrySample
+from study_app.robot.types import Condition, TelemetrySample
 from study_app.robot.world import load_world
-from tests.robot_link._harness import next_event, run
+from tests.robot_link._harness import measured_metrics, next_event, run
 
 WORLD = load_world("senft2020_store")
 SESSION = [
@@ -56,7 +56,8 @@ def test_a_whole_session_of_three_tasks_as_fast_as_possible() -> None:
                 samples = [TelemetrySample.from_dict(e.payload["sample"]) for e in seen[1:]]
                 assert all(e.payload["task_ref"] == task.task_ref for e in seen[1:])
                 assert len(samples) == done.payload["samples"]
-                metrics = CrossingMetrics.from_dict(done.payload["metrics"])
+                assert done.payload["metrics"] is None  # the app measures the crossing
+                metrics = measured_metrics(samples, aisle=aisle, condition=condition)
                 check = check_condition(condition=condition, metrics=metrics, samples=samples)
                 assert check.shown, (number, check.reasons)
             state = (await robot.heartbeat())["state"]
@@ -110,6 +111,10 @@ def test_commands_are_refused_with_the_reason() -> None:
             stopped = await next_event(events, "stopped", timeout_s=5)
             assert stopped.payload["task_ref"] == "t1"
             await robot.go_to("top_of_left_aisle")
+            # any drive was planned with its condition: a change waits for the robot to stop
+            with pytest.raises(RobotError, match="while the robot is going to 'top_of_left_aisle'"):
+                await robot.configure(Condition(rotation=False))
+            assert (await robot.configure(Condition()))["unchanged"] is True
             await next_event(events, "arrived", timeout_s=10)
             await robot.start_task(
                 TaskSpec(task_ref="t2", aisle="left", robot_waits_at="top_of_left_aisle")
