@@ -95,6 +95,7 @@ ROUTE_ACCESS: dict[str, Access] = {
     "POST /api/sessions/{session_id}/note": CHANGE,
     "POST /api/sessions/{session_id}/finish": CHANGE,
     "POST /api/sessions/{session_id}/abort": CHANGE,
+    "POST /api/sessions/{session_id}/rerun": CHANGE,
     "GET /api/sessions/{session_id}/answers": READ,
     "GET /api/tasks/{task_id}": READ,
     "GET /api/tasks/{task_id}/telemetry": READ,
