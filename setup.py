@@ -2,7 +2,7 @@
 ``protocols/`` folders go into the wheel as ``study_app._migrations`` and ``study_app._protocols``
 (one copy each; ``study_app.resources`` finds them installed or in a checkout)."""
 
-from setuptools import find_packages, setup
+from setuptools import find_namespace_packages, setup
 
 SHIPPED_FOLDERS = {
     "study_app._migrations": "migrations",
@@ -10,7 +10,14 @@ SHIPPED_FOLDERS = {
     "study_app._protocols": "protocols",
 }
 
+# Namespace packages too: the data folders (templates, static files, maps, questionnaire data)
+# have no __init__.py; listed, setuptools ships them without a warning per folder (~360 lines
+# on every `make serve` when they were left to its guess).
+PACKAGES = find_namespace_packages(
+    include=["study_app*", "analysis*"], exclude=["*.__pycache__", "study_app._*"]
+)
+
 setup(
-    packages=find_packages(include=["study_app*", "analysis*"]) + list(SHIPPED_FOLDERS),
+    packages=PACKAGES + list(SHIPPED_FOLDERS),
     package_dir=SHIPPED_FOLDERS,
 )

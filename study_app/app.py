@@ -20,6 +20,7 @@ from study_app.api.forwarding import ForwardRobotSteps, Ownership
 from study_app.db import make_engine
 from study_app.robot.link.interface import RobotClient
 from study_app.services.audit_chain import check_audit_log
+from study_app.services.db_lock import hold_for_server
 from study_app.services.robot_link import RobotLink, build_robot_client
 from study_app.services.sessions import events as session_events
 from study_app.settings import Settings, get_settings
@@ -53,14 +54,20 @@ def create_app(
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        app.state.audit_log = await asyncio.to_thread(check_audit_log, engine)
-        if several_workers:
-            # One worker holds the robot link; the others follow it (api/forwarding.py).
-            app.state.ownership = Ownership(app, engine=engine, make_link=make_link)
-            await app.state.ownership.start()
-        else:
-            app.state.robot_link = make_link()
-            await app.state.robot_link.start()
+        # Held while serving: `study-app restore` refuses to replace the database under us.
+        database_lock = await asyncio.to_thread(hold_for_server, settings.database_url)
+        try:
+            app.state.audit_log = await asyncio.to_thread(check_audit_log, engine)
+            if several_workers:
+                # One worker holds the robot link; the others follow it (api/forwarding.py).
+                app.state.ownership = Ownership(app, engine=engine, make_link=make_link)
+                await app.state.ownership.start()
+            else:
+                app.state.robot_link = make_link()
+                await app.state.robot_link.start()
+        except BaseException:
+            database_lock.release()
+            raise
         try:
             yield
         finally:
@@ -75,6 +82,7 @@ def create_app(
             except TimeoutError:
                 logger.warning("the robot link did not close within %s s", SHUTDOWN_ROBOT_TIMEOUT_S)
             engine.dispose()
+            database_lock.release()
 
     app = FastAPI(
         title="study-app",

@@ -14,8 +14,8 @@ A backup is a folder::
 broken chain is still backed up, and said so: exit 1). ``restore`` checks the signature and
 every checksum (``SHA256SUMS`` too) first and refuses a damaged, edited or unsigned backup,
 or one signed with another key (``--key-file`` names the key of the study it came from); it
-refuses a
-target that already holds a study unless ``--force``; and it never leaves a half-restored
+refuses a target that already holds a study unless ``--force``, and any target while a server
+uses it (the server's lock, ``services/db_lock.py``); and it never leaves a half-restored
 database: SQLite is restored into a temporary file that replaces the target in one rename,
 PostgreSQL in one transaction (``pg_restore --single-transaction``). Restoring into a different
 engine than the backup's is refused (use ``study-app export`` for moving data).
@@ -266,8 +266,24 @@ def _target_has_study(url: str) -> bool:
 def restore_backup(
     *, folder: Path, database_url: str, force: bool = False, key_file: Path | None = None
 ) -> dict[str, Any]:
-    """Restore the signed backup ``folder`` into ``database_url``; the backup's manifest."""
+    """Restore the signed backup ``folder`` into ``database_url``; the backup's manifest.
+
+    Refused (`BackupError`) while a server uses the database: it holds the database's lock
+    (``services.db_lock``), which the restore takes alone for as long as it works.
+    """
+    from study_app.services.db_lock import DatabaseInUseError, exclusive
+
     meta = signed_manifest(folder, database_url=database_url, key_file=key_file)
+    try:
+        with exclusive(database_url):
+            return _restore(folder=folder, database_url=database_url, force=force, meta=meta)
+    except DatabaseInUseError as exc:
+        raise BackupError(str(exc)) from exc
+
+
+def _restore(
+    *, folder: Path, database_url: str, force: bool, meta: dict[str, Any]
+) -> dict[str, Any]:
     kind = meta.get("engine")
     wanted = "sqlite" if database_url.startswith("sqlite") else "postgresql"
     if kind != wanted:
@@ -388,7 +404,8 @@ def restore_command(
 ) -> None:
     """Restore a backup after checking its signature and checksums; all or nothing.
 
-    Stop the app first. A damaged, edited or unsigned backup, or one signed with another
+    Stop the app first: a restore is refused while a server uses the database (exit 1, naming
+    its process). A damaged, edited or unsigned backup, or one signed with another
     study's key, is refused (exit 1), and so is a target
     database that already holds a study, unless --force. Then run 'study-app db upgrade' if
     the backup is of an older version.

@@ -66,12 +66,14 @@ def test_the_installed_wheel_runs_from_an_empty_folder(tmp_path: Path) -> None:
         ),
     )
     dist = tmp_path / "dist"
-    _run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(source)],
+    built = _run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-w", str(dist), str(source)],
         cwd=tmp_path,
         env=env,
         timeout_s=600,
     )
+    # Every data folder is a listed package: no warning per folder on each install.
+    assert "Package would be ignored" not in built and "is absent from the" not in built, built
     [wheel] = list(dist.glob("study_app-*.whl"))
 
     venv = tmp_path / "venv"
