@@ -15,6 +15,12 @@ export STUDY_APP_TEST_POSTGRES_URL
     exit 1
 }
 
+# The Ray executor's test (tests/sweep) needs the [ray] extra, pinned in the lock as well.
+.venv/bin/python -c "import ray" || {
+    echo "test.sh: ray missing: the venv was not made from requirements.lock (make clean-venv)" >&2
+    exit 1
+}
+
 .venv/bin/ruff check .
 # Known vulnerabilities in the locked versions fail the run (scripts/audit_lock.py says which
 # advisory snapshot it used and how old it is).
