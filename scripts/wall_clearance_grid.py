@@ -1,6 +1,6 @@
 """Minimum footprint-to-shelf clearance over the crossing grid, and the phase it happens in.
 
-Runs the grid of tests/robot/test_crossing_grid.py (or a part of it) on the honest simulated
+Runs the crossing grid (tests/sweeps/crossing_grid.toml, or a part of it) on the honest simulated
 base and prints, per run, the minimum wall clearance with the planner phase, rotation state,
 localisation error across the aisle and the lateral velocity at that tick; then the
 distribution (min, 5th percentile, median) and the minimum per phase.

@@ -1,62 +1,35 @@
-"""Scenarios beyond the scripted crossing (issue 9), in all four conditions and several seeds.
+"""Scenarios beyond the scripted crossing (issue 9): single runs looked at closely.
 
-Invariants checked on every run, with the full system (noisy tracking, social-force people):
-nobody is touched, no wall is touched, everybody who walks towards or overtakes the robot
-gets past, and the robot reaches its goal or reports ``blocked`` with a reason - never a
-silent timeout. Situation-specific properties are checked on top.
+The grid of every situation in all four conditions and several seeds is a sweep file
+(tests/sweeps/scenarios.toml; the situations are the files in tests/sweeps/scenarios/),
+checked cell by cell by tests/sweep/test_project_grids.py. Invariants: nobody is touched, no
+wall is touched, everybody who walks towards or overtakes the robot gets past, and the robot
+reaches its goal or reports ``blocked`` with a reason - never a silent timeout.
 """
 
 from __future__ import annotations
 
-import itertools
-
-import pytest
+from pathlib import Path
 
 from study_app.robot.params import RobotParams
 from study_app.robot.sim.run import SimResult, scenario_run, simulate
-from study_app.robot.sim.scenario import Scenario, ScenarioPerson
+from study_app.robot.sim.scenario import Scenario, ScenarioPerson, load_scenario
 
 CONDITIONS = [("on", "on"), ("on", "off"), ("off", "on"), ("off", "off")]
-SEEDS = (0, 1, 2)
 
 
 def person(**kwargs) -> ScenarioPerson:
     return ScenarioPerson.model_validate(kwargs)
 
 
-SITUATIONS: dict[str, dict] = {
-    "standing_for_good": {"people": [person(offset_m=0.1, speed_mps=1.0, stop_after_m=3.0)]},
-    "standing_for_a_while": {
-        "people": [person(offset_m=-0.1, speed_mps=1.1, stop_after_m=2.5, stop_for_s=6.0)]
-    },
-    "two_people_1_5_s_apart": {
-        "people": [person(offset_m=0.12), person(enter_s=1.5, offset_m=0.12)]
-    },
-    "two_people_4_s_apart": {
-        "people": [person(offset_m=0.1, speed_mps=1.2), person(enter_s=4.0, offset_m=-0.12)]
-    },
-    "three_people": {
-        "people": [
-            person(offset_m=0.1, speed_mps=1.3),
-            person(enter_s=1.0, offset_m=-0.12, speed_mps=1.0),
-            person(enter_s=5.0, offset_m=0.15, speed_mps=1.2),
-        ]
-    },
-    "turning_back": {"people": [person(offset_m=0.12, speed_mps=1.1, turn_back_after_m=2.0)]},
-    "overtaking": {"people": [person(enter_s=1.0, origin="top", offset_m=0.1, speed_mps=1.3)]},
-    "corridor_0_80_m": {"aisle_width_m": 0.80, "people": [person(offset_m=0.0, speed_mps=1.1)]},
-    "corridor_1_5_m": {"aisle_width_m": 1.5, "people": [person(offset_m=0.2, speed_mps=1.2)]},
-    "late_entry": {"people": [person(enter_s=5.0, offset_m=0.12)]},
-}
+SITUATIONS = Path(__file__).resolve().parents[1] / "sweeps" / "scenarios"
 
 
 def run(situation: str, rotation: str, slide: str, seed: int) -> SimResult:
-    spec = dict(SITUATIONS[situation])
-    people = spec.pop("people")
-    scenario = Scenario(
-        rotation=rotation, slide=slide, seed=seed, max_s=90.0, people=tuple(people), **spec
-    )
-    return simulate(scenario_run(scenario))
+    """One situation of the scenario suite (its file in tests/sweeps/scenarios/)."""
+    scenario = load_scenario(SITUATIONS / f"{situation}.toml").scenario
+    changed = scenario.model_copy(update={"rotation": rotation, "slide": slide, "seed": seed})
+    return simulate(scenario_run(changed))
 
 
 def assert_safe_and_sensible(result: SimResult) -> None:
@@ -74,55 +47,6 @@ def assert_safe_and_sensible(result: SimResult) -> None:
         assert not m.deadlock
     else:
         assert m.blocked and m.blocked_reason, "neither at the goal nor reporting blocked"
-
-
-GRID = [
-    pytest.param(sit, rot, slide, seed, id=f"{sit}-rot_{rot}-slide_{slide}-{seed}")
-    for sit, (rot, slide), seed in itertools.product(SITUATIONS, CONDITIONS, SEEDS)
-]
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize(("situation", "rotation", "slide", "seed"), GRID)
-def test_scenario_grid(situation: str, rotation: str, slide: str, seed: int) -> None:
-    result = run(situation, rotation, slide, seed)
-    assert_safe_and_sensible(result)
-    m = result.metrics
-    phases = [s.phase for s in result.samples]
-    if situation == "standing_for_good":
-        # waits, then backs out and takes the other aisle (the store is a loop)
-        assert "wait_standing" in phases or "yield" in phases
-        assert "back_out" in phases and m.reached_goal
-        # the patience in total, whatever phases the wait went through (a phase change
-        # used to restart it: 20 s without slide)
-        waited = sum(1 for p in phases if p in ("wait", "wait_standing", "yield")) * 0.1
-        assert waited == pytest.approx(10.0, abs=1.5)
-    if situation == "corridor_0_80_m":
-        # never enters while the person is in the aisle: yields at its end
-        assert "yield_outside" in phases
-        assert not any(p in phases for p in ("step", "slide"))
-    if situation.startswith("two_people") or situation == "three_people":
-        assert all(p.got_past for p in m.people)
-    if situation == "overtaking":
-        assert "let_pass" in phases
-        assert m.people[0].delay_s is not None and m.people[0].delay_s < 4.0
-    if situation == "turning_back":
-        # the avoidance ends at once: no slide or rotation at the back of someone leaving
-        turned = next(
-            i
-            for i, s in enumerate(result.samples)
-            if s.person_truth
-            and s.person_truth.vx_mps**2 + s.person_truth.vy_mps**2 > 0.04
-            and _walks_away(s)
-        )
-        late = [s.rotation_state for s in result.samples[turned + 15 :]]
-        assert "rotated" not in late and "rotating" not in late
-        assert "slide" not in phases[turned + 15 :]
-
-
-def _walks_away(sample) -> bool:
-    # the left aisle runs south: walking away from the robot = south, vy < 0
-    return sample.person_truth.vy_mps < -0.2
 
 
 def test_two_people_stay_stepped_until_both_passed() -> None:

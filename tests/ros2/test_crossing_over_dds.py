@@ -44,7 +44,8 @@ async def run_task(url: str, condition: Condition, *, aisle: str = "left") -> Cr
 
 
 def assert_crossing_properties(m: CrossingMetrics, condition: Condition, side: str) -> None:
-    """The acceptance properties of the in-process grid (tests/robot/test_crossing_grid.py)."""
+    """The acceptance properties of the in-process crossing grid (tests/sweeps/crossing_grid.toml,
+    checked by tests/sweep/test_project_grids.py)."""
     assert not m.collision
     assert m.min_clearance_m is not None and m.min_clearance_m > 0.0
     # never within the contact guard's wall margin of a shelf (in-process the grid keeps
