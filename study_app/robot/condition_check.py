@@ -5,7 +5,9 @@ paper's experimenters had to answer by watching (two participants were removed b
 problems kept the robot from showing the right behaviour, Sec. 5.2.4):
 
 - **rotation on**: the body turned at least ``rotation_on_min_deg`` (50 deg) away from the
-  direction of travel *before* the crossing (the planner turns it 60 deg "just in time");
+  direction of travel in the ``rotation_window_s`` (0.5 s) *before* the crossing (the planner
+  turns it 60 deg "just in time"; a turn made earlier, for someone else, or cut off, is not
+  shown at this crossing);
 - **rotation off**: the body never turned more than ``rotation_off_max_deg`` (10 deg);
 - **slide on**: the robot kept moving through the crossing (no standing still just before it
   and still moving at the crossing);
@@ -42,6 +44,8 @@ class ConditionCheckConfig:
 
     rotation_on_min_deg: float = 50.0
     rotation_off_max_deg: float = 10.0
+    # Rotation on: the turn counts in this window before the crossing (issue 21).
+    rotation_window_s: float = 0.5
     # Slide on: the robot must not stand still in the last seconds before the crossing ...
     slide_on_window_before_crossing_s: float = 1.8
     slide_on_max_still_s: float = 0.3
@@ -61,6 +65,7 @@ class ConditionCheckConfig:
         for name in (
             "rotation_on_min_deg",
             "rotation_off_max_deg",
+            "rotation_window_s",
             "slide_on_window_before_crossing_s",
             "slide_on_max_still_s",
             "slide_on_min_speed_at_crossing_mps",
@@ -212,7 +217,9 @@ def _check_rotation(
     config: ConditionCheckConfig,
     details: dict[str, Any],
 ) -> list[str]:
-    before = [deg for t, deg in offsets if t <= crossing_s]
+    # the turn must be there when the person is level, not at some time before (a robot
+    # that turned for someone earlier, or whose turn was cut off, does not show it now)
+    before = [deg for t, deg in offsets if crossing_s - config.rotation_window_s <= t <= crossing_s]
     turned_before_deg = max(before, default=0.0)
     turned_max_deg = max((deg for _, deg in offsets), default=0.0)
     details["turned_before_crossing_deg"] = round(turned_before_deg, 1)

@@ -204,8 +204,12 @@ def crossing_metrics(
     middle_tolerance_m: float = 0.03,
     people: Sequence[PersonExpectation] = (),
     max_s: float | None = None,
+    rotation_angle_deg: float = 60.0,
 ) -> CrossingMetrics:
     """Measure one task: the crossing of the first person met, and everyone's fate.
+
+    ``rotation_angle_deg`` is the rotation the robot was to show (the paper's 60 degrees,
+    ``PlannerParams.rotation_angle_deg``): it is done within 5 % of that angle.
 
     The keys of the one-person crossing (paper Sec. 4) are measured on the first person the
     robot met (the first to pass it along the aisle); ``min_clearance_m`` and ``collision``
@@ -239,6 +243,7 @@ def crossing_metrics(
         collision_clearance_m=collision_clearance_m,
         stopped_speed_mps=stopped_speed_mps,
         middle_tolerance_m=middle_tolerance_m,
+        rotation_angle_deg=rotation_angle_deg,
         track=tracks[first] if count > 1 else (None if observed is None else observed.states),
     )
     dt = samples[1].t_s - samples[0].t_s
@@ -290,7 +295,7 @@ def crossing_metrics(
         blocked=blocked_reason is not None,
         blocked_reason=blocked_reason,
         deadlock=bool(deadlock and blocked_i is None),
-        rotation_timing=_rotation_timing(base, condition),
+        rotation_timing=_rotation_timing(base, condition, rotation_angle_deg),
         person_delay_s=per_person[first].delay_s if per_person else None,
         safety_stop_reasons=tuple(reasons),
         people=tuple(per_person) if people else (),
@@ -300,10 +305,13 @@ def crossing_metrics(
 
 
 TURN_60_DEG_S = 1.57  # time-optimal 60 degree turn at 1 rad/s, 2 rad/s^2 (docs/paper.md §2)
+ROTATION_DONE_FRACTION = 0.95  # the rotation is done within 5 % of its angle
 
 
-def _rotation_timing(m: CrossingMetrics, condition: Condition) -> str | None:
-    """In time, or why not (item 4 of issue 9)."""
+def _rotation_timing(
+    m: CrossingMetrics, condition: Condition, rotation_angle_deg: float
+) -> str | None:
+    """In time, or why not (item 4 of issues 9 and 21)."""
     if not condition.rotation:
         return None
     if m.crossing_s is None:
@@ -313,8 +321,20 @@ def _rotation_timing(m: CrossingMetrics, condition: Condition) -> str | None:
             "not started: the robot did not cross this person stepped aside (it yielded, "
             "waited, or they stood or walked its way)"
         )
+    reached = ROTATION_DONE_FRACTION * rotation_angle_deg
+    at_crossing = m.heading_at_crossing_deg
     if m.rotation_done_before_crossing_s is not None and m.rotation_done_before_crossing_s > 0:
+        if at_crossing is not None and at_crossing < reached:
+            return (
+                f"not held: the body was back to {at_crossing:.0f} deg at the crossing (the "
+                f"rotation is {rotation_angle_deg:.0f} deg)"
+            )
         return "in time"
+    if m.rotation_done_before_crossing_s is None and m.max_heading_deg < reached:
+        return (
+            f"not reached: the body turned at most {m.max_heading_deg:.0f} deg of the "
+            f"{rotation_angle_deg:.0f} deg rotation"
+        )
     left = m.crossing_s - m.rotation_start_s
     if left < TURN_60_DEG_S:
         return (
@@ -501,6 +521,7 @@ def _crossing_metrics_one(
     stopped_speed_mps: float = 0.05,
     middle_tolerance_m: float = 0.03,
     track: Sequence[PersonState | None] | None = None,
+    rotation_angle_deg: float = 60.0,
 ) -> CrossingMetrics:
     """Measure one crossing task (one person: ``person_truth``, or ``track``).
 
@@ -603,8 +624,9 @@ def _crossing_metrics_one(
             ),
             len(samples),
         )
-        final_angle = max(yaw[rot_i:end_i]) if end_i > rot_i else yaw[rot_i]
-        target = 0.95 * final_angle
+        # done = within 5 % of the rotation the robot was to show, not of however far it got
+        # (a turn cut off at 2 degrees once counted as "done" at 1.9)
+        target = ROTATION_DONE_FRACTION * rotation_angle_deg
         reach_s = None
         for i in range(max(rot_i, 1), end_i):
             if yaw[i] >= target:

@@ -20,7 +20,9 @@ from study_app.robot.types import (
 DOWN = -math.pi / 2
 
 
-def synthetic(store, *, wobble_m: float = 0.0, rotate: bool = True) -> list[TelemetrySample]:
+def synthetic(
+    store, *, wobble_m: float = 0.0, rotate: bool = True, max_yaw_deg: float = 60.0
+) -> list[TelemetrySample]:
     """Robot down the left aisle at 0.4 m/s on the right lane, person up at 1.0 m/s.
 
     Step from t = 1.0 to 1.5 s, rotation from 2.0 s reaching 60 deg linearly at 3.5 s,
@@ -36,7 +38,7 @@ def synthetic(store, *, wobble_m: float = 0.0, rotate: bool = True) -> list[Tele
         x, y = aisle.from_frame(s_r, lateral)
         yaw = 0.0
         if rotate and t >= 2.0:
-            yaw = math.radians(min(60.0, 40.0 * (t - 2.0)))
+            yaw = math.radians(min(max_yaw_deg, 40.0 * (t - 2.0)))
         phase = "free" if t < 1.0 else ("step" if t < 1.5 else "slide")
         s_p = 5.0 - 1.0 * t
         px, py = aisle.from_frame(s_p, 0.29)
@@ -181,3 +183,21 @@ def test_people_who_have_left_are_nobodys_neighbour(store) -> None:
         condition=Condition(),
     )
     assert here.personal_space_s == pytest.approx(3.0)
+
+
+@pytest.mark.parametrize("max_yaw_deg", [1.7, 20.0, 45.0])
+def test_a_rotation_that_never_reached_its_angle_is_not_in_time(store, max_yaw_deg) -> None:
+    # regression (issue 21): "done" meant 95 % of however far the turn got, so a turn cut off
+    # at 1.7-45 deg was "in time"; and the condition check counted it as shown
+    from study_app.robot.condition_check import check_condition
+
+    samples = synthetic(store, max_yaw_deg=max_yaw_deg)
+    condition = Condition(rotation=True, slide=True)
+    m = crossing_metrics(samples, world=store, aisle="left", condition=condition)
+    assert m.rotation_timing is not None and m.rotation_timing.startswith("not reached")
+    assert m.rotation_done_before_crossing_s is None
+    check = check_condition(condition=condition, metrics=m, samples=samples)
+    assert not check.shown
+    assert any("rotation on" in r for r in check.reasons)
+    full = crossing_metrics(synthetic(store), world=store, aisle="left", condition=condition)
+    assert full.rotation_timing == "in time"

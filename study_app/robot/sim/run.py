@@ -161,6 +161,7 @@ def simulate(run: SimRun) -> SimResult:
         robot_radius_m=run.params.body.footprint_radius_m,
         people=expectations,
         max_s=run.max_s,
+        rotation_angle_deg=run.params.planner.rotation_angle_deg,
     )
     frames = () if sim.lidar is None else tuple(sim.lidar.frames)
     return SimResult(
