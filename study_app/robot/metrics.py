@@ -30,6 +30,7 @@ import numpy as np
 from study_app.robot.contacts import contact_events
 from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
 from study_app.robot.observed_person import judged_on, observed_person
+from study_app.robot.planner.phases import GOAL_OCCUPIED_NOTE
 from study_app.robot.types import (
     Condition,
     CrossingMetrics,
@@ -288,6 +289,10 @@ def crossing_metrics(
     measured = replace(
         base,
         contacts=len(touches),
+        goal_occupied=any(
+            s.planner_note is not None and s.planner_note.startswith(GOAL_OCCUPIED_NOTE)
+            for s in samples
+        ),
         moving_contacts=sum(1 for c in touches if c.moving),
         contact_robot_speeds_mps=tuple(c.robot_speed_mps for c in touches),
         collision=bool(collision),

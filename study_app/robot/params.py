@@ -341,6 +341,14 @@ class PlannerParams(_Params):
         gt=0,
         description="ours: after giving up, carry on if the aisle has been free this long",
     )
+    goal_occupied_gap_m: float = Field(
+        0.45,
+        ge=0,
+        description=(
+            "ours: someone standing on the goal (the robot there would touch them) is waited "
+            "for this far from their body, Hall's intimate distance"
+        ),
+    )
     yield_spot_back_m: tuple[float, ...] = Field(
         (0.3, 0.5, 0.8),
         min_length=1,

@@ -392,6 +392,7 @@ class CrossingMetrics:
     # robot's fastest speed during each, and how many had it moving faster than 0.05 m/s
     contacts: int = 0
     moving_contacts: int = 0
+    goal_occupied: bool = False  # someone stood on the goal: the robot waited short of them
     contact_robot_speeds_mps: tuple[float, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:

@@ -66,3 +66,78 @@ def test_sensors_flag_for_a_crossing_and_a_scenario() -> None:
     assert crossing != nominal  # the profile changed the run
     scenario = simulate_json("--scenario", "two_people", "--sensors", "pessimistic")
     assert scenario["moving_contacts"] == 0
+
+
+@pytest.mark.parametrize(
+    ("rotation", "slide"), [("on", "on"), ("on", "off"), ("off", "on"), ("off", "off")]
+)
+def test_a_shopper_standing_on_the_goal_is_reported_and_waited_for_at_a_distance(
+    rotation: str, slide: str
+) -> None:
+    # regression (issue 21): a shopper on the goal beyond the aisle counted as blocking the
+    # aisle (wait, back out, loop the store) and the robot parked 10 cm from them
+    from study_app.robot.contacts import body_gap_m
+    from study_app.robot.sim.run import scenario_run, simulate
+
+    for offset, stop_for in ((0.0, None), (0.1, None), (-0.1, 8.0)):
+        text = (
+            f'rotation = "{rotation}"\nslide = "{slide}"\nmax_s = 30\n[[people]]\n'
+            f"speed_mps = 1.0\noffset_m = {offset}\nstop_after_m = 0.2\n"
+            + ("" if stop_for is None else f"stop_for_s = {stop_for}\n")
+        )
+        result = simulate(scenario_run(parse_scenario(text)))
+        m = result.metrics
+        phases = {s.phase for s in result.samples}
+        assert m.goal_occupied
+        assert not phases & {"wait_standing", "back_out", "yield_outside", "blocked"}
+        gaps = [
+            body_gap_m(s.all_people()[0], s.robot_pose.x_m, s.robot_pose.y_m, 0.27)
+            for s in result.samples
+            if s.all_people()[0].behaviour == "stand"
+        ]
+        assert min(gaps) >= 0.45
+        # once they leave, the robot goes on to its goal
+        assert m.reached_goal == (stop_for is not None)
+        assert m.moving_contacts == 0
+
+
+FIVE_PEOPLE = """
+[[people]]
+offset_m = 0.1
+speed_mps = 1.2
+[[people]]
+enter_s = 1.0
+offset_m = -0.1
+speed_mps = 1.0
+[[people]]
+enter_s = 2.0
+from = "top"
+offset_m = 0.1
+speed_mps = 1.3
+[[people]]
+enter_s = 3.0
+offset_m = 0.0
+speed_mps = 1.4
+[[people]]
+enter_s = 4.0
+from = "top"
+offset_m = -0.12
+speed_mps = 0.9
+"""
+
+
+@pytest.mark.parametrize(
+    ("rotation", "slide"), [("on", "on"), ("on", "off"), ("off", "on"), ("off", "off")]
+)
+def test_five_people_from_both_ends_all_get_through(rotation: str, slide: str) -> None:
+    # regression (issue 21, items 4 and 5): two people who stopped nose to nose each waited
+    # behind the other for good; and the robot, arrived, stood in the aisle mouth that the
+    # people behind it needed (pinned ~100 s)
+    from study_app.robot.sim.run import scenario_run, simulate
+
+    for seed in (0, 2):
+        text = f'seed = {seed}\nrotation = "{rotation}"\nslide = "{slide}"\nmax_s = 90\n'
+        m = simulate(scenario_run(parse_scenario(text + FIVE_PEOPLE))).metrics
+        assert all(p.got_past for p in m.people), (seed, [p.got_past for p in m.people])
+        assert m.reached_goal and not m.deadlock, seed
+        assert m.moving_contacts == 0, seed

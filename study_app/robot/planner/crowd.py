@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 
 from study_app.robot.planner.lanes import LaneFrame
-from study_app.robot.planner.phases import Phase, RotationState
+from study_app.robot.planner.phases import GOAL_OCCUPIED_NOTE, Phase, RotationState
 from study_app.robot.planner.state import PlannerState
 from study_app.robot.types import PersonEstimate, Pose
 from study_app.robot.world import Point
@@ -320,6 +320,96 @@ class CrowdPolicy(PlannerState):
         if self._hold is None:
             self._hold = (x, y)
         return self._hold, True, planner.slide_speed_mps
+
+    # ------------------------------------------------------------------ the goal
+    def _goal_occupant(
+        self, final: Pose, people: tuple[PersonEstimate, ...], distance_to_goal_m: float
+    ) -> PersonEstimate | None:
+        """Someone standing where the robot would touch them at its goal (nearest first),
+        once the robot is within the paper's reaction distance of it (a walker who has not
+        yet started on the far side of the goal is not in its way)."""
+        planner = self.params.planner
+        reach = self.params.body.footprint_radius_m + planner.standing_person_half_width_m
+        if distance_to_goal_m > planner.step_start_distance_m + reach + planner.goal_occupied_gap_m:
+            return None
+        best: PersonEstimate | None = None
+        best_d = reach
+        for person in people:
+            if person.speed_mps >= planner.standing_speed_mps:
+                continue
+            d = math.hypot(person.x_m - final.x_m, person.y_m - final.y_m)
+            if d < best_d:
+                best, best_d = person, d
+        return best
+
+    def _hold_short_of_goal(
+        self, occupant: PersonEstimate | None, x: float, y: float, t_s: float
+    ) -> Point | None:
+        """Where to wait while someone stands on the goal (``None``: nobody does). The spot is
+        kept while they stand there, and given up only after the goal has been free for
+        ``decision_dwell_s`` (a track missing for a tick, or a standing person's noisy speed,
+        must not send the robot on to the goal and back)."""
+        if occupant is not None:
+            self._goal_free_since_s = None
+            if self._goal_hold is None:
+                self._goal_hold = self._short_of(occupant, x, y)
+            self.note = f"{GOAL_OCCUPIED_NOTE}: waiting for person {occupant.track_id} to leave it"
+            return self._goal_hold
+        if self._goal_hold is None:
+            return None
+        if self._goal_free_since_s is None:
+            self._goal_free_since_s = t_s
+        if t_s - self._goal_free_since_s < self.params.planner.decision_dwell_s:
+            return self._goal_hold
+        self._goal_hold = None
+        if self.note is not None and self.note.startswith(GOAL_OCCUPIED_NOTE):
+            self.note = None
+        return None
+
+    def _short_of(self, occupant: PersonEstimate, x: float, y: float) -> Point:
+        """Where to wait for someone on the goal: ``goal_occupied_gap_m`` from their body,
+        on the robot's side of them (where it is, if it is that close already)."""
+        planner = self.params.planner
+        keep = (  # the gap kept against their tracked position's error too
+            self.params.body.footprint_radius_m
+            + planner.standing_person_half_width_m
+            + planner.goal_occupied_gap_m
+            + self.params.safety.tracking_margin_m
+        )
+        dx, dy = x - occupant.x_m, y - occupant.y_m
+        d = math.hypot(dx, dy)
+        if d <= keep or d == 0.0:
+            return (x, y)
+        return (occupant.x_m + dx / d * keep, occupant.y_m + dy / d * keep)
+
+    # ------------------------------------------------------------------ after arriving
+    def _make_way(self, pose: Pose, people: tuple[PersonEstimate, ...]) -> Point | None:
+        """Arrived in an aisle's mouth while someone is in that aisle: the spot beside the
+        mouth to clear it for them (``None``: the robot is in nobody's way). Kept until
+        reached, so the robot does not turn back half-way."""
+        planner = self.params.planner
+        x, y = pose.x_m, pose.y_m
+        if self._make_way_spot is not None:
+            sx, sy = self._make_way_spot
+            if math.hypot(sx - x, sy - y) < planner.back_out_tolerance_m:
+                self._make_way_spot = None
+            return self._make_way_spot
+        for aisle in self.world._aisles.values():
+            band = aisle.width_m / 2 + planner.lane_band_margin_m
+            for lane in (LaneFrame(aisle, True), LaneFrame(aisle, False)):
+                s_r, l_r = lane.to_frame(x, y)
+                in_mouth = (
+                    -planner.aisle_entry_margin_m <= s_r <= planner.aisle_mouth_depth_m
+                    and abs(l_r) <= band
+                )
+                if not in_mouth:
+                    continue
+                for person in people:
+                    s_p, l_p = lane.to_frame(person.x_m, person.y_m)
+                    if 0.0 <= s_p <= lane.length_m and abs(l_p) <= band:
+                        self._make_way_spot = self._yield_spot(lane)
+                        return self._make_way_spot
+        return None
 
     # ------------------------------------------------------------------ other routes
     def _resume_route(self, pose: Pose) -> None:

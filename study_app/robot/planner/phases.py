@@ -28,6 +28,9 @@ class Phase(StrEnum):
     BLOCKED = "blocked"  # gave up: no room and no other route; stays stopped
 
 
+GOAL_OCCUPIED_NOTE = "goal occupied"
+"""The planner's note (prefix) while someone stands on its goal (read by the metrics)."""
+
 AVOIDANCE_PHASES = frozenset(
     {
         Phase.APPROACH,

@@ -42,6 +42,10 @@ class PlannerState:
         self._final: Pose | None = None
         self._index = 1
         self._avoided_aisles: set[str] = set()
+        self._goal_hold: Point | None = None  # waiting short of someone on the goal
+        self._goal_free_since_s: float | None = None
+        self._make_way_spot: Point | None = None  # arrived in a mouth: clearing it
+        self._arrived = False  # reached the last goal (not cancelled): may make way
         self._reset_crossing()
         self.phase = Phase.IDLE
 
@@ -62,11 +66,17 @@ class PlannerState:
         self.note = None
         self.blocked_reason = None
         self._avoided_aisles = set()
+        self._goal_hold = None
+        self._goal_free_since_s = None
+        self._make_way_spot = None
+        self._arrived = False
 
     def cancel(self) -> None:
-        """Drop the goal; the robot stops."""
+        """Drop the goal; the robot stops (and stays: no making way after a cancel)."""
         self._final = None
         self._route = []
+        self._arrived = False
+        self._make_way_spot = None
         self._reset_crossing()
         self.phase = Phase.IDLE
 

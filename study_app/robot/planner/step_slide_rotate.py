@@ -191,6 +191,11 @@ class StepSlideRotatePlanner(CrowdPolicy):
         planner = self.params.planner
         if self._final is None:
             self.phase = Phase.IDLE
+            spot = self._make_way(pose, people) if self._arrived else None
+            if spot is not None:  # arrived in an aisle's mouth someone needs: clear it
+                aside = Pose(spot[0], spot[1], pose.theta_rad)
+                travel = math.atan2(spot[1] - pose.y_m, spot[0] - pose.x_m)
+                return Plan(Phase.IDLE, (pose, aside), planner.back_out_speed_mps, travel, True)
             return Plan(Phase.IDLE, (pose, pose), 0.0, pose.theta_rad, True)
         x, y = pose.x_m, pose.y_m
         final = self._final
@@ -202,6 +207,11 @@ class StepSlideRotatePlanner(CrowdPolicy):
             self._index += 1
         dist_final = math.hypot(final.x_m - x, final.y_m - y)
         speed = math.hypot(velocity.vx_mps, velocity.vy_mps)
+        # someone standing on the goal is waited for there, not crossed in the aisle
+        occupant = self._goal_occupant(final, people, dist_final)
+        if occupant is not None:
+            people = tuple(p for p in people if p.track_id != occupant.track_id)
+        goal_hold = self._hold_short_of_goal(occupant, x, y, t_s)
         if (
             dist_final < planner.goal_tolerance_m
             and speed < planner.goal_stopped_speed_mps
@@ -211,6 +221,7 @@ class StepSlideRotatePlanner(CrowdPolicy):
         ):
             self.phase = Phase.IDLE
             self._final = None
+            self._arrived = True
             return Plan(Phase.IDLE, (pose, pose), 0.0, pose.theta_rad, True)
 
         seg_a, seg_b = self._route[self._index - 1], self._route[self._index]
@@ -283,6 +294,11 @@ class StepSlideRotatePlanner(CrowdPolicy):
             else:
                 goal_xy = carrot
                 stop = False
+            if goal_hold is not None and (
+                stop or math.hypot(goal_hold[0] - x, goal_hold[1] - y) < dist_final
+            ):
+                goal_xy = goal_hold
+                stop = True
         elif lane is not None:  # avoidance phases only ever start with a lane
             travel = lane.heading_rad
             stop = False

@@ -120,6 +120,7 @@ _SIDEWAYS_TURN_RAD = math.radians(60.0)  # beyond it a turned body walks at most
 _WALL_GAP_M = 0.03  # a walker's line keeps their shoulder this far off the shelf
 _ARRIVED_M = 0.05  # a curious or threatening person is where they wanted this close
 _TOUCH_GAP_M = 0.005  # a body this close to the robot's touches it (it moves no closer)
+_FACING_COS = -0.5  # another person faces me: their heading within 60 degrees of mine reversed
 _SCARED_MIN_GAP_M = 0.1  # the scared push stops growing this close (1 / gap is unbounded)
 
 
@@ -815,7 +816,9 @@ class Pedestrian:
             waiting_for_robot = hold and robot_standing
             # someone waiting for a standing robot is not pushed; nor is someone who ignores
             # it or walks at it on purpose
-            if not (waiting_for_robot or ignoring or self.seeks_robot):
+            # (a shopper standing at a shelf is not pushed off their spot by a robot coming:
+            # it is for the robot to wait for them, not for them to make way)
+            if not (waiting_for_robot or ignoring or self.seeks_robot or self.behaviour == "stand"):
                 rfx, rfy = self._robot_force(robot)
                 fx += rfx
                 fy += rfy
@@ -945,7 +948,11 @@ class Pedestrian:
             other_a = other.breadth_m / 2
             other_b = other.depth_m / 2
             lateral_overlap = abs(l_o - l_p) < my_half + other_a
-            if their_along < -0.2 and ahead < params.keep_side_distance_m:
+            # coming towards me, or facing me while held up (two people who stopped nose to
+            # nose each took the other for someone standing to wait behind: a knot forever)
+            facing_me = math.cos(wrap_angle(other.heading_rad - self._heading)) < _FACING_COS
+            oncoming = their_along < -0.2 or (facing_me and their_along <= 0.2)
+            if oncoming and ahead < params.keep_side_distance_m:
                 # head-on: both keep to their side of the aisle, turned as much as the two
                 # bodies need to fit side by side (half the width each, a margin each side)
                 share = aisle.width_m / 4 - params.pass_margin_m / 2
