@@ -341,6 +341,15 @@ class PlannerParams(_Params):
         gt=0,
         description="ours: after giving up, carry on if the aisle has been free this long",
     )
+    standing_window_s: float = Field(
+        2.0,
+        gt=0,
+        description=(
+            "ours: a slow person stands only if they also moved less than half of "
+            "standing_speed_mps x this in this long (a 0.3 m/s walker squeezing past at 0.18 "
+            "m/s is walking, not standing: the robot took them for a shopper and looped)"
+        ),
+    )
     goal_occupied_gap_m: float = Field(
         0.45,
         ge=0,

@@ -141,3 +141,25 @@ def test_five_people_from_both_ends_all_get_through(rotation: str, slide: str) -
         assert all(p.got_past for p in m.people), (seed, [p.got_past for p in m.people])
         assert m.reached_goal and not m.deadlock, seed
         assert m.moving_contacts == 0, seed
+
+
+@pytest.mark.parametrize("speed", [0.35, 0.4])
+@pytest.mark.parametrize(
+    ("rotation", "slide"), [("on", "on"), ("on", "off"), ("off", "on"), ("off", "off")]
+)
+def test_a_slow_walker_is_not_taken_for_someone_standing(speed, rotation, slide) -> None:
+    # regression (issue 21): a 0.3-0.4 m/s walker slows to ~0.2 m/s squeezing past, was taken
+    # for a shopper standing, and the robot waited 10 s, backed out and looped the store
+    from study_app.robot.sim.run import scenario_run, simulate
+
+    text = (
+        f'rotation = "{rotation}"\nslide = "{slide}"\nmax_s = 90\n[[people]]\n'
+        f"speed_mps = {speed}\noffset_m = 0.1\n"
+    )
+    result = simulate(scenario_run(parse_scenario(text)))
+    m = result.metrics
+    phases = {s.phase for s in result.samples}
+    assert "back_out" not in phases and "wait_standing" not in phases
+    assert m.reached_goal and m.time_to_goal_s is not None and m.time_to_goal_s < 35.0
+    if rotation == "on":
+        assert m.rotation_timing == "in time"

@@ -105,7 +105,7 @@ class CrowdPolicy(PlannerState):
         planner = self.params.planner
         width = lane.aisle.width_m
         robot_w = 2.0 * self.params.body.footprint_radius_m + planner.wall_clearance_m
-        if person.speed_mps >= planner.standing_speed_mps:
+        if not self._is_standing(person):
             return width >= robot_w + planner.person_min_passing_width_m
         # a standing person: the wider gap beside them must take the robot with a margin
         gap = width / 2 + abs(l_p) - planner.standing_person_half_width_m

@@ -9,6 +9,7 @@ route. It owns the changes of phase, so every phase change resets the same thing
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 
 from study_app.robot.params import RobotParams
@@ -46,6 +47,8 @@ class PlannerState:
         self._goal_free_since_s: float | None = None
         self._make_way_spot: Point | None = None  # arrived in a mouth: clearing it
         self._arrived = False  # reached the last goal (not cancelled): may make way
+        # each track's recent positions (t, x, y), to tell a slow walker from someone standing
+        self._track_history: dict[int, deque[tuple[float, float, float]]] = {}
         self._reset_crossing()
         self.phase = Phase.IDLE
 
@@ -130,6 +133,31 @@ class PlannerState:
         if self.rotation_state != RotationState.NONE:
             self.rotation_state = RotationState.UNWINDING
         self._set_phase(Phase.RETURN, t_s)
+
+    def _remember_tracks(self, people: tuple[PersonEstimate, ...], t_s: float) -> None:
+        window = self.params.planner.standing_window_s
+        seen = set()
+        for person in people:
+            seen.add(person.track_id)
+            history = self._track_history.setdefault(person.track_id, deque())
+            history.append((t_s, person.x_m, person.y_m))
+            while history and history[0][0] < t_s - window:
+                history.popleft()
+        for track_id in [k for k in self._track_history if k not in seen]:
+            del self._track_history[track_id]
+
+    def _is_standing(self, person: PersonEstimate) -> bool:
+        """Slower than ``standing_speed_mps`` now and, over the last ``standing_window_s``,
+        moved less than half of what that speed covers (a slow walker keeps going)."""
+        planner = self.params.planner
+        if person.speed_mps >= planner.standing_speed_mps:
+            return False
+        history = self._track_history.get(person.track_id)
+        if not history or history[-1][0] - history[0][0] < planner.standing_window_s * 0.9:
+            return True  # too new to tell: its speed says standing
+        t0, x0, y0 = history[0]
+        moved = math.hypot(person.x_m - x0, person.y_m - y0)
+        return moved < 0.5 * planner.standing_speed_mps * planner.standing_window_s
 
     def _waited_s(self, t_s: float) -> float:
         if self._wait_since_s is None:

@@ -207,6 +207,7 @@ class StepSlideRotatePlanner(CrowdPolicy):
             self._index += 1
         dist_final = math.hypot(final.x_m - x, final.y_m - y)
         speed = math.hypot(velocity.vx_mps, velocity.vy_mps)
+        self._remember_tracks(people, t_s)
         # someone standing on the goal is waited for there, not crossed in the aisle
         occupant = self._goal_occupant(final, people, dist_final)
         if occupant is not None:
@@ -394,7 +395,7 @@ class StepSlideRotatePlanner(CrowdPolicy):
         else:
             self._lost_since_s = None
         lost_for = 0.0 if self._lost_since_s is None else t_s - self._lost_since_s
-        standing = person is not None and person.speed_mps < planner.standing_speed_mps
+        standing = person is not None and self._is_standing(person)
         if person is not None and person.speed_mps >= planner.walking_again_factor * (
             planner.standing_speed_mps
         ):
