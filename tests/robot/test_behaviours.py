@@ -115,9 +115,11 @@ def test_scared_keeps_further_away_slower_and_waits_rather_than_squeeze(store) -
         store, PedestrianSpec(behaviour="scared"), lane_m=lane, seconds=20
     )
     # the 37 cm gap beside a robot at the wall is too narrow for them: they stop short of it
-    assert min(r[5] for r in scared) > PARAMS.curious_stop_distance_m - 0.1
-    assert min(r[5] for r in regular) < 0.6
     reacting = [r for r in scared if r[1].behaviour == "scared"]
+    assert min(r[5] for r in reacting) > PARAMS.curious_stop_distance_m - 0.1
+    assert min(r[5] for r in regular) < 0.6
+    assert len(reacting) * 0.1 <= PARAMS.scared_s + 0.1  # for a while, then they walk past
+    assert scared[-1][2] < PARKED_S - 1.0
     assert max(r[1].speed_mps for r in reacting) <= 1.2 * 1.04 * PARAMS.scared_speed_factor + 0.05
 
 

@@ -73,11 +73,11 @@ Our own implementation, after these models (parameters and where they come from)
     a regular person would;
   - ``surprised``: stop and look at the robot for ``surprised_s`` (HuNavSim
     ``lookAtTheRobot``), then walk on;
-  - ``scared``: keep away from it (HuNavSim ``avoidRobot``): at most ``scared_speed_factor``
-    of their speed, an extra repulsion ``scared_force_m2ps2 / gap`` (HuNavSim's
-    ``factor * sigma / distance``), the far side of the aisle, and they do not squeeze past
-    - they wait until the gap beside the robot is ``scared_gap_margin_m`` wider than the one
-    a regular person takes;
+  - ``scared``: keep away from it (HuNavSim ``avoidRobot``) for ``scared_s``: at most
+    ``scared_speed_factor`` of their speed, an extra repulsion ``scared_force_m2ps2 / gap``
+    (HuNavSim's ``factor * sigma / distance``), the far side of the aisle, and they do not
+    squeeze past - they wait until the gap beside the robot is ``scared_gap_margin_m`` wider
+    than the one a regular person takes;
   - ``curious``: approach it slowly, at ``v0 * d / curious_view_m`` (HuNavSim
     ``approximateRobot``: ``max_vel * dist / max_dist_view``, 10 m) but at least
     ``curious_min_speed_mps``, on its line, stop ``curious_stop_distance_m`` (centres;
@@ -258,6 +258,11 @@ class PedestrianParams(BaseModel):
     )
     scared_force_m2ps2: float = Field(
         0.3, ge=0, description="ours: extra repulsion (m^2/s^2) over the body gap, scared"
+    )
+    scared_s: float = Field(
+        8.0,
+        ge=0,
+        description="ours: how long they keep away before walking past as a regular person",
     )
     scared_gap_margin_m: float = Field(
         0.15,
@@ -646,6 +651,9 @@ class Pedestrian:
             self.behaviour = "surprised"
             return l_p, 0.0, 0.0
         if kind == "scared":
+            if since >= params.scared_s:  # HuNavSim's behaviours last a while, then pass
+                self._reaction_over = True
+                return None
             self.behaviour = "scared"
             (left_w, left_c), (right_w, right_c) = self._gaps(l_r, radius, s_r)
             width, centre = (left_w, left_c) if left_w >= right_w else (right_w, right_c)
