@@ -153,7 +153,10 @@ class PlannerState:
         if person.speed_mps >= planner.standing_speed_mps:
             return False
         history = self._track_history.get(person.track_id)
-        if not history or history[-1][0] - history[0][0] < planner.standing_window_s * 0.9:
+        if (
+            not history
+            or history[-1][0] - history[0][0] < planner.standing_window_s - 1.0 / planner.rate_hz
+        ):
             return True  # too new to tell: its speed says standing
         t0, x0, y0 = history[0]
         moved = math.hypot(person.x_m - x0, person.y_m - y0)
