@@ -7,6 +7,7 @@ records them in ``table.attrs["dropped_participants"]``.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from collections.abc import Sequence
 
@@ -315,18 +316,28 @@ def _mark_undefined(
 
 
 def _add_effect_sizes(result: pd.DataFrame) -> None:
+    """eta_p^2's CI and omega_p^2 per effect; one that fails is NaN with an omission recorded
+    (:mod:`analysis.fail_soft`), the table itself always comes out."""
     from analysis.effect_sizes import eta_p2_ci, omega_p2
+    from analysis.fail_soft import attempt
 
-    bounds = [
-        eta_p2_ci(f, d1, d2, level=ETA_CI_LEVEL)
-        for f, d1, d2 in zip(result["F"], result["df1"], result["df2"], strict=True)
-    ]
-    result["eta_p2_ci_low"] = [b[0] for b in bounds]
-    result["eta_p2_ci_high"] = [b[1] for b in bounds]
-    result["omega_p2"] = [
-        omega_p2(f, d1, d2)
-        for f, d1, d2 in zip(result["F"], result["df1"], result["df2"], strict=True)
-    ]
+    nan = float("nan")
+    lows, highs, omegas = [], [], []
+    for effect, f, d1, d2 in zip(
+        result["effect"], result["F"], result["df1"], result["df2"], strict=True
+    ):
+        name = " x ".join(str(effect).split(":"))
+        low, high = attempt(
+            f"the {round(ETA_CI_LEVEL * 100)}% CI of eta_p^2 of {name}",
+            functools.partial(eta_p2_ci, f, d1, d2, level=ETA_CI_LEVEL),
+            (nan, nan),
+        )
+        lows.append(low)
+        highs.append(high)
+        omegas.append(attempt(f"omega_p^2 of {name}", functools.partial(omega_p2, f, d1, d2), nan))
+    result["eta_p2_ci_low"] = lows
+    result["eta_p2_ci_high"] = highs
+    result["omega_p2"] = omegas
 
 
 def _column(table: pd.DataFrame, name: str, length: int, default: float) -> np.ndarray:

@@ -26,6 +26,7 @@ import math
 import numpy as np
 from scipy import stats
 
+from analysis.fail_soft import attempt
 from analysis.noncentral import ncf_ncp_bound, nct_ncp_bound
 
 
@@ -112,14 +113,22 @@ def paired_difference(diff: np.ndarray, *, level: float = 0.95) -> dict[str, flo
         half = float(stats.t.ppf(0.5 + level / 2, df)) * se
         t_value = mean / se
         tail = (1 - level) / 2
+        d_z_low, d_z_high = attempt(
+            f"the {round(level * 100)}% CI of d_z (t = {t_value:.4g}, df = {df})",
+            lambda: (
+                nct_ncp_bound(t_value, df, 1 - tail) / math.sqrt(n),
+                nct_ncp_bound(t_value, df, tail) / math.sqrt(n),
+            ),
+            (nan, nan),
+        )
         result.update(
             ci_low=mean - half,
             ci_high=mean + half,
             t=t_value,
             p=float(2 * stats.t.sf(abs(t_value), df)),
             d_z=mean / sd,
-            d_z_ci_low=nct_ncp_bound(t_value, df, 1 - tail) / math.sqrt(n),
-            d_z_ci_high=nct_ncp_bound(t_value, df, tail) / math.sqrt(n),
+            d_z_ci_low=d_z_low,
+            d_z_ci_high=d_z_high,
         )
     else:
         result.update(ci_low=mean, ci_high=mean)

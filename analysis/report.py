@@ -9,6 +9,8 @@
 from __future__ import annotations
 
 import base64
+import contextlib
+import functools
 import html
 import io
 import json
@@ -29,6 +31,7 @@ from analysis.contrasts import effect_contrasts, simple_effects
 from analysis.corrections import Correction, adjust_p
 from analysis.dataset import StudyDataset, condition_label
 from analysis.descriptives import CiKind, describe_conditions
+from analysis.fail_soft import Omission, attempt, collecting, for_measure, record_omission
 from analysis.reliability import alpha_by_subscale
 from analysis.robustness import (
     FLOOR_CEILING_SHARE,
@@ -172,6 +175,7 @@ class AnalysisReport:
     correction: str = "holm"
     robustness: bool = True
     not_analysed: dict[str, str] = field(default_factory=dict)
+    omitted: list[Omission] = field(default_factory=list)
 
     def anova_table(self) -> pd.DataFrame:
         """Every measure's ANOVA stacked, with a leading ``measure`` column."""
@@ -213,6 +217,15 @@ class AnalysisReport:
                     for m in self.measures
                 },
                 "not_analysed": dict(self.not_analysed),
+                "omitted": [
+                    {
+                        "measure": o.measure,
+                        "quantity": o.quantity,
+                        "reason": o.reason,
+                        "sentence": o.sentence(),
+                    }
+                    for o in self.omitted
+                ],  # fmt: skip
                 "predictions": self.predictions.to_dict("records"),
                 "reliability": self.reliability.to_dict("records"),
             }
@@ -280,97 +293,48 @@ def build_report(
     """
     method = Correction(correction if correction is not None else dataset.correction)
     factors = {f: display_levels(levels) for f, levels in dataset.factors.items()}
-    within = list(factors)
-    sessions = dataset.session_order() if robustness else None
-    results = []
-    not_analysed: dict[str, str] = {}
-    for measure in dataset.measures:
-        rows = dataset.scores_of(measure)
-        complete, dropped = complete_cases(rows, dv="score", within=within, subject="participant")
-        n_complete = int(complete["participant"].nunique())
-        if n_complete < 2:  # no error variance can be estimated: say so instead of failing
-            not_analysed[measure] = (
-                f"fewer than two participants with every condition ({n_complete})"
-            )
-            continue
-        with warnings.catch_warnings():
-            # The report names the dropped participants itself (sentences, results.json).
-            warnings.simplefilter("ignore", IncompleteDataWarning)
-            try:
-                table = rm_anova(
-                    rows, dv="score", within=within, subject="participant", label=measure
-                )
-            except ValueError as exc:  # a design these data cannot fill
-                not_analysed[measure] = str(exc).removeprefix(f"{measure}: ")
-                continue
-        ordered = _order_cells(complete, factors)
-        contrasts = effect_contrasts(
-            complete, dv="score", within=within, subject="participant",
-            levels=dataset.factors, confidence=confidence,
-        )  # fmt: skip
-        simple = (
-            simple_effects(
-                complete,
-                dv="score",
-                within=within,
-                subject="participant",
-                levels=dataset.factors,
-                confidence=confidence,
-            )  # fmt: skip
-            if len(within) == 2 or any(len(v) > 2 for v in factors.values())
-            else pd.DataFrame()
+    with collecting() as omitted:
+        sessions = (
+            attempt("the session order (for the order checks)", dataset.session_order, None)
+            if robustness
+            else None
         )
-        extra: dict[str, Any] = {}
-        if robustness:
-            assert sessions is not None
-            extra = _robustness_checks(
-                dataset, measure=measure, rows=rows, contrasts=contrasts, sessions=sessions
+        results: list[MeasureResult] = []
+        not_analysed: dict[str, str] = {}
+        for measure in dataset.measures:
+            with for_measure(dataset.measure_label(measure)):
+                outcome = _measure_result(
+                    dataset, measure, factors=factors, sessions=sessions, ci=ci,
+                    alpha=alpha, confidence=confidence, robustness=robustness,
+                )  # fmt: skip
+            if isinstance(outcome, str):
+                not_analysed[measure] = outcome
+            else:
+                results.append(outcome)
+        _add_corrections(results)
+        if predictions is None:
+            predictions = (
+                dataset.predictions if dataset.predictions is not None else PAPER_PREDICTIONS
             )
-        results.append(
-            MeasureResult(
-                measure=measure,
-                label=dataset.measure_label(measure),
-                anova=table,
-                descriptives=describe_conditions(
-                    ordered,
-                    dv="score",
-                    within=within,
-                    subject="participant",
-                    ci=ci,
-                    confidence=confidence,
-                ),
-                normality=normality_checks(
-                    complete, dv="score", within=within, subject="participant", alpha=alpha
-                ),
-                outliers=outliers(complete, dv="score", within=within, subject="participant"),
-                dropped=dropped,
-                n=int(complete["participant"].nunique()),
-                contrasts=contrasts,
-                simple_effects=simple,
-                floor_ceiling=floor_ceiling(
-                    ordered, within=within, scale_points=dataset.scale_points
-                ),
-                residuals=residuals(complete, dv="score", within=within, subject="participant"),
-                complete=ordered,
-                **extra,
-            )
-        )
-    _add_corrections(results)
-    if predictions is None:
-        predictions = dataset.predictions if dataset.predictions is not None else PAPER_PREDICTIONS
-    specs = [Prediction.coerce(p) for p in predictions]
-    return AnalysisReport(
-        dataset=dataset,
-        measures=results,
-        predictions=_evaluate_predictions(
+        specs = [Prediction.coerce(p) for p in predictions]
+        evaluated = _evaluate_predictions(
             specs,
             results,
             dataset=dataset,
             alpha=alpha,
             correction=method,
             not_analysed=not_analysed,
-        ),
-        reliability=alpha_by_subscale(dataset.items, scale_points=dataset.scale_points),
+        )
+        reliability = attempt(
+            "the reliability (Cronbach's alpha) of the subscales",
+            lambda: alpha_by_subscale(dataset.items, scale_points=dataset.scale_points),
+            pd.DataFrame(),
+        )
+    return AnalysisReport(
+        dataset=dataset,
+        measures=results,
+        predictions=evaluated,
+        reliability=reliability,
         ci=ci,
         alpha=alpha,
         confidence=confidence,
@@ -378,6 +342,91 @@ def build_report(
         correction=str(method),
         robustness=robustness,
         not_analysed=not_analysed,
+        omitted=omitted,
+    )
+
+
+def _measure_result(
+    dataset: StudyDataset,
+    measure: str,
+    *,
+    factors: Mapping[str, Sequence[str]],
+    sessions: pd.DataFrame | None,
+    ci: CiKind,
+    alpha: float,
+    confidence: float,
+    robustness: bool,
+) -> MeasureResult | str:
+    """Everything about one measure, or why it has no ANOVA. Only the ANOVA is required: each
+    other quantity that fails is empty, with an omission recorded (:mod:`analysis.fail_soft`)."""
+    within = list(factors)
+    rows = dataset.scores_of(measure)
+    complete, dropped = complete_cases(rows, dv="score", within=within, subject="participant")
+    n_complete = int(complete["participant"].nunique())
+    if n_complete < 2:  # no error variance can be estimated: say so instead of failing
+        return f"fewer than two participants with every condition ({n_complete})"
+    with warnings.catch_warnings():
+        # The report names the dropped participants itself (sentences, results.json).
+        warnings.simplefilter("ignore", IncompleteDataWarning)
+        try:
+            table = rm_anova(rows, dv="score", within=within, subject="participant", label=measure)
+        except ValueError as exc:  # a design these data cannot fill
+            return str(exc).removeprefix(f"{measure}: ")
+    ordered = _order_cells(complete, factors)
+    design: dict[str, Any] = {"dv": "score", "within": within, "subject": "participant"}
+    empty = pd.DataFrame()
+    contrasts = attempt(
+        "the effects as mean differences with d_z",
+        lambda: effect_contrasts(complete, **design, levels=dataset.factors, confidence=confidence),
+        empty,
+    )
+    simple = (
+        attempt(
+            "the simple effects",
+            lambda: simple_effects(
+                complete, **design, levels=dataset.factors, confidence=confidence
+            ),
+            empty,
+        )
+        if len(within) == 2 or any(len(v) > 2 for v in factors.values())
+        else empty
+    )
+    extra: dict[str, Any] = {}
+    if robustness:
+        extra = _robustness_checks(
+            dataset, measure=measure, rows=rows, contrasts=contrasts, sessions=sessions
+        )
+    return MeasureResult(
+        measure=measure,
+        label=dataset.measure_label(measure),
+        anova=table,
+        descriptives=attempt(
+            "the descriptives",
+            lambda: describe_conditions(ordered, **design, ci=ci, confidence=confidence),
+            empty,
+        ),
+        normality=attempt(
+            "the normality checks",
+            lambda: normality_checks(complete, **design, alpha=alpha),
+            empty,
+        ),
+        outliers=attempt("the outlier check", lambda: outliers(complete, **design), empty),
+        dropped=dropped,
+        n=n_complete,
+        contrasts=contrasts,
+        simple_effects=simple,
+        floor_ceiling=attempt(
+            "the floor and ceiling check",
+            lambda: floor_ceiling(ordered, within=within, scale_points=dataset.scale_points),
+            empty,
+        ),
+        residuals=attempt(
+            "the ANOVA residuals (Q-Q plot)",
+            lambda: residuals(complete, **design),
+            pd.Series(dtype=float),
+        ),
+        complete=ordered,
+        **extra,
     )
 
 
@@ -387,32 +436,38 @@ def _robustness_checks(
     measure: str,
     rows: pd.DataFrame,
     contrasts: pd.DataFrame,
-    sessions: pd.DataFrame,
+    sessions: pd.DataFrame | None,
 ) -> dict[str, Any]:
     """The robustness checks of one measure; a check that cannot be computed on these data (too
     few participants for a mixed model or a sphericity test, say) gives its reason instead of
     taking the whole report down."""
-    import numpy as np
 
-    failures = (ValueError, ArithmeticError, np.linalg.LinAlgError, KeyError, IndexError)
-    extra: dict[str, Any] = {}
-    try:
-        extra["bayes"] = bayes_factors(contrasts)
-    except failures:
-        extra["bayes"] = pd.DataFrame()
-    try:
-        extra["mixed"] = item_mixed_model(
-            dataset.items, measure=measure, factors=dataset.factors,
-            scale_points=dataset.scale_points,
-        )  # fmt: skip
-    except failures as exc:
-        extra["mixed"] = pd.DataFrame()
-        extra["mixed"].attrs["reason"] = f"the model cannot be fitted to these data ({exc})"
-    try:
-        extra["order"] = order_effects(rows, sessions, measure=measure)
-    except failures as exc:
-        extra["order"] = {"available": False, "reason": f"cannot be computed here ({exc})"}
-    return extra
+    def mixed() -> pd.DataFrame:
+        try:
+            return item_mixed_model(
+                dataset.items, measure=measure, factors=dataset.factors,
+                scale_points=dataset.scale_points,
+            )  # fmt: skip
+        except Exception as exc:  # noqa: BLE001 - optional; the reason goes into the report
+            table = pd.DataFrame()
+            table.attrs["reason"] = f"the model cannot be fitted to these data ({exc})"
+            record_omission("the item-level mixed model", f"{type(exc).__name__}: {exc}")
+            return table
+
+    def order() -> Mapping[str, Any]:
+        if sessions is None:
+            return {"available": False, "reason": "the session order is not known"}
+        try:
+            return order_effects(rows, sessions, measure=measure)
+        except Exception as exc:  # noqa: BLE001 - optional; the reason goes into the report
+            record_omission("the order check", f"{type(exc).__name__}: {exc}")
+            return {"available": False, "reason": f"cannot be computed here ({exc})"}
+
+    return {
+        "bayes": attempt("the Bayes factors", lambda: bayes_factors(contrasts), pd.DataFrame()),
+        "mixed": mixed(),
+        "order": order(),
+    }
 
 
 def _add_corrections(results: Sequence[MeasureResult]) -> None:
@@ -821,35 +876,62 @@ def _plural(word: str, items: Sequence[str]) -> str:
 
 def make_figures(report: AnalysisReport) -> dict[str, Any]:
     """One condition-means figure per measure (matplotlib Figures), with each participant's
-    scores drawn under the means."""
+    scores drawn under the means; a figure that cannot be drawn is left out with an omission
+    (:mod:`analysis.fail_soft`)."""
     from analysis.plots import plot_condition_means
 
     figures = {}
     points = report.dataset.scale_points
     for result in report.measures:
         table = result.descriptives
-        on_scale = bool(table["ci_low"].min() >= 1 and table["ci_high"].max() <= points)
-        figures[result.measure] = plot_condition_means(
-            table,
-            factors=report.display_factors,
-            title=result.label,
-            # The answer scale when the scores are on it, else let matplotlib choose.
-            y_label=f"Mean rating (1-{points})" if on_scale else "Mean",
-            y_range=(1, points) if on_scale else None,
-            points=result.complete if not result.complete.empty else None,
-        )
+
+        def draw(table: pd.DataFrame = table, result: MeasureResult = result) -> Any:
+            on_scale = bool(table["ci_low"].min() >= 1 and table["ci_high"].max() <= points)
+            return plot_condition_means(
+                table,
+                factors=report.display_factors,
+                title=result.label,
+                # The answer scale when the scores are on it, else let matplotlib choose.
+                y_label=f"Mean rating (1-{points})" if on_scale else "Mean",
+                y_range=(1, points) if on_scale else None,
+                points=result.complete if not result.complete.empty else None,
+            )
+
+        with for_measure(result.label):
+            figure = attempt("the figure of the condition means", draw, None)
+        if figure is not None:
+            figures[result.measure] = figure
     return figures
 
 
 def make_qq_figures(report: AnalysisReport) -> dict[str, Any]:
-    """A normal Q-Q plot of each measure's ANOVA residuals."""
+    """A normal Q-Q plot of each measure's ANOVA residuals (left out, with an omission, where
+    it cannot be drawn)."""
     from analysis.plots import plot_qq
 
-    return {
-        result.measure: plot_qq(result.residuals.to_numpy(), title=f"{result.label}: residuals")
-        for result in report.measures
-        if not result.residuals.empty
-    }
+    figures = {}
+    for result in report.measures:
+        if result.residuals.empty:
+            continue
+        with for_measure(result.label):
+            figure = attempt(
+                "the Q-Q plot of the residuals",
+                functools.partial(
+                    plot_qq, result.residuals.to_numpy(), title=f"{result.label}: residuals"
+                ),
+                None,
+            )
+        if figure is not None:
+            figures[result.measure] = figure
+    return figures
+
+
+@contextlib.contextmanager
+def _omissions_into(report: AnalysisReport) -> Iterator[None]:
+    """Omissions of the block (figures drawn after :func:`build_report`) join the report's."""
+    with collecting() as omitted:
+        yield
+    report.omitted.extend(o for o in omitted if o not in report.omitted)
 
 
 def figure_stem(measure: str) -> str:
@@ -1196,6 +1278,8 @@ def _order_text(result: MeasureResult, *, alpha: float) -> str:
 
 
 def _floor_text(result: MeasureResult) -> str:
+    if result.floor_ceiling.empty:
+        return "The floor and ceiling check was not computed."
     flagged = result.floor_ceiling[result.floor_ceiling["flag"] != ""]
     share = round(FLOOR_CEILING_SHARE * 100)
     if flagged.empty:
@@ -1245,6 +1329,9 @@ def _provenance(report: AnalysisReport) -> list[str]:
             for measure, reason in report.not_analysed.items()
         )
         lines.append(f"- Not analysed (no ANOVA): {reasons}")
+    if report.omitted:
+        sentences = " ".join(o.sentence() for o in report.omitted)
+        lines.append(f"- Not computed ({len(report.omitted)}; everything else stands): {sentences}")
     if not ds.excluded.empty:
         excluded = "; ".join(f"{r.participant}: {r.reason}" for r in ds.excluded.itertuples())
         lines.append(f"- Excluded before the analysis ({len(ds.excluded)}): {excluded}")
@@ -1579,8 +1666,9 @@ def report_html_fragment(
 ) -> str:
     """The report body with inline SVG figures, ready to embed in a dashboard page."""
     report = build_report(dataset, ci=ci, predictions=predictions, robustness=robustness)
-    figures = {name: _svg_text(figure) for name, figure in make_figures(report).items()}
-    qq = {name: _svg_text(figure) for name, figure in make_qq_figures(report).items()}
+    with _omissions_into(report):
+        figures = {name: _svg_text(figure) for name, figure in make_figures(report).items()}
+        qq = {name: _svg_text(figure) for name, figure in make_qq_figures(report).items()}
     return render_html(report, figures=figures, qq_figures=qq, standalone=False)
 
 
@@ -1612,12 +1700,22 @@ def save_report(report: AnalysisReport, *, out_dir: str | Path) -> dict[str, Pat
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
     refs: dict[str, dict[str, str]] = {"means": {}, "qq": {}}
-    for kind, made in (("means", make_figures(report)), ("qq", make_qq_figures(report))):
-        for measure, figure in made.items():
-            stem = figure_stem(measure) + ("_qq" if kind == "qq" else "")
-            for path in save_figure(figure, out / "figures" / stem):
-                written[f"figures/{path.name}"] = path
-            refs[kind][measure] = f"figures/{stem}.svg"
+    with _omissions_into(report):
+        for kind, made in (("means", make_figures(report)), ("qq", make_qq_figures(report))):
+            for measure, figure in made.items():
+                stem = figure_stem(measure) + ("_qq" if kind == "qq" else "")
+                label = report.dataset.measure_label(measure)
+                with for_measure(label):
+                    no_paths: list[Path] = []
+                    paths = attempt(
+                        f"the figure file {stem}.png/.svg",
+                        functools.partial(save_figure, figure, out / "figures" / stem),
+                        no_paths,
+                    )
+                for path in paths:
+                    written[f"figures/{path.name}"] = path
+                if paths:
+                    refs[kind][measure] = f"figures/{stem}.svg"
     (out / "report.md").write_text(render_markdown(report))
     written["report.md"] = out / "report.md"
     (out / "report.html").write_text(

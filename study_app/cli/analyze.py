@@ -217,6 +217,7 @@ def analyze_command(
     non-numeric score or a participant without every condition is refused (exit code 2).
     """
     from analysis.anova import IncompleteDataWarning, rm_anova_by_measure
+    from analysis.fail_soft import OmittedQuantityWarning
     from analysis.report import build_report, render_markdown, save_report
 
     if ci not in CI_CHOICES:
@@ -229,6 +230,8 @@ def analyze_command(
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IncompleteDataWarning)
+        # The report collects these itself (built.omitted, printed below), once each.
+        warnings.simplefilter("ignore", OmittedQuantityWarning)
         try:
             # For the warnings on stderr (the report names dropped participants in its text);
             # a measure without an ANOVA is said in the report, not refused here.
@@ -262,6 +265,8 @@ def analyze_command(
             warnings.warn_explicit(
                 warning.message, warning.category, warning.filename, warning.lineno
             )
+    for omission in built.omitted:  # optional quantities that failed: null, and said so
+        typer.echo(f"study-app: warning: {omission.sentence()}", err=True)
     if as_json:
         print_json(anova_json(built))
     else:
