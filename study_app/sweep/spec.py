@@ -55,9 +55,11 @@ from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.sim.scenario import (
     Scenario,
     ScenarioError,
+    describe_problems,
     read_scenario_text,
     validate_scenario,
 )
+from study_app.robot.sim.sensor_profile import SensorProfile
 from study_app.robot.types import Condition
 
 CROSSING = "crossing"
@@ -155,6 +157,9 @@ class CrossingDocument(_Model):
     walker: PedestrianSpec = PedestrianSpec()
     faults: SensorFaults = SensorFaults()
     base: BaseParams = BaseParams()
+    sensors: SensorProfile | None = Field(
+        None, description="how honest the range finders, base, localisation (--sensors)"
+    )
     robot: RobotParams = RobotParams()
 
     @model_validator(mode="after")
@@ -173,7 +178,10 @@ class CrossingDocument(_Model):
 
 @dataclass(frozen=True)
 class Cell:
-    """One run of a sweep: a scenario document (overrides applied, seed set) and its hash."""
+    """One run of a sweep: a scenario document (overrides applied, seed set) and its hash.
+
+    ``base_dir``: where the scenario file's own relative paths start (``None`` for a bundled
+    scenario and the crossing); a ``map`` the sweep file sets is already absolute."""
 
     key: str
     scenario: str
@@ -277,7 +285,7 @@ def validate_document(
         try:
             return CrossingDocument.model_validate(document)
         except ValidationError as exc:
-            problems = _describe(exc, unknown="unknown key (not an option of the crossing)")
+            problems = describe_problems(exc, unknown="unknown key (not an option of the crossing)")
             raise SweepError(f"invalid crossing {source}:\n{problems}") from None
     try:
         return validate_scenario(dict(document), source=source)
@@ -298,7 +306,7 @@ def cell_hash(kind: CellKind, scenario: str, document: Mapping[str, Any]) -> str
 
 def _base_document(ref: str, sweep_dir: Path) -> tuple[CellKind, dict[str, Any], str | None]:
     if ref == CROSSING:
-        return "crossing", {}, str(sweep_dir)
+        return "crossing", {}, None
     path = Path(ref)
     target: str | Path = ref
     if path.suffix == ".toml" or (sweep_dir / path).exists():
@@ -313,14 +321,17 @@ def _base_document(ref: str, sweep_dir: Path) -> tuple[CellKind, dict[str, Any],
     return "scenario", document, None if found.base_dir is None else str(found.base_dir)
 
 
-def _fix_relative_map(document: dict[str, Any], base_dir: str | None) -> None:
-    """A crossing's relative ``map`` is relative to the sweep file: make it absolute."""
+def _sweep_relative_map(document: dict[str, Any], sweep_dir: Path) -> dict[str, Any]:
+    """A ``map`` the sweep file sets is a path relative to the sweep file (or a bundled name):
+    the document to run gets it absolute; the cell's hash keeps it as written, so that it
+    does not depend on where the sweep's folder is."""
     ref = document.get("map")
-    if base_dir is None or not isinstance(ref, str):
-        return
-    candidate = Path(base_dir) / ref
+    if not isinstance(ref, str):
+        return document
+    candidate = sweep_dir / ref
     if ref.endswith(".toml") or candidate.exists():
-        document["map"] = str(candidate.resolve())
+        return {**document, "map": str(candidate.resolve())}
+    return document
 
 
 def expand(spec: SweepFile, *, sweep_dir: Path, source: str) -> tuple[Cell, ...]:
@@ -339,12 +350,12 @@ def expand(spec: SweepFile, *, sweep_dir: Path, source: str) -> tuple[Cell, ...]
                 except SweepError as exc:
                     table = "axes" if key in spec.axes else "fixed"
                     raise SweepError(f"invalid sweep {source}: {table}.{exc}") from None
-            if kind == CROSSING:
-                _fix_relative_map(document, base_dir)
+            sets_map = "map" in spec.fixed or "map" in spec.axes
             for seed in spec.seed_list:
                 seeded = {**document, "seed": seed}
+                runs = _sweep_relative_map(seeded, sweep_dir) if sets_map else seeded
                 label = ", ".join([ref, *(f"{k}={v}" for k, v in values), f"seed {seed}"])
-                validate_document(kind, seeded, source=f"{source} (cell {label})")
+                validate_document(kind, runs, source=f"{source} (cell {label})")
                 cells.append(
                     Cell(
                         key=cell_hash(kind, ref, seeded),
@@ -352,7 +363,7 @@ def expand(spec: SweepFile, *, sweep_dir: Path, source: str) -> tuple[Cell, ...]
                         kind=kind,
                         seed=seed,
                         values=values,
-                        document=seeded,
+                        document=runs,
                         base_dir=base_dir,
                     )
                 )
@@ -360,20 +371,6 @@ def expand(spec: SweepFile, *, sweep_dir: Path, source: str) -> tuple[Cell, ...]
 
 
 # --------------------------------------------------------------------------- loading
-def _describe(error: ValidationError, *, unknown: str) -> str:
-    """One line per problem: the dotted key, then what is wrong with it."""
-    lines = []
-    for problem in error.errors(include_url=False):
-        where = ".".join(str(p) for p in problem["loc"]) or "(top level)"
-        message = str(problem["msg"]).removeprefix("Value error, ")
-        if problem["type"] == "extra_forbidden":
-            message = unknown
-        elif problem["type"] == "missing":
-            message = "required key is missing"
-        lines.append(f"  {where}: {message}")
-    return "\n".join(lines)
-
-
 def parse_sweep(text: str, *, source: str = "<sweep>", sweep_dir: Path | None = None) -> Sweep:
     """Validate and expand sweep TOML text; :class:`SweepError` names every bad key."""
     try:
@@ -384,7 +381,9 @@ def parse_sweep(text: str, *, source: str = "<sweep>", sweep_dir: Path | None = 
         spec = SweepFile.model_validate(data)
     except ValidationError as exc:
         unknown = "unknown key (a sweep file has description, scenarios, seeds, axes, fixed)"
-        raise SweepError(f"invalid sweep {source}:\n{_describe(exc, unknown=unknown)}") from None
+        raise SweepError(
+            f"invalid sweep {source}:\n{describe_problems(exc, unknown=unknown)}"
+        ) from None
     cells = expand(spec, sweep_dir=sweep_dir or Path.cwd(), source=source)
     digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
     return Sweep(source=source, text_sha256=digest, spec=spec, cells=cells)

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
@@ -203,8 +204,8 @@ def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
     real = sweep_runner.run_serial
     calls = {"n": 0}
 
-    def interrupted(cells, telemetry=False):
-        for outcome in real(cells, telemetry=telemetry):
+    def interrupted(cells, **options):
+        for outcome in real(cells, **options):
             calls["n"] += 1
             if calls["n"] == 3:
                 raise KeyboardInterrupt
@@ -303,3 +304,121 @@ def test_a_small_sweep_on_a_local_ray_equals_the_local_pool(tmp_path: Path) -> N
     pd.testing.assert_frame_equal(a, b)
     manifest = json.loads((tmp_path / "ray" / "manifest.json").read_text())
     assert manifest["executor"] == "ray" and manifest["versions"]["ray"]
+
+
+def test_dry_run_lists_the_cells_a_run_then_makes(tmp_path: Path) -> None:
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing"]\nseeds = [1, 2]\n[axes]\n"walker.speed_mps" = [1.0, 1.4]\n'
+        '[fixed]\nperception = "ground_truth"\n',
+        encoding="utf-8",
+    )
+    listed = sweep(str(file), "--dry-run", "--json")
+    assert listed.exit_code == 0, listed.output
+    cells = json.loads(listed.stdout)["cells"]
+    assert len(cells) == 4 and not (tmp_path / "out").exists()
+    assert cells[0]["document"]["walker"] == {"speed_mps": 1.0}
+    assert "4 cells = 1 scenario(s) x 2 axis" in sweep(str(file), "--dry-run").stdout
+    assert sweep(str(file)).exit_code == 2  # no --out, no --dry-run
+    assert sweep(str(file), "--out", str(tmp_path / "out"), "--executor", "serial").exit_code == 0
+    ran = pd.read_parquet(tmp_path / "out" / "runs.parquet")
+    assert list(ran["cell"]) == [c["cell"] for c in cells]
+
+
+def test_extra_columns_come_from_a_function_of_the_whole_run(tmp_path: Path) -> None:
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing"]\nseeds = [1]\n[axes]\n'
+        'condition = ["rotation=on,slide=on", "rotation=on,slide=off"]\n'
+        '[fixed]\nperception = "model"\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    done = sweep(
+        str(file),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--extra",
+        "tests.sweep.extras:ticks_and_waiting",
+        "--telemetry",
+    )
+    assert done.exit_code == 0, done.output
+    runs = pq.read_table(out / "runs.parquet").to_pylist()
+    ticks = pd.read_parquet(out / "telemetry.parquet")
+    for row in runs:
+        mine = ticks[ticks["cell"] == row["cell"]]
+        assert row["extra.ticks"] == len(mine)
+        assert row["extra.wait_s"] == round(0.1 * int((mine["phase"] == "wait").sum()), 6)
+        assert row["extra.last_phase"] == mine["phase"].iloc[-1]
+        assert row["extra.never"] is None
+    assert runs[0]["extra.wait_s"] == 0.0 and runs[1]["extra.wait_s"] > 0.0  # slide off waits
+    bad = sweep(
+        str(file),
+        "--out",
+        str(tmp_path / "bad"),
+        "--executor",
+        "serial",
+        "--extra",
+        "tests.sweep.extras:not_a_scalar",
+    )
+    assert bad.exit_code == 1
+    errors = pd.read_parquet(tmp_path / "bad" / "runs.parquet")["error"]
+    assert all("scalars only" in e for e in errors)
+    for name, problem in (
+        ("no_such_module:f", "cannot import"),
+        ("tests.sweep.extras:nope", "no function"),
+        ("justaname", "MODULE:FUNCTION"),
+    ):
+        refused = sweep(str(file), "--out", str(tmp_path / "x"), "--extra", name)
+        assert refused.exit_code == 2 and problem in refused.stderr
+
+
+def test_a_dead_worker_stops_the_sweep_with_a_message_and_keeps_what_finished(
+    tmp_path: Path,
+) -> None:
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing"]\nseeds = [1, 2]\n[fixed]\nperception = "ground_truth"\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    died = sweep(
+        str(file),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--extra",
+        "tests.sweep.extras:dies_on_seed_2",
+    )
+    assert died.exit_code == 1
+    assert "worker process died" in died.stderr and "--resume" in died.stderr
+    assert not (out / "runs.parquet").exists()  # nothing half-written as if finished
+    resumed = sweep(str(file), "--out", str(out), "--resume", "--executor", "serial")
+    assert resumed.exit_code == 0, resumed.output
+    assert len(pd.read_parquet(out / "runs.parquet")) == 2
+
+
+def test_a_pessimistic_sensors_cell_equals_simulate_with_sensors(tmp_path: Path) -> None:
+    file = tmp_path / "sweep.toml"
+    file.write_text(
+        'scenarios = ["crossing"]\nseeds = [3]\n[fixed]\nperception = "model"\n'
+        '"sensors.profile" = "pessimistic"\n"walker.side" = "right"\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    assert sweep(str(file), "--out", str(out), "--executor", "serial").exit_code == 0
+    row = pd.read_parquet(out / "runs.parquet").iloc[0]
+    report = simulate_json(
+        "--seed",
+        "3",
+        "--perception",
+        "model",
+        "--sensors",
+        "pessimistic",
+        "--human-side",
+        "right",
+    )
+    assert_row_is(row, report)
