@@ -234,8 +234,10 @@ def test_scenario_grid(scenario_grid: GridRun, cell: Cell) -> None:
         assert "back_out" in phases and m["reached_goal"]
         # the patience in total, whatever phases the wait went through (a phase change
         # used to restart it: 20 s without slide)
+        # (plus, at most, the time it takes to see that they stand: standing_window_s)
         waited = sum(1 for p in phases if p in ("wait", "wait_standing", "yield")) * 0.1
-        assert waited == pytest.approx(10.0, abs=1.5)
+        planner = RobotParams().planner
+        assert planner.patience_s - 1.5 <= waited <= planner.patience_s + planner.standing_window_s
     if situation == "corridor_0_80_m":
         # never enters while the person is in the aisle: yields at its end
         assert "yield_outside" in phases
