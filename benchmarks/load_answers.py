@@ -43,6 +43,8 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -184,8 +186,13 @@ def bare_server(
 
 
 def bare_app() -> Any:
-    """The reference: FastAPI doing only the answer write, on the same engine settings."""
-    from fastapi import FastAPI, Request
+    """The reference: FastAPI doing only the answer write, on the same engine settings.
+
+    ``Request`` is imported at the top of the module: under ``from __future__ import
+    annotations`` FastAPI resolves the annotation in the module's globals, and a local import
+    made it a required query parameter - every bare request was a 422 (issue 23).
+    """
+    from sqlalchemy.exc import OperationalError
     from sqlmodel import Session, select
 
     from study_app.db import make_engine
@@ -198,10 +205,13 @@ def bare_app() -> Any:
     def healthz() -> dict[str, str]:
         return {"status": "ok"}
 
-    @app.post("/bare/{response_id}/answers")
-    async def answer(response_id: int, request: Request) -> dict[str, Any]:
+    @app.post("/bare/{response_id}/answers", response_model=None)
+    async def answer(response_id: int, request: Request) -> dict[str, Any] | JSONResponse:
         body = await request.json()
-        return await _in_thread(response_id, body)
+        try:
+            return await _in_thread(response_id, body)
+        except OperationalError:  # SQLite still locked after its busy timeout: as the app does
+            return JSONResponse({"detail": "busy"}, status_code=503, headers={"Retry-After": "1"})
 
     async def _in_thread(response_id: int, body: dict[str, Any]) -> dict[str, Any]:
         from starlette.concurrency import run_in_threadpool
@@ -250,7 +260,9 @@ class Run:
     acked: dict[tuple[int, str], int] = field(default_factory=dict)
     submitted: set[int] = field(default_factory=set)
     wall_s: float = 0.0
+    started_at: float = 0.0
     answer_phase_s: float = 0.0
+    with_opens_s: float = 0.0
     answer_posts: int = 0
     answers_from: float = 0.0
     last_answer_at: float = 0.0
@@ -308,8 +320,9 @@ async def tablet(
     bare: bool,
 ) -> None:
     token, response_id = questionnaire.token, questionnaire.response_id
-    if not bare:
+    if not bare:  # what the page does when it opens
         await _request(client, run, "page", "GET", f"/q/{token}")
+        await _request(client, run, "open", "POST", f"/api/q/{token}/open", json={"language": "en"})
         await _request(client, run, "state", "GET", f"/api/q/{token}")
     run.opened += 1
     if run.opened == n_tablets:  # the last page open starts the timed answer phase
@@ -345,7 +358,7 @@ async def drive(base_url: str, questionnaires: list[OpenLink], *, bare: bool, se
     timeout = httpx.Timeout(REQUEST_TIMEOUT_S)
     all_open = asyncio.Event()
     async with httpx.AsyncClient(base_url=base_url, limits=limits, timeout=timeout) as client:
-        started = time.perf_counter()
+        started = run.started_at = time.perf_counter()
         await asyncio.gather(
             *(
                 tablet(client, run, q, all_open, n, random.Random(seed + k), bare=bare)
@@ -354,6 +367,7 @@ async def drive(base_url: str, questionnaires: list[OpenLink], *, bare: bool, se
         )
         run.wall_s = time.perf_counter() - started
     run.answer_phase_s = max(1e-9, run.last_answer_at - run.answers_from)
+    run.with_opens_s = max(1e-9, run.last_answer_at - run.started_at)  # page opens included
     return run
 
 
@@ -425,6 +439,8 @@ def summarize(run: Run) -> dict[str, Any]:
         "answer_posts": run.answer_posts,
         "answer_phase_s": round(run.answer_phase_s, 2),
         "answers_per_s": round(run.answer_posts / run.answer_phase_s, 1),
+        "with_opens_s": round(run.with_opens_s, 2),
+        "answers_per_s_with_opens": round(run.answer_posts / run.with_opens_s, 1),
         "latency_ms": _percentiles_ms(every),
         "latency_ms_by_kind": {k: _percentiles_ms(v) for k, v in sorted(run.latencies_s.items())},
         "statuses": {k: {str(s): n for s, n in v.items()} for k, v in run.statuses.items()},
@@ -452,6 +468,9 @@ def bench_database(
         bare_check = check_database(bare_url, bare_questionnaires, bare_run)
     app, bare = summarize(app_run), summarize(bare_run)
     ratio = app["answers_per_s"] / bare["answers_per_s"]
+    # The stricter figure: the app's window starts with its 200 page opens, the bare one has none.
+    ratio_with_opens = app["answers_per_s_with_opens"] / bare["answers_per_s_with_opens"]
+    expected_answers = sum(len(q.item_ids) for q in questionnaires)
     return {
         "database": kind,
         "tablets": tablets,
@@ -461,12 +480,21 @@ def bench_database(
         "bare": bare,
         "bare_database_check": bare_check,
         "ratio_to_bare": round(ratio, 2),
+        "ratio_to_bare_with_opens": round(ratio_with_opens, 2),
         "ratio_goal": RATIO_GOAL,
         "ok": (
             check["lost"] == check["duplicated"] == check["wrong_value"] == 0
             and check["submits_lost"] == 0
             and check["submits_acknowledged"] == tablets
+            and check["acknowledged"] == expected_answers
             and app["n_failures"] == 0
+        ),
+        # The reference must really store what it acknowledges, or its figure means nothing
+        # (before issue 23 it answered 422 to every request and the tool said ok).
+        "bare_ok": (
+            bare_check["acknowledged"] == bare_check["stored"] == expected_answers
+            and bare_check["lost"] == bare_check["wrong_value"] == bare_check["duplicated"] == 0
+            and bare["n_failures"] == 0
         ),
     }
 
@@ -483,8 +511,17 @@ def _print(result: dict[str, Any]) -> None:
         print(f"    {kind:<7} p50/p95/p99 {cut['p50']}/{cut['p95']}/{cut['p99']} ms")
     print(
         f"    answers {app['answers_per_s']}/s vs bare insert {bare['answers_per_s']}/s "
-        f"(p50 {bare['latency_ms']['p50']} ms): ratio {result['ratio_to_bare']} "
+        f"(p50/p95/p99 {bare['latency_ms']['p50']}/{bare['latency_ms']['p95']}/"
+        f"{bare['latency_ms']['p99']} ms): ratio {result['ratio_to_bare']}; with the page "
+        f"opens in the window {app['answers_per_s_with_opens']}/s vs "
+        f"{bare['answers_per_s_with_opens']}/s: ratio {result['ratio_to_bare_with_opens']} "
         f"(goal >= {RATIO_GOAL})"
+    )
+    bare_check = result["bare_database_check"]
+    print(
+        f"    bare: {bare_check['acknowledged']} acknowledged, {bare_check['stored']} stored, "
+        f"{bare['n_failures']} failures, statuses {bare['statuses'].get('answer')}: "
+        f"{'ok' if result['bare_ok'] else 'NOT A VALID BASELINE'}"
     )
     print(
         f"    database: {check['acknowledged']} answers acknowledged, {check['stored']} stored, "
@@ -521,13 +558,13 @@ def main(argv: list[str] | None = None) -> int:
             if not args.json:
                 _print(result)
     finally:
-        if all(r["ok"] for r in results) and len(results) == len(kinds):
+        if all(r["ok"] and r["bare_ok"] for r in results) and len(results) == len(kinds):
             shutil.rmtree(work, ignore_errors=True)
         elif not args.json:
             print(f"server logs kept in {work}")
     if args.json:
         print(json.dumps({"results": results}, indent=2))
-    return 0 if all(r["ok"] for r in results) else 1
+    return 0 if all(r["ok"] and r["bare_ok"] for r in results) else 1
 
 
 if __name__ == "__main__":

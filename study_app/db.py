@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import threading
+import weakref
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from functools import lru_cache
@@ -71,6 +74,29 @@ def make_engine(
         event.listen(engine, "connect", _sqlite_pragmas)
         return engine
     return create_engine(database_url, echo=echo, pool_pre_ping=True, **pool)
+
+
+_WRITER_LOCKS: weakref.WeakKeyDictionary[Engine, threading.Lock] = weakref.WeakKeyDictionary()
+_WRITER_LOCKS_GUARD = threading.Lock()
+
+
+@contextlib.contextmanager
+def one_writer(engine: Engine) -> Iterator[None]:
+    """SQLite: this process's writers of a hot route take turns for the database.
+
+    SQLite lets one transaction write at a time; the others wait in its busy handler, which
+    sleeps and retries rather than queueing, so under 200 tablets some waited past the busy
+    timeout (503, resent) while later ones got through. A lock in the process queues them
+    instead and leaves only the other workers to race for the file. PostgreSQL: nothing
+    (its row locks queue writers of the same row, and others do not wait at all).
+    """
+    if engine.dialect.name != "sqlite":
+        yield
+        return
+    with _WRITER_LOCKS_GUARD:
+        lock = _WRITER_LOCKS.setdefault(engine, threading.Lock())
+    with lock:
+        yield
 
 
 @lru_cache

@@ -42,6 +42,7 @@ from study_app.api.auth import ApiExperimenter, ApiUser
 from study_app.api.deps import DbDep, HandlerDbDep, SettingsDep
 from study_app.api.edge import NO_BODY, parsed_json
 from study_app.api.roles import may_see_tokens
+from study_app.db import one_writer
 from study_app.models import Experimenter, InterviewNote, QuestionnaireResponse
 from study_app.questionnaires.instruments import LANGUAGES, Language, scale_labels
 from study_app.services import questionnaire as service
@@ -331,7 +332,7 @@ class OpenedOut(BaseModel):
 
 
 def _mark_opened(engine: Engine, token: str, data: Any) -> OpenedOut | None:
-    with Session(engine) as db:
+    with one_writer(engine), Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return None
@@ -377,7 +378,7 @@ def _service_errors(db: Session, call: Callable[[], Any]) -> Any:
 
 def _save_answer(engine: Engine, token: str, data: Any) -> AnswerOut | None:
     # Runs in a worker thread: one short transaction, committed before the answer is sent.
-    with Session(engine) as db:
+    with one_writer(engine), Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return None  # before looking at the body: a made-up link learns nothing more
@@ -420,7 +421,7 @@ async def post_answer(token: str, request: Request) -> AnswerOut | JSONResponse:
 
 
 def _submit(engine: Engine, token: str, data: Any) -> bool:
-    with Session(engine) as db:
+    with one_writer(engine), Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return False

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import update
+from sqlalchemy import DateTime, bindparam, text, update
 from sqlmodel import Session, col, select
 
 from study_app.models import (
@@ -347,16 +347,6 @@ def _next_answer_seq(db: Session, response: QuestionnaireResponse) -> int:
     return seq
 
 
-def _sent_earlier(existing: ItemAnswer, client_id: str | None, client_seq: int | None) -> bool:
-    return (
-        client_id is not None
-        and client_seq is not None
-        and existing.client_id == client_id
-        and existing.client_seq is not None
-        and client_seq < existing.client_seq
-    )
-
-
 def save_answer(
     *,
     db: Session,
@@ -394,40 +384,84 @@ def save_answer(
         raise AnswerRejectedError("elapsed_ms must not be negative")
     assert response.id is not None
     seq = _next_answer_seq(db, response)
-    existing = db.exec(
-        select(ItemAnswer).where(
-            ItemAnswer.response_id == response.id, ItemAnswer.item_id == item_id
-        )
+    stored = db.execute(
+        _UPSERT_ANSWER,
+        {
+            "response_id": response.id,
+            "instrument_id": item.instrument_id,
+            "subscale_id": item.subscale,
+            "item_id": item_id,
+            "value": value,
+            "answered_at": utcnow(),
+            "elapsed_ms": elapsed_ms,
+            "seq": seq,
+            "client_id": client_id,
+            "client_seq": client_seq,
+        },
     ).first()
-    if existing is None:
-        answer = ItemAnswer(
-            response_id=response.id,
-            instrument_id=item.instrument_id,
-            subscale_id=item.subscale,
-            item_id=item_id,
-            value=value,
-            elapsed_ms=elapsed_ms,
-            seq=seq,
-            client_id=client_id,
-            client_seq=client_seq,
-        )
-        db.add(answer)
-        db.flush()
-        return SavedAnswer(answer=answer, kept=True)
-    if _sent_earlier(existing, client_id, client_seq):
-        return SavedAnswer(answer=existing, kept=existing.value == value)
-    if existing.value != value:
-        existing.value = value
-        existing.changes += 1
-        existing.answered_at = utcnow()
-        if elapsed_ms is not None:
-            existing.elapsed_ms = elapsed_ms
-    existing.seq = seq
-    existing.client_id = client_id
-    existing.client_seq = client_seq
-    db.add(existing)
-    db.flush()
-    return SavedAnswer(answer=existing, kept=True)
+    kept = stored is not None
+    if stored is None:  # not kept: the stored answer stays as it is
+        stored = db.execute(_STORED_ANSWER, {"response_id": response.id, "item_id": item_id}).one()
+    _expire_loaded_answer(db, response.id, item_id)
+    answer = ItemAnswer(
+        id=stored.id,
+        response_id=response.id,
+        instrument_id=item.instrument_id,
+        subscale_id=item.subscale,
+        item_id=item_id,
+        value=stored.value,
+        changes=stored.changes,
+        seq=stored.seq,
+        client_id=client_id,
+        client_seq=client_seq,
+    )
+    return SavedAnswer(answer=answer, kept=kept or stored.value == value)
+
+
+# One statement, built once, no ORM object: insert the answer, or change the stored one -
+# unless this is a page's own late retry (its client_seq below the stored one of the same
+# client_id). SQLite and PostgreSQL read it alike. Building the statement and an ORM object per
+# answer was a good part of the answer route's CPU (the load benchmark of issue 23).
+_UPSERT_ANSWER = text(
+    """
+    INSERT INTO item_answer (response_id, instrument_id, subscale_id, item_id, value,
+                             answered_at, elapsed_ms, changes, seq, client_id, client_seq)
+    VALUES (:response_id, :instrument_id, :subscale_id, :item_id, :value,
+            :answered_at, :elapsed_ms, 0, :seq, :client_id, :client_seq)
+    ON CONFLICT (response_id, item_id) DO UPDATE SET
+        changes = item_answer.changes
+            + CASE WHEN item_answer.value <> excluded.value THEN 1 ELSE 0 END,
+        answered_at = CASE WHEN item_answer.value <> excluded.value
+            THEN excluded.answered_at ELSE item_answer.answered_at END,
+        elapsed_ms = CASE WHEN item_answer.value <> excluded.value
+                          AND excluded.elapsed_ms IS NOT NULL
+            THEN excluded.elapsed_ms ELSE item_answer.elapsed_ms END,
+        value = excluded.value,
+        seq = excluded.seq,
+        client_id = excluded.client_id,
+        client_seq = excluded.client_seq
+    WHERE NOT (excluded.client_id IS NOT NULL AND excluded.client_seq IS NOT NULL
+               AND item_answer.client_id = excluded.client_id
+               AND item_answer.client_seq IS NOT NULL
+               AND excluded.client_seq < item_answer.client_seq)
+    RETURNING id, value, changes, seq
+    """
+).bindparams(bindparam("answered_at", type_=DateTime(timezone=True)))
+_STORED_ANSWER = text(
+    "SELECT id, value, changes, seq FROM item_answer "
+    "WHERE response_id = :response_id AND item_id = :item_id"
+)
+
+
+def _expire_loaded_answer(db: Session, response_id: int, item_id: str) -> None:
+    """An ORM copy of the row this session loaded before is stale after the upsert."""
+    for loaded in list(db.identity_map.values()):
+        if (
+            isinstance(loaded, ItemAnswer)
+            and loaded.response_id == response_id
+            and loaded.item_id == item_id
+        ):
+            db.expire(loaded)
 
 
 def submit(
