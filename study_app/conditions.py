@@ -8,6 +8,7 @@ the next ones enrolled so that the analysed set stays balanced.
 from __future__ import annotations
 
 import itertools
+import random
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -117,21 +118,50 @@ class Design:
                 return condition
         raise ValueError(f"no condition labelled '{label}'")
 
-    def order_for_slot(self, slot: int) -> tuple[int, tuple[Condition, ...]]:
-        """The order index and conditions of assignment slot ``slot`` (0-based)."""
-        if slot < 0:
-            raise ValueError(f"slot must be >= 0, got {slot}")
-        order_index = slot % len(self.orders)
+    def order_for_slot(
+        self, slot: int, seed: int | None = None
+    ) -> tuple[int, tuple[Condition, ...]]:
+        """The order index and conditions of assignment slot ``slot`` (0-based); ``seed``:
+        the study's allocation seed (`allocated_order`)."""
+        order_index = allocated_order(slot, len(self.orders), seed)
         return order_index, tuple(self.conditions[i] for i in self.orders[order_index])
 
-    def labels_for_slot(self, slot: int) -> list[str]:
-        return [condition.label for condition in self.order_for_slot(slot)[1]]
+    def labels_for_slot(self, slot: int, seed: int | None = None) -> list[str]:
+        return [condition.label for condition in self.order_for_slot(slot, seed)[1]]
 
-    def schedule(self, n_participants: int) -> list[list[str]]:
+    def schedule(self, n_participants: int, seed: int | None = None) -> list[list[str]]:
         """Condition labels of the first ``n_participants`` orders, nobody excluded."""
         if n_participants < 0:
             raise ValueError(f"number of participants must be >= 0, got {n_participants}")
-        return [self.labels_for_slot(slot) for slot in range(n_participants)]
+        return [self.labels_for_slot(slot, seed) for slot in range(n_participants)]
+
+
+def allocated_order(slot: int, n_orders: int, seed: int | None) -> int:
+    """The order index of assignment slot ``slot``: permuted blocks.
+
+    Every block of ``n_orders`` consecutive slots uses every order once (the counterbalancing
+    holds after each complete block), in a permutation drawn from ``seed`` and the block
+    number - so the enrolment order does not tell anyone the order a participant got (what
+    blinding needs: with orders handed out in turn, "the third participant's second session"
+    names a condition). ``seed`` None: in turn (slot k gets order k mod n), as studies created
+    before allocation seeds keep doing.
+
+    Examples
+    --------
+    >>> [allocated_order(k, 4, None) for k in range(6)]
+    [0, 1, 2, 3, 0, 1]
+    >>> sorted(allocated_order(k, 4, 7) for k in range(4))
+    [0, 1, 2, 3]
+    """
+    if slot < 0:
+        raise ValueError(f"slot must be >= 0, got {slot}")
+    if n_orders < 1:
+        raise ValueError(f"need at least one order, got {n_orders}")
+    block, within = divmod(slot, n_orders)
+    if seed is None:
+        return within
+    permutation = random.Random(f"{seed}:{block}").sample(range(n_orders), n_orders)
+    return permutation[within]
 
 
 def next_slot(held_slots: Iterable[int]) -> int:

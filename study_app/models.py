@@ -14,7 +14,16 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import JSON, Column, DateTime, LargeBinary, Text, UniqueConstraint, false
+from sqlalchemy import (
+    JSON,
+    BigInteger,
+    Column,
+    DateTime,
+    LargeBinary,
+    Text,
+    UniqueConstraint,
+    false,
+)
 from sqlmodel import Field, SQLModel
 
 from study_app.statuses import (
@@ -54,6 +63,9 @@ class Study(SQLModel, table=True):
     protocol_sha256: str = Field(max_length=64)
     protocol_source: str = Field(default="", max_length=500)
     created_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
+    # Draws the permuted blocks of counterbalancing orders (conditions.allocated_order); secret
+    # like the orders themselves in blind mode. None: orders in turn (studies from before).
+    allocation_seed: int | None = Field(default=None, sa_type=BigInteger)
 
 
 class Participant(SQLModel, table=True):

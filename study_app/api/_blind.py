@@ -80,6 +80,8 @@ _AUDIT_KEYS_HIDDEN = (
     "condition",
     "conditions",
     "order",
+    "order_number",
+    "order_slot",
     "condition_order",
     "levels",
     "reasons",

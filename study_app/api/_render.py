@@ -14,7 +14,7 @@ from fastapi import Request
 from fastapi.responses import HTMLResponse
 from fastapi.templating import Jinja2Templates
 
-from study_app.api._blind import is_blind
+from study_app.api._blind import blind_forced, is_blind
 
 TEMPLATES_DIR = Path(__file__).resolve().parent.parent / "web" / "templates"
 templates = Jinja2Templates(directory=TEMPLATES_DIR)
@@ -73,6 +73,7 @@ def render(
         "user": getattr(request.state, "user", None),
         "csrf_token": session.get("csrf", ""),
         "blind": is_blind(request),
+        "blind_forced": blind_forced(request),
         "flashes": session.pop("flash", []),
         "kept": _kept(session.pop("kept_form", None)),
         **context,

@@ -343,21 +343,51 @@ async def logout_form(request: Request) -> RedirectResponse:
     return RedirectResponse("/login", status_code=303)
 
 
+UNBLIND_UNCONFIRMED = (
+    "Blind mode stays on: tick that you may see the conditions (you do not run this study's "
+    "sessions blind) to switch it off."
+)
+
+
+def _record_blind_switch(request: Request, user: Experimenter, *, blind: bool, via: str) -> None:
+    """Who switched blind mode, when: leaving it is what a blinded study must be able to see."""
+    from study_app.services.studies import current_study
+
+    with Session(request.app.state.engine) as db:
+        study = current_study(db=db)
+        audit.log(
+            db,
+            actor=user.username,
+            action="blind.on" if blind else "blind.off",
+            about=user,
+            study_id=study.id if study else None,
+            details={"via": via},
+        )
+        db.commit()
+
+
 @pages.post("/blind")
 async def blind_form(
     request: Request,
     user: PageUser,
     blind: Annotated[bool, Form()] = False,
+    confirm: Annotated[bool, Form()] = False,
     next: Annotated[str, Form()] = "/",
 ) -> RedirectResponse:
-    """Switch blind mode on or off for this browser's session."""
+    """Switch blind mode on, or - confirmed, audited, never when forced - off."""
     await check_csrf(request)
+    back = RedirectResponse(_safe_next(next), status_code=303)
     if blind_forced(request) and not blind:
         flash(request, BLIND_FORCED_MESSAGE[:1].upper() + BLIND_FORCED_MESSAGE[1:] + ".")
-        return RedirectResponse(_safe_next(next), status_code=303)
+        return back
+    if not blind and not confirm:
+        flash(request, UNBLIND_UNCONFIRMED, kind="error")
+        return back
+    if bool(request.session.get("blind", False)) != blind:
+        await run_in_threadpool(_record_blind_switch, request, user, blind=blind, via="form")
     request.session["blind"] = bool(blind)
     flash(request, "Blind mode on: conditions are hidden." if blind else "Blind mode off.")
-    return RedirectResponse(_safe_next(next), status_code=303)
+    return back
 
 
 # ----------------------------------------------------------------------------- JSON API
@@ -384,6 +414,7 @@ class BlindIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     blind: bool
+    confirm: bool = Field(False, description="required to switch blind mode off")
 
 
 def _me(request: Request, user: Experimenter) -> MeOut:
@@ -440,6 +471,13 @@ async def api_blind(body: BlindIn, request: Request, user: ApiUser) -> MeOut:
     await check_csrf(request)
     if blind_forced(request) and not body.blind:
         raise HTTPException(status_code=409, detail=BLIND_FORCED_MESSAGE)
+    if not body.blind and not body.confirm:
+        raise HTTPException(
+            status_code=409,
+            detail='switching blind mode off needs "confirm": true (it is audited)',
+        )
+    if bool(request.session.get("blind", False)) != body.blind:
+        await run_in_threadpool(_record_blind_switch, request, user, blind=body.blind, via="api")
     request.session["blind"] = body.blind
     return _me(request, user)
 

@@ -118,8 +118,11 @@ class ParticipantOut(BaseModel):
     gender: str | None
     status: str
     enrolment_index: int
-    order_slot: int
-    order_index: int = Field(description="row of the counterbalancing scheme (0-based)")
+    order_slot: int | None = Field(description="null in blind mode")
+    order_index: int | None = Field(
+        description="row of the counterbalancing scheme (0-based); null in blind mode: with the "
+        "session's position it would name the condition"
+    )
     condition_order: list[str] | None = Field(description="null in blind mode")
     exclusion_reason: str | None
     created_at: datetime
@@ -193,8 +196,8 @@ def participant_out(db: Session, participant: Participant, *, blind: bool) -> Pa
         gender=participant.gender,
         status=participant.status,
         enrolment_index=participant.enrolment_index,
-        order_slot=participant.order_slot,
-        order_index=participant.order_index,
+        order_slot=None if blind else participant.order_slot,
+        order_index=None if blind else participant.order_index,
         condition_order=None if blind else list(participant.condition_order),
         exclusion_reason=participant.exclusion_reason,
         created_at=participant.created_at,
@@ -312,6 +315,10 @@ def flags_of(db: Session, study: Study, *, blind: bool) -> list[FlagOut]:
 
 
 def balance_rows(db: Session, study: Study, *, blind: bool) -> list[BalanceRowOut]:
+    if blind:
+        # Per order even the counts tell: the one order "in progress" is the running
+        # participant's, and with the session's position it names the condition.
+        return []
     design = design_of(study)
     assert study.id is not None
     everyone = participants.list_participants(db=db, study_id=study.id)

@@ -99,7 +99,7 @@ def enrol(
     design = design_of(study)
     protocol = protocol_of(study)
     slot = next_slot(p.order_slot for p in existing if p.status not in SLOT_FREED)
-    order_index, conditions = design.order_for_slot(slot)
+    order_index, conditions = design.order_for_slot(slot, study.allocation_seed)
     participant = Participant(
         study_id=study.id,
         code=code,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import secrets
 from functools import lru_cache
 
 from sqlmodel import Session, col, select
@@ -38,6 +39,7 @@ def ensure_study(*, db: Session, loaded: LoadedProtocol, actor: str = "system") 
         protocol_text=loaded.text,
         protocol_sha256=loaded.sha256,
         protocol_source=loaded.source,
+        allocation_seed=secrets.randbits(62),
     )
     db.add(study)
     db.flush()

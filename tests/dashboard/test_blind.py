@@ -138,3 +138,41 @@ def test_a_blind_study_cannot_be_unblinded_from_the_dashboard(
         )
         assert "cannot be turned off here" in form.text
         assert client.get("/api/auth/me").json()["blind"] is True
+
+
+def test_leaving_blind_mode_needs_a_confirmation_and_is_audited(
+    fast_client: Any, app_db: Any
+) -> None:
+    from sqlmodel import col, select
+
+    from study_app.models import AuditEvent
+
+    headers = login(fast_client, "alice", blind=True)
+    token = fast_client.get("/api/auth/me").json()["csrf_token"]
+    page = fast_client.get("/").text
+    assert 'id="blind-confirm"' in page and "required" in page
+    one_click = fast_client.post("/blind", data={"csrf_token": token, "blind": "false"})
+    assert "tick that you may see the conditions" in one_click.text
+    assert fast_client.get("/api/auth/me").json()["blind"] is True
+    unconfirmed = fast_client.post("/api/auth/blind", json={"blind": False}, headers=headers)
+    assert unconfirmed.status_code == 409 and "confirm" in unconfirmed.json()["detail"]
+    assert fast_client.get("/api/auth/me").json()["blind"] is True
+
+    confirmed = fast_client.post(
+        "/blind", data={"csrf_token": token, "blind": "false", "confirm": "true"}
+    )
+    assert "Blind mode off." in confirmed.text
+    assert fast_client.get("/api/auth/me").json()["blind"] is False
+    fast_client.post("/api/auth/blind", json={"blind": True}, headers=headers)
+    fast_client.post("/api/auth/blind", json={"blind": False, "confirm": True}, headers=headers)
+    switches = app_db.exec(
+        select(AuditEvent)
+        .where(col(AuditEvent.action).startswith("blind."))
+        .order_by(col(AuditEvent.id))
+    ).all()
+    assert [(e.action, e.actor, e.details["via"]) for e in switches] == [
+        ("blind.off", "alice", "form"),
+        ("blind.on", "alice", "api"),
+        ("blind.off", "alice", "api"),
+    ]
+    assert all(e.study_id is not None for e in switches)

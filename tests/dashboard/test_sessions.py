@@ -28,7 +28,13 @@ def test_a_whole_session_step_by_step(
 ) -> None:
     headers = login(fast_client, "alice")
     participant = enrol(fast_client, headers, "P01")
-    assert participant["condition_order"] == ["R+S+", "R+S-", "R-S-", "R-S+"]
+    # Orders come in permuted blocks (the study's allocation seed): one of the square's rows.
+    assert participant["condition_order"] in (
+        ["R+S+", "R+S-", "R-S-", "R-S+"],
+        ["R+S-", "R-S+", "R+S+", "R-S-"],
+        ["R-S+", "R-S-", "R+S-", "R+S+"],
+        ["R-S-", "R+S+", "R-S+", "R+S-"],
+    )
     first = participant["sessions"][0]
     assert first["title"] == "Session 1 of 4"
     state = run_tasks(fast_client, headers, first["id"])

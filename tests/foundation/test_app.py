@@ -48,3 +48,68 @@ def test_schedule_refuses_a_bad_protocol(tmp_path) -> None:  # type: ignore[no-u
     result = CliRunner().invoke(app, ["schedule", "-n", "2", "--protocol", str(bad)])
     assert result.exit_code == 2
     assert "required key is missing" in result.stderr
+
+
+def test_schedule_is_the_studys_own_and_refused_in_blind_mode_without_an_admin(  # type: ignore[no-untyped-def]
+    app_settings, monkeypatch
+) -> None:
+    """The schedule lists the orders the study hands out (its permuted blocks, not the square
+    in turn); a blind study's schedule needs an admin's password, and the reveal is audited."""
+    from sqlmodel import Session, select
+
+    from study_app.db import make_engine
+    from study_app.models import AuditEvent
+    from study_app.services import accounts, participants
+    from study_app.services.studies import current_study
+    from study_app.settings import get_settings
+
+    engine = make_engine(app_settings.database_url)
+    with Session(engine) as db:
+        study = current_study(db=db)
+        assert study is not None
+        enrolled = [
+            participants.enrol(db=db, study=study, code=f"P{k:02d}").condition_order
+            for k in range(1, 9)
+        ]
+        boss = accounts.create_user(
+            db=db, username="boss", password="boss-pass-123", role="experimenter"
+        )
+        boss.is_admin = True
+        accounts.create_user(db=db, username="carl", password="carl-pass-123", role="experimenter")
+        db.commit()
+    monkeypatch.setenv("STUDY_APP_DATABASE_URL", app_settings.database_url)
+    get_settings.cache_clear()
+    runner = CliRunner()
+    try:
+        shown = runner.invoke(app, ["schedule", "-n", "8", "--json"])
+        assert shown.exit_code == 0, shown.output
+        assert json.loads(shown.stdout)["orders"] == enrolled
+
+        monkeypatch.setenv("STUDY_APP_BLIND_MODE", "true")
+        get_settings.cache_clear()
+        refused = runner.invoke(app, ["schedule", "-n", "8"])
+        assert refused.exit_code == 2 and "the study is blind" in refused.output
+        assert "R+S+" not in refused.output
+        not_admin = runner.invoke(
+            app,
+            ["schedule", "-n", "8", "--as-admin", "carl", "--password-stdin"],
+            input="carl-pass-123\n",
+        )
+        assert not_admin.exit_code == 2 and "not an active admin" in not_admin.output
+        wrong = runner.invoke(
+            app, ["schedule", "-n", "8", "--as-admin", "boss", "--password-stdin"], input="x\n"
+        )
+        assert wrong.exit_code == 2
+        revealed = runner.invoke(
+            app,
+            ["schedule", "-n", "8", "--json", "--as-admin", "boss", "--password-stdin"],
+            input="boss-pass-123\n",
+        )
+        assert revealed.exit_code == 0, revealed.output
+        assert json.loads(revealed.stdout)["orders"] == enrolled
+        with Session(engine) as db:
+            reveals = db.exec(select(AuditEvent).where(AuditEvent.action == "schedule.reveal"))
+            assert [e.actor for e in reveals] == ["boss"]
+    finally:
+        get_settings.cache_clear()
+        engine.dispose()

@@ -6,10 +6,13 @@ import itertools
 from collections import Counter
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from study_app.conditions import (
     Design,
     all_permutations,
+    allocated_order,
     balanced_latin_square,
     conditions_from_factors,
     next_slot,
@@ -111,3 +114,28 @@ def test_order_balance_refuses_unknown_orders() -> None:
 def test_square_needs_a_condition(bad: int) -> None:
     with pytest.raises(ValueError, match="at least 1"):
         balanced_latin_square(bad)
+
+
+@given(
+    seed=st.integers(min_value=0, max_value=2**62),
+    n_orders=st.integers(min_value=1, max_value=24),
+    n_blocks=st.integers(min_value=1, max_value=6),
+)
+def test_permuted_blocks_use_every_order_once_per_block(
+    seed: int, n_orders: int, n_blocks: int
+) -> None:
+    slots = range(n_orders * n_blocks)
+    drawn = [allocated_order(k, n_orders, seed) for k in slots]
+    for block in range(n_blocks):
+        assert sorted(drawn[block * n_orders : (block + 1) * n_orders]) == list(range(n_orders))
+    assert drawn == [allocated_order(k, n_orders, seed) for k in slots]  # deterministic
+
+
+def test_the_enrolment_order_does_not_tell_the_order() -> None:
+    """Over many studies (seeds), the first participant's order is uniform over the four -
+    what a blinded experimenter who knows only the enrolment order can guess: a quarter."""
+    counts = [0, 0, 0, 0]
+    for seed in range(4000):
+        counts[allocated_order(0, 4, seed)] += 1
+    assert all(abs(c - 1000) < 5 * (4000 * 0.25 * 0.75) ** 0.5 for c in counts), counts
+    assert [allocated_order(k, 4, None) for k in range(8)] == [0, 1, 2, 3, 0, 1, 2, 3]

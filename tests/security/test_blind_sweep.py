@@ -22,7 +22,9 @@ LEAK = re.compile(
     r"R[+-]S[+-]|\b(rotation|slide)\b\W{0,3}\b(on|off|true|false)\b|no slide|no rotation"
     r"|rotation_state|t_cross_s|\"goal\"|\"command\"|omega_radps|robot_velocity"
     r"|\"phase\":\s*\"(slide|wait|step|slow_down|yield|pass|return|approach)\""
-    r"|planner phase</b><span[^>]*>(slide|wait)|data-blind=\"false\"",
+    r"|planner phase</b><span[^>]*>(slide|wait)|data-blind=\"false\""
+    # an order number names the condition with the session's position (the square is public)
+    r"|\"order_(index|slot|number)\":\s*\d|\border \d+ of \d+|order \d+(, |<)",
     re.IGNORECASE,
 )
 SKIPPED = (

@@ -87,10 +87,10 @@ def enrol_form(
         return refuse(str(exc))
     db.commit()
     if is_blind(request):
-        order = f"order {participant.order_index + 1}"
+        flash(request, f"{participant.code} enrolled.", kind="ok")
     else:
         order = " → ".join(participant.condition_order)
-    flash(request, f"{participant.code} enrolled: {order}.", kind="ok")
+        flash(request, f"{participant.code} enrolled: {order}.", kind="ok")
     return back(f"/participants/{participant.id}")
 
 
