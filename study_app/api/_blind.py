@@ -43,23 +43,14 @@ _PHASE_IN_BLIND = {
 }
 _NEUTRAL_PHASE = "crossing"
 _KNOWN_NEUTRAL_PHASES = frozenset({"idle", "free"})
-# What a blind viewer gets of a telemetry sample: where the robot is (not where it faces), the
-# tracked people, sensing symptoms. Heading, velocity, command, goal, rotation state, the
-# crossing time and injected faults would each tell rotation on/off or slide on/off.
-BLIND_SAMPLE_FIELDS = frozenset(
-    {
-        "t_s",
-        "t_task_s",
-        "phase",
-        "people",
-        "person_truth",
-        "tracking_lost",
-        "localisation_jump",
-        "safety_stop",
-        "clearance_wall_m",
-    }
-)
-BLIND_POSE_FIELDS = ("x_m", "y_m")
+# What a blind viewer gets of a telemetry sample: the sensing symptoms the experimenter must act
+# on, nothing else. Positions, the people, the phase and the clock each tell the slide factor
+# over a few samples (the robot stands still in a third of a crossing's samples for slide off,
+# never for slide on), and heading, velocity, command, goal, rotation state and the crossing
+# time tell rotation. The live view shows that a task runs, for how long, not where anybody
+# is (tests/security/test_blind_classifier.py classifies the condition from what remains and
+# stays at chance).
+BLIND_SAMPLE_FIELDS = frozenset({"tracking_lost", "localisation_jump"})
 # Fields of live messages other than the sample that a blind viewer may see.
 BLIND_MESSAGE_FIELDS = frozenset({"type", "task_id", "session_id", "sample"})
 
@@ -121,22 +112,11 @@ def phase(value: str | None, *, blind: bool) -> str | None:
     return _PHASE_IN_BLIND.get(value, _NEUTRAL_PHASE)
 
 
-def _position(pose: Any) -> dict[str, Any] | None:
-    if not isinstance(pose, dict):
-        return None
-    return {k: pose[k] for k in BLIND_POSE_FIELDS if k in pose}
-
-
 def sample(data: dict[str, Any], *, blind: bool) -> dict[str, Any]:
     """A telemetry sample for the live view; for a blind viewer only ``BLIND_SAMPLE_FIELDS``."""
     if not blind:
         return data
-    out = {k: v for k, v in data.items() if k in BLIND_SAMPLE_FIELDS}
-    out["robot_pose"] = _position(data.get("robot_pose"))
-    if "localisation" in data:
-        out["localisation"] = _position(data.get("localisation"))
-    out["phase"] = phase(data.get("phase"), blind=True)
-    return out
+    return {k: v for k, v in data.items() if k in BLIND_SAMPLE_FIELDS}
 
 
 def live_message(message: dict[str, Any], *, blind: bool) -> dict[str, Any]:

@@ -678,5 +678,9 @@ def get_telemetry(task_id: int, request: Request, db: DbDep, _user: ApiUser) -> 
     rows = db.exec(statement).all()
     return TelemetryOut(
         task_id=task_id,
-        samples=[{**_blind.sample(r.data, blind=blind), "t_task_s": r.t_s} for r in rows],
+        # Blind: no clock either (its sample times draw the robot's pace as well as positions).
+        samples=[
+            _blind.sample(r.data, blind=True) if blind else {**r.data, "t_task_s": r.t_s}
+            for r in rows
+        ],
     )

@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from study_app.api._blind import BLIND_POSE_FIELDS, BLIND_SAMPLE_FIELDS
+from study_app.api._blind import BLIND_SAMPLE_FIELDS
 from tests.dashboard.conftest import answer_questionnaire, enrol, fast_robot, login, run_tasks
 from tests.security.test_malformed import app_routes
 
@@ -119,12 +119,9 @@ def _live_messages(client: Any, ids: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def _check_blind_sample(sample: dict[str, Any], where: str) -> None:
-    extra = set(sample) - BLIND_SAMPLE_FIELDS - {"robot_pose", "localisation"}
+    # No position, no person, no phase, no clock: each draws the robot's pace (the slide).
+    extra = set(sample) - BLIND_SAMPLE_FIELDS
     assert not extra, f"{where}: blind sample has {sorted(extra)}"
-    for pose_key in ("robot_pose", "localisation"):
-        pose = sample.get(pose_key)
-        if pose is not None:
-            assert set(pose) <= set(BLIND_POSE_FIELDS), f"{where}: {pose_key} has {sorted(pose)}"
 
 
 @pytest.mark.slow

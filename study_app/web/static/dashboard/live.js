@@ -121,6 +121,7 @@
 
   function drawRobot(sample) {
     var pose = sample.robot_pose;
+    if (!pose) return;  // blind mode: no positions (drawBlind says the task runs)
     var q = px(pose.x_m, pose.y_m);
     var r = world.robot_radius_m * view.scale;
     ctx.beginPath();
@@ -186,7 +187,7 @@
     set("live-phase", sample.phase || "-");
     var v = sample.robot_velocity;  // absent in blind mode
     set("live-speed", v ? Math.hypot(v.vx_mps, v.vy_mps).toFixed(2) + " m/s" : "-");
-    var pose = sample.robot_pose;
+    var pose = sample.robot_pose || {x_m: 0, y_m: 0};
     var nearest = null;
     (sample.people || []).forEach(function (p) {
       var d = Math.hypot(p.x_m - pose.x_m, p.y_m - pose.y_m);
@@ -200,7 +201,14 @@
   function draw(sample, paths) {
     if (!world) return;
     drawStore();
-    if (sample) {
+    if (sample && !sample.robot_pose) {
+      // Blind mode: what the robot does would tell the condition; only that the task runs.
+      ctx.fillStyle = "#5d6677";
+      ctx.font = "14px system-ui, sans-serif";
+      ctx.textAlign = "center";
+      ctx.fillText("task running - positions hidden in blind mode" +
+        (sample.tracking_lost ? " (tracking lost)" : ""), view.width / 2, view.height / 2);
+    } else if (sample) {
       drawPeople(sample, paths || {});
       drawRobot(sample);
     } else {
