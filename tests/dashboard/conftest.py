@@ -141,3 +141,9 @@ def any_backend_client(database_url: str) -> Iterator[tuple[Any, str]]:
     settings = Settings(database_url=database_url, secret_key="test-secret-0123456789")
     with TestClient(create_app(settings, robot_client=fast_robot())) as test_client:
         yield test_client, database_url
+
+
+def switches(label: str) -> dict[str, bool]:
+    """The robot's switches of a condition label: ``R+S-`` -> rotation on, slide off (orders
+    come in permuted blocks, so a test reads its participant's conditions, never assumes them)."""
+    return {"rotation": label.startswith("R+"), "slide": label.endswith("S+")}

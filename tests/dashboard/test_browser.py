@@ -11,6 +11,7 @@ tests.browser.screenshot_dir().
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -146,7 +147,9 @@ def test_an_experimenter_runs_a_whole_session_in_the_browser(
     page.check("input[name=consent]")  # the participant signed that consent form
     page.click("form[action='/participants/enrol'] button[type=submit]")
     page.wait_for_url("**/participants/*")
-    assert "B01 enrolled: R+S+ → R+S- → R-S- → R-S+." in page.inner_text("main")
+    # One of the Williams square's orders (handed out in permuted blocks).
+    enrolled = re.search(r"B01 enrolled: ((?:R[+-]S[+-](?: → )?){4})\.", page.inner_text("main"))
+    assert enrolled and sorted(enrolled.group(1).split(" → ")) == ["R+S+", "R+S-", "R-S+", "R-S-"]
 
     # run session 1: condition to the robot, robot to the aisle, three tasks
     page.click("text=run →")

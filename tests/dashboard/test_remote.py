@@ -11,7 +11,7 @@ from sqlmodel import Session, select
 
 from study_app.models import RobotCommand, TelemetrySample
 from study_app.settings import Settings
-from tests.dashboard.conftest import enrol, login, run_tasks, wait
+from tests.dashboard.conftest import enrol, login, run_tasks, switches, wait
 from tests.robot_link._harness import RobotServerProcess
 
 pytestmark = pytest.mark.slow
@@ -59,7 +59,10 @@ def test_a_session_runs_with_the_remote_robot(
         session_id = enrol(client, headers, "P01")["sessions"][0]["id"]
         state = run_tasks(client, headers, session_id)
         assert state["status"] == "questionnaire"
-        assert all(t["samples"] > 50 and t["condition_shown"] for t in state["tasks"])
+        assert all(t["samples"] > 50 and t["condition_shown"] for t in state["tasks"]), (
+            state["condition"],
+            [(t["samples"], t["condition_shown"], t["flag_reason"]) for t in state["tasks"]],
+        )
     commands = app_db.exec(select(RobotCommand).where(RobotCommand.session_id == session_id))
     assert [c.kind for c in commands][:2] == ["configure", "go_to"]
     assert app_db.exec(select(TelemetrySample)).first() is not None
@@ -72,7 +75,8 @@ def test_a_killed_robot_process_is_shown_flagged_and_recovered(
     with _remote_client(app_settings, server.url) as client:
         link = client.app.state.robot_link
         headers = login(client, "alice")
-        session_id = enrol(client, headers, "P01")["sessions"][0]["id"]
+        first = enrol(client, headers, "P01")["sessions"][0]
+        session_id = first["id"]
         client.post(f"/api/sessions/{session_id}/start", headers=headers)
         wait(client, session_id, "start_task")
         started = client.post(f"/api/sessions/{session_id}/tasks/1/start", headers=headers)
@@ -91,7 +95,7 @@ def test_a_killed_robot_process_is_shown_flagged_and_recovered(
         _until(lambda: status() == "connected", timeout_s=15.0, what="reconnecting")
         # the client sent the condition again before anything else
         _until(
-            lambda: (link.last_state.get("condition") or {}) == {"rotation": True, "slide": True},
+            lambda: (link.last_state.get("condition") or {}) == switches(first["condition"]),
             timeout_s=5.0,
             what="the controller reporting the condition",
         )

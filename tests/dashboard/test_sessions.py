@@ -19,7 +19,14 @@ from study_app.models import (
     TelemetrySample,
 )
 from study_app.settings import Settings
-from tests.dashboard.conftest import answer_questionnaire, enrol, login, run_tasks, wait
+from tests.dashboard.conftest import (
+    answer_questionnaire,
+    enrol,
+    login,
+    run_tasks,
+    switches,
+    wait,
+)
 from tests.dashboard.fakes import ManualRobot
 
 
@@ -48,7 +55,7 @@ def test_a_whole_session_step_by_step(
     ).all()
     # the condition first, acknowledged, then the robot to the top of each task's aisle
     assert commands[0].kind == "configure"
-    assert commands[0].payload == {"condition": {"rotation": True, "slide": True}}
+    assert commands[0].payload == {"condition": switches(first["condition"])}
     assert commands[0].ok and commands[0].acked_at is not None
     session_row = app_db.get(StudySession, first["id"])
     assert session_row is not None and session_row.robot_ack_at is not None
@@ -65,7 +72,7 @@ def test_a_whole_session_step_by_step(
         metrics = app_db.exec(
             select(CrossingMetrics).where(CrossingMetrics.task_id == task.id)
         ).one()
-        assert metrics.metrics["condition"] == {"rotation": True, "slide": True}
+        assert metrics.metrics["condition"] == switches(first["condition"])
         assert task.check is not None and task.condition_shown is True, task.check
         assert task.flag_reason is None
 
@@ -149,7 +156,8 @@ def test_the_app_restarting_mid_task_fails_the_task_and_resends_the_condition(
     robot = ManualRobot()
     with TestClient(create_app(app_settings, robot_client=robot)) as client:
         headers = login(client, "alice")
-        session_id = enrol(client, headers, "P01")["sessions"][0]["id"]
+        first = enrol(client, headers, "P01")["sessions"][0]
+        session_id = first["id"]
         client.post(f"/api/sessions/{session_id}/start", headers=headers)
         robot.emit("arrived", {"place": "top_of_left_aisle"})
         wait(client, session_id, "start_task")
@@ -160,7 +168,7 @@ def test_the_app_restarting_mid_task_fails_the_task_and_resends_the_condition(
         state = client.get(f"/api/sessions/{session_id}").json()
         assert state["next"]["action"] == "retry_task"
         assert "restarted" in state["tasks"][0]["flag_reason"]
-        assert again.commands[0] == ("configure", {"rotation": True, "slide": True})
+        assert again.commands[0] == ("configure", switches(first["condition"]))
 
 
 def test_four_sessions_then_the_final_interview(
@@ -276,7 +284,8 @@ def test_a_dropped_connection_fails_the_running_task(
     robot = ManualRobot()
     with TestClient(create_app(app_settings, robot_client=robot)) as client:
         headers = login(client, "alice")
-        session_id = enrol(client, headers, "P01")["sessions"][0]["id"]
+        first = enrol(client, headers, "P01")["sessions"][0]
+        session_id = first["id"]
         client.post(f"/api/sessions/{session_id}/start", headers=headers)
         robot.emit("arrived", {"place": "top_of_left_aisle"})
         wait(client, session_id, "start_task")
@@ -294,7 +303,7 @@ def test_a_dropped_connection_fails_the_running_task(
         refused = client.post(f"/api/sessions/{session_id}/tasks/1/retry", headers=headers)
         assert refused.status_code == 502
         robot.is_connected = True
-        robot.emit("connection_restored", {"condition_resent": {"rotation": True, "slide": True}})
+        robot.emit("connection_restored", {"condition_resent": switches(first["condition"])})
         deadline = time.monotonic() + 2.0
         while client.get("/api/live/status").json()["state"] != "connected":
             assert time.monotonic() < deadline
@@ -338,7 +347,7 @@ def test_session_state_json_respects_blind_mode(fast_client: Any, blind: bool) -
     if blind:
         assert state["condition"] is None and participant["condition_order"] is None
     else:
-        assert state["condition"] == "R+S+"
+        assert state["condition"] == participant["condition_order"][0]
 
 
 def test_a_session_runs_on_sqlite_and_postgresql(any_backend_client: tuple[Any, str]) -> None:
