@@ -3,8 +3,9 @@
 A :class:`StudyDataset` is built once at the edge - from the study database by
 ``study_app.services.dataset.load_study_dataset`` or from a CSV file by
 :meth:`StudyDataset.from_csv` - and trusted afterwards: the CSV loader refuses a missing column,
-a non-numeric score, a duplicated row or a participant without every condition, naming the
-participant or column.
+a non-numeric or out-of-scale score or a duplicated row, naming the line, participant or
+column, and keeps a participant without every condition for the ANOVA to leave out (warned;
+``strict=True`` refuses).
 
 Tables (all :class:`pandas.DataFrame`, one row per observation)
 ---------------------------------------------------------------
@@ -37,14 +38,20 @@ item_texts
 
 from __future__ import annotations
 
+import csv
 import hashlib
+import io
 import itertools
+import re
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from analysis.anova import IncompleteDataWarning
 
 SUBJECT_COLUMN = "participant"
 CONDITION_COLUMN = "condition"
@@ -128,6 +135,86 @@ def condition_grid(factors: Mapping[str, Sequence[str]]) -> list[dict[str, str]]
         dict(zip(names, combo, strict=True))
         for combo in itertools.product(*(factors[name] for name in names))
     ]
+
+
+# A decimal comma as European spreadsheets write it: "4,5", "-0,25".
+_DECIMAL_COMMA = re.compile(r"[-+]?\d+,\d+")
+# Excel's first line naming the separator: sep=, (or sep=; sep=\t), perhaps quoted.
+_SEP_LINE = re.compile(rb'^(?:\xef\xbb\xbf)?"?sep=(.)"?[,;\t]*\r?$')
+
+
+def excel_separator_line(raw: bytes) -> tuple[str | None, int]:
+    r"""The separator named by Excel's ``sep=X`` first line and the lines to skip (1), or
+    ``(None, 0)`` when the file has no such line.
+
+    Examples
+    --------
+    >>> excel_separator_line(b"sep=;\nparticipant;rotation\n")
+    (';', 1)
+    >>> excel_separator_line(b"participant,rotation\n")
+    (None, 0)
+    """
+    match = _SEP_LINE.match(raw.split(b"\n", 1)[0])
+    if match is None:
+        return None, 0
+    return match.group(1).decode("latin-1"), 1
+
+
+def _read_table(raw: bytes, *, separator: str, skip: int, file_name: str) -> pd.DataFrame:
+    """The CSV as a table of stripped strings, its header the column names.
+
+    Read with :mod:`csv` rather than pandas, which would silently shift a row with one field
+    too many (it becomes the index) or drop the extra fields: a line with more non-empty fields
+    than the header is refused (with the decimal-comma hint where it fits); a shorter line's
+    missing fields are empty (missing scores); trailing empty fields are ignored.
+    """
+    try:
+        text = raw.decode("utf-8-sig")  # Excel's "CSV UTF-8" starts with a byte-order mark
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{file_name} is not a readable CSV file (not UTF-8): {exc}") from exc
+    reader = csv.reader(io.StringIO(text), delimiter=separator, skipinitialspace=True)
+    rows: list[list[str]] = []
+    lines: list[int] = []
+    header: list[str] | None = None
+    try:
+        for line_number, fields in enumerate(reader, start=1):
+            fields = [f.strip() for f in fields]
+            if line_number <= skip or not any(fields):
+                continue
+            if header is None:
+                while fields and not fields[-1]:
+                    fields.pop()
+                header = fields
+                continue
+            if any(fields[len(header) :]):
+                hint = decimal_comma_hint(raw) if separator == "," else ""
+                raise ValueError(
+                    f"{file_name}: line {line_number} has {len(fields)} fields but the header "
+                    f"has {len(header)}{hint}"
+                )
+            rows.append((fields + [""] * len(header))[: len(header)])
+            lines.append(line_number)
+    except csv.Error as exc:
+        raise ValueError(f"{file_name} is not a readable CSV file: {exc}") from exc
+    if header is None:
+        raise ValueError(f"{file_name} is not a readable CSV file: it is empty")
+    repeated = sorted({name for name in header if header.count(name) > 1})
+    if repeated:
+        raise ValueError(f"{file_name}: column(s) {', '.join(map(repr, repeated))} appear twice")
+    table = pd.DataFrame(rows, columns=header, dtype=str)
+    table.attrs["lines"] = lines  # each row's line in the file, for the messages
+    return table
+
+
+def decimal_comma_hint(raw: bytes) -> str:
+    """A hint for a comma-separated file whose numbers have decimal commas ("" if none seen)."""
+    text = raw.decode("utf-8", errors="replace")
+    if re.search(r'"[-+]?\d+,\d+"', text) or re.search(r"(?<![\d.])\d,\d(?![\d.])", text):
+        return (
+            " (the numbers seem to have decimal commas, which a comma-separated file cannot "
+            "hold: save it with semicolons between the columns, or with decimal points)"
+        )
+    return ""
 
 
 def csv_separator(raw: bytes) -> str:
@@ -301,7 +388,8 @@ class StudyDataset:
         factors: Mapping[str, Sequence[str]] | None = None,
         measures: Sequence[str] | None = None,
         protocol_name: str | None = None,
-        scale_points: int = 7,
+        scale_points: int | None = None,
+        strict: bool = False,
     ) -> StudyDataset:
         """Read a CSV with one row per participant and condition, one column per measure.
 
@@ -319,8 +407,21 @@ class StudyDataset:
             Dependent-variable columns; every other column by default.
         protocol_name : str, optional
             Name shown in reports; the file name by default.
-        scale_points : int
-            Points of the Likert scale the scores are on.
+        scale_points : int, optional
+            Points of the answer scale the scores are on: a score outside 1..scale_points is
+            refused, naming its line. None (the default): scores that are not answers on a
+            known scale (anything finite is kept; the report assumes 7 points for its floor and
+            ceiling check).
+        strict : bool
+            Refuse a participant without a row for every condition. By default such a
+            participant is kept in the tables and left out of every measure's ANOVA (listwise,
+            as afex does), with an :class:`~analysis.anova.IncompleteDataWarning` naming them and
+            the conditions they lack.
+
+        The separator is the one Excel's ``sep=,`` first line names, else the header's most
+        frequent of comma, semicolon and tab. In a semicolon- or tab-separated file a decimal
+        comma (``4,5``) is read as a decimal point, as R's ``read.csv2`` does; in a
+        comma-separated file it is refused with a hint.
 
         Returns
         -------
@@ -330,8 +431,9 @@ class StudyDataset:
         Raises
         ------
         ValueError
-            Missing column, unknown factor level, non-numeric score, duplicated row, or a
-            participant missing a condition; the message names the column or participant.
+            Missing column, unknown factor level, non-numeric or out-of-scale score, duplicated
+            row, or (``strict``) a participant missing a condition; the message names the
+            column, line or participant.
 
         Examples
         --------
@@ -342,23 +444,23 @@ class StudyDataset:
         path = Path(path)
         raw_bytes = path.read_bytes()
         factor_levels = {k: tuple(v) for k, v in (factors or PAPER_FACTORS).items()}
-        try:
-            table = pd.read_csv(
-                path,
-                dtype=str,
-                keep_default_na=False,
-                skipinitialspace=True,
-                sep=csv_separator(raw_bytes),
-            )
-        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{path.name} is not a readable CSV file: {exc}") from exc
-        table.columns = [str(c).strip() for c in table.columns]
-        table = table.apply(lambda column: column.str.strip())
+        separator, skip = excel_separator_line(raw_bytes)
+        if separator is None:
+            separator = csv_separator(raw_bytes.removeprefix(b"\xef\xbb\xbf"))
+        table = _read_table(raw_bytes, separator=separator, skip=skip, file_name=path.name)
+        lines = list(table.attrs["lines"])
         sessions = _csv_sessions(table, factor_levels=factor_levels, file_name=path.name)
         if POSITION_COLUMN in table.columns:
             table = table.drop(columns=POSITION_COLUMN)
         scores = _validated_long_scores(
-            table, factor_levels=factor_levels, measures=measures, file_name=path.name
+            table,
+            factor_levels=factor_levels,
+            measures=measures,
+            file_name=path.name,
+            scale_points=scale_points,
+            strict=strict,
+            lines=lines,
+            decimal_comma=separator != ",",
         )
         return cls(
             sessions=sessions,
@@ -366,7 +468,7 @@ class StudyDataset:
             factors=factor_levels,
             protocol_hash="sha256:" + hashlib.sha256(raw_bytes).hexdigest(),
             protocol_name=protocol_name or f"CSV file {path.name}",
-            scale_points=scale_points,
+            scale_points=scale_points if scale_points is not None else 7,
             source=str(path),
         )
 
@@ -413,7 +515,12 @@ def _validated_long_scores(
     factor_levels: Mapping[str, Sequence[str]],
     measures: Sequence[str] | None,
     file_name: str,
+    scale_points: int | None = None,
+    strict: bool = True,
+    lines: Sequence[int] | None = None,
+    decimal_comma: bool = False,
 ) -> pd.DataFrame:
+    line_of = list(lines) if lines is not None else list(range(2, len(table) + 2))
     factor_names = list(factor_levels)
     required = [SUBJECT_COLUMN, *factor_names]
     missing = [name for name in required if name not in table.columns]
@@ -433,7 +540,7 @@ def _validated_long_scores(
     if table.empty:
         raise ValueError(f"{file_name}: the file has no data rows")
 
-    for row_number, participant in enumerate(table[SUBJECT_COLUMN], start=2):
+    for row_number, participant in zip(line_of, table[SUBJECT_COLUMN], strict=True):
         if participant == "":
             raise ValueError(f"{file_name}: empty participant in line {row_number}")
     for factor, levels in factor_levels.items():
@@ -454,6 +561,8 @@ def _validated_long_scores(
         for position, text in enumerate(table[measure]):
             if text in MISSING_TOKENS:
                 continue
+            if decimal_comma and _DECIMAL_COMMA.fullmatch(text):
+                text = text.replace(",", ".")
             try:
                 value = float(text)
             except ValueError:
@@ -464,9 +573,24 @@ def _validated_long_scores(
             if not ok:
                 row = table.iloc[position]
                 where = condition_label({f: row[f] for f in factor_names})
+                hint = (
+                    "; it looks like a decimal comma: write decimal points, or save the file "
+                    "with semicolons between the columns"
+                    if _DECIMAL_COMMA.fullmatch(text)
+                    else ""
+                )
                 raise ValueError(
                     f"{file_name}: non-numeric score {text!r} in column {measure!r} for "
-                    f"participant {row[SUBJECT_COLUMN]} ({where})"
+                    f"participant {row[SUBJECT_COLUMN]} ({where}), line {line_of[position]}"
+                    f"{hint}"
+                )
+            if scale_points is not None and not 1 <= value <= scale_points:
+                row = table.iloc[position]
+                where = condition_label({f: row[f] for f in factor_names})
+                raise ValueError(
+                    f"{file_name}: line {line_of[position]}: score {text} in column "
+                    f"{measure!r} for participant {row[SUBJECT_COLUMN]} ({where}) is outside "
+                    f"the 1-{scale_points} answer scale"
                 )
             column[position] = value
         numeric[measure] = column
@@ -479,14 +603,25 @@ def _validated_long_scores(
             f"{file_name}: participant {row[SUBJECT_COLUMN]} has more than one row for {where}"
         )
     expected = condition_grid(factor_levels)
+    incomplete: dict[str, str] = {}
     for participant, rows in table.groupby(SUBJECT_COLUMN, sort=False):
         present = {tuple(r) for r in rows[factor_names].itertuples(index=False)}
         lacking = [c for c in expected if tuple(c.values()) not in present]
         if lacking:
             labels = "; ".join(condition_label(c) for c in lacking)
-            raise ValueError(
-                f"{file_name}: participant {participant!s} is missing condition(s): {labels}"
-            )
+            if strict:
+                raise ValueError(
+                    f"{file_name}: participant {participant!s} is missing condition(s): {labels}"
+                )
+            incomplete[str(participant)] = labels
+    if incomplete:
+        detail = "; ".join(f"{p} ({labels})" for p, labels in incomplete.items())
+        warnings.warn(
+            f"{file_name}: {len(incomplete)} participant(s) without a row for every condition, "
+            f"left out of every measure's ANOVA: {detail}",
+            IncompleteDataWarning,
+            stacklevel=3,
+        )
 
     base = table[required].copy()
     base[CONDITION_COLUMN] = [

@@ -29,26 +29,57 @@ def parse_factor_options(values: list[str] | None) -> dict[str, list[str]] | Non
     return factors
 
 
+# The options every command reading a CSV shares (analyze, export).
+STRICT_HELP = (
+    "Refuse a CSV in which a participant lacks a row for some condition (by default such a "
+    "participant is left out of every measure's ANOVA, with a warning naming them and the "
+    "missing conditions)."
+)
+SCALE_HELP = (
+    "Points of the CSV's answer scale: scores outside 1..N are refused, naming the line; 0 for "
+    "scores that are not answers on a scale (not checked)."
+)
+
+
 def load_dataset(
     *,
     input_path: Path | None,
     factors: dict[str, list[str]] | None = None,
     database_url: str | None = None,
     study_id: int | None = None,
+    strict: bool = False,
+    scale_points: int = 7,
 ) -> tuple[Any, list[Any] | None]:
     """The dataset (from the CSV, or the study in the database) and the protocol's predictions.
 
-    Bad input exits with code 2 and a message naming the problem.
+    Bad input exits with code 2 and a message naming the problem; a CSV's participants without
+    every condition are named on stderr (refused with ``strict``).
     """
+    from analysis.anova import IncompleteDataWarning
     from analysis.dataset import StudyDataset
 
     if input_path is not None:
         if not input_path.is_file():
             fail(f"no such file: {input_path}")
-        try:
-            return StudyDataset.from_csv(input_path, factors=factors), None
-        except ValueError as exc:
-            fail(str(exc))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", IncompleteDataWarning)
+            try:
+                dataset = StudyDataset.from_csv(
+                    input_path,
+                    factors=factors,
+                    strict=strict,
+                    scale_points=scale_points or None,
+                )
+            except ValueError as exc:
+                fail(str(exc))
+        for warning in caught:
+            if issubclass(warning.category, IncompleteDataWarning):
+                typer.echo(f"study-app: warning: {warning.message}", err=True)
+            else:
+                warnings.warn_explicit(
+                    warning.message, warning.category, warning.filename, warning.lineno
+                )
+        return dataset, None
     return _load_from_database(database_url=database_url, study_id=study_id)
 
 
@@ -207,14 +238,19 @@ def analyze_command(
     study_id: int | None = typer.Option(
         None, "--study-id", help="Study to analyse (default: the current study)."
     ),
+    strict: bool = typer.Option(False, "--strict", help=STRICT_HELP),
+    scale_points: int = typer.Option(7, "--scale-points", min=0, max=1000, help=SCALE_HELP),
 ) -> None:
     """Repeated-measures ANOVA of every dependent variable, in the paper's style.
 
     Prints the report (sentences like "F(1,22) = 32.76, p < .001, eta_p^2 = .598", the results
     table, descriptives with 95% CIs, predictions P1-P4 supported or not, assumption checks) as
-    Markdown, or the ANOVA numbers as JSON with --json. Participants missing a condition in the
-    database are dropped listwise with a warning on stderr; a CSV with a missing column, a
-    non-numeric score or a participant without every condition is refused (exit code 2).
+    Markdown, or the ANOVA numbers as JSON with --json. Participants missing a condition are
+    left out of that measure's ANOVA (listwise, as afex does) with a warning on stderr naming
+    them and the conditions (--strict refuses such a CSV instead); a CSV with a missing column,
+    a non-numeric score or a score outside the answer scale is refused naming the line (exit
+    code 2). A number that cannot be computed on these data (an effect size's CI, a Bayes
+    factor, a figure) is left out with a warning; the ANOVA table always comes out.
     """
     from analysis.anova import IncompleteDataWarning, rm_anova_by_measure
     from analysis.fail_soft import OmittedQuantityWarning
@@ -227,6 +263,8 @@ def analyze_command(
         factors=parse_factor_options(factor),
         database_url=database_url,
         study_id=study_id,
+        strict=strict,
+        scale_points=scale_points,
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IncompleteDataWarning)

@@ -7,7 +7,13 @@ from pathlib import Path
 import typer
 
 from study_app.cli._common import EXIT_FAILURE, fail, print_json
-from study_app.cli.analyze import help_text, load_dataset, parse_factor_options
+from study_app.cli.analyze import (
+    SCALE_HELP,
+    STRICT_HELP,
+    help_text,
+    load_dataset,
+    parse_factor_options,
+)
 
 
 def export_command(
@@ -49,6 +55,8 @@ def export_command(
         "Foxglove) or json (JSON messages: Foxglove, any JSON reader).",
         metavar="ros2|json",
     ),
+    strict: bool = typer.Option(False, "--strict", help=STRICT_HELP),
+    scale_points: int = typer.Option(7, "--scale-points", min=0, max=1000, help=SCALE_HELP),
 ) -> None:
     """Export the scores and every other table of the study, with a codebook.
 
@@ -71,6 +79,8 @@ def export_command(
         factors=parse_factor_options(factor),
         database_url=database_url,
         study_id=study_id,
+        strict=strict,
+        scale_points=scale_points,
     )
     from study_app.services import manifest
 

@@ -18,6 +18,7 @@ from .conftest import FIXTURES
 
 runner = CliRunner()
 PAPER_CSV = str(FIXTURES / "paper_like.csv")
+PAPER_CSV_TEXT = (FIXTURES / "paper_like.csv").read_text()
 
 
 def run(*args: str):  # type: ignore[no-untyped-def]
@@ -94,6 +95,11 @@ def test_analyze_report_dir_and_within_intervals(tmp_path: Path) -> None:
             "participant,rotation,slide,warmth\nP1,on,on,3\nP1,on,off,3\nP1,off,on,3\n",
             "participant P1 is missing condition(s): rotation off, slide off",
         ),
+        (
+            "participant,rotation,slide,warmth\nP1,on,on,3\nP1,on,off,8.5\nP1,off,on,3\n",
+            "line 3: score 8.5 in column 'warmth' for participant P1 (rotation on, slide off) "
+            "is outside the 1-7 answer scale",
+        ),
     ],
 )
 def test_bad_files_exit_2_with_the_problem_named(
@@ -101,10 +107,27 @@ def test_bad_files_exit_2_with_the_problem_named(
 ) -> None:
     path = tmp_path / "bad.csv"
     path.write_text(content)
-    result = run("analyze", "--input", str(path), "--json")
+    result = run("analyze", "--input", str(path), "--json", "--strict")
     assert result.exit_code == 2
     assert message in result.stderr
     assert result.stdout == ""
+
+
+def test_an_incomplete_participant_is_left_out_with_a_warning(tmp_path: Path) -> None:
+    lines = PAPER_CSV_TEXT.splitlines()
+    kept = [line for line in lines if not line.startswith(("P07,on,off", "P11,off,on"))]
+    path = tmp_path / "lab.csv"
+    path.write_text("\n".join(kept) + "\n")
+    for command in (["analyze", "--json"], ["export", "--out", str(tmp_path / "out")]):
+        result = run(*command, "--input", str(path))
+        assert result.exit_code == 0, result.output
+        assert (
+            "warning: lab.csv: 2 participant(s) without a row for every condition, left out of "
+            "every measure's ANOVA: P07 (rotation on, slide off); P11 (rotation off, slide on)"
+        ) in result.stderr
+    payload = json.loads(run("analyze", "--input", str(path), "--json").stdout)
+    assert payload["warmth"]["rotation"]["df2"] == 20  # 23 - 2 participants, minus 1
+    assert run("analyze", "--input", str(path), "--strict").exit_code == 2
 
 
 def test_bad_options_exit_2(tmp_path: Path) -> None:
@@ -115,7 +138,9 @@ def test_bad_options_exit_2(tmp_path: Path) -> None:
 
 
 def test_missing_cells_warn_on_stderr() -> None:
-    result = run("analyze", "-i", str(FIXTURES / "with_missing.csv"), "--json")
+    result = run(
+        "analyze", "-i", str(FIXTURES / "with_missing.csv"), "--json", "--scale-points", "0"
+    )
     assert result.exit_code == 0
     assert "warning: comfort: 1 participant(s) dropped listwise" in result.stderr
     payload = json.loads(result.stdout)
@@ -124,7 +149,7 @@ def test_missing_cells_warn_on_stderr() -> None:
 
 def test_three_level_factors_add_the_correction() -> None:
     result = run(
-        "analyze", "-i", str(FIXTURES / "three_level.csv"), "--json",
+        "analyze", "-i", str(FIXTURES / "three_level.csv"), "--json", "--scale-points", "0",
         "--factor", "speed=slow,medium,fast", "--factor", "rotation=off,on",
     )  # fmt: skip
     assert result.exit_code == 0, result.output

@@ -8,7 +8,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from analysis.anova import IncompleteDataWarning, rm_anova_by_measure
 from analysis.dataset import StudyDataset, condition_grid, condition_label
+from analysis.report import build_report
 
 HEADER = "participant,rotation,slide,warmth,likeability\n"
 GOOD_ROWS = [
@@ -75,11 +77,81 @@ def test_a_non_numeric_score_names_participant_column_and_condition(tmp_path: Pa
     assert "rotation on, slide off" in text
 
 
-def test_a_participant_missing_a_condition_is_named(tmp_path: Path) -> None:
+def test_strict_refuses_a_participant_missing_a_condition(tmp_path: Path) -> None:
     with pytest.raises(
         ValueError, match=r"participant P2 is missing condition\(s\): rotation on, slide on"
     ):
-        StudyDataset.from_csv(write(tmp_path, GOOD_ROWS[:-1]))
+        StudyDataset.from_csv(write(tmp_path, GOOD_ROWS[:-1]), strict=True)
+
+
+def test_a_participant_missing_a_condition_is_excluded_with_a_warning(tmp_path: Path) -> None:
+    rows = [*GOOD_ROWS[:-1], *(r.replace("P2", "P3") for r in GOOD_ROWS[4:])]
+    rows = [r for r in rows if r != "P3,off,on,2.5,3.5"]
+    rows += [r.replace("P2", "P4") for r in GOOD_ROWS[4:]]
+    with pytest.warns(IncompleteDataWarning) as caught:
+        dataset = StudyDataset.from_csv(write(tmp_path, rows))
+    message = str(caught[0].message)
+    assert "2 participant(s) without a row for every condition" in message
+    assert "P2 (rotation on, slide on); P3 (rotation off, slide on)" in message
+    # Left out of every measure's ANOVA, as afex's aov_ez does (listwise); P1 and P4 remain.
+    with pytest.warns(IncompleteDataWarning):
+        table = rm_anova_by_measure(dataset.scores, within=["rotation", "slide"])
+    assert set(table["n"]) == {2}
+    report = build_report(dataset, robustness=False)
+    assert all(r.n == 2 and set(r.dropped) == {"P2", "P3"} for r in report.measures)
+
+
+def test_a_score_outside_the_scale_is_refused_naming_the_line(tmp_path: Path) -> None:
+    for bad, line in (("8.5", 4), ("-1", 4), ("0", 4)):
+        rows = list(GOOD_ROWS)
+        rows[2] = f"P1,on,off,{bad},5"
+        with pytest.raises(
+            ValueError,
+            match=rf"line {line}: score {bad} in column 'warmth' .*"
+            r"participant P1 \(rotation on, slide off\) is outside the 1-7",
+        ):
+            StudyDataset.from_csv(write(tmp_path, rows), scale_points=7)
+    rows = list(GOOD_ROWS)
+    rows[2] = "P1,on,off,9,5"
+    assert StudyDataset.from_csv(write(tmp_path, rows), scale_points=9).scores["score"].max() == 9
+
+
+def test_excel_sep_line_bom_and_semicolon_decimal_commas_are_read(tmp_path: Path) -> None:
+    semicolon = [r.replace(",", ";").replace(".", ",") for r in GOOD_ROWS]
+    path = tmp_path / "excel.csv"
+    path.write_bytes(
+        b"\xef\xbb\xbfsep=;\r\n"
+        + (HEADER.replace(",", ";") + "\r\n".join(semicolon) + "\r\n").encode()
+    )
+    dataset = StudyDataset.from_csv(path)
+    expected = StudyDataset.from_csv(write(tmp_path, GOOD_ROWS))
+    pd.testing.assert_frame_equal(dataset.scores, expected.scores)
+    path.write_bytes(b"sep=,\n" + (HEADER + "\n".join(GOOD_ROWS) + "\n").encode())
+    pd.testing.assert_frame_equal(StudyDataset.from_csv(path).scores, expected.scores)
+
+
+@pytest.mark.parametrize("row", ["P1,on,off,5,5,5", 'P1,on,off,"5,5",5'])
+def test_a_decimal_comma_in_a_comma_separated_file_gets_a_hint(tmp_path: Path, row: str) -> None:
+    rows = list(GOOD_ROWS)
+    rows[2] = row
+    with pytest.raises(ValueError, match=r"line 4.*decimal comma"):
+        StudyDataset.from_csv(write(tmp_path, rows))
+
+
+def test_a_line_with_a_field_too_many_is_refused_not_shifted(tmp_path: Path) -> None:
+    rows = list(GOOD_ROWS)
+    rows[5] = "P2,off,on,2.5,3.5,extra"
+    with pytest.raises(ValueError, match="line 7 has 6 fields but the header has 5"):
+        StudyDataset.from_csv(write(tmp_path, rows))
+    rows[5] = "P2,off,on,2.5,3.5,"  # a trailing empty field is harmless
+    assert len(StudyDataset.from_csv(write(tmp_path, rows)).scores) == 16
+
+
+def test_a_repeated_column_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="column\\(s\\) 'warmth' appear twice"):
+        StudyDataset.from_csv(
+            write(tmp_path, GOOD_ROWS, header=HEADER.replace("likeability", "warmth"))
+        )
 
 
 def test_a_duplicated_condition_is_refused(tmp_path: Path) -> None:
