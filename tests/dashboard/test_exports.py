@@ -9,7 +9,7 @@ import zipfile
 from typing import Any
 
 from study_app.settings import Settings
-from tests.dashboard.conftest import answer_questionnaire, enrol, login, run_tasks
+from tests.dashboard.conftest import answer_questionnaire, enrol, login, run_tasks, switches
 
 
 def _table(archive: zipfile.ZipFile, name: str) -> list[dict[str, str]]:
@@ -34,17 +34,20 @@ def test_the_exports_hold_demographics_times_experimenter_and_conditions(
     roster = {r["participant"]: r for r in _table(archive, "participants.csv")}
     assert set(roster) == {"P01", "P02"}
     assert roster["P01"]["age"] == "25" and roster["P01"]["consent_version"] == "2026-12 v1"
-    assert roster["P01"]["consented_at"] and roster["P01"]["order"] == "1"
+    assert roster["P01"]["consented_at"]
+    assert roster["P01"]["order"] == str(participant["order_index"] + 1)
 
     sessions = _table(archive, "sessions.csv")
     first = next(s for s in sessions if s["participant"] == "P01" and s["session_position"] == "1")
-    assert first["condition"] == "rotation on, slide on"
+    on = switches(participant["sessions"][0]["condition"])
+    words = ", ".join(f"{f} {'on' if on[f] else 'off'}" for f in ("rotation", "slide"))
+    assert first["condition"] == words
     assert first["status"] == "completed" and first["experimenter"] == "alice"
     assert first["started_at"] < first["ended_at"]
     assert first["questionnaire_language"] in ("ja", "en") and first["questionnaire_submitted_at"]
 
     [note] = _table(archive, "notes.csv")
-    assert note["condition"] == "rotation on, slide on" and note["author"] == "alice"
+    assert note["condition"] == words and note["author"] == "alice"
     items = _table(archive, "items.csv")
     assert len(items) == 11 and {i["language"] for i in items} == {first["questionnaire_language"]}
     assert "flags.csv" in archive.namelist() or not state["flags"]
