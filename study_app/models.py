@@ -14,7 +14,16 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import JSON, Column, DateTime, LargeBinary, Text, UniqueConstraint, false
+from sqlalchemy import (
+    JSON,
+    BigInteger,
+    Column,
+    DateTime,
+    LargeBinary,
+    Text,
+    UniqueConstraint,
+    false,
+)
 from sqlmodel import Field, SQLModel
 
 from study_app.statuses import (
@@ -54,6 +63,9 @@ class Study(SQLModel, table=True):
     protocol_sha256: str = Field(max_length=64)
     protocol_source: str = Field(default="", max_length=500)
     created_at: datetime = Field(default_factory=utcnow, sa_type=DateTime(timezone=True))
+    # Draws the permuted blocks of counterbalancing orders (conditions.allocated_order); secret
+    # like the orders themselves in blind mode. None: orders in turn (studies from before).
+    allocation_seed: int | None = Field(default=None, sa_type=BigInteger)
 
 
 class Participant(SQLModel, table=True):
@@ -91,11 +103,23 @@ class StudySession(SQLModel, table=True):
     """One experimental session: one condition, three tasks, one questionnaire."""
 
     __tablename__ = "study_session"
-    __table_args__ = (UniqueConstraint("participant_id", "position"),)
+    __table_args__ = (
+        UniqueConstraint(
+            "participant_id",
+            "position",
+            "attempt",
+            name="uq_study_session_participant_position_attempt",
+        ),
+    )
 
     id: int | None = Field(default=None, primary_key=True)
     participant_id: int = Field(foreign_key="participant.id", index=True)
     position: int = Field(description="1-based position in the participant's order")
+    # An aborted session is run again as a new attempt at the same position and condition.
+    attempt: int = Field(default=1, sa_column_kwargs={"server_default": "1"})
+    rerun_of_id: int | None = Field(
+        default=None, foreign_key="study_session.id", description="the aborted attempt it replaces"
+    )
     condition_label: str = Field(max_length=40)
     condition_levels: dict[str, str] = Field(sa_column=Column(JSON, nullable=False))
     status: SessionStatus = Field(
