@@ -41,9 +41,13 @@ def ros_env(domain_id: int) -> dict[str, str]:
 
 
 class RosProcess:
-    """One ``study-app`` ROS command in a subprocess; ``start`` waits for its ready line."""
+    """One ``study-app`` ROS command (or ``command``) in a subprocess; ``start`` waits for its
+    ready line."""
 
-    def __init__(self, args: list[str], *, domain_id: int, ready: str) -> None:
+    def __init__(
+        self, args: list[str], *, domain_id: int, ready: str, command: list[str] | None = None
+    ) -> None:
+        self.command = study_app_command() if command is None else command
         self.args = args
         self.domain_id = domain_id
         self.ready = ready
@@ -54,7 +58,7 @@ class RosProcess:
 
     def start(self, timeout_s: float = 30.0) -> RosProcess:
         self.proc = subprocess.Popen(
-            [*study_app_command(), *self.args],
+            [*self.command, *self.args],
             stdout=subprocess.PIPE,
             stderr=self._log,
             text=True,

@@ -42,11 +42,11 @@ def test_initial_pose_then_goal_pose_is_reached(ros_graph: Callable[..., RosGrap
     assert abs(_latest(graph, "/study_app/state")["pose"]["x_m"] - 0.475) < 0.1
 
     initial = probe.publisher(PoseWithCovarianceStamped, "/initialpose")
-    goal = probe.publisher(PoseStamped, "/goal_pose")
+    goal = probe.publisher(PoseStamped, "/study_app/goal_pose")
     probe.wait_for(
         lambda: initial.get_subscription_count() > 0 and goal.get_subscription_count() > 0,
         timeout_s=20.0,
-        what="the controller subscribing /initialpose and /goal_pose",
+        what="the controller subscribing /initialpose and /study_app/goal_pose",
     )
     initial.publish(_pose_msg(PoseWithCovarianceStamped, start.x_m, start.y_m, start.theta_rad))
     probe.wait_for(
@@ -81,11 +81,11 @@ def test_a_goal_in_another_frame_is_refused(ros_graph: Callable[..., RosGraph]) 
     graph = ros_graph(base_args=["--no-person"])
     probe = graph.probe
     assert probe is not None
-    goal = probe.publisher(PoseStamped, "/goal_pose")
+    goal = probe.publisher(PoseStamped, "/study_app/goal_pose")
     probe.wait_for(
         lambda: goal.get_subscription_count() > 0,
         timeout_s=20.0,
-        what="the controller subscribing /goal_pose",
+        what="the controller subscribing /study_app/goal_pose",
     )
     msg = _pose_msg(PoseStamped, 2.4, 8.25, 0.0)
     msg.header.frame_id = "odom"  # type: ignore[attr-defined]
@@ -107,11 +107,11 @@ def test_the_controller_stops_commanding_when_the_base_goes_silent(
     probe = graph.probe
     assert probe is not None
     probe.record(Twist, "/cmd_vel")
-    goal = probe.publisher(PoseStamped, "/goal_pose")
+    goal = probe.publisher(PoseStamped, "/study_app/goal_pose")
     probe.wait_for(
         lambda: goal.get_subscription_count() > 0,
         timeout_s=20.0,
-        what="the controller subscribing /goal_pose",
+        what="the controller subscribing /study_app/goal_pose",
     )
     goal.publish(_pose_msg(PoseStamped, 0.475, 2.0, -math.pi / 2))  # down the left aisle
 

@@ -320,7 +320,10 @@ class CommandController:
             if self.config.realtime:
                 next_tick += self._tick_s
                 delay = next_tick - loop.time()
-                if delay < -1.0:  # far behind (a suspended process): do not race to catch up
+                if delay < 0.0:
+                    # late (a stall, a loaded machine): never catch up with a burst of ticks -
+                    # each command is planned for one tick's time, and sent 40 ms apart they
+                    # would break the base's acceleration limit
                     next_tick = loop.time()
                 await asyncio.sleep(max(0.0, delay))
             elif ticks % self.config.fast_ticks_per_yield == 0:

@@ -76,6 +76,15 @@ class TickReport:
     people: tuple[PersonEstimate, ...]
     tracking_lost: bool
     footprint_radius_m: float
+    # the crossing as the planner sees it (the state topic)
+    t_cross_s: float | None = None
+    rotation_state: str = "none"
+    step_side: str | None = None
+    # localisation quality (the filter's fit: share of beams on the map), safety, inputs
+    localisation_fit: float | None = None
+    localised: bool | None = None
+    safety_stop: bool = False
+    missing_inputs: tuple[str, ...] = ()
 
 
 class RobotIO(Protocol):
@@ -266,21 +275,47 @@ class Ros2Backend:
         if self.clock is None:
             self.t_s += self.dt_s
 
+    def missing_inputs(self) -> tuple[str, ...]:
+        """The sensors whose readings are missing or stale now (the robot holds still)."""
+        missing = []
+        if self.io.latest_odometry() is None:
+            missing.append("odom")
+        if self.io.latest_scan() is None:
+            missing.append("scan")
+        return tuple(missing)
+
     def step(self) -> TelemetrySample:
         self._tick_starts()
         result = self._perceive()
-        if result is None:
-            # no odometry yet: hold still and say so in the telemetry
+        missing = self.missing_inputs()
+        if result is None or missing:
+            # no odometry, or no (fresh) scan: never drive without perception - hold still
+            # and say so in the telemetry (the node logs why: a dead driver, frozen stamps)
             self.io.send_command(VelocityCommand())
             sample = TelemetrySample(
                 t_s=round(self.t_s, 6),
                 robot_pose=self._pose,
-                robot_velocity=Twist(),
+                robot_velocity=Twist() if result is None else result.velocity,
                 command=VelocityCommand(),
-                phase=str(Phase.IDLE),
+                phase="wait",  # not "idle": that would read as the goal reached
+                people=() if result is None else result.people,
+                localisation=None if result is None else result.pose,
                 safety_stop=True,
+                safety_reason=f"no fresh {' or '.join(missing or ('odom',))}: holding still",
             )
             self.samples.append(sample)
+            if result is not None:
+                self.io.report(
+                    self._report(
+                        result,
+                        activity="going_to" if self._task is None else "task",
+                        phase="wait",
+                        command=VelocityCommand(),
+                        goal=None,
+                        safety_stop=True,
+                        missing=missing,
+                    )
+                )
             self._tick_ends()
             return sample
         out = self.controller.tick(
@@ -301,7 +336,13 @@ class Ros2Backend:
         activity = "task" if self._task is not None and not self._task.finished else "going_to"
         self.io.report(
             self._report(
-                result, activity=activity, phase=str(plan.phase), command=command, goal=plan.goal
+                result,
+                activity=activity,
+                phase=str(plan.phase),
+                command=command,
+                goal=plan.goal,
+                plan=plan,
+                safety_stop=out.navigation.safety_stop,
             )
         )
         self._tick_ends()
@@ -414,13 +455,34 @@ class Ros2Backend:
         phase: str,
         command: VelocityCommand | None,
         goal: Pose | None,
+        plan: object = None,
+        safety_stop: bool = False,
+        missing: tuple[str, ...] = (),
     ) -> TickReport:
+        from study_app.robot.planner import Plan
+
         p = self.params.perception
+        belief = result.localisation
+        # the filter's own spread when it has one; the protocol's localisation noise else
+        std_xy_m = p.localisation_noise_m if belief is None else belief.std_xy_m
+        std_theta = (
+            math.radians(p.localisation_heading_noise_deg)
+            if belief is None
+            else belief.std_theta_rad
+        )
+        planned = plan if isinstance(plan, Plan) else None
         return TickReport(
             t_s=self.t_s,
             pose=result.pose,
-            position_std_m=p.localisation_noise_m,
-            heading_std_rad=math.radians(p.localisation_heading_noise_deg),
+            position_std_m=std_xy_m,
+            heading_std_rad=std_theta,
+            t_cross_s=None if planned is None else planned.t_cross_s,
+            rotation_state="none" if planned is None else str(planned.rotation_state),
+            step_side=None if planned is None else planned.step_side,
+            localisation_fit=None if belief is None else belief.fit,
+            localised=None if belief is None else belief.converged,
+            safety_stop=safety_stop,
+            missing_inputs=missing,
             activity=activity,
             phase=phase,
             condition=self.condition,

@@ -1,12 +1,21 @@
 """``study_app_controller``: our controller as a ROS 2 node (``study-app robot --ros2``).
 
-Subscribes ``scan`` (sensor_msgs/LaserScan) and ``odom`` (nav_msgs/Odometry); publishes
-``cmd_vel`` (geometry_msgs/Twist, body frame) at the control rate while it drives, its pose
-estimate on ``amcl_pose`` (geometry_msgs/PoseWithCovarianceStamped, as AMCL does), its state
-on ``study_app/state`` (std_msgs/String, JSON) and markers on ``study_app/markers``
-(visualization_msgs/MarkerArray); takes ``goal_pose`` (geometry_msgs/PoseStamped in the map
-frame) and ``initialpose`` (PoseWithCovarianceStamped). Names are relative, so
-``--ros-args -r __ns:=/robot1`` or ``-r scan:=/front/scan`` work as ROS users expect.
+Subscribes ``scan`` (sensor_msgs/LaserScan) and ``odom`` (nav_msgs/Odometry), both with the
+sensor-data QoS (best effort: it takes reliable and best-effort publishers alike); publishes
+``cmd_vel`` (geometry_msgs/Twist, body frame; TwistStamped with ``cmd_vel_stamped``) at the
+control rate while it drives, its pose estimate with the particle filter's covariance on
+``study_app/pose`` (geometry_msgs/PoseWithCovarianceStamped - not ``amcl_pose``, which Nav2's
+AMCL publishes), its state on ``study_app/state`` (std_msgs/String, JSON), markers on
+``study_app/markers`` (visualization_msgs/MarkerArray) and ``/diagnostics``
+(diagnostic_msgs/DiagnosticArray, once a second); takes ``study_app/goal_pose``
+(geometry_msgs/PoseStamped in the map frame: not RViz's ``goal_pose``, so a goal meant for Nav2
+does not move this robot too) and ``initialpose`` (PoseWithCovarianceStamped). Every topic name
+is a parameter (``*_topic``); names are relative, so ``--ros-args -r __ns:=/robot1`` or
+``-r scan:=/front/scan`` work as ROS users expect.
+
+A scan or odometry whose header stamp is zero or does not advance is not a fresh reading: the
+node logs why (once a second) and, once the last fresh one is older than ``SENSOR_TIMEOUT_S``,
+the backend holds the robot still (never a drive without perception).
 
 rclpy spins in a background thread that only stores the latest messages and hands goals to
 the asyncio loop, where the controller (``controller.Ros2Controller``) and the WebSocket link
@@ -46,6 +55,42 @@ logger = logging.getLogger(__name__)
 NODE_NAME = "study_app_controller"
 # odometry or scans older than this are not used (ours: five ticks at 10 Hz)
 SENSOR_TIMEOUT_S = 0.5
+# /diagnostics once a second (as diagnostic_updater does by default)
+DIAGNOSTICS_PERIOD_S = 1.0
+TOPICS = {
+    "scan_topic": "scan",
+    "odom_topic": "odom",
+    "cmd_vel_topic": "cmd_vel",
+    "pose_topic": "study_app/pose",
+    "goal_topic": "study_app/goal_pose",
+    "initialpose_topic": "initialpose",
+}
+
+
+class _Freshness:
+    """When a sensor's last *fresh* reading came: a stamp that is zero or not later than the
+    last one does not count (a driver with a frozen clock), and says why (for the log)."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.at = -math.inf  # time.monotonic() of the last fresh reading
+        self.stamp_s = -math.inf
+        self.problem: str | None = None
+
+    def saw(self, stamp_s: float | None) -> bool:
+        if not stamp_s:
+            self.problem = f"{self.name} messages have a zero header stamp"
+            return False
+        if stamp_s <= self.stamp_s:
+            self.problem = (
+                f"{self.name} stamps do not advance ({stamp_s:.3f} s after {self.stamp_s:.3f} s)"
+            )
+            return False
+        self.stamp_s, self.at, self.problem = stamp_s, time.monotonic(), None
+        return True
+
+    def fresh(self) -> bool:
+        return time.monotonic() - self.at <= SENSOR_TIMEOUT_S
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,13 +109,16 @@ class NodeSettings:
     laser_x_m: float = 0.0
     laser_y_m: float = 0.0
     laser_yaw_rad: float = 0.0
+    # cmd_vel as geometry_msgs/TwistStamped (Jazzy-era drivers) instead of Twist
+    cmd_vel_stamped: bool = False
 
 
 class ControllerNode:
     """The rclpy side of the controller: implements `RobotIO` for `Ros2Backend`."""
 
     def __init__(self, *, settings: NodeSettings, loop: asyncio.AbstractEventLoop) -> None:
-        from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist, TwistStamped
         from nav_msgs.msg import Odometry as OdometryMsg
         from rcl_interfaces.msg import SetParametersResult
         from rclpy.node import Node
@@ -99,45 +147,87 @@ class ControllerNode:
             float(node.declare_parameter("laser_y_m", settings.laser_y_m).value),
             float(node.declare_parameter("laser_yaw_rad", settings.laser_yaw_rad).value),
         )
+        self.topics = {
+            name: str(node.declare_parameter(name, default).value)
+            for name, default in TOPICS.items()
+        }
+        self.cmd_vel_stamped = bool(
+            node.declare_parameter("cmd_vel_stamped", settings.cmd_vel_stamped).value
+        )
         self._odom: Odometry | None = None
-        self._odom_at = self._scan_at = -math.inf
+        self._odom_fresh = _Freshness("odom")
+        self._scan_fresh = _Freshness("scan")
+        self._warned_at = -math.inf
+        self._diagnosed_at = -math.inf
         self._scan: LaserScan | None = None
         self._truth: GroundTruth | None = None
         self.on_goal: Callable[[Pose], None] | None = None
         self.on_initial_pose: Callable[[Pose], None] | None = None
         self.on_condition: Callable[[Condition], str | None] | None = None
 
-        self.cmd_pub = node.create_publisher(Twist, "cmd_vel", 10)
-        self.pose_pub = node.create_publisher(PoseWithCovarianceStamped, "amcl_pose", 10)
+        t = self.topics
+        self.cmd_pub = node.create_publisher(
+            TwistStamped if self.cmd_vel_stamped else Twist, t["cmd_vel_topic"], 10
+        )
+        self.pose_pub = node.create_publisher(PoseWithCovarianceStamped, t["pose_topic"], 10)
         self.state_pub = node.create_publisher(String, "study_app/state", 10)
         self.marker_pub = node.create_publisher(MarkerArray, "study_app/markers", 10)
-        node.create_subscription(OdometryMsg, "odom", self._on_odom, 10)
-        node.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
-        node.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
-        node.create_subscription(PoseWithCovarianceStamped, "initialpose", self._on_initial, 10)
+        self.diagnostics_pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # best effort takes a reliable publisher too; a reliable subscriber hears nothing
+        # from a best-effort driver (many publish odometry and scans that way)
+        node.create_subscription(
+            OdometryMsg, t["odom_topic"], self._on_odom, qos_profile_sensor_data
+        )
+        node.create_subscription(LaserScan, t["scan_topic"], self._on_scan, qos_profile_sensor_data)
+        node.create_subscription(PoseStamped, t["goal_topic"], self._on_goal, 10)
+        node.create_subscription(
+            PoseWithCovarianceStamped, t["initialpose_topic"], self._on_initial, 10
+        )
         if truth_topic:
             node.create_subscription(String, truth_topic, self._on_truth, 10)
         node.add_on_set_parameters_callback(self._on_parameters)
 
     # ------------------------------------------------------------------ RobotIO
     def latest_odometry(self) -> Odometry | None:
-        """The last ``/odom``; None once it is older than ``SENSOR_TIMEOUT_S`` (a dead base
-        driver: the backend then commands zero and flags a safety stop)."""
-        if time.monotonic() - self._odom_at > SENSOR_TIMEOUT_S:
+        """The last fresh ``/odom``; None once it is older than ``SENSOR_TIMEOUT_S`` (a dead
+        base driver, a frozen clock: the backend then commands zero and flags a safety stop)."""
+        if not self._odom_fresh.fresh():
+            self._warn_stale(self._odom_fresh)
             return None
         return self._odom
 
     def latest_scan(self) -> LaserScan | None:
-        """The last ``/scan``; None once it is stale (people coast, no wall matching)."""
-        if time.monotonic() - self._scan_at > SENSOR_TIMEOUT_S:
+        """The last fresh ``/scan``; None once it is stale (the backend holds still)."""
+        if not self._scan_fresh.fresh():
+            self._warn_stale(self._scan_fresh)
             return None
         return self._scan
+
+    def _warn_stale(self, sensor: _Freshness) -> None:
+        now = time.monotonic()
+        if now - self._warned_at < 1.0 or sensor.at == -math.inf and sensor.problem is None:
+            return  # once a second; nothing ever received is the start-up, not a fault
+        self._warned_at = now
+        why = sensor.problem or f"no {sensor.name} for {now - sensor.at:.1f} s"
+        self.node.get_logger().warning(f"{why}: the robot holds still until fresh readings come")
+
+    def stale_inputs(self) -> list[str]:
+        return [s.name for s in (self._odom_fresh, self._scan_fresh) if not s.fresh()]
 
     def latest_truth(self) -> GroundTruth | None:
         return self._truth
 
     def send_command(self, command: VelocityCommand) -> None:
-        self.cmd_pub.publish(conv.twist_msg(command))
+        if not self.cmd_vel_stamped:
+            self.cmd_pub.publish(conv.twist_msg(command))
+            return
+        from geometry_msgs.msg import TwistStamped
+
+        msg = TwistStamped()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.header.frame_id = self.base_frame
+        msg.twist = conv.twist_msg(command)
+        self.cmd_pub.publish(msg)
 
     def report(self, report: TickReport) -> None:
         from std_msgs.msg import String
@@ -148,15 +238,21 @@ class ControllerNode:
         state.data = json.dumps(self._state(report))
         self.state_pub.publish(state)
         self.marker_pub.publish(self._markers(report, stamp))
+        now = time.monotonic()
+        if now - self._diagnosed_at >= DIAGNOSTICS_PERIOD_S:
+            self._diagnosed_at = now
+            self.diagnostics_pub.publish(self._diagnostics(report, stamp))
 
     # ------------------------------------------------------------------ callbacks (rclpy thread)
     def _on_odom(self, msg: Any) -> None:
-        self._odom = conv.odometry_from_msg(msg)
-        self._odom_at = time.monotonic()
+        odom = conv.odometry_from_msg(msg)
+        if self._odom_fresh.saw(odom.stamp_s):
+            self._odom = odom
 
     def _on_scan(self, msg: Any) -> None:
-        self._scan = conv.scan_from_msg(msg)
-        self._scan_at = time.monotonic()
+        scan = conv.scan_from_msg(msg)
+        if self._scan_fresh.saw(scan.t_s):
+            self._scan = scan
 
     def _on_truth(self, msg: Any) -> None:
         try:
@@ -201,6 +297,8 @@ class ControllerNode:
                 "laser_x_m",
                 "laser_y_m",
                 "laser_yaw_rad",
+                "cmd_vel_stamped",
+                *TOPICS,
             ):
                 return self._SetParametersResult(
                     successful=False, reason=f"{p.name} is read at start-up; restart the node"
@@ -264,7 +362,64 @@ class ControllerNode:
                 for p in report.people
             ],
             "tracking_lost": report.tracking_lost,
+            "t_cross_s": finite(report.t_cross_s),
+            "rotation_state": report.rotation_state,
+            "step_side": report.step_side,
+            "safety_stop": report.safety_stop,
+            "position_std_m": finite(report.position_std_m),
+            "heading_std_rad": finite(report.heading_std_rad),
         }
+
+    def _diagnostics(self, report: TickReport, stamp: Any) -> Any:
+        """One DiagnosticStatus per concern: localisation, people tracking, inputs, safety."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        def status(name: str, level: int, message: str, **values: Any) -> Any:
+            st = DiagnosticStatus()
+            st.level = level.to_bytes(1, "little")
+            st.name = f"{NODE_NAME}: {name}"
+            st.hardware_id = self.base_frame
+            st.message = message
+            st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+            return st
+
+        ok, warn, error = 0, 1, 2
+        fit = report.localisation_fit
+        localised = report.localised
+        loc_level = ok if localised or localised is None else warn
+        stale = sorted(set(self.stale_inputs()) | set(report.missing_inputs))
+        out = DiagnosticArray()
+        out.header.stamp = stamp
+        out.status = [
+            status(
+                "localisation",
+                loc_level,
+                "converged" if loc_level == ok else "not converged: check /initialpose",
+                std_xy_m=f"{report.position_std_m:.3f}",
+                std_theta_rad=f"{report.heading_std_rad:.3f}",
+                fit="" if fit is None else f"{fit:.2f}",
+            ),
+            status(
+                "people tracking",
+                warn if report.tracking_lost else ok,
+                "the tracked person was lost" if report.tracking_lost else "ok",
+                tracks=len(report.people),
+            ),
+            status(
+                "inputs",
+                error if stale else ok,
+                f"stale: {', '.join(stale)}" if stale else "odom and scan fresh",
+                odom_problem=self._odom_fresh.problem or "",
+                scan_problem=self._scan_fresh.problem or "",
+            ),
+            status(
+                "safety",
+                warn if report.safety_stop else ok,
+                "safety stop" if report.safety_stop else "ok",
+                phase=report.phase,
+            ),
+        ]
+        return out
 
     def _markers(self, report: TickReport, stamp: Any) -> Any:
         from visualization_msgs.msg import Marker, MarkerArray

@@ -23,6 +23,7 @@ from study_app.robot.navigator import Contact
 from study_app.robot.params import RobotParams
 from study_app.robot.perception.lidar import LidarPerception
 from study_app.robot.perception.likelihood_field import LikelihoodField
+from study_app.robot.perception.mcl import LocalisationEstimate
 from study_app.robot.perception.scan import LaserScan, OdometryDelta, SensorMount
 from study_app.robot.perception.scan_tracker import foreground_points
 from study_app.robot.types import PersonEstimate, Pose, Twist
@@ -40,6 +41,8 @@ class PerceptionResult:
     tracking_lost: bool
     localisation_jump: bool
     clearance_wall_m: float | None
+    # the particle filter's belief (spread, fit): the pose's real covariance and its quality
+    localisation: LocalisationEstimate | None = None
 
 
 class ScanPerception:
@@ -149,6 +152,7 @@ class ScanPerception:
             tracking_lost=out.tracking_lost,
             localisation_jump=out.localisation_jump,
             clearance_wall_m=clearance_wall,
+            localisation=out.localisation,
         )
 
 
