@@ -155,16 +155,22 @@ def _joined(
     return chains
 
 
-def _along_gaps(
-    samples: Sequence[TelemetrySample], lane: Aisle, chain: _Chain, sign_s: float
+def _ahead_m(sample: TelemetrySample, x_m: float, y_m: float, lane: Aisle, sign_s: float) -> float:
+    """How far the point (x_m, y_m) is ahead of the robot along its travel through the aisle."""
+    robot = sample.robot_pose
+    return sign_s * (lane.to_frame(x_m, y_m)[0] - lane.to_frame(robot.x_m, robot.y_m)[0])
+
+
+def _sighted_ahead_m(
+    person: ObservedPerson, samples: Sequence[TelemetrySample], lane: Aisle
 ) -> list[tuple[int, float]]:
-    """(sample index, person ahead of the robot along its travel, m) per sighting."""
-    out = []
-    for i, p in chain.points:
-        robot = samples[i].robot_pose
-        gap = lane.to_frame(p.x_m, p.y_m)[0] - lane.to_frame(robot.x_m, robot.y_m)[0]
-        out.append((i, sign_s * gap))
-    return out
+    """(sample index, metres ahead of the robot) of each sighting of ``person``."""
+    sign_s = _travel_sign(samples, lane)
+    return [
+        (i, _ahead_m(samples[i], p.x_m, p.y_m, lane, sign_s))
+        for i, (p, seen) in enumerate(zip(person.states, person.observed, strict=True))
+        if p is not None and seen
+    ]
 
 
 def _travel_sign(samples: Sequence[TelemetrySample], lane: Aisle) -> float:
@@ -183,7 +189,7 @@ def _participant(samples: Sequence[TelemetrySample], lane: Aisle, chains: list[_
         return speeds[len(speeds) // 2] >= WALKING_SPEED_MPS
 
     def passes_at(chain: _Chain) -> float:
-        gaps = _along_gaps(samples, lane, chain, sign_s)
+        gaps = [(i, _ahead_m(samples[i], p.x_m, p.y_m, lane, sign_s)) for i, p in chain.points]
         for (_, a), (j, b) in zip(gaps, gaps[1:], strict=False):
             if a > 0 >= b:
                 return samples[j].t_s
@@ -263,9 +269,8 @@ def crossing_std_s(
     if a is None or b is None:
         return None
     std_m = max(person.std_m[crossing_i - 1] or 0.0, person.std_m[crossing_i] or 0.0)
-    ra, rb = samples[crossing_i - 1].robot_pose, samples[crossing_i].robot_pose
-    gap_a = lane.to_frame(a.x_m, a.y_m)[0] - lane.to_frame(ra.x_m, ra.y_m)[0]
-    gap_b = lane.to_frame(b.x_m, b.y_m)[0] - lane.to_frame(rb.x_m, rb.y_m)[0]
+    gap_a = _ahead_m(samples[crossing_i - 1], a.x_m, a.y_m, lane, 1.0)
+    gap_b = _ahead_m(samples[crossing_i], b.x_m, b.y_m, lane, 1.0)
     dt_s = samples[crossing_i].t_s - samples[crossing_i - 1].t_s
     closing_mps = abs(gap_a - gap_b) / dt_s if dt_s > 0 else 0.0
     if closing_mps <= 1e-6:
@@ -307,13 +312,8 @@ def thin_track_reason(
             )
         return None
     # no crossing found: did the person pass the robot in a hole of the track?
-    sign_s = _travel_sign(samples, lane)
     ahead_t = behind_t = None
-    for i, (p, seen) in enumerate(zip(person.states, person.observed, strict=True)):
-        if p is None or not seen:
-            continue
-        robot = samples[i].robot_pose
-        gap = sign_s * (lane.to_frame(p.x_m, p.y_m)[0] - lane.to_frame(robot.x_m, robot.y_m)[0])
+    for i, gap in _sighted_ahead_m(person, samples, lane):
         if gap > 0:
             ahead_t = times[i]
         elif ahead_t is not None and behind_t is None:
@@ -332,13 +332,8 @@ def thin_track_reason(
 def left_behind(person: ObservedPerson, samples: Sequence[TelemetrySample], lane: Aisle) -> bool:
     """The person, once past the robot, was never seen ahead of it again: walking out of the
     sensors' range behind the robot counts as having got past."""
-    sign_s = _travel_sign(samples, lane)
     passed = False
-    for i, (p, seen) in enumerate(zip(person.states, person.observed, strict=True)):
-        if p is None or not seen:
-            continue
-        robot = samples[i].robot_pose
-        gap = sign_s * (lane.to_frame(p.x_m, p.y_m)[0] - lane.to_frame(robot.x_m, robot.y_m)[0])
+    for _, gap in _sighted_ahead_m(person, samples, lane):
         if gap < 0:
             passed = True
         elif passed and gap > 0.25:

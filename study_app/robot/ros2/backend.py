@@ -150,6 +150,8 @@ class Ros2Backend:
         self._task: _Task | None = None
         self._goal_reached_s: float | None = None
         self._last: PerceptionResult | None = None
+        # the laser is checked against the map once from each known pose, before driving
+        self._preflight_at: Pose | None = self.start_pose
         # (the Controller built the map's routing grid: the first goal does not wait for it)
 
     # ------------------------------------------------------------------ RobotBackend
@@ -177,10 +179,26 @@ class Ros2Backend:
     def go_to(self, place_name: str) -> None:
         self.go_to_pose(self.world.place(place_name).pose)
 
+    def _preflight(self) -> None:
+        """Refuse the first drive from a known pose when the scan does not fit the map there
+        (``preflight.py``): a wrong laser mount is found before the robot moves."""
+        if self._preflight_at is None:
+            return
+        from study_app.robot.ros2.preflight import preflight_problem
+
+        assert self.perception is not None
+        problem = preflight_problem(
+            self.io.latest_scan(), self._preflight_at, self.perception.mount, self.perception.field
+        )
+        if problem is not None:
+            raise ValueError(problem)
+        self._preflight_at = None
+
     def go_to_pose(self, goal: Pose) -> None:
         """Free navigation to any pose of the map (``/goal_pose``)."""
         if self._task is not None and not self._task.finished:
             raise ValueError("a task is running; wait until task_done")
+        self._preflight()
         self.controller.set_goal(start=self._pose, goal=goal)
         self._navigating = True
 
@@ -199,6 +217,7 @@ class Ros2Backend:
         """Drive ``aisle`` from top to bottom, perceiving whoever comes."""
         if self.busy:
             raise ValueError("the robot is busy; wait until it is idle before starting a task")
+        self._preflight()
         lane = self.world.aisle(aisle)
         bottom = f"bottom_of_{lane.name}_aisle"
         if bottom in self.world.place_names:
@@ -232,6 +251,7 @@ class Ros2Backend:
             raise ValueError("cannot re-localise while the robot is busy; send stop first")
         self._pose = pose
         self._pose_pending = True
+        self._preflight_at = pose
         self.controller.navigator.reset()
         self.controller.reset_pose()
 

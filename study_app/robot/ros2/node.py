@@ -67,6 +67,17 @@ TOPICS = {
 }
 
 
+def _wrong_frame(what: str, got: str, want: str, parameter: str) -> str | None:
+    """Why a message in another frame than the parameter says is not used (an empty frame_id
+    says nothing and passes): the mount and the odometry are only right in their frames."""
+    if not got or got.lstrip("/") == want.lstrip("/"):
+        return None
+    return (
+        f"{what} messages are in frame {got!r} but {parameter} is {want!r}: set {parameter} "
+        "(and for the laser its mount, laser_x_m/laser_y_m/laser_yaw_rad)"
+    )
+
+
 class _Freshness:
     """When a sensor's last *fresh* reading came: a stamp that is zero or not later than the
     last one does not count (a driver with a frozen clock), and says why (for the log)."""
@@ -245,11 +256,21 @@ class ControllerNode:
 
     # ------------------------------------------------------------------ callbacks (rclpy thread)
     def _on_odom(self, msg: Any) -> None:
+        wrong = _wrong_frame("odom", msg.header.frame_id, self.odom_frame, "odom_frame") or (
+            _wrong_frame("odom child", msg.child_frame_id, self.base_frame, "base_frame")
+        )
+        if wrong is not None:
+            self._odom_fresh.problem = wrong
+            return
         odom = conv.odometry_from_msg(msg)
         if self._odom_fresh.saw(odom.stamp_s):
             self._odom = odom
 
     def _on_scan(self, msg: Any) -> None:
+        wrong = _wrong_frame("scan", msg.header.frame_id, self.laser_frame, "laser_frame")
+        if wrong is not None:
+            self._scan_fresh.problem = wrong
+            return
         scan = conv.scan_from_msg(msg)
         if self._scan_fresh.saw(scan.t_s):
             self._scan = scan

@@ -1,0 +1,60 @@
+"""What the node takes as a fresh reading (issue 20): a zero or non-advancing header stamp,
+or a message in another frame than the parameters say, is not one; without fresh scans the
+backend holds the robot still. ROS-free (the node's helpers and the backend in process)."""
+
+from __future__ import annotations
+
+import time
+
+from study_app.robot.params import RobotParams
+from study_app.robot.ros2.backend import Ros2Backend
+from study_app.robot.ros2.node import SENSOR_TIMEOUT_S, _Freshness, _wrong_frame
+from study_app.robot.ros2.sim_base import SimulatedBase
+from study_app.robot.types import VelocityCommand
+from study_app.robot.world import load_world
+from tests.ros2.test_core import InMemoryIO
+
+STORE = load_world("senft2020_store")
+
+
+def test_zero_and_frozen_stamps_are_not_fresh() -> None:
+    scan = _Freshness("scan")
+    assert not scan.saw(0.0) and scan.problem == "scan messages have a zero header stamp"
+    assert scan.saw(12.3) and scan.fresh() and scan.problem is None
+    assert not scan.saw(12.3)
+    assert scan.problem == "scan stamps do not advance (12.300 s after 12.300 s)"
+    time.sleep(SENSOR_TIMEOUT_S + 0.1)
+    assert not scan.fresh()  # frozen for longer than the timeout: stale
+
+
+def test_a_message_in_another_frame_is_refused_naming_the_parameter() -> None:
+    assert _wrong_frame("scan", "", "base_laser", "laser_frame") is None
+    assert _wrong_frame("scan", "/base_laser", "base_laser", "laser_frame") is None
+    wrong = _wrong_frame("scan", "front_laser", "base_laser", "laser_frame")
+    assert wrong is not None and "frame 'front_laser' but laser_frame is 'base_laser'" in wrong
+
+
+class NoScanIO(InMemoryIO):
+    """The base's driver stopped sending scans (or their stamps froze)."""
+
+    def latest_scan(self) -> None:
+        return None
+
+
+def test_without_a_fresh_scan_the_robot_holds_still() -> None:
+    start = STORE.place("top_of_left_aisle").pose
+    base = SimulatedBase(world=STORE, params=RobotParams(), start_pose=start, people=False)
+    io = InMemoryIO(base)
+    backend = Ros2Backend(world=STORE, params=RobotParams(), io=io, start_pose=start)
+    base.step()
+    backend.idle_tick()
+    backend.go_to("top_of_right_aisle")
+    for _ in range(5):
+        base.step()
+        backend.step()
+    assert any(c != VelocityCommand() for c in io.commands)  # it drove
+    io.__class__ = NoScanIO  # the scans stop
+    sample = backend.step()
+    assert io.commands[-1] == VelocityCommand()
+    assert sample.safety_stop and sample.safety_reason == "no fresh scan: holding still"
+    assert sample.phase == "wait"  # not "idle": that would read as the goal reached
