@@ -84,6 +84,7 @@ def backend_tick_ms() -> float:
     io = InMemoryIO(base)
     backend = Ros2Backend(world=store, params=params, io=io, start_pose=base.start_pose)
     backend.set_condition(Condition())
+    base.step()  # the base's first scan, for the node's preflight check of the laser
     backend.start_task(aisle="left")
     times = []
     while backend.busy and len(times) < 600:

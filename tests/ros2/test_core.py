@@ -205,6 +205,7 @@ def test_backend_and_base_cross_like_the_simulator(
     io = InMemoryIO(base)
     backend = Ros2Backend(world=STORE, params=params, io=io, start_pose=base.start_pose)
     backend.set_condition(condition)
+    base.step()  # the base's first scan: the node checks the laser against the map with it
     backend.idle_tick()
     backend.start_task(aisle="left")
     assert base.spawned == 0  # the person comes when the robot sets off
@@ -331,6 +332,7 @@ def test_the_backends_time_is_its_clocks_not_its_tick_count() -> None:
         clock=lambda: now[0],
     )
     backend.set_condition(Condition())
+    base.step()  # the base's first scan, for the preflight
     backend.start_task(aisle="left")
     gaps_s = [0.1, 0.1, 0.35, 0.1, 0.6, 0.1]
     for gap in gaps_s:
