@@ -17,9 +17,10 @@ WORLD = load_world("senft2020_store")
 
 
 class StallingBackend:
-    """A robot that drives forever; its fifth tick blocks the loop for 0.45 s."""
+    """A robot that drives forever; its ``stall_at``-th tick blocks the loop for 0.45 s."""
 
-    def __init__(self) -> None:
+    def __init__(self, stall_at: int | None = 5) -> None:
+        self.stall_at = stall_at
         self.robot_pose = WORLD.place("top_of_left_aisle").pose
         self.busy = False
         self.task_done = False
@@ -39,7 +40,7 @@ class StallingBackend:
 
     def step(self) -> TelemetrySample:
         self.ticks.append(time.monotonic())
-        if len(self.ticks) == 5:
+        if len(self.ticks) == self.stall_at:
             time.sleep(0.45)
         return TelemetrySample(
             t_s=0.1 * len(self.ticks),
@@ -77,3 +78,33 @@ def test_after_a_stall_the_ticks_stay_a_tick_apart() -> None:
     assert gaps[4] >= 0.45  # the stall itself
     # every other tick at least most of a tick after the one before: no catch-up burst
     assert min(gaps[:4] + gaps[5:]) >= 0.08, [round(g, 3) for g in gaps]
+
+
+def test_ticks_follow_the_robots_clock_at_half_speed() -> None:
+    """A simulation at half speed (ROS ``use_sim_time`` on ``/clock``): the ticks are 0.1 s
+    apart on its clock, 0.2 s on the wall's - each tick's command gets its whole time."""
+    backend = StallingBackend(stall_at=None)
+    start = time.monotonic()
+
+    def half_speed() -> float:
+        return (time.monotonic() - start) / 2
+
+    async def body() -> None:
+        controller = CommandController(
+            backend=backend,  # type: ignore[arg-type]
+            world=WORLD,
+            params=RobotParams(),
+            kind="test",
+            config=ControllerConfig(realtime=True),
+            clock=half_speed,
+        )
+        await controller.start()
+        command = m.command_message("go_to", 1, place="top_of_right_aisle")
+        assert controller.handle(m.parse_command(m.encode(command)))["ok"]
+        while len(backend.ticks) < 8:
+            await asyncio.sleep(0.02)
+        await controller.close()
+
+    asyncio.run(body())
+    wall = [b - a for a, b in zip(backend.ticks, backend.ticks[1:], strict=False)]
+    assert min(wall) >= 0.18 and sorted(wall)[len(wall) // 2] < 0.3, wall

@@ -71,6 +71,10 @@ class CommandController:
         What the heartbeat state calls this controller (``"simulated"``, ``"ros2"``, ...).
     config
         Real time or as fast as possible, timeouts.
+    clock
+        The robot's clock (seconds) that real-time ticks are ``1 / rate_hz`` apart on: the ROS
+        node with ``use_sim_time`` passes ``/clock``'s time, so a simulation running at half
+        speed gets its ticks at half the wall rate. Default: the event loop's (wall) clock.
     """
 
     def __init__(
@@ -81,7 +85,9 @@ class CommandController:
         params: RobotParams,
         kind: str,
         config: ControllerConfig | None = None,
+        clock: Callable[[], float] | None = None,
     ) -> None:
+        self._clock = clock
         self.world = world
         self.params = params
         self.kind = kind
@@ -298,13 +304,14 @@ class CommandController:
 
     async def _run(self) -> None:
         loop = asyncio.get_running_loop()
-        next_tick = loop.time()
+        now = self._clock or loop.time
+        next_tick = now()
         ticks = 0
         while True:
             if not self.busy:
                 self._wake.clear()
                 await self._wake.wait()
-                next_tick = loop.time()
+                next_tick = now()
                 continue
             try:
                 self._tick()
@@ -319,15 +326,23 @@ class CommandController:
             ticks += 1
             if self.config.realtime:
                 next_tick += self._tick_s
-                delay = next_tick - loop.time()
-                if delay < 0.0:
+                if now() > next_tick:
                     # late (a stall, a loaded machine): never catch up with a burst of ticks -
                     # each command is planned for one tick's time, and sent 40 ms apart they
                     # would break the base's acceleration limit
-                    next_tick = loop.time()
-                await asyncio.sleep(max(0.0, delay))
+                    next_tick = now()
+                await self._sleep_until(next_tick, now)
             elif ticks % self.config.fast_ticks_per_yield == 0:
                 await asyncio.sleep(0)
+
+    async def _sleep_until(self, t_s: float, now: Callable[[], float]) -> None:
+        """Wait until ``now()`` reaches ``t_s`` (a robot clock that may run slower or faster
+        than the wall's, or stop: a paused simulation gets no ticks)."""
+        if self._clock is None:
+            await asyncio.sleep(max(0.0, t_s - now()))
+            return
+        while (left := t_s - now()) > 0:
+            await asyncio.sleep(min(0.01, left))
 
     def _tick(self) -> None:
         sample = self._backend.step()

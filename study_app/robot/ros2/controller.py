@@ -7,6 +7,8 @@ the two things a ROS robot adds: a goal that is any pose of the map (``/goal_pos
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from study_app.robot.link.command_controller import CommandController, ControllerConfig
 from study_app.robot.ros2.backend import Ros2Backend
 from study_app.robot.types import Condition, Pose
@@ -15,13 +17,20 @@ from study_app.robot.types import Condition, Pose
 class Ros2Controller(CommandController):
     """The protocol's controller on a ROS 2 robot."""
 
-    def __init__(self, *, backend: Ros2Backend, config: ControllerConfig | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        backend: Ros2Backend,
+        config: ControllerConfig | None = None,
+        clock: Callable[[], float] | None = None,
+    ) -> None:
         super().__init__(
             backend=backend,
             world=backend.world,
             params=backend.params,
             kind="ros2",
             config=config or ControllerConfig(realtime=True),
+            clock=clock,
         )
         self.backend = backend
 

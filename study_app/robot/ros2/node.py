@@ -509,15 +509,20 @@ async def run_controller_node(
     rclpy.init(args=["study-app", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     io = ControllerNode(settings=settings, loop=loop)
     perception = ScanPerception(world=world, params=params, laser_mount=io.laser_mount)
+    # with use_sim_time the control loop and the controller's timers run on /clock: a
+    # simulation at half speed gets its ticks at half the wall rate, and a turn its whole time
+    sim_time = bool(io.node.get_parameter("use_sim_time").value)
+    ros_clock = io.node.get_clock()
+    clock = (lambda: ros_clock.now().nanoseconds * 1e-9) if sim_time else time.monotonic
     backend = Ros2Backend(
         world=world,
         params=params,
         io=io,
         start_pose=start_pose,
         perception=perception,
-        clock=time.monotonic,
+        clock=clock,
     )
-    controller = Ros2Controller(backend=backend)
+    controller = Ros2Controller(backend=backend, clock=clock if sim_time else None)
     log = io.node.get_logger()
 
     def configure(condition: Condition) -> str | None:
