@@ -73,11 +73,11 @@ Our own implementation, after these models (parameters and where they come from)
     a regular person would;
   - ``surprised``: stop and look at the robot for ``surprised_s`` (HuNavSim
     ``lookAtTheRobot``), then walk on;
-  - ``scared``: keep away from it (HuNavSim ``avoidRobot``): at most ``scared_speed_factor``
-    of their speed, an extra repulsion ``scared_force_m2ps2 / gap`` (HuNavSim's
-    ``factor * sigma / distance``), the far side of the aisle, and they do not squeeze past
-    - they wait until the gap beside the robot is ``scared_gap_margin_m`` wider than the one
-    a regular person takes;
+  - ``scared``: keep away from it (HuNavSim ``avoidRobot``) for ``scared_s``: at most
+    ``scared_speed_factor`` of their speed, an extra repulsion ``scared_force_m2ps2 / gap``
+    (HuNavSim's ``factor * sigma / distance``), the far side of the aisle, and they do not
+    squeeze past - they wait until the gap beside the robot is ``scared_gap_margin_m`` wider
+    than the one a regular person takes;
   - ``curious``: approach it slowly, at ``v0 * d / curious_view_m`` (HuNavSim
     ``approximateRobot``: ``max_vel * dist / max_dist_view``, 10 m) but at least
     ``curious_min_speed_mps``, on its line, stop ``curious_stop_distance_m`` (centres;
@@ -120,6 +120,7 @@ _SIDEWAYS_TURN_RAD = math.radians(60.0)  # beyond it a turned body walks at most
 _WALL_GAP_M = 0.03  # a walker's line keeps their shoulder this far off the shelf
 _ARRIVED_M = 0.05  # a curious or threatening person is where they wanted this close
 _TOUCH_GAP_M = 0.005  # a body this close to the robot's touches it (it moves no closer)
+_FACING_COS = -0.5  # another person faces me: their heading within 60 degrees of mine reversed
 _SCARED_MIN_GAP_M = 0.1  # the scared push stops growing this close (1 / gap is unbounded)
 
 
@@ -257,6 +258,11 @@ class PedestrianParams(BaseModel):
     )
     scared_force_m2ps2: float = Field(
         0.3, ge=0, description="ours: extra repulsion (m^2/s^2) over the body gap, scared"
+    )
+    scared_s: float = Field(
+        8.0,
+        ge=0,
+        description="ours: how long they keep away before walking past as a regular person",
     )
     scared_gap_margin_m: float = Field(
         0.15,
@@ -645,6 +651,9 @@ class Pedestrian:
             self.behaviour = "surprised"
             return l_p, 0.0, 0.0
         if kind == "scared":
+            if since >= params.scared_s:  # HuNavSim's behaviours last a while, then pass
+                self._reaction_over = True
+                return None
             self.behaviour = "scared"
             (left_w, left_c), (right_w, right_c) = self._gaps(l_r, radius, s_r)
             width, centre = (left_w, left_c) if left_w >= right_w else (right_w, right_c)
@@ -815,7 +824,9 @@ class Pedestrian:
             waiting_for_robot = hold and robot_standing
             # someone waiting for a standing robot is not pushed; nor is someone who ignores
             # it or walks at it on purpose
-            if not (waiting_for_robot or ignoring or self.seeks_robot):
+            # (a shopper standing at a shelf is not pushed off their spot by a robot coming:
+            # it is for the robot to wait for them, not for them to make way)
+            if not (waiting_for_robot or ignoring or self.seeks_robot or self.behaviour == "stand"):
                 rfx, rfy = self._robot_force(robot)
                 fx += rfx
                 fy += rfy
@@ -945,7 +956,11 @@ class Pedestrian:
             other_a = other.breadth_m / 2
             other_b = other.depth_m / 2
             lateral_overlap = abs(l_o - l_p) < my_half + other_a
-            if their_along < -0.2 and ahead < params.keep_side_distance_m:
+            # coming towards me, or facing me while held up (two people who stopped nose to
+            # nose each took the other for someone standing to wait behind: a knot forever)
+            facing_me = math.cos(wrap_angle(other.heading_rad - self._heading)) < _FACING_COS
+            oncoming = their_along < -0.2 or (facing_me and their_along <= 0.2)
+            if oncoming and ahead < params.keep_side_distance_m:
                 # head-on: both keep to their side of the aisle, turned as much as the two
                 # bodies need to fit side by side (half the width each, a margin each side)
                 share = aisle.width_m / 4 - params.pass_margin_m / 2
