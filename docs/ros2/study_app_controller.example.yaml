@@ -25,3 +25,6 @@ study_app_controller:
     goal_topic: study_app/goal_pose  # not goal_pose: RViz's goal then moves Nav2 only
     initialpose_topic: initialpose   # shared with AMCL on purpose: one "2D Pose Estimate"
     ground_truth_topic: ""           # sim-base only
+    # "external": the pose from Nav2's AMCL (our filter is set to each of its poses)
+    localisation: internal
+    external_pose_topic: amcl_pose

@@ -60,6 +60,13 @@ def robot(
         help="With --ros2: the named place of the map where the robot stands at start-up "
         "(default: the map's first robot place; /initialpose re-localises).",
     ),
+    localisation: str = typer.Option(
+        "internal",
+        "--localisation",
+        help="With --ros2: 'internal' (our particle filter on the scans, default) or "
+        "'external': take the pose from Nav2's AMCL (/amcl_pose, the node's "
+        "external_pose_topic) and only track between its updates.",
+    ),
     ground_truth_topic: str = typer.Option(
         "",
         "--ground-truth-topic",
@@ -139,6 +146,7 @@ def robot(
             port=port,
             start_place=start_place,
             ground_truth_topic=ground_truth_topic,
+            localisation=localisation,
             token=token or None,
             ros_args=ros_arguments(
                 params=ros_param,
@@ -186,6 +194,7 @@ def _run_ros2(
     port: int,
     start_place: str | None,
     ground_truth_topic: str,
+    localisation: str,
     token: str | None,
     ros_args: list[str],
 ) -> None:
@@ -210,7 +219,9 @@ def _run_ros2(
             f"{', '.join(world.place_names)}"
         )
     start_pose = world.place(start_place).pose
-    settings = NodeSettings(ground_truth_topic=ground_truth_topic)
+    if localisation not in ("internal", "external"):
+        fail(f"--localisation must be internal or external, got {localisation!r}")
+    settings = NodeSettings(ground_truth_topic=ground_truth_topic, localisation=localisation)
 
     async def main() -> None:
         stop = asyncio.Event()

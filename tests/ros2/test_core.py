@@ -164,6 +164,9 @@ class InMemoryIO:
         s = self.base.state
         return GroundTruth(s.pose, s.velocity, self.base.people_states())
 
+    def latest_external_pose(self) -> Pose | None:
+        return None  # no AMCL beside it
+
     def send_command(self, command: VelocityCommand) -> None:
         self.commands.append(command)
         self.base.command(command)

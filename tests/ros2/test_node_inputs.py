@@ -10,7 +10,7 @@ from study_app.robot.params import RobotParams
 from study_app.robot.ros2.backend import Ros2Backend
 from study_app.robot.ros2.node import SENSOR_TIMEOUT_S, _Freshness, _wrong_frame
 from study_app.robot.ros2.sim_base import SimulatedBase
-from study_app.robot.types import VelocityCommand
+from study_app.robot.types import Pose, VelocityCommand
 from study_app.robot.world import load_world
 from tests.ros2.test_core import InMemoryIO
 
@@ -58,3 +58,43 @@ def test_without_a_fresh_scan_the_robot_holds_still() -> None:
     assert io.commands[-1] == VelocityCommand()
     assert sample.safety_stop and sample.safety_reason == "no fresh scan: holding still"
     assert sample.phase == "wait"  # not "idle": that would read as the goal reached
+
+
+class AmclIO(InMemoryIO):
+    """Nav2's AMCL beside the node says where the robot is (``external``)."""
+
+    external: Pose | None = None
+
+    def latest_external_pose(self) -> Pose | None:
+        return self.external
+
+
+def _localised(external_localisation: bool) -> tuple[Ros2Backend, Pose]:
+    start = STORE.place("top_of_left_aisle").pose
+    base = SimulatedBase(world=STORE, params=RobotParams(), start_pose=start, people=False)
+    io = AmclIO(base)
+    backend = Ros2Backend(
+        world=STORE,
+        params=RobotParams(),
+        io=io,
+        start_pose=start,
+        external_localisation=external_localisation,
+    )
+    for _ in range(3):
+        base.step()
+        backend.idle_tick()
+    # AMCL puts the robot 0.3 m east of where our filter has it
+    io.external = Pose(start.x_m + 0.3, start.y_m, start.theta_rad)
+    base.step()
+    backend.idle_tick()
+    return backend, io.external
+
+
+def test_localisation_external_takes_the_pose_from_amcl() -> None:
+    backend, amcl = _localised(external_localisation=True)
+    assert backend.robot_pose.distance_to(amcl) < 0.05
+
+
+def test_our_filter_keeps_its_own_pose_by_default() -> None:
+    backend, amcl = _localised(external_localisation=False)
+    assert backend.robot_pose.distance_to(amcl) > 0.25

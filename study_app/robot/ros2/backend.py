@@ -96,6 +96,11 @@ class RobotIO(Protocol):
 
     def latest_truth(self) -> GroundTruth | None: ...
 
+    def latest_external_pose(self) -> Pose | None:
+        """The newest pose of an outside localisation (Nav2's AMCL, ``/amcl_pose``), in the map
+        frame; the same object until a newer one arrives (None: there is none)."""
+        ...
+
     def send_command(self, command: VelocityCommand) -> None: ...
 
     def report(self, report: TickReport) -> None: ...
@@ -135,6 +140,10 @@ class Ros2Backend:
     # (or is held up) keeps its timers, the telemetry's durations and the task timeout true.
     # Without it (in-process, stepped with a simulated base) each tick is dt_s.
     clock: Callable[[], float] | None = None
+    # ``--localisation external``: the pose comes from an outside localisation (Nav2's AMCL):
+    # our filter is set to each new external pose, as to an /initialpose, and only tracks
+    # between them (the people tracker needs a pose at every scan)
+    external_localisation: bool = False
 
     def __post_init__(self) -> None:
         self.dt_s = 1.0 / self.params.planner.rate_hz
@@ -150,6 +159,7 @@ class Ros2Backend:
         self._task: _Task | None = None
         self._goal_reached_s: float | None = None
         self._last: PerceptionResult | None = None
+        self._external_applied: Pose | None = None
         # the laser is checked against the map once from each known pose, before driving
         self._preflight_at: Pose | None = self.start_pose
         # (the Controller built the map's routing grid: the first goal does not wait for it)
@@ -264,6 +274,11 @@ class Ros2Backend:
         if self._pose_pending:
             perception.reset(map_pose=self._pose, odom_pose=odom.pose)
             self._pose_pending = False
+        if self.external_localisation:
+            external = self.io.latest_external_pose()
+            if external is not None and external is not self._external_applied:
+                perception.reset(map_pose=external, odom_pose=odom.pose)
+                self._external_applied = external
         result = perception.update(
             dt_s=self.dt_s,
             odom_pose=odom.pose,

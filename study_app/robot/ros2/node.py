@@ -122,6 +122,9 @@ class NodeSettings:
     laser_yaw_rad: float = 0.0
     # cmd_vel as geometry_msgs/TwistStamped (Jazzy-era drivers) instead of Twist
     cmd_vel_stamped: bool = False
+    # "internal" (our particle filter) or "external": the pose from external_pose_topic
+    localisation: str = "internal"
+    external_pose_topic: str = "amcl_pose"
 
 
 class ControllerNode:
@@ -165,6 +168,15 @@ class ControllerNode:
         self.cmd_vel_stamped = bool(
             node.declare_parameter("cmd_vel_stamped", settings.cmd_vel_stamped).value
         )
+        self.localisation = str(node.declare_parameter("localisation", settings.localisation).value)
+        if self.localisation not in ("internal", "external"):
+            raise ValueError(
+                f"localisation must be internal or external, got {self.localisation!r}"
+            )
+        external_topic = str(
+            node.declare_parameter("external_pose_topic", settings.external_pose_topic).value
+        )
+        self._external: Pose | None = None
         self._odom: Odometry | None = None
         self._odom_fresh = _Freshness("odom")
         self._scan_fresh = _Freshness("scan")
@@ -196,6 +208,10 @@ class ControllerNode:
         )
         if truth_topic:
             node.create_subscription(String, truth_topic, self._on_truth, 10)
+        if self.localisation == "external":
+            node.create_subscription(
+                PoseWithCovarianceStamped, external_topic, self._on_external_pose, 10
+            )
         node.add_on_set_parameters_callback(self._on_parameters)
 
     # ------------------------------------------------------------------ RobotIO
@@ -227,6 +243,9 @@ class ControllerNode:
 
     def latest_truth(self) -> GroundTruth | None:
         return self._truth
+
+    def latest_external_pose(self) -> Pose | None:
+        return self._external
 
     def send_command(self, command: VelocityCommand) -> None:
         if not self.cmd_vel_stamped:
@@ -275,6 +294,15 @@ class ControllerNode:
         if self._scan_fresh.saw(scan.t_s):
             self._scan = scan
 
+    def _on_external_pose(self, msg: Any) -> None:
+        if msg.header.frame_id and msg.header.frame_id.lstrip("/") != self.map_frame:
+            self.node.get_logger().error(
+                f"external pose in frame {msg.header.frame_id!r} ignored: expected "
+                f"{self.map_frame!r}"
+            )
+            return
+        self._external = conv.pose_from_msg(msg.pose.pose)
+
     def _on_truth(self, msg: Any) -> None:
         try:
             self._truth = conv.truth_from_json(msg.data)
@@ -319,6 +347,8 @@ class ControllerNode:
                 "laser_y_m",
                 "laser_yaw_rad",
                 "cmd_vel_stamped",
+                "localisation",
+                "external_pose_topic",
                 *TOPICS,
             ):
                 return self._SetParametersResult(
@@ -521,6 +551,7 @@ async def run_controller_node(
         start_pose=start_pose,
         perception=perception,
         clock=clock,
+        external_localisation=io.localisation == "external",
     )
     controller = Ros2Controller(backend=backend, clock=clock if sim_time else None)
     log = io.node.get_logger()
