@@ -59,6 +59,16 @@ def _digest(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def _instrument_name(instrument_id: str) -> str:
+    """An instrument as people call it (``RoSAS``), not its file's id (``rosas``)."""
+    from study_app.questionnaires.instruments import get_instrument
+
+    try:
+        return get_instrument(instrument_id).name
+    except ValueError:
+        return instrument_id
+
+
 def _task_number_of_line(line: str) -> int | None:
     head, _, _rest = line.partition(":")
     words = head.split()
@@ -97,7 +107,9 @@ def _raw_flags(
         repeated = by_number.get(number) if number is not None else None
         if repeated is not None and repeated.status == TaskStatus.DONE and not repeated.flag_reason:
             note = f"task {number} was repeated and finished without a flag"
-        found.append((f"session:{session.id}:{_digest(line)}", "session", number, line, note))
+        # The flag names its task beside the reason: "task 2: " again would read "task 2: task 2:".
+        reason = line.split(":", 1)[1].strip() if number is not None else line
+        found.append((f"session:{session.id}:{_digest(line)}", "session", number, reason, note))
     response = questionnaires.response_for_session(db=db, session_id=session.id)
     if response is not None and response.status == ResponseStatus.SUBMITTED:
         summary = questionnaires.summarize(db=db, response=response)
@@ -108,7 +120,8 @@ def _raw_flags(
                     f"questionnaire:{session.id}",
                     "questionnaire",
                     None,
-                    "questionnaire answered too fast or all the same on " + ", ".join(pages),
+                    "questionnaire answered too fast or all the same on "
+                    + ", ".join(_instrument_name(page) for page in pages),
                     None,
                 )
             )

@@ -237,9 +237,24 @@ def balance(*, db: Session, study: Study) -> dict[int, int]:
     return order_balance(completed, len(design_of(study).orders))
 
 
-def suggest_code(codes: list[str]) -> str:
-    """The next free participant code after the last one enrolled: P07 after P06, else P01."""
-    used = set(codes)
+def deleted_codes(*, db: Session, study_id: int) -> list[str]:
+    """Codes of participants deleted with their data (the audit log keeps that they existed)."""
+    from study_app.models import AuditEvent
+
+    events = db.exec(
+        select(AuditEvent).where(
+            AuditEvent.study_id == study_id, AuditEvent.action == "participant.delete"
+        )
+    )
+    return [str(e.details.get("code")) for e in events if e.details.get("code")]
+
+
+def suggest_code(codes: list[str], *, also_used: list[str] | tuple[str, ...] = ()) -> str:
+    """The next free participant code after the last one enrolled: P07 after P06, else P01.
+
+    ``also_used``: codes never to suggest again although nobody holds them now (a deleted
+    participant's: their consent form and any paper notes still carry it)."""
+    used = set(codes) | set(also_used)
     if codes:
         match = re.fullmatch(r"(.*?)(\d+)", codes[-1])
         if match:

@@ -59,6 +59,8 @@ def test_a_flag_is_resolved_with_a_note_and_shown_so_everywhere(
     assert "1 resolved or led to exclusion" in overview
     session_page = fast_client.get(f"/sessions/{session_id}").text
     assert "video shows the robot turned" in session_page
+    # A resolved flag no longer shows red on its task (it did beside the green badge).
+    assert 'class="flag"' not in session_page and "(resolved)" in session_page
     assert "resolved" in fast_client.get("/results").text
     state = fast_client.get(f"/api/sessions/{session_id}").json()
     assert [f["state"] for f in state["flags"]] == ["resolved"]
@@ -67,6 +69,7 @@ def test_a_flag_is_resolved_with_a_note_and_shown_so_everywhere(
 
     reopened = fast_client.post("/api/flags/reopen", json={"key": flag["key"]}, headers=headers)
     assert reopened.json()["state"] == "open"
+    assert 'class="flag"' in fast_client.get(f"/sessions/{session_id}").text
 
 
 def test_an_exclusion_marks_the_flags_as_leading_to_it(fast_client: Any) -> None:
@@ -125,6 +128,17 @@ def test_a_stop_before_a_clean_repeat_is_resolved_by_the_system(
     app_db.add(row)
     app_db.commit()
     [flag] = fast_client.get(f"/api/sessions/{session_id}").json()["flags"]
-    assert flag["reason"] == "task 1: stopped by alice: tripped"
+    # The flag names task 1 beside its reason, once ("task 1: task 1: ..." on the pages).
+    assert flag["task_number"] == 1 and flag["reason"] == "stopped by alice: tripped"
     assert flag["state"] == "resolved" and flag["reviewed_by"] == "system"
+    panel = fast_client.get(f"/sessions/{session_id}").text
+    assert "task 1: task 1" not in panel and "stopped by alice: tripped" in panel
     assert "repeated and finished without a flag" in flag["note"]
+
+
+def test_a_questionnaire_flag_names_the_instruments_as_people_call_them() -> None:
+    from study_app.services.flags import _instrument_name
+
+    assert _instrument_name("rosas") == "Robotic Social Attributes Scale (RoSAS)"
+    assert _instrument_name("godspeed") == "Godspeed questionnaire series"
+    assert _instrument_name("not-an-instrument") == "not-an-instrument"

@@ -19,3 +19,15 @@ def test_enrol_returns_the_order_and_refuses_a_used_code(fast_client: Any) -> No
     assert "needs a code" in blank.json()["detail"]
     listed = fast_client.get("/api/participants").json()
     assert [p["code"] for p in listed] == ["P01"]
+
+
+def test_a_deleted_participants_code_is_not_suggested_again(fast_client) -> None:  # type: ignore[no-untyped-def]
+    headers = login(fast_client, "alice")
+    enrol(fast_client, headers, "P01")
+    gone = enrol(fast_client, headers, "P02")
+    deleted = fast_client.post(
+        f"/api/participants/{gone['id']}/delete", json={"confirm_code": "P02"}, headers=headers
+    )
+    assert deleted.status_code in (200, 204), deleted.text
+    page = fast_client.get("/participants").text
+    assert 'value="P03"' in page and 'value="P02"' not in page

@@ -37,7 +37,10 @@ def participants_page(request: Request, db: DbDep, study: StudyDep, user: PageUs
         {
             "nav": "participants",
             "rows": rows,
-            "suggested_code": participants.suggest_code([p.code for p in everyone]),
+            "suggested_code": participants.suggest_code(
+                [p.code for p in everyone],
+                also_used=participants.deleted_codes(db=db, study_id=study.id),
+            ),
             "consent_version": versions[-1] if versions else "",
         },
     )
