@@ -11,7 +11,7 @@ from sqlmodel import Session, select
 
 from study_app.models import Study
 from study_app.services import audit
-from tests.dashboard.conftest import enrol, login
+from tests.dashboard.conftest import enrol, login, wait
 
 
 def test_filter_page_and_export(fast_client: Any, app_db: Session) -> None:
@@ -94,3 +94,17 @@ def test_a_new_participant_with_a_reused_id_lists_only_its_own_events(fast_clien
     if new["id"] != gone["id"]:  # PostgreSQL never reuses ids: nothing to show there
         return
     assert new["sessions"][0]["id"] == gone["sessions"][0]["id"]  # the case of the issue
+
+
+def test_a_task_start_says_what_walker_was_sent_not_that_nobody_crossed(
+    fast_client: Any, app_db: Session
+) -> None:
+    headers = login(fast_client, "alice")
+    session_id = enrol(fast_client, headers, "P01")["sessions"][0]["id"]
+    fast_client.post(f"/api/sessions/{session_id}/start", headers=headers)
+    wait(fast_client, session_id, "start_task")
+    fast_client.post(f"/api/sessions/{session_id}/tasks/1/start", headers=headers)
+    events = fast_client.get("/api/audit", params={"action": "task.start"}).json()
+    summaries = [e["summary"] for e in (events["events"] if isinstance(events, dict) else events)]
+    assert summaries and all("no simulated pedestrian" not in s for s in summaries)
+    assert any("simulator's default walker" in s for s in summaries)

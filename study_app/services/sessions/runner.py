@@ -286,7 +286,11 @@ def start_task(
             "position": session.position,
             "task": task.number,
             "aisle": task.aisle,
-            "simulated_pedestrian": pedestrian is not None,
+            # "no simulated pedestrian" read wrong while the simulator's own walker crossed:
+            # say what was sent, not what walks.
+            "walker": "as sent with the task"
+            if pedestrian is not None
+            else "none sent (a real person, or the simulator's default walker)",
             "faults": faults,
             "robot_command_id": command.id,
         },
