@@ -4,12 +4,58 @@ from __future__ import annotations
 
 import secrets
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
 import typer
 
 from study_app.cli._common import fail, print_json
+
+
+class Progress:
+    """The rehearsal's progress on stderr: a bar with participants done and the time left on a
+    terminal, one line per completed participant (with the time left) in a log."""
+
+    def __init__(self, participants: int, sessions_per_participant: int) -> None:
+        self.participants = participants
+        self.per_participant = sessions_per_participant
+        self.sessions = 0
+        self.started = time.monotonic()
+        self._bar: Any = None
+
+    def __enter__(self) -> Progress:
+        if sys.stderr.isatty():
+            self._bar = typer.progressbar(
+                length=self.participants * self.per_participant,
+                label="rehearsal",
+                file=sys.stderr,
+                show_eta=True,
+                item_show_func=lambda _item: self._words(),
+            ).__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.__exit__(*exc)
+
+    def _words(self) -> str:
+        return f"{self.sessions // self.per_participant} of {self.participants} participants"
+
+    def left_s(self) -> float:
+        total = self.participants * self.per_participant
+        elapsed = time.monotonic() - self.started
+        return elapsed / max(1, self.sessions) * max(0, total - self.sessions)
+
+    def session_done(self, code: str, position: int) -> None:
+        self.sessions += 1
+        if self._bar is not None:
+            self._bar.update(1, code)
+        elif position == self.per_participant:
+            typer.echo(
+                f"rehearsal: {self._words()} done ({code}), about {self.left_s():.0f} s left",
+                err=True,
+            )
 
 
 def _scores_table(scores: Any) -> str:
@@ -54,8 +100,8 @@ def rehearse_command(
         "model",
         "--perception",
         help="Sensing of the simulated robot: 'model' (default: truth plus noise, ~15x faster "
-        "than lidar, so a whole study takes a minute), 'lidar' (simulated LiDAR through the "
-        "real pipeline) or 'ground_truth'.",
+        "than lidar; 24 participants took 186 s on a shared 2-core machine, 2 took 36 s), "
+        "'lidar' (simulated LiDAR through the real pipeline) or 'ground_truth'.",
     ),
 ) -> None:
     """Rehearse a study before recruiting anyone.
@@ -125,11 +171,7 @@ def rehearse_command(
         with (
             serve_in_background(settings, perception_level=perception) as base_url,
             httpx.Client(base_url=base_url, timeout=180.0) as client,
-            typer.progressbar(
-                length=participants * sessions_per_participant,
-                label="rehearsal sessions",
-                file=sys.stderr,
-            ) as progress,
+            Progress(participants, sessions_per_participant) as progress,
         ):
             api = StudyApi(client)
             api.login(username="rehearsal", password=password)
@@ -138,7 +180,7 @@ def rehearse_command(
                 config=config,
                 items=items,
                 scale_points=loaded.protocol.questionnaire.scale_points,
-                on_session_done=lambda _code, _position: progress.update(1),
+                on_session_done=progress.session_done,
             )
     except RehearsalError as exc:
         fail(f"rehearsal stopped: {exc}", code=1)

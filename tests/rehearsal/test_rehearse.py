@@ -155,3 +155,27 @@ def test_a_one_participant_smoke_test_skips_the_analysis_with_a_reason(tmp_path:
     assert summary["analysis"] is None
     assert "fewer than two participants" in summary["analysis_skipped"]
     assert "analysis skipped" in result.stderr
+
+
+def test_the_rehearsal_says_participants_done_and_time_left(capsys) -> None:  # type: ignore[no-untyped-def]
+    """In a log (no terminal): one line per completed participant with the time left."""
+    from study_app.cli.rehearse import Progress
+
+    with Progress(3, 4) as progress:
+        for participant in range(2):
+            for position in range(1, 5):
+                progress.session_done(f"R01-00{participant + 1}", position)
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0].startswith("rehearsal: 1 of 3 participants done (R01-001), about ")
+    assert lines[1].startswith("rehearsal: 2 of 3 participants done (R01-002), about ")
+    assert all(line.endswith(" s left") for line in lines) and len(lines) == 2
+    assert progress.left_s() >= 0
+
+
+def test_the_rehearsals_help_states_a_measured_time() -> None:
+    from typer.testing import CliRunner
+
+    from study_app.cli.main import app
+
+    text = CliRunner().invoke(app, ["rehearse", "--help"], terminal_width=200).output
+    assert "took 186 s" in " ".join(text.split()) and "a minute" not in text
