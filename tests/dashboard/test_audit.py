@@ -60,7 +60,8 @@ def test_filter_page_and_export(fast_client: Any, app_db: Session) -> None:
     assert "Events 201-230 of 230" in page and 'id="audit-newer"' in page
     assert 'id="audit-older"' not in page
     enrol_row = fast_client.get("/audit", params={"participant": "P01"}).text
-    assert "order 1;" in enrol_row and "order_slot" not in enrol_row
+    order = f"order {first['order_index'] + 1};"  # permuted blocks: P01's, not always 1
+    assert order in enrol_row and "order_slot" not in enrol_row
 
     exported = fast_client.get("/api/audit.csv")
     assert exported.headers["content-type"].startswith("text/csv")
