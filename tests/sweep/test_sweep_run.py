@@ -39,6 +39,13 @@ offset_m = -0.1
 """
 
 
+def sweep_file(folder: Path, text: str) -> Path:
+    """A sweep file in ``folder`` (scenario files and maps beside it)."""
+    path = folder / "sweep.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
 def sweep(*args: str):
     return CliRunner().invoke(app, ["sweep", *args])
 
@@ -112,11 +119,10 @@ def test_crossing_rows_equal_simulate_json(tmp_path: Path) -> None:
 
 def test_scenario_rows_and_people_equal_simulate_json(tmp_path: Path) -> None:
     (tmp_path / "lab.toml").write_text(SCENARIO.format(first=1.2), encoding="utf-8")
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["lab.toml"]\nseeds = [5]\n[axes]\n"people[0].speed_mps" = [0.9, 1.4]\n'
         '[fixed]\n"planner.patience_s" = 12.0\ncondition = "rotation=on,slide=off"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
     done = sweep(str(file), "--out", str(out), "--executor", "serial")
@@ -147,11 +153,10 @@ def test_scenario_rows_and_people_equal_simulate_json(tmp_path: Path) -> None:
 
 def test_a_failing_cell_is_a_row_with_its_error_and_the_rest_run(tmp_path: Path) -> None:
     (tmp_path / "broken_map.toml").write_text('name = "half a map"\n', encoding="utf-8")
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = [1, 2]\n[axes]\n'
         'map = ["senft2020_store", "broken_map.toml"]\n[fixed]\nperception = "ground_truth"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
     done = sweep(str(file), "--out", str(out), "--workers", "2")
@@ -193,11 +198,10 @@ def test_resume_runs_only_what_did_not_finish(tmp_path: Path) -> None:
 def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = { from = 0, count = 4 }\n[fixed]\n'
         'perception = "ground_truth"\n',
-        encoding="utf-8",
     )
     loaded = load_sweep(file)
     out = tmp_path / "out"
@@ -234,11 +238,10 @@ def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
 
 def test_telemetry_is_the_runs_samples(tmp_path: Path) -> None:
     """Oracle: the samples of the same run from the simulator's entry point, in process."""
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing", "two_people"]\nseeds = [2]\n[fixed]\nperception = "model"\n'
         'condition = "rotation=on,slide=off"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
     done = sweep(str(file), "--out", str(out), "--workers", "2", "--telemetry")
@@ -273,8 +276,7 @@ def test_telemetry_is_the_runs_samples(tmp_path: Path) -> None:
 def test_without_ray_the_ray_executor_is_refused_naming_the_extra(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text('scenarios = ["crossing"]\nseeds = [1]\n', encoding="utf-8")
+    file = sweep_file(tmp_path, 'scenarios = ["crossing"]\nseeds = [1]\n')
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     done = sweep(str(file), "--out", str(tmp_path / "out"), "--executor", "ray")
     assert done.exit_code == 2
@@ -287,12 +289,11 @@ def test_without_ray_the_ray_executor_is_refused_naming_the_extra(
 @pytest.mark.slow
 def test_a_small_sweep_on_a_local_ray_equals_the_local_pool(tmp_path: Path) -> None:
     pytest.importorskip("ray")
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing", "two_people"]\nseeds = [1, 2]\n[axes]\n'
         'condition = ["rotation=on,slide=on", "rotation=off,slide=off"]\n'
         '[fixed]\nperception = "model"\n',
-        encoding="utf-8",
     )
     on_ray = sweep(str(file), "--out", str(tmp_path / "ray"), "--executor", "ray", "--workers", "2")
     assert on_ray.exit_code == 0, on_ray.output
@@ -307,11 +308,10 @@ def test_a_small_sweep_on_a_local_ray_equals_the_local_pool(tmp_path: Path) -> N
 
 
 def test_dry_run_lists_the_cells_a_run_then_makes(tmp_path: Path) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = [1, 2]\n[axes]\n"walker.speed_mps" = [1.0, 1.4]\n'
         '[fixed]\nperception = "ground_truth"\n',
-        encoding="utf-8",
     )
     listed = sweep(str(file), "--dry-run", "--json")
     assert listed.exit_code == 0, listed.output
@@ -326,12 +326,11 @@ def test_dry_run_lists_the_cells_a_run_then_makes(tmp_path: Path) -> None:
 
 
 def test_extra_columns_come_from_a_function_of_the_whole_run(tmp_path: Path) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = [1]\n[axes]\n'
         'condition = ["rotation=on,slide=on", "rotation=on,slide=off"]\n'
         '[fixed]\nperception = "model"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
     done = sweep(
@@ -378,10 +377,9 @@ def test_extra_columns_come_from_a_function_of_the_whole_run(tmp_path: Path) -> 
 def test_a_dead_worker_stops_the_sweep_with_a_message_and_keeps_what_finished(
     tmp_path: Path,
 ) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = [1, 2]\n[fixed]\nperception = "ground_truth"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
     died = sweep(
@@ -402,11 +400,10 @@ def test_a_dead_worker_stops_the_sweep_with_a_message_and_keeps_what_finished(
 
 
 def test_a_pessimistic_sensors_cell_equals_simulate_with_sensors(tmp_path: Path) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = [3]\n[fixed]\nperception = "model"\n'
         '"sensors.profile" = "pessimistic"\n"walker.side" = "right"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
     assert sweep(str(file), "--out", str(out), "--executor", "serial").exit_code == 0
