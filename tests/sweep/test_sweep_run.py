@@ -46,8 +46,9 @@ def sweep_file(folder: Path, text: str) -> Path:
     return path
 
 
-def sweep(*args: str):
-    return CliRunner().invoke(app, ["sweep", *args])
+def sweep(*args: str, summary: bool = False):
+    """``study-app sweep ARGS`` in process; the plots (seconds each) only when asked for."""
+    return CliRunner().invoke(app, ["sweep", *args, *([] if summary else ["--no-summary"])])
 
 
 def simulate_json(*args: str) -> dict:
@@ -83,7 +84,7 @@ def test_crossing_rows_equal_simulate_json(tmp_path: Path) -> None:
         encoding="utf-8",
     )
     out = tmp_path / "out"
-    done = sweep(str(file), "--out", str(out), "--workers", "2", "--json")
+    done = sweep(str(file), "--out", str(out), "--workers", "2", "--json", summary=True)
     assert done.exit_code == 0, done.output
     summary = json.loads(done.stdout)
     assert summary["cells"] == summary["ran"] == 4 and summary["failed"] == 0
@@ -159,7 +160,7 @@ def test_a_failing_cell_is_a_row_with_its_error_and_the_rest_run(tmp_path: Path)
         'map = ["senft2020_store", "broken_map.toml"]\n[fixed]\nperception = "ground_truth"\n',
     )
     out = tmp_path / "out"
-    done = sweep(str(file), "--out", str(out), "--workers", "2")
+    done = sweep(str(file), "--out", str(out), "--workers", "2", summary=True)
     assert done.exit_code == 1, done.output
     runs = pd.read_parquet(out / "runs.parquet")
     assert len(runs) == 4
@@ -217,13 +218,15 @@ def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
 
     monkeypatch.setattr(sweep_runner, "run_serial", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        sweep_runner.run_sweep(loaded, out, executor="serial", workers=1, telemetry=True)
+        sweep_runner.run_sweep(
+            loaded, out, executor="serial", workers=1, telemetry=True, summary=False
+        )
     assert (out / CHECKPOINT).exists() and not (out / "runs.parquet").exists()
     folder = OutputFolder(out, SweepTables(loaded))
     assert len(folder.prepare(resume=True)) == 2
     monkeypatch.setattr(sweep_runner, "run_serial", real)
     report = sweep_runner.run_sweep(
-        loaded, out, executor="serial", workers=1, resume=True, telemetry=True
+        loaded, out, executor="serial", workers=1, resume=True, telemetry=True, summary=False
     )
     assert (report.ran, report.kept, report.failed) == (2, 2, 0)
     runs = pd.read_parquet(out / "runs.parquet")
@@ -231,7 +234,9 @@ def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
     # the telemetry of the cells from before the interruption survived it, tick by tick
     ticks = pd.read_parquet(out / "telemetry.parquet")
     fresh = tmp_path / "fresh"
-    sweep_runner.run_sweep(loaded, fresh, executor="serial", workers=1, telemetry=True)
+    sweep_runner.run_sweep(
+        loaded, fresh, executor="serial", workers=1, telemetry=True, summary=False
+    )
     pd.testing.assert_frame_equal(ticks, pd.read_parquet(fresh / "telemetry.parquet"))
     assert list(dict.fromkeys(ticks["cell"])) == list(runs["cell"])
 
