@@ -104,7 +104,7 @@ def sweep(
     mean and 95% CI) and DIR/summary.md. Exit 0: every cell ran; 1: some cells failed (their
     rows say why); 2: bad input; 130: interrupted (what finished is kept: --resume).
     """
-    from study_app.sweep.executors import ExecutorError, default_workers
+    from study_app.sweep.executors import ExecutorError, default_workers, require_ray
     from study_app.sweep.runner import run_sweep
     from study_app.sweep.spec import SweepError, load_sweep
 
@@ -129,12 +129,9 @@ def sweep(
     count = workers or default_workers()
     if executor is Executor.ray:
         try:
-            import ray  # noqa: F401
-        except ImportError:
-            fail(
-                "--executor ray needs Ray: install the 'ray' extra "
-                "(pip install 'study-app[ray]'), or use --executor local"
-            )
+            require_ray()
+        except ExecutorError as exc:
+            fail(f"--executor ray: {exc}")
     try:
         report = run_sweep(
             loaded,

@@ -25,7 +25,15 @@ ExecutorName = Literal["local", "ray", "serial"]
 BATCHES_PER_WORKER = 4
 MAX_BATCH = 32
 
-__all__ = ["ExecutorError", "batches", "default_workers", "run_local", "run_ray", "run_serial"]
+__all__ = [
+    "ExecutorError",
+    "batches",
+    "default_workers",
+    "require_ray",
+    "run_local",
+    "run_ray",
+    "run_serial",
+]
 
 
 class ExecutorError(RuntimeError):
@@ -82,7 +90,8 @@ def run_local(
                 future.cancel()
 
 
-def _ray() -> Any:
+def require_ray() -> Any:
+    """The ``ray`` module, or :class:`ExecutorError` naming the extra that brings it."""
     try:
         import ray
     except ImportError:
@@ -105,7 +114,7 @@ def run_ray(
     ``workers`` caps the CPUs of a local instance; on a cluster the batches are sized to
     its CPUs. Every node needs study-app installed (the same version) - see docs/sweep.md.
     """
-    ray = _ray()
+    ray = require_ray()
     started_here = not ray.is_initialized()
     if started_here:
         settings: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
