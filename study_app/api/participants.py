@@ -43,6 +43,7 @@ from study_app.api.sessions import (
 )
 from study_app.models import AuditEvent, Participant, Study, StudySession, Task
 from study_app.services import audit, flags, participants
+from study_app.services.robot_link import RobotLink
 from study_app.services.sessions import facts as session_facts
 from study_app.services.sessions import runner
 from study_app.services.studies import design_of
@@ -417,6 +418,24 @@ def enrol(
     return participant_out(db, participant, blind=is_blind(request))
 
 
+def session_states(
+    request: Request, db: Session, link: RobotLink, participant_id: int
+) -> list[SessionStateOut]:
+    """The state of each of a participant's sessions as this caller may see it (blinded, the
+    questionnaire links only for those who may see tokens)."""
+    return [
+        session_state(
+            db=db,
+            session=s,
+            link=link,
+            blind=is_blind(request),
+            base_url=base_url_of(request),
+            show_link=may_see_tokens(request),
+        )
+        for s in participants.sessions_of(db=db, participant_id=participant_id)
+    ]
+
+
 @router.get("/participants/{participant_id}", response_model=ParticipantDetailOut)
 def get_participant(
     participant_id: int,
@@ -430,17 +449,7 @@ def get_participant(
     participant = _load(db, study, participant_id)
     blind = is_blind(request)
     base = participant_out(db, participant, blind=blind)
-    states = [
-        session_state(
-            db=db,
-            session=s,
-            link=link,
-            blind=blind,
-            base_url=base_url_of(request),
-            show_link=may_see_tokens(request),
-        )
-        for s in participants.sessions_of(db=db, participant_id=participant_id)
-    ]
+    states = session_states(request, db, link, participant_id)
     return ParticipantDetailOut(**base.model_dump(), session_states=states)
 
 

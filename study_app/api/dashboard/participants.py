@@ -11,9 +11,8 @@ from study_app.api._render import flash, keep_form, render
 from study_app.api.auth import PageExperimenter, PageUser, is_blind
 from study_app.api.dashboard._forms import back, committed_step, participant_or_404
 from study_app.api.deps import DbDep, StudyDep
-from study_app.api.participants import participant_out
-from study_app.api.roles import may_see_tokens
-from study_app.api.sessions import RobotDep, base_url_of, session_state
+from study_app.api.participants import participant_out, session_states
+from study_app.api.sessions import RobotDep
 from study_app.models import Participant
 from study_app.services import participants
 from study_app.services import questionnaire as questionnaires
@@ -107,17 +106,7 @@ def participant_page(
     participant = participant_or_404(db, study, participant_id)
     blind = is_blind(request)
     info = participant_out(db, participant, blind=blind)
-    states = [
-        session_state(
-            db=db,
-            session=s,
-            link=link,
-            blind=blind,
-            base_url=base_url_of(request),
-            show_link=may_see_tokens(request),
-        )
-        for s in participants.sessions_of(db=db, participant_id=participant_id)
-    ]
+    states = session_states(request, db, link, participant_id)
     notes = questionnaires.notes_of(db=db, participant_id=participant_id)
     protocol = protocol_of(study)
     all_done = all(s.status == "completed" for s in states)
