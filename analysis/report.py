@@ -1179,7 +1179,8 @@ def _mixed_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
             _effect_phrase(row.effect),
             apa.format_number(row.estimate),
             apa.format_number(row.se, decimals=3),
-            apa.format_number(row.z),
+            apa.format_number(row.t),
+            apa.format_number(row.df) if math.isfinite(row.df) else "n/a (z)",
             _p_cell(row.p, alpha),
             _interval(row.ci_low, row.ci_high),
         ]
@@ -1187,7 +1188,7 @@ def _mixed_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
     ]
 
 
-_MIXED_HEADER = ["effect", "estimate (on - off)", "SE", "z", "p", "95% CI"]
+_MIXED_HEADER = ["effect", "estimate (on - off)", "SE", "t", "df (Satterthwaite)", "p", "95% CI"]
 
 
 def _bayes_rows(result: MeasureResult) -> list[list[str]]:
@@ -1230,16 +1231,27 @@ def _mixed_text(result: MeasureResult, *, alpha: float) -> str:
             continue
         if (row.p < alpha) != (_p_used(anova.loc[row.effect]) < alpha):
             differs.append(_effect_phrase(row.effect))
-    verdict = (
-        "It agrees with the ANOVA on the significance of every effect."
-        if not differs
-        else f"It differs from the ANOVA on the significance of {_join(differs)}."
+    if not result.mixed.attrs.get("converged", True):
+        # A fit that stopped before its optimum says nothing about the ANOVA either way.
+        verdict = (
+            "The fit did not converge, so its estimates are not a check of the ANOVA: they are "
+            "shown for completeness only."
+        )
+    elif not differs:
+        verdict = "It agrees with the ANOVA on the significance of every effect."
+    else:
+        verdict = f"It differs from the ANOVA on the significance of {_join(differs)}."
+    method = result.mixed.attrs.get("df_method", "Satterthwaite")
+    tests = (
+        "t tests with Satterthwaite df, as lmerTest"
+        if method == "Satterthwaite"
+        else f"tests: {method}"
     )
-    converged = "" if result.mixed.attrs.get("converged", True) else " (did not converge)"
+    converged = "" if result.mixed.attrs.get("converged", True) else " - did not converge"
     return (
         f"Linear mixed model of the {answers} item answers of {people} participants (REML; "
         "random intercepts for participant, participant x session and item; effects coded "
-        f"-1/2, +1/2; Wald z){converged}. Nobody is dropped listwise. {verdict}"
+        f"-1/2, +1/2; {tests}){converged}. Nobody is dropped listwise. {verdict}"
     )
 
 

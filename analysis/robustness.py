@@ -36,13 +36,17 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 from analysis.dataset import condition_label
 from analysis.fast_anova import one_blas_thread
+from analysis.satterthwaite import indicator, reml_fit, satterthwaite_df
 
 # Share of scores at an end of the scale above which a floor or ceiling effect is flagged.
 FLOOR_CEILING_SHARE = 0.15
-MIXED_COLUMNS = ("effect", "estimate", "se", "z", "p", "ci_low", "ci_high", "n_answers", "n")
+MIXED_COLUMNS = (
+    "effect", "estimate", "se", "t", "df", "p", "ci_low", "ci_high", "n_answers", "n",
+)  # fmt: skip
 
 
 def _two_level_codes(levels: Sequence[str]) -> dict[str, float]:
@@ -77,10 +81,13 @@ def item_mixed_model(
     -------
     pandas.DataFrame
         One row per effect (main effects, then the interaction): ``effect``, ``estimate``
-        (on - off, in answer-scale points), ``se``, ``z``, ``p``, ``ci_low``, ``ci_high`` (95%
-        Wald), ``n_answers``, ``n`` (participants); ``attrs`` holds the variance components
-        and whether the fit converged. Empty if the measure has no answers or a factor has more
-        than two levels.
+        (on - off, in answer-scale points), ``se``, ``t``, ``df`` (Satterthwaite, as lmerTest's
+        ``summary``; :mod:`analysis.satterthwaite`), ``p`` and the 95% ``ci_low``, ``ci_high``
+        on those df, ``n_answers``, ``n`` (participants); ``attrs`` holds the variance
+        components and whether the fit converged. Empty if the measure has no answers or a
+        factor has more than two levels. Where the df cannot be computed (more answers than
+        :data:`analysis.satterthwaite.MAX_OBSERVATIONS`, a singular information matrix) the
+        p and CI are the Wald z ones and ``attrs["df_method"]`` says so.
     """
     import statsmodels.formula.api as smf
 
@@ -134,27 +141,59 @@ def item_mixed_model(
         fit = model.fit(reml=True, method=["lbfgs", "cg"])
     effect_names = {f"x{i}": f for i, f in enumerate(names)}
     effect_names[":".join(columns)] = ":".join(names)
-    intervals = fit.conf_int()
+    components = {
+        name: float(value) for name, value in zip(model.exog_vc.names, fit.vcomp, strict=True)
+    }
+    terms_in_x = list(model.exog_names)
+    estimates = {t: float(fit.fe_params[t]) for t in terms_in_x}
+    ses = {t: float(fit.bse_fe[t]) for t in terms_in_x}
+    residual, converged = float(fit.scale), bool(fit.converged)
+    df_method = "Satterthwaite"
+    y = data["value"].to_numpy(dtype=float)
+    groups = {k: indicator(data[k]) for k in components}
+    try:
+        with one_blas_thread():
+            # statsmodels can stop short of the REML optimum while saying it converged.
+            polished = reml_fit(y, model.exog, groups, components, residual)
+            components, residual = polished.variances, polished.residual
+            converged = polished.converged
+            estimates = dict(zip(terms_in_x, map(float, polished.beta), strict=True))
+            ses = dict(
+                zip(terms_in_x, map(float, np.sqrt(np.diag(polished.cov_beta))), strict=True)
+            )
+            dfs = satterthwaite_df(
+                y, model.exog, groups, components, residual,
+                np.array([[float(t == term) for t in terms_in_x] for term in effect_names]),
+            )  # fmt: skip
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        dfs = np.full(len(effect_names), math.inf)
+        df_method = f"Wald z (no Satterthwaite df: {exc})"
+    if not np.all(np.isfinite(dfs)) and df_method == "Satterthwaite":
+        df_method = "Wald z where no Satterthwaite df exists"
     result = []
-    for term, effect in effect_names.items():
+    for (term, effect), df in zip(effect_names.items(), dfs, strict=True):
+        estimate, se = estimates[term], ses[term]
+        t_value = estimate / se
+        tail = stats.t(df) if math.isfinite(df) else stats.norm()
+        half = float(tail.ppf(0.975)) * se
         result.append(
             {
                 "effect": effect,
-                "estimate": float(fit.fe_params[term]),
-                "se": float(fit.bse_fe[term]),
-                "z": float(fit.tvalues[term]),
-                "p": float(fit.pvalues[term]),
-                "ci_low": float(intervals.loc[term, 0]),
-                "ci_high": float(intervals.loc[term, 1]),
+                "estimate": estimate,
+                "se": se,
+                "t": t_value,
+                "df": float(df),
+                "p": float(2 * tail.sf(abs(t_value))),
+                "ci_low": estimate - half,
+                "ci_high": estimate + half,
                 "n_answers": len(data),
                 "n": int(data["participant"].nunique()),
             }
         )
     table = pd.DataFrame(result, columns=list(MIXED_COLUMNS))
-    table.attrs["variance_components"] = {
-        name: float(value) for name, value in zip(model.exog_vc.names, fit.vcomp, strict=True)
-    } | {"residual": float(fit.scale)}
-    table.attrs["converged"] = bool(fit.converged)
+    table.attrs["variance_components"] = components | {"residual": residual}
+    table.attrs["converged"] = converged
+    table.attrs["df_method"] = df_method
     return table
 
 

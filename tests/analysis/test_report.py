@@ -185,3 +185,18 @@ def test_a_measure_label_keeps_its_acronym_in_the_sentence(paper_like: StudyData
     labelled = replace(paper_like, measure_labels={"warmth": "Warmth (RoSAS)"})
     warmth = build_report(labelled).measures[0]
     assert result_sentences(warmth).startswith("Repeated-measures ANOVA of warmth (RoSAS) shows")
+
+
+def test_a_mixed_model_that_did_not_converge_is_marked_not_read_as_agreement(
+    paper_like_with_items: StudyDataset,
+) -> None:
+    report = build_report(paper_like_with_items)
+    mixed = report.measures[0].mixed
+    assert mixed.attrs["converged"] and mixed.attrs["df_method"] == "Satterthwaite"
+    assert "t tests with Satterthwaite df, as lmerTest" in render_markdown(report)
+    assert "agrees with the ANOVA" in render_markdown(report)
+    mixed.attrs["converged"] = False
+    text = render_markdown(report)
+    assert "did not converge, so its estimates are not a check of the ANOVA" in text
+    warmth = text.split("Linear mixed model")[1].split("Linear mixed model")[0]
+    assert "agrees with the ANOVA" not in warmth
