@@ -164,6 +164,9 @@ class InMemoryIO:
         s = self.base.state
         return GroundTruth(s.pose, s.velocity, self.base.people_states())
 
+    def latest_external_pose(self) -> Pose | None:
+        return None  # no AMCL beside it
+
     def send_command(self, command: VelocityCommand) -> None:
         self.commands.append(command)
         self.base.command(command)
@@ -205,6 +208,7 @@ def test_backend_and_base_cross_like_the_simulator(
     io = InMemoryIO(base)
     backend = Ros2Backend(world=STORE, params=params, io=io, start_pose=base.start_pose)
     backend.set_condition(condition)
+    base.step()  # the base's first scan: the node checks the laser against the map with it
     backend.idle_tick()
     backend.start_task(aisle="left")
     assert base.spawned == 0  # the person comes when the robot sets off
@@ -331,6 +335,7 @@ def test_the_backends_time_is_its_clocks_not_its_tick_count() -> None:
         clock=lambda: now[0],
     )
     backend.set_condition(Condition())
+    base.step()  # the base's first scan, for the preflight
     backend.start_task(aisle="left")
     gaps_s = [0.1, 0.1, 0.35, 0.1, 0.6, 0.1]
     for gap in gaps_s:

@@ -37,7 +37,10 @@ def participants_page(request: Request, db: DbDep, study: StudyDep, user: PageUs
         {
             "nav": "participants",
             "rows": rows,
-            "suggested_code": participants.suggest_code([p.code for p in everyone]),
+            "suggested_code": participants.suggest_code(
+                [p.code for p in everyone],
+                also_used=participants.deleted_codes(db=db, study_id=study.id),
+            ),
             "consent_version": versions[-1] if versions else "",
         },
     )
@@ -87,10 +90,10 @@ def enrol_form(
         return refuse(str(exc))
     db.commit()
     if is_blind(request):
-        order = f"order {participant.order_index + 1}"
+        flash(request, f"{participant.code} enrolled.", kind="ok")
     else:
         order = " → ".join(participant.condition_order)
-    flash(request, f"{participant.code} enrolled: {order}.", kind="ok")
+        flash(request, f"{participant.code} enrolled: {order}.", kind="ok")
     return back(f"/participants/{participant.id}")
 
 
