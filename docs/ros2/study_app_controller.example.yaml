@@ -28,3 +28,6 @@ study_app_controller:
     # "external": the pose from Nav2's AMCL (our filter is set to each of its poses)
     localisation: internal
     external_pose_topic: amcl_pose
+    # a motion-capture system's geometry_msgs/PoseStamped of the participant (map frame):
+    # recorded as person_truth, the outside truth the app then measures the crossing on
+    mocap_topic: ""

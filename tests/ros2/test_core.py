@@ -167,6 +167,9 @@ class InMemoryIO:
     def latest_external_pose(self) -> Pose | None:
         return None  # no AMCL beside it
 
+    def latest_mocap_person(self) -> PersonState | None:
+        return None  # no motion capture
+
     def send_command(self, command: VelocityCommand) -> None:
         self.commands.append(command)
         self.base.command(command)

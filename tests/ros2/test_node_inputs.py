@@ -4,13 +4,16 @@ backend holds the robot still. ROS-free (the node's helpers and the backend in p
 
 from __future__ import annotations
 
+import math
 import time
+
+import pytest
 
 from study_app.robot.params import RobotParams
 from study_app.robot.ros2.backend import Ros2Backend
 from study_app.robot.ros2.node import SENSOR_TIMEOUT_S, _Freshness, _wrong_frame
 from study_app.robot.ros2.sim_base import SimulatedBase
-from study_app.robot.types import Pose, VelocityCommand
+from study_app.robot.types import PersonState, Pose, VelocityCommand
 from study_app.robot.world import load_world
 from tests.ros2.test_core import InMemoryIO
 
@@ -98,3 +101,34 @@ def test_localisation_external_takes_the_pose_from_amcl() -> None:
 def test_our_filter_keeps_its_own_pose_by_default() -> None:
     backend, amcl = _localised(external_localisation=False)
     assert backend.robot_pose.distance_to(amcl) > 0.25
+
+
+def test_a_mocap_pose_is_the_participants_outside_truth() -> None:
+    from study_app.robot.ros2.node import mocap_person
+
+    first = mocap_person(Pose(0.7, 2.0, 1.0), 10.0, None)
+    assert (first.vx_mps, first.vy_mps) == (0.0, 0.0) and first.heading_rad == 1.0
+    walking = mocap_person(Pose(0.7, 2.12, 2.57), 10.1, (10.0, Pose(0.7, 2.0, 1.0)))
+    assert walking.vy_mps == pytest.approx(1.2)
+    assert walking.heading_rad == pytest.approx(math.pi / 2)
+    assert walking.shoulder_turn_rad == pytest.approx(2.57 - math.pi / 2)
+
+
+class MocapIO(InMemoryIO):
+    def latest_mocap_person(self) -> PersonState | None:
+        return PersonState(0.7, 3.0, math.pi / 2, 0.0, 1.2, behaviour="mocap")
+
+
+def test_the_mocap_person_goes_into_the_telemetry_as_person_truth() -> None:
+    start = STORE.place("top_of_left_aisle").pose
+    base = SimulatedBase(world=STORE, params=RobotParams(), start_pose=start, people=False)
+    io = MocapIO(base)
+    io.latest_truth = lambda: None  # type: ignore[method-assign]  # a real robot: no sim truth
+    backend = Ros2Backend(world=STORE, params=RobotParams(), io=io, start_pose=start)
+    base.step()
+    backend.idle_tick()
+    backend.go_to("top_of_right_aisle")
+    base.step()
+    sample = backend.step()
+    assert sample.person_truth is not None and sample.person_truth.behaviour == "mocap"
+    assert sample.robot_pose == sample.localisation  # the robot's pose stays its estimate

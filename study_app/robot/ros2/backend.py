@@ -96,6 +96,11 @@ class RobotIO(Protocol):
 
     def latest_truth(self) -> GroundTruth | None: ...
 
+    def latest_mocap_person(self) -> PersonState | None:
+        """The participant as a motion-capture system sees them (map frame; None: no mocap, or
+        nothing fresh): recorded as the telemetry's outside truth, ``person_truth``."""
+        ...
+
     def latest_external_pose(self) -> Pose | None:
         """The newest pose of an outside localisation (Nav2's AMCL, ``/amcl_pose``), in the map
         frame; the same object until a newer one arrives (None: there is none)."""
@@ -430,6 +435,8 @@ class Ros2Backend:
             clearance_wall = result.clearance_wall_m
             others = [c.clearance_m for c in result.contacts[1:]]
             clearance_person = min(others) if others else None
+            # a lab's motion capture: outside truth of the participant, never of the robot
+            person = self.io.latest_mocap_person()
         return TelemetrySample(
             t_s=round(self.t_s, 6),
             robot_pose=robot_pose,

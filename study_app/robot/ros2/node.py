@@ -47,7 +47,7 @@ from study_app.robot.ros2.backend import (
 from study_app.robot.ros2.controller import Ros2Controller
 from study_app.robot.ros2.markers import LIFETIME_S, marker_specs
 from study_app.robot.ros2.perception import ScanPerception
-from study_app.robot.types import Condition, Pose, VelocityCommand
+from study_app.robot.types import Condition, PersonState, Pose, VelocityCommand
 from study_app.robot.world import World
 
 logger = logging.getLogger(__name__)
@@ -65,6 +65,26 @@ TOPICS = {
     "goal_topic": "study_app/goal_pose",
     "initialpose_topic": "initialpose",
 }
+
+
+def mocap_person(pose: Pose, stamp_s: float, last: tuple[float, Pose] | None) -> PersonState:
+    """The participant from one motion-capture pose (a rigid body on the shoulders: its yaw is
+    where the chest faces), the velocity from the pose before it."""
+    vx = vy = 0.0
+    if last is not None and stamp_s > last[0]:
+        dt_s = stamp_s - last[0]
+        vx, vy = (pose.x_m - last[1].x_m) / dt_s, (pose.y_m - last[1].y_m) / dt_s
+    heading = math.atan2(vy, vx) if math.hypot(vx, vy) > 0.2 else pose.theta_rad
+    turn = math.atan2(math.sin(pose.theta_rad - heading), math.cos(pose.theta_rad - heading))
+    return PersonState(
+        x_m=pose.x_m,
+        y_m=pose.y_m,
+        heading_rad=heading,
+        vx_mps=vx,
+        vy_mps=vy,
+        shoulder_turn_rad=turn,
+        behaviour="mocap",
+    )
 
 
 def _wrong_frame(what: str, got: str, want: str, parameter: str) -> str | None:
@@ -125,6 +145,9 @@ class NodeSettings:
     # "internal" (our particle filter) or "external": the pose from external_pose_topic
     localisation: str = "internal"
     external_pose_topic: str = "amcl_pose"
+    # a motion-capture system's pose of the participant (geometry_msgs/PoseStamped in the map
+    # frame): recorded as person_truth, the outside truth the app measures the crossing on
+    mocap_topic: str = ""
 
 
 class ControllerNode:
@@ -177,6 +200,9 @@ class ControllerNode:
             node.declare_parameter("external_pose_topic", settings.external_pose_topic).value
         )
         self._external: Pose | None = None
+        mocap_topic = str(node.declare_parameter("mocap_topic", settings.mocap_topic).value)
+        self._mocap: tuple[float, PersonState] | None = None  # (monotonic time, person)
+        self._mocap_last: tuple[float, Pose] | None = None  # (stamp, pose) for the velocity
         self._odom: Odometry | None = None
         self._odom_fresh = _Freshness("odom")
         self._scan_fresh = _Freshness("scan")
@@ -208,6 +234,8 @@ class ControllerNode:
         )
         if truth_topic:
             node.create_subscription(String, truth_topic, self._on_truth, 10)
+        if mocap_topic:
+            node.create_subscription(PoseStamped, mocap_topic, self._on_mocap, 10)
         if self.localisation == "external":
             node.create_subscription(
                 PoseWithCovarianceStamped, external_topic, self._on_external_pose, 10
@@ -246,6 +274,11 @@ class ControllerNode:
 
     def latest_external_pose(self) -> Pose | None:
         return self._external
+
+    def latest_mocap_person(self) -> PersonState | None:
+        if self._mocap is None or time.monotonic() - self._mocap[0] > SENSOR_TIMEOUT_S:
+            return None
+        return self._mocap[1]
 
     def send_command(self, command: VelocityCommand) -> None:
         if not self.cmd_vel_stamped:
@@ -293,6 +326,17 @@ class ControllerNode:
         scan = conv.scan_from_msg(msg)
         if self._scan_fresh.saw(scan.t_s):
             self._scan = scan
+
+    def _on_mocap(self, msg: Any) -> None:
+        if msg.header.frame_id and msg.header.frame_id.lstrip("/") != self.map_frame:
+            self.node.get_logger().error(
+                f"mocap pose in frame {msg.header.frame_id!r} ignored: expected {self.map_frame!r}"
+            )
+            return
+        pose = conv.pose_from_msg(msg.pose)
+        stamp_s = conv.stamp_to_s(msg.header.stamp) or time.monotonic()
+        self._mocap = (time.monotonic(), mocap_person(pose, stamp_s, self._mocap_last))
+        self._mocap_last = (stamp_s, pose)
 
     def _on_external_pose(self, msg: Any) -> None:
         if msg.header.frame_id and msg.header.frame_id.lstrip("/") != self.map_frame:
@@ -349,6 +393,7 @@ class ControllerNode:
                 "cmd_vel_stamped",
                 "localisation",
                 "external_pose_topic",
+                "mocap_topic",
                 *TOPICS,
             ):
                 return self._SetParametersResult(
