@@ -13,7 +13,10 @@ Runs the same 40 cells - the study's crossing with LiDAR perception, 4 condition
 Each executor runs ``--repeats`` times; the medians are reported, and the ratio of the
 medians. The machine is shared with other jobs, so the CPU time of this process and its pool
 workers (Ray's workers are not its children: not counted) and the load average are reported
-too: with more runnable processes than cores, no pool reaches 2x.
+too: with more runnable processes than cores, no pool reaches 2x. "Cells at once" (the cells'
+own wall times over the executor's) tells the pool's bookkeeping from the machine's load: ~2
+with 2 workers means both were busy all along, and a shortfall in speed is each cell running
+slower (its median time is printed), not the pool waiting.
 
 Run: ``.venv/bin/python benchmarks/bench_sweep.py [--repeats N] [--json]``.
 """
@@ -77,9 +80,10 @@ def main() -> None:
 
     def measure(name: str, run: Callable[[], Iterable[CellOutcome]]) -> None:
         nonlocal reference
-        walls, cpus = [], []
+        walls, cpus, busy = [], [], []
         for _ in range(args.repeats):
             wall, cpu, outcomes = timed(run)
+            busy.append(sum(o.wall_s for o in outcomes) / wall)  # cells running at once
             failed = [o.error for o in outcomes if o.error]
             assert not failed, failed
             got = rows(outcomes)
@@ -91,6 +95,9 @@ def main() -> None:
             "wall_s": round(statistics.median(walls), 3),
             "cpu_s": round(statistics.median(cpus), 3),
             "per_cell_ms": round(1000 * statistics.median(walls) / len(cells), 1),
+            # the cells' own wall times over the executor's: ~workers when none waits for work
+            "cells_running_at_once": round(statistics.median(busy), 2),
+            "median_cell_s": round(statistics.median(o.wall_s for o in outcomes), 3),
         }
 
     measure("serial", lambda: run_serial(cells))
@@ -122,7 +129,8 @@ def main() -> None:
     for name, figures in results.items():
         print(
             f"  {name:7s} {figures['wall_s']:7.2f} s wall  {figures['cpu_s']:7.2f} s CPU  "
-            f"{figures['per_cell_ms']:6.1f} ms per cell"
+            f"{figures['per_cell_ms']:6.1f} ms per cell  {figures['cells_running_at_once']:.2f} "
+            f"cells at once, each {figures['median_cell_s'] * 1000:.0f} ms (median)"
         )
     print(f"load average {out['load_average_1min']} on {out['cpus']} CPUs (other jobs count)")
     verdict = "met" if out["local_speedup_met"] else "NOT met"
