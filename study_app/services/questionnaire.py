@@ -29,7 +29,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import DateTime, bindparam, text, update
+from sqlalchemy import DateTime, bindparam, text
+from sqlalchemy.orm.attributes import set_committed_value
 from sqlmodel import Session, col, select
 
 from study_app.models import (
@@ -235,22 +236,30 @@ def create_link(
     return response
 
 
-def find_by_token(*, db: Session, token: str) -> QuestionnaireResponse:
-    """The response a token opens. Unknown and withdrawn tokens raise the same error."""
-    if not token or len(token) > 64:
-        raise QuestionnaireNotFoundError("questionnaire not found")
+def _by_token_statement() -> Any:
     from study_app.models import Study
 
-    # One round trip for the response, its session, participant and study: every answer starts
-    # here, and the later look-ups (``_context``, ``plan_of``) then come from the session's
-    # identity map instead of three more queries (issue 11's load benchmark).
-    row = db.exec(
+    return (
         select(QuestionnaireResponse, StudySession, Participant, Study)
         .join(StudySession, col(StudySession.id) == QuestionnaireResponse.session_id)
         .join(Participant, col(Participant.id) == StudySession.participant_id)
         .join(Study, col(Study.id) == Participant.study_id)
-        .where(QuestionnaireResponse.token == token)
-    ).first()
+        .where(QuestionnaireResponse.token == bindparam("token"))
+    )
+
+
+_BY_TOKEN = _by_token_statement()
+
+
+def find_by_token(*, db: Session, token: str) -> QuestionnaireResponse:
+    """The response a token opens. Unknown and withdrawn tokens raise the same error."""
+    if not token or len(token) > 64:
+        raise QuestionnaireNotFoundError("questionnaire not found")
+    # One round trip for the response, its session, participant and study: every answer starts
+    # here, and the later look-ups (``_context``, ``plan_of``) then come from the session's
+    # identity map instead of three more queries (issue 11's load benchmark). The statement is
+    # built once (issue 23's: building it was CPU on every answer).
+    row = db.exec(_BY_TOKEN, params={"token": token}).first()
     if row is None or not secrets.compare_digest(row[0].token, token):
         raise QuestionnaireNotFoundError("questionnaire not found")
     response, session, participant, study = row
@@ -333,18 +342,21 @@ class SavedAnswer:
 
 def _next_answer_seq(db: Session, response: QuestionnaireResponse) -> int:
     assert response.id is not None
-    row = db.exec(
-        update(QuestionnaireResponse)
-        .where(col(QuestionnaireResponse.id) == response.id)
-        .values(answer_seq=col(QuestionnaireResponse.answer_seq) + 1)
-        .returning(col(QuestionnaireResponse.answer_seq), col(QuestionnaireResponse.status))
-    ).one()
+    row = db.execute(_NEXT_ANSWER_SEQ, {"id": response.id}).one()
     seq, status = int(row[0]), str(row[1])
     if status != "open":  # submitted by another request since this one read the response
         raise QuestionnaireClosedError(
             "this questionnaire was already submitted; answers are final"
         )
+    set_committed_value(response, "answer_seq", seq)  # the loaded copy says what the row says
     return seq
+
+
+# Built once: the UPDATE that numbers an answer (and serialises a questionnaire's answers).
+_NEXT_ANSWER_SEQ = text(
+    "UPDATE questionnaire_response SET answer_seq = answer_seq + 1 WHERE id = :id "
+    "RETURNING answer_seq, status"
+)
 
 
 def save_answer(
