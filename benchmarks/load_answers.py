@@ -1,6 +1,7 @@
 """Load benchmark of the participants' questionnaire (issue 11): N tablets at once.
 
-Each simulated tablet (asyncio + httpx, one connection each) opens its questionnaire page and
+Each simulated tablet (asyncio + httpx, one connection each) opens its questionnaire page (and,
+as the page's script does without waiting for it, reports the opening: ``POST .../open``) and
 its state, answers every item, changes two answers, and submits - as the page does, resending a
 request that got 503 or no answer. The app runs as ``study-app serve --workers 2`` (uvicorn) on
 SQLite (WAL) and on PostgreSQL. Then the database is checked against what the server
@@ -10,7 +11,10 @@ every acknowledged submit stored.
 In the same run a bare FastAPI endpoint doing the same write (look the answer row up, insert or
 update it, commit; same engine settings, same uvicorn, same workers) takes the same number of
 answer posts from the same number of clients; the goal is that the app's answer throughput is at
-least 0.70 of the bare one's.
+least 0.70 of the bare one's. Two ratios: over the answer phase (from the last page open to the
+last answer), and over the whole run up to the last answer, the 200 page opens included. The
+bare baseline is itself checked: it must store every answer it acknowledged (before issue 23
+it answered 422 to every request and the tool said ok).
 
 Run: ``.venv/bin/python benchmarks/load_answers.py [--tablets 200] [--workers 2]
 [--databases sqlite,postgresql] [--json]``. PostgreSQL comes from
@@ -320,9 +324,13 @@ async def tablet(
     bare: bool,
 ) -> None:
     token, response_id = questionnaire.token, questionnaire.response_id
+    opening = None
     if not bare:  # what the page does when it opens
         await _request(client, run, "page", "GET", f"/q/{token}")
-        await _request(client, run, "open", "POST", f"/api/q/{token}/open", json={"language": "en"})
+        # The page reports its opening without waiting for the answer (questionnaire.js).
+        opening = asyncio.create_task(
+            _request(client, run, "open", "POST", f"/api/q/{token}/open", json={"language": "en"})
+        )
         await _request(client, run, "state", "GET", f"/api/q/{token}")
     run.opened += 1
     if run.opened == n_tablets:  # the last page open starts the timed answer phase
@@ -342,6 +350,8 @@ async def tablet(
         values[item_id] = values[item_id] % 7 + 1  # always a different value
         body = {"item_id": item_id, "value": values[item_id], "elapsed_ms": elapsed_ms}
         await _post_answer(client, run, answer_url, (response_id, item_id), body)
+    if opening is not None:
+        await opening
     if not bare:
         response = await _request(client, run, "submit", "POST", f"/api/q/{token}/submit", json={})
         if response is not None and response.status_code == 200:
