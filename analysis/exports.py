@@ -20,6 +20,7 @@ Files written by :func:`export_dataset` (all UTF-8; CSV with a header row, ``.``
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 from collections.abc import Mapping, Sequence
@@ -51,10 +52,63 @@ def spss_name(name: str) -> str:
     return cleaned[:SPSS_NAME_MAX_BYTES]
 
 
+# SPSS's reserved words cannot name a variable.
+SPSS_RESERVED = frozenset(
+    {"ALL", "AND", "BY", "EQ", "GE", "GT", "LE", "LT", "NE", "NOT", "OR", "TO", "WITH"}
+)
+
+
+def unique_spss_names(names: Sequence[str]) -> dict[str, str]:
+    """Valid, distinct SPSS names for ``names`` (the .sav keeps each original as its label).
+
+    A name without ASCII letters or digits (Japanese, say) becomes ``v_`` plus a short hash of
+    it, so two such names stay apart; names equal after cleaning, or equal ignoring case (SPSS
+    does), get ``_2``, ``_3``; a reserved word gets a trailing ``_``.
+
+    Examples
+    --------
+    >>> names = unique_spss_names(["warmth", "Warmth", "温かさ", "好感度", "by"])
+    >>> list(names.values())
+    ['warmth', 'Warmth_2', 'v_d18bdf', 'v_10ab1c', 'by_']
+    """
+    result: dict[str, str] = {}
+    taken: set[str] = set()
+    for name in names:
+        base = spss_name(name)
+        if not re.search(r"[A-Za-z0-9]", re.sub(r"^v_?", "", base)) or (
+            base != name and not name.isascii()
+        ):
+            digest = hashlib.sha256(name.encode()).hexdigest()[:6]
+            base = spss_name(f"{base}_{digest}" if base != "v" else f"v_{digest}")
+        if base.upper() in SPSS_RESERVED:
+            base += "_"
+        candidate, number = base, 2
+        while candidate.lower() in taken:
+            suffix = f"_{number}"
+            candidate = base[: SPSS_NAME_MAX_BYTES - len(suffix)] + suffix
+            number += 1
+        taken.add(candidate.lower())
+        result[name] = candidate
+    return result
+
+
+def column_name(text: str) -> str:
+    """A table column from free text: runs of anything but letters (of any script), digits and
+    ``_`` become one ``_``, so names in Japanese stay apart (the .sav maps them to SPSS names).
+
+    Examples
+    --------
+    >>> column_name("likeability (Godspeed)"), column_name("温かさ 1")
+    ('likeability_Godspeed', '温かさ_1')
+    """
+    cleaned = re.sub(r"[^\w]+", "_", text.strip())
+    return re.sub(r"_+", "_", cleaned).strip("_") or "v"
+
+
 def wide_column(measure: str, levels: Mapping[str, str]) -> str:
     """Column of one measure x condition in the wide table: ``warmth_rotation_on_slide_off``."""
     parts = [measure] + [f"{factor}_{level}" for factor, level in levels.items()]
-    return spss_name("_".join(parts))
+    return column_name("_".join(parts))
 
 
 def wide_scores(dataset: StudyDataset) -> tuple[pd.DataFrame, dict[str, str]]:
@@ -71,11 +125,20 @@ def wide_scores(dataset: StudyDataset) -> tuple[pd.DataFrame, dict[str, str]]:
                 mask &= rows[factor].astype(str) == levels[factor]
             cell = rows.loc[mask].set_index("participant")["score"]
             name = wide_column(measure, levels)
+            base, number = name, 2
+            while name in columns:  # "my score (1-7)" and "my score [1-7]" clean alike
+                name, number = f"{base}_{number}", number + 1
             columns[name] = cell.reindex(index).astype(float)
-            labels[name] = f"{dataset.measure_label(measure)}: {condition_label(levels)}"
+            labels[name] = f"{_measure_label(dataset, measure)}: {condition_label(levels)}"
     table = pd.DataFrame(columns, index=index).reset_index()
     table["participant"] = table["participant"].astype(str)
     return table, labels
+
+
+def _measure_label(dataset: StudyDataset, measure: str) -> str:
+    """A measure's variable label: the label the study gave it, else its name as written (not
+    the report's capitalised form, which would make "wärme" and "Wärme" one label)."""
+    return dataset.measure_labels.get(measure, measure)
 
 
 def scores_by_condition(dataset: StudyDataset) -> pd.DataFrame:
@@ -95,9 +158,7 @@ def _write_sav(
 ) -> None:
     import pyreadstat
 
-    renamed = {c: spss_name(c) for c in table.columns}
-    if len(set(renamed.values())) != len(renamed):
-        raise ValueError(f"two columns map to the same SPSS name: {renamed}")
+    renamed = unique_spss_names([str(c) for c in table.columns])
     data = table.rename(columns=renamed)
     pyreadstat.write_sav(
         data,
@@ -134,7 +195,7 @@ def _items_wide(dataset: StudyDataset) -> tuple[pd.DataFrame, dict[str, str]]:
     items = dataset.items
     keys = ["participant", "session_position", "condition"]
     item_key = items["instrument"].astype(str) + "_" + items["item_id"].astype(str)
-    table = items.assign(item_key=item_key.map(spss_name)).pivot_table(
+    table = items.assign(item_key=item_key.map(column_name)).pivot_table(
         index=keys, columns="item_key", values="value", aggfunc="first"
     )
     table.columns.name = None
@@ -147,7 +208,7 @@ def _items_wide(dataset: StudyDataset) -> tuple[pd.DataFrame, dict[str, str]]:
     }
     texts = dataset.item_texts
     for row in items.drop_duplicates(["instrument", "item_id"]).itertuples():
-        key = spss_name(f"{row.instrument}_{row.item_id}")
+        key = column_name(f"{row.instrument}_{row.item_id}")
         match = texts[
             (texts["instrument"].astype(str) == str(row.instrument))
             & (texts["item_id"].astype(str) == str(row.item_id))
@@ -166,7 +227,7 @@ def _answer_value_labels(dataset: StudyDataset, column: str) -> dict[int, str]:
     texts = dataset.item_texts
     if {"low_anchor", "high_anchor"} <= set(texts.columns):
         for row in texts.itertuples():
-            if spss_name(f"{row.instrument}_{row.item_id}") == column:
+            if column_name(f"{row.instrument}_{row.item_id}") == column:
                 if isinstance(row.low_anchor, str) and row.low_anchor:
                     labels[1] = row.low_anchor
                 if isinstance(row.high_anchor, str) and row.high_anchor:
@@ -211,7 +272,7 @@ def export_dataset(dataset: StudyDataset, out_dir: str | Path) -> dict[str, Path
     condition_labels = {
         "participant": "Participant code",
         **{f: f"Factor {f}" for f in dataset.factor_names},
-        **{m: dataset.measure_label(m) for m in dataset.measures},
+        **{m: _measure_label(dataset, m) for m in dataset.measures},
     }
     _write_sav(
         coded,

@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Literal
 
+import matplotlib
 import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -22,6 +23,31 @@ CI_NAMES = {
     "ordinary": "95% confidence interval of the mean",
     "within": "95% within-subject confidence interval (Cousineau-Morey)",
 }
+
+
+# Fonts tried glyph by glyph (matplotlib >= 3.6): DejaVu Sans for Latin, Greek and symbols, then
+# a CJK font for measure names and labels in Japanese, Chinese or Korean (Debian's
+# fonts-noto-cjk, which scripts/install-system-deps.sh installs). Without one, such text draws as
+# empty boxes with a warning, and the report still comes out.
+CJK_FAMILIES = ("Noto Sans CJK JP", "Noto Sans CJK SC", "IPAGothic", "WenQuanYi Micro Hei")
+
+
+def _font_families() -> list[str]:
+    from matplotlib import font_manager
+
+    installed = {font.name for font in font_manager.fontManager.ttflist}
+    if not installed.intersection(CJK_FAMILIES):
+        # matplotlib's font cache predates the font's install: add Debian's file directly.
+        for path in sorted(Path("/usr/share/fonts").glob("**/NotoSansCJK-Regular.tt[cf]")):
+            font_manager.fontManager.addfont(str(path))
+        installed = {font.name for font in font_manager.fontManager.ttflist}
+    return ["DejaVu Sans", *(family for family in CJK_FAMILIES if family in installed)]
+
+
+FONT_FAMILIES = _font_families()
+# Set for the process, not per figure: tick labels are made when a figure is drawn, after any
+# per-figure context has ended. It only adds fallbacks; nothing else here draws with matplotlib.
+matplotlib.rcParams["font.family"] = FONT_FAMILIES
 
 
 def new_figure(*, width_in: float = 4.6, height_in: float = 3.4) -> Figure:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import contextlib
 import functools
+import hashlib
 import html
 import io
 import json
@@ -935,8 +936,20 @@ def _omissions_into(report: AnalysisReport) -> Iterator[None]:
 
 
 def figure_stem(measure: str) -> str:
-    """File name (without suffix) of a measure's figure: safe characters only."""
-    return re.sub(r"[^A-Za-z0-9_-]+", "_", measure) or "measure"
+    """File name (without suffix) of a measure's figure: ASCII letters, digits, ``_`` and ``-``;
+    a name that needed changing (Japanese, spaces, punctuation) gets a short hash of itself, so
+    two measures never share a file ("温かさ" and "好感度" were both "_").
+
+    Examples
+    --------
+    >>> figure_stem("warmth"), figure_stem("my score (1-7)")
+    ('warmth', 'my_score_1-7-574993')
+    """
+    slug = re.sub(r"[^A-Za-z0-9_-]+", "_", measure).strip("_")
+    if slug == measure:
+        return measure
+    digest = hashlib.sha256(measure.encode()).hexdigest()[:6]
+    return f"{slug or 'measure'}-{digest}"
 
 
 def _svg_text(figure: Any) -> str:

@@ -90,6 +90,8 @@ def export_command(
         manifest.write(out, kind="export", protocol_sha256=dataset.protocol_hash)
     except OSError as exc:
         fail(f"cannot write to {out}: {exc}", code=EXIT_FAILURE)
+    except Exception as exc:  # noqa: BLE001 - a clear message at the edge, never a traceback
+        fail(f"cannot export {dataset.source}: {type(exc).__name__}: {exc}", code=EXIT_FAILURE)
     if mcap:
         from study_app.cli._mcap import export_task_mcaps
 
