@@ -39,8 +39,16 @@ offset_m = -0.1
 """
 
 
-def sweep(*args: str):
-    return CliRunner().invoke(app, ["sweep", *args])
+def sweep_file(folder: Path, text: str) -> Path:
+    """A sweep file in ``folder`` (scenario files and maps beside it)."""
+    path = folder / "sweep.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def sweep(*args: str, summary: bool = False):
+    """``study-app sweep ARGS`` in process; the plots (seconds each) only when asked for."""
+    return CliRunner().invoke(app, ["sweep", *args, *([] if summary else ["--no-summary"])])
 
 
 def simulate_json(*args: str) -> dict:
@@ -76,7 +84,7 @@ def test_crossing_rows_equal_simulate_json(tmp_path: Path) -> None:
         encoding="utf-8",
     )
     out = tmp_path / "out"
-    done = sweep(str(file), "--out", str(out), "--workers", "2", "--json")
+    done = sweep(str(file), "--out", str(out), "--workers", "2", "--json", summary=True)
     assert done.exit_code == 0, done.output
     summary = json.loads(done.stdout)
     assert summary["cells"] == summary["ran"] == 4 and summary["failed"] == 0
@@ -112,11 +120,10 @@ def test_crossing_rows_equal_simulate_json(tmp_path: Path) -> None:
 
 def test_scenario_rows_and_people_equal_simulate_json(tmp_path: Path) -> None:
     (tmp_path / "lab.toml").write_text(SCENARIO.format(first=1.2), encoding="utf-8")
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["lab.toml"]\nseeds = [5]\n[axes]\n"people[0].speed_mps" = [0.9, 1.4]\n'
         '[fixed]\n"planner.patience_s" = 12.0\ncondition = "rotation=on,slide=off"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
     done = sweep(str(file), "--out", str(out), "--executor", "serial")
@@ -147,14 +154,13 @@ def test_scenario_rows_and_people_equal_simulate_json(tmp_path: Path) -> None:
 
 def test_a_failing_cell_is_a_row_with_its_error_and_the_rest_run(tmp_path: Path) -> None:
     (tmp_path / "broken_map.toml").write_text('name = "half a map"\n', encoding="utf-8")
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = [1, 2]\n[axes]\n'
         'map = ["senft2020_store", "broken_map.toml"]\n[fixed]\nperception = "ground_truth"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
-    done = sweep(str(file), "--out", str(out), "--workers", "2")
+    done = sweep(str(file), "--out", str(out), "--workers", "2", summary=True)
     assert done.exit_code == 1, done.output
     runs = pd.read_parquet(out / "runs.parquet")
     assert len(runs) == 4
@@ -193,11 +199,10 @@ def test_resume_runs_only_what_did_not_finish(tmp_path: Path) -> None:
 def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = { from = 0, count = 4 }\n[fixed]\n'
         'perception = "ground_truth"\n',
-        encoding="utf-8",
     )
     loaded = load_sweep(file)
     out = tmp_path / "out"
@@ -213,13 +218,15 @@ def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
 
     monkeypatch.setattr(sweep_runner, "run_serial", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        sweep_runner.run_sweep(loaded, out, executor="serial", workers=1, telemetry=True)
+        sweep_runner.run_sweep(
+            loaded, out, executor="serial", workers=1, telemetry=True, summary=False
+        )
     assert (out / CHECKPOINT).exists() and not (out / "runs.parquet").exists()
     folder = OutputFolder(out, SweepTables(loaded))
     assert len(folder.prepare(resume=True)) == 2
     monkeypatch.setattr(sweep_runner, "run_serial", real)
     report = sweep_runner.run_sweep(
-        loaded, out, executor="serial", workers=1, resume=True, telemetry=True
+        loaded, out, executor="serial", workers=1, resume=True, telemetry=True, summary=False
     )
     assert (report.ran, report.kept, report.failed) == (2, 2, 0)
     runs = pd.read_parquet(out / "runs.parquet")
@@ -227,18 +234,19 @@ def test_an_interrupted_sweep_keeps_its_checkpoint_and_resumes(
     # the telemetry of the cells from before the interruption survived it, tick by tick
     ticks = pd.read_parquet(out / "telemetry.parquet")
     fresh = tmp_path / "fresh"
-    sweep_runner.run_sweep(loaded, fresh, executor="serial", workers=1, telemetry=True)
+    sweep_runner.run_sweep(
+        loaded, fresh, executor="serial", workers=1, telemetry=True, summary=False
+    )
     pd.testing.assert_frame_equal(ticks, pd.read_parquet(fresh / "telemetry.parquet"))
     assert list(dict.fromkeys(ticks["cell"])) == list(runs["cell"])
 
 
 def test_telemetry_is_the_runs_samples(tmp_path: Path) -> None:
     """Oracle: the samples of the same run from the simulator's entry point, in process."""
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing", "two_people"]\nseeds = [2]\n[fixed]\nperception = "model"\n'
         'condition = "rotation=on,slide=off"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
     done = sweep(str(file), "--out", str(out), "--workers", "2", "--telemetry")
@@ -273,8 +281,7 @@ def test_telemetry_is_the_runs_samples(tmp_path: Path) -> None:
 def test_without_ray_the_ray_executor_is_refused_naming_the_extra(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text('scenarios = ["crossing"]\nseeds = [1]\n', encoding="utf-8")
+    file = sweep_file(tmp_path, 'scenarios = ["crossing"]\nseeds = [1]\n')
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     done = sweep(str(file), "--out", str(tmp_path / "out"), "--executor", "ray")
     assert done.exit_code == 2
@@ -287,12 +294,11 @@ def test_without_ray_the_ray_executor_is_refused_naming_the_extra(
 @pytest.mark.slow
 def test_a_small_sweep_on_a_local_ray_equals_the_local_pool(tmp_path: Path) -> None:
     pytest.importorskip("ray")
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing", "two_people"]\nseeds = [1, 2]\n[axes]\n'
         'condition = ["rotation=on,slide=on", "rotation=off,slide=off"]\n'
         '[fixed]\nperception = "model"\n',
-        encoding="utf-8",
     )
     on_ray = sweep(str(file), "--out", str(tmp_path / "ray"), "--executor", "ray", "--workers", "2")
     assert on_ray.exit_code == 0, on_ray.output
@@ -307,11 +313,10 @@ def test_a_small_sweep_on_a_local_ray_equals_the_local_pool(tmp_path: Path) -> N
 
 
 def test_dry_run_lists_the_cells_a_run_then_makes(tmp_path: Path) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = [1, 2]\n[axes]\n"walker.speed_mps" = [1.0, 1.4]\n'
         '[fixed]\nperception = "ground_truth"\n',
-        encoding="utf-8",
     )
     listed = sweep(str(file), "--dry-run", "--json")
     assert listed.exit_code == 0, listed.output
@@ -326,12 +331,11 @@ def test_dry_run_lists_the_cells_a_run_then_makes(tmp_path: Path) -> None:
 
 
 def test_extra_columns_come_from_a_function_of_the_whole_run(tmp_path: Path) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = [1]\n[axes]\n'
         'condition = ["rotation=on,slide=on", "rotation=on,slide=off"]\n'
         '[fixed]\nperception = "model"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
     done = sweep(
@@ -378,10 +382,9 @@ def test_extra_columns_come_from_a_function_of_the_whole_run(tmp_path: Path) -> 
 def test_a_dead_worker_stops_the_sweep_with_a_message_and_keeps_what_finished(
     tmp_path: Path,
 ) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = [1, 2]\n[fixed]\nperception = "ground_truth"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
     died = sweep(
@@ -402,11 +405,10 @@ def test_a_dead_worker_stops_the_sweep_with_a_message_and_keeps_what_finished(
 
 
 def test_a_pessimistic_sensors_cell_equals_simulate_with_sensors(tmp_path: Path) -> None:
-    file = tmp_path / "sweep.toml"
-    file.write_text(
+    file = sweep_file(
+        tmp_path,
         'scenarios = ["crossing"]\nseeds = [3]\n[fixed]\nperception = "model"\n'
         '"sensors.profile" = "pessimistic"\n"walker.side" = "right"\n',
-        encoding="utf-8",
     )
     out = tmp_path / "out"
     assert sweep(str(file), "--out", str(out), "--executor", "serial").exit_code == 0
