@@ -147,6 +147,8 @@ def format_effect_size(value: float, *, markup: Markup = "text") -> str:
     _check_markup(markup)
     if value is None or not math.isfinite(value):
         return "= n/a"
+    if value == 0:  # exactly none (omega_p^2 truncated at 0, a bound at 0): not "< .001"
+        return "= 0"
     if value < 0.001:
         return f"{_less_than(markup)} .001"
     if round(value, 3) >= 1.0:
@@ -251,10 +253,11 @@ def format_interval(
     :func:`format_ci`."""
     if not proportion:
         return format_ci(low, high, confidence=confidence)
-    return (
-        f"{round(confidence * 100):d}% CI [{format_number(low, decimals=3, leading_zero=False)}, "
-        f"{format_number(high, decimals=3, leading_zero=False)}]"
-    )
+
+    def bound(value: float) -> str:  # a bound exactly at 0 (the edge) prints as 0
+        return "0" if value == 0 else format_number(value, decimals=3, leading_zero=False)
+
+    return f"{round(confidence * 100):d}% CI [{bound(low)}, {bound(high)}]"
 
 
 def format_t_test(

@@ -678,6 +678,23 @@ def _test_text(
     return apa.format_f_test(row["F"], row["df1"], row["df2"], row["p"], **common)
 
 
+def _p_decision(row: pd.Series, correction: str | None) -> float:
+    """The p that decides "significant": corrected across the measures where the report
+    corrects (``p_holm`` by default), else the one :func:`_p_used` gives."""
+    if correction not in (None, Correction.NONE) and f"p_{correction}" in row:
+        value = float(row[f"p_{correction}"])
+        if math.isfinite(value):
+            return value
+    return _p_used(row)
+
+
+def _interaction_significant(
+    result: MeasureResult, *, alpha: float, correction: str | None = None
+) -> bool:
+    interactions = result.anova[result.anova["effect"].str.contains(":")]
+    return any(_p_decision(r, correction) < alpha for _, r in interactions.iterrows())
+
+
 def _p_used(row: pd.Series) -> float:
     if "eps_gg" in row and row["df1"] > 1 and not bool(row["sphericity"]):
         return float(row["p_gg"])
@@ -712,7 +729,7 @@ def result_sentences(
             phrase,
             _test_text(row, markup=markup, alpha=alpha, correction=correction),
         )
-        (significant if _p_used(row) < alpha else other).append(entry)
+        (significant if _p_decision(row, correction) < alpha else other).append(entry)
     # "Warmth (RoSAS)" -> "warmth (RoSAS)": lower the sentence's noun, keep the acronym.
     name = result.label[:1].lower() + result.label[1:]
     sentences = []
@@ -781,13 +798,17 @@ def contrast_sentence(
 
 
 def simple_effects_sentence(
-    result: MeasureResult, *, markup: apa.Markup = "text", alpha: float = 0.05
+    result: MeasureResult,
+    *,
+    markup: apa.Markup = "text",
+    alpha: float = 0.05,
+    correction: str | None = None,
 ) -> str:
-    """Simple effects, said when an interaction is significant (else empty)."""
+    """Simple effects, said when an interaction is significant - after the report's correction
+    across the measures, given a ``correction`` - (else empty)."""
     if result.simple_effects.empty:
         return ""
-    interactions = result.anova[result.anova["effect"].str.contains(":")]
-    if interactions.empty or not any(_p_used(r) < alpha for _, r in interactions.iterrows()):
+    if not _interaction_significant(result, alpha=alpha, correction=correction):
         return ""
     diff = apa.symbol("M_diff", markup)
     parts = []
@@ -1008,7 +1029,31 @@ def _es_cell(value: float) -> str:
 
 
 def _prop(value: float) -> str:
+    if value == 0:  # a bound at the edge of the parameter space is exactly 0, not ".000"
+        return "0"
     return apa.format_number(value, decimals=3, leading_zero=False)
+
+
+def _shows_simple_effects(
+    result: MeasureResult, report: AnalysisReport, corrected: str | None
+) -> bool:
+    """Simple effects follow up a significant interaction (after the report's correction);
+    a design without an interaction (one factor of three levels) shows its pairs always."""
+    if result.simple_effects.empty:
+        return False
+    if not result.anova["effect"].str.contains(":").any():
+        return True
+    return _interaction_significant(
+        result, alpha=report.alpha, correction=report.correction if corrected else None
+    )
+
+
+def _no_simple_effects_text(report: AnalysisReport, corrected: str | None) -> str:
+    after = f" after {_CORRECTION_NAMES[Correction(report.correction)]}" if corrected else ""
+    return (
+        f"Simple effects are not examined: the interaction is not significant{after} (they "
+        "are in results.json for readers who want them)."
+    )
 
 
 def _correction_column(report: AnalysisReport) -> str | None:
@@ -1110,7 +1155,10 @@ def _simple_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
     ]
 
 
-_SIMPLE_HEADER = ["effect", "at", "contrast", "M_diff", "95% CI", "t", "df", "p", "p_Holm", "d_z"]
+_SIMPLE_HEADER = [
+    "effect", "at", "contrast", "M_diff", "95% CI", "t", "df", "p (uncorrected)",
+    "p_Holm (within family)", "d_z",
+]  # fmt: skip
 
 
 def _descriptive_rows(
@@ -1393,7 +1441,9 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
         extra = " ".join(
             t for t in (
                 contrast_sentence(result, confidence=report.confidence),
-                simple_effects_sentence(result, alpha=report.alpha),
+                simple_effects_sentence(
+                    result, alpha=report.alpha, correction=report.correction if corrected else None
+                ),
             ) if t
         )  # fmt: skip
         lines += [f"### {result.label}", "", paragraph, ""]
@@ -1410,10 +1460,12 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
         if not result.contrasts.empty:
             lines += _md_table(_CONTRAST_HEADER, _contrast_rows(result, alpha=report.alpha))
             lines += [""]
-        if not result.simple_effects.empty:
+        if _shows_simple_effects(result, report, corrected):
             lines += ["Simple effects (paired t tests; Holm within each factor at each level):", ""]
             lines += _md_table(_SIMPLE_HEADER, _simple_rows(result, alpha=report.alpha))
             lines += [""]
+        elif not result.simple_effects.empty:
+            lines += [_no_simple_effects_text(report, corrected), ""]
         lines += _md_table(
             _descriptive_header(report.confidence, report.ci),
             _descriptive_rows(result, factors, report.confidence),
@@ -1571,7 +1623,12 @@ def render_html(
         )
         for text in (
             contrast_sentence(result, markup="html", confidence=report.confidence),
-            simple_effects_sentence(result, markup="html", alpha=report.alpha),
+            simple_effects_sentence(
+                result,
+                markup="html",
+                alpha=report.alpha,
+                correction=report.correction if corrected else None,
+            ),
         ):
             if text:
                 parts.append(f"<p>{text}</p>")
@@ -1597,7 +1654,10 @@ def render_html(
                     _CONTRAST_HEADER, _contrast_rows(result, alpha=report.alpha), numeric_from=2
                 )
             )
-        if not result.simple_effects.empty:
+        if not _shows_simple_effects(result, report, corrected):
+            if not result.simple_effects.empty:
+                parts.append(f"<p>{html.escape(_no_simple_effects_text(report, corrected))}</p>")
+        else:
             parts.append(
                 "<p>Simple effects (paired <i>t</i> tests; Holm within each factor at each "
                 "level):</p>"

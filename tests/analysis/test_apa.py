@@ -37,7 +37,7 @@ def test_p_outside_zero_one_is_refused() -> None:
 
 @pytest.mark.parametrize(
     ("value", "text"),
-    [(0.5983, "= .598"), (0.0326, "= .033"), (0.0003, "< .001"), (0.0, "< .001"),
+    [(0.5983, "= .598"), (0.0326, "= .033"), (0.0003, "< .001"), (0.0, "= 0"),
      (0.00099, "< .001"), (0.001, "= .001"), (0.9999, "> .999"), (0.1685, "= .169")],
 )  # fmt: skip
 def test_effect_sizes_have_no_leading_zero(value: float, text: str) -> None:

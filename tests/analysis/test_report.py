@@ -39,17 +39,40 @@ def test_the_paper_like_report_reads_like_the_paper(paper_like: StudyDataset) ->
     assert "of slide (F(1,22) = 4.46, p = .046, eta_p^2 = .168, 90% CI [.002, .398])" in text
     assert (
         "The interaction rotation x slide is not significant "
-        "(F(1,22) = 0.74, p = .398, eta_p^2 = .033, 90% CI [.000, " in text
+        "(F(1,22) = 0.74, p = .398, eta_p^2 = .033, 90% CI [0, " in text
     )
     like = result_sentences(likeability)
     assert (
         "No significant effect was observed for slide (F(1,22) = 0.04, p = .847, eta_p^2 = .002"
         in like
     )
-    assert "(F(1,22) = 0.01, p = .938, eta_p^2 < .001, 90% CI [.000, " in like
-    # With the report's correction, each test also gives its Holm p over the two measures.
+    assert "(F(1,22) = 0.01, p = .938, eta_p^2 < .001, 90% CI [0, " in like
+    # With the report's correction, each test also gives its Holm p over the two measures, and
+    # "significant" follows that p: slide's .046 is .093 after Holm, not significant.
     corrected = result_sentences(warmth, correction="holm")
-    assert "of slide (F(1,22) = 4.46, p = .046, p_Holm = .093, eta_p^2 = .168" in corrected
+    assert (
+        "No significant effect was observed for slide (F(1,22) = 4.46, p = .046, p_Holm = .093, "
+        "eta_p^2 = .168" in corrected
+    )
+    assert "shows a significant effect of rotation (F(1,22) = 32.76, p < .001, p_Holm" in corrected
+
+
+def test_simple_effects_follow_only_a_significant_corrected_interaction(
+    paper_like: StudyDataset,
+) -> None:
+    report = build_report(paper_like, robustness=False)
+    text = render_markdown(report, figure_dir=None)
+    # Neither measure's interaction is significant: no simple-effects table, a sentence instead.
+    assert "Simple effects (paired t tests" not in text
+    assert (
+        text.count(
+            "Simple effects are not examined: the interaction is not significant after "
+            "Holm's correction"
+        )
+        == 2
+    )
+    assert "p (uncorrected)" not in text
+    assert len(report.measures[0].simple_effects) == 4  # still computed, for results.json
 
 
 def test_predictions_p1_to_p3_supported_p4_not(paper_like: StudyDataset) -> None:
@@ -200,3 +223,31 @@ def test_a_mixed_model_that_did_not_converge_is_marked_not_read_as_agreement(
     assert "did not converge, so its estimates are not a check of the ANOVA" in text
     warmth = text.split("Linear mixed model")[1].split("Linear mixed model")[0]
     assert "agrees with the ANOVA" not in warmth
+
+
+def test_a_significant_corrected_interaction_shows_its_simple_effects() -> None:
+    import numpy as np
+    import pandas as pd
+
+    rng = np.random.default_rng(11)
+    rows = []
+    for p in range(12):
+        for r in ("off", "on"):
+            for s in ("off", "on"):
+                crossed = 2.0 if (r == "on") == (s == "on") else 0.0  # a strong interaction
+                rows += [
+                    {"participant": f"p{p}", "rotation": r, "slide": s, "measure": m,
+                     "condition": f"rotation {r}, slide {s}",
+                     "score": 3 + crossed + rng.normal(0, 0.3)}
+                    for m in ("warmth", "likeability")
+                ]  # fmt: skip
+    dataset = StudyDataset(
+        scores=pd.DataFrame(rows),
+        factors={"rotation": ("off", "on"), "slide": ("off", "on")},
+        protocol_hash="x",
+        protocol_name="interaction",
+    )
+    text = render_markdown(build_report(dataset, robustness=False), figure_dir=None)
+    assert text.count("Simple effects (paired t tests") == 2
+    assert "| p (uncorrected) | p_Holm (within family) |" in text.replace("*", "")
+    assert "Simple effects are not examined" not in text
