@@ -3,8 +3,8 @@
 A real uvicorn serves a study with participants in the states a day leaves them in (all four
 sessions done, a session with an open and a resolved flag, two waiting for their interview
 note, a fresh enrolment, a coded crossing, a second account). Chromium visits every dashboard
-page the routes list, for every participant and session, and collects each form's submit
-buttons. Each form must carry this
+page the routes list, for every participant and two sessions in each state, and collects each
+form's submit buttons. Each form must carry this
 login's CSRF token; each button is then pressed once (its fields filled the way a person would)
 and its POST must be answered with the dashboard's redirect back, never a refusal (403 for a
 missing token, 404/405/422 for a form that does not match its route). Every POST route of the
@@ -153,9 +153,15 @@ def day(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, Any]]:
 def _pages(base_url: str, app: Any, page: Any) -> list[str]:
     """Every dashboard page (GET routes of HTML pages), for every participant and session."""
     participants = page.request.get(f"{base_url}/api/participants").json()
+    # Two sessions of each state (the forms depend on it; a press can use up one), every
+    # participant.
+    by_state: dict[str, list[int]] = {}
+    for participant in participants:
+        for session in participant["sessions"]:
+            by_state.setdefault(session["status"], []).append(session["id"])
     ids = {
         "participant_id": [p["id"] for p in participants],
-        "session_id": [s["id"] for p in participants for s in p["sessions"]],
+        "session_id": [i for found in by_state.values() for i in found[:2]],
         "observation_id": [],
     }
     urls = []

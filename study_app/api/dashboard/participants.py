@@ -123,7 +123,11 @@ def participant_page(
     ]
     notes = questionnaires.notes_of(db=db, participant_id=participant_id)
     protocol = protocol_of(study)
-    all_done = all(s.status == "completed" for s in states)
+    # Each position's latest attempt: an aborted session run again counts by its rerun.
+    all_done = all(
+        s.status == "completed"
+        for s in participants.current_sessions_of(db=db, participant_id=participant_id)
+    )
     return render(
         request,
         "participant.html",
