@@ -214,6 +214,7 @@ class AnalysisReport:
                             "converged": m.mixed.attrs.get("converged"),
                         },
                         "order": dict(m.order),
+                        "constant_responders": constant_responders(m),
                     }
                     for m in self.measures
                 },
@@ -1183,6 +1184,10 @@ def _descriptive_header(confidence: float, ci: str) -> list[str]:
     return ["condition", "n", "M", "SD", f"{round(confidence * 100)}% {kind}CI"]
 
 
+# "departure detected", not "normal": a non-significant Shapiro-Wilk does not show normality.
+_NORMALITY_HEADER = ["Shapiro-Wilk on", "n", "W", "p", "departure from normality detected"]
+
+
 def _normality_rows(result: MeasureResult) -> list[list[str]]:
     return [
         [
@@ -1190,7 +1195,7 @@ def _normality_rows(result: MeasureResult) -> list[list[str]]:
             str(int(row["n"])),
             apa.format_number(row["W"], decimals=3, leading_zero=False),
             apa.format_p_value(row["p"]).removeprefix("= "),
-            "yes" if row["normal"] else "no",
+            "not detected" if row["normal"] else "yes",
         ]
         for _, row in result.normality.iterrows()
     ]
@@ -1328,11 +1333,13 @@ def _order_text(result: MeasureResult, *, alpha: float) -> str:
     )
     means = ", ".join(f"{k}: {apa.format_number(v)}" for k, v in period["means"].items())
     gg = ", Greenhouse-Geisser corrected" if period.get("greenhouse_geisser") else ""
-    verdict = "an effect" if period["p"] < alpha else "no effect"
-    text = (
-        f"Session position (period) has {verdict} on the scores ({test}{gg}; mean by position "
-        f"{means})."
+    # A non-significant test is no evidence of absence: say what was (not) detected.
+    verdict = (
+        "has a significant effect on the scores"
+        if period["p"] < alpha
+        else "shows no significant effect on the scores (which does not show there is none)"
     )
+    text = f"Session position (period) {verdict} ({test}{gg}; mean by position {means})."
     groups = order.get("order", {})
     if "reason" in groups:
         text += f" Order groups not compared: {groups['reason']}."
@@ -1350,7 +1357,29 @@ def _order_text(result: MeasureResult, *, alpha: float) -> str:
     return text
 
 
+def constant_responders(result: MeasureResult) -> list[str]:
+    """Participants who gave one and the same score in every condition of this measure."""
+    if result.complete.empty:
+        return []
+    spread = result.complete.groupby("participant", sort=False)["score"].agg(["min", "max"])
+    return [str(p) for p, row in spread.iterrows() if row["min"] == row["max"]]
+
+
+def _constant_text(result: MeasureResult) -> str:
+    same = constant_responders(result)
+    if not same:
+        return ""
+    return (
+        f" {len(same)} participant(s) gave the same score in every condition ({', '.join(same)}):"
+        " constant responders, worth checking for inattentive answering."
+    )
+
+
 def _floor_text(result: MeasureResult) -> str:
+    return _floor_ceiling_text(result) + _constant_text(result)
+
+
+def _floor_ceiling_text(result: MeasureResult) -> str:
     if result.floor_ceiling.empty:
         return "The floor and ceiling check was not computed."
     flagged = result.floor_ceiling[result.floor_ceiling["flag"] != ""]
@@ -1512,7 +1541,7 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
     lines += ["", "## Assumption checks", ""]
     for result in report.measures:
         lines += [f"### {result.label}", ""]
-        lines += _md_table(["Shapiro-Wilk on", "n", "W", "p", "normal"], _normality_rows(result))
+        lines += _md_table(_NORMALITY_HEADER, _normality_rows(result))
         lines += ["", _outlier_text(result, factors), ""]
     lines += [
         "Residuals: score minus participant mean minus condition mean plus grand mean. For a "
@@ -1728,9 +1757,7 @@ def render_html(
     parts.append("<h2>Assumption checks</h2>")
     for result in report.measures:
         parts.append(f"<h3>{html.escape(result.label)}</h3>")
-        parts.append(
-            _html_table(["Shapiro-Wilk on", "n", "W", "p", "normal"], _normality_rows(result))
-        )
+        parts.append(_html_table(_NORMALITY_HEADER, _normality_rows(result)))
         parts.append(f"<p>{html.escape(_outlier_text(result, factors))}</p>")
     body = "\n".join(part for part in parts if part)
     if not standalone:

@@ -251,3 +251,17 @@ def test_a_significant_corrected_interaction_shows_its_simple_effects() -> None:
     assert text.count("Simple effects (paired t tests") == 2
     assert "| p (uncorrected) | p_Holm (within family) |" in text.replace("*", "")
     assert "Simple effects are not examined" not in text
+
+
+def test_constant_responders_are_flagged(paper_like: StudyDataset) -> None:
+    import dataclasses
+
+    scores = paper_like.scores.copy()
+    same = (scores["measure"] == "warmth") & scores["participant"].isin(["P03", "P11"])
+    scores.loc[same, "score"] = 4.0
+    report = build_report(dataclasses.replace(paper_like, scores=scores), robustness=False)
+    text = render_markdown(report, figure_dir=None)
+    assert "2 participant(s) gave the same score in every condition (P03, P11)" in text
+    measures = report.to_json_dict()["measures"]
+    assert measures["warmth"]["constant_responders"] == ["P03", "P11"]
+    assert measures["likeability"]["constant_responders"] == []
