@@ -27,7 +27,7 @@ import numpy as np
 
 MAP_FILE = Path(__file__).parents[2] / "study_app" / "robot" / "maps" / "senft2020_store.toml"
 LASER_X_M = 0.10  # the LiDAR's mount, ahead of base_link
-BEAMS = 360
+BEAMS = 720  # 0.5 degrees: at 1 degree a slim person at 4 m is 4 returns and seen late
 RANGE_MAX_M = 12.0
 RANGE_NOISE_M = 0.01
 PERSON_RADIUS_M = 0.14  # the torso at the LiDAR's height, shoulders turned to pass

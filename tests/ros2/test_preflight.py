@@ -11,7 +11,7 @@ from study_app.robot.params import RobotParams
 from study_app.robot.ros2.backend import Ros2Backend
 from study_app.robot.ros2.perception import ScanPerception
 from study_app.robot.ros2.sim_base import SimulatedBase
-from study_app.robot.types import Pose
+from study_app.robot.types import Pose, VelocityCommand
 from study_app.robot.world import load_world
 from tests.ros2.test_core import InMemoryIO
 
@@ -54,3 +54,27 @@ def test_the_right_mount_drives() -> None:
     assert backend.busy
     backend.step()
     base.step()
+
+
+def test_a_drive_before_the_first_scan_waits_for_it_then_is_checked() -> None:
+    """A command right after start-up (no scan yet) is taken; the robot holds still until the
+    first scan, and the check on it ends the drive with the reason."""
+    default = RobotParams()
+    mounted = default.perception.model_copy(update={"lidar_mount_x_m": 0.2})
+    start = STORE.place("top_of_left_aisle").pose
+    base = SimulatedBase(
+        world=STORE,
+        params=default.model_copy(update={"perception": mounted}),
+        start_pose=start,
+        people=False,
+    )
+    io = InMemoryIO(base)
+    backend = Ros2Backend(world=STORE, params=default, io=io, start_pose=start)
+    backend.go_to("top_of_right_aisle")  # before any scan: taken
+    assert backend.busy
+    sample = backend.step()
+    assert sample.safety_stop and io.commands[-1] == VelocityCommand()
+    base.step()  # the first scan
+    with pytest.raises(ValueError, match="it fits with laser_x_m=0.20"):
+        backend.step()
+    assert not backend.busy and io.commands[-1] == VelocityCommand()

@@ -167,6 +167,7 @@ class Ros2Backend:
         self._external_applied: Pose | None = None
         # the laser is checked against the map once from each known pose, before driving
         self._preflight_at: Pose | None = self.start_pose
+        self._preflight_pending = False  # a drive taken before the first scan: check it then
         # (the Controller built the map's routing grid: the first goal does not wait for it)
 
     # ------------------------------------------------------------------ RobotBackend
@@ -196,18 +197,25 @@ class Ros2Backend:
 
     def _preflight(self) -> None:
         """Refuse the first drive from a known pose when the scan does not fit the map there
-        (``preflight.py``): a wrong laser mount is found before the robot moves."""
+        (``preflight.py``): a wrong laser mount is found before the robot moves. Without a
+        fresh scan yet (a command right after start-up) the drive is taken and the robot holds
+        still until one comes (`step`); the check then runs on it."""
         if self._preflight_at is None:
+            return
+        scan = self.io.latest_scan()
+        if scan is None:
+            self._preflight_pending = True
             return
         from study_app.robot.ros2.preflight import preflight_problem
 
         assert self.perception is not None
         problem = preflight_problem(
-            self.io.latest_scan(), self._preflight_at, self.perception.mount, self.perception.field
+            scan, self._preflight_at, self.perception.mount, self.perception.field
         )
         if problem is not None:
             raise ValueError(problem)
         self._preflight_at = None
+        self._preflight_pending = False
 
     def go_to_pose(self, goal: Pose) -> None:
         """Free navigation to any pose of the map (``/goal_pose``)."""
@@ -358,6 +366,12 @@ class Ros2Backend:
                 )
             self._tick_ends()
             return sample
+        if self._preflight_pending:
+            try:
+                self._preflight()
+            except ValueError:
+                self.stop()  # the drive ends here: the fault says why
+                raise
         out = self.controller.tick(
             t_s=self.t_s,
             localisation=result.pose,
