@@ -350,6 +350,15 @@ class PlannerParams(_Params):
             "m/s is walking, not standing: the robot took them for a shopper and looped)"
         ),
     )
+    stall_distance_m: float = Field(
+        0.1,
+        gt=0,
+        description=(
+            "ours: moving towards its goal (not waiting on purpose), the robot that covers "
+            "less than this in patience_s is stuck: it reports blocked (it stalled 1.3 cm "
+            "from the wall of a 0.60 m aisle for 63 s, silently)"
+        ),
+    )
     goal_occupied_gap_m: float = Field(
         0.45,
         ge=0,

@@ -9,6 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from study_app.cli.main import app
+from study_app.robot.params import RobotParams
 from study_app.robot.sim.scenario import ScenarioError, parse_scenario
 
 PERSON = "[[people]]\nspeed_mps = 1.0\n"
@@ -163,3 +164,17 @@ def test_a_slow_walker_is_not_taken_for_someone_standing(speed, rotation, slide)
     assert m.reached_goal and m.time_to_goal_s is not None and m.time_to_goal_s < 35.0
     if rotation == "on":
         assert m.rotation_timing == "in time"
+
+
+def test_a_robot_stuck_in_an_aisle_too_tight_for_it_says_so() -> None:
+    # regression (issue 21): in a 0.60 m aisle the robot stalled 1.3 cm from a wall for 63 s
+    # without reporting blocked; any stall while heading for the goal is now reported
+    from study_app.robot.sim.run import scenario_run, simulate
+
+    text = "aisle_width_m = 0.6\nmax_s = 40\n[[people]]\nspeed_mps = 1.0\nenter_s = 30\n"
+    result = simulate(scenario_run(parse_scenario(text)))
+    m = result.metrics
+    assert m.blocked and m.blocked_reason is not None
+    assert "no progress" in m.blocked_reason
+    first = next(s.t_s for s in result.samples if s.phase == "blocked")
+    assert first <= RobotParams().planner.patience_s + 3.0

@@ -48,6 +48,18 @@ AVOIDANCE_PHASES = frozenset(
     }
 )
 HOLD_PHASES = frozenset({Phase.WAIT, Phase.YIELD, Phase.WAIT_STANDING, Phase.BLOCKED})
+# moving towards the goal: no progress here for the patience is a stall, not a wait
+PROGRESS_PHASES = frozenset(
+    {
+        Phase.FREE,
+        Phase.APPROACH,
+        Phase.SLOW_DOWN,
+        Phase.STEP,
+        Phase.SLIDE,
+        Phase.PASS,
+        Phase.RETURN,
+    }
+)
 # no open rotation towards someone the robot is not about to cross
 UNWIND_PHASES = frozenset(
     {

@@ -14,7 +14,12 @@ from collections.abc import Callable
 
 from study_app.robot.params import RobotParams
 from study_app.robot.planner.lanes import LaneFrame, LaneScan
-from study_app.robot.planner.phases import UNWIND_PHASES, Phase, RotationState
+from study_app.robot.planner.phases import (
+    PROGRESS_PHASES,
+    UNWIND_PHASES,
+    Phase,
+    RotationState,
+)
 from study_app.robot.types import Condition, PersonEstimate, Pose
 from study_app.robot.world import Point, World
 
@@ -47,6 +52,7 @@ class PlannerState:
         self._goal_free_since_s: float | None = None
         self._make_way_spot: Point | None = None  # arrived in a mouth: clearing it
         self._arrived = False  # reached the last goal (not cancelled): may make way
+        self._progress: tuple[float, float, float] | None = None  # (t, x, y) last progress
         # each track's recent positions (t, x, y), to tell a slow walker from someone standing
         self._track_history: dict[int, deque[tuple[float, float, float]]] = {}
         self._reset_crossing()
@@ -133,6 +139,20 @@ class PlannerState:
         if self.rotation_state != RotationState.NONE:
             self.rotation_state = RotationState.UNWINDING
         self._set_phase(Phase.RETURN, t_s)
+
+    def _stalled(self, t_s: float, x: float, y: float) -> bool:
+        """Moving towards the goal but no ``stall_distance_m`` covered in ``patience_s``."""
+        planner = self.params.planner
+        if self.phase not in PROGRESS_PHASES or self._goal_hold is not None:
+            self._progress = None  # waiting on purpose (or for someone on the goal)
+            return False
+        if (
+            self._progress is None
+            or math.hypot(x - self._progress[1], y - self._progress[2]) >= planner.stall_distance_m
+        ):
+            self._progress = (t_s, x, y)
+            return False
+        return t_s - self._progress[0] > planner.patience_s
 
     def _remember_tracks(self, people: tuple[PersonEstimate, ...], t_s: float) -> None:
         window = self.params.planner.standing_window_s

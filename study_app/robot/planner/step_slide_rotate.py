@@ -258,6 +258,15 @@ class StepSlideRotatePlanner(CrowdPolicy):
                     person = None
                 else:
                     t_cross = tc if math.isfinite(tc) else None
+        if self._stalled(t_s, x, y) and lane is not None:
+            self._progress = None
+            self.blocked_reason = (
+                f"no progress towards the goal for {planner.patience_s:.0f} s: the way is "
+                "too tight for the robot or something holds it up"
+            )
+            self.note = self.blocked_reason
+            self._lane = lane
+            self._set_phase(Phase.BLOCKED, t_s)
         self._transition(
             t_s=t_s,
             lane=lane,
