@@ -1,14 +1,18 @@
 """A footprint-aware safety layer between the navigator and the base (issue 9).
 
 In the spirit of Nav2's collision monitor (its "approach" model): the commanded velocity is
-played forward for ``horizon_s`` (1 s) against every obstacle at once - the tracked people,
+played forward for ``horizon_s`` (2 s, Nav2's approach horizon, and never less than the
+lag plus the stop from the current speed) against every obstacle at once - the tracked people,
 the map's walls and shelves seen from the estimated pose, and the bottom range finders'
 nearest points (which do not depend on localisation) - and the time to the first contact
 ``t_c`` is found. If there is one, the command is *scaled* so that the base could still stop
 before it: towards a wall or range-finder point ``v <= sqrt(2 a v t_c)`` (the braking
 distance fits the distance left), towards a person, who may keep coming, ``v <= a t_c``
 (half that), with ``a = decel_mps2 = 0.8``; ``t_c`` is first shortened by the base's lag
-(``NavigatorParams.base_lag_s``, 0.1 s), during which the base still moves as before.
+(``NavigatorParams.base_lag_s``, 0.1 s) and the readings' age (``sensor_age_s``), during
+which the base still moves as before, and it brakes no harder than the body's acceleration
+limit. Towards a person the robot is to be at rest when they arrive (passive safety, issue
+21); every person's margin has ``tracking_margin_m`` (3 cm) added for the tracker's error.
 
 Scaling keeps the commanded direction: the layer only ever slows or stops the robot along
 the motion the navigator chose. It never adds a sideways component, so it cannot push the
