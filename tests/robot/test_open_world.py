@@ -178,3 +178,14 @@ def test_a_robot_stuck_in_an_aisle_too_tight_for_it_says_so() -> None:
     assert "no progress" in m.blocked_reason
     first = next(s.t_s for s in result.samples if s.phase == "blocked")
     assert first <= RobotParams().planner.patience_s + 3.0
+
+
+@pytest.mark.parametrize("name", ["two_people", "three_people", "overtaking", "turning_back"])
+def test_no_tracking_lost_without_a_fault_when_people_leave(name: str) -> None:
+    # regression (issue 21): with model perception and no fault, tracking_lost_s read 5-20 s
+    # in multi-person scenarios (a person leaving the scene latched the symptom)
+    from study_app.robot.sim.run import scenario_run, simulate
+    from study_app.robot.sim.scenario import load_scenario
+
+    m = simulate(scenario_run(load_scenario(name))).metrics
+    assert m.tracking_lost_s < 0.5

@@ -9,7 +9,11 @@ planner needs for ``t_cross``.
 
 Visible symptom: :attr:`PeopleTracker.tracking_lost` is true while a confirmed track coasts
 without detections for more than ``lost_after_s``, and after a confirmed track was dropped
-until a new one is confirmed - what a condition checker can see in real telemetry.
+until a new one is confirmed - what a condition checker can see in real telemetry. Given the
+sensor's position, only people near the robot count (``near_m``): someone walking out of the
+scene at the far end of the store is not a person the robot lost (with several people, the
+drop of whoever left latched the symptom for the rest of the task: 5-20 s of "lost" without
+a fault).
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from study_app.robot.types import PersonEstimate
+
+_LEAVING_SPEED_MPS = 0.2  # walking away from the sensor faster than this: leaving
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,6 +76,7 @@ class PeopleTracker:
         gate_m: float,
         confirm_hits: int = 2,
         lost_after_s: float = 0.3,
+        near_m: float = 3.0,
     ) -> None:
         self.measurement_var = max(measurement_std_m, 0.005) ** 2
         self.accel_var = accel_noise_mps2**2
@@ -77,14 +84,35 @@ class PeopleTracker:
         self.gate_m = gate_m
         self.confirm_hits = confirm_hits
         self.lost_after_s = lost_after_s
+        self.near_m = near_m
+        self._sensor_xy: tuple[float, float] | None = None
         self._tracks: list[_Track] = []
         self._next_id = 1
         self._dropped_confirmed = False
 
+    def _near(self, track: _Track) -> bool:
+        if self._sensor_xy is None:
+            return True
+        sx, sy = self._sensor_xy
+        return math.hypot(track.state[0] - sx, track.state[1] - sy) <= self.near_m
+
+    def _leaving(self, track: _Track) -> bool:
+        """Last seen walking away from the sensor: gone from the scene, not lost."""
+        if self._sensor_xy is None:
+            return False
+        dx, dy = track.state[0] - self._sensor_xy[0], track.state[1] - self._sensor_xy[1]
+        d = math.hypot(dx, dy)
+        if d == 0.0:
+            return False
+        return (track.state[2] * dx + track.state[3] * dy) / d > _LEAVING_SPEED_MPS
+
     @property
     def tracking_lost(self) -> bool:
         """True while a person the tracker was following is coasting or was dropped."""
-        if any(t.confirmed and t.since_update_s > self.lost_after_s for t in self._tracks):
+        if any(
+            t.confirmed and t.since_update_s > self.lost_after_s and self._near(t)
+            for t in self._tracks
+        ):
             return True
         return self._dropped_confirmed
 
@@ -126,8 +154,16 @@ class PeopleTracker:
                 self._dropped_confirmed = False
             track.confirmed = True
 
-    def update(self, *, dt_s: float, detections: list[Detection]) -> tuple[PersonEstimate, ...]:
-        """Predict all tracks by ``dt_s``, associate the scan's detections, report tracks."""
+    def update(
+        self,
+        *,
+        dt_s: float,
+        detections: list[Detection],
+        sensor_xy: tuple[float, float] | None = None,
+    ) -> tuple[PersonEstimate, ...]:
+        """Predict all tracks by ``dt_s``, associate the scan's detections, report tracks
+        (``sensor_xy``: where the sensor is, so that only people near it count as lost)."""
+        self._sensor_xy = sensor_xy
         for track in self._tracks:
             self._predict(track, dt_s)
         unused = list(detections)
@@ -145,7 +181,7 @@ class PeopleTracker:
         kept = []
         for track in self._tracks:
             if track.since_update_s > self.max_coast_s:
-                if track.confirmed:
+                if track.confirmed and self._near(track) and not self._leaving(track):
                     self._dropped_confirmed = True
                 continue
             kept.append(track)

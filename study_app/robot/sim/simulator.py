@@ -446,7 +446,9 @@ class StoreSimulation:
             if window is not None and window[0] <= self.t_s < window[1]:
                 detections = []
                 faults_active.append("tracking_dropout")
-        return self._tracker.update(dt_s=self.dt_s, detections=detections)
+        return self._tracker.update(
+            dt_s=self.dt_s, detections=detections, sensor_xy=(pose.x_m, pose.y_m)
+        )
 
     def _update_fault_windows(self, person: Pedestrian | None) -> None:
         task = self._task
