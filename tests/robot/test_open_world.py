@@ -189,3 +189,21 @@ def test_no_tracking_lost_without_a_fault_when_people_leave(name: str) -> None:
 
     m = simulate(scenario_run(load_scenario(name))).metrics
     assert m.tracking_lost_s < 0.5
+
+
+@pytest.mark.parametrize("width", [0.7, 0.8])
+def test_backing_out_with_someone_behind_ends_with_everyone_through(width: float) -> None:
+    # regression (issue 21): back_out reversed into a person behind the robot; with the
+    # safety layer it stopped instead, and robot, walker ahead and person behind all waited
+    # for good - the person behind (at most 2 m into the aisle) now steps back out of its way
+    from study_app.robot.sim.run import scenario_run, simulate
+
+    for seed, enter in ((0, 0.0), (1, 1.0), (2, 3.0)):
+        text = (
+            f"seed = {seed}\naisle_width_m = {width}\nmax_s = 90\n"
+            "[[people]]\nspeed_mps = 1.0\noffset_m = 0.05\nenter_s = 2.0\n"
+            f'[[people]]\nfrom = "top"\nspeed_mps = 0.8\nenter_s = {enter}\n'
+        )
+        m = simulate(scenario_run(parse_scenario(text))).metrics
+        assert m.moving_contacts == 0, seed
+        assert m.reached_goal and all(p.got_past for p in m.people), (seed, m.blocked_reason)

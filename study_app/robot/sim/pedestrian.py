@@ -121,6 +121,7 @@ _WALL_GAP_M = 0.03  # a walker's line keeps their shoulder this far off the shel
 _ARRIVED_M = 0.05  # a curious or threatening person is where they wanted this close
 _TOUCH_GAP_M = 0.005  # a body this close to the robot's touches it (it moves no closer)
 _FACING_COS = -0.5  # another person faces me: their heading within 60 degrees of mine reversed
+_ROBOT_COMING_MPS = 0.05  # the robot moves towards a person faster than this: it is coming
 _SCARED_MIN_GAP_M = 0.1  # the scared push stops growing this close (1 / gap is unbounded)
 
 
@@ -283,6 +284,20 @@ class PedestrianParams(BaseModel):
         0.15, ge=0, description="ours: a threatening person stands this far from the footprint"
     )
     threat_s: float = Field(4.0, ge=0, description="ours: how long they stand in its way")
+    make_way_gap_m: float = Field(
+        1.0,
+        ge=0,
+        description="ours: not yet in the aisle, they step back from a robot backing out "
+        "at them this close (body gap)",
+    )
+    make_way_depth_m: float = Field(
+        2.0,
+        ge=0,
+        description="ours: ... if they are at most this far into the aisle (they back out)",
+    )
+    make_way_speed_mps: float = Field(
+        0.4, gt=0, description="ours: stepping back that fast (the robot backs out at 0.3)"
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -379,6 +394,7 @@ class Pedestrian:
         self._reaction_since_s: float | None = None
         self._reaction_over = spec.behaviour == "regular"
         self._touched_robot = False
+        self._robot_coming = False  # the robot moves towards them along the aisle
         self._looking_since_s: float | None = None  # curious/threatening: arrived at
         self.entered_at_s: float | None = None if spec.enter_s > 0 else 0.0
         self.done_at_s: float | None = None
@@ -579,6 +595,16 @@ class Pedestrian:
             # a robot waiting beside the aisle's mouth is not in the way: walk on
             self.behaviour = "walk"
             return target, speed, 0.0
+        if (
+            self._robot_coming
+            and s_p > self.aisle.length_m - params.make_way_depth_m
+            and ahead > 0.0
+            and gap_to_robot < params.make_way_gap_m
+        ):
+            # (nearly) not yet in the aisle and the robot backs out of it at them: step back
+            # out of its way (standing their ground, both waited for good)
+            self.behaviour = "make_way"
+            return l_p, -params.make_way_speed_mps, 0.0
         if -(radius + self._b + 0.05) < ahead < 8.0:
             if self._pass_side == 0 or not robot_stepped:
                 if abs(l_r) < 0.02:
@@ -764,6 +790,8 @@ class Pedestrian:
         ux, uy = aisle.direction
         nx, ny = aisle.left_normal
         s_r, l_r = aisle.to_frame(robot.x_m, robot.y_m)
+        # the robot moving towards them along the aisle (their frame walks towards -s)
+        self._robot_coming = robot.vx_mps * ux + robot.vy_mps * uy > _ROBOT_COMING_MPS
         h = dt_s / params.substeps
         robot_standing = robot.speed_mps < 0.05
         # the others stand still during the tick (their states at its start): their aisle
