@@ -309,6 +309,7 @@ class RobotObstacle:
     vx_mps: float
     vy_mps: float
     radius_m: float
+    theta_rad: float | None = None  # its heading (None: unknown)
 
     @property
     def speed_mps(self) -> float:
@@ -790,8 +791,13 @@ class Pedestrian:
         ux, uy = aisle.direction
         nx, ny = aisle.left_normal
         s_r, l_r = aisle.to_frame(robot.x_m, robot.y_m)
-        # the robot moving towards them along the aisle (their frame walks towards -s)
-        self._robot_coming = robot.vx_mps * ux + robot.vy_mps * uy > _ROBOT_COMING_MPS
+        # the robot backing towards them along the aisle: moving their way (their frame walks
+        # towards -s) with its back to them (facing where they walk)
+        self._robot_coming = (
+            robot.vx_mps * ux + robot.vy_mps * uy > _ROBOT_COMING_MPS
+            and robot.theta_rad is not None
+            and math.cos(wrap_angle(robot.theta_rad - self._heading)) > -_FACING_COS
+        )
         h = dt_s / params.substeps
         robot_standing = robot.speed_mps < 0.05
         # the others stand still during the tick (their states at its start): their aisle

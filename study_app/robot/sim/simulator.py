@@ -585,6 +585,7 @@ class StoreSimulation:
             truth.velocity.vx_mps,
             truth.velocity.vy_mps,
             self.params.body.footprint_radius_m,
+            truth.pose.theta_rad,
         )
         self._base.step(out.navigation.command)
         settled_before = (
