@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import contextlib
 import functools
+import hashlib
 import html
 import io
 import json
@@ -935,8 +936,20 @@ def _omissions_into(report: AnalysisReport) -> Iterator[None]:
 
 
 def figure_stem(measure: str) -> str:
-    """File name (without suffix) of a measure's figure: safe characters only."""
-    return re.sub(r"[^A-Za-z0-9_-]+", "_", measure) or "measure"
+    """File name (without suffix) of a measure's figure: ASCII letters, digits, ``_`` and ``-``;
+    a name that needed changing (Japanese, spaces, punctuation) gets a short hash of itself, so
+    two measures never share a file ("温かさ" and "好感度" were both "_").
+
+    Examples
+    --------
+    >>> figure_stem("warmth"), figure_stem("my score (1-7)")
+    ('warmth', 'my_score_1-7-574993')
+    """
+    slug = re.sub(r"[^A-Za-z0-9_-]+", "_", measure).strip("_")
+    if slug == measure:
+        return measure
+    digest = hashlib.sha256(measure.encode()).hexdigest()[:6]
+    return f"{slug or 'measure'}-{digest}"
 
 
 def _svg_text(figure: Any) -> str:
@@ -1179,7 +1192,8 @@ def _mixed_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
             _effect_phrase(row.effect),
             apa.format_number(row.estimate),
             apa.format_number(row.se, decimals=3),
-            apa.format_number(row.z),
+            apa.format_number(row.t),
+            apa.format_number(row.df) if math.isfinite(row.df) else "n/a (z)",
             _p_cell(row.p, alpha),
             _interval(row.ci_low, row.ci_high),
         ]
@@ -1187,7 +1201,7 @@ def _mixed_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
     ]
 
 
-_MIXED_HEADER = ["effect", "estimate (on - off)", "SE", "z", "p", "95% CI"]
+_MIXED_HEADER = ["effect", "estimate (on - off)", "SE", "t", "df (Satterthwaite)", "p", "95% CI"]
 
 
 def _bayes_rows(result: MeasureResult) -> list[list[str]]:
@@ -1230,16 +1244,27 @@ def _mixed_text(result: MeasureResult, *, alpha: float) -> str:
             continue
         if (row.p < alpha) != (_p_used(anova.loc[row.effect]) < alpha):
             differs.append(_effect_phrase(row.effect))
-    verdict = (
-        "It agrees with the ANOVA on the significance of every effect."
-        if not differs
-        else f"It differs from the ANOVA on the significance of {_join(differs)}."
+    if not result.mixed.attrs.get("converged", True):
+        # A fit that stopped before its optimum says nothing about the ANOVA either way.
+        verdict = (
+            "The fit did not converge, so its estimates are not a check of the ANOVA: they are "
+            "shown for completeness only."
+        )
+    elif not differs:
+        verdict = "It agrees with the ANOVA on the significance of every effect."
+    else:
+        verdict = f"It differs from the ANOVA on the significance of {_join(differs)}."
+    method = result.mixed.attrs.get("df_method", "Satterthwaite")
+    tests = (
+        "t tests with Satterthwaite df, as lmerTest"
+        if method == "Satterthwaite"
+        else f"tests: {method}"
     )
-    converged = "" if result.mixed.attrs.get("converged", True) else " (did not converge)"
+    converged = "" if result.mixed.attrs.get("converged", True) else " - did not converge"
     return (
         f"Linear mixed model of the {answers} item answers of {people} participants (REML; "
         "random intercepts for participant, participant x session and item; effects coded "
-        f"-1/2, +1/2; Wald z){converged}. Nobody is dropped listwise. {verdict}"
+        f"-1/2, +1/2; {tests}){converged}. Nobody is dropped listwise. {verdict}"
     )
 
 
