@@ -13,6 +13,7 @@ does not assume every item measures the factor equally well (tau-equivalence).
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -52,6 +53,42 @@ def cronbach_alpha(answers: pd.DataFrame) -> tuple[float, float, float]:
         warnings.filterwarnings("ignore", category=FutureWarning)
         alpha, ci = pg.cronbach_alpha(data=complete)
     return (float(alpha), float(ci[0]), float(ci[1]))
+
+
+def _alpha_of(matrix: np.ndarray) -> float:
+    """Cronbach's alpha of a complete rows x items array (NaN without variance)."""
+    k = matrix.shape[1]
+    total = float(np.var(matrix.sum(axis=1), ddof=1))
+    if k < 2 or total <= 0:
+        return math.nan
+    return k / (k - 1) * (1 - float(np.var(matrix, axis=0, ddof=1).sum()) / total)
+
+
+def participant_bootstrap_ci(
+    answers: pd.DataFrame, *, level: float = 0.95, draws: int = 2000, seed: int = 0
+) -> tuple[float, float]:
+    """Percentile interval of the pooled alpha, resampling participants with all their
+    sessions (the rows of one participant are not independent). ``answers`` is indexed by
+    ``participant`` (first level) x session; seeded, so a report is reproducible."""
+    complete = answers.dropna().astype(float)
+    if complete.shape[1] < 2 or complete.shape[0] < 2:
+        return (math.nan, math.nan)
+    people = complete.index.get_level_values(0)
+    blocks = [complete.to_numpy()[people == p] for p in pd.unique(people)]
+    if len(blocks) < 3:
+        return (math.nan, math.nan)
+    rng = np.random.default_rng(seed)
+    values = []
+    for _ in range(draws):
+        chosen = rng.integers(0, len(blocks), size=len(blocks))
+        value = _alpha_of(np.concatenate([blocks[i] for i in chosen]))
+        if math.isfinite(value):
+            values.append(value)
+    if len(values) < draws // 2:
+        return (math.nan, math.nan)
+    tail = (1 - level) / 2 * 100
+    low, high = np.percentile(values, [tail, 100 - tail])
+    return (float(low), float(high))
 
 
 def mcdonald_omega(answers: pd.DataFrame) -> float:
@@ -112,7 +149,9 @@ def alpha_by_subscale(items: pd.DataFrame, *, scale_points: int) -> pd.DataFrame
     -------
     pandas.DataFrame
         One row per instrument x subscale x condition, plus a row with condition ``"all"``
-        (every participant x session as a row): ``instrument``, ``subscale``, ``condition``,
+        (every participant x session as a row; its 95% CI from resampling participants with
+        all their sessions, :func:`participant_bootstrap_ci`, since one participant's rows are
+        not independent): ``instrument``, ``subscale``, ``condition``,
         ``n_items``, ``n_rows``, ``alpha``, ``ci_low``, ``ci_high``, ``omega`` (McDonald's).
         Empty if ``items`` is.
     """
@@ -143,6 +182,10 @@ def alpha_by_subscale(items: pd.DataFrame, *, scale_points: int) -> pd.DataFrame
         groups.append(("all", wide))
         for condition, answers in groups:
             alpha, low, high = cronbach_alpha(answers)
+            if condition == "all":
+                # Each participant gives a row per session: the rows are not independent, and
+                # Feldt's interval (which counts them as respondents) would be too narrow.
+                low, high = participant_bootstrap_ci(answers)
             rows.append(
                 {
                     "instrument": instrument,

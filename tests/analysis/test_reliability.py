@@ -77,3 +77,24 @@ def test_a_reverse_keyed_item_does_not_lower_alpha() -> None:
     table = alpha_by_subscale(pd.DataFrame(rows), scale_points=7)
     assert table.loc[table["condition"] == "all", "alpha"].iloc[0] > 0.8
     assert alpha_by_subscale(pd.DataFrame(columns=["value"]), scale_points=7).empty
+
+
+def test_the_pooled_alpha_interval_resamples_participants() -> None:
+    from analysis.reliability import _alpha_of, participant_bootstrap_ci
+
+    # Each participant answers the same in all four sessions: 20 respondents, not 80. Feldt's
+    # interval on the 80 rows is far too narrow; the participant bootstrap is not fooled.
+    rng = np.random.default_rng(4)
+    trait = rng.normal(size=(20, 1))
+    once = np.clip(np.round(4 + trait + rng.normal(0, 0.9, size=(20, 5))), 1, 7)
+    index = pd.MultiIndex.from_product([range(20), range(4)], names=["participant", "session"])
+    four = pd.DataFrame(np.repeat(once, 4, axis=0), index=index)
+    alpha, feldt_low, feldt_high = cronbach_alpha(four)
+    assert _alpha_of(four.to_numpy()) == pytest.approx(alpha, abs=1e-12)
+    low, high = participant_bootstrap_ci(four)
+    single_low, single_high = participant_bootstrap_ci(
+        pd.DataFrame(once, index=pd.MultiIndex.from_product([range(20), [0]]))
+    )
+    assert low < alpha < high
+    assert high - low > 1.5 * (feldt_high - feldt_low)
+    assert high - low == pytest.approx(single_high - single_low, rel=0.25)
