@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import contextlib
 import functools
+import hashlib
 import html
 import io
 import json
@@ -213,6 +214,7 @@ class AnalysisReport:
                             "converged": m.mixed.attrs.get("converged"),
                         },
                         "order": dict(m.order),
+                        "constant_responders": constant_responders(m),
                     }
                     for m in self.measures
                 },
@@ -677,6 +679,23 @@ def _test_text(
     return apa.format_f_test(row["F"], row["df1"], row["df2"], row["p"], **common)
 
 
+def _p_decision(row: pd.Series, correction: str | None) -> float:
+    """The p that decides "significant": corrected across the measures where the report
+    corrects (``p_holm`` by default), else the one :func:`_p_used` gives."""
+    if correction not in (None, Correction.NONE) and f"p_{correction}" in row:
+        value = float(row[f"p_{correction}"])
+        if math.isfinite(value):
+            return value
+    return _p_used(row)
+
+
+def _interaction_significant(
+    result: MeasureResult, *, alpha: float, correction: str | None = None
+) -> bool:
+    interactions = result.anova[result.anova["effect"].str.contains(":")]
+    return any(_p_decision(r, correction) < alpha for _, r in interactions.iterrows())
+
+
 def _p_used(row: pd.Series) -> float:
     if "eps_gg" in row and row["df1"] > 1 and not bool(row["sphericity"]):
         return float(row["p_gg"])
@@ -711,7 +730,7 @@ def result_sentences(
             phrase,
             _test_text(row, markup=markup, alpha=alpha, correction=correction),
         )
-        (significant if _p_used(row) < alpha else other).append(entry)
+        (significant if _p_decision(row, correction) < alpha else other).append(entry)
     # "Warmth (RoSAS)" -> "warmth (RoSAS)": lower the sentence's noun, keep the acronym.
     name = result.label[:1].lower() + result.label[1:]
     sentences = []
@@ -780,13 +799,17 @@ def contrast_sentence(
 
 
 def simple_effects_sentence(
-    result: MeasureResult, *, markup: apa.Markup = "text", alpha: float = 0.05
+    result: MeasureResult,
+    *,
+    markup: apa.Markup = "text",
+    alpha: float = 0.05,
+    correction: str | None = None,
 ) -> str:
-    """Simple effects, said when an interaction is significant (else empty)."""
+    """Simple effects, said when an interaction is significant - after the report's correction
+    across the measures, given a ``correction`` - (else empty)."""
     if result.simple_effects.empty:
         return ""
-    interactions = result.anova[result.anova["effect"].str.contains(":")]
-    if interactions.empty or not any(_p_used(r) < alpha for _, r in interactions.iterrows()):
+    if not _interaction_significant(result, alpha=alpha, correction=correction):
         return ""
     diff = apa.symbol("M_diff", markup)
     parts = []
@@ -935,8 +958,20 @@ def _omissions_into(report: AnalysisReport) -> Iterator[None]:
 
 
 def figure_stem(measure: str) -> str:
-    """File name (without suffix) of a measure's figure: safe characters only."""
-    return re.sub(r"[^A-Za-z0-9_-]+", "_", measure) or "measure"
+    """File name (without suffix) of a measure's figure: ASCII letters, digits, ``_`` and ``-``;
+    a name that needed changing (Japanese, spaces, punctuation) gets a short hash of itself, so
+    two measures never share a file ("温かさ" and "好感度" were both "_").
+
+    Examples
+    --------
+    >>> figure_stem("warmth"), figure_stem("my score (1-7)")
+    ('warmth', 'my_score_1-7-574993')
+    """
+    slug = re.sub(r"[^A-Za-z0-9_-]+", "_", measure).strip("_")
+    if slug == measure:
+        return measure
+    digest = hashlib.sha256(measure.encode()).hexdigest()[:6]
+    return f"{slug or 'measure'}-{digest}"
 
 
 def _svg_text(figure: Any) -> str:
@@ -995,7 +1030,31 @@ def _es_cell(value: float) -> str:
 
 
 def _prop(value: float) -> str:
+    if value == 0:  # a bound at the edge of the parameter space is exactly 0, not ".000"
+        return "0"
     return apa.format_number(value, decimals=3, leading_zero=False)
+
+
+def _shows_simple_effects(
+    result: MeasureResult, report: AnalysisReport, corrected: str | None
+) -> bool:
+    """Simple effects follow up a significant interaction (after the report's correction);
+    a design without an interaction (one factor of three levels) shows its pairs always."""
+    if result.simple_effects.empty:
+        return False
+    if not result.anova["effect"].str.contains(":").any():
+        return True
+    return _interaction_significant(
+        result, alpha=report.alpha, correction=report.correction if corrected else None
+    )
+
+
+def _no_simple_effects_text(report: AnalysisReport, corrected: str | None) -> str:
+    after = f" after {_CORRECTION_NAMES[Correction(report.correction)]}" if corrected else ""
+    return (
+        f"Simple effects are not examined: the interaction is not significant{after} (they "
+        "are in results.json for readers who want them)."
+    )
 
 
 def _correction_column(report: AnalysisReport) -> str | None:
@@ -1097,7 +1156,10 @@ def _simple_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
     ]
 
 
-_SIMPLE_HEADER = ["effect", "at", "contrast", "M_diff", "95% CI", "t", "df", "p", "p_Holm", "d_z"]
+_SIMPLE_HEADER = [
+    "effect", "at", "contrast", "M_diff", "95% CI", "t", "df", "p (uncorrected)",
+    "p_Holm (within family)", "d_z",
+]  # fmt: skip
 
 
 def _descriptive_rows(
@@ -1122,6 +1184,10 @@ def _descriptive_header(confidence: float, ci: str) -> list[str]:
     return ["condition", "n", "M", "SD", f"{round(confidence * 100)}% {kind}CI"]
 
 
+# "departure detected", not "normal": a non-significant Shapiro-Wilk does not show normality.
+_NORMALITY_HEADER = ["Shapiro-Wilk on", "n", "W", "p", "departure from normality detected"]
+
+
 def _normality_rows(result: MeasureResult) -> list[list[str]]:
     return [
         [
@@ -1129,7 +1195,7 @@ def _normality_rows(result: MeasureResult) -> list[list[str]]:
             str(int(row["n"])),
             apa.format_number(row["W"], decimals=3, leading_zero=False),
             apa.format_p_value(row["p"]).removeprefix("= "),
-            "yes" if row["normal"] else "no",
+            "not detected" if row["normal"] else "yes",
         ]
         for _, row in result.normality.iterrows()
     ]
@@ -1267,11 +1333,13 @@ def _order_text(result: MeasureResult, *, alpha: float) -> str:
     )
     means = ", ".join(f"{k}: {apa.format_number(v)}" for k, v in period["means"].items())
     gg = ", Greenhouse-Geisser corrected" if period.get("greenhouse_geisser") else ""
-    verdict = "an effect" if period["p"] < alpha else "no effect"
-    text = (
-        f"Session position (period) has {verdict} on the scores ({test}{gg}; mean by position "
-        f"{means})."
+    # A non-significant test is no evidence of absence: say what was (not) detected.
+    verdict = (
+        "has a significant effect on the scores"
+        if period["p"] < alpha
+        else "shows no significant effect on the scores (which does not show there is none)"
     )
+    text = f"Session position (period) {verdict} ({test}{gg}; mean by position {means})."
     groups = order.get("order", {})
     if "reason" in groups:
         text += f" Order groups not compared: {groups['reason']}."
@@ -1289,7 +1357,29 @@ def _order_text(result: MeasureResult, *, alpha: float) -> str:
     return text
 
 
+def constant_responders(result: MeasureResult) -> list[str]:
+    """Participants who gave one and the same score in every condition of this measure."""
+    if result.complete.empty:
+        return []
+    spread = result.complete.groupby("participant", sort=False)["score"].agg(["min", "max"])
+    return [str(p) for p, row in spread.iterrows() if row["min"] == row["max"]]
+
+
+def _constant_text(result: MeasureResult) -> str:
+    same = constant_responders(result)
+    if not same:
+        return ""
+    return (
+        f" {len(same)} participant(s) gave the same score in every condition ({', '.join(same)}):"
+        " constant responders, worth checking for inattentive answering."
+    )
+
+
 def _floor_text(result: MeasureResult) -> str:
+    return _floor_ceiling_text(result) + _constant_text(result)
+
+
+def _floor_ceiling_text(result: MeasureResult) -> str:
     if result.floor_ceiling.empty:
         return "The floor and ceiling check was not computed."
     flagged = result.floor_ceiling[result.floor_ceiling["flag"] != ""]
@@ -1380,7 +1470,9 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
         extra = " ".join(
             t for t in (
                 contrast_sentence(result, confidence=report.confidence),
-                simple_effects_sentence(result, alpha=report.alpha),
+                simple_effects_sentence(
+                    result, alpha=report.alpha, correction=report.correction if corrected else None
+                ),
             ) if t
         )  # fmt: skip
         lines += [f"### {result.label}", "", paragraph, ""]
@@ -1397,10 +1489,12 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
         if not result.contrasts.empty:
             lines += _md_table(_CONTRAST_HEADER, _contrast_rows(result, alpha=report.alpha))
             lines += [""]
-        if not result.simple_effects.empty:
+        if _shows_simple_effects(result, report, corrected):
             lines += ["Simple effects (paired t tests; Holm within each factor at each level):", ""]
             lines += _md_table(_SIMPLE_HEADER, _simple_rows(result, alpha=report.alpha))
             lines += [""]
+        elif not result.simple_effects.empty:
+            lines += [_no_simple_effects_text(report, corrected), ""]
         lines += _md_table(
             _descriptive_header(report.confidence, report.ci),
             _descriptive_rows(result, factors, report.confidence),
@@ -1447,7 +1541,7 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
     lines += ["", "## Assumption checks", ""]
     for result in report.measures:
         lines += [f"### {result.label}", ""]
-        lines += _md_table(["Shapiro-Wilk on", "n", "W", "p", "normal"], _normality_rows(result))
+        lines += _md_table(_NORMALITY_HEADER, _normality_rows(result))
         lines += ["", _outlier_text(result, factors), ""]
     lines += [
         "Residuals: score minus participant mean minus condition mean plus grand mean. For a "
@@ -1558,7 +1652,12 @@ def render_html(
         )
         for text in (
             contrast_sentence(result, markup="html", confidence=report.confidence),
-            simple_effects_sentence(result, markup="html", alpha=report.alpha),
+            simple_effects_sentence(
+                result,
+                markup="html",
+                alpha=report.alpha,
+                correction=report.correction if corrected else None,
+            ),
         ):
             if text:
                 parts.append(f"<p>{text}</p>")
@@ -1584,7 +1683,10 @@ def render_html(
                     _CONTRAST_HEADER, _contrast_rows(result, alpha=report.alpha), numeric_from=2
                 )
             )
-        if not result.simple_effects.empty:
+        if not _shows_simple_effects(result, report, corrected):
+            if not result.simple_effects.empty:
+                parts.append(f"<p>{html.escape(_no_simple_effects_text(report, corrected))}</p>")
+        else:
             parts.append(
                 "<p>Simple effects (paired <i>t</i> tests; Holm within each factor at each "
                 "level):</p>"
@@ -1655,9 +1757,7 @@ def render_html(
     parts.append("<h2>Assumption checks</h2>")
     for result in report.measures:
         parts.append(f"<h3>{html.escape(result.label)}</h3>")
-        parts.append(
-            _html_table(["Shapiro-Wilk on", "n", "W", "p", "normal"], _normality_rows(result))
-        )
+        parts.append(_html_table(_NORMALITY_HEADER, _normality_rows(result)))
         parts.append(f"<p>{html.escape(_outlier_text(result, factors))}</p>")
     body = "\n".join(part for part in parts if part)
     if not standalone:

@@ -9,6 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from study_app.cli.main import app
+from study_app.robot.params import RobotParams
 from study_app.robot.sim.scenario import ScenarioError, parse_scenario
 
 PERSON = "[[people]]\nspeed_mps = 1.0\n"
@@ -163,3 +164,46 @@ def test_a_slow_walker_is_not_taken_for_someone_standing(speed, rotation, slide)
     assert m.reached_goal and m.time_to_goal_s is not None and m.time_to_goal_s < 35.0
     if rotation == "on":
         assert m.rotation_timing == "in time"
+
+
+def test_a_robot_stuck_in_an_aisle_too_tight_for_it_says_so() -> None:
+    # regression (issue 21): in a 0.60 m aisle the robot stalled 1.3 cm from a wall for 63 s
+    # without reporting blocked; any stall while heading for the goal is now reported
+    from study_app.robot.sim.run import scenario_run, simulate
+
+    text = "aisle_width_m = 0.6\nmax_s = 40\n[[people]]\nspeed_mps = 1.0\nenter_s = 30\n"
+    result = simulate(scenario_run(parse_scenario(text)))
+    m = result.metrics
+    assert m.blocked and m.blocked_reason is not None
+    assert "no progress" in m.blocked_reason
+    first = next(s.t_s for s in result.samples if s.phase == "blocked")
+    assert first <= RobotParams().planner.patience_s + 3.0
+
+
+@pytest.mark.parametrize("name", ["two_people", "three_people", "overtaking", "turning_back"])
+def test_no_tracking_lost_without_a_fault_when_people_leave(name: str) -> None:
+    # regression (issue 21): with model perception and no fault, tracking_lost_s read 5-20 s
+    # in multi-person scenarios (a person leaving the scene latched the symptom)
+    from study_app.robot.sim.run import scenario_run, simulate
+    from study_app.robot.sim.scenario import load_scenario
+
+    m = simulate(scenario_run(load_scenario(name))).metrics
+    assert m.tracking_lost_s < 0.5
+
+
+@pytest.mark.parametrize("width", [0.7, 0.8])
+def test_backing_out_with_someone_behind_ends_with_everyone_through(width: float) -> None:
+    # regression (issue 21): back_out reversed into a person behind the robot; with the
+    # safety layer it stopped instead, and robot, walker ahead and person behind all waited
+    # for good - the person behind (at most 2 m into the aisle) now steps back out of its way
+    from study_app.robot.sim.run import scenario_run, simulate
+
+    for seed, enter in ((0, 0.0), (1, 1.0), (2, 3.0)):
+        text = (
+            f"seed = {seed}\naisle_width_m = {width}\nmax_s = 90\n"
+            "[[people]]\nspeed_mps = 1.0\noffset_m = 0.05\nenter_s = 2.0\n"
+            f'[[people]]\nfrom = "top"\nspeed_mps = 0.8\nenter_s = {enter}\n'
+        )
+        m = simulate(scenario_run(parse_scenario(text))).metrics
+        assert m.moving_contacts == 0, seed
+        assert m.reached_goal and all(p.got_past for p in m.people), (seed, m.blocked_reason)
