@@ -115,7 +115,8 @@ def test_any_lab_data_set_is_analysed_and_equals_the_oracle(scores: np.ndarray) 
         assert row["eta_p2"] == pytest.approx(expected["eta_p2"], rel=1e-7, abs=1e-12)
         assert row["eta_g2"] == pytest.approx(expected["eta_g2"], rel=1e-7, abs=1e-12)
         low, high = row["eta_p2_ci_low"], row["eta_p2_ci_high"]
-        assert 0 <= low <= row["eta_p2"] + 1e-9 and row["eta_p2"] - 1e-9 <= high <= 1
+        # The exact interval can lie below the estimate: for a tiny F even the upper bound is 0.
+        assert 0 <= low <= high <= 1 and low <= row["eta_p2"] + 1e-9
         assert math.isfinite(row["omega_p2"])
         d = contrasts.loc[effect]
         assert d["d_z"] == pytest.approx(expected["d_z"], rel=1e-7, abs=1e-9)
