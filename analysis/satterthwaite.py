@@ -30,6 +30,8 @@ import numpy as np
 
 # A variance below this share of the total is on the boundary (0).
 BOUNDARY_SHARE = 1e-8
+# Largest gradient of the REML log-likelihood (times the data's variance) at a converged fit.
+GRADIENT_TOLERANCE = 1e-6
 # Above this many observations the dense n x n computation is not attempted (memory ~ 8 n^2).
 MAX_OBSERVATIONS = 6000
 
@@ -174,8 +176,9 @@ def reml_fit(
 
     statsmodels' ``MixedLM`` sometimes stops early and says it converged (a seeded item set
     ended 0.6 log-likelihood units below lme4's optimum); this polishes its estimate, so the
-    model's numbers are lme4's. ``converged``: the projected gradient is below 1e-6 (relative to
-    the data's variance).
+    model's numbers are lme4's. ``converged``: the projected gradient is below
+    :data:`GRADIENT_TOLERANCE` (relative to the data's variance), or no step gains anything
+    while it is below 1e3 times that (rounding stops the search).
     """
     y = np.asarray(y, dtype=float)
     x = np.asarray(x, dtype=float)
@@ -190,7 +193,7 @@ def reml_fit(
     converged = False
     for _ in range(max_steps):
         free = ~((psi <= floor) & (gradient < 0))  # a variance at 0 pushed below stays there
-        if np.max(np.abs(gradient[free]), initial=0.0) * scale < 1e-6:
+        if np.max(np.abs(gradient[free]), initial=0.0) * scale < GRADIENT_TOLERANCE:
             converged = True
             break
         step = np.zeros_like(psi)
@@ -201,7 +204,7 @@ def reml_fit(
             step[free] = np.linalg.solve(sub, gradient[free])
         except np.linalg.LinAlgError:
             step[free] = gradient[free] * 1e-3 * scale**2  # a small ascent step instead
-        for _ in range(30):  # halve until the likelihood does not fall
+        for _ in range(12):  # halve until the likelihood does not fall
             candidate = np.maximum(psi + step, floor)
             parts = _reml_parts(y, x, zz, candidate)
             if parts[0] >= value - 1e-12:
@@ -209,8 +212,15 @@ def reml_fit(
             step /= 2
         else:
             break
+        gained = parts[0] - value
         psi = candidate
         value, gradient, information, beta, c = parts
+        if gained < 1e-12:  # at the optimum to rounding: nothing left to gain
+            free = ~((psi <= floor) & (gradient < 0))
+            converged = (
+                np.max(np.abs(gradient[free]), initial=0.0) * scale < 1e3 * GRADIENT_TOLERANCE
+            )
+            break
     return RemlFit(
         variances={k: float(psi[i]) for i, k in enumerate(names)},
         residual=float(psi[-1]),

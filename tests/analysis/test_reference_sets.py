@@ -165,10 +165,10 @@ def _items_of(name: str) -> pd.DataFrame:
     )
 
 
-# Six of the twelve item sets (a fit is seconds on two cores); m04 is the one where statsmodels
-# stopped 0.6 log-likelihood units short of lme4's optimum and said it had converged.
+# m04 is the set where statsmodels stopped 0.6 log-likelihood units short of lme4's optimum
+# and said it had converged.
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(REFERENCE["item_sets"])[:6])
+@pytest.mark.parametrize("name", sorted(REFERENCE["item_sets"]))
 def test_mixed_model_equals_lmertest_with_satterthwaite_df(name: str) -> None:
     expected = REFERENCE["item_sets"][name]
     table = item_mixed_model(
