@@ -313,12 +313,12 @@ def build_report(
                 not_analysed[measure] = outcome
             else:
                 results.append(outcome)
-        _add_corrections(results)
         if predictions is None:
             predictions = (
                 dataset.predictions if dataset.predictions is not None else PAPER_PREDICTIONS
             )
         specs = [Prediction.coerce(p) for p in predictions]
+        _add_corrections(results, predicted={(spec.dv, spec.effect) for spec in specs})
         evaluated = _evaluate_predictions(
             specs,
             results,
@@ -472,23 +472,35 @@ def _robustness_checks(
     }
 
 
-def _add_corrections(results: Sequence[MeasureResult]) -> None:
+def _add_corrections(
+    results: Sequence[MeasureResult], *, predicted: set[tuple[str, str]] | None = None
+) -> None:
     """``p_holm`` and ``p_bonferroni`` per effect across the measures (the p used: corrected
-    for sphericity where the report uses that one)."""
+    for sphericity where the report uses that one).
+
+    The family of an effect is the measures the protocol's predictions test it on
+    (``predicted``: (measure, effect) pairs), so a CSV's extra columns do not dilute the
+    confirmatory tests; the other measures of that effect (exploratory) form a family of their
+    own. Without predictions for an effect, every measure is in its one family."""
+    predicted = predicted or set()
     effects = list(dict.fromkeys(e for r in results for e in r.anova["effect"]))
     for result in results:
         result.anova["p_holm"] = float("nan")
         result.anova["p_bonferroni"] = float("nan")
     for effect in effects:
-        members = []
+        families: dict[bool, list[tuple[MeasureResult, Any, float]]] = {True: [], False: []}
         for result in results:
             index = result.anova.index[result.anova["effect"] == effect]
             if len(index):
-                members.append((result, index[0], _p_used(result.anova.loc[index[0]])))
-        ps = [p for _, _, p in members]
-        for name in ("holm", "bonferroni"):
-            for (result, index, _), adjusted in zip(members, adjust_p(ps, name), strict=True):
-                result.anova.loc[index, f"p_{name}"] = float(adjusted)
+                confirmatory = (result.measure, effect) in predicted
+                families[confirmatory].append(
+                    (result, index[0], _p_used(result.anova.loc[index[0]]))
+                )
+        for members in families.values():
+            ps = [p for _, _, p in members]
+            for name in ("holm", "bonferroni"):
+                for (result, index, _), adjusted in zip(members, adjust_p(ps, name), strict=True):
+                    result.anova.loc[index, f"p_{name}"] = float(adjusted)
 
 
 def p_corrected(row: Mapping[str, Any] | pd.Series, correction: str) -> float:

@@ -138,7 +138,8 @@ def anova_json(report: Any) -> dict[str, dict[str, Any]]:
     """``{measure: {effect: {...}, "simple_effects": [...]}}`` at full precision.
 
     Each effect: ``F``, ``df1``, ``df2``, ``p``, ``eta_p2``, ``eta_p2_ci90`` ([low, high]),
-    ``eta_g2``, ``omega_p2``, ``p_holm`` (Holm over the measures analysed, for this effect),
+    ``eta_g2``, ``omega_p2``, ``p_holm`` (Holm, for this effect, over the measures the
+    protocol's predictions test it on; the other measures are a family of their own),
     ``undefined`` (no error variance: F, p and eta_p2 are null); a one-df effect of two-level
     factors also ``mean_diff``, ``mean_diff_ci95``, ``d_z``, ``d_z_ci95`` (on - off); effects of
     factors with more than two levels also ``eps_gg``, ``p_gg`` and ``p_mauchly``. Each

@@ -265,3 +265,30 @@ def test_constant_responders_are_flagged(paper_like: StudyDataset) -> None:
     measures = report.to_json_dict()["measures"]
     assert measures["warmth"]["constant_responders"] == ["P03", "P11"]
     assert measures["likeability"]["constant_responders"] == []
+
+
+def test_the_correction_family_comes_from_the_predictions_not_the_csv_columns(
+    paper_like: StudyDataset,
+) -> None:
+    import dataclasses
+
+    import pandas as pd
+
+    extra = paper_like.scores[paper_like.scores["measure"] == "warmth"].copy()
+    extra["measure"] = "comfort"
+    extra["score"] = extra["score"].sample(frac=1, random_state=1).to_numpy()
+    widened = dataclasses.replace(paper_like, scores=pd.concat([paper_like.scores, extra]))
+    plain, more = build_report(paper_like), build_report(widened)
+    for before, after in zip(plain.measures, more.measures[:2], strict=True):
+        # P1-P4 test rotation and slide on warmth and likeability: comfort does not join them.
+        for effect in ("rotation", "slide"):
+            row = after.anova.set_index("effect").loc[effect]
+            assert row["p_holm"] == before.anova.set_index("effect").loc[effect, "p_holm"]
+    comfort = more.measures[2].anova.set_index("effect")
+    assert comfort.loc["rotation", "p_holm"] == comfort.loc["rotation", "p"]  # exploratory
+    # No prediction names the interaction: all three measures are its one family.
+    from analysis.corrections import adjust_p
+
+    interaction = [m.anova.set_index("effect").loc["rotation:slide"] for m in more.measures]
+    expected = adjust_p([r["p"] for r in interaction], "holm")
+    assert [r["p_holm"] for r in interaction] == pytest.approx(list(expected), rel=1e-12)
