@@ -72,6 +72,10 @@ from study_app.robot.link.interface import (
 logger = logging.getLogger(__name__)
 
 
+# A sample older than this, with no task running, is not shown to a page that opens (s).
+FRESH_SAMPLE_S = 1.0
+
+
 @dataclass(frozen=True)
 class RobotLinkConfig:
     """Timing of the link (the drop itself is detected by the client)."""
@@ -158,6 +162,7 @@ class RobotLink:
         # robot's late report (see the module docstring).
         self.held: ActiveTask | None = None
         self.last_sample: dict[str, Any] | None = None
+        self._last_sample_at = 0.0  # monotonic
         self.last_state: dict[str, Any] = {}
         self.place: str | None = None
         self.connect_error: str | None = None
@@ -244,7 +249,11 @@ class RobotLink:
         """A queue receiving every live message from now on (status first)."""
         queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue(self.config.subscriber_queue_size)
         queue.put_nowait(self.status())
-        if self.last_sample is not None:
+        # The newest sample draws the page at once - unless it is an old one: after a task the
+        # robot goes quiet, and the previous participant's last crossing stayed on the next
+        # session's page as if it were now.
+        fresh = time.monotonic() - self._last_sample_at <= FRESH_SAMPLE_S
+        if self.last_sample is not None and (self.active is not None or fresh):
             queue.put_nowait(self._sample_message(self.last_sample))
         self._subscribers.add(queue)
         return queue
@@ -396,6 +405,7 @@ class RobotLink:
         ):
             collecting.samples.append(sample)
         self.last_sample = sample
+        self._last_sample_at = time.monotonic()
         self.broadcast(self._sample_message(sample))
 
     # ------------------------------------------------------------------ the link's edge

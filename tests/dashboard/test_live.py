@@ -66,3 +66,24 @@ def test_the_last_crossing_replays_from_stored_telemetry(fast_client: Any) -> No
     assert detail["check"]["shown"] is True
     page = fast_client.get("/live")
     assert f'data-task-id="{last["task_id"]}"' in page.text
+
+
+def test_a_page_opened_after_a_task_does_not_show_its_last_sample_as_now(sqlite_url: str) -> None:
+    """The previous session's last crossing stayed on the next session's live view: an old
+    sample with no task running is not sent to a page that opens; a fresh one is."""
+    import time
+
+    from study_app.db import make_engine
+    from study_app.services.robot_link import FRESH_SAMPLE_S, RobotLink
+    from tests.dashboard.conftest import fast_robot
+
+    engine = make_engine(sqlite_url)
+    link = RobotLink(client=fast_robot(), engine=engine)
+    link.last_sample = {"t_s": 12.3, "robot_pose": {"x_m": 1.0, "y_m": 2.0, "theta_rad": 0.0}}
+    link._last_sample_at = time.monotonic() - FRESH_SAMPLE_S - 5
+    stale = link.subscribe()
+    assert [stale.get_nowait()["type"] for _ in range(stale.qsize())] == ["status"]
+    link._last_sample_at = time.monotonic()
+    fresh = link.subscribe()
+    assert [fresh.get_nowait()["type"] for _ in range(fresh.qsize())] == ["status", "sample"]
+    engine.dispose()
