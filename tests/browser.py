@@ -63,3 +63,32 @@ def log_in(page: Any, base_url: str, *, password: str, username: str = "alice") 
     page.fill("input[name=password]", password)
     page.click("button[type=submit]")
     page.wait_for_url(f"{base_url}/")
+
+
+def lab_database(folder: Path, *, admin: bool = False, analyst: str | None = None) -> str:
+    """A SQLite database in ``folder`` built by the migrations, with the paper's study and the
+    experimenter ``alice`` (an admin if ``admin``) and optionally an analyst; its URL."""
+    from sqlmodel import Session
+
+    from study_app.db import make_engine
+    from study_app.migrate import upgrade
+    from study_app.protocol import load_protocol
+    from study_app.services import accounts
+    from study_app.services.studies import ensure_study
+    from study_app.settings import DEFAULT_PROTOCOL_PATH
+    from tests.dashboard.conftest import PASSWORD
+
+    database_url = f"sqlite:///{folder / 'study.db'}"
+    upgrade(database_url)
+    engine = make_engine(database_url)
+    with Session(engine) as db:
+        ensure_study(db=db, loaded=load_protocol(DEFAULT_PROTOCOL_PATH))
+        alice = accounts.create_user(
+            db=db, username="alice", password=PASSWORD, role="experimenter"
+        )
+        alice.is_admin = admin
+        if analyst:
+            accounts.create_user(db=db, username=analyst, password=PASSWORD, role="analyst")
+        db.commit()
+    engine.dispose()
+    return database_url

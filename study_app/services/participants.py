@@ -27,6 +27,7 @@ from study_app.models import (
     TelemetrySample,
     utcnow,
 )
+from study_app.protocol import Protocol
 from study_app.services import audit, codes
 from study_app.services.studies import design_of, protocol_of
 from study_app.statuses import ParticipantStatus, SessionStatus, WithdrawalData
@@ -121,10 +122,7 @@ def enrol(
             condition_label=condition.label,
             condition_levels=condition.as_dict(),
         )
-        db.add(session)
-        db.flush()
-        for task in protocol.session.tasks:
-            db.add(Task(session_id=session.id, number=task.number, aisle=task.aisle))  # type: ignore[arg-type]
+        _add_session_with_tasks(db, session, protocol)
     audit.log(
         db,
         actor=actor,
@@ -167,6 +165,14 @@ def exclude(*, db: Session, participant_id: int, reason: str, actor: str = "syst
     return participant
 
 
+def _add_session_with_tasks(db: Session, session: StudySession, protocol: Protocol) -> None:
+    """Store ``session`` with the protocol's tasks (pending)."""
+    db.add(session)
+    db.flush()
+    for task in protocol.session.tasks:
+        db.add(Task(session_id=session.id, number=task.number, aisle=task.aisle))  # type: ignore[arg-type]
+
+
 def sessions_of(*, db: Session, participant_id: int) -> list[StudySession]:
     """Every session of a participant, every attempt, in order (position, then attempt)."""
     statement = (
@@ -204,10 +210,7 @@ def rerun_session(*, db: Session, session: StudySession, reason: str, actor: str
         condition_label=session.condition_label,
         condition_levels=dict(session.condition_levels),
     )
-    db.add(again)
-    db.flush()
-    for task in protocol.session.tasks:
-        db.add(Task(session_id=again.id, number=task.number, aisle=task.aisle))  # type: ignore[arg-type]
+    _add_session_with_tasks(db, again, protocol)
     audit.log(
         db,
         actor=actor,

@@ -20,14 +20,10 @@ from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from sqlmodel import Session, select
 
 from study_app.db import make_engine
-from study_app.migrate import upgrade
-from study_app.models import Experimenter, Participant, StudySession
-from study_app.protocol import load_protocol
+from study_app.models import Participant, StudySession
 from study_app.rehearsal.server import serve_in_background
-from study_app.services import accounts
-from study_app.services.studies import ensure_study
-from study_app.settings import DEFAULT_PROTOCOL_PATH, Settings
-from tests.browser import ITEM_IDS, log_in, require_chromium
+from study_app.settings import Settings
+from tests.browser import ITEM_IDS, lab_database, log_in, require_chromium
 from tests.dashboard.conftest import PASSWORD
 from tests.dashboard.fakes import ManualRobot
 
@@ -39,16 +35,7 @@ AISLES = {1: "left", 2: "right", 3: "left"}
 @pytest.fixture(scope="module")
 def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str, ManualRobot]]:
     require_chromium()
-    database_url = f"sqlite:///{tmp_path_factory.mktemp('first-day') / 'study.db'}"
-    upgrade(database_url)
-    engine = make_engine(database_url)
-    with Session(engine) as db:
-        ensure_study(db=db, loaded=load_protocol(DEFAULT_PROTOCOL_PATH))
-        accounts.create_user(db=db, username="alice", password=PASSWORD, role="experimenter")
-        alice = db.exec(select(Experimenter)).one()
-        alice.is_admin = True
-        db.commit()
-    engine.dispose()
+    database_url = lab_database(tmp_path_factory.mktemp("first-day"), admin=True)
     robot = ManualRobot()
     settings = Settings(database_url=database_url, secret_key="first-day-secret-0123456789")
     with serve_in_background(settings, robot_client=robot) as base_url:

@@ -20,17 +20,10 @@ from typing import Any
 
 import httpx
 import pytest
-from sqlmodel import Session, select
 
-from study_app.db import make_engine
-from study_app.migrate import upgrade
-from study_app.models import Experimenter
-from study_app.protocol import load_protocol
 from study_app.rehearsal.server import serve_in_background
-from study_app.services import accounts
-from study_app.services.studies import ensure_study
-from study_app.settings import DEFAULT_PROTOCOL_PATH, Settings
-from tests.browser import log_in, require_chromium
+from study_app.settings import Settings
+from tests.browser import lab_database, log_in, require_chromium
 from tests.dashboard.conftest import (
     PASSWORD,
     answer_questionnaire,
@@ -130,18 +123,7 @@ def _build_day(base_url: str, database_url: str) -> None:
 @pytest.fixture(scope="module")
 def day(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, Any]]:
     require_chromium()
-    database_url = f"sqlite:///{tmp_path_factory.mktemp('sweep') / 'study.db'}"
-    upgrade(database_url)
-    engine = make_engine(database_url)
-    with Session(engine) as db:
-        ensure_study(db=db, loaded=load_protocol(DEFAULT_PROTOCOL_PATH))
-        accounts.create_user(db=db, username="alice", password=PASSWORD, role="experimenter")
-        accounts.create_user(db=db, username="bob", password=PASSWORD, role="analyst")
-        alice = db.exec(select(Experimenter).where(Experimenter.username == "alice")).one()
-        alice.is_admin = True
-        db.add(alice)
-        db.commit()
-    engine.dispose()
+    database_url = lab_database(tmp_path_factory.mktemp("sweep"), admin=True, analyst="bob")
     settings = Settings(database_url=database_url, secret_key="sweep-test-secret-0123456789")
     with serve_in_background(settings, robot_client=fast_robot(seed=5)) as base_url:
         _build_day(base_url, database_url)
