@@ -104,7 +104,7 @@ def test_stop_retry_then_the_task_finishes(manual: tuple[Any, ManualRobot]) -> N
     # condition, so the repeat itself carries no flag)
     [flag] = [f for f in state["flags"] if f["kind"] == "session"]
     assert flag["task_number"] == 1
-    assert flag["reason"] == "task 1: stopped by alice: tripped"
+    assert flag["reason"] == "stopped by alice: tripped" and flag["task_number"] == 1
     assert flag["state"] == "resolved"
 
 

@@ -84,7 +84,7 @@ def test_the_robots_late_report_completes_the_task_and_resolves_the_flag(
         assert task["status"] == "done", task
         assert task["condition_shown"] is True, task  # checked as usual
         assert not task["flag_reason"], task
-        lost = [f for f in state["flags"] if f["reason"] == f"task 1: {LINK_LOST}"]
+        lost = [f for f in state["flags"] if f["reason"] == LINK_LOST and f["task_number"] == 1]
         assert len(lost) == 1, state["flags"]
         assert lost[0]["state"] == "resolved" and lost[0]["reviewed_by"] == "system"
         assert (
