@@ -448,7 +448,7 @@ def _on_late_task_done(link: RobotLink, payload: dict[str, Any]) -> None:
             db.commit()
             link.notify_session(session.id)
             return
-        flag_line = f"task {task.number}: {task.flag_reason}" if task.flag_reason else None
+        lost_reason = task.flag_reason
         try:
             complete_task(
                 db=db,
@@ -481,7 +481,12 @@ def _on_late_task_done(link: RobotLink, payload: dict[str, Any]) -> None:
         for flag in flags.flags_of_session(db=db, session_id=session.id or 0):
             # Not one a person has reviewed already (the system's own guess,
             # "repeated and finished without a flag", would be wrong here).
-            if flag.kind == "session" and flag.reason == flag_line and flag.reviewed_at is None:
+            if (
+                flag.kind == "session"
+                and flag.task_number == task.number
+                and flag.reason == lost_reason
+                and flag.reviewed_at is None
+            ):
                 flags.resolve(db=db, key=flag.key, note=note, actor="system")
         db.commit()
         link.notify_session(session.id)
