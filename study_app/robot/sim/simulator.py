@@ -446,7 +446,9 @@ class StoreSimulation:
             if window is not None and window[0] <= self.t_s < window[1]:
                 detections = []
                 faults_active.append("tracking_dropout")
-        return self._tracker.update(dt_s=self.dt_s, detections=detections)
+        return self._tracker.update(
+            dt_s=self.dt_s, detections=detections, sensor_xy=(pose.x_m, pose.y_m)
+        )
 
     def _update_fault_windows(self, person: Pedestrian | None) -> None:
         task = self._task
@@ -583,6 +585,7 @@ class StoreSimulation:
             truth.velocity.vx_mps,
             truth.velocity.vy_mps,
             self.params.body.footprint_radius_m,
+            truth.pose.theta_rad,
         )
         self._base.step(out.navigation.command)
         settled_before = (
