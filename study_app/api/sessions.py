@@ -18,6 +18,7 @@ requests need the experimenter role and the ``X-CSRF-Token`` header.
 * ``POST /api/sessions/{id}/note``                    ``{"note"}`` the interview note
 * ``POST /api/sessions/{id}/finish``                  ``{"note"?}`` after the questionnaire
 * ``POST /api/sessions/{id}/abort``                   ``{"reason"}``
+* ``POST /api/sessions/{id}/rerun``                   ``{"reason"?}`` an aborted session again
 * ``GET  /api/tasks/{task_id}``                       one task with its metrics and check
 * ``GET  /api/tasks/{task_id}/telemetry``             stored samples (for replays)
 
