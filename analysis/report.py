@@ -1476,14 +1476,17 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
     for measure, reason in report.not_analysed.items():
         lines += [f"### {ds.measure_label(measure)}", "", f"No ANOVA: {reason}.", ""]
     for result in report.measures:
+        # APA symbols as docs/analysis.md promises: italics and Greek letters (*F*, *η*²p).
         paragraph = result_sentences(
-            result, alpha=report.alpha, correction=report.correction if corrected else None
-        )
+            result, markup="markdown", alpha=report.alpha,
+            correction=report.correction if corrected else None,
+        )  # fmt: skip
         extra = " ".join(
             t for t in (
-                contrast_sentence(result, confidence=report.confidence),
+                contrast_sentence(result, markup="markdown", confidence=report.confidence),
                 simple_effects_sentence(
-                    result, alpha=report.alpha, correction=report.correction if corrected else None
+                    result, markup="markdown", alpha=report.alpha,
+                    correction=report.correction if corrected else None,
                 ),
             ) if t
         )  # fmt: skip

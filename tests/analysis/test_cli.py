@@ -60,7 +60,11 @@ def test_analyze_json_has_the_issue_shape_and_full_precision() -> None:
 def test_analyze_prints_the_report_by_default() -> None:
     result = run("analyze", "-i", PAPER_CSV)
     assert result.exit_code == 0, result.output
-    assert "F(1,22) = 32.76, p < .001, p_Holm < .001, eta_p^2 = .598, 90% CI [" in result.stdout
+    # Markdown with APA italics and Greek letters (docs/analysis.md).
+    assert (
+        "*F*(1,22) = 32.76, *p* < .001, *p*<sub>Holm</sub> < .001, *η*²<sub>p</sub> = .598, "
+        "90% CI [" in result.stdout
+    )
     assert (
         "Uncorrected, as the paper reads them: Predictions P1, P2 and P3 are supported; P4 is "
         "not supported." in result.stdout
