@@ -35,6 +35,9 @@ su postgres -c "psql -qtAc \"DO \\\$\\\$ BEGIN
         CREATE ROLE study_app_runtime LOGIN PASSWORD 'study_app_runtime';
     END IF;
 END \\\$\\\$;\"" >&2
+# The tests drop each database WITH (FORCE), which ends every session on it; sessions of the
+# app role (study_app_runtime) left by a test belong to another role, and ending them needs this.
+su postgres -c "psql -qtAc 'GRANT pg_signal_backend TO study_app;'" >&2
 
 echo "export STUDY_APP_TEST_POSTGRES_URL=postgresql+psycopg://study_app:study_app@127.0.0.1:5432/postgres"
 # The role the app serves with in tests/security/test_audit_chain.py: it owns nothing.
