@@ -223,6 +223,9 @@ class ItemAnswer(SQLModel, table=True):
     seq: int = Field(default=0, description="the response's answer sequence at the last change")
     client_id: str | None = Field(default=None, max_length=40, description="page that sent it")
     client_seq: int | None = Field(default=None, description="that page's own answer counter")
+    # The language the item was shown in when this value was chosen: a participant may switch
+    # languages mid-questionnaire, so the response's current language does not say it.
+    language: str | None = Field(default=None, max_length=8)
 
 
 class InterviewNote(SQLModel, table=True):

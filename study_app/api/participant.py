@@ -5,8 +5,10 @@ Participant side (the token in the URL is the only credential):
 * ``GET  /q/{token}``               the questionnaire page (or the thank-you page once submitted)
 * ``GET  /api/q/{token}``           its state as JSON (answers so far), for restoring
 * ``POST /api/q/{token}/answers``   one answer ``{"item_id", "value", "elapsed_ms"?, "token"?,
-  "client_id"?, "client_seq"?}``; the answer says which value is kept (``kept``, ``value``)
-  and the response's answer sequence ``seq`` (the later answer wins, by server order)
+  "client_id"?, "client_seq"?, "language"?}``; the answer says which value is kept (``kept``,
+  ``value``) and the response's answer sequence ``seq`` (the later answer wins, by server
+  order). ``language`` is the language the item was shown in when it was answered (default:
+  the questionnaire's current language); it is stored with the answer
 * ``POST /api/q/{token}/submit``    the final submit ``{"token"?}``
 
 The database work of these routes runs in a worker thread, each in one short transaction of
@@ -159,6 +161,8 @@ class AnswerIn(BaseModel):
     token: str | None = Field(default=None, max_length=100)
     client_id: str | None = Field(default=None, min_length=1, max_length=40)
     client_seq: StrictInt | None = Field(default=None, ge=0, le=2**31 - 1)
+    # The page's language when the value was chosen (a queued answer keeps its own).
+    language: Language | None = None
 
 
 class SubmitIn(BaseModel):
@@ -394,6 +398,7 @@ def _save_answer(engine: Engine, token: str, data: Any) -> AnswerOut | None:
                 body_token=body.token,
                 client_id=body.client_id,
                 client_seq=body.client_seq,
+                language=body.language,
             ),
         )
         out = AnswerOut(

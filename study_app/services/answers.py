@@ -16,7 +16,8 @@ from study_app.services import questionnaire as questionnaires
 class AnswerRow:
     item_id: str
     text: str  # in English; semantic differentials as "left - right"
-    text_asked: str  # in the language the participant answered in
+    text_asked: str  # in the language the item was shown in when answered
+    language: str | None  # that language (None: not answered)
     value: int | None
     answered_at: datetime | None
     seconds: float | None  # time on this item (device clock)
@@ -44,6 +45,12 @@ class AnswersView:
     pages: tuple[AnswerPage, ...]
     scores: dict[str, float] | None
 
+    @property
+    def answered_in(self) -> tuple[str, ...]:
+        """The languages the answers were given in, in the order first used."""
+        seen = [row.language for page in self.pages for row in page.rows if row.language]
+        return tuple(dict.fromkeys(seen))
+
 
 def answers_view(*, db: Session, session_id: int) -> AnswersView | None:
     """The answers of a session's questionnaire, page by page (None without a questionnaire)."""
@@ -53,7 +60,7 @@ def answers_view(*, db: Session, session_id: int) -> AnswersView | None:
     plan = questionnaires.plan_of(db=db, response=response)
     summary = questionnaires.summarize(db=db, response=response)
     by_item = {a.item_id: a for a in questionnaires.answers_of(db=db, response_id=response.id)}
-    language: Language = "ja" if response.language == "ja" else "en"
+    current: Language = "ja" if response.language == "ja" else "en"
     pages = []
     for page in plan.pages:
         timing = summary.page_timings.get(page.instrument.id)
@@ -61,6 +68,8 @@ def answers_view(*, db: Session, session_id: int) -> AnswersView | None:
         rows = []
         for item in page.items:
             answer = by_item.get(item.id)
+            # each answer in the language it was given in (a participant may switch midway)
+            language: Language = _language(answer.language if answer else None, current)
             if item.text is not None:
                 text, asked = item.text.en, item.text.get(language)
             else:
@@ -72,6 +81,7 @@ def answers_view(*, db: Session, session_id: int) -> AnswersView | None:
                     item_id=item.id,
                     text=text,
                     text_asked=asked,
+                    language=language if answer else None,
                     value=answer.value if answer else None,
                     answered_at=answer.answered_at if answer else None,
                     seconds=(timing.item_seconds.get(item.id) if timing else None),
@@ -98,3 +108,12 @@ def answers_view(*, db: Session, session_id: int) -> AnswersView | None:
         pages=tuple(pages),
         scores=summary.scores,
     )
+
+
+def _language(stored: str | None, current: Language) -> Language:
+    """An answer's language; answers stored before languages were kept per answer have none."""
+    if stored == "ja":
+        return "ja"
+    if stored == "en":
+        return "en"
+    return current

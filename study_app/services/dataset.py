@@ -293,7 +293,8 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
                         "value": answer.value,
                         "reverse_keyed": items_by_id[answer.item_id].reverse_keyed,
                         "answered_at": answer.answered_at.isoformat(),
-                        "language": response.language,
+                        # the item's own: a participant may switch languages midway
+                        "language": answer.language or response.language,
                     }
                 )
             scores = subscale_scores(

@@ -369,11 +369,14 @@ def save_answer(
     body_token: str | None = None,
     client_id: str | None = None,
     client_seq: int | None = None,
+    language: str | None = None,
 ) -> SavedAnswer:
     """Store (or change) one item's answer; the later one to arrive wins.
 
     ``client_id``/``client_seq`` name the page (device) and its own count of answers sent; a
     request older than the stored answer of the same page is not kept (``kept`` False).
+    ``language`` is the language the item was shown in when it was answered (default: the
+    response's current language); it changes with the value, as ``answered_at`` does.
 
     Raises
     ------
@@ -394,6 +397,10 @@ def save_answer(
         raise AnswerRejectedError(f"item {item_id!r}: {error}") from error
     if elapsed_ms is not None and elapsed_ms < 0:
         raise AnswerRejectedError("elapsed_ms must not be negative")
+    if language is not None and language not in LANGUAGES:
+        raise AnswerRejectedError(
+            f"language {language!r} is not one of the questionnaire's ({', '.join(LANGUAGES)})"
+        )
     assert response.id is not None
     seq = _next_answer_seq(db, response)
     stored = db.execute(
@@ -409,6 +416,7 @@ def save_answer(
             "seq": seq,
             "client_id": client_id,
             "client_seq": client_seq,
+            "language": language or response.language,
         },
     ).first()
     kept = stored is not None
@@ -426,6 +434,7 @@ def save_answer(
         seq=stored.seq,
         client_id=client_id,
         client_seq=client_seq,
+        language=stored.language,
     )
     return SavedAnswer(answer=answer, kept=kept or stored.value == value)
 
@@ -437,9 +446,10 @@ def save_answer(
 _UPSERT_ANSWER = text(
     """
     INSERT INTO item_answer (response_id, instrument_id, subscale_id, item_id, value,
-                             answered_at, elapsed_ms, changes, seq, client_id, client_seq)
+                             answered_at, elapsed_ms, changes, seq, client_id, client_seq,
+                             language)
     VALUES (:response_id, :instrument_id, :subscale_id, :item_id, :value,
-            :answered_at, :elapsed_ms, 0, :seq, :client_id, :client_seq)
+            :answered_at, :elapsed_ms, 0, :seq, :client_id, :client_seq, :language)
     ON CONFLICT (response_id, item_id) DO UPDATE SET
         changes = item_answer.changes
             + CASE WHEN item_answer.value <> excluded.value THEN 1 ELSE 0 END,
@@ -448,6 +458,8 @@ _UPSERT_ANSWER = text(
         elapsed_ms = CASE WHEN item_answer.value <> excluded.value
                           AND excluded.elapsed_ms IS NOT NULL
             THEN excluded.elapsed_ms ELSE item_answer.elapsed_ms END,
+        language = CASE WHEN item_answer.value <> excluded.value
+            THEN excluded.language ELSE item_answer.language END,
         value = excluded.value,
         seq = excluded.seq,
         client_id = excluded.client_id,
@@ -456,11 +468,11 @@ _UPSERT_ANSWER = text(
                AND item_answer.client_id = excluded.client_id
                AND item_answer.client_seq IS NOT NULL
                AND excluded.client_seq < item_answer.client_seq)
-    RETURNING id, value, changes, seq
+    RETURNING id, value, changes, seq, language
     """
 ).bindparams(bindparam("answered_at", type_=DateTime(timezone=True)))
 _STORED_ANSWER = text(
-    "SELECT id, value, changes, seq FROM item_answer "
+    "SELECT id, value, changes, seq, language FROM item_answer "
     "WHERE response_id = :response_id AND item_id = :item_id"
 )
 
@@ -590,7 +602,8 @@ def answer_rows(*, db: Session, study_id: int) -> list[dict[str, Any]]:
     """Every item-level answer of a study, long format, for exports and ``subscale_alphas``.
 
     Columns: participant, participant_id, session_id, position, condition, instrument,
-    subscale, item_id, value, reverse_keyed, points, elapsed_ms, changes, submitted.
+    subscale, item_id, value, reverse_keyed, points, elapsed_ms, changes, language (the one the
+    item was shown in when answered), submitted.
     """
     statement = (
         select(ItemAnswer, QuestionnaireResponse, StudySession, Participant)
@@ -626,6 +639,7 @@ def answer_rows(*, db: Session, study_id: int) -> list[dict[str, Any]]:
                 "points": points_cache[participant.study_id],
                 "elapsed_ms": answer.elapsed_ms,
                 "changes": answer.changes,
+                "language": answer.language or response.language,
                 "submitted": response.status == "submitted",
             }
         )

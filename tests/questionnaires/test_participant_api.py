@@ -263,3 +263,46 @@ def test_tokens_are_long_and_random(links: list[Link]) -> None:
     assert len({link.token for link in links}) == 2
     # token_urlsafe(32): 32 random bytes = 256 bits, 43 URL-safe characters
     assert all(len(link.token) >= 43 for link in links)
+
+
+def test_each_answer_keeps_the_language_it_was_given_in(
+    client: Any, links: list[Link], app_db: Session
+) -> None:
+    """Issue 22: items answered on the Japanese page before a switch to English were recorded
+    as English (the response's last language was all that was kept)."""
+    from study_app.services.answers import answers_view
+    from study_app.services.dataset import load_study_dataset
+    from study_app.services.studies import current_study
+
+    token, session_id = links[0].token, links[0].session_id
+    assert client.post(f"/api/q/{token}/open", json={"language": "ja"}).status_code == 200
+    for item_id in PAPER_ITEM_IDS[:4]:  # the Japanese page (its language is not sent)
+        assert _answer(client, token, item_id, 2).status_code == 200
+    assert client.post(f"/api/q/{token}/open", json={"language": "en"}).json()["language"] == "en"
+    # a Japanese answer queued offline, sent by the English page after the switch
+    assert _answer(client, token, PAPER_ITEM_IDS[4], 2, language="ja").status_code == 200
+    refused = _answer(client, token, PAPER_ITEM_IDS[5], 2, language="de")
+    assert refused.status_code == 422 and "language" in refused.text
+    for item_id in PAPER_ITEM_IDS[5:]:
+        assert _answer(client, token, item_id, 6, language="en").status_code == 200
+    # the same value again in English keeps its Japanese reading; a changed one is English
+    assert _answer(client, token, PAPER_ITEM_IDS[0], 2, language="en").status_code == 200
+    assert _answer(client, token, PAPER_ITEM_IDS[1], 3, language="en").status_code == 200
+
+    expected = {item_id: "ja" for item_id in PAPER_ITEM_IDS[:5]}
+    expected.update({item_id: "en" for item_id in PAPER_ITEM_IDS[5:]})
+    expected[PAPER_ITEM_IDS[1]] = "en"
+    assert {a.item_id: a.language for a in _answers(app_db)} == expected
+    assert client.post(f"/api/q/{token}/submit", json={}).status_code == 200
+
+    app_db.expire_all()
+    study = current_study(db=app_db)
+    assert study is not None and study.id is not None
+    items = load_study_dataset(db=app_db, study_id=study.id).items
+    assert dict(zip(items["item_id"], items["language"], strict=True)) == expected
+    view = answers_view(db=app_db, session_id=session_id)
+    assert view is not None and view.language == "en" and view.answered_in == ("ja", "en")
+    rows = {row.item_id: row for page in view.pages for row in page.rows}
+    assert rows[PAPER_ITEM_IDS[0]].language == "ja"
+    assert rows[PAPER_ITEM_IDS[0]].text_asked != rows[PAPER_ITEM_IDS[0]].text  # read in Japanese
+    assert rows[PAPER_ITEM_IDS[6]].text_asked == rows[PAPER_ITEM_IDS[6]].text

@@ -157,7 +157,9 @@
     var entry = queue[0];
     return postJson(config.answerUrl, {
       item_id: entry.item_id, value: entry.value, elapsed_ms: entry.elapsed_ms, token: config.token,
-      client_id: client.id, client_seq: entry.seq
+      client_id: client.id, client_seq: entry.seq,
+      // the language the item was read in when chosen (a queued answer keeps its own)
+      language: entry.language || config.lang
     }).then(function (response) {
       if (response.status >= 500) { throw new Error("server " + response.status); }
       queue = queue.filter(function (e) { return e.seq !== entry.seq; });
@@ -196,7 +198,8 @@
   function enqueue(itemId, value) {
     queue = queue.filter(function (e) { return e.item_id !== itemId; });
     sequence += 1;
-    queue.push({ seq: sequence, item_id: itemId, value: value, elapsed_ms: Date.now() - startedAt });
+    queue.push({ seq: sequence, item_id: itemId, value: value, elapsed_ms: Date.now() - startedAt,
+                 language: config.lang });
     saveQueue();
   }
 

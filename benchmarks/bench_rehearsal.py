@@ -1,0 +1,102 @@
+"""How long does ``study-app rehearse`` take? (issue 22: 24 participants should take <= 90 s)
+
+Runs the real command (``study-app rehearse --json``, the simulated robot in fast mode, the
+app under uvicorn, the analysis and report at the end) ``--runs`` times in a fresh folder each
+and reports the median wall time, the spread, the seconds per participant and the load average
+of the machine before and after (it is shared: read the figures with it).
+
+Run: ``.venv/bin/python benchmarks/bench_rehearsal.py [--participants 24] [--runs 3] [--json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+PROJECT_DIR = Path(__file__).resolve().parents[1]
+
+
+def _study_app() -> str:
+    beside = Path(sys.executable).with_name("study-app")
+    return str(beside) if beside.exists() else "study-app"
+
+
+def run_once(participants: int, seed: int) -> dict[str, Any]:
+    """One rehearsal in a scratch folder: its wall time and what it reported."""
+    with tempfile.TemporaryDirectory(prefix="bench-rehearsal-") as scratch:
+        started = time.perf_counter()
+        done = subprocess.run(
+            [
+                _study_app(),
+                "rehearse",
+                "--participants",
+                str(participants),
+                "--seed",
+                str(seed),
+                "--out",
+                str(Path(scratch) / "out"),
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            cwd=PROJECT_DIR,
+            check=False,
+        )
+        wall_s = time.perf_counter() - started
+    if done.returncode != 0:
+        raise SystemExit(f"rehearse failed ({done.returncode}):\n{done.stderr[-2000:]}")
+    outcome = json.loads(done.stdout)
+    if len(outcome["completed"]) != participants:
+        raise SystemExit(f"only {len(outcome['completed'])} of {participants} completed")
+    return {"wall_s": wall_s, "tasks_run": outcome["tasks_run"]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--participants", type=int, default=24)
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    load_before = os.getloadavg()
+    runs = []
+    for number in range(args.runs):
+        runs.append(run_once(args.participants, args.seed + number))
+        if not args.json:
+            print(f"run {number + 1}: {runs[-1]['wall_s']:.1f} s", file=sys.stderr)
+    walls = [run["wall_s"] for run in runs]
+    median_s = statistics.median(walls)
+    result = {
+        "participants": args.participants,
+        "runs": args.runs,
+        "wall_s": walls,
+        "median_s": median_s,
+        "min_s": min(walls),
+        "max_s": max(walls),
+        "median_s_per_participant": median_s / args.participants,
+        "crossings_per_run": runs[0]["tasks_run"],
+        "load_average_before": load_before,
+        "load_average_after": os.getloadavg(),
+    }
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(
+            f"rehearse --participants {args.participants}: median {median_s:.1f} s "
+            f"(min {min(walls):.1f}, max {max(walls):.1f}, {args.runs} runs), "
+            f"{median_s / args.participants:.2f} s per participant; load average "
+            f"{load_before[0]:.1f} before, {result['load_average_after'][0]:.1f} after"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
