@@ -408,3 +408,26 @@ class ForwardedRequest(SQLModel, table=True):
         default_factory=list, sa_column=Column(JSON, nullable=False)
     )
     response_body: bytes = Field(default=b"", sa_column=Column(LargeBinary, nullable=False))
+
+
+# Tables whose ids name rows to people and to the audit log (links, bookmarks, audit targets,
+# exports): an id is never given to a second row. PostgreSQL's sequences never reuse one;
+# SQLite gives the highest deleted id to the next insert unless the table says AUTOINCREMENT
+# (migration 6e1a9c4b2f83). The audit log itself is left out: its rows cannot be deleted.
+NEVER_REUSED_IDS = (
+    "study",
+    "participant",
+    "study_session",
+    "task",
+    "robot_command",
+    "telemetry_sample",
+    "crossing_metrics",
+    "questionnaire_response",
+    "item_answer",
+    "interview_note",
+    "experimenter",
+    "observed_crossing",
+    "flag_review",
+)
+for _table_name in NEVER_REUSED_IDS:
+    SQLModel.metadata.tables[_table_name].dialect_options["sqlite"]["autoincrement"] = True

@@ -78,9 +78,10 @@ def test_filter_page_and_export(fast_client: Any, app_db: Session) -> None:
     assert [r["target"] for r in only_p02] == ["P02"]
 
 
-def test_a_new_participant_with_a_reused_id_lists_only_its_own_events(fast_client: Any) -> None:
-    """SQLite gives a deleted participant's id (and its sessions' ids) to the next one: the
-    filter must not list the deleted participant's events under the new code."""
+def test_a_new_participant_never_gets_a_deleted_ones_ids_or_events(fast_client: Any) -> None:
+    """SQLite gave a deleted participant's id (and its sessions' ids) to the next one, so the
+    filter listed the deleted participant's events under the new code. Ids are never given
+    again now (AUTOINCREMENT on SQLite), and the filter still starts at the enrolment."""
     headers = login(fast_client, "alice")
     gone = enrol(fast_client, headers, "P01")
     fast_client.post(f"/api/sessions/{gone['sessions'][0]['id']}/start", headers=headers)
@@ -92,9 +93,9 @@ def test_a_new_participant_with_a_reused_id_lists_only_its_own_events(fast_clien
     events = fast_client.get("/api/audit", params={"participant": "P02"}).json()
     assert [e["action"] for e in events] == ["participant.enrol"]
     assert all("P01" not in e["target"] for e in events)
-    if new["id"] != gone["id"]:  # PostgreSQL never reuses ids: nothing to show there
-        return
-    assert new["sessions"][0]["id"] == gone["sessions"][0]["id"]  # the case of the issue
+    assert new["id"] != gone["id"]
+    assert not {s["id"] for s in new["sessions"]} & {s["id"] for s in gone["sessions"]}
+    assert fast_client.get(f"/api/participants/{gone['id']}").status_code == 404
 
 
 def test_a_task_start_says_what_walker_was_sent_not_that_nobody_crossed(

@@ -1,0 +1,111 @@
+"""A deleted row's id is never given to another row (issue 23: SQLite reused them).
+
+SQLite picks max(id) + 1 unless a table is AUTOINCREMENT: deleting the participant enrolled
+last gave their id, and their sessions' and tasks' ids, to the next one, so the audit log's
+events about the deleted participant (and old links, exports) named the new one.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+
+from alembic import command
+from sqlmodel import Session, select
+
+from study_app.db import make_engine
+from study_app.migrate import alembic_config, upgrade
+from study_app.models import NEVER_REUSED_IDS, Participant, StudySession, Task
+from study_app.protocol import load_protocol
+from study_app.services import participants
+from study_app.services.studies import current_study, ensure_study
+from study_app.settings import DEFAULT_PROTOCOL_PATH
+
+BEFORE = "3c8f5a2e9d47"  # the revision before AUTOINCREMENT
+
+
+def _ids_of(db: Session, participant_id: int) -> set[tuple[str, int]]:
+    sessions = participants.sessions_of(db=db, participant_id=participant_id)
+    session_ids = [s.id for s in sessions]
+    tasks = db.exec(select(Task).where(Task.session_id.in_(session_ids))).all()  # type: ignore[union-attr]
+    return (
+        {("participant", participant_id)}
+        | {("study_session", s.id or 0) for s in sessions}
+        | {("task", t.id or 0) for t in tasks}
+    )
+
+
+def _enrol(db: Session, code: str) -> set[tuple[str, int]]:
+    study = current_study(db=db)
+    assert study is not None
+    participant = participants.enrol(db=db, study=study, code=code)
+    db.commit()
+    assert participant.id is not None
+    return _ids_of(db, participant.id)
+
+
+def _delete(db: Session, code: str) -> None:
+    participant = db.exec(select(Participant).where(Participant.code == code)).one()
+    assert participant.id is not None
+    participants.delete_participant(db=db, participant_id=participant.id, actor="test")
+    db.commit()
+
+
+def _indexes_and_triggers(path: Path) -> set[str]:
+    with sqlite3.connect(path) as raw:
+        rows = raw.execute(
+            "SELECT name FROM sqlite_master WHERE type IN ('index', 'trigger') "
+            "AND name NOT LIKE 'sqlite_autoindex%'"
+        )
+        return {str(row[0]) for row in rows}
+
+
+def test_a_deleted_participants_ids_are_never_given_again(db: Session) -> None:
+    _enrol(db, "P01")
+    gone = _enrol(db, "P02")  # the last one enrolled: SQLite used to hand its ids on
+    _delete(db, "P02")
+    new = _enrol(db, "P03")
+    assert not gone & new, f"ids given again: {sorted(gone & new)}"
+    assert db.exec(select(StudySession)).all()  # P01's and P03's sessions are there
+
+
+def test_the_migration_keeps_ids_the_audit_log_names_from_being_reused(tmp_path: Path) -> None:
+    """A database from before the revision, whose last participant was deleted (its ids free
+    again, named only by the audit log), upgraded: the next participant gets a new id (its
+    sessions' and tasks' ids, which nothing recorded any more, may be the deleted ones'); from
+    then on no deletion frees an id. Down and up again works."""
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    upgrade(url, BEFORE)
+    engine = make_engine(url)
+    with Session(engine) as db:
+        ensure_study(db=db, loaded=load_protocol(DEFAULT_PROTOCOL_PATH))
+        db.commit()
+        _enrol(db, "P01")
+        gone = _enrol(db, "P02")
+        _delete(db, "P02")
+    engine.dispose()
+
+    indexes_before = _indexes_and_triggers(tmp_path / "old.db")
+    upgrade(url)
+    with sqlite3.connect(tmp_path / "old.db") as raw:
+        schema = dict(raw.execute("SELECT name, sql FROM sqlite_master WHERE type = 'table'"))
+    for table in NEVER_REUSED_IDS:
+        assert "AUTOINCREMENT" in schema[table], table
+    assert "AUTOINCREMENT" not in schema["audit_event"]
+    assert _indexes_and_triggers(tmp_path / "old.db") == indexes_before  # copied with the rows
+    engine = make_engine(url)
+    with Session(engine) as db:
+        new = _enrol(db, "P03")
+        assert ("participant", 2) in gone and ("participant", 2) not in new  # the audit names it
+        _delete(db, "P03")
+        newer = _enrol(db, "P04")
+        assert not new & newer, f"ids given again: {sorted(new & newer)}"
+        assert len(participants.list_participants(db=db, study_id=current_study(db=db).id)) == 2  # type: ignore[union-attr, arg-type]
+    engine.dispose()
+
+    command.downgrade(alembic_config(url), BEFORE)
+    upgrade(url)
+    engine = make_engine(url)
+    with Session(engine) as db:
+        assert {p.code for p in db.exec(select(Participant))} == {"P01", "P04"}
+    engine.dispose()
