@@ -438,7 +438,7 @@ async def wait_for(
             )
 
     deadline = time.monotonic() + timeout_s
-    queue = link.subscribe()
+    queue = link.subscribe_sessions()
     try:
         while True:
             state = await anyio.to_thread.run_sync(read)
@@ -458,8 +458,8 @@ async def _session_changed(
 ) -> bool:
     """Wait for a message saying ``session_id`` (or any session) changed; False at the deadline.
 
-    Status ticks and samples are skipped without moving the deadline. A check every 5 s at the
-    latest covers a message lost to a full queue.
+    Changes already queued behind it are taken too: one read of the state covers them all. A
+    check every 5 s at the latest covers a message lost to a full queue.
     """
     while True:
         remaining = deadline - time.monotonic()
@@ -469,8 +469,15 @@ async def _session_changed(
             message = await asyncio.wait_for(queue.get(), min(remaining, 5.0))
         except TimeoutError:
             return time.monotonic() < deadline
-        if message.get("type") == "session" and message.get("session_id") in (None, session_id):
+        changed = _about(message, session_id)
+        while not queue.empty():
+            changed = _about(queue.get_nowait(), session_id) or changed
+        if changed:
             return True
+
+
+def _about(message: dict[str, Any], session_id: int) -> bool:
+    return message.get("type") == "session" and message.get("session_id") in (None, session_id)
 
 
 def _take_step(

@@ -169,6 +169,7 @@ class RobotLink:
         self._last_event_at: float | None = None
         self._lost = False
         self._subscribers: set[asyncio.Queue[dict[str, Any]]] = set()
+        self._session_subscribers: set[asyncio.Queue[dict[str, Any]]] = set()
         self._tasks: list[asyncio.Task[None]] = []
         self._started = False
         # The controller instance last connected, and the last protocol problems (shown on the
@@ -258,8 +259,20 @@ class RobotLink:
         self._subscribers.add(queue)
         return queue
 
+    def subscribe_sessions(self) -> asyncio.Queue[dict[str, Any]]:
+        """A queue receiving only the "a session changed" messages (`notify_session`).
+
+        A long poll waits for these alone: fed every telemetry sample too, it woke for each
+        of a fast simulated robot's ~1000 samples a second and dropped session messages when
+        its queue overflowed. Unsubscribe with `unsubscribe`.
+        """
+        queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue(self.config.subscriber_queue_size)
+        self._session_subscribers.add(queue)
+        return queue
+
     def unsubscribe(self, queue: asyncio.Queue[dict[str, Any]]) -> None:
         self._subscribers.discard(queue)
+        self._session_subscribers.discard(queue)
 
     def broadcast(self, message: dict[str, Any]) -> None:
         """Send ``message`` to every subscriber; a slow one loses its oldest messages.
@@ -274,7 +287,10 @@ class RobotLink:
         self._broadcast_here(message)
 
     def _broadcast_here(self, message: dict[str, Any]) -> None:
-        for queue in list(self._subscribers):
+        queues = list(self._subscribers)
+        if message.get("type") == "session":
+            queues += self._session_subscribers
+        for queue in queues:
             if queue.full():
                 with contextlib.suppress(asyncio.QueueEmpty):
                     queue.get_nowait()

@@ -13,6 +13,7 @@ import logging
 import secrets
 from typing import Any
 
+from sqlalchemy import insert
 from sqlmodel import Session, col, select
 
 from study_app.models import (
@@ -140,9 +141,20 @@ def complete_task(
 
     session = session_of(db, task.session_id)
     t0 = float(samples[0].get("t_s", 0.0)) if samples else 0.0
-    for sample in samples:
-        t_s = float(sample.get("t_s", 0.0)) - t0
-        db.add(TelemetrySample(task_id=task.id or 0, t_s=t_s, data=sample))
+    if samples:
+        # One executemany, not an ORM object per sample: a crossing sends ~250 samples and the
+        # unit of work's flush of them was most of what storing a task cost.
+        db.execute(
+            insert(TelemetrySample),
+            [
+                {
+                    "task_id": task.id or 0,
+                    "t_s": float(sample.get("t_s", 0.0)) - t0,
+                    "data": sample,
+                }
+                for sample in samples
+            ],
+        )
     db.add(CrossingMetrics(task_id=task.id or 0, metrics=metrics))
     reasons: list[str] = []
     check: dict[str, Any]
