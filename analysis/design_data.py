@@ -1,0 +1,172 @@
+"""A long table of one measure turned into the arrays the general ANOVA works on.
+
+Rows are participants, columns the design's within cells (every combination of the within
+factors' levels, the first factor varying slowest); each participant belongs to one between
+group (every combination of the between factors' levels, same order). A participant without a
+finite score in every within cell is left out (listwise, as afex does), loudly.
+"""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from analysis.anova import IncompleteDataWarning
+from analysis.design_spec import AnalysisDesign
+
+
+@dataclass(frozen=True)
+class DesignData:
+    """Scores of one measure as ``y`` (participants x within cells) and ``group`` (participant ->
+    between group index); ``participants`` in the order of ``y``'s rows."""
+
+    design: AnalysisDesign
+    y: np.ndarray
+    group: np.ndarray
+    participants: tuple[str, ...]
+    dropped: dict[str, list[str]] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return int(self.y.shape[0])
+
+    @property
+    def n_groups(self) -> int:
+        return int(np.prod([len(v) for v in self.design.between.values()], dtype=int))
+
+    @property
+    def group_sizes(self) -> np.ndarray:
+        return np.bincount(self.group, minlength=self.n_groups)
+
+
+def within_cells(design: AnalysisDesign) -> list[tuple[str, ...]]:
+    """Every within cell (levels in within-factor order), the first factor varying slowest."""
+    return list(itertools.product(*design.within.values()))
+
+
+def between_groups(design: AnalysisDesign) -> list[tuple[str, ...]]:
+    """Every between group (levels in between-factor order), the first factor varying slowest."""
+    return list(itertools.product(*design.between.values()))
+
+
+def _cell_text(names: list[str], levels: tuple[str, ...]) -> str:
+    return ", ".join(f"{n} {lv}" for n, lv in zip(names, levels, strict=True)) or "all"
+
+
+def design_data(
+    data: pd.DataFrame,
+    *,
+    design: AnalysisDesign,
+    dv: str,
+    subject: str = "participant",
+    label: str | None = None,
+) -> DesignData:
+    """Check a long table against the design and build :class:`DesignData`.
+
+    Raises
+    ------
+    ValueError
+        A missing column, a non-numeric ``dv``, a level the design does not have, a between
+        factor that changes within a participant (named), two rows for one participant and cell,
+        a between group without participants, or too few participants for an error term.
+
+    Warns
+    -----
+    IncompleteDataWarning
+        When participants without every within cell are dropped (named, with the cells).
+    """
+    label = label or dv
+    names = design.names
+    missing = [c for c in [subject, *names, dv] if c not in data.columns]
+    if missing:
+        raise ValueError(f"{label}: data has no column(s) {', '.join(repr(m) for m in missing)}")
+    if not pd.api.types.is_numeric_dtype(data[dv]):
+        raise ValueError(f"{label}: column {dv!r} must be numeric, got {data[dv].dtype}")
+    table = data[[subject, *names, dv]].copy()
+    table[subject] = table[subject].astype(str)
+    for factor in names:
+        levels = design.levels(factor)
+        values = table[factor].astype(str)
+        unknown = ~values.isin(levels) | table[factor].isna()
+        if unknown.any():
+            row = table.loc[unknown].iloc[0]
+            raise ValueError(
+                f"{label}: column {factor!r} has value {row[factor]!r} for participant "
+                f"{row[subject]}; the protocol's levels are {', '.join(levels)}"
+            )
+        table[factor] = values
+
+    between = list(design.between)
+    for factor in between:
+        counts = table.groupby(subject, sort=False)[factor].nunique()
+        changing = counts[counts > 1]
+        if not changing.empty:
+            who = str(changing.index[0])
+            seen = sorted(table.loc[table[subject] == who, factor].unique())
+            raise ValueError(
+                f"{label}: between factor {factor!r} must be constant within a participant, but "
+                f"participant {who} has {', '.join(seen)}"
+            )
+
+    within = list(design.within)
+    duplicated = table.duplicated(subset=[subject, *within], keep=False)
+    if duplicated.any():
+        row = table.loc[duplicated].iloc[0]
+        cell = _cell_text(within, tuple(row[f] for f in within))
+        raise ValueError(f"{label}: participant {row[subject]} has more than one row for {cell}")
+
+    cells = within_cells(design)
+    groups = {g: i for i, g in enumerate(between_groups(design))}
+    participants: list[str] = []
+    rows: list[np.ndarray] = []
+    group_index: list[int] = []
+    dropped: dict[str, list[str]] = {}
+    for participant, part in table.groupby(subject, sort=False):
+        if within:
+            values = part.set_index(within)[dv]
+            if len(within) == 1:
+                values = values.reindex([c[0] for c in cells])
+            else:
+                values = values.reindex(pd.MultiIndex.from_tuples(cells, names=within))
+        else:
+            values = part[dv].iloc[:1].reset_index(drop=True)
+        y = values.to_numpy(dtype=float)
+        bad = ~np.isfinite(y)
+        if bad.any():
+            dropped[str(participant)] = [
+                _cell_text(within, c) for c, is_bad in zip(cells, bad, strict=True) if is_bad
+            ]
+            continue
+        participants.append(str(participant))
+        rows.append(y)
+        group_index.append(groups[tuple(part[between].iloc[0])] if between else 0)
+    if dropped:
+        detail = "; ".join(f"{p} ({', '.join(c)})" for p, c in dropped.items())
+        warnings.warn(
+            f"{label}: {len(dropped)} participant(s) dropped listwise for missing cells: {detail}",
+            IncompleteDataWarning,
+            stacklevel=2,
+        )
+    result = DesignData(
+        design=design,
+        y=np.array(rows, dtype=float).reshape(len(rows), len(cells)),
+        group=np.array(group_index, dtype=int),
+        participants=tuple(participants),
+        dropped=dropped,
+    )
+    empty = [g for g, size in zip(groups, result.group_sizes, strict=True) if size == 0]
+    if empty:
+        raise ValueError(
+            f"{label}: no complete participant in between group "
+            f"{_cell_text(between, empty[0])}; every group needs participants"
+        )
+    if result.n - result.n_groups < 1:
+        raise ValueError(
+            f"{label}: {result.n} complete participant(s) in {result.n_groups} group(s) leave no "
+            "degrees of freedom for the error term"
+        )
+    return result
