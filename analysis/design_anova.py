@@ -144,9 +144,23 @@ def anova_arrays(
             eps_gg = eps_hf = p_gg = p_hf = w = mauchly_p = NAN
         results.append(
             EffectResult(
-                effect, f_value, df1, df2, p, eta_p2, eta_g2, ss, ss_error,
-                eps_gg, p_gg, eps_hf, p_hf, w, mauchly_p, bool(undefined),
-            )  # fmt: skip
+                effect,
+                f_value,
+                df1,
+                df2,
+                p,
+                eta_p2,
+                eta_g2,
+                ss,
+                ss_error,
+                eps_gg,
+                p_gg,
+                eps_hf,
+                p_hf,
+                w,
+                mauchly_p,
+                bool(undefined),
+            )
         )
     return results
 
@@ -219,12 +233,25 @@ def anova_table(prepared: DesignData, *, dv: str) -> pd.DataFrame:
     table = pd.DataFrame(
         [
             {
-                "effect": r.effect.name, "kind": r.effect.kind, "F": r.F, "df1": r.df1,
-                "df2": r.df2, "p": r.p, "eta_p2": r.eta_p2, "eta_g2": r.eta_g2, "ss": r.ss,
-                "ss_error": r.ss_error, "n": prepared.n, "eps_gg": r.eps_gg, "p_gg": r.p_gg,
-                "eps_hf": r.eps_hf, "p_hf": r.p_hf, "mauchly_w": r.mauchly_w,
-                "mauchly_p": r.mauchly_p, "undefined": r.undefined,
-            }  # fmt: skip
+                "effect": r.effect.name,
+                "kind": r.effect.kind,
+                "F": r.F,
+                "df1": r.df1,
+                "df2": r.df2,
+                "p": r.p,
+                "eta_p2": r.eta_p2,
+                "eta_g2": r.eta_g2,
+                "ss": r.ss,
+                "ss_error": r.ss_error,
+                "n": prepared.n,
+                "eps_gg": r.eps_gg,
+                "p_gg": r.p_gg,
+                "eps_hf": r.eps_hf,
+                "p_hf": r.p_hf,
+                "mauchly_w": r.mauchly_w,
+                "mauchly_p": r.mauchly_p,
+                "undefined": r.undefined,
+            }
             for r in rows
         ],
         columns=list(DESIGN_ANOVA_COLUMNS),
