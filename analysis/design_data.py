@@ -121,29 +121,27 @@ def design_data(
 
     cells = within_cells(design)
     groups = {g: i for i, g in enumerate(between_groups(design))}
-    participants: list[str] = []
-    rows: list[np.ndarray] = []
-    group_index: list[int] = []
-    dropped: dict[str, list[str]] = {}
-    for participant, part in table.groupby(subject, sort=False):
-        if within:
-            values = part.set_index(within)[dv]
-            if len(within) == 1:
-                values = values.reindex([c[0] for c in cells])
-            else:
-                values = values.reindex(pd.MultiIndex.from_tuples(cells, names=within))
-        else:
-            values = part[dv].iloc[:1].reset_index(drop=True)
-        y = values.to_numpy(dtype=float)
-        bad = ~np.isfinite(y)
-        if bad.any():
-            dropped[str(participant)] = [
-                _cell_text(within, c) for c, is_bad in zip(cells, bad, strict=True) if is_bad
-            ]
-            continue
-        participants.append(str(participant))
-        rows.append(y)
-        group_index.append(groups[tuple(part[between].iloc[0])] if between else 0)
+    codes, order = pd.factorize(table[subject], sort=False)
+    cell_of = {c: i for i, c in enumerate(cells)}
+    cell_codes = [cell_of[tuple(r)] for r in table[within].itertuples(index=False, name=None)]
+    y_all = np.full((len(order), len(cells)), np.nan)
+    # Duplicates were refused above, so each (participant, cell) is written at most once.
+    y_all[codes, cell_codes] = table[dv].to_numpy(dtype=float)
+    first_rows = table.drop_duplicates(subset=subject)
+    group_all = (
+        np.array([groups[tuple(r)] for r in first_rows[between].itertuples(index=False, name=None)])
+        if between
+        else np.zeros(len(order), dtype=int)
+    )
+    bad = ~np.isfinite(y_all)
+    dropped: dict[str, list[str]] = {
+        str(order[i]): [_cell_text(within, c) for c, b in zip(cells, bad[i], strict=True) if b]
+        for i in np.flatnonzero(bad.any(axis=1))
+    }
+    keep = ~bad.any(axis=1)
+    participants = [str(p) for p in order[keep]]
+    rows = y_all[keep]
+    group_index = group_all[keep]
     if dropped:
         detail = "; ".join(f"{p} ({', '.join(c)})" for p, c in dropped.items())
         warnings.warn(
@@ -153,8 +151,8 @@ def design_data(
         )
     result = DesignData(
         design=design,
-        y=np.array(rows, dtype=float).reshape(len(rows), len(cells)),
-        group=np.array(group_index, dtype=int),
+        y=rows,
+        group=group_index.astype(int),
         participants=tuple(participants),
         dropped=dropped,
     )
