@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 from analysis import anova, effect_sizes, plots, report
 from analysis.dataset import StudyDataset
 from analysis.fail_soft import OmittedQuantityWarning, attempt, collecting, for_measure
-from analysis.report import build_report, render_html, render_markdown, save_report
+from analysis.report import build_report, compute, render_html, render_markdown, save_report
 from study_app.cli.main import app
 
 from .conftest import FIXTURES
@@ -37,17 +37,17 @@ OPTIONAL = [
     (effect_sizes, "ncf_ncp_bound", "CI of eta_p^2 of rotation"),
     (effect_sizes, "nct_ncp_bound", "CI of d_z"),
     (effect_sizes, "omega_p2", "omega_p^2 of slide"),
-    (report, "effect_contrasts", "the effects as mean differences"),
-    (report, "simple_effects", "the simple effects"),
-    (report, "describe_conditions", "the descriptives"),
-    (report, "normality_checks", "the normality checks"),
-    (report, "outliers", "the outlier check"),
-    (report, "floor_ceiling", "the floor and ceiling check"),
-    (report, "residuals", "the ANOVA residuals"),
-    (report, "bayes_factors", "the Bayes factors"),
-    (report, "item_mixed_model", "the item-level mixed model"),
-    (report, "order_effects", "the order check"),
-    (report, "alpha_by_subscale", "the reliability"),
+    (compute, "effect_contrasts", "the effects as mean differences"),
+    (compute, "simple_effects", "the simple effects"),
+    (compute, "describe_conditions", "the descriptives"),
+    (compute, "normality_checks", "the normality checks"),
+    (compute, "outliers", "the outlier check"),
+    (compute, "floor_ceiling", "the floor and ceiling check"),
+    (compute, "residuals", "the ANOVA residuals"),
+    (compute, "bayes_factors", "the Bayes factors"),
+    (compute, "item_mixed_model", "the item-level mixed model"),
+    (compute, "order_effects", "the order check"),
+    (compute, "alpha_by_subscale", "the reliability"),
     (plots, "plot_condition_means", "the figure of the condition means"),
     (plots, "plot_qq", "the Q-Q plot"),
 ]
@@ -116,7 +116,7 @@ def test_a_nan_interval_is_null_in_the_tables(monkeypatch: pytest.MonkeyPatch) -
 
 def test_analyze_cli_warns_on_stderr_and_exits_0(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(effect_sizes, "nct_ncp_bound", _boom)
-    monkeypatch.setattr(report, "bayes_factors", _boom)
+    monkeypatch.setattr(compute, "bayes_factors", _boom)
     result = CliRunner().invoke(app, ["analyze", "--input", str(PAPER_CSV), "--json"])
     assert result.exit_code == 0, result.output
     assert "study-app: warning: Warmth" in result.stderr and "CI of d_z" in result.stderr

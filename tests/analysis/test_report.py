@@ -292,3 +292,15 @@ def test_the_correction_family_comes_from_the_predictions_not_the_csv_columns(
     interaction = [m.anova.set_index("effect").loc["rotation:slide"] for m in more.measures]
     expected = adjust_p([r["p"] for r in interaction], "holm")
     assert [r["p_holm"] for r in interaction] == pytest.approx(list(expected), rel=1e-12)
+
+
+def test_the_report_package_keeps_its_names_in_small_modules() -> None:
+    """analysis/report.py became a package of one-job modules; what other code imports from
+    ``analysis.report`` still resolves, and no module grows back into the old 1.8k lines."""
+    import analysis.report as package
+
+    for name in package.__all__:
+        assert getattr(package, name) is not None, name
+    folder = Path(package.__file__).parent
+    sizes = {p.name: len(p.read_text().splitlines()) for p in folder.glob("*.py")}
+    assert len(sizes) >= 10 and max(sizes.values()) < 400, sizes
