@@ -286,6 +286,9 @@ class StudyDataset:
     flags: pd.DataFrame = field(default_factory=pd.DataFrame)
     predictions: tuple[object, ...] | None = None
     correction: str = "holm"
+    # Between-participants factors -> levels (protocol order): a column each in ``scores``,
+    # constant within a participant; not part of the conditions.
+    between: Mapping[str, Sequence[str]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.factors:
@@ -297,11 +300,20 @@ class StudyDataset:
             if len(levels) < 2 or len(set(levels)) != len(levels):
                 raise ValueError(f"factor {name!r} needs two or more distinct levels, got {levels}")
         object.__setattr__(self, "factors", normalised)
+        between = {str(n): tuple(str(v) for v in lv) for n, lv in self.between.items()}
+        object.__setattr__(self, "between", between)
         if self.scale_points < 2:
             raise ValueError(f"scale_points must be at least 2, got {self.scale_points}")
         _require_columns(
             self.scores,
-            [SUBJECT_COLUMN, *normalised, CONDITION_COLUMN, MEASURE_COLUMN, SCORE_COLUMN],
+            [
+                SUBJECT_COLUMN,
+                *normalised,
+                *between,
+                CONDITION_COLUMN,
+                MEASURE_COLUMN,
+                SCORE_COLUMN,
+            ],  # fmt: skip
             table_name="scores",
         )
         _require_columns(self.items, ITEM_COLUMNS, table_name="items")
@@ -390,6 +402,7 @@ class StudyDataset:
         protocol_name: str | None = None,
         scale_points: int | None = None,
         strict: bool = False,
+        between: Mapping[str, Sequence[str]] | None = None,
     ) -> StudyDataset:
         """Read a CSV with one row per participant and condition, one column per measure.
 
@@ -417,6 +430,10 @@ class StudyDataset:
             participant is kept in the tables and left out of every measure's ANOVA (listwise,
             as afex does), with an :class:`~analysis.anova.IncompleteDataWarning` naming them and
             the conditions they lack.
+        between : mapping, optional
+            Between-participants factor columns and their levels: each must hold one level per
+            participant (a participant with two is refused, named); the conditions a
+            participant needs are those of ``factors`` only.
 
         The separator is the one Excel's ``sep=,`` first line names, else the header's most
         frequent of comma, semicolon and tab. In a semicolon- or tab-separated file a decimal
@@ -444,6 +461,7 @@ class StudyDataset:
         path = Path(path)
         raw_bytes = path.read_bytes()
         factor_levels = {k: tuple(v) for k, v in (factors or PAPER_FACTORS).items()}
+        between_levels = {k: tuple(v) for k, v in (between or {}).items()}
         separator, skip = excel_separator_line(raw_bytes)
         if separator is None:
             separator = csv_separator(raw_bytes.removeprefix(b"\xef\xbb\xbf"))
@@ -461,8 +479,10 @@ class StudyDataset:
             strict=strict,
             lines=lines,
             decimal_comma=separator != ",",
+            between_levels=between_levels,
         )
         return cls(
+            between=between_levels,
             sessions=sessions,
             scores=scores,
             factors=factor_levels,
@@ -519,10 +539,13 @@ def _validated_long_scores(
     strict: bool = True,
     lines: Sequence[int] | None = None,
     decimal_comma: bool = False,
+    between_levels: Mapping[str, Sequence[str]] | None = None,
 ) -> pd.DataFrame:
     line_of = list(lines) if lines is not None else list(range(2, len(table) + 2))
     factor_names = list(factor_levels)
-    required = [SUBJECT_COLUMN, *factor_names]
+    between_levels = dict(between_levels or {})
+    key = [SUBJECT_COLUMN, *factor_names]
+    required = [*key, *between_levels]
     missing = [name for name in required if name not in table.columns]
     if missing:
         raise ValueError(
@@ -543,7 +566,7 @@ def _validated_long_scores(
     for row_number, participant in zip(line_of, table[SUBJECT_COLUMN], strict=True):
         if participant == "":
             raise ValueError(f"{file_name}: empty participant in line {row_number}")
-    for factor, levels in factor_levels.items():
+    for factor, levels in {**factor_levels, **between_levels}.items():
         canonical = {str(level).lower(): str(level) for level in levels}
         values = table[factor].str.lower().map(canonical)
         bad = values.isna()
@@ -554,6 +577,15 @@ def _validated_long_scores(
                 f"{first[SUBJECT_COLUMN]}; expected one of {', '.join(levels)}"
             )
         table[factor] = values
+    for factor in between_levels:
+        counts = table.groupby(SUBJECT_COLUMN, sort=False)[factor].nunique()
+        if (counts > 1).any():
+            who = counts.index[counts > 1][0]
+            seen = sorted(table.loc[table[SUBJECT_COLUMN] == who, factor].unique())
+            raise ValueError(
+                f"{file_name}: between factor {factor!r} must be constant within a participant, "
+                f"but participant {who} has {', '.join(seen)}"
+            )
 
     numeric: dict[str, np.ndarray] = {}
     for measure in measures:
@@ -595,7 +627,7 @@ def _validated_long_scores(
             column[position] = value
         numeric[measure] = column
 
-    duplicated = table.duplicated(subset=required, keep=False)
+    duplicated = table.duplicated(subset=key, keep=False)
     if duplicated.any():
         row = table.loc[duplicated].iloc[0]
         where = condition_label({f: row[f] for f in factor_names})

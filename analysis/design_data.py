@@ -135,7 +135,7 @@ def design_data(
     )
     bad = ~np.isfinite(y_all)
     dropped: dict[str, list[str]] = {
-        str(order[i]): [_cell_text(within, c) for c, b in zip(cells, bad[i], strict=True) if b]
+        str(order[int(i)]): [_cell_text(within, c) for c, b in zip(cells, bad[i], strict=True) if b]
         for i in np.flatnonzero(bad.any(axis=1))
     }
     keep = ~bad.any(axis=1)

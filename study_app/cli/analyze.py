@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import math
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +50,7 @@ def load_dataset(
     study_id: int | None = None,
     strict: bool = False,
     scale_points: int = 7,
+    between: dict[str, list[str]] | None = None,
 ) -> tuple[Any, list[Any] | None]:
     """The dataset (from the CSV, or the study in the database) and the protocol's predictions.
 
@@ -69,6 +71,7 @@ def load_dataset(
                     factors=factors,
                     strict=strict,
                     scale_points=scale_points or None,
+                    between=between,
                 )
             except ValueError as exc:
                 fail(str(exc))
@@ -240,7 +243,20 @@ def analyze_command(
         None, "--study-id", help="Study to analyse (default: the current study)."
     ),
     strict: bool = typer.Option(False, "--strict", help=STRICT_HELP),
-    scale_points: int = typer.Option(7, "--scale-points", min=0, max=1000, help=SCALE_HELP),
+    scale_points: int | None = typer.Option(
+        None, "--scale-points", min=0, max=1000, help=SCALE_HELP + " Default: 7, or the protocol's."
+    ),
+    protocol: Path | None = typer.Option(
+        None,
+        "--protocol",
+        help="Protocol file whose design the analysis follows: the CSV's columns are "
+        "participant, the protocol's factor ids (a between factor constant within a "
+        "participant) and one column per measure. Gives per effect (named like afex: "
+        "'speed', 'speed:rotation') F, df1, df2, p, eta_p2, eta_g2 and, for within effects "
+        "with more than two levels, eps_gg, p_gg, eps_hf, p_hf, mauchly_p; Holm post-hoc pairs "
+        "of every factor with more than two levels. Needs --input.",
+        metavar="FILE",
+    ),
 ) -> None:
     """Repeated-measures ANOVA of every dependent variable, in the paper's style.
 
@@ -253,12 +269,28 @@ def analyze_command(
     code 2). A number that cannot be computed on these data (an effect size's CI, a Bayes
     factor, a figure) is left out with a warning; the ANOVA table always comes out.
     """
-    from analysis.anova import IncompleteDataWarning, rm_anova_by_measure
-    from analysis.fail_soft import OmittedQuantityWarning
-    from analysis.report import build_report, render_markdown, save_report
-
     if ci not in CI_CHOICES:
         fail(f"--ci must be one of {', '.join(CI_CHOICES)}, got {ci!r}")
+    if protocol is not None:
+        from study_app.cli._analyze_design import analyze_protocol
+
+        if input_path is None:
+            fail("--protocol needs --input FILE.csv (the database's study has its own protocol)")
+        if factor:
+            fail("--protocol and --factor exclude each other: the protocol names the factors")
+        analyze_protocol(
+            protocol_path=protocol,
+            input_path=input_path,
+            as_json=as_json,
+            report=report,
+            ci=ci,
+            alpha=alpha,
+            strict=strict,
+            scale_points=scale_points,
+        )
+        return
+    if scale_points is None:
+        scale_points = 7
     dataset, predictions = load_dataset(
         input_path=input_path,
         factors=parse_factor_options(factor),
@@ -267,6 +299,29 @@ def analyze_command(
         strict=strict,
         scale_points=scale_points,
     )
+    paper_report(
+        dataset, predictions=predictions, as_json=as_json, report=report, ci=ci, alpha=alpha
+    )
+
+
+def paper_report(
+    dataset: Any,
+    *,
+    predictions: list[Any] | None,
+    as_json: bool,
+    report: Path | None,
+    ci: str,
+    alpha: float,
+    extend_json: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+    extra_markdown: str = "",
+) -> None:
+    """Build the paper-style report of ``dataset`` and print it (Markdown, or JSON with
+    ``as_json``; ``extend_json`` adds to the JSON, ``extra_markdown`` is appended to the text);
+    with ``report`` also write its files there."""
+    from analysis.anova import IncompleteDataWarning, rm_anova_by_measure
+    from analysis.fail_soft import OmittedQuantityWarning
+    from analysis.report import build_report, render_markdown, save_report
+
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IncompleteDataWarning)
         # The report collects these itself (built.omitted, printed below), once each.
@@ -307,9 +362,12 @@ def analyze_command(
     for omission in built.omitted:  # optional quantities that failed: null, and said so
         typer.echo(f"study-app: warning: {omission.sentence()}", err=True)
     if as_json:
-        print_json(anova_json(built))
+        payload = anova_json(built)
+        print_json(extend_json(payload) if extend_json is not None else payload)
     else:
         typer.echo(render_markdown(built, figure_dir="figures" if report is not None else None))
+        if extra_markdown:
+            typer.echo(extra_markdown)
     if report is not None:
         typer.echo(f"report written to {report}/ ({len(paths)} files)", err=True)
 
