@@ -66,6 +66,9 @@ def create_app(
                 app.state.robot_link = make_link()
                 await app.state.robot_link.start()
         except BaseException:
+            # A start that fails (audit log unreadable, robot link refused) must not leave the
+            # pool's connections open for the garbage collector to find.
+            engine.dispose()
             database_lock.release()
             raise
         try:

@@ -113,3 +113,23 @@ def test_schedule_is_the_studys_own_and_refused_in_blind_mode_without_an_admin( 
     finally:
         get_settings.cache_clear()
         engine.dispose()
+
+
+def test_a_start_that_fails_closes_the_database_connections(app_settings, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A server whose start fails after it used the database leaves no pooled connection open
+    (on PostgreSQL the garbage collector would otherwise find it, long after the failure)."""
+    import pytest
+    from fastapi.testclient import TestClient
+
+    import study_app.app as app_module
+
+    def unreadable_audit_log(engine):  # type: ignore[no-untyped-def]
+        with engine.connect():
+            pass
+        raise RuntimeError("the audit log cannot be read")
+
+    monkeypatch.setattr(app_module, "check_audit_log", unreadable_audit_log)
+    served = app_module.create_app(app_settings)
+    with pytest.raises(RuntimeError, match="audit log"), TestClient(served):
+        pass
+    assert served.state.engine.pool.checkedin() == 0
