@@ -26,4 +26,5 @@ export STUDY_APP_TEST_POSTGRES_URL
 # advisory snapshot it used and how old it is).
 .venv/bin/python scripts/audit_lock.py
 # pytest's own exit code is kept: 5 (nothing collected) fails the run like any failure.
-.venv/bin/python -m pytest "$@"
+# The 25 slowest tests are listed at the end: the suite has a ~30-minute budget on 2 cores.
+.venv/bin/python -m pytest --durations=25 "$@"
