@@ -132,6 +132,22 @@ def power_command(
         "--progress/--no-progress",
         help="Progress bar on stderr (default: when stderr is a terminal).",
     ),
+    protocol: Path | None = typer.Option(
+        None,
+        "--protocol",
+        help="Power of this protocol's design (any within and between factors) instead of the "
+        "paper's 2 x 2: simulates studies from --cell-means, --sd, --correlation (Likert "
+        "--items unless --continuous) and runs the general ANOVA on each; --n is then the "
+        "participants per between group.",
+        metavar="FILE",
+    ),
+    cell_means: Path | None = typer.Option(
+        None,
+        "--cell-means",
+        help="With --protocol: CSV of the assumed population means, a column per factor id "
+        "and 'mean', one row per cell of the design (within x between).",
+        metavar="FILE",
+    ),
 ) -> None:
     """Monte Carlo power of the 2 x 2 within-participant ANOVA (rotation x slide).
 
@@ -156,6 +172,29 @@ def power_command(
         power_rows,
     )
 
+    if protocol is not None:
+        from study_app.cli._power_design import protocol_power
+
+        if effects is not None or pilot is not None:
+            fail("--protocol takes --cell-means, not --effects or --pilot")
+        protocol_power(
+            protocol_path=protocol,
+            cell_means_path=cell_means,
+            n=n,
+            sims=sims,
+            sd=sd,
+            correlation=correlation,
+            items=None if continuous else items,
+            scale_points=scale_points,
+            item_noise=item_noise,
+            alpha=alpha,
+            seed=seed,
+            as_json=as_json,
+            progress=_ProgressBar(enabled=sys.stderr.isatty() if progress is None else progress),
+        )
+        return
+    if cell_means is not None:
+        fail("--cell-means needs --protocol")
     try:
         estimate = EffectEstimate(paper_effects)
     except ValueError:

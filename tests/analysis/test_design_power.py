@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
 from scipy import stats
+from typer.testing import CliRunner
 
 from analysis.anova import _orthonormal_contrasts
 from analysis.design_power import (
@@ -15,6 +19,7 @@ from analysis.design_power import (
     design_power,
 )
 from analysis.design_spec import AnalysisDesign
+from study_app.cli.main import app
 
 SPEED = ["slow", "normal", "fast"]
 
@@ -98,3 +103,26 @@ def test_bad_assumptions_are_refused() -> None:
     model = DesignPowerModel(design, np.zeros((1, 3)), sd=1, correlation=0.5)
     with pytest.raises(ValueError, match="too few participants"):
         design_power(model, n_per_group=1, n_sims=10)
+
+
+def test_power_cli_with_a_protocol(tmp_path: Path) -> None:
+    protocol = Path(__file__).resolve().parents[2] / "protocols/senft2020.toml"
+    means = tmp_path / "means.csv"
+    means.write_text("rotation,slide,mean\non,on,4.8\non,off,4.6\noff,on,4.1\noff,off,4.0\n")
+    args = ["power", "--protocol", str(protocol), "--cell-means", str(means), "--n", "23",
+            "--sims", "300", "--seed", "5", "--json", "--no-progress"]  # fmt: skip
+    first = CliRunner().invoke(app, args)
+    assert first.exit_code == 0, first.stderr
+    payload = json.loads(first.stdout)
+    assert list(payload["effects"]) == ["rotation", "slide", "rotation:slide"]
+    assert payload["n"] == 23 and payload["sims"] == 300
+    assert payload["effects"]["rotation"]["power"] > 0.8  # a 0.65-point effect at N = 23
+    assert payload["effects"]["rotation"]["power_gg"] is None  # two levels: nothing to correct
+    again = json.loads(CliRunner().invoke(app, args).stdout)
+    assert again["effects"] == payload["effects"]  # seeded
+
+    means.write_text("rotation,slide,mean\non,on,4.8\n")
+    refused = CliRunner().invoke(app, args)
+    assert refused.exit_code == 2
+    assert "no row for rotation=on, slide=off" in refused.stderr
+    assert "columns rotation, slide, mean; one row per cell (4 rows)" in refused.stderr
