@@ -151,12 +151,20 @@ class Navigator:
         # ---- split along / across the direction of travel
         e_lat = -ex * ty + ey * tx
         v_along = vx * tx + vy * ty
+        # the base still moves towards the goal at its present speed for its lag (and the
+        # half tick the odometry is old) before a braking command takes hold: that distance
+        # is not room to brake in (without this a base 0.1 s later than base_lag_s ran
+        # 8-10 cm past the goal and backed up onto it)
+        towards_goal_mps = (velocity.vx_mps * ex + velocity.vy_mps * ey) / dist if dist > 0 else 0.0
+        coasting_goal_m = max(0.0, towards_goal_mps) * (nav.base_lag_s + 0.5 * dt)
         if plan.stop_at_goal:
             # come to rest on a braking profile rather than the PID's slow exponential tail
             e_along = ex * tx + ey * ty
             v_along = math.copysign(
                 min(
-                    brake_speed(abs(e_along), 0.8 * body.max_linear_accel_mps2, dt),
+                    brake_speed(
+                        abs(e_along) - coasting_goal_m, 0.8 * body.max_linear_accel_mps2, dt
+                    ),
                     max(abs(v_along), nav.kp_lateral * abs(e_along)),
                 ),
                 e_along,
@@ -185,7 +193,9 @@ class Navigator:
         # ---- vector speed limit, lateral motion first
         cap = min(plan.speed_limit_mps, body.max_linear_speed_mps)
         if plan.stop_at_goal:
-            cap = min(cap, brake_speed(dist, 0.9 * body.max_linear_accel_mps2, dt))
+            cap = min(
+                cap, brake_speed(dist - coasting_goal_m, 0.9 * body.max_linear_accel_mps2, dt)
+            )
         if abs(v_lat) > cap:
             v_lat = math.copysign(cap, v_lat)
         along_cap = math.sqrt(max(0.0, cap * cap - v_lat * v_lat))

@@ -478,7 +478,8 @@ class NavigatorParams(_Params):
         description=(
             "ours: how late the base turns as commanded (command latency, velocity loop, jerk "
             "limit; sim/base.py); the heading control stops the turn this much early, and "
-            "the lateral control brakes for the distance covered meanwhile"
+            "the lateral control and the braking onto a goal leave room for the distance "
+            "covered meanwhile"
         ),
     )
     command_frame_lead_s: float = Field(

@@ -170,14 +170,16 @@ def test_base_clamps_to_hardware_limits_and_frames_round_trip() -> None:
         step_robot(state, cmd, dt_s=0.0, body=PARAMS.body)
 
 
-def honest_drive(plan_for, *, ticks: int, seed: int, contacts_for=lambda pose: ()):
+def honest_drive(
+    plan_for, *, ticks: int, seed: int, contacts_for=lambda pose: (), base_params=BaseParams()
+):
     """Run navigator + the honest base (latency, velocity loop, jerk limit, noisy odometry)."""
     base = SimulatedBase(
         state=RobotState(Pose(0.0, 0.0, 0.0), Twist()),
         body=PARAMS.body,
         dt_s=DT,
         rng=np.random.default_rng(seed),
-        params=BaseParams(),
+        params=base_params,
     )
     nav = Navigator(params=PARAMS, dt_s=DT)
     states = [base.state]
@@ -203,6 +205,23 @@ def test_lateral_step_on_a_late_base_stops_on_the_lane(seed: int) -> None:
     states = honest_drive(plan_for, ticks=40, seed=seed)
     assert min(s.pose.y_m for s in states) >= lane_y - 0.004
     assert states[-1].pose.y_m == pytest.approx(lane_y, abs=0.005)
+
+
+@pytest.mark.parametrize("latency_s", [0.02, 0.07, 0.12])
+def test_stop_at_the_goal_on_a_base_later_than_the_navigator_knows(latency_s: float) -> None:
+    # over DDS under load a command can reach the base one tick (0.1 s) later than on the
+    # nominal base (latency 0.02 s): the goal braking leaves room for what the base still
+    # does during its lag, so the robot neither runs past the goal nor backs up onto it
+    # (before: 1.9 / 4.7 / 7.5 cm past, backing up at up to 0.21 m/s; the crossing metrics
+    # counted the reversal as a stop)
+    goal = Pose(3.0, 0.0, 0.0)
+    states = honest_drive(
+        goal_plan(goal, speed=0.6), ticks=90, seed=0, base_params=BaseParams(latency_s=latency_s)
+    )
+    assert max(s.pose.x_m for s in states) <= goal.x_m + 0.005
+    reversing = [s for s in states[10:] if s.velocity.vx_mps < -0.01]
+    assert not reversing
+    assert states[-1].pose.x_m == pytest.approx(goal.x_m, abs=0.02)
 
 
 @pytest.mark.parametrize("turn_deg", [60.0, -60.0])

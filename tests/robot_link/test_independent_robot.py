@@ -15,11 +15,23 @@ import pytest
 from sqlmodel import Session, col, select
 
 from study_app.models import AuditEvent, CrossingMetrics, RobotCommand, TelemetrySample
+from study_app.robot.link.transports.websocket import RemoteTiming
 from study_app.settings import Settings
 from tests.dashboard.conftest import enrol, login, run_tasks, wait
 from tests.robot_link.independent_robot import IndependentRobot, Misbehaviour
 
 pytestmark = pytest.mark.slow
+
+# Deadlines from the protocol's timing rules (docs/robot-protocol.md), not guesses: what the
+# app promises, so a loaded machine that keeps the promise does not fail these tests.
+TIMING = RemoteTiming()
+# a robot that comes up (or back) is connected by then: the longest back-off wait, one
+# connection attempt, and the hello and configure acknowledgements
+CONNECT_S = TIMING.reconnect_max_delay_s + TIMING.connect_timeout_s + 2 * TIMING.ack_timeout_s
+# a robot that goes away is noticed by then (drop detection, checked every watchdog period)
+DROP_S = TIMING.drop_timeout_s + TIMING.watchdog_period_s
+# a command is acknowledged by then
+ACK_S = TIMING.ack_timeout_s
 
 
 @pytest.fixture
@@ -69,7 +81,7 @@ def _link_events(db: Session) -> list[tuple[str, dict[str, Any]]]:
 def _connected(client: Any) -> None:
     """Wait until the app's link is up (on a loaded machine the first connect may be retried)."""
     status = lambda: client.get("/api/live/status").json()["state"]  # noqa: E731
-    _until(lambda: status() == "connected", timeout_s=15, what="connecting to the robot")
+    _until(lambda: status() == "connected", timeout_s=CONNECT_S, what="connecting to the robot")
 
 
 def _start_first_task(client: Any, headers: dict[str, str]) -> int:
@@ -282,9 +294,10 @@ def test_a_robot_switched_on_after_the_app_is_connected(
         headers = login(client, "alice")
         status = lambda: client.get("/api/live/status").json()  # noqa: E731
         assert status()["state"] == "disconnected"
-        time.sleep(1.0)
+        time.sleep(1.0)  # a few refused attempts first: the back-off has grown
+        assert status()["state"] == "disconnected"
         robots(port=port)
-        _until(lambda: status()["state"] == "connected", timeout_s=5, what="connecting")
+        _until(lambda: status()["state"] == "connected", timeout_s=CONNECT_S, what="connecting")
         session_id = enrol(client, headers, "P01")["sessions"][0]["id"]
         state = run_tasks(client, headers, session_id)
         assert all(t["condition_shown"] for t in state["tasks"])
@@ -297,11 +310,15 @@ def test_a_swapped_robot_is_noticed_and_shown(
     with _app(app_settings, first.url) as client:
         login(client, "alice")
         status = lambda: client.get("/api/live/status").json()  # noqa: E731
-        _until(lambda: status()["state"] == "connected", timeout_s=5, what="connecting")
+        _until(lambda: status()["state"] == "connected", timeout_s=CONNECT_S, what="connecting")
         assert status()["instance_id"] == first.instance_id
         first.stop()
         second = robots(port=first.port)
-        _until(lambda: status()["instance_id"] == second.instance_id, timeout_s=10, what="the swap")
+        _until(
+            lambda: status()["instance_id"] == second.instance_id,
+            timeout_s=DROP_S + CONNECT_S,
+            what="the swap",
+        )
         changed = status()["instance_changed"]
         assert changed["from"] == first.instance_id and changed["to"] == second.instance_id
         # the live view has the place the dashboard's script writes it into
@@ -315,14 +332,17 @@ def test_a_token_is_required_when_the_robot_has_one(
     robot = robots(Misbehaviour(token="lab-secret"))
     with _app(app_settings, robot.url, robot_token="wrong") as client:
         login(client, "alice")
-        time.sleep(1.0)
-        status = client.get("/api/live/status").json()
-        assert status["state"] == "disconnected"
-        assert "wrong or missing token" in status["error"]
+        status = lambda: client.get("/api/live/status").json()  # noqa: E731
+        _until(
+            lambda: "wrong or missing token" in (status()["error"] or ""),
+            timeout_s=CONNECT_S,
+            what="the refusal shown",
+        )
+        assert status()["state"] == "disconnected"
     with _app(app_settings, robot.url, robot_token="lab-secret") as client:
         login(client, "alice")
         status = lambda: client.get("/api/live/status").json()  # noqa: E731
-        _until(lambda: status()["state"] == "connected", timeout_s=5, what="connecting")
+        _until(lambda: status()["state"] == "connected", timeout_s=CONNECT_S, what="connecting")
 
 
 @pytest.mark.parametrize("step", ["stop", "abort"])
@@ -333,13 +353,14 @@ def test_stop_and_abort_stop_the_robot_mid_task(
     with _app(app_settings, robot.url) as client:
         headers = login(client, "alice")
         session_id = _start_first_task(client, headers)
-        _until(lambda: robot.activity == "task", timeout_s=5, what="the task starting")
-        time.sleep(0.5)
+        _until(lambda: robot.activity == "task", timeout_s=ACK_S, what="the task starting")
+        # mid-task: half a second of its telemetry sent (10 Hz), however slow the machine
+        _until(lambda: sum(robot.samples_sent.values()) >= 5, timeout_s=ACK_S, what="telemetry")
         response = client.post(
             f"/api/sessions/{session_id}/{step}", json={"reason": "test"}, headers=headers
         )
         assert response.status_code == 200, response.text
-        _until(lambda: robot.activity == "idle", timeout_s=5, what="the robot stopping")
+        _until(lambda: robot.activity == "idle", timeout_s=ACK_S, what="the robot stopping")
         assert "stop" in robot.commands
         task = client.get(f"/api/sessions/{session_id}").json()["tasks"][0]
         assert task["status"] == "failed"

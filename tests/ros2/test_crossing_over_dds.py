@@ -70,6 +70,9 @@ def assert_crossing_properties(m: CrossingMetrics, condition: Condition, side: s
         assert m.rotation_done_before_crossing_s > 0.0
     if condition.slide:
         assert m.robot_speed_at_crossing_mps is not None and m.robot_speed_at_crossing_mps > 0.2
+        # never stopped, also under load: a command reaching the base a tick late once made
+        # the robot run 7 cm past its goal and back up, a 0.1 s "stop" (the navigator's goal
+        # braking now leaves room for the base's lag: tests/robot/test_navigator.py)
         assert m.robot_stopped_s == 0.0
     else:
         assert m.robot_stopped_s > 0.5

@@ -337,6 +337,7 @@ class TelemetrySampleBody(_Payload):
     tracking_lost: StrictBool = False
     localisation_jump: StrictBool = False
     safety_stop: StrictBool = False
+    safety_reason: ShortText | None = None
     faults_active: Annotated[list[ShortText], Field(max_length=50)] = Field(default_factory=list)
 
 

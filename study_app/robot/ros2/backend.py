@@ -23,6 +23,7 @@ from typing import Any, Protocol
 
 from study_app.robot.controller import Controller
 from study_app.robot.geometry import ellipse_circle_clearance
+from study_app.robot.navigator import NavigatorOutput
 from study_app.robot.params import RobotParams
 from study_app.robot.perception.scan import LaserScan
 from study_app.robot.planner import Phase
@@ -383,9 +384,7 @@ class Ros2Backend:
         self.io.send_command(command)
         plan = out.plan
         truth = self.io.latest_truth()
-        sample = self._sample(
-            result, truth, out.navigation.command, plan, out.navigation.safety_stop
-        )
+        sample = self._sample(result, truth, out.navigation, plan)
         self.samples.append(sample)
         activity = "task" if self._task is not None and not self._task.finished else "going_to"
         self.io.report(
@@ -411,9 +410,8 @@ class Ros2Backend:
         self,
         result: PerceptionResult,
         truth: GroundTruth | None,
-        command: VelocityCommand,
+        navigation: NavigatorOutput,
         plan: object,
-        safety_stop: bool,
     ) -> TelemetrySample:
         from study_app.robot.planner import Plan
 
@@ -455,7 +453,7 @@ class Ros2Backend:
             t_s=round(self.t_s, 6),
             robot_pose=robot_pose,
             robot_velocity=robot_velocity,
-            command=command,
+            command=navigation.command,
             phase=str(plan.phase),
             rotation_state=str(plan.rotation_state),
             goal=plan.goal,
@@ -469,7 +467,9 @@ class Ros2Backend:
             clearance_wall_m=clearance_wall,
             tracking_lost=result.tracking_lost,
             localisation_jump=result.localisation_jump,
-            safety_stop=safety_stop,
+            safety_stop=navigation.safety_stop,
+            # why the safety layer changed the command, as the simulator stores it
+            safety_reason=navigation.safety_reason,
         )
 
     def _update_task(self, result: PerceptionResult) -> None:
