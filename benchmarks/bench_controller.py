@@ -34,10 +34,10 @@ from study_app.robot.types import Condition, TelemetrySample
 from study_app.robot.world import World, load_world
 
 CONDITIONS = [
-    Condition(rotation=True, slide=True),
-    Condition(rotation=True, slide=False),
-    Condition(rotation=False, slide=True),
-    Condition(rotation=False, slide=False),
+    Condition.from_switches(rotation=True, slide=True),
+    Condition.from_switches(rotation=True, slide=False),
+    Condition.from_switches(rotation=False, slide=True),
+    Condition.from_switches(rotation=False, slide=False),
 ]
 TICK_GOAL_MS = 0.5
 RTF_GOAL = 300.0

@@ -35,10 +35,10 @@ from study_app.robot.world import World, load_world
 UPDATE_GOAL_MS = 5.0
 RTF_GOAL = 50.0
 CONDITIONS = [
-    Condition(rotation=True, slide=True),
-    Condition(rotation=True, slide=False),
-    Condition(rotation=False, slide=True),
-    Condition(rotation=False, slide=False),
+    Condition.from_switches(rotation=True, slide=True),
+    Condition.from_switches(rotation=True, slide=False),
+    Condition.from_switches(rotation=False, slide=True),
+    Condition.from_switches(rotation=False, slide=False),
 ]
 
 

@@ -29,10 +29,10 @@ from study_app.robot.types import Condition, CrossingMetrics  # noqa: E402
 from study_app.robot.world import load_world  # noqa: E402
 
 CONDITIONS = [
-    Condition(rotation=True, slide=True),
-    Condition(rotation=True, slide=False),
-    Condition(rotation=False, slide=True),
-    Condition(rotation=False, slide=False),
+    Condition.from_switches(rotation=True, slide=True),
+    Condition.from_switches(rotation=True, slide=False),
+    Condition.from_switches(rotation=False, slide=True),
+    Condition.from_switches(rotation=False, slide=False),
 ]
 KEYS = (
     "step_start_distance_m",

@@ -24,7 +24,9 @@ from study_app.robot.sim.run import SimRun, simulate
 from study_app.robot.types import Condition
 from study_app.robot.world import load_world
 
-CONDITIONS = [Condition(rotation=r, slide=s) for r in (True, False) for s in (True, False)]
+CONDITIONS = [
+    Condition.from_switches(rotation=r, slide=s) for r in (True, False) for s in (True, False)
+]
 
 
 def main() -> int:

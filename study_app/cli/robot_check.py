@@ -62,7 +62,7 @@ def robot_check(
     options = CheckOptions(
         url=url,
         token=token or None,
-        condition=Condition(rotation=rotation, slide=slide),
+        condition=Condition.from_switches(rotation=rotation, slide=slide),
         task_timeout_s=task_timeout_s,
         world=world,
         robot_radius_m=section.params().body.footprint_radius_m,

@@ -239,7 +239,7 @@ def simulate(
         fail("--sensor-fault dropout/delay/frozen/slip/occlusion need --perception lidar")
     if initial_pose is InitialPose.unknown and level != "lidar":
         fail("--initial-pose unknown needs --perception lidar")
-    condition = Condition(rotation=rotation is OnOff.on, slide=slide is OnOff.on)
+    condition = Condition.from_switches(rotation=rotation is OnOff.on, slide=slide is OnOff.on)
     result = sim_run.simulate(
         sim_run.SimRun(
             world=world,

@@ -22,7 +22,7 @@ experimenter understands without the code.
 
 Example
 -------
->>> check = check_condition(condition=Condition(rotation=True, slide=False),
+>>> check = check_condition(condition=Condition.from_switches(rotation=True, slide=False),
 ...                         metrics=metrics, samples=samples)  # doctest: +SKIP
 >>> check.shown, check.reasons  # doctest: +SKIP
 (False, ['rotation on but the robot turned only 23 deg before the crossing'])

@@ -42,10 +42,11 @@ class Controller:
 
     def __init__(self, *, world: World, params: RobotParams, condition: Condition) -> None:
         self.world = world
-        self.params = params
+        self.base_params = params  # the robot's own; a condition's overrides apply to these
+        self.params = params = condition.params(params)
         self.dt_s = 1.0 / params.planner.rate_hz
         self.planner = StepSlideRotatePlanner(
-            world=world, params=params, condition=condition, router=self._route_avoiding
+            world=world, params=self.base_params, condition=condition, router=self._route_avoiding
         )
         self.navigator = Navigator(params=params, dt_s=self.dt_s)
         self.safety = SafetyLayer(world=world, params=params)
@@ -62,8 +63,14 @@ class Controller:
         return self.planner.condition
 
     def set_condition(self, condition: Condition) -> None:
-        """Switch the 2 x 2 condition."""
+        """Switch the condition: the robot's own parameters with its overrides applied drive
+        the planner, the navigator and the safety layer from now on."""
         self.planner.set_condition(condition)
+        self.params = params = self.planner.params
+        self.dt_s = 1.0 / params.planner.rate_hz
+        self.navigator.params = params
+        self.navigator.dt_s = self.dt_s
+        self.safety.params = params
 
     def set_goal(self, *, start: Pose, goal: Pose) -> list[tuple[float, float]]:
         """Route from ``start`` to ``goal`` through the map and drive it; returns the route."""

@@ -8,7 +8,8 @@ what :func:`metric_row` flattens into one row of scalars, :func:`person_rows` it
 into one row per person; ``RUN_COLUMNS`` and ``PERSON_COLUMNS`` name and type every column, derived
 from the metric dataclasses so a metric added there is a column here without more code.
 
-Flattening: ``condition`` becomes the two columns ``rotation`` and ``slide``;
+Flattening: ``condition`` becomes the columns ``condition_label`` and the paper's switches
+``rotation`` and ``slide`` (``None`` when the condition does not set them);
 ``safety_stop_reasons`` one string, the reasons joined by ``"; "`` (``""``: none), and so
 every tuple-valued metric (``contact_robot_speeds_mps``: ``"0.0; 0.02"``);
 ``people`` goes to :func:`person_rows`. Every other value is already a scalar (``None``
@@ -25,7 +26,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 from study_app.robot.perception.evaluation import PerceptionAccuracy
-from study_app.robot.types import CrossingMetrics, PersonMetrics
+from study_app.robot.types import ROTATION_KEY, SLIDE_KEY, CrossingMetrics, PersonMetrics
 
 Kind = Literal["bool", "int", "float", "str"]
 Scalar = bool | int | float | str | None
@@ -75,6 +76,7 @@ def _columns(cls: type, *, skip: tuple[str, ...]) -> tuple[Column, ...]:
 
 
 RUN_COLUMNS: tuple[Column, ...] = (
+    Column("condition_label", "str"),
     Column("rotation", "bool"),
     Column("slide", "bool"),
     *_columns(CrossingMetrics, skip=("condition", "people")),
@@ -94,8 +96,10 @@ def metric_row(report: Mapping[str, Any]) -> dict[str, Scalar]:
         raise ValueError(f"metric report keys with no column: {sorted(unknown)}")
     flat: dict[str, Any] = dict(report)
     condition = flat.pop("condition", None) or {}
-    flat["rotation"] = condition.get("rotation")
-    flat["slide"] = condition.get("slide")
+    overrides = condition.get("overrides", {})
+    flat["condition_label"] = condition.get("label")
+    flat["rotation"] = overrides.get(ROTATION_KEY, condition.get("rotation"))
+    flat["slide"] = overrides.get(SLIDE_KEY, condition.get("slide"))
     for column in RUN_COLUMNS:  # tuples (reasons, contact speeds): one joined string
         value = flat.get(column.name)
         if column.kind == "str" and isinstance(value, list | tuple):

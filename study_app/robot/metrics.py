@@ -206,11 +206,14 @@ def crossing_metrics(
     people: Sequence[PersonExpectation] = (),
     max_s: float | None = None,
     rotation_angle_deg: float = 60.0,
+    rotation_enabled: bool | None = None,
 ) -> CrossingMetrics:
     """Measure one task: the crossing of the first person met, and everyone's fate.
 
     ``rotation_angle_deg`` is the rotation the robot was to show (the paper's 60 degrees,
     ``PlannerParams.rotation_angle_deg``): it is done within 5 % of that angle.
+    ``rotation_enabled`` whether it was to show one at all (the effective
+    ``PlannerParams.rotation_enabled``; ``None``: as ``condition`` says).
 
     The keys of the one-person crossing (paper Sec. 4) are measured on the first person the
     robot met (the first to pass it along the aisle); ``min_clearance_m`` and ``collision``
@@ -300,7 +303,11 @@ def crossing_metrics(
         blocked=blocked_reason is not None,
         blocked_reason=blocked_reason,
         deadlock=bool(deadlock and blocked_i is None),
-        rotation_timing=_rotation_timing(base, condition, rotation_angle_deg),
+        rotation_timing=_rotation_timing(
+            base,
+            condition.rotation if rotation_enabled is None else rotation_enabled,
+            rotation_angle_deg,
+        ),
         person_delay_s=per_person[first].delay_s if per_person else None,
         safety_stop_reasons=tuple(reasons),
         people=tuple(per_person) if people else (),
@@ -314,10 +321,10 @@ ROTATION_DONE_FRACTION = 0.95  # the rotation is done within 5 % of its angle
 
 
 def _rotation_timing(
-    m: CrossingMetrics, condition: Condition, rotation_angle_deg: float
+    m: CrossingMetrics, rotation_enabled: bool, rotation_angle_deg: float
 ) -> str | None:
     """In time, or why not (item 4 of issues 9 and 21)."""
-    if not condition.rotation:
+    if not rotation_enabled:
         return None
     if m.crossing_s is None:
         return "no crossing: nobody passed the robot"

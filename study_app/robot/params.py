@@ -33,6 +33,17 @@ class PlannerParams(_Params):
     """The step-slide-rotate planner (paper Sec. 4.3), updated at ``rate_hz``."""
 
     rate_hz: float = Field(10.0, gt=0, description="paper: path updated at 10 Hz")
+    # ---- the paper's 2 x 2 switches (Sec. 5.2.3); a study condition overrides them
+    rotation_enabled: bool = Field(
+        True,
+        description="paper: turn the body to the 'open' rotation at the crossing (off: keep "
+        "facing forward)",
+    )
+    slide_enabled: bool = Field(
+        True,
+        description="paper: slide along the wall after the step (off: wait, stopped, until "
+        "the person is behind)",
+    )
     step_start_distance_m: float = Field(
         4.0, gt=0, description="paper: step when the person is closer than 4 m"
     )

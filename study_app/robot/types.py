@@ -16,7 +16,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from study_app.robot.params import RobotParams
 
 
 def _opt(value: Any, cls: Any) -> Any:
@@ -80,26 +83,75 @@ class Twist:
         return cls(float(data["vx_mps"]), float(data["vy_mps"]), float(data["omega_radps"]))
 
 
+ROTATION_KEY = "planner.rotation_enabled"
+SLIDE_KEY = "planner.slide_enabled"
+
+
 @dataclass(frozen=True, slots=True)
 class Condition:
-    """One cell of the 2 x 2 design (paper Sec. 5.2.3); the step happens in every condition."""
+    """What the robot does in one condition of a study: a label plus parameter overrides.
 
-    rotation: bool = True
-    slide: bool = True
+    ``overrides`` are (dotted key, value) pairs of :class:`~study_app.robot.params.RobotParams`
+    (``study_app.robot.overrides``), validated and sorted by key when the condition is built,
+    so two conditions setting the same values are equal and hash alike. The paper's 2 x 2
+    cells (Sec. 5.2.3) are :meth:`from_switches`; the step happens in every condition.
+    ``Condition()`` runs the robot's parameters as they are.
+    """
+
+    label: str = "robot defaults"
+    overrides: tuple[tuple[str, bool | int | float | str], ...] = ()
+
+    def __post_init__(self) -> None:
+        from study_app.robot.overrides import validate_overrides
+
+        if not isinstance(self.label, str) or not self.label.strip():
+            raise ValueError(f"a condition needs a label, got {self.label!r}")
+        pairs = dict(self.overrides)
+        if len(pairs) != len(self.overrides):
+            raise ValueError(f"condition {self.label!r} sets a parameter twice")
+        object.__setattr__(self, "overrides", tuple(validate_overrides(pairs).items()))
+
+    @classmethod
+    def from_switches(cls, *, rotation: bool = True, slide: bool = True) -> Condition:
+        """One cell of the paper's 2 x 2 design, labelled as the paper's figures do
+        (``"slide + rotation"``, ``"no slide + no rotation"``)."""
+        label = f"{'slide' if slide else 'no slide'} + {'rotation' if rotation else 'no rotation'}"
+        return cls(
+            label=label, overrides=((ROTATION_KEY, bool(rotation)), (SLIDE_KEY, bool(slide)))
+        )
+
+    def override_map(self) -> dict[str, bool | int | float | str]:
+        """The overrides as a dict."""
+        return dict(self.overrides)
+
+    def params(self, base: RobotParams) -> RobotParams:
+        """``base`` with this condition's overrides applied (``base`` itself if none)."""
+        from study_app.robot.overrides import apply_overrides
+
+        return apply_overrides(base, self.overrides)
 
     @property
-    def label(self) -> str:
-        """Human-readable name such as ``"slide + rotation"`` or ``"no slide + no rotation"``."""
-        slide = "slide" if self.slide else "no slide"
-        rotation = "rotation" if self.rotation else "no rotation"
-        return f"{slide} + {rotation}"
+    def rotation(self) -> bool:
+        """Whether the condition turns the body open (the override, else the default on);
+        the effective switch is ``self.params(base).planner.rotation_enabled``."""
+        return bool(self.override_map().get(ROTATION_KEY, True))
 
-    def to_dict(self) -> dict[str, bool]:
-        return {"rotation": self.rotation, "slide": self.slide}
+    @property
+    def slide(self) -> bool:
+        """Whether the condition slides after the step (the override, else the default on)."""
+        return bool(self.override_map().get(SLIDE_KEY, True))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"label": self.label, "overrides": self.override_map()}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Condition:
-        return cls(rotation=bool(data["rotation"]), slide=bool(data["slide"]))
+        """Read :meth:`to_dict` back; the paper's older ``{"rotation", "slide"}`` form too."""
+        if "label" not in data and {"rotation", "slide"} <= data.keys():
+            return cls.from_switches(rotation=bool(data["rotation"]), slide=bool(data["slide"]))
+        return cls(
+            label=str(data["label"]), overrides=tuple(dict(data.get("overrides", {})).items())
+        )
 
 
 @dataclass(frozen=True, slots=True)

@@ -667,7 +667,9 @@ def task_context(*, db: Session, task_id: int) -> TaskContext | None:
     return TaskContext(
         world=load_world(robot.map),
         aisle=task.aisle,
-        condition=Condition(rotation=levels["rotation"] == "on", slide=levels["slide"] == "on"),
+        condition=Condition.from_switches(
+            rotation=levels["rotation"] == "on", slide=levels["slide"] == "on"
+        ),
         robot_radius_m=robot.params().body.footprint_radius_m,
     )
 

@@ -114,7 +114,12 @@ def cell_inputs(cell: Cell) -> dict[str, Scalar]:
         level = model.perception or model.robot.perception.level
     else:
         level = model.perception
-    return {"rotation": condition.rotation, "slide": condition.slide, "perception": level}
+    return {
+        "condition_label": condition.label,
+        "rotation": condition.rotation,
+        "slide": condition.slide,
+        "perception": level,
+    }
 
 
 @functools.lru_cache(maxsize=8)

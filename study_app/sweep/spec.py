@@ -173,7 +173,7 @@ class CrossingDocument(_Model):
 
     @property
     def condition(self) -> Condition:
-        return Condition(rotation=self.rotation == "on", slide=self.slide == "on")
+        return Condition.from_switches(rotation=self.rotation == "on", slide=self.slide == "on")
 
 
 @dataclass(frozen=True)

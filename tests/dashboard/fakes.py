@@ -8,6 +8,7 @@ from typing import Any
 
 from study_app.robot.link.edge import event_from_dict
 from study_app.robot.link.interface import RobotClient, RobotError, RobotEvent, TaskSpec
+from study_app.robot.link.messages import condition_wire
 from study_app.robot.types import Condition
 
 _CLOSED = object()
@@ -44,7 +45,7 @@ class ManualRobot(RobotClient):
         return {"ok": True, "kind": kind}
 
     async def configure(self, condition: Condition) -> dict[str, Any]:
-        return self._ack("configure", condition.to_dict())
+        return self._ack("configure", condition_wire(condition))
 
     async def go_to(self, place: str) -> dict[str, Any]:
         return self._ack("go_to", place)
@@ -83,7 +84,7 @@ class ManualRobot(RobotClient):
 
         result = simulate(
             SimRun(
-                condition=Condition(rotation=rotation, slide=slide),
+                condition=Condition.from_switches(rotation=rotation, slide=slide),
                 walker=PedestrianSpec(),
                 aisle=aisle,
                 perception="model",

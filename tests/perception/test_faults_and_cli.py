@@ -24,7 +24,7 @@ LIDAR_KEYS = {
 
 
 def crossing(store, faults: SensorFaults | None, seed: int = 0):
-    condition = Condition(rotation=True, slide=True)
+    condition = Condition.from_switches(rotation=True, slide=True)
     result = simulate(
         SimRun(
             world=store,

@@ -45,7 +45,10 @@ def test_json_has_every_key_of_the_issue(rotation: str, slide: str) -> None:
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
     assert set(data) >= ISSUE_KEYS
-    assert data["condition"] == {"rotation": rotation == "on", "slide": slide == "on"}
+    assert data["condition"]["overrides"] == {
+        "planner.rotation_enabled": rotation == "on",
+        "planner.slide_enabled": slide == "on",
+    }
     assert data["collision"] is False and data["reached_goal"] is True
     if rotation == "off":
         assert data["rotation_start_s"] is None and data["rotation_start_t_cross_s"] is None
@@ -128,7 +131,10 @@ def test_scenario_file_json_has_every_key_and_one_entry_per_person(tmp_path) -> 
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
     assert set(data) >= SCENARIO_KEYS
-    assert data["condition"] == {"rotation": True, "slide": False}
+    assert data["condition"]["overrides"] == {
+        "planner.rotation_enabled": True,
+        "planner.slide_enabled": False,
+    }
     assert len(data["people"]) == 2
     for person in data["people"]:
         assert set(person) >= {"collision", "min_clearance_m", "got_past", "delay_s"}

@@ -19,7 +19,9 @@ from study_app.robot.sim.scenario import ScenarioError, parse_scenario
 from study_app.robot.sim.sensor_profile import SensorProfile, apply_sensor_profile
 from study_app.robot.types import Condition
 
-CONDITIONS = [Condition(rotation=r, slide=s) for r in (True, False) for s in (True, False)]
+CONDITIONS = [
+    Condition.from_switches(rotation=r, slide=s) for r in (True, False) for s in (True, False)
+]
 
 
 def readings(params: RangeFinderParams, gaps: list[float], seed: int = 0) -> list[list[float]]:

@@ -192,7 +192,7 @@ def test_a_rotation_that_never_reached_its_angle_is_not_in_time(store, max_yaw_d
     from study_app.robot.condition_check import check_condition
 
     samples = synthetic(store, max_yaw_deg=max_yaw_deg)
-    condition = Condition(rotation=True, slide=True)
+    condition = Condition.from_switches(rotation=True, slide=True)
     m = crossing_metrics(samples, world=store, aisle="left", condition=condition)
     assert m.rotation_timing is not None and m.rotation_timing.startswith("not reached")
     assert m.rotation_done_before_crossing_s is None

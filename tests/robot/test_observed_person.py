@@ -25,10 +25,10 @@ from tests.robot._verdicts import Verdict, judge, without_truth
 
 STORE = load_world("senft2020_store")
 CASES = [
-    (Condition(rotation=True, slide=True), 1.2, "left"),
-    (Condition(rotation=True, slide=False), 1.0, "right"),
-    (Condition(rotation=False, slide=True), 1.4, "right"),
-    (Condition(rotation=False, slide=False), 1.2, "left"),
+    (Condition.from_switches(rotation=True, slide=True), 1.2, "left"),
+    (Condition.from_switches(rotation=True, slide=False), 1.0, "right"),
+    (Condition.from_switches(rotation=False, slide=True), 1.4, "right"),
+    (Condition.from_switches(rotation=False, slide=False), 1.2, "left"),
 ]
 
 

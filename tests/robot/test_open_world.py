@@ -43,9 +43,15 @@ def simulate_json(*args: str) -> dict:
 def test_flags_with_a_scenario_override_the_file() -> None:
     # --rotation, --slide, --seed were silently ignored with --scenario
     plain = simulate_json("--scenario", "two_people")
-    assert plain["condition"] == {"rotation": True, "slide": True}
+    assert plain["condition"]["overrides"] == {
+        "planner.rotation_enabled": True,
+        "planner.slide_enabled": True,
+    }
     overridden = simulate_json("--scenario", "two_people", "--rotation", "off", "--slide", "off")
-    assert overridden["condition"] == {"rotation": False, "slide": False}
+    assert overridden["condition"]["overrides"] == {
+        "planner.rotation_enabled": False,
+        "planner.slide_enabled": False,
+    }
     other_seed = simulate_json("--scenario", "two_people", "--seed", "11")
     assert other_seed != plain
 

@@ -98,7 +98,7 @@ def _stepped(store, condition: Condition) -> tuple[StepSlideRotatePlanner, float
 
 
 def test_slide_goal_is_half_a_metre_ahead_along_the_wall(store) -> None:
-    planner, lane = _stepped(store, Condition(rotation=False, slide=True))
+    planner, lane = _stepped(store, Condition.from_switches(rotation=False, slide=True))
     people = (person_at(store, 4.0, 0.2),)
     plan = planner.update(t_s=0.3, pose=robot_at(store, 1.3, lane), velocity=CRUISE, people=people)
     assert plan.phase == Phase.SLIDE
@@ -109,7 +109,7 @@ def test_slide_goal_is_half_a_metre_ahead_along_the_wall(store) -> None:
 
 
 def test_slide_off_waits_after_the_step_until_the_person_is_behind(store) -> None:
-    planner, lane = _stepped(store, Condition(rotation=False, slide=False))
+    planner, lane = _stepped(store, Condition.from_switches(rotation=False, slide=False))
     assert planner.phase == Phase.WAIT
     pose = robot_at(store, 1.2, lane)
     still = Twist()
@@ -126,7 +126,7 @@ def test_slide_off_waits_after_the_step_until_the_person_is_behind(store) -> Non
 
 
 def test_rotation_starts_when_t_cross_falls_under_1_8_s_and_opens(store) -> None:
-    planner, lane = _stepped(store, Condition(rotation=True, slide=True))
+    planner, lane = _stepped(store, Condition.from_switches(rotation=True, slide=True))
     pose = robot_at(store, 1.3, lane)
     slide = Twist(0.0, -0.4, 0.0)
     # relative speed 1.6 m/s: 3.2 m -> t_cross about 2 s, no rotation yet
@@ -141,7 +141,7 @@ def test_rotation_starts_when_t_cross_falls_under_1_8_s_and_opens(store) -> None
 
 
 def test_rotation_off_keeps_facing_forward(store) -> None:
-    planner, lane = _stepped(store, Condition(rotation=False, slide=True))
+    planner, lane = _stepped(store, Condition.from_switches(rotation=False, slide=True))
     plan = planner.update(
         t_s=0.3,
         pose=robot_at(store, 1.3, lane),
@@ -154,7 +154,7 @@ def test_rotation_off_keeps_facing_forward(store) -> None:
 
 
 def test_same_side_person_makes_the_robot_yield_and_keep_its_side(store) -> None:
-    planner, lane = _stepped(store, Condition(rotation=False, slide=True))
+    planner, lane = _stepped(store, Condition.from_switches(rotation=False, slide=True))
     pose = robot_at(store, 1.3, lane)
     plan = planner.update(
         t_s=0.3, pose=pose, velocity=Twist(0.0, -0.4, 0.0), people=(person_at(store, 2.3, lane),)

@@ -32,7 +32,12 @@ def _assert_row_matches_report(row: dict, report: dict) -> None:
     assert list(row) == [c.name for c in RUN_COLUMNS]
     for key, value in report.items():
         if key == "condition":
-            assert (row["rotation"], row["slide"]) == (value["rotation"], value["slide"])
+            switches = value["overrides"]
+            assert row["condition_label"] == value["label"]
+            assert (row["rotation"], row["slide"]) == (
+                switches["planner.rotation_enabled"],
+                switches["planner.slide_enabled"],
+            )
         elif key != "people" and isinstance(value, list):  # reasons, contact speeds
             assert row[key] == "; ".join(str(v) for v in value), key
         elif key != "people":
@@ -61,7 +66,7 @@ def test_row_equals_simulate_json(args: list[str]) -> None:
     seed = int(args[args.index("--seed") + 1])
     result = simulate(
         SimRun(
-            condition=Condition(rotation="off" not in args, slide=True),
+            condition=Condition.from_switches(rotation="off" not in args, slide=True),
             walker=PedestrianSpec(
                 side="same" if "same" in args else "left",
             ),

@@ -92,7 +92,7 @@ def test_fine_min_clearance_with_carried_clearances_equals_the_plain_minimum(sto
         samples = simulate(
             SimRun(
                 world=store,
-                condition=Condition(rotation=True, slide=True),
+                condition=Condition.from_switches(rotation=True, slide=True),
                 walker=PedestrianSpec(side=side),
                 seed=seed,
                 perception="model",

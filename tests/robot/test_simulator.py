@@ -38,7 +38,7 @@ def test_go_to_routes_around_the_shelves_to_a_place(store) -> None:
 
 def test_task_api_busy_done_and_samples(store) -> None:
     sim = StoreSimulation(world=store, seed=2)
-    sim.set_condition(Condition(rotation=True, slide=False))
+    sim.set_condition(Condition.from_switches(rotation=True, slide=False))
     assert sim.task_samples() == [] and not sim.task_done
     sim.start_task(aisle="left", pedestrian=PedestrianSpec(speed_mps=1.0, side="right"))
     assert sim.busy and not sim.task_done
@@ -76,7 +76,7 @@ def test_start_task_needs_the_robot_at_the_top_of_that_aisle(store) -> None:
 def test_a_study_session_of_three_tasks(store) -> None:
     """Tasks 1-3 of a session: left, right, left, the robot moving to the other aisle between."""
     sim = StoreSimulation(world=store, seed=5)
-    sim.set_condition(Condition(rotation=True, slide=True))
+    sim.set_condition(Condition.from_switches(rotation=True, slide=True))
     for aisle in ("left", "right", "left"):
         sim.go_to(f"top_of_{aisle}_aisle")
         run_until_idle(sim)
@@ -89,7 +89,7 @@ def test_a_study_session_of_three_tasks(store) -> None:
 def test_same_seed_same_run_other_seed_other_run(store) -> None:
     kwargs = {
         "world": store,
-        "condition": Condition(rotation=True, slide=True),
+        "condition": Condition.from_switches(rotation=True, slide=True),
         "walker": PedestrianSpec(speed_mps=1.3),
     }
     a = simulate(SimRun(seed=11, **kwargs))
@@ -103,7 +103,7 @@ def test_tracking_dropout_is_visible_in_telemetry(store) -> None:
     result = simulate(
         SimRun(
             world=store,
-            condition=Condition(rotation=True, slide=True),
+            condition=Condition.from_switches(rotation=True, slide=True),
             walker=PedestrianSpec(),
             seed=0,
             faults=SensorFaults(tracking_dropout_s=1.5),
@@ -122,7 +122,7 @@ def test_localisation_jump_is_flagged_and_the_robot_does_not_hit_anything(
     result = simulate(
         SimRun(
             world=store,
-            condition=Condition(rotation=False, slide=True),
+            condition=Condition.from_switches(rotation=False, slide=True),
             walker=PedestrianSpec(),
             seed=0,
             faults=SensorFaults(localisation_jump_m=0.3, localisation_jump_direction=direction),

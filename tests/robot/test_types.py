@@ -40,6 +40,6 @@ def test_telemetry_sample_round_trips_through_json() -> None:
 
 
 def test_condition_label_and_round_trip() -> None:
-    cond = Condition(rotation=False, slide=True)
+    cond = Condition.from_switches(rotation=False, slide=True)
     assert Condition.from_dict(cond.to_dict()) == cond
     assert cond.label == "slide + no rotation"

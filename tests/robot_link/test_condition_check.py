@@ -16,7 +16,7 @@ from study_app.robot.types import Condition, PersonState
 from study_app.robot.world import load_world
 
 CONDITIONS = [
-    Condition(rotation=rotation, slide=slide)
+    Condition.from_switches(rotation=rotation, slide=slide)
     for rotation in (True, False)
     for slide in (True, False)
 ]
@@ -61,8 +61,8 @@ def test_each_condition_is_shown(
 
 
 def test_a_robot_running_the_wrong_condition_is_flagged_with_every_reason() -> None:
-    ran = Condition(rotation=True, slide=True)
-    expected = Condition(rotation=False, slide=False)
+    ran = Condition.from_switches(rotation=True, slide=True)
+    expected = Condition.from_switches(rotation=False, slide=False)
     result = _crossing(ran)
     check = check_condition(condition=expected, metrics=result.metrics, samples=result.samples)
     assert not check.shown and check.sensing_ok and check.flagged
@@ -77,8 +77,8 @@ def test_a_robot_running_the_wrong_condition_is_flagged_with_every_reason() -> N
 
 def test_a_robot_that_claims_the_condition_but_does_not_show_it_is_flagged() -> None:
     """What the telemetry shows counts, not what the robot says it ran."""
-    result = _crossing(Condition(rotation=False, slide=False))
-    claimed = Condition(rotation=True, slide=True)
+    result = _crossing(Condition.from_switches(rotation=False, slide=False))
+    claimed = Condition.from_switches(rotation=True, slide=True)
     metrics = replace(result.metrics, condition=claimed)
     check = check_condition(condition=claimed, metrics=metrics, samples=result.samples)
     assert not check.shown
@@ -105,7 +105,7 @@ def test_a_robot_that_claims_the_condition_but_does_not_show_it_is_flagged() -> 
 def test_sensor_faults_are_flagged_with_the_reason(
     faults: SensorFaults, words: str, injected: str
 ) -> None:
-    condition = Condition(rotation=True, slide=True)
+    condition = Condition.from_switches(rotation=True, slide=True)
     result = _crossing(condition, faults=faults)
     check = check_condition(condition=condition, metrics=result.metrics, samples=result.samples)
     assert not check.sensing_ok and check.flagged
@@ -114,7 +114,7 @@ def test_sensor_faults_are_flagged_with_the_reason(
 
 
 def test_a_fault_that_spoils_the_slide_off_wait_flags_both() -> None:
-    condition = Condition(rotation=True, slide=False)
+    condition = Condition.from_switches(rotation=True, slide=False)
     faults = SensorFaults(localisation_jump_m=0.3, localisation_jump_direction="wall")
     result = _crossing(condition, faults=faults)
     check = check_condition(condition=condition, metrics=result.metrics, samples=result.samples)
@@ -123,7 +123,7 @@ def test_a_fault_that_spoils_the_slide_off_wait_flags_both() -> None:
 
 
 def test_no_crossing_means_the_condition_could_not_be_seen() -> None:
-    condition = Condition(rotation=True, slide=True)
+    condition = Condition.from_switches(rotation=True, slide=True)
     result = _crossing(condition)
     # the same run with the person standing beyond the aisle's far end: never passed
     aisle = WORLD.aisle("left")
@@ -138,7 +138,7 @@ def test_no_crossing_means_the_condition_could_not_be_seen() -> None:
 
 def test_a_robot_that_tracked_nobody_is_told_so_not_no_crossing() -> None:
     """The same run as a real robot whose tracker never saw anybody (issue 20)."""
-    condition = Condition(rotation=True, slide=True)
+    condition = Condition.from_switches(rotation=True, slide=True)
     result = _crossing(condition)
     samples = [replace(s, person_truth=None, people=()) for s in result.samples]
     metrics = crossing_metrics(samples, world=WORLD, aisle="left", condition=condition)
@@ -151,7 +151,7 @@ def test_a_robot_that_tracked_nobody_is_told_so_not_no_crossing() -> None:
 
 
 def test_stricter_thresholds_flag_a_normal_task() -> None:
-    condition = Condition(rotation=True, slide=True)
+    condition = Condition.from_switches(rotation=True, slide=True)
     result = _crossing(condition)
     strict = ConditionCheckConfig(rotation_on_min_deg=80.0)
     check = check_condition(
@@ -174,7 +174,7 @@ def test_bad_input_is_refused() -> None:
 
 def test_a_same_side_person_explains_the_missing_slide() -> None:
     """Sec. 6.1: the robot keeps its side and stops in front of a person on its side."""
-    condition = Condition(rotation=False, slide=True)
+    condition = Condition.from_switches(rotation=False, slide=True)
     result = _crossing(condition, pedestrian=PedestrianSpec(speed_mps=1.2, side="same"))
     check = check_condition(condition=condition, metrics=result.metrics, samples=result.samples)
     assert not check.shown and check.sensing_ok

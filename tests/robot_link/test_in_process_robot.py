@@ -32,7 +32,7 @@ def test_a_whole_session_of_three_tasks_as_fast_as_possible() -> None:
         robot = _robot(realtime=False)
         await robot.connect()
         events = robot.events()
-        condition = Condition(rotation=False, slide=True)
+        condition = Condition.from_switches(rotation=False, slide=True)
         started = time.monotonic()
         try:
             await robot.configure(condition)
@@ -103,7 +103,7 @@ def test_commands_are_refused_with_the_reason() -> None:
             with pytest.raises(RobotError, match="busy: task 't1' is running"):
                 await robot.go_to("top_of_right_aisle")
             with pytest.raises(RobotError, match="cannot change the condition while task 't1'"):
-                await robot.configure(Condition(rotation=False))
+                await robot.configure(Condition.from_switches(rotation=False))
             assert (await robot.configure(Condition()))["unchanged"] is True
             # stop abandons the task; the robot takes commands again
             reply = await robot.stop()
@@ -113,7 +113,7 @@ def test_commands_are_refused_with_the_reason() -> None:
             await robot.go_to("top_of_left_aisle")
             # any drive was planned with its condition: a change waits for the robot to stop
             with pytest.raises(RobotError, match="while the robot is going to 'top_of_left_aisle'"):
-                await robot.configure(Condition(rotation=False))
+                await robot.configure(Condition.from_switches(rotation=False))
             assert (await robot.configure(Condition()))["unchanged"] is True
             await next_event(events, "arrived", timeout_s=10)
             await robot.start_task(

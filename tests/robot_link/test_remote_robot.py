@@ -17,6 +17,7 @@ from websockets.asyncio.client import connect
 from study_app.robot.condition_check import check_condition
 from study_app.robot.link.client import RemoteRobot
 from study_app.robot.link.interface import RobotError, RobotEvent, TaskSpec
+from study_app.robot.link.messages import condition_wire
 from study_app.robot.types import Condition, TelemetrySample
 from tests.robot_link._harness import (
     FlakyProxy,
@@ -26,7 +27,7 @@ from tests.robot_link._harness import (
     run,
 )
 
-R_ON_S_OFF = Condition(rotation=True, slide=False)
+R_ON_S_OFF = Condition.from_switches(rotation=True, slide=False)
 LEFT_TASK = TaskSpec(
     task_ref="session-1/task-1",
     aisle="left",
@@ -40,7 +41,7 @@ async def _prepare_task(
 ) -> None:
     """configure -> go_to the top of the left aisle (by the right one) -> arrived."""
     reply = await robot.configure(condition)
-    assert reply["ok"] and reply["condition"] == condition.to_dict()
+    assert reply["ok"] and reply["condition"] == condition_wire(condition)
     await next_event(events, "condition_set", timeout_s=5)
     # The robot starts at the top of the left aisle; the round trip goes by the right one.
     places = ("top_of_right_aisle", "top_of_left_aisle") if round_trip else ("top_of_left_aisle",)
@@ -86,7 +87,7 @@ def test_a_task_end_to_end_over_the_wire(fast_server: RobotServerProcess) -> Non
             assert check.shown, check.reasons
             # a heartbeat event comes once a second, and heartbeat() reports the state
             beat = await next_event(events, "heartbeat", timeout_s=3)
-            assert beat.payload["condition"] == R_ON_S_OFF.to_dict()
+            assert beat.payload["condition"] == condition_wire(R_ON_S_OFF)
             state = (await robot.heartbeat())["state"]
             assert state["tasks_done"] == 1 and state["busy"] is False
             assert state["connection"]["first_commands"][:2] == ["resume", "configure"]
@@ -244,13 +245,13 @@ def test_killed_controller_mid_task_then_restarted_gets_the_condition_first(
                 await robot.go_to("top_of_left_aisle")
             server.restart()
             restored = await next_event(events, "connection_restored", timeout_s=15)
-            assert restored.payload["condition_resent"] == R_ON_S_OFF.to_dict()
+            assert restored.payload["condition_resent"] == condition_wire(R_ON_S_OFF)
             assert restored.payload["controller_restarted"] is True
             assert robot.connected
             state = (await robot.heartbeat())["state"]
             # the new controller heard the condition before anything else
             assert state["connection"]["first_commands"][0] == "configure"
-            assert state["condition"] == R_ON_S_OFF.to_dict()
+            assert state["condition"] == condition_wire(R_ON_S_OFF)
             assert state["tasks_done"] == 0 and state["activity"] == "idle"
         finally:
             await robot.close()
@@ -270,7 +271,7 @@ def test_frozen_controller_is_noticed_within_2_s(
         await robot.connect()
         events = robot.events()
         try:
-            await robot.configure(Condition(rotation=False, slide=True))
+            await robot.configure(Condition.from_switches(rotation=False, slide=True))
             await next_event(events, "heartbeat", timeout_s=3)
             frozen = time.monotonic()
             server.signal(signal.SIGSTOP)
@@ -318,7 +319,7 @@ def test_dead_network_mid_task_the_task_runs_on_and_its_events_are_replayed(
             lost = await _lost_within(events, dropped, limit_s=2.0, keep=seen)
             assert lost.payload["task_ref"] == LEFT_TASK.task_ref
             restored = await next_event(events, "connection_restored", timeout_s=15, keep=seen)
-            assert restored.payload["condition_resent"] == R_ON_S_OFF.to_dict()
+            assert restored.payload["condition_resent"] == condition_wire(R_ON_S_OFF)
             assert restored.payload["controller_restarted"] is False
             # the task went on while the link was down; its events come after the reconnection
             done = await next_event(events, "task_done", timeout_s=40, keep=seen)
@@ -358,7 +359,7 @@ def test_a_condition_the_controller_refuses_on_reconnect_is_reported_not_retried
             await next_event(events, "telemetry", timeout_s=5)
             proxy.cut()
             await next_event(events, "connection_lost", timeout_s=3)
-            wanted = Condition(rotation=False, slide=False)
+            wanted = Condition.from_switches(rotation=False, slide=False)
             with pytest.raises(RobotError, match="not connected"):
                 await robot.configure(wanted)
             assert robot.condition == wanted  # remembered for the reconnection
@@ -367,9 +368,9 @@ def test_a_condition_the_controller_refuses_on_reconnect_is_reported_not_retried
             assert "cannot change the condition while task" in restored.payload["condition_error"]
             assert robot.connected
             state = (await robot.heartbeat())["state"]
-            assert state["condition"] == R_ON_S_OFF.to_dict() and state["activity"] == "task"
+            assert state["condition"] == condition_wire(R_ON_S_OFF) and state["activity"] == "task"
             await robot.stop()
-            assert (await robot.configure(wanted))["condition"] == wanted.to_dict()
+            assert (await robot.configure(wanted))["condition"] == condition_wire(wanted)
         finally:
             await robot.close()
             await proxy.close()

@@ -181,10 +181,10 @@ class InMemoryIO:
 GRID = [
     pytest.param(c, side, seed, id=f"rot{int(c.rotation)}-slide{int(c.slide)}-{side}-{seed}")
     for c in (
-        Condition(rotation=True, slide=True),
-        Condition(rotation=True, slide=False),
-        Condition(rotation=False, slide=True),
-        Condition(rotation=False, slide=False),
+        Condition.from_switches(rotation=True, slide=True),
+        Condition.from_switches(rotation=True, slide=False),
+        Condition.from_switches(rotation=False, slide=True),
+        Condition.from_switches(rotation=False, slide=False),
     )
     for side in ("left", "right", "same")
     for seed in (0, 3)

@@ -79,8 +79,12 @@ def assert_crossing_properties(m: CrossingMetrics, condition: Condition, side: s
 @pytest.mark.parametrize(
     ("condition", "side"),
     [
-        pytest.param(Condition(rotation=True, slide=True), "left", id="rotation-slide-left"),
-        pytest.param(Condition(rotation=False, slide=False), "right", id="none-right"),
+        pytest.param(
+            Condition.from_switches(rotation=True, slide=True), "left", id="rotation-slide-left"
+        ),
+        pytest.param(
+            Condition.from_switches(rotation=False, slide=False), "right", id="none-right"
+        ),
     ],
 )
 def test_a_crossing_over_dds_passes_the_crossing_properties(
@@ -120,7 +124,7 @@ def test_a_crossing_over_dds_survives_beam_dropout_on_the_base(
     still give a crossing with the paper's properties."""
     from std_msgs.msg import String
 
-    condition = Condition(rotation=True, slide=False)
+    condition = Condition.from_switches(rotation=True, slide=False)
     graph = ros_graph(
         base_args=[
             "--person-speed",
@@ -143,7 +147,7 @@ def test_a_crossing_over_dds_survives_beam_dropout_on_the_base(
 def test_a_scenario_on_the_simulated_base(ros_graph: Callable[..., RosGraph]) -> None:
     """``sim-base --scenario two_people``: both people walk at the robot's departure, 1.5 s
     apart; the robot lets both pass without touching anyone."""
-    condition = Condition(rotation=True, slide=True)
+    condition = Condition.from_switches(rotation=True, slide=True)
     graph = ros_graph(base_args=["--scenario", "two_people"])
     metrics = asyncio.run(run_task(graph.url, condition))
     assert not metrics.collision and metrics.reached_goal

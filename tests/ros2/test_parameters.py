@@ -80,7 +80,7 @@ def test_parameters_set_the_condition_and_follow_the_app(
         finally:
             await robot.close()
 
-    reply = asyncio.run(app_sets(Condition(rotation=True, slide=False)))
+    reply = asyncio.run(app_sets(Condition.from_switches(rotation=True, slide=False)))
     assert reply["ok"]
     probe.wait_for(
         lambda: _get(graph, "rotation", "slide") == {"rotation": True, "slide": False},

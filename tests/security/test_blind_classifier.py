@@ -67,7 +67,7 @@ def _crossings() -> list[tuple[Condition, list[dict[str, Any]]]]:
             for k in range(N_PER_CONDITION):
                 result = simulate(
                     SimRun(
-                        condition=Condition(rotation=rotation, slide=slide),
+                        condition=Condition.from_switches(rotation=rotation, slide=slide),
                         walker=PedestrianSpec(
                             speed_mps=0.9 + 0.05 * k, side="left" if k % 2 else "right"
                         ),
@@ -77,7 +77,7 @@ def _crossings() -> list[tuple[Condition, list[dict[str, Any]]]]:
                 )
                 runs.append(
                     (
-                        Condition(rotation=rotation, slide=slide),
+                        Condition.from_switches(rotation=rotation, slide=slide),
                         [s.to_dict() for s in result.samples],
                     )
                 )

@@ -60,9 +60,10 @@ def simulate_json(*args: str) -> dict:
 def assert_row_is(row: pd.Series, report: dict) -> None:
     for key, value in report.items():
         if key == "condition":
+            assert row["condition_label"] == value["label"]
             assert (bool(row["rotation"]), bool(row["slide"])) == (
-                value["rotation"],
-                value["slide"],
+                value["overrides"]["planner.rotation_enabled"],
+                value["overrides"]["planner.slide_enabled"],
             )
         elif key in ("safety_stop_reasons", "contact_robot_speeds_mps"):
             assert row[key] == "; ".join(str(v) for v in value)
@@ -254,7 +255,7 @@ def test_telemetry_is_the_runs_samples(tmp_path: Path) -> None:
     ticks = pd.read_parquet(out / "telemetry.parquet")
     people = pd.read_parquet(out / "telemetry_people.parquet")
     runs = pd.read_parquet(out / "runs.parquet").set_index("scenario")
-    condition = Condition(rotation=True, slide=False)
+    condition = Condition.from_switches(rotation=True, slide=False)
     crossing = simulate(
         SimRun(condition=condition, walker=PedestrianSpec(), seed=2, perception="model")
     ).samples

@@ -165,7 +165,7 @@ class CommandController:
             "instance_id": self.instance_id,
             "world": self.world.name,
             "realtime": self.config.realtime,
-            "condition": None if self._condition is None else self._condition.to_dict(),
+            "condition": None if self._condition is None else m.condition_wire(self._condition),
             "activity": self._activity,
             "busy": self.busy,
             "place": self._place,
@@ -219,8 +219,10 @@ class CommandController:
         unchanged = condition == self._condition
         self._condition = condition
         self._backend.set_condition(condition)
-        self._emit("condition_set", {"condition": condition.to_dict(), "label": condition.label})
-        return m.ack(command.id, condition=condition.to_dict(), unchanged=unchanged)
+        self._emit(
+            "condition_set", {"condition": m.condition_wire(condition), "label": condition.label}
+        )
+        return m.ack(command.id, condition=m.condition_wire(condition), unchanged=unchanged)
 
     def _task_ref(self) -> str | None:
         return None if self._task is None else self._task.task_ref
@@ -275,7 +277,7 @@ class CommandController:
             {
                 "task_ref": task.task_ref,
                 "aisle": task.aisle,
-                "condition": self._condition.to_dict(),
+                "condition": m.condition_wire(self._condition),
             },
         )
         self._wake.set()
@@ -387,7 +389,7 @@ class CommandController:
             {
                 "task_ref": task.task_ref,
                 "aisle": task.aisle,
-                "condition": condition.to_dict(),
+                "condition": m.condition_wire(condition),
                 "samples": len(samples),
                 "duration_s": samples[-1].t_s - samples[0].t_s if samples else 0.0,
                 # measured once, by the app, from the telemetry (see the module docstring)

@@ -53,7 +53,9 @@ class CheckOptions:
 
     url: str
     token: str | None = None
-    condition: Condition = field(default_factory=lambda: Condition(rotation=True, slide=True))
+    condition: Condition = field(
+        default_factory=lambda: Condition.from_switches(rotation=True, slide=True)
+    )
     task_place: str = "top_of_left_aisle"
     task_aisle: str = "left"
     other_place: str = "top_of_right_aisle"
@@ -329,7 +331,7 @@ async def _check_resume(s: _Session) -> str:
 
 async def _check_configure(s: _Session) -> str:
     assert s.wire is not None
-    condition = s.options.condition.to_dict()
+    condition = m.condition_wire(s.options.condition)
     start = len(s.wire.events)
     reply = _ok_or_fail(
         await s.wire.request("configure", condition=condition),
@@ -448,7 +450,7 @@ async def _check_task(s: _Session, record: _TaskRecord) -> str:
             "no task_started event", "send task_started after the start_task ack"
         )
     started = next(e for e in events if e.kind == "task_started")
-    if started.payload.get("condition") != s.options.condition.to_dict():
+    if started.payload.get("condition") != m.condition_wire(s.options.condition):
         raise CheckFailedError(
             f"task_started says condition {started.payload.get('condition')}",
             "run the task with the condition set by configure and report it in task_started",

@@ -33,7 +33,7 @@ from pydantic import (
 )
 
 from study_app.robot.link.interface import TaskSpec
-from study_app.robot.types import Condition
+from study_app.robot.types import ROTATION_KEY, SLIDE_KEY, Condition
 
 PROTOCOL_NAME = "study-app-robot"
 PROTOCOL_VERSION = 1
@@ -145,7 +145,24 @@ class ConditionBody(_Message):
     slide: StrictBool
 
     def to_condition(self) -> Condition:
-        return Condition(rotation=self.rotation, slide=self.slide)
+        return Condition.from_switches(rotation=self.rotation, slide=self.slide)
+
+    @classmethod
+    def from_condition(cls, condition: Condition) -> ConditionBody:
+        """The switches of ``condition``; refused when it changes other parameters (the
+        body cannot carry them)."""
+        other = [k for k, _ in condition.overrides if k not in (ROTATION_KEY, SLIDE_KEY)]
+        if other:
+            raise ValueError(
+                f"condition {condition.label!r} overrides {', '.join(other)}: the rotation "
+                "and slide switches cannot carry that"
+            )
+        return cls(rotation=condition.rotation, slide=condition.slide)
+
+
+def condition_wire(condition: Condition) -> dict[str, Any]:
+    """``condition`` as the wire carries it (``configure``, acks, events, state)."""
+    return ConditionBody.from_condition(condition).model_dump()
 
 
 # ----------------------------------------------------------------------------------- commands

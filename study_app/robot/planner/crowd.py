@@ -128,7 +128,7 @@ class CrowdPolicy(PlannerState):
             self._lost_since_s = None
             if self.rotation_state in (RotationState.ROTATING, RotationState.ROTATED):
                 self.rotation_state = RotationState.ROTATED
-            self._set_phase(Phase.SLIDE if self.condition.slide else Phase.WAIT, t_s)
+            self._set_phase(Phase.SLIDE if self.params.planner.slide_enabled else Phase.WAIT, t_s)
             return True
         return False
 
@@ -226,7 +226,9 @@ class CrowdPolicy(PlannerState):
                 self.note = None
                 if self.step_side is not None and person is not None:
                     # they walk on: carry on with the crossing on the side already taken
-                    self._set_phase(Phase.SLIDE if self.condition.slide else Phase.WAIT, t_s)
+                    self._set_phase(
+                        Phase.SLIDE if self.params.planner.slide_enabled else Phase.WAIT, t_s
+                    )
                 else:
                     self._lane = None
                     self._set_phase(Phase.FREE, t_s)

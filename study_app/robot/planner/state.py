@@ -39,7 +39,8 @@ class PlannerState:
         router: Router | None = None,
     ) -> None:
         self.world = world
-        self.params = params
+        self.base_params = params  # the robot's own; a condition's overrides apply to these
+        self.params = condition.params(params)
         self.condition = condition
         self.router = router
         self.note: str | None = None
@@ -60,8 +61,10 @@ class PlannerState:
 
     # ------------------------------------------------------------------ commands
     def set_condition(self, condition: Condition) -> None:
-        """Switch the 2 x 2 condition (takes effect at the next crossing)."""
+        """Switch the condition (takes effect at the next crossing): ``params`` become the
+        robot's own parameters with the condition's overrides applied."""
         self.condition = condition
+        self.params = condition.params(self.base_params)
 
     def set_goal(self, goal: Pose, *, route: list[Point]) -> None:
         """Drive to ``goal`` along ``route`` (waypoints from the current position to the goal)."""

@@ -13,8 +13,9 @@ Two modes:
   corridor's centre and the person). After the crossing the robot keeps moving forward,
   turns back and returns to the middle.
 
-The condition switches (paper Sec. 5.2.3): ``rotation=False`` keeps facing forward;
-``slide=False`` stops after the step and waits until the person is behind the robot. A person
+The condition switches (paper Sec. 5.2.3), ``PlannerParams.rotation_enabled`` and
+``slide_enabled`` (a study condition overrides them): no rotation keeps facing forward;
+no slide stops after the step and waits until the person is behind the robot. A person
 who walks on the robot's side after the step makes it keep its side and stop in front of them
 (``YIELD``) until they move over (paper Sec. 6.1).
 
@@ -111,8 +112,17 @@ class StepSlideRotatePlanner(CrowdPolicy):
         router: Router | None = None,
     ) -> None:
         super().__init__(world=world, params=params, condition=condition, router=router)
+        self.turn_time_s = self._turn_time_s()
+
+    def set_condition(self, condition: Condition) -> None:
+        super().set_condition(condition)
+        self.turn_time_s = self._turn_time_s()
+
+    def _turn_time_s(self) -> float:
+        """How long the open rotation takes with the current parameters."""
+        params = self.params
         body = params.body
-        self.turn_time_s = turn_duration_s(
+        return turn_duration_s(
             math.radians(params.planner.rotation_angle_deg),
             max_speed_radps=body.max_angular_speed_radps,
             accel_radps2=body.max_angular_accel_radps2 * params.navigator.angular_decel_fraction,
@@ -469,7 +479,7 @@ class StepSlideRotatePlanner(CrowdPolicy):
         # the open rotation, just in time before the crossing: the paper's t_cross rule, or
         # earlier when the turn would not finish before the crossing along the aisle
         if (
-            self.condition.rotation
+            self.params.planner.rotation_enabled
             and self.rotation_state == RotationState.NONE
             and phase in AVOIDANCE_PHASES
             and phase != Phase.APPROACH
@@ -510,7 +520,9 @@ class StepSlideRotatePlanner(CrowdPolicy):
                 self._set_phase(Phase.STEP, t_s)
         elif phase == Phase.STEP:
             if abs(l_r - lane_l) < planner.lane_tolerance_m:
-                self._set_phase(Phase.SLIDE if self.condition.slide else Phase.WAIT, t_s)
+                self._set_phase(
+                    Phase.SLIDE if self.params.planner.slide_enabled else Phase.WAIT, t_s
+                )
         elif phase == Phase.SLIDE:
             if passed:
                 self._set_phase(Phase.PASS, t_s)
@@ -530,7 +542,9 @@ class StepSlideRotatePlanner(CrowdPolicy):
                 self._set_phase(Phase.PASS, t_s)
             elif gone or (not in_lane and dwell_ok):
                 self._yield_left_s = t_s
-                self._set_phase(Phase.SLIDE if self.condition.slide else Phase.WAIT, t_s)
+                self._set_phase(
+                    Phase.SLIDE if self.params.planner.slide_enabled else Phase.WAIT, t_s
+                )
             elif (
                 standing
                 and person is not None

@@ -399,7 +399,9 @@ class ControllerNode:
                 return self._SetParametersResult(
                     successful=False, reason=f"{p.name} is read at start-up; restart the node"
                 )
-        condition = Condition(rotation=bool(wanted["rotation"]), slide=bool(wanted["slide"]))
+        condition = Condition.from_switches(
+            rotation=bool(wanted["rotation"]), slide=bool(wanted["slide"])
+        )
         if wanted != self.params and self.on_condition is not None:
             future = asyncio.run_coroutine_threadsafe(self._apply(condition), self.loop)
             problem = future.result(timeout=5.0)
@@ -449,7 +451,7 @@ class ControllerNode:
             "t_s": round(report.t_s, 3),
             "activity": report.activity,
             "phase": report.phase,
-            "condition": report.condition.to_dict(),
+            "condition": m.condition_wire(report.condition),
             "pose": report.pose.to_dict(),
             "goal": None if report.goal is None else report.goal.to_dict(),
             "command": None if report.command is None else report.command.to_dict(),
@@ -606,7 +608,7 @@ async def run_controller_node(
             m.Configure(
                 type="configure",
                 id="ros-parameters",
-                condition=m.ConditionBody(rotation=condition.rotation, slide=condition.slide),
+                condition=m.ConditionBody.from_condition(condition),
             )
         )
         return None if reply["ok"] else str(reply["error"])
@@ -633,7 +635,9 @@ async def run_controller_node(
     io.on_goal, io.on_initial_pose, io.on_condition = on_goal, on_initial_pose, configure
     controller.subscribe(on_event)
     problem = configure(
-        Condition(rotation=bool(io.params["rotation"]), slide=bool(io.params["slide"]))
+        Condition.from_switches(
+            rotation=bool(io.params["rotation"]), slide=bool(io.params["slide"])
+        )
     )
     if problem is not None:
         log.error(problem)

@@ -11,7 +11,7 @@ Usage
 >>> from study_app.robot.sim.run import SimRun, simulate
 >>> from study_app.robot.sim.pedestrian import PedestrianSpec
 >>> from study_app.robot.types import Condition
->>> result = simulate(SimRun(condition=Condition(rotation=True, slide=False),
+>>> result = simulate(SimRun(condition=Condition.from_switches(rotation=True, slide=False),
 ...                          walker=PedestrianSpec(speed_mps=1.2, side="left"),
 ...                          seed=3, perception="model"))
 >>> result.metrics.collision
@@ -93,9 +93,14 @@ class SimRun:
             )
 
     @property
+    def robot_params(self) -> RobotParams:
+        """The robot's parameters in this run: ``params`` with the condition's overrides."""
+        return self.condition.params(self.params)
+
+    @property
     def level(self) -> PerceptionLevel:
         """The perception the run uses (``perception`` or the parameters' default)."""
-        return self.perception or self.params.perception.level
+        return self.perception or self.robot_params.perception.level
 
 
 @dataclass(frozen=True)
@@ -137,9 +142,12 @@ def simulate(run: SimRun) -> SimResult:
     """Simulate one task: the robot from the top of ``run.aisle`` to its bottom, the people
     as given; headless and deterministic for ``run.seed``."""
     world = run.world if isinstance(run.world, World) else load_world(run.world)
+    # the condition's overrides reach the whole robot (body and sensors too), not only the
+    # controller that set_condition switches
+    params = run.robot_params
     sim = StoreSimulation(
         world=world,
-        params=run.params,
+        params=params,
         seed=run.seed,
         perception=run.perception,
         record_perception=run.record_perception,
@@ -173,10 +181,11 @@ def simulate(run: SimRun) -> SimResult:
         world=world,
         aisle=run.aisle,
         condition=run.condition,
-        robot_radius_m=run.params.body.footprint_radius_m,
+        robot_radius_m=params.body.footprint_radius_m,
         people=expectations,
         max_s=run.max_s,
-        rotation_angle_deg=run.params.planner.rotation_angle_deg,
+        rotation_angle_deg=params.planner.rotation_angle_deg,
+        rotation_enabled=params.planner.rotation_enabled,
     )
     frames = () if sim.lidar is None else tuple(sim.lidar.frames)
     return SimResult(

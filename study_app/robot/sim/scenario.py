@@ -164,7 +164,7 @@ class Scenario(_Model):
 
     @property
     def condition(self) -> Condition:
-        return Condition(rotation=self.rotation == "on", slide=self.slide == "on")
+        return Condition.from_switches(rotation=self.rotation == "on", slide=self.slide == "on")
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ Usage
 -----
 >>> from study_app.robot import simulator as s
 >>> sim = s.StoreSimulation(world="senft2020_store", params=s.RobotParams(), seed=3)
->>> sim.set_condition(s.Condition(rotation=True, slide=True))
+>>> sim.set_condition(s.Condition.from_switches(rotation=True, slide=True))
 >>> sim.start_task(aisle="left", pedestrian=s.PedestrianSpec(speed_mps=1.2, side="left"))
 >>> while sim.busy:
 ...     sample = sim.step()          # one 0.1 s tick -> TelemetrySample

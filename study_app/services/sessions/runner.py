@@ -75,7 +75,9 @@ def robot_condition(session: StudySession) -> Condition:
             f"the session's condition {levels} does not name the robot's switches "
             f"{', '.join(missing)}; the robot only knows rotation and slide"
         )
-    return Condition(rotation=levels["rotation"] == "on", slide=levels["slide"] == "on")
+    return Condition.from_switches(
+        rotation=levels["rotation"] == "on", slide=levels["slide"] == "on"
+    )
 
 
 def task_ref(task: Task) -> str:

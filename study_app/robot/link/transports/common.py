@@ -7,6 +7,7 @@ from collections.abc import AsyncIterator
 from typing import Any
 
 from study_app.robot.link.interface import RobotError, RobotEvent
+from study_app.robot.link.messages import condition_wire
 from study_app.robot.types import Condition
 
 # Put on an event queue when the client closes: the stream ends there.
@@ -21,10 +22,10 @@ def check_configure_ack(condition: Condition, reply: dict[str, Any]) -> None:
     """The ack of ``configure`` must echo the condition that was sent (a robot that runs
     another condition would silently spoil the session)."""
     echoed = reply.get("condition")
-    if echoed != condition.to_dict():
+    sent = condition_wire(condition)
+    if echoed != sent:
         raise CommandRefusedError(
-            f"configure: the robot acknowledged the condition {echoed!r} but "
-            f"{condition.to_dict()!r} was sent"
+            f"configure: the robot acknowledged the condition {echoed!r} but {sent!r} was sent"
         )
 
 

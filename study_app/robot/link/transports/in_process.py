@@ -148,7 +148,7 @@ class InProcessRobot(RobotClient):
         return reply
 
     async def configure(self, condition: Condition) -> dict[str, Any]:
-        reply = self._command("configure", condition=condition.to_dict())
+        reply = self._command("configure", condition=m.condition_wire(condition))
         check_configure_ack(condition, reply)
         return reply
 

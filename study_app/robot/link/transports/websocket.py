@@ -204,7 +204,7 @@ class RemoteRobot(RobotClient):
     async def configure(self, condition: Condition) -> dict[str, Any]:
         # Remembered first: if the link drops before the ack, the reconnection sends it.
         self._condition = condition
-        reply = await self._command("configure", condition=condition.to_dict())
+        reply = await self._command("configure", condition=m.condition_wire(condition))
         check_configure_ack(condition, reply)
         return reply
 
@@ -345,10 +345,10 @@ class RemoteRobot(RobotClient):
             if self._condition is not None:
                 try:
                     reply = await self._request(
-                        link, "configure", condition=self._condition.to_dict()
+                        link, "configure", condition=m.condition_wire(self._condition)
                     )
                     check_configure_ack(self._condition, reply.body())
-                    resent = self._condition.to_dict()
+                    resent = m.condition_wire(self._condition)
                 except CommandRefusedError as exc:
                     # e.g. a task of another condition still runs: connect anyway and say so,
                     # rather than retrying for ever
