@@ -162,7 +162,7 @@ def _validated(base: RobotParams, overrides: Mapping[str, object]) -> RobotParam
     for section, values in _nested(overrides).items():  # type: ignore[arg-type]
         data[section].update(values)
     try:
-        return RobotParams.model_validate(data, strict=True)
+        return type(base).model_validate(data, strict=True)
     except ValidationError as error:
         first = error.errors()[0]
         loc = ".".join(str(part) for part in first["loc"][:2])
