@@ -7,6 +7,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from analysis.anova import IncompleteDataWarning, complete_cases, rm_anova
@@ -162,6 +163,14 @@ def _measure_result(
         if len(within) == 2 or any(len(v) > 2 for v in factors.values())
         else empty
     )
+    if any(len(v) > 2 for v in factors.values()):
+        table, posthoc = attempt(
+            "the Huynh-Feldt correction and the post-hoc pairs",
+            lambda: _huynh_feldt_and_pairs(table, complete, factors),
+            (table, empty),
+        )
+    else:
+        posthoc = empty
     extra: dict[str, Any] = {}
     if robustness:
         extra = _robustness_checks(
@@ -197,6 +206,7 @@ def _measure_result(
             pd.Series(dtype=float),
         ),
         complete=ordered,
+        posthoc=posthoc,
         **extra,
     )
 
@@ -247,3 +257,24 @@ def _order_cells(data: pd.DataFrame, factors: Mapping[str, Sequence[str]]) -> pd
         keys.append(data[factor].astype(str).map({lv: i for i, lv in enumerate(levels)}))
     order = pd.concat(keys, axis=1).apply(tuple, axis=1)
     return data.assign(_order=order).sort_values("_order", kind="stable").drop(columns="_order")
+
+
+def _huynh_feldt_and_pairs(
+    table: pd.DataFrame, complete: pd.DataFrame, factors: Mapping[str, Sequence[str]]
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The ANOVA table with afex's Huynh-Feldt epsilon and p added (from the general ANOVA, which
+    equals this one's F), and the marginal post-hoc pairs of the factors with > 2 levels."""
+    from analysis.design_anova import anova_table
+    from analysis.design_data import design_data
+    from analysis.design_spec import AnalysisDesign
+    from analysis.posthoc import posthoc_tables
+
+    design = AnalysisDesign.of({f: list(v) for f, v in factors.items()})
+    prepared = design_data(complete, design=design, dv="score", subject="participant")
+    general = anova_table(prepared, dv="score").set_index("effect")
+    table = table.copy()
+    one_df = table["df1"].to_numpy() <= 1
+    hf = general.reindex(table["effect"])
+    table["eps_hf"] = np.where(one_df, 1.0, hf["eps_hf"].to_numpy(dtype=float))
+    table["p_hf"] = np.where(one_df, table["p"], hf["p_hf"].to_numpy(dtype=float))
+    return table, posthoc_tables(prepared)

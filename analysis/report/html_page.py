@@ -24,6 +24,8 @@ from analysis.report.tables import (
     FLOOR_HEADER,
     MIXED_HEADER,
     NORMALITY_HEADER,
+    POSTHOC_HEADER,
+    POSTHOC_TEXT,
     RELIABILITY_HEADER,
     SIMPLE_HEADER,
     anova_header,
@@ -36,6 +38,7 @@ from analysis.report.tables import (
     header_cell,
     mixed_rows,
     normality_rows,
+    posthoc_rows,
     reliability_rows,
     simple_rows,
 )
@@ -168,6 +171,13 @@ def render_html(
             parts.append(
                 _html_table(
                     CONTRAST_HEADER, contrast_rows(result, alpha=report.alpha), numeric_from=2
+                )
+            )
+        if not result.posthoc.empty:
+            parts.append(f"<p>{html.escape(POSTHOC_TEXT)}</p>")
+            parts.append(
+                _html_table(
+                    POSTHOC_HEADER, posthoc_rows(result, alpha=report.alpha), numeric_from=2
                 )
             )
         if not shows_simple_effects(result, report, corrected):

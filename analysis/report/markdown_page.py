@@ -23,6 +23,8 @@ from analysis.report.tables import (
     FLOOR_HEADER,
     MIXED_HEADER,
     NORMALITY_HEADER,
+    POSTHOC_HEADER,
+    POSTHOC_TEXT,
     RELIABILITY_HEADER,
     SIMPLE_HEADER,
     anova_header,
@@ -35,6 +37,7 @@ from analysis.report.tables import (
     header_cell,
     mixed_rows,
     normality_rows,
+    posthoc_rows,
     reliability_rows,
     simple_rows,
 )
@@ -84,6 +87,10 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
         lines += [""]
         if not result.contrasts.empty:
             lines += md_table(CONTRAST_HEADER, contrast_rows(result, alpha=report.alpha))
+            lines += [""]
+        if not result.posthoc.empty:
+            lines += [POSTHOC_TEXT, ""]
+            lines += md_table(POSTHOC_HEADER, posthoc_rows(result, alpha=report.alpha))
             lines += [""]
         if shows_simple_effects(result, report, corrected):
             lines += ["Simple effects (paired t tests; Holm within each factor at each level):", ""]

@@ -34,6 +34,8 @@ class MeasureResult:
     bayes: pd.DataFrame = field(default_factory=pd.DataFrame)
     mixed: pd.DataFrame = field(default_factory=pd.DataFrame)
     order: Mapping[str, Any] = field(default_factory=dict)
+    # Marginal pairs of every factor with more than two levels (analysis.posthoc).
+    posthoc: pd.DataFrame = field(default_factory=pd.DataFrame)
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,6 +87,7 @@ class AnalysisReport:
                         "anova": m.anova.to_dict("records"),
                         "contrasts": m.contrasts.to_dict("records"),
                         "simple_effects": m.simple_effects.to_dict("records"),
+                        "posthoc": m.posthoc.to_dict("records"),
                         "descriptives": m.descriptives.to_dict("records"),
                         "normality": m.normality.to_dict("records"),
                         "outliers": m.outliers.to_dict("records"),

@@ -103,6 +103,13 @@ def anova_rows(
                 "" if one_df else apa.format_number(row["eps_gg"], decimals=3, leading_zero=False),
                 "" if one_df else _p_cell(row["p_gg"], alpha),
             ]
+            if "eps_hf" in result.anova.columns:
+                cells += [
+                    ""
+                    if one_df
+                    else apa.format_number(row["eps_hf"], decimals=3, leading_zero=False),
+                    "" if one_df else _p_cell(row["p_hf"], alpha),
+                ]
         rows.append(cells)
     return rows
 
@@ -114,6 +121,8 @@ def anova_header(result: MeasureResult, corrected: str | None = None) -> list[st
     header += ["eta_p^2 [90% CI]", "omega_p^2", "eta_G^2"]
     if "eps_gg" in result.anova.columns:
         header += ["Mauchly W", "p (Mauchly)", "GG epsilon", "p (GG)"]
+        if "eps_hf" in result.anova.columns:
+            header += ["HF epsilon", "p (HF)"]
     return header
 
 
@@ -158,6 +167,30 @@ def simple_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
         ]
         for row in rows_of(result.simple_effects)
     ]
+
+
+def posthoc_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
+    """The marginal post-hoc pairs of every factor with more than two levels."""
+    return [
+        [
+            row.factor,
+            row.contrast,
+            apa.format_number(row.estimate),
+            apa.format_number(row.se),
+            apa.format_number(row.t) if math.isfinite(row.t) else "undefined",
+            apa.format_df(row.df),
+            _p_cell(row.p, alpha) if math.isfinite(row.p) else "n/a",
+            _p_cell(row.p_holm, alpha) if math.isfinite(row.p_holm) else "n/a",
+        ]
+        for row in rows_of(result.posthoc)
+    ]
+
+
+POSTHOC_HEADER = ["factor", "contrast", "M_diff", "SE", "t", "df", "p", "p_Holm"]
+POSTHOC_TEXT = (
+    "Post-hoc pairs of each factor with more than two levels, marginal over the other factors "
+    "(emmeans' pairs; Holm over the pairs of one factor):"
+)
 
 
 SIMPLE_HEADER = [

@@ -163,20 +163,8 @@ def analyze_protocol(
     )
     results = analyse_design(dataset, design)
     if design.is_paper_like():
-        from analysis.design_report import posthoc_table
-
-        # The paper-style report prints its own dropped-participant warnings.
-        posthoc = [a for a in results.measures if not a.posthoc.empty]
-        extra = "\n".join(
-            line
-            for a in posthoc
-            for line in [
-                f"## Post-hoc pairs (Holm): {dataset.measure_label(a.measure)}",
-                "",
-                *posthoc_table(a.posthoc),
-                "",
-            ]
-        )
+        # The paper-style report prints its own dropped-participant warnings and, for a
+        # factor with more than two levels, the post-hoc pairs.
         paper_report(
             dataset,
             predictions=list(protocol.predictions),
@@ -185,7 +173,6 @@ def analyze_protocol(
             ci=ci,
             alpha=alpha,
             extend_json=lambda payload: extend_paper_json(payload, results),
-            extra_markdown=extra,
         )
         return
     for message in dict.fromkeys(results.warnings):

@@ -313,11 +313,9 @@ def paper_report(
     ci: str,
     alpha: float,
     extend_json: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
-    extra_markdown: str = "",
 ) -> None:
     """Build the paper-style report of ``dataset`` and print it (Markdown, or JSON with
-    ``as_json``; ``extend_json`` adds to the JSON, ``extra_markdown`` is appended to the text);
-    with ``report`` also write its files there."""
+    ``as_json``; ``extend_json`` adds to the JSON); with ``report`` also write its files there."""
     from analysis.anova import IncompleteDataWarning, rm_anova_by_measure
     from analysis.fail_soft import OmittedQuantityWarning
     from analysis.report import build_report, render_markdown, save_report
@@ -366,8 +364,6 @@ def paper_report(
         print_json(extend_json(payload) if extend_json is not None else payload)
     else:
         typer.echo(render_markdown(built, figure_dir="figures" if report is not None else None))
-        if extra_markdown:
-            typer.echo(extra_markdown)
     if report is not None:
         typer.echo(f"report written to {report}/ ({len(paths)} files)", err=True)
 

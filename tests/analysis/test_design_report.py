@@ -60,3 +60,29 @@ def test_report_files_with_an_interaction_plot(tmp_path: Path) -> None:
     )
     assert "![Warmth](figures/warmth.png)" in (tmp_path / "out/report.md").read_text()
     assert (tmp_path / "out/figures/warmth.png").stat().st_size > 10_000
+
+
+def test_the_paper_style_report_of_a_k_level_design_has_huynh_feldt_and_post_hoc_pairs() -> None:
+    from analysis.report import build_report, render_markdown
+
+    dataset = StudyDataset.from_csv(
+        FIXTURES / "three_level.csv",
+        factors={"speed": ["slow", "medium", "fast"], "rotation": ["off", "on"]},
+        scale_points=None,
+    )
+    report = build_report(dataset, robustness=False)
+    result = report.measures[0]
+    general = analyse_design(
+        dataset, AnalysisDesign.of({"speed": ["slow", "medium", "fast"], "rotation": ["off", "on"]})
+    ).measures[0]
+    anova = result.anova.set_index("effect")
+    expected = general.anova.set_index("effect")
+    # The report's F and GG (pingouin) and the general ANOVA's agree; HF comes from the latter.
+    assert anova.loc["speed", "F"] == pytest.approx(expected.loc["speed", "F"], rel=1e-10)
+    assert anova.loc["speed", "p_gg"] == pytest.approx(expected.loc["speed", "p_gg"], rel=1e-8)
+    assert anova.loc["speed", "eps_hf"] == expected.loc["speed", "eps_hf"]
+    assert anova.loc["rotation", "eps_hf"] == 1.0  # one df: nothing to correct
+    pd.testing.assert_frame_equal(result.posthoc, general.posthoc)
+    text = render_markdown(report, figure_dir=None)
+    assert "| HF epsilon | p (HF) |" in text
+    assert "| speed | slow - medium |" in text
