@@ -1,7 +1,7 @@
 """The paper's 4 conditions give the same telemetry, bit for bit, as before issue 24.
 
 ``fixtures/golden_conditions.json`` holds SHA-256 digests of the telemetry and of the metrics
-(without the ``condition`` key, whose form changed) of 12 runs, recorded on main at bd60005,
+(without the ``condition`` key, whose form changed) of 12 runs, recorded on main at f504909,
 before the robot Condition became a label plus parameter overrides. A deliberate change of
 behaviour (the planner, the sensors) re-records them:
 ``STUDY_APP_WRITE_GOLDEN=1 pytest tests/robot/test_golden_conditions.py``; say why in the
