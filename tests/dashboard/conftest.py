@@ -9,6 +9,7 @@ import pytest
 from sqlmodel import Session
 
 from study_app.db import make_engine
+from study_app.robot.types import Condition
 from study_app.services import accounts
 from study_app.settings import Settings
 
@@ -147,3 +148,8 @@ def switches(label: str) -> dict[str, bool]:
     """The robot's switches of a condition label: ``R+S-`` -> rotation on, slide off (orders
     come in permuted blocks, so a test reads its participant's conditions, never assumes them)."""
     return {"rotation": label.startswith("R+"), "slide": label.endswith("S+")}
+
+
+def robot_condition(label: str) -> dict[str, object]:
+    """The robot condition of a condition label as the app stores it (label + overrides)."""
+    return Condition.from_switches(**switches(label)).to_dict()

@@ -23,6 +23,7 @@ from tests.dashboard.conftest import (
     answer_questionnaire,
     enrol,
     login,
+    robot_condition,
     run_tasks,
     switches,
     wait,
@@ -55,7 +56,7 @@ def test_a_whole_session_step_by_step(
     ).all()
     # the condition first, acknowledged, then the robot to the top of each task's aisle
     assert commands[0].kind == "configure"
-    assert commands[0].payload == {"condition": switches(first["condition"])}
+    assert commands[0].payload == {"condition": robot_condition(first["condition"])}
     assert commands[0].ok and commands[0].acked_at is not None
     session_row = app_db.get(StudySession, first["id"])
     assert session_row is not None and session_row.robot_ack_at is not None
@@ -72,7 +73,7 @@ def test_a_whole_session_step_by_step(
         metrics = app_db.exec(
             select(CrossingMetrics).where(CrossingMetrics.task_id == task.id)
         ).one()
-        assert metrics.metrics["condition"] == switches(first["condition"])
+        assert metrics.metrics["condition"] == robot_condition(first["condition"])
         assert task.check is not None and task.condition_shown is True, task.check
         assert task.flag_reason is None
 
