@@ -27,6 +27,18 @@ class IncompleteDataWarning(UserWarning):
     """Some participants lacked a cell of the design and were left out of the ANOVA."""
 
 
+def warn_dropped(label: str, dropped: dict[str, list[str]], *, stacklevel: int = 3) -> None:
+    """Warn that ``dropped`` participants (participant -> missing cells) left the ANOVA."""
+    if not dropped:
+        return
+    detail = "; ".join(f"{p} ({', '.join(cells)})" for p, cells in dropped.items())
+    warnings.warn(
+        f"{label}: {len(dropped)} participant(s) dropped listwise for missing cells: {detail}",
+        IncompleteDataWarning,
+        stacklevel=stacklevel,
+    )
+
+
 def effect_name(factors: Sequence[str]) -> str:
     """Name of an effect in the tables and the JSON output: ``"rotation:slide"``."""
     return ":".join(factors)
@@ -168,13 +180,7 @@ def rm_anova(
     for factor in factors:
         table[factor] = table[factor].astype(str)
     complete, dropped = complete_cases(table, dv=dv, within=factors, subject=subject)
-    if dropped:
-        detail = "; ".join(f"{p} ({', '.join(cells)})" for p, cells in dropped.items())
-        warnings.warn(
-            f"{label}: {len(dropped)} participant(s) dropped listwise for missing cells: {detail}",
-            IncompleteDataWarning,
-            stacklevel=2,
-        )
+    warn_dropped(label, dropped)
     n_subjects = complete[subject].nunique()
     if n_subjects < 2:
         raise ValueError(f"{label}: fewer than two participants with every cell ({n_subjects})")

@@ -52,6 +52,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.anova import IncompleteDataWarning
+from analysis.design_data import refuse_changing_between
 
 SUBJECT_COLUMN = "participant"
 CONDITION_COLUMN = "condition"
@@ -578,14 +579,7 @@ def _validated_long_scores(
             )
         table[factor] = values
     for factor in between_levels:
-        counts = table.groupby(SUBJECT_COLUMN, sort=False)[factor].nunique()
-        if (counts > 1).any():
-            who = counts.index[counts > 1][0]
-            seen = sorted(table.loc[table[SUBJECT_COLUMN] == who, factor].unique())
-            raise ValueError(
-                f"{file_name}: between factor {factor!r} must be constant within a participant, "
-                f"but participant {who} has {', '.join(seen)}"
-            )
+        refuse_changing_between(table, factor=factor, subject=SUBJECT_COLUMN, where=file_name)
 
     numeric: dict[str, np.ndarray] = {}
     for measure in measures:

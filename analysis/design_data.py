@@ -9,13 +9,12 @@ finite score in every within cell is left out (listwise, as afex does), loudly.
 from __future__ import annotations
 
 import itertools
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
-from analysis.anova import IncompleteDataWarning
+from analysis.anova import warn_dropped
 from analysis.design_spec import AnalysisDesign
 
 
@@ -51,6 +50,19 @@ def within_cells(design: AnalysisDesign) -> list[tuple[str, ...]]:
 def between_groups(design: AnalysisDesign) -> list[tuple[str, ...]]:
     """Every between group (levels in between-factor order), the first factor varying slowest."""
     return list(itertools.product(*design.between.values()))
+
+
+def refuse_changing_between(table: pd.DataFrame, *, factor: str, subject: str, where: str) -> None:
+    """ValueError naming the first participant with two levels of between ``factor``."""
+    counts = table.groupby(subject, sort=False)[factor].nunique()
+    changing = counts[counts > 1]
+    if not changing.empty:
+        who = changing.index[0]
+        seen = sorted(str(v) for v in table.loc[table[subject] == who, factor].unique())
+        raise ValueError(
+            f"{where}: between factor {factor!r} must be constant within a participant, but "
+            f"participant {who} has {', '.join(seen)}"
+        )
 
 
 def _cell_text(names: list[str], levels: tuple[str, ...]) -> str:
@@ -102,15 +114,7 @@ def design_data(
 
     between = list(design.between)
     for factor in between:
-        counts = table.groupby(subject, sort=False)[factor].nunique()
-        changing = counts[counts > 1]
-        if not changing.empty:
-            who = str(changing.index[0])
-            seen = sorted(table.loc[table[subject] == who, factor].unique())
-            raise ValueError(
-                f"{label}: between factor {factor!r} must be constant within a participant, but "
-                f"participant {who} has {', '.join(seen)}"
-            )
+        refuse_changing_between(table, factor=factor, subject=subject, where=label)
 
     within = list(design.within)
     duplicated = table.duplicated(subset=[subject, *within], keep=False)
@@ -142,13 +146,7 @@ def design_data(
     participants = [str(p) for p in order[keep]]
     rows = y_all[keep]
     group_index = group_all[keep]
-    if dropped:
-        detail = "; ".join(f"{p} ({', '.join(c)})" for p, c in dropped.items())
-        warnings.warn(
-            f"{label}: {len(dropped)} participant(s) dropped listwise for missing cells: {detail}",
-            IncompleteDataWarning,
-            stacklevel=2,
-        )
+    warn_dropped(label, dropped)
     result = DesignData(
         design=design,
         y=rows,
