@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -22,6 +22,7 @@ from scipy import special
 from analysis.apa import Markup, format_effect_size, format_f_test, format_number, format_p_value
 from analysis.dataset import StudyDataset
 from analysis.design_data import between_groups, within_cells
+from analysis.design_predictions import read_predictions
 from analysis.design_results import DesignResults, MeasureAnalysis
 
 if TYPE_CHECKING:
@@ -153,8 +154,10 @@ def render_design_markdown(
     *,
     alpha: float = 0.05,
     figure_dir: str | None = None,
+    predictions: Sequence[Any] = (),
 ) -> str:
-    """The whole report as Markdown (``figure_dir``: where the figures are, to link them)."""
+    """The whole report as Markdown (``figure_dir``: where the figures are, to link them;
+    ``predictions``: the protocol's, read by :mod:`analysis.design_predictions`)."""
     design = results.design
     described = "; ".join(f"{f.id} ({f.kind}: {', '.join(f.levels)})" for f in design.factors)
     lines = [
@@ -199,6 +202,19 @@ def render_design_markdown(
             lines += [f"![{label}]({figure_dir}/{analysis.measure}.png)", ""]
     for measure, reason in results.not_analysed.items():
         lines += [f"## {dataset.measure_label(measure)}", "", f"Not analysed: {reason}", ""]
+    if predictions:
+        lines += [
+            "## Predictions",
+            "",
+            "| id | prediction | measure | effect | direction | reading | evidence |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in read_predictions(results, predictions, alpha=alpha):
+            lines.append(
+                f"| {r['id']} | {r['text']} | {r['dv']} | {r['effect']} | {r['direction']} "
+                f"| {r['status']} | {r['evidence']} |"
+            )
+        lines.append("")
     return "\n".join(lines)
 
 
@@ -231,6 +247,7 @@ def save_design_report(
     out_dir: Path,
     payload: Mapping[str, Any],
     alpha: float = 0.05,
+    predictions: Sequence[Any] = (),
 ) -> list[Path]:
     """Write report.md, results.json (``payload``) and figures/<measure>.png|svg."""
     from analysis.plots import save_figure
@@ -242,7 +259,11 @@ def save_design_report(
     for analysis in results.measures:
         paths += save_figure(design_figure(analysis, dataset), figures / analysis.measure)
     report = out_dir / "report.md"
-    report.write_text(render_design_markdown(results, dataset, alpha=alpha, figure_dir="figures"))
+    report.write_text(
+        render_design_markdown(
+            results, dataset, alpha=alpha, figure_dir="figures", predictions=predictions
+        )
+    )
     data = out_dir / "results.json"
     data.write_text(json.dumps(payload, indent=1, allow_nan=False) + "\n")
     return [report, data, *paths]

@@ -9,6 +9,7 @@ between factors) gets the general ANOVA's report (:mod:`analysis.design_report`)
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -85,20 +86,30 @@ def _within_df(design: Any, factors: tuple[str, ...]) -> int:
     return math.prod(len(design.within[f]) - 1 for f in factors) if factors else 0
 
 
-def design_json(results: Any) -> dict[str, dict[str, Any]]:
-    """``{measure: {effect: {...}, "posthoc": [...], "n": N}}`` of any design.
+def design_json(results: Any, predictions: Sequence[Any] = ()) -> dict[str, dict[str, Any]]:
+    """``{measure: {effect: {...}, "posthoc": [...], "n": N, "predictions": [...]}}`` of any
+    design.
 
     Each effect: ``F``, ``df1``, ``df2``, ``p``, ``eta_p2``, ``eta_g2``, ``kind`` (within /
     between / mixed), ``undefined``; an effect whose within part has more than one df also
     ``eps_gg``, ``p_gg``, ``eps_hf`` (capped at 1), ``p_hf``, ``mauchly_p``. ``posthoc``: the
-    Holm pairs of every factor with more than two levels. A measure without an ANOVA is
-    ``{"not_analysed": "<why>", "posthoc": []}``.
+    Holm pairs of every factor with more than two levels. ``predictions``: the readings of the
+    protocol's predictions on this measure (:func:`analysis.design_predictions.read_predictions`).
+    A measure without an ANOVA is ``{"not_analysed": "<why>", "posthoc": []}``.
     """
+    from analysis.design_predictions import read_predictions
+
+    readings = read_predictions(results, predictions)
     payload: dict[str, dict[str, Any]] = {}
     for analysis in results.measures:
         entries: dict[str, Any] = {row["effect"]: _effect_entry(row) for row in _rows(analysis)}
         entries["posthoc"] = _posthoc_json(analysis.posthoc)
         entries["n"] = analysis.data.n
+        entries["predictions"] = [
+            {k: (number(v) if isinstance(v, float) else v) for k, v in r.items()}
+            for r in readings
+            if r["dv"] == analysis.measure
+        ]
         payload[analysis.measure] = entries
     for measure, reason in results.not_analysed.items():
         payload[measure] = {"not_analysed": reason, "posthoc": []}
@@ -177,11 +188,16 @@ def analyze_protocol(
         return
     for message in dict.fromkeys(results.warnings):
         typer.echo(f"study-app: warning: {message}", err=True)
-    payload = design_json(results)
+    payload = design_json(results, protocol.predictions)
     if report is not None:
         try:
             paths = save_design_report(
-                results, dataset, out_dir=report, payload=payload, alpha=alpha
+                results,
+                dataset,
+                out_dir=report,
+                payload=payload,
+                alpha=alpha,
+                predictions=protocol.predictions,
             )
         except OSError as exc:
             fail(f"cannot write the report: {exc}", code=EXIT_FAILURE)
@@ -190,7 +206,11 @@ def analyze_protocol(
     else:
         typer.echo(
             render_design_markdown(
-                results, dataset, alpha=alpha, figure_dir="figures" if report else None
+                results,
+                dataset,
+                alpha=alpha,
+                figure_dir="figures" if report else None,
+                predictions=protocol.predictions,
             )
         )
     if report is not None:
