@@ -24,6 +24,14 @@ def robot(
         help="Study protocol whose robot section (map, planner, navigator, body) to use; "
         "default: the paper's protocol (protocols/senft2020.toml or STUDY_APP_PROTOCOL_PATH).",
     ),
+    map_ref: str | None = typer.Option(
+        None,
+        "--map",
+        help="The store: a bundled map name, a map TOML, or an aisles file over a ROS "
+        "map_server map (docs/maps.md; `study-app map check FILE` first). Default: the "
+        "protocol's [robot] map. The app measures the crossings on the protocol's map: for a "
+        "study, set the same map there.",
+    ),
     realtime: bool = typer.Option(
         True,
         "--realtime/--fast",
@@ -116,9 +124,9 @@ def robot(
         fail(str(exc))
     section = loaded.protocol.robot
     try:
-        world = load_world(section.map)
+        world = load_world(map_ref or section.map)
     except (ValueError, OSError) as exc:
-        fail(f"map {section.map!r} of {path}: {exc}")
+        fail(f"map {map_ref!r}: {exc}" if map_ref else f"map {section.map!r} of {path}: {exc}")
     params = section.params()
     if token is not None and not token.strip():
         fail("--token must not be empty")

@@ -260,16 +260,12 @@ class World:
 
     _bucket_m = 0.5
     _bucket_reach_m = 1.5
+    # True for a map read from an occupancy grid (study_app.robot.grid_world)
+    is_grid_map = False
 
     def __init__(self, spec: WorldSpec) -> None:
         self.spec = spec
-        segments: list[Segment] = []
-        for polygon in (spec.boundary, *spec.shelves):
-            pts = polygon.points
-            for i in range(len(pts)):
-                (x1, y1), (x2, y2) = pts[i], pts[(i + 1) % len(pts)]
-                segments.append(Segment(x1, y1, x2, y2))
-        self.segments: tuple[Segment, ...] = tuple(segments)
+        self.segments: tuple[Segment, ...] = self._wall_segments()
         xs = [p[0] for p in spec.boundary.points]
         ys = [p[1] for p in spec.boundary.points]
         self.bounds: tuple[float, float, float, float] = (min(xs), min(ys), max(xs), max(ys))
@@ -291,6 +287,16 @@ class World:
         self._bucket_data: dict[tuple[int, int], tuple[SegmentData, ...]] = {
             key: tuple(data[s] for s in segs) for key, segs in self._buckets.items()
         }
+
+    def _wall_segments(self) -> tuple[Segment, ...]:
+        """The walls: every edge of the boundary and of the shelves (a grid map: cell edges)."""
+        segments: list[Segment] = []
+        for polygon in (self.spec.boundary, *self.spec.shelves):
+            pts = polygon.points
+            for i in range(len(pts)):
+                (x1, y1), (x2, y2) = pts[i], pts[(i + 1) % len(pts)]
+                segments.append(Segment(x1, y1, x2, y2))
+        return tuple(segments)
 
     # ----------------------------------------------------------------- names and lookups
     @property
@@ -339,11 +345,16 @@ class World:
     # ----------------------------------------------------------------- geometry queries
     def is_free(self, x_m: float, y_m: float, radius_m: float = 0.0) -> bool:
         """True when a disc of ``radius_m`` at (x, y) is inside free space."""
-        if not _point_in_polygon(x_m, y_m, self.spec.boundary.points):
-            return False
-        if any(_point_in_polygon(x_m, y_m, s.points) for s in self.spec.shelves):
+        if not self.free_mask(np.array([x_m]), np.array([y_m]))[0]:
             return False
         return radius_m <= 0.0 or self.wall_distance(x_m, y_m) >= radius_m
+
+    def free_mask(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """For many points at once: inside the boundary and in no shelf."""
+        free = _points_in_polygon(xs, ys, self.spec.boundary.points)
+        for shelf in self.spec.shelves:
+            free &= ~_points_in_polygon(xs, ys, shelf.points)
+        return free
 
     def nearby_segments(self, x_m: float, y_m: float) -> tuple[Segment, ...]:
         """Segments that may be within ~1 m of the point (all of them far outside the map)."""
@@ -396,22 +407,29 @@ class World:
         cx = x0 + (np.arange(cols) + 0.5) * res
         cy = y0 + (np.arange(rows) + 0.5) * res
         gx, gy = np.meshgrid(cx, cy)
-        free = _points_in_polygon(gx, gy, self.spec.boundary.points)
-        for shelf in self.spec.shelves:
-            free &= ~_points_in_polygon(gx, gy, shelf.points)
-        return OccupancyGrid(res, x0, y0, ~free)
+        return OccupancyGrid(res, x0, y0, ~self.free_mask(gx, gy))
 
     def _build_buckets(self) -> dict[tuple[int, int], tuple[Segment, ...]]:
         x0, y0, x1, y1 = self.bounds
         size = self._bucket_m
         reach = self._bucket_reach_m
+        # all segments against one bucket centre at a time, vectorised: a SLAM map has
+        # thousands of wall segments (cell edges)
+        segs = np.array([(s.x1_m, s.y1_m, s.x2_m, s.y2_m) for s in self.segments], dtype=float)
+        p1 = segs[:, :2]
+        d = segs[:, 2:] - p1
+        length2 = (d * d).sum(axis=1)
+        safe2 = np.where(length2 == 0.0, 1.0, length2)
         buckets: dict[tuple[int, int], tuple[Segment, ...]] = {}
         for i in range(math.floor(x0 / size) - 1, math.floor(x1 / size) + 2):
             for j in range(math.floor(y0 / size) - 1, math.floor(y1 / size) + 2):
                 cx, cy = (i + 0.5) * size, (j + 0.5) * size
-                near = tuple(
-                    s for s in self.segments if s.distance_to(cx, cy) <= reach + size * 0.75
-                )
+                t = ((cx - p1[:, 0]) * d[:, 0] + (cy - p1[:, 1]) * d[:, 1]) / safe2
+                t = np.where(length2 == 0.0, 0.0, np.clip(t, 0.0, 1.0))
+                dist = np.hypot(cx - (p1[:, 0] + t * d[:, 0]), cy - (p1[:, 1] + t * d[:, 1]))
+                # a little slack over the scalar test: a superset of candidates is harmless
+                near_i = np.flatnonzero(dist <= reach + size * 0.75 + 1e-9)
+                near = tuple(self.segments[k] for k in near_i)
                 buckets[(i, j)] = near if near else self.segments
         return buckets
 
@@ -455,7 +473,9 @@ def _check_geometry(world: World, source: str) -> None:
             )
         nx, ny = aisle.left_normal
         free_width = _free_extent(world, sx, sy, nx, ny) + _free_extent(world, sx, sy, -nx, -ny)
-        if abs(free_width - aisle.width_m) > 0.02:
+        # a grid map knows its walls only to a cell
+        tolerance_m = max(0.02, spec.grid_resolution_m if world.is_grid_map else 0.0)
+        if abs(free_width - aisle.width_m) > tolerance_m:
             raise ValueError(
                 f"invalid map {source}: {key}.width_m: the map's walls leave {free_width:.3f} m "
                 f"across the aisle's middle, not {aisle.width_m:.3f} m"
@@ -492,16 +512,16 @@ def bundled_map_names() -> tuple[str, ...]:
     )
 
 
-def load_world_spec(ref: str | Path) -> WorldSpec:
-    """Read and validate a map: a bundled map name or a path to a TOML file.
-
-    Raises
-    ------
-    ValueError
-        The file is missing or not TOML, or a key is wrong (the message names it).
-    """
+def _read_map_toml(ref: str | Path) -> tuple[dict[str, object], str]:
+    """The TOML of a map (a bundled name or a path) and how to name it in messages."""
     ref_str = str(ref)
     path = Path(ref_str)
+    if path.suffix in (".yaml", ".yml"):
+        raise ValueError(
+            f"{path} is a map_server map: the study needs an aisles file (TOML) naming its "
+            "aisles and places and pointing to it with occupancy_map = ...; "
+            "`study-app map check` says what is missing"
+        )
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise ValueError(f"map file not found: {path}")
@@ -515,9 +535,20 @@ def load_world_spec(ref: str | Path) -> WorldSpec:
         text = resource.read_text(encoding="utf-8")
         source = f"{ref_str!r}"
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text), source
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"invalid map {source}: not valid TOML ({exc})") from None
+
+
+def load_world_spec(ref: str | Path) -> WorldSpec:
+    """Read and validate a map: a bundled map name or a path to a TOML file.
+
+    Raises
+    ------
+    ValueError
+        The file is missing or not TOML, or a key is wrong (the message names it).
+    """
+    data, source = _read_map_toml(ref)
     try:
         return WorldSpec.model_validate(data)
     except ValidationError as exc:
@@ -535,6 +566,12 @@ def load_world(ref: str | Path) -> World:
     ValueError
         With a message naming the offending key, e.g. ``aisles.left.width_m``.
     """
+    data = _read_map_toml(ref)
+    if "occupancy_map" in data[0]:
+        # an aisles file over a ROS map_server map (a lab's SLAM map)
+        from study_app.robot.grid_world import load_grid_world
+
+        return load_grid_world(ref)
     spec = load_world_spec(ref)
     world = World(spec)
     _check_geometry(world, str(ref))

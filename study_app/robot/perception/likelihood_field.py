@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from study_app.robot.world import World, _points_in_polygon
+from study_app.robot.world import World
 
 _FIELDS: weakref.WeakKeyDictionary[World, dict[tuple[float, float], LikelihoodField]] = (
     weakref.WeakKeyDictionary()
@@ -116,9 +116,7 @@ class LikelihoodField:
         cx = x0 + (np.arange(cols) + 0.5) * resolution_m
         cy = y0 + (np.arange(rows) + 0.5) * resolution_m
         gx, gy = np.meshgrid(cx, cy)
-        inside = _points_in_polygon(gx, gy, world.spec.boundary.points)
-        for shelf in world.spec.shelves:
-            inside &= ~_points_in_polygon(gx, gy, shelf.points)
+        inside = world.free_mask(gx, gy)  # polygons, or a lab's occupancy grid
         return cls.from_occupancy(
             occupied=~inside, resolution_m=resolution_m, origin_x_m=x0, origin_y_m=y0
         )
