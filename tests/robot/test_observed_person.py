@@ -9,6 +9,7 @@ the track is too thin the check says so instead of "no crossing".
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Sequence
 from functools import cache
 
@@ -172,8 +173,12 @@ def test_a_person_tracked_only_briefly_before_the_crossing_is_said_as_such() -> 
     keep = [i >= first for i in range(len(samples))]
     _, metrics, check = _judge(1, retracked(samples, keep=keep))
     assert metrics.crossing_undecided is not None
-    assert metrics.crossing_undecided.startswith("the person was tracked for only 0.8 s")
-    assert any(r.startswith("the person was tracked for only 0.8 s") for r in check.reasons)
+    said = re.match(r"the person was tracked for only (\d+\.\d) s", metrics.crossing_undecided)
+    assert said is not None, metrics.crossing_undecided
+    # the cut is 0.8 s before the true crossing; the window ends at the crossing as tracked,
+    # which is within one tick (0.1 s) of the true one
+    assert abs(float(said.group(1)) - 0.8) <= 0.1 + 1e-9, metrics.crossing_undecided
+    assert any(r.startswith(said.group(0)) for r in check.reasons)
 
 
 def test_walking_out_of_range_after_passing_is_not_a_sensing_failure() -> None:
