@@ -40,6 +40,14 @@ class DesignResults:
     warnings: list[str] = field(default_factory=list)
 
 
+def design_of_dataset(dataset: StudyDataset) -> AnalysisDesign:
+    """The design of a dataset: its within and between factors, in the order of the scores
+    table's columns (the protocol's order when the database loader built it)."""
+    names = set(dataset.factors) | set(dataset.between)
+    order = [c for c in dataset.scores.columns if c in names]
+    return AnalysisDesign.of(dataset.factors, dataset.between, order=order)
+
+
 def analyse_design(dataset: StudyDataset, design: AnalysisDesign) -> DesignResults:
     """:class:`DesignResults` of every measure of ``dataset`` under ``design``."""
     results = []

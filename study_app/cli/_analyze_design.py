@@ -147,12 +147,7 @@ def analyze_protocol(
     print its analysis (see the module docstring for which report)."""
     import dataclasses
 
-    import typer
-
-    from analysis.design_report import render_design_markdown, save_design_report
-    from analysis.design_results import analyse_design
-    from study_app.cli._common import EXIT_FAILURE, print_json
-    from study_app.cli.analyze import load_dataset, paper_report
+    from study_app.cli.analyze import load_dataset
 
     loaded, design = load_protocol_design(protocol_path)
     protocol = loaded.protocol
@@ -172,13 +167,43 @@ def analyze_protocol(
         predictions=tuple(protocol.predictions),
         correction=protocol.analysis.correction,
     )
+    analyze_for_design(
+        dataset,
+        design,
+        predictions=list(protocol.predictions),
+        as_json=as_json,
+        report=report,
+        ci=ci,
+        alpha=alpha,
+    )
+
+
+def analyze_for_design(
+    dataset: Any,
+    design: Any,
+    *,
+    predictions: list[Any],
+    as_json: bool,
+    report: Path | None,
+    ci: str,
+    alpha: float,
+) -> None:
+    """Print (and with ``report`` write) the analysis of ``dataset`` under ``design``: the
+    paper-style report for one or two within factors, the general one otherwise."""
+    import typer
+
+    from analysis.design_report import render_design_markdown, save_design_report
+    from analysis.design_results import analyse_design
+    from study_app.cli._common import EXIT_FAILURE, print_json
+    from study_app.cli.analyze import paper_report
+
     results = analyse_design(dataset, design)
     if design.is_paper_like():
         # The paper-style report prints its own dropped-participant warnings and, for a
         # factor with more than two levels, the post-hoc pairs.
         paper_report(
             dataset,
-            predictions=list(protocol.predictions),
+            predictions=predictions,
             as_json=as_json,
             report=report,
             ci=ci,
@@ -188,7 +213,7 @@ def analyze_protocol(
         return
     for message in dict.fromkeys(results.warnings):
         typer.echo(f"study-app: warning: {message}", err=True)
-    payload = design_json(results, protocol.predictions)
+    payload = design_json(results, predictions)
     if report is not None:
         try:
             paths = save_design_report(
@@ -197,7 +222,7 @@ def analyze_protocol(
                 out_dir=report,
                 payload=payload,
                 alpha=alpha,
-                predictions=protocol.predictions,
+                predictions=predictions,
             )
         except OSError as exc:
             fail(f"cannot write the report: {exc}", code=EXIT_FAILURE)
@@ -210,7 +235,7 @@ def analyze_protocol(
                 dataset,
                 alpha=alpha,
                 figure_dir="figures" if report else None,
-                predictions=protocol.predictions,
+                predictions=predictions,
             )
         )
     if report is not None:

@@ -299,6 +299,22 @@ def analyze_command(
         strict=strict,
         scale_points=scale_points,
     )
+    if dataset.between or len(dataset.factors) > 2:
+        # A design the paper-style report does not cover (between factors: a database study of
+        # such a protocol; three or more within factors): the general analysis.
+        from analysis.design_results import design_of_dataset
+        from study_app.cli._analyze_design import analyze_for_design
+
+        analyze_for_design(
+            dataset,
+            design_of_dataset(dataset),
+            predictions=list(predictions or dataset.predictions or ()),
+            as_json=as_json,
+            report=report,
+            ci=ci,
+            alpha=alpha,
+        )
+        return
     paper_report(
         dataset, predictions=predictions, as_json=as_json, report=report, ci=ci, alpha=alpha
     )

@@ -142,3 +142,20 @@ def test_protocol_needs_input(tmp_path: Path) -> None:
     code, _, err = _run("analyze", "--protocol", str(ROOT / "protocols/senft2020.toml"))
     assert code == 2
     assert "--protocol needs --input" in err
+
+
+def test_three_within_factors_from_factor_options_get_the_general_analysis(tmp_path: Path) -> None:
+    """``--factor`` x 3 (no protocol): the paper-style report stops at two factors, the general
+    ANOVA does not; its JSON equals afex."""
+    path, design = _reference_csv(tmp_path, "w2x2x2_2")
+    code, out, err = _run(
+        "analyze", "--input", str(path), "--json", "--scale-points", "0",
+        "--factor", "rotation=off,on", "--factor", "slide=off,on", "--factor", "pause=off,on",
+    )  # fmt: skip
+    assert code == 0, err
+    warmth = json.loads(out)["warmth"]
+    reference = REFERENCES["w2x2x2_2"]["effects"]
+    assert warmth["rotation:slide:pause"]["F"] == pytest.approx(
+        reference["rotation:slide:pause"]["F"], rel=1e-8
+    )
+    assert warmth["n"] == REFERENCES["w2x2x2_2"]["n"]
