@@ -299,6 +299,22 @@ def analyze_command(
         strict=strict,
         scale_points=scale_points,
     )
+    if dataset.between or len(dataset.factors) > 2:
+        # A design the paper-style report does not cover (between factors: a database study of
+        # such a protocol; three or more within factors): the general analysis.
+        from analysis.design_results import design_of_dataset
+        from study_app.cli._analyze_design import analyze_for_design
+
+        analyze_for_design(
+            dataset,
+            design_of_dataset(dataset),
+            predictions=list(predictions or dataset.predictions or ()),
+            as_json=as_json,
+            report=report,
+            ci=ci,
+            alpha=alpha,
+        )
+        return
     paper_report(
         dataset, predictions=predictions, as_json=as_json, report=report, ci=ci, alpha=alpha
     )
@@ -313,11 +329,9 @@ def paper_report(
     ci: str,
     alpha: float,
     extend_json: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
-    extra_markdown: str = "",
 ) -> None:
     """Build the paper-style report of ``dataset`` and print it (Markdown, or JSON with
-    ``as_json``; ``extend_json`` adds to the JSON, ``extra_markdown`` is appended to the text);
-    with ``report`` also write its files there."""
+    ``as_json``; ``extend_json`` adds to the JSON); with ``report`` also write its files there."""
     from analysis.anova import IncompleteDataWarning, rm_anova_by_measure
     from analysis.fail_soft import OmittedQuantityWarning
     from analysis.report import build_report, render_markdown, save_report
@@ -366,8 +380,6 @@ def paper_report(
         print_json(extend_json(payload) if extend_json is not None else payload)
     else:
         typer.echo(render_markdown(built, figure_dir="figures" if report is not None else None))
-        if extra_markdown:
-            typer.echo(extra_markdown)
     if report is not None:
         typer.echo(f"report written to {report}/ ({len(paths)} files)", err=True)
 
