@@ -54,10 +54,17 @@ def _basis(k: int) -> tuple[np.ndarray, np.ndarray]:
 def term_matrix(sizes: Sequence[int], in_term: Sequence[bool]) -> np.ndarray:
     """Kronecker product over the factors (first varying slowest) of each factor's contrasts when
     it is in the term, else its mean vector: ``prod(sizes) x prod(k - 1 for factors in term)``."""
+    return _term_matrix(tuple(sizes), tuple(bool(b) for b in in_term))
+
+
+@functools.cache
+def _term_matrix(sizes: tuple[int, ...], in_term: tuple[bool, ...]) -> np.ndarray:
+    # Cached: a power simulation asks for the same few matrices for every simulated study.
     matrix = np.ones((1, 1))
     for k, inside in zip(sizes, in_term, strict=True):
         mean, contrasts = _basis(k)
         matrix = np.kron(matrix, contrasts if inside else mean)
+    matrix.setflags(write=False)
     return matrix
 
 
