@@ -261,7 +261,7 @@ class StudyDataset:
     predictions : tuple, optional
         The protocol's predictions (objects or mappings with ``id``, ``dv``, ``effect``,
         ``direction``, ``text``); None when the data did not come with a protocol (the report
-        then tests the paper's P1-P4).
+        then says that no predictions were registered).
     correction : str
         How the report corrects p across the measures per effect (the protocol's
         ``[analysis] correction``): ``"holm"`` (default), ``"bonferroni"`` or ``"none"``.

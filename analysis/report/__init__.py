@@ -20,7 +20,7 @@ from analysis.report.files import report_html_fragment, save_report, write_repor
 from analysis.report.html_page import render_html
 from analysis.report.markdown_page import render_markdown
 from analysis.report.model import AnalysisReport, MeasureResult, constant_responders, display_levels
-from analysis.report.predictions import PAPER_PREDICTIONS, PREDICTION_COLUMNS, Prediction
+from analysis.report.predictions import PREDICTION_COLUMNS, Prediction
 from analysis.report.sentences import (
     contrast_sentence,
     predictions_readings,
@@ -31,7 +31,6 @@ from analysis.report.sentences import (
 from analysis.report.significance import p_corrected
 
 __all__ = [
-    "PAPER_PREDICTIONS",
     "PREDICTION_COLUMNS",
     "AnalysisReport",
     "CiKind",

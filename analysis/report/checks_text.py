@@ -7,10 +7,29 @@ from collections.abc import Sequence
 
 from analysis import apa
 from analysis.dataset import condition_label
-from analysis.report.model import MeasureResult, constant_responders
+from analysis.report.model import AnalysisReport, MeasureResult, constant_responders
 from analysis.report.sentences import effect_phrase, join_words, rows_of
 from analysis.report.significance import p_used
 from analysis.robustness import FLOOR_CEILING_SHARE
+
+# A section or table heading never stands alone: where it would have nothing under it, one of
+# these says why.
+NOTHING_ANALYSED = "No measure has an ANOVA (see Results), so there is nothing to check here."
+RESIDUALS_NOTE = (
+    "Residuals: score minus participant mean minus condition mean plus grand mean. For a "
+    "one-df within effect the F test assumes the per-participant contrast to be normal."
+)
+
+
+def not_computed_text(what: str) -> str:
+    """Said in place of a table whose quantity failed (its reason is in the provenance list)."""
+    return f'Not computed: {what} (the reason is under "Not computed" at the top).'
+
+
+def reliability_absent_text(report: AnalysisReport) -> str:
+    if report.dataset.items.empty:
+        return "No item-level answers in this dataset (scores only), so no alpha."
+    return not_computed_text("the reliability of the subscales")
 
 
 def outlier_text(result: MeasureResult, factors: Sequence[str]) -> str:

@@ -18,7 +18,7 @@ from analysis.descriptives import CiKind, describe_conditions
 from analysis.fail_soft import attempt, collecting, for_measure, record_omission
 from analysis.reliability import alpha_by_subscale
 from analysis.report.model import AnalysisReport, MeasureResult, display_levels
-from analysis.report.predictions import PAPER_PREDICTIONS, Prediction, evaluate_predictions
+from analysis.report.predictions import Prediction, evaluate_predictions
 from analysis.report.significance import add_corrections
 from analysis.robustness import bayes_factors, floor_ceiling, item_mixed_model, order_effects
 
@@ -41,8 +41,9 @@ def build_report(
         The study's tables.
     predictions : sequence, optional
         Predictions as :class:`Prediction`, mappings or objects with ``id``, ``dv``, ``effect``,
-        ``direction`` (and ``text``); the dataset's (its protocol's) by default, else the
-        paper's P1-P4.
+        ``direction`` (and ``text``); the dataset's (its protocol's) by default. Data
+        without a protocol (a CSV) have none: the report says no predictions were registered
+        and every test in it is exploratory.
     ci : {"ordinary", "within"}
         Interval of the descriptives and figures (the paper shows ordinary 95% CIs).
     alpha : float
@@ -82,10 +83,8 @@ def build_report(
                 not_analysed[measure] = outcome
             else:
                 results.append(outcome)
-        if predictions is None:
-            predictions = (
-                dataset.predictions if dataset.predictions is not None else PAPER_PREDICTIONS
-            )
+        if predictions is None:  # only a protocol registers predictions; no second copy here
+            predictions = dataset.predictions or ()
         specs = [Prediction.coerce(p) for p in predictions]
         add_corrections(results, predicted={(spec.dv, spec.effect) for spec in specs})
         evaluated = evaluate_predictions(

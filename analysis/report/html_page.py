@@ -7,10 +7,20 @@ import html
 import re
 from collections.abc import Mapping, Sequence
 
-from analysis.report.checks_text import floor_text, mixed_text, order_text, outlier_text
+from analysis.report.checks_text import (
+    NOTHING_ANALYSED,
+    RESIDUALS_NOTE,
+    floor_text,
+    mixed_text,
+    not_computed_text,
+    order_text,
+    outlier_text,
+    reliability_absent_text,
+)
 from analysis.report.model import AnalysisReport
 from analysis.report.provenance import provenance
 from analysis.report.sentences import (
+    NO_SCORES,
     contrast_sentence,
     no_simple_effects_text,
     predictions_readings,
@@ -122,6 +132,8 @@ def render_html(
         + "</ul>"
     )
     parts.append("<h2>Results</h2>")
+    if not report.measures and not report.not_analysed:
+        parts.append(f"<p>{html.escape(NO_SCORES)}</p>")
     for measure, reason in report.not_analysed.items():
         parts.append(f"<h3>{html.escape(report.dataset.measure_label(measure))}</h3>")
         parts.append(f"<p>No ANOVA: {html.escape(reason)}.</p>")
@@ -181,12 +193,15 @@ def render_html(
             parts.append(
                 _html_table(SIMPLE_HEADER, simple_rows(result, alpha=report.alpha), numeric_from=3)
             )
-        parts.append(
-            _html_table(
-                descriptive_header(report.confidence, report.ci),
-                descriptive_rows(result, factors, report.confidence),
+        if result.descriptives.empty:
+            parts.append(f"<p>{html.escape(not_computed_text('the descriptives'))}</p>")
+        else:
+            parts.append(
+                _html_table(
+                    descriptive_header(report.confidence, report.ci),
+                    descriptive_rows(result, factors, report.confidence),
+                )
             )
-        )
     parts.append("<h2>Predictions</h2>")
     parts += [f"<p>{html.escape(line)}</p>" for line in predictions_readings(report)]
     rows = []
@@ -205,8 +220,13 @@ def render_html(
             "evidence",
         )
     )  # fmt: skip
-    parts.append(f"<table><thead><tr>{header}</tr></thead><tbody>{''.join(rows)}</tbody></table>")
+    if rows:
+        parts.append(
+            f"<table><thead><tr>{header}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+        )
     parts.append("<h2>Robustness</h2>")
+    if not report.measures:
+        parts.append(f"<p>{html.escape(NOTHING_ANALYSED)}</p>")
     for result in report.measures:
         parts.append(f"<h3>{html.escape(result.label)}</h3>")
         if report.robustness:
@@ -223,7 +243,8 @@ def render_html(
             if order:
                 parts.append(f"<p>{html.escape(order)}</p>")
         parts.append(f"<p>{html.escape(floor_text(result))}</p>")
-        parts.append(_html_table(FLOOR_HEADER, floor_rows(result, factors)))
+        if not result.floor_ceiling.empty:
+            parts.append(_html_table(FLOOR_HEADER, floor_rows(result, factors)))
         parts.append(
             _html_figure(
                 (qq_figures or {}).get(result.measure),
@@ -234,16 +255,23 @@ def render_html(
         )
     parts.append("<h2>Reliability (Cronbach's alpha, McDonald's omega)</h2>")
     if report.reliability.empty:
-        parts.append("<p>No item-level answers in this dataset (scores only), so no alpha.</p>")
+        parts.append(f"<p>{html.escape(reliability_absent_text(report))}</p>")
     else:
         parts.append(
             _html_table(RELIABILITY_HEADER, reliability_rows(report.reliability), numeric_from=3)
         )
     parts.append("<h2>Assumption checks</h2>")
+    if not report.measures:
+        parts.append(f"<p>{html.escape(NOTHING_ANALYSED)}</p>")
     for result in report.measures:
         parts.append(f"<h3>{html.escape(result.label)}</h3>")
-        parts.append(_html_table(NORMALITY_HEADER, normality_rows(result)))
+        if result.normality.empty:
+            parts.append(f"<p>{html.escape(not_computed_text('the normality checks'))}</p>")
+        else:
+            parts.append(_html_table(NORMALITY_HEADER, normality_rows(result)))
         parts.append(f"<p>{html.escape(outlier_text(result, factors))}</p>")
+    if report.measures:
+        parts.append(f"<p>{html.escape(RESIDUALS_NOTE)}</p>")
     body = "\n".join(part for part in parts if part)
     if not standalone:
         return f'<section class="analysis-report">\n{body}\n</section>'

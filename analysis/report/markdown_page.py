@@ -4,11 +4,21 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from analysis.report.checks_text import floor_text, mixed_text, order_text, outlier_text
+from analysis.report.checks_text import (
+    NOTHING_ANALYSED,
+    RESIDUALS_NOTE,
+    floor_text,
+    mixed_text,
+    not_computed_text,
+    order_text,
+    outlier_text,
+    reliability_absent_text,
+)
 from analysis.report.figures import figure_stem
 from analysis.report.model import AnalysisReport
 from analysis.report.provenance import provenance
 from analysis.report.sentences import (
+    NO_SCORES,
     contrast_sentence,
     no_simple_effects_text,
     predictions_readings,
@@ -54,6 +64,8 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
     corrected = correction_column(report)
     lines = [f"# Analysis report: {ds.protocol_name}", "", *provenance(report), ""]
     lines += ["## Results", ""]
+    if not report.measures and not report.not_analysed:
+        lines += [NO_SCORES, ""]
     for measure, reason in report.not_analysed.items():
         lines += [f"### {ds.measure_label(measure)}", "", f"No ANOVA: {reason}.", ""]
     for result in report.measures:
@@ -91,24 +103,31 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
             lines += [""]
         elif not result.simple_effects.empty:
             lines += [no_simple_effects_text(report, corrected), ""]
-        lines += md_table(
-            descriptive_header(report.confidence, report.ci),
-            descriptive_rows(result, factors, report.confidence),
-        )
-        lines += [""]
+        if result.descriptives.empty:
+            lines += [not_computed_text("the descriptives"), ""]
+        else:
+            lines += md_table(
+                descriptive_header(report.confidence, report.ci),
+                descriptive_rows(result, factors, report.confidence),
+            )
+            lines += [""]
     lines += ["## Predictions", ""]
     for sentence in predictions_readings(report):
         lines += [sentence, ""]
-    lines += md_table(
-        ["id", "prediction", "measure", "effect", "direction", "uncorrected", "corrected",
-         "evidence"],
-        [
-            [str(v) for v in (r.id, r.text, r.dv, r.effect, r.direction, r.status,
-                              r.status_corrected, r.evidence)]
-            for r in rows_of(report.predictions)
-        ],
-    )  # fmt: skip
-    lines += ["", "## Robustness", ""]
+    if not report.predictions.empty:
+        lines += md_table(
+            ["id", "prediction", "measure", "effect", "direction", "uncorrected", "corrected",
+             "evidence"],
+            [
+                [str(v) for v in (r.id, r.text, r.dv, r.effect, r.direction, r.status,
+                                  r.status_corrected, r.evidence)]
+                for r in rows_of(report.predictions)
+            ],
+        )  # fmt: skip
+        lines += [""]
+    lines += ["## Robustness", ""]
+    if not report.measures:
+        lines += [NOTHING_ANALYSED, ""]
     for result in report.measures:
         lines += [f"### {result.label}", ""]
         if report.robustness:
@@ -125,23 +144,26 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
             if order:
                 lines += [order, ""]
         lines += [floor_text(result), ""]
-        lines += md_table(FLOOR_HEADER, floor_rows(result, factors)) + [""]
+        if not result.floor_ceiling.empty:
+            lines += md_table(FLOOR_HEADER, floor_rows(result, factors)) + [""]
         if figure_dir is not None:
             image = f"{figure_dir}/{figure_stem(result.measure)}_qq.png"
             lines += [f"![{result.label}: normal Q-Q plot of the residuals]({image})", ""]
     lines += ["## Reliability (Cronbach's alpha, McDonald's omega)", ""]
     if report.reliability.empty:
-        lines.append("No item-level answers in this dataset (scores only), so no alpha.")
+        lines.append(reliability_absent_text(report))
     else:
         lines += md_table(RELIABILITY_HEADER, reliability_rows(report.reliability))
     lines += ["", "## Assumption checks", ""]
+    if not report.measures:
+        lines += [NOTHING_ANALYSED, ""]
     for result in report.measures:
         lines += [f"### {result.label}", ""]
-        lines += md_table(NORMALITY_HEADER, normality_rows(result))
+        if result.normality.empty:
+            lines += [not_computed_text("the normality checks")]
+        else:
+            lines += md_table(NORMALITY_HEADER, normality_rows(result))
         lines += ["", outlier_text(result, factors), ""]
-    lines += [
-        "Residuals: score minus participant mean minus condition mean plus grand mean. For a "
-        "one-df within effect the F test assumes the per-participant contrast to be normal.",
-        "",
-    ]
+    if report.measures:
+        lines += [RESIDUALS_NOTE, ""]
     return "\n".join(lines)

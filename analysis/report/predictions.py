@@ -69,43 +69,6 @@ class Prediction:
         return (high, low) if match["op"] == ">" else (low, high)
 
 
-# The paper's predictions (Sec. 5.1); "prefer" is measured by Godspeed likeability.
-PAPER_PREDICTIONS = (
-    Prediction(
-        "P1",
-        "warmth",
-        "rotation",
-        "rotation on > off",
-        "Participants will rate as warmer a robot initiating body rotation compared to a robot "
-        "without body rotation.",
-    ),
-    Prediction(
-        "P2",
-        "likeability",
-        "rotation",
-        "rotation on > off",
-        "Participants will prefer a robot initiating body rotation compared to a robot without "
-        "body rotation.",
-    ),
-    Prediction(
-        "P3",
-        "warmth",
-        "slide",
-        "slide on > off",
-        "Participants will rate as warmer a robot sliding forward while crossing compared to a "
-        "robot stopping.",
-    ),
-    Prediction(
-        "P4",
-        "likeability",
-        "slide",
-        "slide on > off",
-        "Participants will prefer a robot sliding forward while crossing compared to a robot "
-        "stopping.",
-    ),
-)
-
-
 PREDICTION_COLUMNS = (
     "id", "dv", "effect", "direction", "text", "status", "supported", "evidence",
     "F", "df1", "df2", "p", "eta_p2", "correction", "p_corrected", "status_corrected",

@@ -218,7 +218,7 @@ def predictions_readings(report: AnalysisReport) -> list[str]:
     sentences, saying which correction the protocol chose."""
     table = report.predictions
     if table.empty:
-        return ["No predictions."]
+        return [no_predictions_text(report)]
     n_measures = len(report.measures)
     lines = [f"Uncorrected, as the paper reads them: {predictions_sentence(table)}"]
     if report.correction == Correction.NONE:
@@ -237,6 +237,23 @@ def predictions_readings(report: AnalysisReport) -> list[str]:
             f"{predictions_sentence(table, corrected=True)}"
         )
     return lines
+
+
+NO_SCORES = "These data hold no scores, so no measure could be analysed."
+
+
+def no_predictions_text(report: AnalysisReport) -> str:
+    """Why no prediction is tested: only a protocol registers predictions, and without them
+    no test of the report is confirmatory."""
+    where = (
+        "the data came without a protocol"
+        if report.dataset.predictions is None
+        else "the protocol has no [[predictions]]"
+    )
+    return (
+        f"No predictions were registered ({where}), so none is tested here: every test in this "
+        "report is exploratory."
+    )
 
 
 def plural(word: str, items: Sequence[str]) -> str:

@@ -245,12 +245,13 @@ def analyze_command(
     """Repeated-measures ANOVA of every dependent variable, in the paper's style.
 
     Prints the report (sentences like "F(1,22) = 32.76, p < .001, eta_p^2 = .598", the results
-    table, descriptives with 95% CIs, predictions P1-P4 supported or not, assumption checks) as
-    Markdown, or the ANOVA numbers as JSON with --json. Participants missing a condition are
-    left out of that measure's ANOVA (listwise, as afex does) with a warning on stderr naming
-    them and the conditions (--strict refuses such a CSV instead); a CSV with a missing column,
-    a non-numeric score or a score outside the answer scale is refused naming the line (exit
-    code 2). A number that cannot be computed on these data (an effect size's CI, a Bayes
+    table, descriptives with 95% CIs, the protocol's predictions supported or not, assumption
+    checks) as Markdown, or the ANOVA numbers as JSON with --json. Predictions come from the
+    study's protocol only: a CSV alone registers none, and the report says so. Participants
+    missing a condition are left out of that measure's ANOVA (listwise, as afex does) with a
+    warning on stderr naming them and the conditions (--strict refuses such a CSV instead); a
+    CSV with a missing column, a non-numeric score or a score outside the answer scale is
+    refused naming the line (exit code 2). A number that cannot be computed on these data (an effect size's CI, a Bayes
     factor, a figure) is left out with a warning; the ANOVA table always comes out.
     """
     from analysis.anova import IncompleteDataWarning, rm_anova_by_measure

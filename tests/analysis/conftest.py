@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -11,12 +12,22 @@ import pytest
 from analysis.dataset import StudyDataset
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
+PAPER_PROTOCOL = Path(__file__).resolve().parents[2] / "protocols" / "senft2020.toml"
+
+
+def paper_predictions() -> tuple[object, ...]:
+    """The paper's P1-P4, read from its protocol (the only place predictions live)."""
+    from study_app.protocol import load_protocol
+
+    return tuple(load_protocol(PAPER_PROTOCOL).protocol.predictions)
 
 
 @pytest.fixture
 def paper_like() -> StudyDataset:
-    """N = 23, warmth and likeability; built to give the paper's F values (make_fixtures.py)."""
-    return StudyDataset.from_csv(FIXTURES / "paper_like.csv")
+    """N = 23, warmth and likeability; built to give the paper's F values (make_fixtures.py);
+    with the predictions of the paper's protocol, as the database loader would attach them."""
+    dataset = StudyDataset.from_csv(FIXTURES / "paper_like.csv")
+    return dataclasses.replace(dataset, predictions=paper_predictions())
 
 
 @pytest.fixture
@@ -55,6 +66,7 @@ def paper_like_with_items(paper_like: StudyDataset) -> StudyDataset:
         excluded=pd.DataFrame({"participant": ["P24", "P25"], "reason": ["sensor issue"] * 2}),
         measure_labels={"warmth": "Warmth (RoSAS)", "likeability": "Likeability (Godspeed)"},
         source="fixture",
+        predictions=paper_like.predictions,
     )
 
 
@@ -76,3 +88,20 @@ def random_long(
                     }
                 )
     return pd.DataFrame(rows)
+
+
+def assert_every_section_has_content(markdown: str) -> None:
+    """No heading stands alone (the next thing after it is text, a table or a deeper heading)
+    and no table is a header without rows: what a reader of report.md would take for a bug."""
+    lines = [line for line in markdown.splitlines() if line.strip()]
+    for index, line in enumerate(lines):
+        if line.startswith("#"):
+            level = len(line) - len(line.lstrip("#"))
+            following = lines[index + 1] if index + 1 < len(lines) else ""
+            deeper = following.startswith("#" * (level + 1))
+            assert following and (deeper or not following.startswith("#")), (
+                f"heading {line!r} has nothing under it"
+            )
+        if line.startswith("|---") or line.startswith("|---|"):
+            following = lines[index + 1] if index + 1 < len(lines) else ""
+            assert following.startswith("| "), f"table {lines[index - 1]!r} has no rows"

@@ -65,14 +65,12 @@ def test_analyze_prints_the_report_by_default() -> None:
         "*F*(1,22) = 32.76, *p* < .001, *p*<sub>Holm</sub> < .001, *η*²<sub>p</sub> = .598, "
         "90% CI [" in result.stdout
     )
+    # A CSV alone has no protocol, so no registered predictions: said, not the paper's assumed.
     assert (
-        "Uncorrected, as the paper reads them: Predictions P1, P2 and P3 are supported; P4 is "
-        "not supported." in result.stdout
+        "No predictions were registered (the data came without a protocol), so none is tested "
+        "here: every test in this report is exploratory." in result.stdout
     )
-    assert (
-        "With Holm's correction across the 2 measures, per effect (the protocol's choice): "
-        "Predictions P1 and P2 are supported; P3 and P4 are not supported." in result.stdout
-    )
+    assert "| P1 |" not in result.stdout and "Prediction P" not in result.stdout
 
 
 def test_analyze_report_dir_and_within_intervals(tmp_path: Path) -> None:

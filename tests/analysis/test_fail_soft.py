@@ -23,7 +23,7 @@ from analysis.fail_soft import OmittedQuantityWarning, attempt, collecting, for_
 from analysis.report import build_report, compute, render_html, render_markdown, save_report
 from study_app.cli.main import app
 
-from .conftest import FIXTURES
+from .conftest import FIXTURES, assert_every_section_has_content
 
 PAPER_CSV = FIXTURES / "paper_like.csv"
 
@@ -102,6 +102,7 @@ def test_each_failing_quantity_alone_is_null_and_said(
     sentences = [o.sentence() for o in built.omitted]
     assert any(words in s and "RuntimeError: injected fault" in s for s in sentences), sentences
     assert words in render_markdown(built) and words in render_html(built)
+    assert_every_section_has_content(render_markdown(built))
 
 
 def test_a_nan_interval_is_null_in_the_tables(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -7,6 +7,7 @@ paper prints them, and the report's sentence for each effect starts with exactly
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from analysis import apa
 from analysis.dataset import StudyDataset
 from analysis.report import build_report, predictions_sentence, result_sentences
 
-from .conftest import FIXTURES
+from .conftest import FIXTURES, paper_predictions
 
 PAPER_MD = Path(__file__).resolve().parents[2] / "docs" / "paper.md"
 EFFECTS = {"rotation": "rotation", "slide": "slide", "rotation x slide": "rotation:slide"}
@@ -62,7 +63,9 @@ def test_the_paper_table_is_read_whole() -> None:
 
 @pytest.fixture(scope="module")
 def report():  # type: ignore[no-untyped-def]
-    return build_report(StudyDataset.from_csv(FIXTURES / "paper_like.csv"))
+    dataset = StudyDataset.from_csv(FIXTURES / "paper_like.csv")
+    # The paper's predictions come from its protocol, as the database loader attaches them.
+    return build_report(dataclasses.replace(dataset, predictions=paper_predictions()))
 
 
 @pytest.mark.parametrize("key", sorted(PAPER), ids=lambda key: f"{key[0]}-{key[1]}")

@@ -21,6 +21,8 @@ from analysis.anova import NOISE_SHARE
 from analysis.dataset import StudyDataset, condition_label
 from analysis.report import build_report, render_html, render_markdown
 
+from .conftest import assert_every_section_has_content
+
 CELLS = [("off", "off"), ("off", "on"), ("on", "off"), ("on", "on")]
 
 
@@ -122,6 +124,7 @@ def test_any_lab_data_set_is_analysed_and_equals_the_oracle(scores: np.ndarray) 
         assert d["d_z"] == pytest.approx(expected["d_z"], rel=1e-7, abs=1e-9)
         assert d["d_z_ci_low"] <= d["d_z"] <= d["d_z_ci_high"]
     text = render_markdown(report) + render_html(report)
+    assert_every_section_has_content(render_markdown(report))
     assert "nan" not in text.replace("nanosecond", "").split("provenance")[0].lower()
     if any(e["undefined"] for e in _oracle(scores).values()):
         assert "no test: the error variance is zero" in render_markdown(report)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import re
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -10,7 +12,6 @@ import pytest
 
 from analysis.dataset import StudyDataset
 from analysis.report import (
-    PAPER_PREDICTIONS,
     Prediction,
     build_report,
     predictions_sentence,
@@ -197,9 +198,30 @@ def test_dashboard_fragment_embeds_svg_figures_as_images(paper_like: StudyDatase
     assert "<html" not in render_html(build_report(paper_like), standalone=False)
 
 
-def test_default_predictions_are_the_papers() -> None:
-    assert [p.id for p in PAPER_PREDICTIONS] == ["P1", "P2", "P3", "P4"]
-    assert [p.dv for p in PAPER_PREDICTIONS] == ["warmth", "likeability", "warmth", "likeability"]
+def test_predictions_come_only_from_the_protocol(paper_like: StudyDataset) -> None:
+    # The fixture carries protocols/senft2020.toml's P1-P4, as the database loader attaches them.
+    assert list(build_report(paper_like).predictions["id"]) == ["P1", "P2", "P3", "P4"]
+    # The same data without a protocol: no predictions, said, and no empty table.
+    bare = StudyDataset.from_csv(FIXTURES / "paper_like.csv")
+    no_protocol = build_report(bare, robustness=False)
+    assert no_protocol.predictions.empty
+    said = "No predictions were registered (the data came without a protocol)"
+    markdown, page = render_markdown(no_protocol), render_html(no_protocol)
+    section = markdown.split("## Predictions")[1].split("## Robustness")[0]
+    assert said in section and "|" not in section and not re.search(r"\bP[1-4]\b", markdown)
+    assert said in page and "<th>prediction</th>" not in page
+    # A protocol that registers none says so in its own words.
+    empty = build_report(replace(bare, predictions=()), robustness=False)
+    assert "(the protocol has no [[predictions]])" in render_markdown(empty)
+    # Without predictions every measure of an effect is one family (exploratory): Holm over 2.
+    rotation = [m.anova.set_index("effect").loc["rotation"] for m in no_protocol.measures]
+    smaller, larger = sorted(rotation, key=lambda row: row["p"])
+    assert smaller["p_holm"] == pytest.approx(min(1.0, 2 * smaller["p"]), rel=1e-12)
+    # No second copy of the paper's predictions anywhere in the analysis package.
+    import analysis
+
+    root = Path(analysis.__file__).parent
+    assert not any("warmer a robot" in f.read_text() for f in root.rglob("*.py"))
 
 
 def test_a_measure_label_keeps_its_acronym_in_the_sentence(paper_like: StudyDataset) -> None:

@@ -21,9 +21,12 @@ from analysis.dataset import StudyDataset
 from analysis.report import build_report, render_html, render_markdown
 from study_app.cli.main import app
 
-from .conftest import FIXTURES
+from .conftest import FIXTURES, assert_every_section_has_content, paper_predictions
 
-ORDERED = StudyDataset.from_csv(FIXTURES / "paper_like_ordered.csv")
+# Under the paper's protocol, so its predictions are read (or say why they cannot be).
+ORDERED = dataclasses.replace(
+    StudyDataset.from_csv(FIXTURES / "paper_like_ordered.csv"), predictions=paper_predictions()
+)
 PARTICIPANTS = sorted(ORDERED.scores["participant"].unique())
 # Participant i has Williams order i mod 4 (make_fixtures.py): P01, P05, P09 share one.
 SAME_ORDER = PARTICIPANTS[0::4]
@@ -122,6 +125,7 @@ def test_the_report_of_a_tiny_dataset_says_what_it_could_not_do(
     assert "Predictions" in text and "<h2" in html
     for phrase in expected:
         assert phrase in text, f"{phrase!r} not in the report:\n{text}"
+    assert_every_section_has_content(text)
     # Every prediction is read or says why not.
     assert set(report.predictions["status"]) <= {"supported", "not supported", "not tested"}
     json.dumps(report.to_json_dict(), allow_nan=False)  # valid JSON: NaN are null
