@@ -5,9 +5,11 @@ Files written by :func:`export_dataset` (all UTF-8; CSV with a header row, ``.``
 ``scores_long.csv``
     One row per participant x condition x measure (the tidy table).
 ``scores_wide.csv`` / ``scores_wide.sav``
-    One row per participant, one column per measure x condition
-    (``warmth_rotation_on_slide_off``): what SPSS, JASP and jamovi expect for a repeated-measures
-    ANOVA. The ``.sav`` carries variable labels.
+    One row per participant: order group, condition order and demographics (from the study's
+    roster) and each condition's session position where known, then one column per measure x
+    condition (``warmth_rotation_on_slide_off``): what SPSS, JASP and jamovi expect for a
+    repeated-measures ANOVA, with order as a between factor if wanted. The ``.sav`` carries
+    variable labels and measurement levels.
 ``scores_by_condition.csv`` / ``scores_by_condition.sav``
     One row per participant x condition, one column per measure, factors as numeric codes
     1..k with value labels in the ``.sav`` (``1 = on``, ``2 = off`` for a switch, from any source).
@@ -111,12 +113,64 @@ def wide_column(measure: str, levels: Mapping[str, str]) -> str:
     return column_name("_".join(parts))
 
 
-def wide_scores(dataset: StudyDataset) -> tuple[pd.DataFrame, dict[str, str]]:
-    """One row per participant, one column per measure x condition, and the column labels."""
-    factor_names = dataset.factor_names
+# The roster's participant-level variables in the wide file (an order or group factor and the
+# covariates a between-participants analysis needs), with their labels; absent ones are skipped.
+PARTICIPANT_VARIABLES = {
+    "order": ("order", "Order group (number of the counterbalancing sequence)"),
+    "conditions": ("condition_order", "Condition order (first > ... > last)"),
+    "group": ("group", "Between-participants group"),
+    "age": ("age", "Age (years)"),
+    "gender": ("gender", "Gender"),
+}
+# Their SPSS measurement level (the scores are "scale"; session positions "ordinal").
+NOMINAL_WIDE = ("order", "condition_order", "group", "gender")
+
+
+def _participant_columns(
+    dataset: StudyDataset, index: pd.Index
+) -> tuple[dict[str, pd.Series], dict[str, str]]:
+    """Order, group and demographics (from the study's roster), then each condition's session
+    position (1 = first; from the sessions or the item answers) for ``index``'s participants:
+    what an order or carry-over check in SPSS or jamovi needs next to the scores."""
     columns: dict[str, pd.Series] = {}
-    labels = {"participant": "Participant code"}
+    labels: dict[str, str] = {}
+    roster = dataset.roster
+    if not roster.empty and "participant" in roster.columns:
+        people = roster.assign(participant=roster["participant"].astype(str))
+        people = people.drop_duplicates("participant").set_index("participant")
+        for source, (name, label) in PARTICIPANT_VARIABLES.items():
+            if source in people.columns:
+                columns[name] = _numeric_or_text(people[source].reindex(index))
+                labels[name] = label
+    order = dataset.session_order()
+    if not order.empty:
+        position = order.pivot(index="participant", columns="condition", values="session_position")
+        for levels in dataset.conditions:
+            condition = condition_label(levels)
+            name = column_name("session_" + "_".join(f"{f}_{v}" for f, v in levels.items()))
+            cell = position[condition] if condition in position.columns else pd.Series()
+            columns[name] = cell.reindex(index).astype(float)
+            labels[name] = f"Session position of {condition} (1 = first)"
+    return columns, labels
+
+
+def _numeric_or_text(values: pd.Series) -> pd.Series:
+    """Numbers where every given value is one (an age, an order number; "" = not given, a
+    missing value), else text."""
+    given = values.where(values.astype(str).str.strip() != "")
+    numbers = pd.to_numeric(given, errors="coerce")
+    if numbers.notna().sum() == given.notna().sum():
+        return numbers.astype(float)
+    return given.fillna("").astype(str)
+
+
+def wide_scores(dataset: StudyDataset) -> tuple[pd.DataFrame, dict[str, str]]:
+    """One row per participant: the order, group and demographic variables there are, each
+    condition's session position, then one column per measure x condition; and the labels."""
+    factor_names = dataset.factor_names
     index = pd.Index(dataset.participants, name="participant")
+    columns, people_labels = _participant_columns(dataset, index)
+    labels = {"participant": "Participant code", **people_labels}
     for measure in dataset.measures:
         rows = dataset.scores_of(measure)
         for levels in dataset.conditions:
@@ -259,7 +313,15 @@ def export_dataset(dataset: StudyDataset, out_dir: str | Path) -> dict[str, Path
         wide,
         out / "scores_wide.sav",
         labels=wide_labels,
-        measure_levels={c: "scale" for c in wide.columns if c != "participant"},
+        measure_levels={
+            c: "nominal"
+            if c in NOMINAL_WIDE
+            else "ordinal"
+            if c.startswith("session_")
+            else "scale"
+            for c in wide.columns
+            if c != "participant"
+        },
     )
     written["scores_wide.sav"] = out / "scores_wide.sav"
 
@@ -315,7 +377,7 @@ def export_dataset(dataset: StudyDataset, out_dir: str | Path) -> dict[str, Path
         if not table.empty:
             csv(name, table)
 
-    codebook = build_codebook(dataset, wide_labels=wide_labels)
+    codebook = build_codebook(dataset, wide=wide, wide_labels=wide_labels)
     (out / "codebook.json").write_text(json.dumps(codebook, indent=2, ensure_ascii=False) + "\n")
     written["codebook.json"] = out / "codebook.json"
     (out / "codebook.md").write_text(render_codebook_markdown(codebook))
@@ -334,11 +396,14 @@ def _variables(table: pd.DataFrame, described: Mapping[str, str]) -> list[dict[s
 
 
 def build_codebook(
-    dataset: StudyDataset, *, wide_labels: Mapping[str, str] | None = None
+    dataset: StudyDataset,
+    *,
+    wide: pd.DataFrame | None = None,
+    wide_labels: Mapping[str, str] | None = None,
 ) -> dict[str, Any]:
     """The codebook of ``dataset``'s exports as a JSON-serialisable dict."""
-    if wide_labels is None:
-        _, wide_labels = wide_scores(dataset)
+    if wide is None or wide_labels is None:
+        wide, wide_labels = wide_scores(dataset)
     factor_labels = {
         f: f"within factor, levels {', '.join(ls)}" for f, ls in dataset.factors.items()
     }
@@ -372,7 +437,11 @@ def build_codebook(
             "description": "one row per participant, one column per measure x condition "
             "(also scores_wide.sav)",
             "variables": [
-                {"name": name, "type": "text" if name == "participant" else "number", "label": lab}
+                {
+                    "name": name,
+                    "type": "number" if pd.api.types.is_numeric_dtype(wide[name]) else "text",
+                    "label": lab,
+                }
                 for name, lab in wide_labels.items()
             ],
         },

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
+import pyreadstat
 import pytest
 from sqlmodel import Session
 from typer.testing import CliRunner
@@ -261,7 +264,13 @@ def _fill_study(url: str) -> None:
         study = current_study(db=db)
         assert study is not None
         for number in range(1, 9):
-            participant = participant_service.enrol(db=db, study=study, code=f"P{number:02d}")
+            participant = participant_service.enrol(
+                db=db,
+                study=study,
+                code=f"P{number:02d}",
+                age=None if number == 3 else 20 + number,  # P03 did not give an age
+                gender="female" if number % 2 else "male",
+            )
             db.flush()
             person = rng.normal(0, 0.8)
             for session in participant_service.sessions_of(db=db, participant_id=participant.id):
@@ -315,6 +324,24 @@ def test_analyze_and_export_from_the_database(sqlite_url: str, tmp_path: Path) -
 
     exported = run("export", "--database", sqlite_url, "--out", str(tmp_path / "export"), "--json")
     assert exported.exit_code == 0, exported.output
+    # The wide .sav carries what a between/order analysis in SPSS needs: order, demographics,
+    # each condition's session position, read back by pyreadstat with their labels.
+    wide, meta = pyreadstat.read_sav(str(tmp_path / "export" / "scores_wide.sav"))
+    assert list(wide.columns[:5]) == ["participant", "order", "condition_order", "age", "gender"]
+    people = wide.set_index("participant")
+    assert people.loc["P01", "age"] == 21 and math.isnan(people.loc["P03", "age"])
+    assert people.loc["P02", "gender"] == "male" and "P09" not in people.index  # excluded
+    labels = meta.column_names_to_labels
+    assert labels["age"] == "Age (years)" and labels["order"].startswith("Order group")
+    assert meta.variable_measure["gender"] == "nominal" and meta.variable_measure["age"] == "scale"
+    assert people["condition_order"].str.count(" > ").eq(3).all()
+    sessions = pd.read_csv(tmp_path / "export" / "sessions.csv")
+    assert len(sessions) >= 8 * 4 - 1
+    for session in sessions.itertuples():  # "rotation on, slide off" -> its wide column
+        levels = dict(part.split(" ") for part in session.condition.split(", "))
+        column = "session_" + "_".join(f"{f}_{levels[f]}" for f in ("rotation", "slide"))
+        assert people.loc[session.participant, column] == session.session_position
+        assert labels[column] == f"Session position of {session.condition} (1 = first)"
     codebook = json.loads((tmp_path / "export" / "codebook.json").read_text())
     assert codebook["protocol_hash"] and len(codebook["items"]) == 11
     assert codebook["participants"]["excluded"] == [

@@ -51,6 +51,13 @@ def test_wide_csv_and_sav_round_trip(
             )
     label = meta.column_names_to_labels["warmth_rotation_on_slide_off"]
     assert label == "Warmth (RoSAS): rotation on, slide off"
+    # Each condition's session position (here from the item answers), for an order check.
+    items = paper_like_with_items.items.drop_duplicates(["participant", "condition"])
+    for row in items.itertuples():
+        levels = dict(part.split(" ") for part in row.condition.split(", "))
+        column = f"session_rotation_{levels['rotation']}_slide_{levels['slide']}"
+        assert sav.set_index("participant").loc[row.participant, column] == row.session_position
+    assert meta.variable_measure["session_rotation_on_slide_off"] == "ordinal"
 
 
 def test_the_wide_export_gives_the_same_anova(
