@@ -245,6 +245,58 @@ def evidence_label(bf10: float) -> str:
     return f"extreme evidence for {side}"
 
 
+def _dummies(values: pd.Series) -> np.ndarray:
+    """Treatment-coded indicator columns of a categorical (its first level is the baseline)."""
+    codes, levels = pd.factorize(values, sort=True)
+    return np.eye(len(levels))[codes][:, 1:]
+
+
+def _residual_ss(design: np.ndarray, y: np.ndarray) -> tuple[float, int]:
+    coefficients, *_ = np.linalg.lstsq(design, y, rcond=None)
+    residual = y - design @ coefficients
+    return float(residual @ residual), int(np.linalg.matrix_rank(design))
+
+
+def period_adjusted(merged: pd.DataFrame) -> dict[str, Any]:
+    """The period (session position) effect adjusted for condition: the crossover model
+    ``score ~ participant + condition + position`` (fixed effects, as Jones & Kenward's
+    analysis of a crossover trial), position tested after participant and condition.
+
+    Unlike the one-way ANOVA by position, a condition effect does not show up here as a period
+    effect when the orders are unbalanced; where position and condition cannot be told apart
+    (every participant had the same order) ``available`` is False with the reason.
+    ``merged``: ``participant``, ``condition``, ``session_position``, ``score`` (complete).
+    """
+    y = merged["score"].to_numpy(dtype=float)
+    ones = np.ones((len(y), 1))
+    reduced = np.hstack(
+        [ones, _dummies(merged["participant"].astype(str)), _dummies(merged["condition"])]
+    )
+    full = np.hstack([reduced, _dummies(merged["session_position"].astype(int))])
+    ss_reduced, rank_reduced = _residual_ss(reduced, y)
+    ss_full, rank_full = _residual_ss(full, y)
+    df1, df2 = rank_full - rank_reduced, len(y) - rank_full
+    if df1 == 0:
+        return {
+            "available": False,
+            "reason": "session position cannot be told apart from condition (every participant "
+            "had the conditions in the same positions)",
+        }
+    scale = float(np.sum((y - y.mean()) ** 2)) or 1.0
+    if df2 == 0 or ss_full <= 1e-20 * scale:
+        return {"available": False, "reason": "no error variance is left to test position"}
+    effect = max(ss_reduced - ss_full, 0.0)
+    f_value = (effect / df1) / (ss_full / df2)
+    return {
+        "available": True,
+        "F": f_value,
+        "df1": float(df1),
+        "df2": float(df2),
+        "p": float(stats.f.sf(f_value, df1, df2)),
+        "eta_p2": effect / (effect + ss_full),
+    }
+
+
 def order_effects(scores: pd.DataFrame, sessions: pd.DataFrame, *, measure: str) -> dict[str, Any]:
     """Period (session position) and order (sequence group) effects on one measure.
 
@@ -262,7 +314,9 @@ def order_effects(scores: pd.DataFrame, sessions: pd.DataFrame, *, measure: str)
     dict
         ``available`` (False with a ``reason`` when the positions are unknown or too few
         participants have them); ``period``: F, df1, df2, p (Greenhouse-Geisser corrected when
-        sphericity is violated), eta_p2, n and the mean score per position; ``order``: the
+        sphericity is violated), eta_p2, n and the mean score per position (afex's one-way
+        ANOVA by position); ``period_adjusted``: the same effect adjusted for condition
+        (:func:`period_adjusted`, what the report reads); ``order``: the
         mixed ANOVA's ``order`` and ``condition x order`` rows (F, df1, df2, p, eta_p2), or a
         ``reason`` when an order group has fewer than two participants.
     """
@@ -318,7 +372,12 @@ def order_effects(scores: pd.DataFrame, sessions: pd.DataFrame, *, measure: str)
     )
     merged = merged.assign(order=merged["participant"].map(order_of))
     group_sizes = order_of.value_counts()
-    result: dict[str, Any] = {"available": True, "period": period, "orders": int(len(group_sizes))}
+    result: dict[str, Any] = {
+        "available": True,
+        "period": period,
+        "period_adjusted": period_adjusted(merged),
+        "orders": int(len(group_sizes)),
+    }
     if len(group_sizes) < 2:
         result["order"] = {
             "reason": "every participant had the same order, so order cannot be told apart "

@@ -3,6 +3,7 @@ and period, floor and ceiling, constant responders."""
 
 from __future__ import annotations
 
+import html
 from collections.abc import Sequence
 
 from analysis import apa
@@ -81,35 +82,48 @@ def mixed_text(result: MeasureResult, *, alpha: float) -> str:
     )
 
 
-def order_text(result: MeasureResult, *, alpha: float) -> str:
+def order_text(result: MeasureResult, *, alpha: float, markup: apa.Markup = "text") -> str:
+    """Period and order checks: the period effect adjusted for condition (the crossover model;
+    the one-way ANOVA by position would count a condition effect of unbalanced orders as a
+    period effect), then the order groups' mixed ANOVA."""
     order = result.order
     if not order:
         return ""
+    escape = html.escape if markup == "html" else str
     if not order.get("available"):
-        return f"Order and period: not checked ({order.get('reason', 'no session positions')})."
-    period = order["period"]
-    test = apa.format_f_test(
-        period["F"], period["df1"], period["df2"], period["p"], eta_p2=period["eta_p2"], alpha=alpha
-    )
-    means = ", ".join(f"{k}: {apa.format_number(v)}" for k, v in period["means"].items())
-    gg = ", Greenhouse-Geisser corrected" if period.get("greenhouse_geisser") else ""
-    # A non-significant test is no evidence of absence: say what was (not) detected.
-    verdict = (
-        "has a significant effect on the scores"
-        if period["p"] < alpha
-        else "shows no significant effect on the scores (which does not show there is none)"
-    )
-    text = f"Session position (period) {verdict} ({test}{gg}; mean by position {means})."
+        reason = escape(str(order.get("reason", "no session positions")))
+        return f"Order and period: not checked ({reason})."
+    means = ", ".join(f"{k}: {apa.format_number(v)}" for k, v in order["period"]["means"].items())
+    adjusted = order.get("period_adjusted", {})
+    if adjusted.get("available"):
+        test = apa.format_f_test(
+            adjusted["F"], adjusted["df1"], adjusted["df2"], adjusted["p"],
+            eta_p2=adjusted["eta_p2"], alpha=alpha, markup=markup,
+        )  # fmt: skip
+        # A non-significant test is no evidence of absence: say what was (not) detected.
+        verdict = (
+            "has a significant effect on the scores"
+            if adjusted["p"] < alpha
+            else "shows no significant effect on the scores (which does not show there is none)"
+        )
+        text = (
+            f"Session position (period), adjusted for condition (participant + condition + "
+            f"position), {verdict} ({test}; mean by position {means})."
+        )
+    else:
+        reason = escape(str(adjusted.get("reason", "not computed")))
+        text = f"Session position (period): not checked, {reason} (mean by position {means})."
     groups = order.get("order", {})
     if "reason" in groups:
-        text += f" Order groups not compared: {groups['reason']}."
+        text += f" Order groups not compared: {escape(str(groups['reason']))}."
     else:
         for key in ("order", "condition x order"):
             if key in groups:
                 g = groups[key]
                 part = apa.format_f_test(
-                    g["F"], g["df1"], g["df2"], g["p"], eta_p2=g["eta_p2"], alpha=alpha
-                )
+                    g["F"], g["df1"], g["df2"], g["p"], eta_p2=g["eta_p2"], alpha=alpha,
+                    markup=markup,
+                )  # fmt: skip
                 label = (
                     "Order group (between)" if key == "order" else "Condition x order (carry-over)"
                 )

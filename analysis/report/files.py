@@ -83,7 +83,7 @@ def save_report(report: AnalysisReport, *, out_dir: str | Path) -> dict[str, Pat
                     written[f"figures/{path.name}"] = path
                 if paths:
                     refs[kind][measure] = f"figures/{stem}.svg"
-    (out / "report.md").write_text(render_markdown(report))
+    (out / "report.md").write_text(render_markdown(report, written=set(written)))
     written["report.md"] = out / "report.md"
     (out / "report.html").write_text(
         render_html(report, figures=refs["means"], qq_figures=refs["qq"])

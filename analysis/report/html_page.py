@@ -239,9 +239,9 @@ def render_html(
                     "<i>r</i> = .707):</p>"
                 )
                 parts.append(_html_table(BAYES_HEADER, bayes_rows(result)))
-            order = order_text(result, alpha=report.alpha)
+            order = order_text(result, alpha=report.alpha, markup="html")
             if order:
-                parts.append(f"<p>{html.escape(order)}</p>")
+                parts.append(f"<p>{order}</p>")  # already HTML (escaped where text)
         parts.append(f"<p>{html.escape(floor_text(result))}</p>")
         if not result.floor_ceiling.empty:
             parts.append(_html_table(FLOOR_HEADER, floor_rows(result, factors)))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 from analysis.report.checks_text import (
     NOTHING_ANALYSED,
@@ -57,8 +57,20 @@ def md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     return lines
 
 
-def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures") -> str:
-    """The report as Markdown; figures referenced as ``<figure_dir>/<measure>.png``."""
+def render_markdown(
+    report: AnalysisReport,
+    *,
+    figure_dir: str | None = "figures",
+    written: Collection[str] | None = None,
+) -> str:
+    """The report as Markdown; figures referenced as ``<figure_dir>/<measure>.png``.
+
+    ``written``: the files :func:`~analysis.report.save_report` wrote (``figures/warmth.png``);
+    given, a figure that could not be drawn is not linked (no broken image in report.md)."""
+
+    def linked(image: str) -> bool:
+        return figure_dir is not None and (written is None or image in written)
+
     ds = report.dataset
     factors = list(report.display_factors)
     corrected = correction_column(report)
@@ -86,8 +98,8 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
         lines += [f"### {result.label}", "", paragraph, ""]
         if extra:
             lines += [extra, ""]
-        if figure_dir is not None:
-            image = f"{figure_dir}/{figure_stem(result.measure)}.png"
+        image = f"{figure_dir}/{figure_stem(result.measure)}.png"
+        if linked(image):
             lines += [f"![{result.label}: means per condition]({image})", ""]
         lines += md_table(
             anova_header(result, corrected),
@@ -140,14 +152,14 @@ def render_markdown(report: AnalysisReport, *, figure_dir: str | None = "figures
                     "",
                 ]
                 lines += md_table(BAYES_HEADER, bayes_rows(result)) + [""]
-            order = order_text(result, alpha=report.alpha)
+            order = order_text(result, alpha=report.alpha, markup="markdown")
             if order:
                 lines += [order, ""]
         lines += [floor_text(result), ""]
         if not result.floor_ceiling.empty:
             lines += md_table(FLOOR_HEADER, floor_rows(result, factors)) + [""]
-        if figure_dir is not None:
-            image = f"{figure_dir}/{figure_stem(result.measure)}_qq.png"
+        image = f"{figure_dir}/{figure_stem(result.measure)}_qq.png"
+        if linked(image):
             lines += [f"![{result.label}: normal Q-Q plot of the residuals]({image})", ""]
     lines += ["## Reliability (Cronbach's alpha, McDonald's omega)", ""]
     if report.reliability.empty:

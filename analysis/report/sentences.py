@@ -214,13 +214,14 @@ def predictions_sentence(predictions: pd.DataFrame, *, corrected: bool = False) 
 
 
 def predictions_readings(report: AnalysisReport) -> list[str]:
-    """The uncorrected (the paper's) and the corrected reading of the predictions, as
-    sentences, saying which correction the protocol chose."""
+    """The uncorrected reading of the predictions (each test alone, as the paper read its own)
+    and the corrected one, as sentences, saying which correction the protocol chose."""
     table = report.predictions
     if table.empty:
         return [no_predictions_text(report)]
     n_measures = len(report.measures)
-    lines = [f"Uncorrected, as the paper reads them: {predictions_sentence(table)}"]
+    level = apa.format_number(report.alpha, decimals=2, leading_zero=False)
+    lines = [f"Uncorrected (each test on its own at {level}): {predictions_sentence(table)}"]
     if report.correction == Correction.NONE:
         lines.append("No correction across the measures (the protocol's choice).")
     else:

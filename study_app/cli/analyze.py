@@ -251,8 +251,9 @@ def analyze_command(
     missing a condition are left out of that measure's ANOVA (listwise, as afex does) with a
     warning on stderr naming them and the conditions (--strict refuses such a CSV instead); a
     CSV with a missing column, a non-numeric score or a score outside the answer scale is
-    refused naming the line (exit code 2). A number that cannot be computed on these data (an effect size's CI, a Bayes
-    factor, a figure) is left out with a warning; the ANOVA table always comes out.
+    refused naming the line (exit code 2). A number that cannot be computed on these data (an
+    effect size's CI, a Bayes factor, a figure) is left out with a warning; the ANOVA table
+    always comes out.
     """
     from analysis.anova import IncompleteDataWarning, rm_anova_by_measure
     from analysis.fail_soft import OmittedQuantityWarning
@@ -310,7 +311,11 @@ def analyze_command(
     if as_json:
         print_json(anova_json(built))
     else:
-        typer.echo(render_markdown(built, figure_dir="figures" if report is not None else None))
+        typer.echo(
+            render_markdown(built, figure_dir="figures", written=set(paths))
+            if report is not None
+            else render_markdown(built, figure_dir=None)
+        )
     if report is not None:
         typer.echo(f"report written to {report}/ ({len(paths)} files)", err=True)
 

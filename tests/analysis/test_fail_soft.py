@@ -97,6 +97,9 @@ def test_each_failing_quantity_alone_is_null_and_said(
     built = build_report(dataset, robustness=False)
     if name in FIGURES:  # drawn when the report is saved
         save_report(built, out_dir=tmp_path)
+        # report.md links only the figures that were written: no broken image.
+        links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", (tmp_path / "report.md").read_text())
+        assert links and all((tmp_path / link).is_file() for link in links), links
     for got, want in zip(_anova_numbers(built), expected, strict=True):
         pd.testing.assert_frame_equal(got, want)
     sentences = [o.sentence() for o in built.omitted]

@@ -90,7 +90,7 @@ def test_the_commented_out_generalised_eta_squared_too(report, key: tuple[str, s
 
 def test_the_predictions_read_as_in_the_paper_and_holm_says_otherwise(report) -> None:  # type: ignore[no-untyped-def]
     table = report.predictions.set_index("id")
-    # Uncorrected, as the paper reads them: P1-P3 supported, P4 not.
+    # Uncorrected, each test on its own as the paper reads them: P1-P3 supported, P4 not.
     assert predictions_sentence(report.predictions) == (
         "Predictions P1, P2 and P3 are supported; P4 is not supported."
     )
