@@ -1,8 +1,8 @@
 """Load benchmark of the participants' questionnaire (issue 11): N tablets at once.
 
 Each simulated tablet (asyncio + httpx, one connection each) opens its questionnaire page (and,
-as the page's script does without waiting for it, reports the opening: ``POST .../open``) and
-its state, answers every item, changes two answers, and submits - as the page does, resending a
+as the page's script does without waiting for it, reports the opening: ``POST .../open``),
+answers every item, changes two answers, and submits - as the page does, resending a
 request that got 503 or no answer. The app runs as ``study-app serve --workers 2`` (uvicorn) on
 SQLite (WAL) and on PostgreSQL. Then the database is checked against what the server
 acknowledged: every acknowledged answer is there with its last acknowledged value, none twice,
@@ -16,8 +16,12 @@ last answer), and over the whole run up to the last answer, the 200 page opens i
 bare baseline is itself checked: it must store every answer it acknowledged (before issue 23
 it answered 422 to every request and the tool said ok).
 
+The page carries its answers so far and does not ask for its state when it opens (it does
+when it comes back into view, ``questionnaire.js``); ``--state-on-open`` adds that
+``GET /api/q/{token}`` to every opening anyway, as this tool did before (a harsher load).
+
 Run: ``.venv/bin/python benchmarks/load_answers.py [--tablets 200] [--workers 2]
-[--databases sqlite,postgresql] [--json]``. PostgreSQL comes from
+[--databases sqlite,postgresql] [--state-on-open] [--json]``. PostgreSQL comes from
 ``STUDY_APP_TEST_POSTGRES_URL`` (``eval "$(scripts/start-postgres.sh)"``); a scratch database is
 made and dropped. The load generator shares the machine's cores with the server: figures are
 for this machine, client included.
@@ -322,6 +326,7 @@ async def tablet(
     rng: random.Random,
     *,
     bare: bool,
+    state_on_open: bool = False,
 ) -> None:
     token, response_id = questionnaire.token, questionnaire.response_id
     opening = None
@@ -331,7 +336,8 @@ async def tablet(
         opening = asyncio.create_task(
             _request(client, run, "open", "POST", f"/api/q/{token}/open", json={"language": "en"})
         )
-        await _request(client, run, "state", "GET", f"/api/q/{token}")
+        if state_on_open:
+            await _request(client, run, "state", "GET", f"/api/q/{token}")
     run.opened += 1
     if run.opened == n_tablets:  # the last page open starts the timed answer phase
         run.answers_from = time.perf_counter()
@@ -360,7 +366,14 @@ async def tablet(
             run.failures.append(f"submit {response_id}: {response.status_code}")
 
 
-async def drive(base_url: str, questionnaires: list[OpenLink], *, bare: bool, seed: int) -> Run:
+async def drive(
+    base_url: str,
+    questionnaires: list[OpenLink],
+    *,
+    bare: bool,
+    seed: int,
+    state_on_open: bool = False,
+) -> Run:
     """All tablets at once; the answer phase is timed from the moment every page is open."""
     run = Run()
     n = len(questionnaires)
@@ -371,7 +384,16 @@ async def drive(base_url: str, questionnaires: list[OpenLink], *, bare: bool, se
         started = run.started_at = time.perf_counter()
         await asyncio.gather(
             *(
-                tablet(client, run, q, all_open, n, random.Random(seed + k), bare=bare)
+                tablet(
+                    client,
+                    run,
+                    q,
+                    all_open,
+                    n,
+                    random.Random(seed + k),
+                    bare=bare,
+                    state_on_open=state_on_open,
+                )
                 for k, q in enumerate(questionnaires)
             )
         )
@@ -464,12 +486,15 @@ def summarize(run: Run) -> dict[str, Any]:
 
 
 def bench_database(
-    kind: str, *, tablets: int, workers: int, work: Path, seed: int
+    kind: str, *, tablets: int, workers: int, work: Path, seed: int, state_on_open: bool = False
 ) -> dict[str, Any]:
+    load_before = os.getloadavg()  # the machine may be shared: read the figures with it
     with scratch_database(kind, work) as url:
         questionnaires = seed_questionnaires(url, tablets)
         with app_server(url, workers, work) as base_url:
-            app_run = asyncio.run(drive(base_url, questionnaires, bare=False, seed=seed))
+            app_run = asyncio.run(
+                drive(base_url, questionnaires, bare=False, seed=seed, state_on_open=state_on_open)
+            )
         check = check_database(url, questionnaires, app_run)
     with scratch_database(kind, work) as bare_url:
         bare_questionnaires = seed_questionnaires(bare_url, tablets)
@@ -492,6 +517,9 @@ def bench_database(
         "ratio_to_bare": round(ratio, 2),
         "ratio_to_bare_with_opens": round(ratio_with_opens, 2),
         "ratio_goal": RATIO_GOAL,
+        "state_on_open": state_on_open,
+        "load_average_before": [round(x, 2) for x in load_before],
+        "load_average_after": [round(x, 2) for x in os.getloadavg()],
         "ok": (
             check["lost"] == check["duplicated"] == check["wrong_value"] == 0
             and check["submits_lost"] == 0
@@ -551,6 +579,11 @@ def main(argv: list[str] | None = None) -> int:
         "--databases", default="sqlite,postgresql", help="comma-separated: sqlite,postgresql"
     )
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--state-on-open",
+        action="store_true",
+        help="each tablet also GETs its state when it opens (the page itself does not)",
+    )
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = parser.parse_args(argv)
     kinds = [k.strip() for k in args.databases.split(",") if k.strip()]
@@ -562,7 +595,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for kind in kinds:
             result = bench_database(
-                kind, tablets=args.tablets, workers=args.workers, work=work, seed=args.seed
+                kind,
+                tablets=args.tablets,
+                workers=args.workers,
+                work=work,
+                seed=args.seed,
+                state_on_open=args.state_on_open,
             )
             results.append(result)
             if not args.json:
