@@ -62,7 +62,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str,
         ensure_study(db=db, loaded=load_protocol(DEFAULT_PROTOCOL_PATH))
         db.commit()
     engine.dispose()
-    links = make_links(database_url, ["B01", "B02", "B03"])
+    links = make_links(database_url, ["B01", "B02", "B03", "B04"])
     port = free_port()
     env = {**os.environ, "STUDY_APP_DATABASE_URL": database_url}
     process = subprocess.Popen(
@@ -215,6 +215,43 @@ def test_participant_takes_the_questionnaire_on_a_tablet(
         ).all()
         assert len(submits) == 1
     engine.dispose()
+
+
+def test_answers_before_a_language_switch_keep_their_language(
+    server: tuple[str, str, list[Link]], browser: object
+) -> None:
+    """Issue 22: the items answered on the Japanese page before a switch to English were
+    recorded as English. The link B04 is this test's alone."""
+    base_url, database_url, links = server
+    token = links[3].token
+    context = browser.new_context(viewport={"width": 768, "height": 1024}, locale="ja-JP")  # type: ignore[attr-defined]
+    page = context.new_page()
+    page.goto(f"{base_url}/q/{token}?lang=ja")
+    japanese = ITEM_IDS[:3]
+    for item_id in japanese:
+        _choose(page, item_id, VALUES[item_id])
+    page.locator("#status.status-saved").wait_for(timeout=10_000)
+    assert len(_wait_for_answers(base_url, token, 3)) == 3
+    page.locator('nav.lang-switch a[hreflang="en"]').click()
+    page.wait_for_function("document.documentElement.lang === 'en'")
+    english = ITEM_IDS[3:5]
+    for item_id in english:
+        _choose(page, item_id, VALUES[item_id])
+    page.locator("#status.status-saved").wait_for(timeout=10_000)
+    assert len(_wait_for_answers(base_url, token, 5)) == 5
+    context.close()
+
+    engine = make_engine(database_url)
+    with Session(engine) as db:
+        response = db.exec(
+            select(QuestionnaireResponse).where(QuestionnaireResponse.token == token)
+        ).one()
+        answers = db.exec(select(ItemAnswer).where(ItemAnswer.response_id == response.id)).all()
+    engine.dispose()
+    assert response.language == "en"
+    assert {a.item_id: a.language for a in answers} == {i: "ja" for i in japanese} | {
+        i: "en" for i in english
+    }
 
 
 @pytest.mark.parametrize(
