@@ -37,7 +37,8 @@ class RobotBackend(Protocol):
         ...
 
     def set_condition(self, condition: Condition) -> None:
-        """Use this 2 x 2 cell (rotation, slide) from now on."""
+        """Use this condition (a label and parameter overrides) from now on; ``ValueError``
+        naming the parameters when the robot cannot take them."""
         ...
 
     def go_to(self, place_name: str) -> None:

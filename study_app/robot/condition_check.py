@@ -1,24 +1,36 @@
-"""Did the robot show the session's condition, and did its sensing hold? (issue 6, item 5)
+"""Did the robot show the session's condition, and did its sensing hold? (issues 6 and 24)
 
 A pure function of one task's crossing metrics and telemetry. It answers the question the
 paper's experimenters had to answer by watching (two participants were removed because sensor
-problems kept the robot from showing the right behaviour, Sec. 5.2.4):
+problems kept the robot from showing the right behaviour, Sec. 5.2.4). A condition is a label
+plus parameter overrides (``robot/overrides.py``); the robot it asks for is the robot's own
+parameters (``params``) with them applied, and the check sees:
 
-- **rotation on**: the body turned at least ``rotation_on_min_deg`` (50 deg) away from the
-  direction of travel in the ``rotation_window_s`` (0.5 s) *before* the crossing (the planner
-  turns it 60 deg "just in time"; a turn made earlier, for someone else, or cut off, is not
-  shown at this crossing);
+- **rotation on** (``planner.rotation_enabled``): the body turned at least
+  ``rotation_on_min_deg`` (50 deg, for the paper's 60 deg; in proportion for another
+  ``planner.rotation_angle_deg``) away from the direction of travel in the
+  ``rotation_window_s`` (0.5 s) *before* the crossing (the planner turns it "just in time"; a
+  turn made earlier, for someone else, or cut off, is not shown at this crossing);
+- **rotation angle** (``planner.rotation_angle_deg``, when the condition sets it): that turn
+  within the same margin of the angle, above as well as below;
 - **rotation off**: the body never turned more than ``rotation_off_max_deg`` (10 deg);
 - **slide on**: the robot kept moving through the crossing (no standing still just before it
   and still moving at the crossing);
 - **slide off**: the robot stood still from the end of its step until the person was behind it;
+- **cruise speed** (``planner.cruise_speed_mps``, when set): the median of the robot's speed
+  while it cruised steadily along the aisle (phases free and approach, speed changing less than
+  ``steady_speed_change_mps`` per sample), within ``cruise_speed_tolerance`` of it;
+- **step distance** (``planner.step_start_distance_m``, when set): the distance to the person
+  when the step began (``step_start_distance_m`` of the metrics), at most
+  ``step_distance_late_m`` short of it (a tick of closing) or ``step_distance_early_m`` beyond;
 - **sensing**: the people tracker did not lose the person for long and the localisation did
   not jump.
 
 Headings are measured from the samples against the direction of travel along the aisle
 (estimated from the robot's own motion), so the check does not depend on which way an aisle
 points; speeds are the robot's true (or best known) speed. Every reason is a sentence an
-experimenter understands without the code.
+experimenter understands without the code. An overridden parameter the telemetry cannot show
+(a gain, a sensor setting) is listed in ``unchecked`` with why, never passed silently.
 
 Example
 -------
@@ -31,11 +43,26 @@ Example
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from study_app.robot.types import Condition, CrossingMetrics, TelemetrySample
+from study_app.robot.params import RobotParams
+from study_app.robot.types import (
+    ROTATION_KEY,
+    SLIDE_KEY,
+    Condition,
+    CrossingMetrics,
+    TelemetrySample,
+)
+
+ROTATION_ANGLE_KEY = "planner.rotation_angle_deg"
+CRUISE_SPEED_KEY = "planner.cruise_speed_mps"
+STEP_DISTANCE_KEY = "planner.step_start_distance_m"
+# the keys this check can see in the telemetry; any other override is listed as unchecked
+SEEN_KEYS = (ROTATION_KEY, SLIDE_KEY, ROTATION_ANGLE_KEY, CRUISE_SPEED_KEY, STEP_DISTANCE_KEY)
+PAPER_ROTATION_DEG = 60.0  # rotation_on_min_deg is meant for this angle (paper Sec. 4.3)
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +87,16 @@ class ConditionCheckConfig:
     # Sensing.
     max_tracking_lost_s: float = 0.5
     max_localisation_jumps: int = 0
+    # Cruise speed: steady samples change speed less than this from the one before (the
+    # base accelerates at 0.8 m/s^2, 0.08 m/s a tick) and there must be this many of them.
+    steady_speed_change_mps: float = 0.03
+    min_steady_samples: int = 5
+    cruise_speed_tolerance: float = 0.1  # share of the speed asked for ...
+    cruise_speed_min_tolerance_mps: float = 0.05  # ... and at least this
+    # Step distance: one tick of closing (two people at 1.5 m/s and a margin) short of it,
+    # or the tracker's noise beyond it.
+    step_distance_late_m: float = 0.4
+    step_distance_early_m: float = 0.15
 
     def __post_init__(self) -> None:
         for name in (
@@ -74,6 +111,11 @@ class ConditionCheckConfig:
             "slide_off_max_speed_mps",
             "slide_off_max_travel_m",
             "max_tracking_lost_s",
+            "steady_speed_change_mps",
+            "cruise_speed_tolerance",
+            "cruise_speed_min_tolerance_mps",
+            "step_distance_late_m",
+            "step_distance_early_m",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"ConditionCheckConfig.{name} must be >= 0")
@@ -97,6 +139,8 @@ class ConditionCheck:
     reasons: list[str]
     sensing_ok: bool
     details: dict[str, Any] = field(default_factory=dict)
+    # overridden parameters the telemetry cannot show: key -> why
+    unchecked: dict[str, str] = field(default_factory=dict)
 
     @property
     def flagged(self) -> bool:
@@ -110,6 +154,7 @@ class ConditionCheck:
             "flagged": self.flagged,
             "reasons": list(self.reasons),
             "details": dict(self.details),
+            "unchecked": dict(self.unchecked),
         }
 
 
@@ -118,7 +163,15 @@ def _on_off(value: bool) -> str:
 
 
 def _describe_condition(condition: Condition) -> str:
-    return f"rotation {_on_off(condition.rotation)}, slide {_on_off(condition.slide)}"
+    switches = f"rotation {_on_off(condition.rotation)}, slide {_on_off(condition.slide)}"
+    other = {k: v for k, v in condition.overrides if k not in (ROTATION_KEY, SLIDE_KEY)}
+    if not other:
+        return switches
+    return (
+        f"{condition.label!r} ({switches}, "
+        + ", ".join(f"{k} = {v}" for k, v in other.items())
+        + ")"
+    )
 
 
 def _wrap_deg(angle_deg: float) -> float:
@@ -211,12 +264,15 @@ def _path_length_m(samples: Sequence[TelemetrySample], start_s: float, end_s: fl
 
 def _check_rotation(
     *,
-    condition: Condition,
+    expected: RobotParams,
+    angle_set: bool,
     offsets: list[tuple[float, float]],
     crossing_s: float,
     config: ConditionCheckConfig,
     details: dict[str, Any],
 ) -> list[str]:
+    """Rotation on or off; with ``angle_set`` (the condition sets the angle) also that the
+    turn reached the angle and did not overshoot it by the same margin."""
     # the turn must be there when the person is level, not at some time before (a robot
     # that turned for someone earlier, or whose turn was cut off, does not show it now)
     before = [deg for t, deg in offsets if crossing_s - config.rotation_window_s <= t <= crossing_s]
@@ -224,12 +280,22 @@ def _check_rotation(
     turned_max_deg = max((deg for _, deg in offsets), default=0.0)
     details["turned_before_crossing_deg"] = round(turned_before_deg, 1)
     details["turned_max_deg"] = round(turned_max_deg, 1)
-    if condition.rotation and turned_before_deg < config.rotation_on_min_deg:
+    rotation_on = expected.planner.rotation_enabled
+    angle_deg = expected.planner.rotation_angle_deg
+    # the paper's 50-of-60 deg, in proportion for another angle
+    min_deg = config.rotation_on_min_deg * angle_deg / PAPER_ROTATION_DEG
+    if rotation_on and turned_before_deg < min_deg:
         return [
             f"rotation on but the robot turned only {turned_before_deg:.0f} deg before the "
-            f"crossing (needs at least {config.rotation_on_min_deg:.0f} deg)"
+            f"crossing (needs at least {min_deg:.0f} deg)"
         ]
-    if not condition.rotation and turned_max_deg > config.rotation_off_max_deg:
+    if rotation_on and angle_set and turned_before_deg > 2 * angle_deg - min_deg:
+        return [
+            f"the rotation was to be {angle_deg:.0f} deg but the robot turned "
+            f"{turned_before_deg:.0f} deg before the crossing (at most "
+            f"{2 * angle_deg - min_deg:.0f} deg)"
+        ]
+    if not rotation_on and turned_max_deg > config.rotation_off_max_deg:
         return [
             f"rotation off but the robot turned {turned_max_deg:.0f} deg (allowed at most "
             f"{config.rotation_off_max_deg:.0f} deg)"
@@ -239,7 +305,7 @@ def _check_rotation(
 
 def _check_slide(
     *,
-    condition: Condition,
+    slide_on: bool,
     samples: Sequence[TelemetrySample],
     metrics: CrossingMetrics,
     travel_rad: float | None,
@@ -249,7 +315,7 @@ def _check_slide(
 ) -> list[str]:
     speed_at_crossing = _speed_near(samples, crossing_s)
     details["speed_at_crossing_mps"] = round(speed_at_crossing, 3)
-    if condition.slide:
+    if slide_on:
         start_s = crossing_s - config.slide_on_window_before_crossing_s
         if metrics.step_end_s is not None:
             start_s = max(start_s, metrics.step_end_s)
@@ -296,6 +362,86 @@ def _check_slide(
     return []
 
 
+def _check_cruise_speed(
+    *,
+    expected: RobotParams,
+    samples: Sequence[TelemetrySample],
+    config: ConditionCheckConfig,
+    details: dict[str, Any],
+    unchecked: dict[str, str],
+) -> list[str]:
+    """The median speed of the steady cruise along the aisle against the speed asked for
+    (capped by the base's top speed)."""
+    wanted = min(expected.planner.cruise_speed_mps, expected.body.max_linear_speed_mps)
+    steady = [
+        b.robot_velocity.speed_mps
+        for a, b in zip(samples, samples[1:], strict=False)
+        if b.phase in ("free", "approach")
+        and b.robot_velocity.speed_mps > config.still_speed_mps
+        and abs(b.robot_velocity.speed_mps - a.robot_velocity.speed_mps)
+        < config.steady_speed_change_mps
+    ]
+    if len(steady) < config.min_steady_samples:
+        unchecked[CRUISE_SPEED_KEY] = (
+            f"the robot cruised steadily for only {len(steady)} samples "
+            f"(needs {config.min_steady_samples})"
+        )
+        return []
+    median = statistics.median(steady)
+    details["cruise_speed_mps"] = round(median, 3)
+    tolerance = max(config.cruise_speed_min_tolerance_mps, config.cruise_speed_tolerance * wanted)
+    if abs(median - wanted) > tolerance:
+        return [
+            f"the cruise speed was to be {wanted:.2f} m/s but the robot cruised at "
+            f"{median:.2f} m/s (median of {len(steady)} steady samples)"
+        ]
+    return []
+
+
+def _first_seen_distance_m(samples: Sequence[TelemetrySample]) -> float | None:
+    """How far away the nearest tracked person was when the robot first saw someone."""
+    for s in samples:
+        if s.people:
+            pose = s.robot_pose
+            return min(math.hypot(p.x_m - pose.x_m, p.y_m - pose.y_m) for p in s.people)
+    return None
+
+
+def _check_step_distance(
+    *,
+    expected: RobotParams,
+    samples: Sequence[TelemetrySample],
+    metrics: CrossingMetrics,
+    config: ConditionCheckConfig,
+    details: dict[str, Any],
+    unchecked: dict[str, str],
+) -> list[str]:
+    wanted = expected.planner.step_start_distance_m
+    measured = metrics.step_start_distance_m
+    if measured is None:
+        unchecked[STEP_DISTANCE_KEY] = "the robot did not step in this task"
+        return []
+    details["step_start_distance_m"] = measured
+    if measured > wanted + config.step_distance_early_m:
+        return [
+            f"the step was to start {wanted:.2f} m from the person but started "
+            f"{measured:.2f} m away (too early)"
+        ]
+    if measured < wanted - config.step_distance_late_m:
+        seen = _first_seen_distance_m(samples)
+        if seen is not None and seen < wanted + config.step_distance_early_m:
+            unchecked[STEP_DISTANCE_KEY] = (
+                f"the robot first saw the person {seen:.2f} m away, already inside the "
+                f"{wanted:.2f} m step distance"
+            )
+            return []
+        return [
+            f"the step was to start {wanted:.2f} m from the person but started "
+            f"{measured:.2f} m away (too late)"
+        ]
+    return []
+
+
 def _largest_localisation_jump_m(samples: Sequence[TelemetrySample]) -> float | None:
     largest: float | None = None
     for previous, current in zip(samples, samples[1:], strict=False):
@@ -337,6 +483,7 @@ def check_condition(
     metrics: CrossingMetrics,
     samples: list[TelemetrySample],
     config: ConditionCheckConfig | None = None,
+    params: RobotParams | None = None,
 ) -> ConditionCheck:
     """Decide whether one task showed ``condition`` and whether the robot's sensing held.
 
@@ -350,13 +497,16 @@ def check_condition(
         The task's telemetry, in time order.
     config
         Thresholds; the defaults are those of the issue.
+    params
+        The robot's own parameters (the protocol's ``[robot]``) before the condition's
+        overrides; default: the defaults.
 
     Returns
     -------
     ConditionCheck
         ``shown`` is False when any behaviour did not match (or no crossing happened);
         ``sensing_ok`` is False when tracking was lost or localisation jumped; ``reasons``
-        says why in plain words.
+        says why in plain words; ``unchecked`` names the overrides it cannot see.
 
     Raises
     ------
@@ -366,6 +516,8 @@ def check_condition(
     if not samples:
         raise ValueError("check_condition: the task has no telemetry samples")
     config = config or ConditionCheckConfig()
+    expected = condition.params(params or RobotParams())
+    overridden = condition.override_map()
     # Metrics count time from the task's first sample; so do the windows here.
     ordered = sorted(samples, key=lambda s: s.t_s)
     t0_s = ordered[0].t_s
@@ -379,13 +531,18 @@ def check_condition(
         "person_source": metrics.person_source,
         "crossing_std_s": metrics.crossing_std_s,
     }
+    unchecked = {key: "not visible in the telemetry" for key in overridden if key not in SEEN_KEYS}
     behaviour: list[str] = []
-    if metrics.condition != condition:
+    if not metrics.condition.same_robot_as(condition):
         behaviour.append(
             f"the robot ran with {_describe_condition(metrics.condition)} but the session's "
             f"condition is {_describe_condition(condition)}"
         )
     sensing = _check_sensing(samples=samples, metrics=metrics, config=config, details=details)
+    if CRUISE_SPEED_KEY in overridden:
+        behaviour += _check_cruise_speed(
+            expected=expected, samples=samples, config=config, details=details, unchecked=unchecked
+        )
 
     if metrics.crossing_undecided is not None:
         # tracked too thinly to tell (issue 20): said as such, never as "no crossing"
@@ -399,6 +556,15 @@ def check_condition(
             "could not be seen"
         )
     else:
+        if STEP_DISTANCE_KEY in overridden:
+            behaviour += _check_step_distance(
+                expected=expected,
+                samples=samples,
+                metrics=metrics,
+                config=config,
+                details=details,
+                unchecked=unchecked,
+            )
         travel_rad = _travel_heading_rad(samples, metrics)
         if travel_rad is None:
             behaviour.append(
@@ -408,14 +574,15 @@ def check_condition(
         else:
             details["travel_heading_deg"] = round(math.degrees(travel_rad), 1)
             behaviour += _check_rotation(
-                condition=condition,
+                expected=expected,
+                angle_set=ROTATION_ANGLE_KEY in overridden,
                 offsets=_heading_offsets_deg(samples, travel_rad),
                 crossing_s=metrics.crossing_s,
                 config=config,
                 details=details,
             )
         behaviour += _check_slide(
-            condition=condition,
+            slide_on=expected.planner.slide_enabled,
             samples=samples,
             metrics=metrics,
             travel_rad=travel_rad,
@@ -423,9 +590,20 @@ def check_condition(
             config=config,
             details=details,
         )
+    if ROTATION_ANGLE_KEY in overridden and not expected.planner.rotation_enabled:
+        unchecked[ROTATION_ANGLE_KEY] = "the condition turns the rotation off"
+    min_deg = config.rotation_on_min_deg * expected.planner.rotation_angle_deg / PAPER_ROTATION_DEG
+    if ROTATION_ANGLE_KEY in overridden and min_deg <= config.rotation_off_max_deg:
+        unchecked[ROTATION_ANGLE_KEY] = (
+            f"a {expected.planner.rotation_angle_deg:.0f} deg turn is too small to tell from "
+            "facing forward"
+        )
+    if unchecked:
+        details["unchecked"] = dict(unchecked)
     return ConditionCheck(
         shown=not behaviour,
         reasons=behaviour + sensing,
         sensing_ok=not sensing,
         details=details,
+        unchecked=unchecked,
     )

@@ -120,6 +120,13 @@ class Condition:
             label=label, overrides=((ROTATION_KEY, bool(rotation)), (SLIDE_KEY, bool(slide)))
         )
 
+    def same_robot_as(self, other: Condition) -> bool:
+        """Whether the two set the robot alike, whatever their labels: a robot of protocol
+        revision 1 or 2 reports only the switches (a switch left alone is on, the robot's
+        default) and no label."""
+        switches_on = {ROTATION_KEY: True, SLIDE_KEY: True}
+        return {**switches_on, **self.override_map()} == {**switches_on, **other.override_map()}
+
     def override_map(self) -> dict[str, bool | int | float | str]:
         """The overrides as a dict."""
         return dict(self.overrides)

@@ -637,6 +637,9 @@ class TaskContext:
     aisle: str
     condition: Any  # study_app.robot.types.Condition (the session's)
     robot_radius_m: float
+    # study_app.robot.params.RobotParams: the protocol's robot, before the condition's
+    # overrides (None: the defaults); the rotation the metrics judge comes from it
+    params: Any = None
 
 
 def _task_id_of(ref: Any) -> int | None:
@@ -671,6 +674,7 @@ def task_context(*, db: Session, task_id: int) -> TaskContext | None:
             rotation=levels["rotation"] == "on", slide=levels["slide"] == "on"
         ),
         robot_radius_m=robot.params().body.footprint_radius_m,
+        params=robot.params(),
     )
 
 
@@ -687,6 +691,7 @@ def normalise_task_done(
     """
     from study_app.robot.link.messages import METRIC_NAMES
     from study_app.robot.metrics import crossing_metrics
+    from study_app.robot.params import RobotParams
     from study_app.robot.types import TelemetrySample
 
     robot_metrics = event.metrics
@@ -700,12 +705,16 @@ def normalise_task_done(
         )
     condition = event.condition or context.condition
     try:
+        # the robot the condition made: its rotation (angle, on or off) is what is judged
+        planner = condition.params(context.params or RobotParams()).planner
         computed = crossing_metrics(
             [TelemetrySample.from_dict(s) for s in samples],
             world=context.world,
             aisle=event.aisle or context.aisle,
             condition=condition,
             robot_radius_m=context.robot_radius_m,
+            rotation_angle_deg=planner.rotation_angle_deg,
+            rotation_enabled=planner.rotation_enabled,
         )
     except (ValueError, KeyError) as exc:
         if complete:
@@ -768,7 +777,7 @@ def late_report_problem(
     if context is not None:
         if event.aisle is not None and event.aisle != context.aisle:
             return f"it names the {event.aisle} aisle; the task ran in the {context.aisle} aisle"
-        if event.condition is not None and event.condition != context.condition:
+        if event.condition is not None and not event.condition.same_robot_as(context.condition):
             return (
                 f"it ran the condition {event.condition.to_dict()}; the session's is "
                 f"{context.condition.to_dict()}"

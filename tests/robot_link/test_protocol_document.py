@@ -36,6 +36,7 @@ MODELS: dict[str, type[BaseModel]] = {
     "tracked_person": m.TrackedPersonBody,
     "person_truth": m.PersonTruthBody,
     "metrics": m.CrossingMetricsBody,
+    "condition": m.ConditionBody,
 }
 
 

@@ -96,6 +96,7 @@ class CommandController:
         self._backend: RobotBackend = backend
         self._tick_s = 1.0 / params.planner.rate_hz
         self._condition: Condition | None = None
+        self._condition_wire: dict[str, Any] | None = None  # as configure gave it (echoed)
         self._activity = "idle"  # idle | going_to | task
         self._place: str | None = None  # last place reached
         self._goal_place: str | None = None
@@ -165,7 +166,7 @@ class CommandController:
             "instance_id": self.instance_id,
             "world": self.world.name,
             "realtime": self.config.realtime,
-            "condition": None if self._condition is None else m.condition_wire(self._condition),
+            "condition": self._condition_wire,
             "activity": self._activity,
             "busy": self.busy,
             "place": self._place,
@@ -217,12 +218,13 @@ class CommandController:
                     "send stop first"
                 )
         unchanged = condition == self._condition
-        self._condition = condition
+        # the backend first: overrides its own parameters cannot take (a cross-field check
+        # of a lab's robot) are refused before anything changes here
         self._backend.set_condition(condition)
-        self._emit(
-            "condition_set", {"condition": m.condition_wire(condition), "label": condition.label}
-        )
-        return m.ack(command.id, condition=m.condition_wire(condition), unchanged=unchanged)
+        self._condition = condition
+        self._condition_wire = wire = command.condition.wire()
+        self._emit("condition_set", {"condition": wire, "label": condition.label})
+        return m.ack(command.id, condition=wire, unchanged=unchanged)
 
     def _task_ref(self) -> str | None:
         return None if self._task is None else self._task.task_ref
@@ -277,7 +279,7 @@ class CommandController:
             {
                 "task_ref": task.task_ref,
                 "aisle": task.aisle,
-                "condition": m.condition_wire(self._condition),
+                "condition": self._condition_wire,
             },
         )
         self._wake.set()
@@ -389,7 +391,7 @@ class CommandController:
             {
                 "task_ref": task.task_ref,
                 "aisle": task.aisle,
-                "condition": m.condition_wire(condition),
+                "condition": self._condition_wire,
                 "samples": len(samples),
                 "duration_s": samples[-1].t_s - samples[0].t_s if samples else 0.0,
                 # measured once, by the app, from the telemetry (see the module docstring)

@@ -65,6 +65,15 @@ class CheckOptions:
     # The store map and robot radius to measure the crossing with (the app's protocol).
     world: Any = None
     robot_radius_m: float = 0.27
+    # The protocol's robot parameters (RobotParams) before the condition's overrides (None:
+    # the defaults): the rotation the crossing is checked for comes from them
+    params: Any = None
+
+    def robot_params(self) -> Any:
+        """The parameters the condition asks the robot to run with."""
+        from study_app.robot.params import RobotParams
+
+        return self.condition.params(self.params or RobotParams())
 
 
 class CheckFailedError(Exception):
@@ -212,6 +221,12 @@ class _Session:
         self.heartbeat_failures: list[str] = []
         self._beats: asyncio.Task[None] | None = None
         self.task_ref = f"robot-check-{uuid.uuid4().hex[:6]}"
+        self.condition_wire: dict[str, Any] | None = None  # the condition as configured
+
+    @property
+    def revision(self) -> int:
+        """The robot's protocol revision (its hello reply; 1 when it does not say)."""
+        return (self.hello.protocol_revision if self.hello else None) or 1
 
     def hello_fields(self, **overrides: Any) -> dict[str, Any]:
         fields: dict[str, Any] = {
@@ -331,7 +346,17 @@ async def _check_resume(s: _Session) -> str:
 
 async def _check_configure(s: _Session) -> str:
     assert s.wire is not None
-    condition = m.condition_wire(s.options.condition)
+    try:
+        condition = m.condition_wire(
+            s.options.condition, revision=min(s.revision, m.PROTOCOL_REVISION)
+        )
+    except ValueError as exc:
+        raise CheckFailedError(
+            str(exc),
+            f"implement revision {m.OVERRIDES_REVISION} of configure (label and overrides; "
+            f"{DOC}, configure) or check a condition that only sets rotation and slide",
+        ) from None
+    s.condition_wire = condition
     start = len(s.wire.events)
     reply = _ok_or_fail(
         await s.wire.request("configure", condition=condition),
@@ -339,9 +364,9 @@ async def _check_configure(s: _Session) -> str:
         "accept configure while idle",
     )
     ack = _checked("configure", reply)
-    if ack.condition.model_dump() != condition:
+    if ack.condition.wire() != condition:
         raise CheckFailedError(
-            f"the ack says {ack.condition.model_dump()} for {condition}",
+            f"the ack says {ack.condition.wire()} for {condition}",
             "echo in the configure ack the condition you applied; the app refuses a mismatch",
         )
     try:
@@ -357,7 +382,47 @@ async def _check_configure(s: _Session) -> str:
             f"condition_set says {event.payload.get('condition')}",
             "condition_set must carry the condition applied",
         )
-    return f"condition {s.options.condition.label} acknowledged and reported"
+    return (
+        f"condition {s.options.condition.label} acknowledged and reported "
+        f"(revision {s.revision} form)"
+    )
+
+
+async def _check_overrides(s: _Session) -> str:
+    """Revision 3: a configure whose overrides the robot cannot take is refused, naming the
+    parameter, and the condition set before stays."""
+    assert s.wire is not None
+    if s.revision < m.OVERRIDES_REVISION:
+        return (
+            f"the robot speaks revision {s.revision}: it takes the rotation and slide switches "
+            "only (the app refuses other conditions for it)"
+        )
+    bad = [
+        ("planner.no_such_parameter_mps", 0.5, "an unknown parameter"),
+        ("planner.cruise_speed_mps", -0.5, "a negative speed"),
+        ("planner.rotation_enabled", "yes", "a string for a switch"),
+    ]
+    for key, value, what in bad:
+        condition = {"label": "robot-check: bad override", "overrides": {key: value}}
+        reply = await s.wire.request("configure", condition=condition)
+        if reply.ok:
+            raise CheckFailedError(
+                f"configure with {what} ({key} = {value!r}) was accepted",
+                "validate every override against your parameters and refuse a bad one "
+                f"({DOC}, configure: overrides)",
+            )
+        if key not in (reply.error or ""):
+            raise CheckFailedError(
+                f"configure with {what} was refused without naming {key}: {reply.error}",
+                "name the parameter in the error (the experimenter sees it)",
+            )
+    state = _checked("heartbeat", await s.wire.request("heartbeat")).state
+    if state.condition is None or state.condition.wire() != s.condition_wire:
+        raise CheckFailedError(
+            f"after the refused configures the state says condition {state.condition}",
+            "a refused configure must leave the condition set before unchanged",
+        )
+    return f"{len(bad)} bad overrides refused, naming the parameter; condition kept"
 
 
 async def _go_to(s: _Session, place: str) -> float:
@@ -450,7 +515,7 @@ async def _check_task(s: _Session, record: _TaskRecord) -> str:
             "no task_started event", "send task_started after the start_task ack"
         )
     started = next(e for e in events if e.kind == "task_started")
-    if started.payload.get("condition") != m.condition_wire(s.options.condition):
+    if started.payload.get("condition") != s.condition_wire:
         raise CheckFailedError(
             f"task_started says condition {started.payload.get('condition')}",
             "run the task with the condition set by configure and report it in task_started",
@@ -528,12 +593,15 @@ def _check_metrics(s: _Session, record: _TaskRecord) -> str:
     if s.options.world is None or len(record.samples) < 2:
         return sent + "; crossing not measured (no map given)"
     samples = [TelemetrySample.from_dict(x) for x in record.samples]
+    params = s.options.robot_params()
     metrics = crossing_metrics(
         samples,
         world=s.options.world,
         aisle=s.options.task_aisle,
         condition=s.options.condition,
         robot_radius_m=s.options.robot_radius_m,
+        rotation_angle_deg=params.planner.rotation_angle_deg,
+        rotation_enabled=params.planner.rotation_enabled,
     )
     if not (metrics.person_got_past or metrics.reached_goal):
         raise CheckFailedError(
@@ -541,7 +609,9 @@ def _check_metrics(s: _Session, record: _TaskRecord) -> str:
             "send the tracked person in people[] of every sample and end the task with "
             "the robot at its goal (phase idle) after the person got past",
         )
-    check = check_condition(condition=s.options.condition, metrics=metrics, samples=samples)
+    check = check_condition(
+        condition=s.options.condition, metrics=metrics, samples=samples, params=s.options.params
+    )
     if not check.shown:
         raise CheckFailedError(
             f"{sent}; the app's check says: {'; '.join(check.reasons)}",
@@ -745,6 +815,7 @@ async def run_checks(
         ("hello", lambda: _check_hello(s), ("connect",)),
         ("resume", lambda: _check_resume(s), ("hello",)),
         ("configure", lambda: _check_configure(s), ("resume",)),
+        ("overrides", lambda: _check_overrides(s), ("configure",)),
         ("go_to", lambda: _check_go_to(s), ("configure",)),
         ("task", lambda: _check_task(s, record), ("go_to",)),
         ("telemetry", lambda: _check_telemetry(s, record), ("task",)),

@@ -30,16 +30,21 @@ from pydantic import (
     StrictStr,
     TypeAdapter,
     ValidationError,
+    model_validator,
 )
 
 from study_app.robot.link.interface import TaskSpec
+from study_app.robot.overrides import OverrideError, validate_overrides
 from study_app.robot.types import ROTATION_KEY, SLIDE_KEY, Condition
 
 PROTOCOL_NAME = "study-app-robot"
 PROTOCOL_VERSION = 1
 # Revisions of version 1 only add optional fields and checks a robot written to an earlier
 # revision already satisfies (see "Versions" in docs/robot-protocol.md).
-PROTOCOL_REVISION = 2
+PROTOCOL_REVISION = 3
+# The first revision whose configure carries a label and parameter overrides (issue 24); a
+# robot that does not say its revision in the hello reply speaks revision 1.
+OVERRIDES_REVISION = 3
 
 MAX_MESSAGE_BYTES = 1_048_576
 # The event kinds that travel over the wire (the client makes the others itself).
@@ -121,6 +126,8 @@ Degrees = Annotated[float, Strict(), Field(ge=0.0, le=360.0, **_F)]
 SignedDegrees = Annotated[float, Strict(), Field(ge=-360.0, le=360.0, **_F)]
 GroundSpeed = Annotated[float, Strict(), Field(ge=0.0, le=MAX_SPEED_MPS, **_F)]
 ShortText = Annotated[StrictStr, Field(max_length=200)]
+# A parameter override's value; its range is the parameter's own (robot/overrides.py)
+OverrideValue = StrictBool | StrictInt | Annotated[float, Strict(), Field(**_F)] | ShortText
 
 
 class MessageError(ValueError):
@@ -139,30 +146,72 @@ class _Message(BaseModel):
 
 
 class ConditionBody(_Message):
-    """The two switches of the 2 x 2 design (paper Sec. 5.2.3)."""
+    """The condition of the tasks that follow, in one of two forms.
 
-    rotation: StrictBool
-    slide: StrictBool
+    - the paper's 2 x 2 cell (every revision): ``{"rotation": bool, "slide": bool}``;
+    - revision 3: ``{"label": str, "overrides": {dotted key: value}}``, the parameters of
+      ``study_app.robot.params`` the condition sets (``planner.rotation_enabled`` and
+      ``planner.slide_enabled`` are the switches), validated by ``robot/overrides.py``.
+    """
+
+    rotation: StrictBool | None = None
+    slide: StrictBool | None = None
+    label: Annotated[StrictStr, Field(min_length=1, max_length=200)] | None = None
+    overrides: dict[StrictStr, OverrideValue] | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> ConditionBody:
+        switches = self.rotation is not None or self.slide is not None
+        if self.label is None and self.overrides is None:
+            for name in ("rotation", "slide"):
+                if getattr(self, name) is None:
+                    raise ValueError(f"field '{name}' is required (or give label and overrides)")
+            return self
+        if switches:
+            raise ValueError(
+                "give either rotation and slide or (revision 3) label and overrides, not both"
+            )
+        if self.label is None or self.overrides is None:
+            missing = "label" if self.label is None else "overrides"
+            raise ValueError(f"field '{missing}' is required with the other")
+        try:
+            validate_overrides(self.overrides)
+        except OverrideError as error:
+            raise ValueError(f"overrides: {error}") from None
+        return self
 
     def to_condition(self) -> Condition:
-        return Condition.from_switches(rotation=self.rotation, slide=self.slide)
+        if self.overrides is None:
+            return Condition.from_switches(rotation=bool(self.rotation), slide=bool(self.slide))
+        return Condition(label=str(self.label), overrides=tuple(self.overrides.items()))
 
     @classmethod
-    def from_condition(cls, condition: Condition) -> ConditionBody:
-        """The switches of ``condition``; refused when it changes other parameters (the
-        body cannot carry them)."""
+    def from_condition(
+        cls, condition: Condition, *, revision: int = PROTOCOL_REVISION
+    ) -> ConditionBody:
+        """``condition`` as a robot of ``revision`` takes it: label and overrides from
+        revision 3 on; before, the switches only (a switch the condition leaves alone is on,
+        the robot's default), and a condition that changes anything else is refused."""
+        if revision >= OVERRIDES_REVISION:
+            return cls(label=condition.label, overrides=condition.override_map())
         other = [k for k, _ in condition.overrides if k not in (ROTATION_KEY, SLIDE_KEY)]
         if other:
             raise ValueError(
-                f"condition {condition.label!r} overrides {', '.join(other)}: the rotation "
-                "and slide switches cannot carry that"
+                f"the robot speaks protocol revision {revision}, which takes only the rotation "
+                f"and slide switches; condition {condition.label!r} also sets "
+                f"{', '.join(other)} (revision {OVERRIDES_REVISION} carries them)"
             )
         return cls(rotation=condition.rotation, slide=condition.slide)
 
+    def wire(self) -> dict[str, Any]:
+        """The JSON object (the form it was given in)."""
+        return self.model_dump(exclude_none=True)
 
-def condition_wire(condition: Condition) -> dict[str, Any]:
-    """``condition`` as the wire carries it (``configure``, acks, events, state)."""
-    return ConditionBody.from_condition(condition).model_dump()
+
+def condition_wire(condition: Condition, *, revision: int = PROTOCOL_REVISION) -> dict[str, Any]:
+    """``condition`` as the wire carries it to a robot of ``revision`` (``ValueError`` when
+    that robot cannot take it)."""
+    return ConditionBody.from_condition(condition, revision=revision).wire()
 
 
 # ----------------------------------------------------------------------------------- commands
@@ -480,6 +529,8 @@ class _AckBody(BaseModel):
 class HelloAck(_AckBody):
     protocol: Literal["study-app-robot"]
     protocol_version: Literal[1]
+    # the robot's revision of version 1; a robot that does not say speaks revision 1
+    protocol_revision: Annotated[StrictInt, Field(ge=1)] | None = None
     instance_id: Annotated[StrictStr, Field(min_length=1, max_length=100)]
     connection: Annotated[StrictInt, Field(ge=1)] | None = None
     state: RobotStateBody

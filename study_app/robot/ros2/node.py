@@ -608,7 +608,7 @@ async def run_controller_node(
             m.Configure(
                 type="configure",
                 id="ros-parameters",
-                condition=m.ConditionBody.from_condition(condition),
+                condition=m.ConditionBody.from_condition(condition, revision=1),
             )
         )
         return None if reply["ok"] else str(reply["error"])

@@ -140,6 +140,15 @@ def _resolve_world(world: World | str | Path) -> World:
     return world if isinstance(world, World) else load_world(world)
 
 
+# parameters the simulator reads once, when it builds its base, sensors and clock
+BUILT_IN_PREFIXES = ("body.", "perception.", "planner.rate_hz", "planner.people_tracking_range_m")
+
+
+def _leaf(params: RobotParams, key: str) -> object:
+    section, name = key.split(".", 1)
+    return getattr(getattr(params, section), name)
+
+
 class StoreSimulation:
     """The simulated store and robot (see the module docstring for the API)."""
 
@@ -275,7 +284,20 @@ class StoreSimulation:
 
     # ------------------------------------------------------------------ commands
     def set_condition(self, condition: Condition) -> None:
-        """Use this 2 x 2 cell from now on."""
+        """Use this condition from now on: its overrides drive the controller (planner,
+        navigator, safety). The simulated base and sensors were built from ``params`` and
+        stay as they are, so a condition that would change them is refused (a
+        :class:`~study_app.robot.sim.run.SimRun` builds them with its condition's overrides)."""
+        built = [
+            key
+            for key, value in condition.overrides
+            if key.startswith(BUILT_IN_PREFIXES) and _leaf(self.params, key) != value
+        ]
+        if built:
+            raise ValueError(
+                f"condition {condition.label!r} changes {', '.join(built)}, which the running "
+                "simulator built its base and sensors from; start it with those parameters"
+            )
         self.controller.set_condition(condition)
 
     def place_robot(self, place_name: str) -> None:

@@ -18,11 +18,21 @@ class CommandRefusedError(RobotError):
     """The controller answered a command with ``ok: false`` (the message says why)."""
 
 
-def check_configure_ack(condition: Condition, reply: dict[str, Any]) -> None:
-    """The ack of ``configure`` must echo the condition that was sent (a robot that runs
-    another condition would silently spoil the session)."""
+def configure_body(condition: Condition, *, revision: int) -> dict[str, Any]:
+    """What ``configure`` sends a robot of protocol ``revision`` for ``condition``; a
+    condition it cannot take is refused here, before anything is sent, naming the robot's
+    revision and the parameters."""
+    try:
+        return condition_wire(condition, revision=revision)
+    except ValueError as exc:
+        raise CommandRefusedError(f"configure: {exc}") from None
+
+
+def check_configure_ack(condition: Condition, reply: dict[str, Any], sent: dict[str, Any]) -> None:
+    """The ack of ``configure`` must echo the condition that was sent (``sent``, the wire
+    form of ``condition``): a robot that runs another condition would silently spoil the
+    session."""
     echoed = reply.get("condition")
-    sent = condition_wire(condition)
     if echoed != sent:
         raise CommandRefusedError(
             f"configure: the robot acknowledged the condition {echoed!r} but {sent!r} was sent"

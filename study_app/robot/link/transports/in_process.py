@@ -23,6 +23,7 @@ from study_app.robot.link.transports.common import (
     CLOSED,
     CommandRefusedError,
     check_configure_ack,
+    configure_body,
     event_stream,
 )
 from study_app.robot.params import RobotParams
@@ -148,8 +149,9 @@ class InProcessRobot(RobotClient):
         return reply
 
     async def configure(self, condition: Condition) -> dict[str, Any]:
-        reply = self._command("configure", condition=m.condition_wire(condition))
-        check_configure_ack(condition, reply)
+        body = configure_body(condition, revision=m.PROTOCOL_REVISION)
+        reply = self._command("configure", condition=body)
+        check_configure_ack(condition, reply, body)
         return reply
 
     async def go_to(self, place: str) -> dict[str, Any]:

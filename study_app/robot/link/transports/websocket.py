@@ -36,6 +36,7 @@ from study_app.robot.link.transports.common import (
     CLOSED,
     CommandRefusedError,
     check_configure_ack,
+    configure_body,
     event_stream,
 )
 from study_app.robot.types import Condition
@@ -148,6 +149,7 @@ class RemoteRobot(RobotClient):
         self._gap_resumed_for: int | None = None
         self._last_failure: str | None = None
         self.hello: dict[str, Any] = {}
+        self._robot_revision: int | None = None  # from the last hello reply
 
     # ------------------------------------------------------------------------- public
     @property
@@ -158,6 +160,12 @@ class RemoteRobot(RobotClient):
     def condition(self) -> Condition | None:
         """The last condition asked for (sent again on every reconnection)."""
         return self._condition
+
+    @property
+    def robot_revision(self) -> int:
+        """The protocol revision of the robot last connected (its hello reply's
+        ``protocol_revision``, 1 when it does not say); ours before any hello."""
+        return m.PROTOCOL_REVISION if self._robot_revision is None else self._robot_revision
 
     @property
     def instance_id(self) -> str | None:
@@ -202,10 +210,11 @@ class RemoteRobot(RobotClient):
         self._events.put_nowait(CLOSED)
 
     async def configure(self, condition: Condition) -> dict[str, Any]:
+        body = configure_body(condition, revision=self.robot_revision)
         # Remembered first: if the link drops before the ack, the reconnection sends it.
         self._condition = condition
-        reply = await self._command("configure", condition=m.condition_wire(condition))
-        check_configure_ack(condition, reply)
+        reply = await self._command("configure", condition=body)
+        check_configure_ack(condition, reply, body)
         return reply
 
     async def go_to(self, place: str) -> dict[str, Any]:
@@ -298,6 +307,7 @@ class RemoteRobot(RobotClient):
             ) from None
         assert isinstance(checked, m.HelloAck)
         self.hello = reply.body()
+        self._robot_revision = checked.protocol_revision or 1
         return checked
 
     async def _open_link(self) -> None:
@@ -344,11 +354,11 @@ class RemoteRobot(RobotClient):
             condition_error = None
             if self._condition is not None:
                 try:
-                    reply = await self._request(
-                        link, "configure", condition=m.condition_wire(self._condition)
-                    )
-                    check_configure_ack(self._condition, reply.body())
-                    resent = m.condition_wire(self._condition)
+                    # the robot that answered may speak another revision than the last one
+                    body = configure_body(self._condition, revision=self.robot_revision)
+                    reply = await self._request(link, "configure", condition=body)
+                    check_configure_ack(self._condition, reply.body(), body)
+                    resent = body
                 except CommandRefusedError as exc:
                     # e.g. a task of another condition still runs: connect anyway and say so,
                     # rather than retrying for ever
