@@ -24,6 +24,17 @@ def robot_check(
     slide: bool = typer.Option(
         True, "--slide/--no-slide", help="The condition's slide switch for the task."
     ),
+    settings: list[str] = typer.Option(
+        [],
+        "--set",
+        metavar="KEY=VALUE",
+        help=(
+            "A parameter the condition overrides (revision 3), e.g. "
+            "--set planner.cruise_speed_mps=0.4; repeat for more. Keys are the dotted fields "
+            "of the [robot.*] tables; true/false, numbers and text are read as such."
+        ),
+        show_default=False,
+    ),
     protocol: Path | None = typer.Option(
         None,
         "--protocol",
@@ -47,7 +58,8 @@ def robot_check(
 
     from study_app.protocol import ProtocolError, load_protocol
     from study_app.robot.link.conformance import CheckOptions, CheckResult, run_checks
-    from study_app.robot.types import Condition
+    from study_app.robot.overrides import OverrideError
+    from study_app.robot.types import ROTATION_KEY, SLIDE_KEY, Condition
     from study_app.robot.world import load_world
     from study_app.settings import get_settings
 
@@ -59,13 +71,24 @@ def robot_check(
         world = load_world(section.map)
     except (ProtocolError, ValueError, OSError) as exc:
         fail(f"protocol {path}: {exc}")
+    condition = Condition.from_switches(rotation=rotation, slide=slide)
+    if settings:
+        overrides = {**condition.override_map(), **dict(_setting(s) for s in settings)}
+        label = ",".join(
+            f"{k}={v}" for k, v in overrides.items() if k not in (ROTATION_KEY, SLIDE_KEY)
+        )
+        try:
+            condition = Condition(f"{condition.label} + {label}", tuple(overrides.items()))
+        except OverrideError as exc:
+            fail(f"--set {exc}")
     options = CheckOptions(
         url=url,
         token=token or None,
-        condition=Condition.from_switches(rotation=rotation, slide=slide),
+        condition=condition,
         task_timeout_s=task_timeout_s,
         world=world,
-        robot_radius_m=section.params().body.footprint_radius_m,
+        robot_radius_m=condition.params(section.params()).body.footprint_radius_m,
+        params=section.params(),
     )
 
     def show(result: CheckResult) -> None:
@@ -91,6 +114,26 @@ def robot_check(
         typer.echo(summary)
     if failed:
         raise typer.Exit(EXIT_FAILURE)
+
+
+def _setting(text: str) -> tuple[str, bool | int | float | str]:
+    """``KEY=VALUE`` of --set: true/false, an integer, a number, else the text."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        fail(f"--set {text!r}: give KEY=VALUE, e.g. planner.cruise_speed_mps=0.4")
+    raw = raw.strip()
+    value: bool | int | float | str
+    if raw in ("true", "false"):
+        value = raw == "true"
+    else:
+        try:
+            value = int(raw)
+        except ValueError:
+            try:
+                value = float(raw)
+            except ValueError:
+                value = raw
+    return key.strip(), value
 
 
 def register(app: typer.Typer) -> None:

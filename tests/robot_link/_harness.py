@@ -231,10 +231,13 @@ def measured_metrics(samples: list[Any], *, aisle: str, condition: Any) -> Any:
     from study_app.robot.params import RobotParams
     from study_app.robot.world import load_world
 
+    planner = condition.params(RobotParams()).planner
     return crossing_metrics(
         samples,
         world=load_world("senft2020_store"),
         aisle=aisle,
         condition=condition,
         robot_radius_m=RobotParams().body.footprint_radius_m,
+        rotation_angle_deg=planner.rotation_angle_deg,
+        rotation_enabled=planner.rotation_enabled,
     )

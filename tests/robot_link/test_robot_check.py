@@ -34,11 +34,16 @@ def test_our_robot_passes_every_check(
     robot_server_factory: Callable[..., RobotServerProcess],
 ) -> None:
     server = robot_server_factory(fast=True)
-    result = _check(server.url, "--no-slide")
+    # a revision-3 condition: the switches and two parameters, checked in the crossing
+    settings = ("--set", "planner.cruise_speed_mps=0.45", "--set", "planner.rotation_angle_deg=45")
+    result = _check(server.url, "--no-slide", *settings)
     assert result.returncode == 0, result.stdout + result.stderr
     checks = _checks(result)
-    assert len(checks) == 14 and all(c["passed"] for c in checks.values()), checks
-    assert "condition no slide + rotation shown" in str(checks["crossing checked"]["detail"])
+    assert len(checks) == 15 and all(c["passed"] for c in checks.values()), checks
+    assert "(revision 3 form)" in str(checks["configure"]["detail"])
+    assert "3 bad overrides refused" in str(checks["overrides"]["detail"])
+    shown = "condition no slide + rotation + planner.cruise_speed_mps=0.45,"
+    assert shown in str(checks["crossing checked"]["detail"])
     assert "PASS" in result.stderr  # the table, as the checks ran
 
 
@@ -63,9 +68,16 @@ def test_the_independent_robot_passes_every_check() -> None:
     robot = IndependentRobot().start()
     try:
         result = _check(robot.url)
+        # it says no protocol_revision: revision 1, the switches only
+        faster = _check(robot.url, "--set", "planner.cruise_speed_mps=0.8")
     finally:
         robot.stop()
     assert result.returncode == 0, result.stdout + result.stderr
+    assert "revision 1" in str(_checks(result)["overrides"]["detail"])
+    assert faster.returncode == 1
+    configure = _checks(faster)["configure"]
+    assert "revision 1" in str(configure["detail"])
+    assert "planner.cruise_speed_mps" in str(configure["detail"])
 
 
 @pytest.mark.timeout(300)
