@@ -25,6 +25,13 @@ def make_figures(report: AnalysisReport) -> dict[str, Any]:
 
     figures = {}
     points = report.dataset.scale_points
+    factors = dict(report.display_factors)
+    # A factor with more than two levels: an interaction plot (lines across its levels, on the
+    # x axis), where a trend over the levels reads; the paper's 2 x 2 keeps its bars.
+    k_level = any(len(levels) > 2 for levels in factors.values())
+    if k_level:
+        x = max(factors, key=lambda f: len(factors[f]))
+        factors = {x: factors[x], **{f: v for f, v in factors.items() if f != x}}
     for result in report.measures:
         table = result.descriptives
 
@@ -32,8 +39,9 @@ def make_figures(report: AnalysisReport) -> dict[str, Any]:
             on_scale = bool(table["ci_low"].min() >= 1 and table["ci_high"].max() <= points)
             return plot_condition_means(
                 table,
-                factors=report.display_factors,
+                factors=factors,
                 title=result.label,
+                kind="point" if k_level else "bar",
                 # The answer scale when the scores are on it, else let matplotlib choose.
                 y_label=f"Mean rating (1-{points})" if on_scale else "Mean",
                 y_range=(1, points) if on_scale else None,

@@ -86,3 +86,25 @@ def test_the_paper_style_report_of_a_k_level_design_has_huynh_feldt_and_post_hoc
     text = render_markdown(report, figure_dir=None)
     assert "| HF epsilon | p (HF) |" in text
     assert "| speed | slow - medium |" in text
+
+
+@pytest.mark.slow
+def test_the_paper_style_figure_of_a_k_level_factor_is_an_interaction_plot_along_it() -> None:
+    from analysis.report import build_report
+    from analysis.report.figures import make_figures
+
+    dataset = StudyDataset.from_csv(
+        FIXTURES / "three_level.csv",
+        factors={"rotation": ["off", "on"], "speed": ["slow", "medium", "fast"]},
+        scale_points=None,
+    )
+    figure = make_figures(build_report(dataset, robustness=False))["comfort"]
+    ax = figure.axes[0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == [
+        "speed slow", "speed medium", "speed fast",
+    ]  # fmt: skip
+    # Lines joining the three speeds, one per rotation level (bars would be patches).
+    assert not ax.patches
+    assert sorted(t.get_text() for t in ax.get_legend().get_texts()) == [
+        "rotation off", "rotation on",
+    ]  # fmt: skip
