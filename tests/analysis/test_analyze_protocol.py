@@ -159,3 +159,16 @@ def test_three_within_factors_from_factor_options_get_the_general_analysis(tmp_p
         reference["rotation:slide:pause"]["F"], rel=1e-8
     )
     assert warmth["n"] == REFERENCES["w2x2x2_2"]["n"]
+
+
+def test_an_unreadable_protocol_exits_2_naming_it(tmp_path: Path) -> None:
+    code, _, err = _run(
+        "analyze", "--protocol", str(tmp_path / "nope.toml"), "--input", str(PAPER_CSV)
+    )
+    assert code == 2
+    assert "nope.toml" in err
+    code, _, err = _run(
+        "analyze", "--protocol", str(ROOT / "protocols/senft2020.toml"),
+        "--input", str(PAPER_CSV), "--factor", "speed=a,b",
+    )  # fmt: skip
+    assert code == 2 and "exclude each other" in err
