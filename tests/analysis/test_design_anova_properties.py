@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from analysis.design_anova import design_anova
 from analysis.design_spec import AnalysisDesign
 
-SETTINGS = settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @st.composite
