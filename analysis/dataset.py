@@ -468,6 +468,9 @@ class StudyDataset:
             separator = csv_separator(raw_bytes.removeprefix(b"\xef\xbb\xbf"))
         table = _read_table(raw_bytes, separator=separator, skip=skip, file_name=path.name)
         lines = list(table.attrs["lines"])
+        table, factor_levels, between_levels = _unreserved_factors(
+            table, factor_levels, between_levels, file_name=path.name
+        )
         sessions = _csv_sessions(table, factor_levels=factor_levels, file_name=path.name)
         if POSITION_COLUMN in table.columns:
             table = table.drop(columns=POSITION_COLUMN)
@@ -492,6 +495,49 @@ class StudyDataset:
             scale_points=scale_points if scale_points is not None else 7,
             source=str(path),
         )
+
+
+class RenamedFactorWarning(UserWarning):
+    """A CSV's factor was read under another name (it had one of the long table's own)."""
+
+
+# Columns of the tidy long table itself: a factor of the same name would be overwritten by them.
+RESERVED_FACTOR_NAMES = (CONDITION_COLUMN, MEASURE_COLUMN, SCORE_COLUMN)
+
+
+def _unreserved_factors(
+    table: pd.DataFrame,
+    factor_levels: dict[str, tuple[str, ...]],
+    between_levels: dict[str, tuple[str, ...]],
+    *,
+    file_name: str,
+) -> tuple[pd.DataFrame, dict[str, tuple[str, ...]], dict[str, tuple[str, ...]]]:
+    """A lab's CSV often calls its one factor ``condition``, a name the long table uses for the
+    condition label: such a factor is read as ``Condition`` (``Condition_factor`` if that is
+    taken too), with a warning, instead of failing."""
+    taken = set(table.columns) | set(factor_levels) | set(between_levels)
+    renames: dict[str, str] = {}
+    for name in [*factor_levels, *between_levels]:
+        if name in RESERVED_FACTOR_NAMES:
+            new = name.capitalize()
+            if new in taken:
+                new = f"{new}_factor"
+            renames[name] = new
+            taken.add(new)
+    if not renames:
+        return table, factor_levels, between_levels
+    said = ", ".join(f"{old!r} is read as {new!r}" for old, new in renames.items())
+    warnings.warn(
+        f"{file_name}: factor {said}: the tidy tables use {', '.join(map(repr, renames))} "
+        "for a column of their own",
+        RenamedFactorWarning,
+        stacklevel=3,
+    )
+    return (
+        table.rename(columns=renames),
+        {renames.get(k, k): v for k, v in factor_levels.items()},
+        {renames.get(k, k): v for k, v in between_levels.items()},
+    )
 
 
 def _csv_sessions(

@@ -58,13 +58,14 @@ def load_dataset(
     every condition are named on stderr (refused with ``strict``).
     """
     from analysis.anova import IncompleteDataWarning
-    from analysis.dataset import StudyDataset
+    from analysis.dataset import RenamedFactorWarning, StudyDataset
 
     if input_path is not None:
         if not input_path.is_file():
             fail(f"no such file: {input_path}")
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", IncompleteDataWarning)
+            warnings.simplefilter("always", RenamedFactorWarning)
             try:
                 dataset = StudyDataset.from_csv(
                     input_path,
@@ -76,7 +77,7 @@ def load_dataset(
             except ValueError as exc:
                 fail(str(exc))
         for warning in caught:
-            if issubclass(warning.category, IncompleteDataWarning):
+            if issubclass(warning.category, (IncompleteDataWarning, RenamedFactorWarning)):
                 typer.echo(f"study-app: warning: {warning.message}", err=True)
             else:
                 warnings.warn_explicit(

@@ -61,8 +61,10 @@ def export_command(
     """Export the scores and every other table of the study, with a codebook.
 
     Writes scores_long.csv (participant x condition x measure), scores_wide.csv and
-    scores_wide.sav (one row per participant, one column per measure x condition, as SPSS, JASP
-    and jamovi want for a repeated-measures ANOVA; the .sav with variable labels),
+    scores_wide.sav (one row per participant: order group, condition order, age and gender where
+    the study knows them, each condition's session position, then one column per measure x
+    condition, as SPSS, JASP and jamovi want for a repeated-measures ANOVA; the .sav with
+    variable labels and measurement levels),
     scores_by_condition.csv/.sav (factors coded 1..k with value labels), items.csv and
     items_wide.sav (item-level answers), crossings.csv (telemetry metrics per crossing),
     notes.csv (interview notes), excluded.csv, and codebook.json/.md (every variable, item

@@ -5,11 +5,17 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
 from analysis.anova import IncompleteDataWarning, rm_anova_by_measure
-from analysis.dataset import StudyDataset, condition_grid, condition_label
+from analysis.dataset import (
+    RenamedFactorWarning,
+    StudyDataset,
+    condition_grid,
+    condition_label,
+)
 from analysis.report import build_report
 
 HEADER = "participant,rotation,slide,warmth,likeability\n"
@@ -212,3 +218,31 @@ def test_condition_helpers() -> None:
         "rotation on, slide off",
         "rotation on, slide on",
     ]
+
+
+@pytest.mark.parametrize("name", ["condition", "measure", "score"])
+def test_a_factor_named_like_a_tidy_column_is_read_not_a_traceback(
+    tmp_path: Path, name: str
+) -> None:
+    # A lab's CSV often has one factor called "condition": the long table's own column name.
+    rng = np.random.default_rng(7)
+    levels = ["A", "B", "C"]
+    scores = rng.normal(4, 1, (10, 3)) + np.array([0, 0.8, 1.5]) + rng.normal(0, 1, (10, 1))
+    scores = scores.round(6)  # as written to the file
+    lines = [f"participant,{name},warmth"] + [
+        f"P{i:02d},{level},{scores[i, j]:.6f}" for i in range(10) for j, level in enumerate(levels)
+    ]
+    path = tmp_path / "one_factor.csv"
+    path.write_text("\n".join(lines) + "\n")
+    said = f"factor '{name}' is read as '{name.capitalize()}'"
+    with pytest.warns(RenamedFactorWarning, match=said):
+        dataset = StudyDataset.from_csv(path, factors={name: levels})
+    assert dataset.factor_names == [name.capitalize()]
+    row = build_report(dataset, robustness=False).measures[0].anova.iloc[0]
+    # Oracle: the one-way repeated-measures ANOVA from its sums of squares.
+    grand = scores.mean()
+    ss_condition = 10 * ((scores.mean(axis=0) - grand) ** 2).sum()
+    ss_subject = 3 * ((scores.mean(axis=1) - grand) ** 2).sum()
+    ss_error = ((scores - grand) ** 2).sum() - ss_condition - ss_subject
+    expected_f = (ss_condition / 2) / (ss_error / 18)
+    assert row["effect"] == name.capitalize() and row["F"] == pytest.approx(expected_f, rel=1e-9)
