@@ -10,6 +10,7 @@ test beside it.
 
 from __future__ import annotations
 
+import html
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -96,56 +97,209 @@ def _p(value: Any) -> str:
     return "" if not math.isfinite(number) else format_p_value(number).removeprefix("= ")
 
 
-def _effects_table(anova: pd.DataFrame) -> list[str]:
-    lines = [
-        "| Effect | F | df1 | df2 | p | eta_p^2 | eta_G^2 | eps_GG | p_GG | eps_HF | p_HF "
-        "| Mauchly p |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+# A report is a list of blocks, rendered as Markdown or HTML:
+# ("h1" | "h2" | "p", text), ("ul", [items]), ("table", header, rows), ("img", path, alt).
+Block = tuple[Any, ...]
+
+
+def _effects_rows(anova: pd.DataFrame) -> list[list[str]]:
+    rows = []
     for row in anova.to_dict(orient="records"):
-        name = " x ".join(str(row["effect"]).split(":"))
         eps_gg = float(row["eps_gg"])
-        lines.append(
-            f"| {name} | {format_number(float(row['F']))} "
-            f"| {format_number(row['df1'], decimals=0)} "
-            f"| {format_number(row['df2'], decimals=0)} | {_p(row['p'])} "
-            f"| {format_effect_size(float(row['eta_p2'])).removeprefix('= ')} "
-            f"| {format_effect_size(float(row['eta_g2'])).removeprefix('= ')} "
-            f"| {format_number(eps_gg, decimals=3) if math.isfinite(eps_gg) else ''} "
-            f"| {_p(row['p_gg'])} "
-            f"| {format_number(float(row['eps_hf']), decimals=3) if math.isfinite(eps_gg) else ''} "
-            f"| {_p(row['p_hf'])} | {_p(row['mauchly_p'])} |"
+        multi = math.isfinite(eps_gg)
+        rows.append(
+            [
+                " x ".join(str(row["effect"]).split(":")),
+                format_number(float(row["F"])),
+                format_number(row["df1"], decimals=0),
+                format_number(row["df2"], decimals=0),
+                _p(row["p"]),
+                format_effect_size(float(row["eta_p2"])).removeprefix("= "),
+                format_effect_size(float(row["eta_g2"])).removeprefix("= "),
+                format_number(eps_gg, decimals=3) if multi else "",
+                _p(row["p_gg"]),
+                format_number(float(row["eps_hf"]), decimals=3) if multi else "",
+                _p(row["p_hf"]),
+                _p(row["mauchly_p"]),
+            ]
         )
-    return lines
+    return rows
 
 
-def posthoc_table(posthoc: pd.DataFrame) -> list[str]:
-    lines = [
-        "| Factor | Contrast | Difference | SE | t | df | p | p_Holm |",
-        "|---|---|---|---|---|---|---|---|",
+EFFECTS_HEADER = [
+    "Effect", "F", "df1", "df2", "p", "eta_p^2", "eta_G^2", "eps_GG", "p_GG", "eps_HF", "p_HF",
+    "Mauchly p",
+]  # fmt: skip
+POSTHOC_HEADER = ["Factor", "Contrast", "Difference", "SE", "t", "df", "p", "p_Holm"]
+
+
+def posthoc_rows(posthoc: pd.DataFrame) -> list[list[str]]:
+    return [
+        [
+            str(row["factor"]),
+            str(row["contrast"]),
+            format_number(row["estimate"]),
+            format_number(row["se"]),
+            format_number(row["t"]),
+            format_number(row["df"], decimals=0),
+            _p(row["p"]),
+            _p(row["p_holm"]),
+        ]
+        for row in posthoc.to_dict(orient="records")
     ]
-    for row in posthoc.to_dict(orient="records"):
-        lines.append(
-            f"| {row['factor']} | {row['contrast']} | {format_number(row['estimate'])} "
-            f"| {format_number(row['se'])} | {format_number(row['t'])} "
-            f"| {format_number(row['df'], decimals=0)} | {_p(row['p'])} | {_p(row['p_holm'])} |"
-        )
-    return lines
 
 
-def _descriptives_table(descriptives: pd.DataFrame, names: list[str]) -> list[str]:
-    lines = [
-        "| " + " | ".join(names) + " | M | SD | n | 95% CI |",
-        "|" + "---|" * (len(names) + 4),
+def _descriptives_rows(descriptives: pd.DataFrame, names: list[str]) -> list[list[str]]:
+    return [
+        [
+            *(str(row[f]) for f in names),
+            format_number(row["mean"]),
+            format_number(row["sd"]),
+            str(row["n"]),
+            f"[{format_number(row['ci_low'])}, {format_number(row['ci_high'])}]",
+        ]
+        for row in descriptives.to_dict(orient="records")
     ]
-    for row in descriptives.to_dict(orient="records"):
-        lines.append(
-            "| "
-            + " | ".join(str(row[f]) for f in names)
-            + f" | {format_number(row['mean'])} | {format_number(row['sd'])} | {row['n']} "
-            f"| [{format_number(row['ci_low'])}, {format_number(row['ci_high'])}] |"
+
+
+def report_blocks(
+    results: DesignResults,
+    dataset: StudyDataset,
+    *,
+    alpha: float = 0.05,
+    figure_dir: str | None = None,
+    predictions: Sequence[Any] = (),
+    markup: Markup = "markdown",
+) -> list[Block]:
+    """The report's content, in order (see :data:`Block`); sentences in ``markup``."""
+    design = results.design
+    described = "; ".join(f"{f.id} ({f.kind}: {', '.join(f.levels)})" for f in design.factors)
+    blocks: list[Block] = [
+        ("h1", f"Analysis: {dataset.protocol_name}"),
+        (
+            "p",
+            f"Design: {described}. Source: {dataset.source or 'database'} "
+            f"(protocol {dataset.protocol_hash}).",
+        ),
+        (
+            "p",
+            "Repeated-measures / mixed ANOVA with type 3 sums of squares (effect coding), as "
+            "afex; within effects with more than two levels are read with the "
+            "Greenhouse-Geisser correction, Huynh-Feldt and Mauchly's test beside it; post-hoc "
+            "pairs of every factor with more than two levels, Holm-corrected, as emmeans.",
+        ),
+    ]
+    for analysis in results.measures:
+        label = dataset.measure_label(analysis.measure)
+        groups = analysis.anova.attrs.get("group_sizes", {})
+        sizes = (
+            " (" + ", ".join(f"{g}: {n}" for g, n in groups.items()) + ")" if design.between else ""
         )
-    return lines
+        count = f"N = {analysis.data.n}{sizes}."
+        if analysis.data.dropped:
+            count += (
+                " Left out (missing cells): "
+                + "; ".join(f"{p} ({', '.join(c)})" for p, c in analysis.data.dropped.items())
+                + "."
+            )
+        blocks += [("h2", label), ("p", count)]
+        blocks.append(
+            (
+                "ul",
+                [
+                    f"{' x '.join(str(row['effect']).split(':'))}: "
+                    f"{effect_sentence(row, alpha=alpha, markup=markup)}"
+                    for row in analysis.anova.to_dict(orient="records")
+                ],
+            )
+        )
+        blocks.append(("table", EFFECTS_HEADER, _effects_rows(analysis.anova)))
+        if not analysis.posthoc.empty:
+            blocks += [
+                ("p", "Post-hoc pairs (Holm):"),
+                ("table", POSTHOC_HEADER, posthoc_rows(analysis.posthoc)),
+            ]
+        blocks += [
+            ("p", "Cell means:"),
+            (
+                "table",
+                [*design.names, "M", "SD", "n", "95% CI"],
+                _descriptives_rows(cell_descriptives(analysis), design.names),
+            ),
+        ]
+        if figure_dir is not None:
+            blocks.append(("img", f"{figure_dir}/{analysis.measure}.png", label))
+    for measure, reason in results.not_analysed.items():
+        blocks += [("h2", dataset.measure_label(measure)), ("p", f"Not analysed: {reason}")]
+    if predictions:
+        blocks += [
+            ("h2", "Predictions"),
+            (
+                "table",
+                ["id", "prediction", "measure", "effect", "direction", "reading", "evidence"],
+                [
+                    [
+                        str(r[k])
+                        for k in ("id", "text", "dv", "effect", "direction", "status", "evidence")
+                    ]  # fmt: skip
+                    for r in read_predictions(results, predictions, alpha=alpha)
+                ],
+            ),
+        ]
+    return blocks
+
+
+def _markdown(blocks: Sequence[Block]) -> str:
+    lines: list[str] = []
+    for block in blocks:
+        kind = block[0]
+        if kind == "h1":
+            lines += [f"# {block[1]}", ""]
+        elif kind == "h2":
+            lines += [f"## {block[1]}", ""]
+        elif kind == "p":
+            lines += [block[1], ""]
+        elif kind == "ul":
+            lines += [*(f"- {item}" for item in block[1]), ""]
+        elif kind == "table":
+            header, rows = block[1], block[2]
+            lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+            lines += ["| " + " | ".join(row) + " |" for row in rows]
+            lines.append("")
+        elif kind == "img":
+            lines += [f"![{block[2]}]({block[1]})", ""]
+    return "\n".join(lines)
+
+
+def _html(blocks: Sequence[Block], *, title: str) -> str:
+    """A standalone page. Sentences were built with HTML markup; every other text is escaped."""
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>{html.escape(title)}</title>",
+        "<style>body{font-family:system-ui,sans-serif;max-width:64rem;margin:2rem auto;"
+        "padding:0 1rem;line-height:1.45}table{border-collapse:collapse;margin:.75rem 0}"
+        "th,td{border:1px solid #ccc;padding:.2rem .5rem;text-align:left}"
+        "img{max-width:100%}</style></head><body>",
+    ]
+    for block in blocks:
+        kind = block[0]
+        if kind in ("h1", "h2", "p"):
+            parts.append(f"<{kind}>{html.escape(block[1])}</{kind}>")
+        elif kind == "ul":
+            items = "".join(f"<li>{item}</li>" for item in block[1])  # HTML-marked sentences
+            parts.append(f"<ul>{items}</ul>")
+        elif kind == "table":
+            head = "".join(f"<th>{html.escape(h)}</th>" for h in block[1])
+            body = "".join(
+                "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>"
+                for row in block[2]
+            )
+            parts.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+        elif kind == "img":
+            parts.append(f'<img src="{html.escape(block[1])}" alt="{html.escape(block[2])}">')
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"
 
 
 def render_design_markdown(
@@ -158,64 +312,29 @@ def render_design_markdown(
 ) -> str:
     """The whole report as Markdown (``figure_dir``: where the figures are, to link them;
     ``predictions``: the protocol's, read by :mod:`analysis.design_predictions`)."""
-    design = results.design
-    described = "; ".join(f"{f.id} ({f.kind}: {', '.join(f.levels)})" for f in design.factors)
-    lines = [
-        f"# Analysis: {dataset.protocol_name}",
-        "",
-        f"Design: {described}. Source: {dataset.source or 'database'} "
-        f"(protocol {dataset.protocol_hash}).",
-        "",
-        "Repeated-measures / mixed ANOVA with type 3 sums of squares (effect coding), as afex; "
-        "within effects with more than two levels are read with the Greenhouse-Geisser "
-        "correction, Huynh-Feldt and Mauchly's test beside it; post-hoc pairs of every factor "
-        "with more than two levels, Holm-corrected, as emmeans.",
-        "",
-    ]
-    for analysis in results.measures:
-        label = dataset.measure_label(analysis.measure)
-        groups = analysis.anova.attrs.get("group_sizes", {})
-        sizes = (
-            " (" + ", ".join(f"{g}: {n}" for g, n in groups.items()) + ")" if design.between else ""
-        )
-        lines += [f"## {label}", "", f"N = {analysis.data.n}{sizes}."]
-        if analysis.data.dropped:
-            lines.append(
-                "Left out (missing cells): "
-                + "; ".join(f"{p} ({', '.join(c)})" for p, c in analysis.data.dropped.items())
-                + "."
-            )
-        lines.append("")
-        for row in analysis.anova.to_dict(orient="records"):
-            name = " x ".join(str(row["effect"]).split(":"))
-            lines.append(f"- {name}: {effect_sentence(row, alpha=alpha)}")
-        lines += ["", *_effects_table(analysis.anova), ""]
-        if not analysis.posthoc.empty:
-            lines += ["Post-hoc pairs (Holm):", "", *posthoc_table(analysis.posthoc), ""]
-        lines += [
-            "Cell means:",
-            "",
-            *_descriptives_table(cell_descriptives(analysis), design.names),
-            "",
-        ]
-        if figure_dir is not None:
-            lines += [f"![{label}]({figure_dir}/{analysis.measure}.png)", ""]
-    for measure, reason in results.not_analysed.items():
-        lines += [f"## {dataset.measure_label(measure)}", "", f"Not analysed: {reason}", ""]
-    if predictions:
-        lines += [
-            "## Predictions",
-            "",
-            "| id | prediction | measure | effect | direction | reading | evidence |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for r in read_predictions(results, predictions, alpha=alpha):
-            lines.append(
-                f"| {r['id']} | {r['text']} | {r['dv']} | {r['effect']} | {r['direction']} "
-                f"| {r['status']} | {r['evidence']} |"
-            )
-        lines.append("")
-    return "\n".join(lines)
+    return _markdown(
+        report_blocks(results, dataset, alpha=alpha, figure_dir=figure_dir, predictions=predictions)
+    )
+
+
+def render_design_html(
+    results: DesignResults,
+    dataset: StudyDataset,
+    *,
+    alpha: float = 0.05,
+    figure_dir: str | None = None,
+    predictions: Sequence[Any] = (),
+) -> str:
+    """The whole report as a standalone HTML page."""
+    blocks = report_blocks(
+        results,
+        dataset,
+        alpha=alpha,
+        figure_dir=figure_dir,
+        predictions=predictions,
+        markup="html",
+    )
+    return _html(blocks, title=f"Analysis: {dataset.protocol_name}")
 
 
 def plot_factors(analysis: MeasureAnalysis) -> dict[str, tuple[str, ...]]:
@@ -249,7 +368,7 @@ def save_design_report(
     alpha: float = 0.05,
     predictions: Sequence[Any] = (),
 ) -> list[Path]:
-    """Write report.md, results.json (``payload``) and figures/<measure>.png|svg."""
+    """Write report.html, report.md, results.json (``payload``) and figures/<measure>.png|svg."""
     from analysis.plots import save_figure
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -264,6 +383,12 @@ def save_design_report(
             results, dataset, alpha=alpha, figure_dir="figures", predictions=predictions
         )
     )
+    page = out_dir / "report.html"
+    page.write_text(
+        render_design_html(
+            results, dataset, alpha=alpha, figure_dir="figures", predictions=predictions
+        )
+    )
     data = out_dir / "results.json"
     data.write_text(json.dumps(payload, indent=1, allow_nan=False) + "\n")
-    return [report, data, *paths]
+    return [page, report, data, *paths]

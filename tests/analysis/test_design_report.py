@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -54,7 +55,9 @@ def test_report_files_with_an_interaction_plot(tmp_path: Path) -> None:
     payload = design_json(results)
     paths = save_design_report(results, dataset, out_dir=tmp_path / "out", payload=payload)
     names = sorted(p.relative_to(tmp_path / "out").as_posix() for p in paths)
-    assert names == ["figures/warmth.png", "figures/warmth.svg", "report.md", "results.json"]
+    assert names == [
+        "figures/warmth.png", "figures/warmth.svg", "report.html", "report.md", "results.json",
+    ]  # fmt: skip
     assert json.loads((tmp_path / "out/results.json").read_text()) == json.loads(
         json.dumps(payload)
     )
@@ -108,3 +111,14 @@ def test_the_paper_style_figure_of_a_k_level_factor_is_an_interaction_plot_along
     assert sorted(t.get_text() for t in ax.get_legend().get_texts()) == [
         "rotation off", "rotation on",
     ]  # fmt: skip
+
+
+def test_html_page_escapes_text_and_keeps_the_apa_markup(tmp_path: Path) -> None:
+    from analysis.design_report import render_design_html
+
+    dataset, design = _dataset(tmp_path)
+    dataset = dataclasses.replace(dataset, protocol_name="<script>x</script> study")
+    page = render_design_html(analyse_design(dataset, design), dataset)
+    assert "<script>x" not in page and "&lt;script&gt;x&lt;/script&gt; study" in page
+    assert "<i>F</i>(" in page  # the effect sentences' HTML italics
+    assert page.count("<table>") == 3  # effects, post-hoc pairs, cell means
