@@ -24,7 +24,7 @@ from analysis.apa import Markup, format_effect_size, format_f_test, format_numbe
 from analysis.dataset import StudyDataset
 from analysis.design_data import between_groups, within_cells
 from analysis.design_predictions import read_predictions
-from analysis.design_results import DesignResults, MeasureAnalysis
+from analysis.design_results import DesignResults, MeasureAnalysis, analyse_design
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -170,8 +170,10 @@ def report_blocks(
     figure_dir: str | None = None,
     predictions: Sequence[Any] = (),
     markup: Markup = "markdown",
+    inline_figures: Mapping[str, str] | None = None,
 ) -> list[Block]:
-    """The report's content, in order (see :data:`Block`); sentences in ``markup``."""
+    """The report's content, in order (see :data:`Block`); sentences in ``markup``;
+    ``inline_figures``: measure -> SVG text drawn in place (the dashboard's page)."""
     design = results.design
     described = "; ".join(f"{f.id} ({f.kind}: {', '.join(f.levels)})" for f in design.factors)
     blocks: list[Block] = [
@@ -229,6 +231,8 @@ def report_blocks(
         ]
         if figure_dir is not None:
             blocks.append(("img", f"{figure_dir}/{analysis.measure}.png", label))
+        if inline_figures and analysis.measure in inline_figures:
+            blocks.append(("svg", inline_figures[analysis.measure]))
     for measure, reason in results.not_analysed.items():
         blocks += [("h2", dataset.measure_label(measure)), ("p", f"Not analysed: {reason}")]
     if predictions:
@@ -271,17 +275,22 @@ def _markdown(blocks: Sequence[Block]) -> str:
     return "\n".join(lines)
 
 
-def _html(blocks: Sequence[Block], *, title: str) -> str:
-    """A standalone page. Sentences were built with HTML markup; every other text is escaped."""
-    parts = [
-        "<!DOCTYPE html>",
-        '<html lang="en"><head><meta charset="utf-8">',
-        f"<title>{html.escape(title)}</title>",
-        "<style>body{font-family:system-ui,sans-serif;max-width:64rem;margin:2rem auto;"
-        "padding:0 1rem;line-height:1.45}table{border-collapse:collapse;margin:.75rem 0}"
-        "th,td{border:1px solid #ccc;padding:.2rem .5rem;text-align:left}"
-        "img{max-width:100%}</style></head><body>",
-    ]
+def _html(blocks: Sequence[Block], *, title: str, standalone: bool = True) -> str:
+    """A standalone page, or the body alone to embed. Sentences were built with HTML markup and
+    SVG comes from matplotlib; every other text is escaped."""
+    parts = (
+        [
+            "<!DOCTYPE html>",
+            '<html lang="en"><head><meta charset="utf-8">',
+            f"<title>{html.escape(title)}</title>",
+            "<style>body{font-family:system-ui,sans-serif;max-width:64rem;margin:2rem auto;"
+            "padding:0 1rem;line-height:1.45}table{border-collapse:collapse;margin:.75rem 0}"
+            "th,td{border:1px solid #ccc;padding:.2rem .5rem;text-align:left}"
+            "img{max-width:100%}</style></head><body>",
+        ]
+        if standalone
+        else ['<div class="design-report">']
+    )
     for block in blocks:
         kind = block[0]
         if kind in ("h1", "h2", "p"):
@@ -298,7 +307,9 @@ def _html(blocks: Sequence[Block], *, title: str) -> str:
             parts.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
         elif kind == "img":
             parts.append(f'<img src="{html.escape(block[1])}" alt="{html.escape(block[2])}">')
-    parts.append("</body></html>")
+        elif kind == "svg":
+            parts.append(f'<figure class="figure">{block[1]}</figure>')
+    parts.append("</body></html>" if standalone else "</div>")
     return "\n".join(parts) + "\n"
 
 
@@ -335,6 +346,34 @@ def render_design_html(
         markup="html",
     )
     return _html(blocks, title=f"Analysis: {dataset.protocol_name}")
+
+
+def design_html_fragment(dataset: StudyDataset) -> str:
+    """The report of ``dataset`` under its own design (:func:`design_of_dataset`) as an HTML
+    fragment with inline SVG figures, for the dashboard: what a study with between factors or
+    three or more within factors shows instead of the paper-style report."""
+    from analysis.design_results import design_of_dataset
+    from analysis.fail_soft import attempt
+    from analysis.report.figures import svg_text
+
+    results = analyse_design(dataset, design_of_dataset(dataset))
+    figures = {}
+    for analysis in results.measures:
+
+        def draw(a: MeasureAnalysis = analysis) -> str | None:
+            return str(svg_text(design_figure(a, dataset)))
+
+        svg = attempt(f"the figure of {analysis.measure}", draw, None)
+        if svg is not None:
+            figures[analysis.measure] = svg
+    blocks = report_blocks(
+        results,
+        dataset,
+        predictions=dataset.predictions or (),
+        markup="html",
+        inline_figures=figures,
+    )
+    return _html(blocks, title=f"Analysis: {dataset.protocol_name}", standalone=False)
 
 
 def plot_factors(analysis: MeasureAnalysis) -> dict[str, tuple[str, ...]]:

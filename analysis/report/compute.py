@@ -34,7 +34,9 @@ def build_report(
     correction: str | None = None,
     robustness: bool = True,
 ) -> AnalysisReport:
-    """Run every analysis of the report on ``dataset``.
+    """Run every analysis of the report on ``dataset`` (within factors only: a dataset with
+    between factors is refused, as its ANOVA would silently leave them out; see
+    :mod:`analysis.design_report`).
 
     Parameters
     ----------
@@ -64,6 +66,11 @@ def build_report(
         Participants dropped listwise are named in each measure's ``dropped`` and in the
         sentences, not warned about (call :func:`analysis.anova.rm_anova` for the warning).
     """
+    if dataset.between:
+        raise ValueError(
+            f"the paper-style report has within factors only; this study has between factor(s) "
+            f"{', '.join(dataset.between)}: use analysis.design_report (study-app analyze does)"
+        )
     method = Correction(correction if correction is not None else dataset.correction)
     factors = {f: display_levels(levels) for f, levels in dataset.factors.items()}
     with collecting() as omitted:

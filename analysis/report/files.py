@@ -31,7 +31,13 @@ def report_html_fragment(
     predictions: Sequence[Any] | None = None,
     robustness: bool = True,
 ) -> str:
-    """The report body with inline SVG figures, ready to embed in a dashboard page."""
+    """The report body with inline SVG figures, ready to embed in a dashboard page. A design the
+    paper-style report does not cover (between factors, three or more within factors) gets the
+    general report of :mod:`analysis.design_report` instead."""
+    if dataset.between or len(dataset.factors) > 2:
+        from analysis.design_report import design_html_fragment
+
+        return design_html_fragment(dataset)
     report = build_report(dataset, ci=ci, predictions=predictions, robustness=robustness)
     with omissions_into(report):
         figures = {name: svg_text(figure) for name, figure in make_figures(report).items()}

@@ -122,3 +122,15 @@ def test_html_page_escapes_text_and_keeps_the_apa_markup(tmp_path: Path) -> None
     assert "<script>x" not in page and "&lt;script&gt;x&lt;/script&gt; study" in page
     assert "<i>F</i>(" in page  # the effect sentences' HTML italics
     assert page.count("<table>") == 3  # effects, post-hoc pairs, cell means
+
+
+def test_the_dashboard_fragment_of_a_between_study_is_the_design_report(tmp_path: Path) -> None:
+    from analysis.report import build_report, report_html_fragment
+
+    dataset, _ = _dataset(tmp_path)
+    fragment = report_html_fragment(dataset)
+    assert fragment.startswith('<div class="design-report">')
+    assert "speed x step" in fragment and "<svg" in fragment
+    # The paper-style report would leave the between factor out of its ANOVA: refused, said why.
+    with pytest.raises(ValueError, match="between factor\\(s\\) step"):
+        build_report(dataset, robustness=False)
