@@ -58,13 +58,14 @@ def load_dataset(
     every condition are named on stderr (refused with ``strict``).
     """
     from analysis.anova import IncompleteDataWarning
-    from analysis.dataset import StudyDataset
+    from analysis.dataset import RenamedFactorWarning, StudyDataset
 
     if input_path is not None:
         if not input_path.is_file():
             fail(f"no such file: {input_path}")
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", IncompleteDataWarning)
+            warnings.simplefilter("always", RenamedFactorWarning)
             try:
                 dataset = StudyDataset.from_csv(
                     input_path,
@@ -76,7 +77,7 @@ def load_dataset(
             except ValueError as exc:
                 fail(str(exc))
         for warning in caught:
-            if issubclass(warning.category, IncompleteDataWarning):
+            if issubclass(warning.category, (IncompleteDataWarning, RenamedFactorWarning)):
                 typer.echo(f"study-app: warning: {warning.message}", err=True)
             else:
                 warnings.warn_explicit(
@@ -261,13 +262,15 @@ def analyze_command(
     """Repeated-measures ANOVA of every dependent variable, in the paper's style.
 
     Prints the report (sentences like "F(1,22) = 32.76, p < .001, eta_p^2 = .598", the results
-    table, descriptives with 95% CIs, predictions P1-P4 supported or not, assumption checks) as
-    Markdown, or the ANOVA numbers as JSON with --json. Participants missing a condition are
-    left out of that measure's ANOVA (listwise, as afex does) with a warning on stderr naming
-    them and the conditions (--strict refuses such a CSV instead); a CSV with a missing column,
-    a non-numeric score or a score outside the answer scale is refused naming the line (exit
-    code 2). A number that cannot be computed on these data (an effect size's CI, a Bayes
-    factor, a figure) is left out with a warning; the ANOVA table always comes out.
+    table, descriptives with 95% CIs, the protocol's predictions supported or not, assumption
+    checks) as Markdown, or the ANOVA numbers as JSON with --json. Predictions come from the
+    study's protocol only: a CSV alone registers none, and the report says so. Participants
+    missing a condition are left out of that measure's ANOVA (listwise, as afex does) with a
+    warning on stderr naming them and the conditions (--strict refuses such a CSV instead); a
+    CSV with a missing column, a non-numeric score or a score outside the answer scale is
+    refused naming the line (exit code 2). A number that cannot be computed on these data (an
+    effect size's CI, a Bayes factor, a figure) is left out with a warning; the ANOVA table
+    always comes out.
     """
     if ci not in CI_CHOICES:
         fail(f"--ci must be one of {', '.join(CI_CHOICES)}, got {ci!r}")
@@ -379,7 +382,11 @@ def paper_report(
         payload = anova_json(built)
         print_json(extend_json(payload) if extend_json is not None else payload)
     else:
-        typer.echo(render_markdown(built, figure_dir="figures" if report is not None else None))
+        typer.echo(
+            render_markdown(built, figure_dir="figures", written=set(paths))
+            if report is not None
+            else render_markdown(built, figure_dir=None)
+        )
     if report is not None:
         typer.echo(f"report written to {report}/ ({len(paths)} files)", err=True)
 
