@@ -2,8 +2,9 @@
 
 Runs the real command (``study-app rehearse --json``, the simulated robot in fast mode, the
 app under uvicorn, the analysis and report at the end) ``--runs`` times in a fresh folder each
-and reports the median wall time, the spread, the seconds per participant and the load average
-of the machine before and after (it is shared: read the figures with it).
+and reports the median wall time, the spread, the seconds per participant, the CPU seconds of
+the rehearsal process (the figure that others' load does not stretch) and the load average of
+the machine before and after (it is shared: read the wall times with it).
 
 Run: ``.venv/bin/python benchmarks/bench_rehearsal.py [--participants 24] [--runs 3] [--json]``.
 """
@@ -13,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -33,6 +35,7 @@ def run_once(participants: int, seed: int) -> dict[str, Any]:
     """One rehearsal in a scratch folder: its wall time and what it reported."""
     with tempfile.TemporaryDirectory(prefix="bench-rehearsal-") as scratch:
         started = time.perf_counter()
+        cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
         done = subprocess.run(
             [
                 _study_app(),
@@ -51,12 +54,16 @@ def run_once(participants: int, seed: int) -> dict[str, Any]:
             check=False,
         )
         wall_s = time.perf_counter() - started
+        cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    # CPU seconds of the rehearsal process: unlike the wall time, not stretched by the others
+    # sharing the machine (it runs on one core: the app, the robot and the client share a GIL).
+    cpu_s = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
     if done.returncode != 0:
         raise SystemExit(f"rehearse failed ({done.returncode}):\n{done.stderr[-2000:]}")
     outcome = json.loads(done.stdout)
     if len(outcome["completed"]) != participants:
         raise SystemExit(f"only {len(outcome['completed'])} of {participants} completed")
-    return {"wall_s": wall_s, "tasks_run": outcome["tasks_run"]}
+    return {"wall_s": wall_s, "cpu_s": cpu_s, "tasks_run": outcome["tasks_run"]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,9 +78,13 @@ def main(argv: list[str] | None = None) -> int:
     for number in range(args.runs):
         runs.append(run_once(args.participants, args.seed + number))
         if not args.json:
-            print(f"run {number + 1}: {runs[-1]['wall_s']:.1f} s", file=sys.stderr)
+            print(
+                f"run {number + 1}: {runs[-1]['wall_s']:.1f} s, {runs[-1]['cpu_s']:.1f} s CPU",
+                file=sys.stderr,
+            )
     walls = [run["wall_s"] for run in runs]
     median_s = statistics.median(walls)
+    median_cpu_s = statistics.median(run["cpu_s"] for run in runs)
     result = {
         "participants": args.participants,
         "runs": args.runs,
@@ -82,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
         "min_s": min(walls),
         "max_s": max(walls),
         "median_s_per_participant": median_s / args.participants,
+        "cpu_s": [run["cpu_s"] for run in runs],
+        "median_cpu_s": median_cpu_s,
         "crossings_per_run": runs[0]["tasks_run"],
         "load_average_before": load_before,
         "load_average_after": os.getloadavg(),
@@ -92,7 +105,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"rehearse --participants {args.participants}: median {median_s:.1f} s "
             f"(min {min(walls):.1f}, max {max(walls):.1f}, {args.runs} runs), "
-            f"{median_s / args.participants:.2f} s per participant; load average "
+            f"{median_s / args.participants:.2f} s per participant, {median_cpu_s:.1f} s CPU; "
+            "load average "
             f"{load_before[0]:.1f} before, {result['load_average_after'][0]:.1f} after"
         )
     return 0

@@ -164,7 +164,7 @@ def server(command: list[str], env: dict[str, str], log_path: Path) -> Iterator[
 
 
 def app_server(
-    database_url: str, workers: int, log_dir: Path
+    database_url: str, workers: int, log_dir: Path, pool_size: int | None = None
 ) -> contextlib.AbstractContextManager[str]:
     command = [sys.executable, "-m", "study_app.cli.main", "serve", "--workers", str(workers)]
     env = {
@@ -172,11 +172,13 @@ def app_server(
         "STUDY_APP_SECRET_KEY": SECRET_KEY,
         "STUDY_APP_ROBOT_SPEED": "fast",
     }
+    if pool_size is not None:
+        env["STUDY_APP_DB_POOL_SIZE"] = str(pool_size)
     return server(command, env, log_dir / "app.log")
 
 
 def bare_server(
-    database_url: str, workers: int, log_dir: Path
+    database_url: str, workers: int, log_dir: Path, pool_size: int | None = None
 ) -> contextlib.AbstractContextManager[str]:
     command = [
         sys.executable,
@@ -190,7 +192,10 @@ def bare_server(
         "warning",
         "--no-access-log",
     ]
-    return server(command, {"BENCH_BARE_DATABASE_URL": database_url}, log_dir / "bare.log")
+    env = {"BENCH_BARE_DATABASE_URL": database_url}
+    if pool_size is not None:
+        env["BENCH_BARE_POOL_SIZE"] = str(pool_size)
+    return server(command, env, log_dir / "bare.log")
 
 
 def bare_app() -> Any:
@@ -206,7 +211,12 @@ def bare_app() -> Any:
     from study_app.db import make_engine
     from study_app.models import ItemAnswer
 
-    engine = make_engine(os.environ["BENCH_BARE_DATABASE_URL"])
+    pool = (
+        {"pool_size": int(os.environ["BENCH_BARE_POOL_SIZE"])}
+        if "BENCH_BARE_POOL_SIZE" in os.environ
+        else {}
+    )
+    engine = make_engine(os.environ["BENCH_BARE_DATABASE_URL"], **pool)
     app = FastAPI()
 
     @app.get("/healthz")
@@ -486,19 +496,26 @@ def summarize(run: Run) -> dict[str, Any]:
 
 
 def bench_database(
-    kind: str, *, tablets: int, workers: int, work: Path, seed: int, state_on_open: bool = False
+    kind: str,
+    *,
+    tablets: int,
+    workers: int,
+    work: Path,
+    seed: int,
+    state_on_open: bool = False,
+    pool_size: int | None = None,
 ) -> dict[str, Any]:
     load_before = os.getloadavg()  # the machine may be shared: read the figures with it
     with scratch_database(kind, work) as url:
         questionnaires = seed_questionnaires(url, tablets)
-        with app_server(url, workers, work) as base_url:
+        with app_server(url, workers, work, pool_size) as base_url:
             app_run = asyncio.run(
                 drive(base_url, questionnaires, bare=False, seed=seed, state_on_open=state_on_open)
             )
         check = check_database(url, questionnaires, app_run)
     with scratch_database(kind, work) as bare_url:
         bare_questionnaires = seed_questionnaires(bare_url, tablets)
-        with bare_server(bare_url, workers, work) as base_url:
+        with bare_server(bare_url, workers, work, pool_size) as base_url:
             bare_run = asyncio.run(drive(base_url, bare_questionnaires, bare=True, seed=seed))
         bare_check = check_database(bare_url, bare_questionnaires, bare_run)
     app, bare = summarize(app_run), summarize(bare_run)
@@ -518,6 +535,7 @@ def bench_database(
         "ratio_to_bare_with_opens": round(ratio_with_opens, 2),
         "ratio_goal": RATIO_GOAL,
         "state_on_open": state_on_open,
+        "pool_size": pool_size,
         "load_average_before": [round(x, 2) for x in load_before],
         "load_average_after": [round(x, 2) for x in os.getloadavg()],
         "ok": (
@@ -584,6 +602,13 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="each tablet also GETs its state when it opens (the page itself does not)",
     )
+    parser.add_argument(
+        "--pool-size",
+        type=int,
+        default=None,
+        help="database connections each worker keeps open, app and bare alike (default: the "
+        "app's, 20, with 20 more opened and closed again under load)",
+    )
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = parser.parse_args(argv)
     kinds = [k.strip() for k in args.databases.split(",") if k.strip()]
@@ -601,6 +626,7 @@ def main(argv: list[str] | None = None) -> int:
                 work=work,
                 seed=args.seed,
                 state_on_open=args.state_on_open,
+                pool_size=args.pool_size,
             )
             results.append(result)
             if not args.json:
