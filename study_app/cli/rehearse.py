@@ -100,7 +100,8 @@ def rehearse_command(
         "model",
         "--perception",
         help="Sensing of the simulated robot: 'model' (default: truth plus noise, ~15x faster "
-        "than lidar; 24 participants took 186 s on a shared 2-core machine, 2 took 36 s), "
+        "than lidar; 24 participants took 121 s of CPU, 427 s on a shared 2-core machine at "
+        "load 7-10; 2 took 30 s; benchmarks/bench_rehearsal.py), "
         "'lidar' (simulated LiDAR through the real pipeline) or 'ground_truth'.",
     ),
 ) -> None:
