@@ -150,6 +150,15 @@ class NodeSettings:
     mocap_topic: str = ""
 
 
+def _condition_json(condition: Condition) -> dict[str, Any]:
+    """The condition on /study_app/state: the two switches when that is all it sets (what
+    the ROS parameters show), else its label and overrides (protocol revision 3)."""
+    try:
+        return m.condition_wire(condition, revision=1)
+    except ValueError:
+        return m.condition_wire(condition)
+
+
 class ControllerNode:
     """The rclpy side of the controller: implements `RobotIO` for `Ros2Backend`."""
 
@@ -451,7 +460,7 @@ class ControllerNode:
             "t_s": round(report.t_s, 3),
             "activity": report.activity,
             "phase": report.phase,
-            "condition": m.condition_wire(report.condition),
+            "condition": _condition_json(report.condition),
             "pose": report.pose.to_dict(),
             "goal": None if report.goal is None else report.goal.to_dict(),
             "command": None if report.command is None else report.command.to_dict(),
