@@ -8,6 +8,7 @@ SHIPPED_FOLDERS = {
     "study_app._migrations": "migrations",
     "study_app._migrations.versions": "migrations/versions",
     "study_app._protocols": "protocols",
+    "study_app._protocols.examples": "protocols/examples",
 }
 
 # Namespace packages too: the data folders (templates, static files, maps, questionnaire data)

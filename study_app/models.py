@@ -23,6 +23,7 @@ from sqlalchemy import (
     Text,
     UniqueConstraint,
     false,
+    text,
 )
 from sqlmodel import Field, SQLModel
 
@@ -82,6 +83,11 @@ class Participant(SQLModel, table=True):
     order_slot: int = Field(description="assignment slot; freed again by an exclusion")
     order_index: int = Field(description="row of the counterbalancing scheme")
     condition_order: list[str] = Field(sa_column=Column(JSON, nullable=False))
+    # The levels of the protocol's between factors this participant runs under ({}: none).
+    group_levels: dict[str, str] = Field(
+        default_factory=dict,
+        sa_column=Column(JSON, nullable=False, server_default=text("'{}'")),
+    )
     status: ParticipantStatus = Field(
         default=ParticipantStatus.ENROLLED, sa_type=StatusColumn(ParticipantStatus)
     )
@@ -120,7 +126,8 @@ class StudySession(SQLModel, table=True):
     rerun_of_id: int | None = Field(
         default=None, foreign_key="study_session.id", description="the aborted attempt it replaces"
     )
-    condition_label: str = Field(max_length=40)
+    condition_label: str = Field(max_length=300, description="the within condition's label")
+    # Every factor's level in this session: the condition's and the participant's group's.
     condition_levels: dict[str, str] = Field(sa_column=Column(JSON, nullable=False))
     status: SessionStatus = Field(
         default=SessionStatus.PENDING, sa_type=StatusColumn(SessionStatus)

@@ -16,8 +16,7 @@ protocol_app = typer.Typer(
 
 
 def _summary(path: Path) -> dict[str, Any]:
-    from study_app.conditions import Design
-    from study_app.protocol import ProtocolError, load_protocol
+    from study_app.design import Design, ProtocolError, load_protocol
 
     try:
         loaded = load_protocol(path)
@@ -32,9 +31,20 @@ def _summary(path: Path) -> dict[str, Any]:
         "title": protocol.study.title,
         "target_n": protocol.study.target_n,
         "factors": {f.id: list(f.levels) for f in protocol.factors},
+        "design": [
+            {"id": f.id, "kind": f.kind, "levels": list(f.levels), "robot": f.robot}
+            for f in protocol.factors
+        ],
         "conditions": {c.label: c.as_dict() for c in design.conditions},
+        "condition_overrides": {c.label: c.overrides_dict() for c in design.conditions},
+        "groups": [
+            {"label": g.label, "levels": g.as_dict(), "overrides": g.overrides_dict()}
+            for g in design.groups
+            if g.levels
+        ],
         "counterbalancing": protocol.counterbalancing.scheme,
         "orders": [[design.conditions[i].label for i in order] for order in design.orders],
+        "balanced_block": design.n_cells,
         "tasks": [
             {"number": t.number, "aisle": t.aisle, "robot_waits_at": t.robot_waits_at}
             for t in protocol.session.tasks
@@ -49,15 +59,23 @@ def _summary(path: Path) -> dict[str, Any]:
     }
 
 
+def _overrides_text(overrides: dict[str, Any]) -> str:
+    return ", ".join(f"{key} = {value}" for key, value in overrides.items()) or "(protocol values)"
+
+
 @protocol_app.command("check")
 def check_command(
     path: Path = typer.Argument(..., help="The protocol TOML file to check."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
 ) -> None:
-    """Validate a protocol (keys, types, aisles and places of its map, subscales, predictions).
+    """Validate a protocol: keys, types, factors and what each level sets on the robot.
 
-    Exit code 0 and a summary of the design when it is usable; 2 and every problem, each with
-    the key it is under, when it is not. Nothing is written anywhere.
+    Checks every key and type, each factor's [factors.robot] overrides against the robot's
+    parameter models (an unknown parameter or a bad value is named with its line), that no
+    two factors set the same parameter, the aisles and places of the map, the subscales and
+    the predictions. Exit code 0 and a summary of the design (factors, conditions with their
+    overrides, groups of the between factors, orders) when it is usable; 2 and every problem
+    when it is not. Nothing is written anywhere.
     """
     summary = _summary(path)
     if as_json:
@@ -68,17 +86,29 @@ def check_command(
     typer.echo(
         f"  study      {summary['study']} - {summary['title']} (target N {summary['target_n']})"
     )
-    typer.echo(f"  conditions {', '.join(summary['conditions'])}")
+    for factor in summary["design"]:
+        typer.echo(f"  factor     {factor['id']} ({factor['kind']}): {', '.join(factor['levels'])}")
+    typer.echo(f"  conditions {len(summary['conditions'])} (one session each):")
+    for label, overrides in summary["condition_overrides"].items():
+        typer.echo(f"             {label}: {_overrides_text(overrides)}")
+    if summary["groups"]:
+        typer.echo(f"  groups     {len(summary['groups'])} (one per participant):")
+        for group in summary["groups"]:
+            typer.echo(f"             {group['label']}: {_overrides_text(group['overrides'])}")
     typer.echo(f"  orders     {summary['counterbalancing']}, {n_orders} orders:")
     for index, order in enumerate(summary["orders"], start=1):
         typer.echo(f"             {index}: {' -> '.join(order)}")
     tasks = ", ".join(f"{t['number']}: {t['aisle']} aisle" for t in summary["tasks"])
     typer.echo(f"  tasks      {tasks}")
     typer.echo(f"  measures   {', '.join(summary['measures'])} ({summary['scale_points']} points)")
-    if summary["target_n"] % n_orders:
+    block = summary["balanced_block"]
+    if summary["target_n"] % block:
+        what = f"{n_orders} orders" + (
+            f" x {len(summary['groups'])} groups" if summary["groups"] else ""
+        )
         typer.echo(
-            f"  note       target N {summary['target_n']} is not a multiple of the {n_orders} "
-            "orders: the orders will not be used equally often",
+            f"  note       target N {summary['target_n']} is not a multiple of the {what} "
+            f"({block}): they will not be used equally often",
             err=True,
         )
 
@@ -86,7 +116,7 @@ def check_command(
 @protocol_app.command("schema")
 def schema_command() -> None:
     """Print the JSON Schema of protocol files (every key, its type, default and unit)."""
-    from study_app.protocol import Protocol
+    from study_app.design.protocol import Protocol
 
     print_json(Protocol.model_json_schema())
 

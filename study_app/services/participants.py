@@ -1,7 +1,7 @@
 """Participants: enrol (with consent and their counterbalanced order), exclude, withdraw, delete.
 
 An excluded or withdrawn participant's order slot is free again: the next participant enrolled
-runs the order that was lost (``conditions.next_slot``). A withdrawal keeps or deletes the data
+runs the order that was lost, in the group that lost it (``design.orders.next_slot``). A withdrawal keeps or deletes the data
 collected so far, as the participant chooses; a deletion removes the participant and all their
 data (e.g. enrolled by mistake, or an erasure request). Both are audited with the code only.
 """
@@ -12,7 +12,7 @@ import re
 
 from sqlmodel import Session, col, delete, select
 
-from study_app.conditions import next_slot, order_balance
+from study_app.design.orders import next_slot, order_balance
 from study_app.models import (
     CrossingMetrics,
     FlagReview,
@@ -27,7 +27,7 @@ from study_app.models import (
     TelemetrySample,
     utcnow,
 )
-from study_app.protocol import Protocol
+from study_app.design.protocol import Protocol
 from study_app.services import audit, codes
 from study_app.services.studies import design_of, protocol_of
 from study_app.statuses import ParticipantStatus, SessionStatus, WithdrawalData
@@ -100,7 +100,10 @@ def enrol(
     design = design_of(study)
     protocol = protocol_of(study)
     slot = next_slot(p.order_slot for p in existing if p.status not in SLOT_FREED)
-    order_index, conditions = design.order_for_slot(slot, study.allocation_seed)
+    # A freed slot comes back with its group and its order: a replacement stays in the group
+    # of the participant they replace.
+    assignment = design.assign(slot, study.allocation_seed)
+    order_index, conditions = assignment.order_index, assignment.conditions
     participant = Participant(
         study_id=study.id,
         code=code,
@@ -110,6 +113,7 @@ def enrol(
         order_slot=slot,
         order_index=order_index,
         condition_order=[c.label for c in conditions],
+        group_levels=assignment.group.as_dict(),
         consent_version=consent,
         consented_at=utcnow() if consent else None,
     )
@@ -120,7 +124,7 @@ def enrol(
             participant_id=participant.id,  # type: ignore[arg-type]
             position=position,
             condition_label=condition.label,
-            condition_levels=condition.as_dict(),
+            condition_levels=design.session_levels(condition, assignment.group),
         )
         _add_session_with_tasks(db, session, protocol)
     audit.log(
@@ -133,6 +137,7 @@ def enrol(
             "order_number": order_index + 1,
             "order_slot": slot,
             "order": participant.condition_order,  # hidden in blind mode (_blind)
+            "group": assignment.group.label,  # hidden in blind mode (_blind)
             "consent_version": consent,
         },
     )

@@ -7,9 +7,9 @@ from functools import lru_cache
 
 from sqlmodel import Session, col, select
 
-from study_app.conditions import Design
+from study_app.design.design import Design
+from study_app.design.protocol import LoadedProtocol, Protocol, parse_protocol
 from study_app.models import Study
-from study_app.protocol import LoadedProtocol, Protocol, parse_protocol
 from study_app.services import audit
 
 

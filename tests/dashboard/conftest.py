@@ -144,6 +144,8 @@ def any_backend_client(database_url: str) -> Iterator[tuple[Any, str]]:
 
 
 def switches(label: str) -> dict[str, bool]:
-    """The robot's switches of a condition label: ``R+S-`` -> rotation on, slide off (orders
-    come in permuted blocks, so a test reads its participant's conditions, never assumes them)."""
-    return {"rotation": label.startswith("R+"), "slide": label.endswith("S+")}
+    """The paper's switches of a condition label: ``rotation=on,slide=off`` -> rotation on,
+    slide off (orders come in permuted blocks, so a test reads its participant's conditions,
+    never assumes them)."""
+    levels = dict(pair.split("=") for pair in label.split(","))
+    return {factor: level == "on" for factor, level in levels.items()}

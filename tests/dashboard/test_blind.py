@@ -95,7 +95,7 @@ def test_without_blind_mode_the_same_pages_show_it(
     assert LEAK.search(pages[f"/participants/{participant['id']}"])
     assert LEAK.search(pages[f"/sessions/{participant['sessions'][0]['id']}"])
     assert "turned only 20 deg" in pages["/"]
-    assert "R+S+" in pages["/"]  # the order table
+    assert "rotation=on,slide=on" in pages["/"]  # the order table
 
 
 def test_blind_mode_can_be_switched_in_the_page(fast_client: Any) -> None:

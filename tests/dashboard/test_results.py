@@ -22,7 +22,7 @@ def test_blind_mode_keeps_the_report_and_the_exports_closed(fast_client: Any) ->
     login(fast_client, "alice", blind=True)
     page = fast_client.get("/results/report")
     assert "switch blind mode off" in page.text
-    assert "R+S+" not in page.text
+    assert "rotation=on,slide=on" not in page.text
     assert fast_client.get("/api/exports.zip").status_code == 403
 
 
@@ -48,7 +48,7 @@ def test_the_report_of_three_complete_participants(
         )
         assert done.status_code == 200, done.text
     results = fast_client.get("/results")
-    assert results.text.count("R+S+") >= 3
+    assert results.text.count("rotation=on,slide=on") >= 3
     from analysis.report_cache import REPORT_FRAGMENTS
 
     before = REPORT_FRAGMENTS.info()

@@ -39,7 +39,7 @@ def test_schedule_json_prints_williams_orders() -> None:
     orders = json.loads(result.stdout)["orders"]
     assert len(orders) == 6
     assert orders[4] == orders[0]
-    assert all(sorted(o) == ["R+S+", "R+S-", "R-S+", "R-S-"] for o in orders)
+    assert all(sorted(o) == ["rotation=on,slide=on", "rotation=on,slide=off", "rotation=off,slide=on", "rotation=off,slide=off"] for o in orders)
 
 
 def test_schedule_refuses_a_bad_protocol(tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -89,7 +89,7 @@ def test_schedule_is_the_studys_own_and_refused_in_blind_mode_without_an_admin( 
         get_settings.cache_clear()
         refused = runner.invoke(app, ["schedule", "-n", "8"])
         assert refused.exit_code == 2 and "the study is blind" in refused.output
-        assert "R+S+" not in refused.output
+        assert "rotation=on,slide=on" not in refused.output
         not_admin = runner.invoke(
             app,
             ["schedule", "-n", "8", "--as-admin", "carl", "--password-stdin"],

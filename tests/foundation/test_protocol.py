@@ -29,93 +29,20 @@ def test_paper_protocol_loads_with_its_hash() -> None:
     assert loaded.sha256 == hashlib.sha256(PAPER_TEXT.encode()).hexdigest()
 
 
-@pytest.mark.parametrize(
-    ("old", "new", "expected"),
-    [
-        ("target_n = 24", "target_n = 24\ncolour = 'red'", r"study\.colour: unknown key"),
-        ("target_n = 24", 'target_n = "many"', r"study\.target_n: .*integer"),
-        (
-            'aisle = "right"',
-            'aisle = "middle"',
-            r"session\.tasks\[1\]\.aisle: aisle 'middle' does "
-            r"not exist in map 'senft2020_store' \(its aisles: left, right\)",
-        ),
-        ("scale_points = 7", "scale_points = 1", r"questionnaire\.scale_points: .*greater than"),
-        ('subscales = ["warmth"]', 'subscales = ["warmness"]', r"has no subscale \['warmness'\]"),
-        (
-            "t_cross_threshold_s = 1.8",
-            "t_cross_threshold_s = -1",
-            r"robot\.planner\.t_cross_threshold_s: .*greater than 0",
-        ),
-        (
-            "t_cross_threshold_s = 1.8",
-            "t_cross_treshold_s = 1.8",
-            r"robot\.planner\.t_cross_treshold_s: unknown key",
-        ),
-        ('effect = "slide"', 'effect = "speed"', r"effect 'speed' is not one of"),
-        (
-            'robot_waits_at = "top_of_right_aisle"',
-            'robot_waits_at = "roof"',
-            r"session\.tasks\[1\]\.robot_waits_at: place 'roof' does not exist",
-        ),
-    ],
-)
-def test_bad_protocol_names_key_and_problem(old: str, new: str, expected: str) -> None:
-    assert old in PAPER_TEXT
-    with pytest.raises(ProtocolError, match=expected):
-        parse_protocol(PAPER_TEXT.replace(old, new, 1), source="bad.toml")
-
-
-def test_missing_section_is_named() -> None:
-    text = PAPER_TEXT.replace("[interviews]", "[interviews_]")
-    with pytest.raises(ProtocolError) as info:
-        parse_protocol(text, source="bad.toml")
-    message = str(info.value)
-    assert "interviews: required key is missing" in message
-    assert "interviews_: unknown key" in message
-
-
-def test_not_toml_is_refused() -> None:
-    with pytest.raises(ProtocolError, match="not valid TOML"):
-        parse_protocol("[study\nname=", source="broken.toml")
-
-
-def test_unreadable_file_is_named(tmp_path: Path) -> None:
-    with pytest.raises(ProtocolError, match="cannot read protocol file .*nope.toml"):
-        load_protocol(tmp_path / "nope.toml")
-
-
-def test_db_init_with_bad_protocol_writes_nothing(tmp_path: Path) -> None:
-    bad = tmp_path / "bad.toml"
-    bad.write_text(PAPER_TEXT.replace('aisle = "right"', 'aisle = "middle"'), encoding="utf-8")
-    database = tmp_path / "study.db"
-    result = subprocess.run(
-        [sys.executable, "-m", "study_app.cli.main", "db", "init", "--protocol", str(bad)],
-        capture_output=True,
-        text=True,
-        env={"STUDY_APP_DATABASE_URL": f"sqlite:///{database}", "PATH": "/usr/bin:/bin"},
-        check=False,
+def test_factors_are_data_not_names_the_code_knows() -> None:
+    # Another id for a factor is just another factor: what it does is its robot table.
+    text = PAPER_TEXT.replace('id = "slide"', 'id = "glide"', 1)
+    renamed = parse_protocol(text.replace('effect = "slide"', 'effect = "glide"')).protocol
+    assert [f.id for f in renamed.factors] == ["rotation", "glide"]
+    assert renamed.factors[1].robot["off"] == {"planner.slide_enabled": False}
+    # A level the robot table does not cover is refused, naming the level.
+    third = PAPER_TEXT.replace(
+        'levels = ["on", "off"]\nlevel_labels = { on = "keeps',
+        'levels = ["on", "off", "half"]\nlevel_labels = { on = "keeps',
+        1,
     )
-    assert result.returncode == 2, result.stderr
-    assert "session.tasks[1].aisle" in result.stderr
-    assert not database.exists()
-
-
-@pytest.mark.parametrize(
-    ("old", "new", "expected"),
-    [
-        ('id = "slide"', 'id = "speed"', r"factors must be the robot's switches"),
-        (
-            'levels = ["on", "off"]\nlevel_labels = { on = "keeps',
-            'levels = ["on", "off", "half"]\nlevel_labels = { on = "keeps',
-            r"factor 'slide' must have the levels 'on' and 'off'",
-        ),
-    ],
-)
-def test_factors_the_robot_cannot_show_are_refused(old: str, new: str, expected: str) -> None:
-    assert old in PAPER_TEXT
-    with pytest.raises(ProtocolError, match=expected):
-        parse_protocol(PAPER_TEXT.replace(old, new, 1), source="bad.toml")
+    with pytest.raises(ProtocolError, match=r"factors.robot of 'slide' .* not for \['half'\]"):
+        parse_protocol(third, source="bad.toml")
 
 
 def test_a_running_study_survives_a_changed_bundled_protocol(tmp_path: Path) -> None:

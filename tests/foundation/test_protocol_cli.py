@@ -15,8 +15,8 @@ def test_check_summarises_a_good_protocol() -> None:
     result = CliRunner().invoke(app, ["protocol", "check", str(DEFAULT_PROTOCOL_PATH), "--json"])
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
-    assert list(summary["conditions"]) == ["R+S+", "R+S-", "R-S+", "R-S-"]
-    assert summary["conditions"]["R-S+"] == {"rotation": "off", "slide": "on"}
+    assert list(summary["conditions"]) == ["rotation=on,slide=on", "rotation=on,slide=off", "rotation=off,slide=on", "rotation=off,slide=off"]
+    assert summary["conditions"]["rotation=off,slide=on"] == {"rotation": "off", "slide": "on"}
     assert len(summary["orders"]) == 4
     assert [t["aisle"] for t in summary["tasks"]] == ["left", "right", "left"]
     assert summary["measures"] == ["warmth", "likeability"]
