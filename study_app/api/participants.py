@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
 from collections.abc import Iterator
 from datetime import datetime
 from typing import Annotated, Any
@@ -125,6 +126,10 @@ class ParticipantOut(BaseModel):
         "session's position it would name the condition"
     )
     condition_order: list[str] | None = Field(description="null in blind mode")
+    group: dict[str, str] | None = Field(
+        description="the participant's level of each between factor ({} when the design has "
+        "none); null in blind mode"
+    )
     exclusion_reason: str | None
     created_at: datetime
     completed_at: datetime | None
@@ -190,6 +195,7 @@ def participant_out(db: Session, participant: Participant, *, blind: bool) -> Pa
         for note in questionnaires.notes_of(db=db, participant_id=participant.id)
         if note.kind == "final"
     ]
+    terms = _blind.terms_if(db, blind)
     return ParticipantOut(
         id=participant.id,
         code=participant.code,
@@ -200,6 +206,7 @@ def participant_out(db: Session, participant: Participant, *, blind: bool) -> Pa
         order_slot=None if blind else participant.order_slot,
         order_index=None if blind else participant.order_index,
         condition_order=None if blind else list(participant.condition_order),
+        group=None if blind else dict(participant.group_levels),
         exclusion_reason=participant.exclusion_reason,
         created_at=participant.created_at,
         completed_at=participant.completed_at,
@@ -215,7 +222,7 @@ def participant_out(db: Session, participant: Participant, *, blind: bool) -> Pa
                 title=f"Session {s.position} of {n}",
                 condition=None if blind else s.condition_label,
                 status=s.status,
-                flag_reason=_blind.reason(s.flag_reason, blind=blind),
+                flag_reason=_blind.reason(s.flag_reason, blind=blind, terms=terms),
             )
             for s in sessions
         ],
@@ -225,9 +232,13 @@ def participant_out(db: Session, participant: Participant, *, blind: bool) -> Pa
 
 
 def audit_out(
-    event: AuditEvent, *, blind: bool, targets: dict[tuple[str, int], str] | None = None
+    event: AuditEvent,
+    *,
+    blind: bool,
+    targets: dict[tuple[str, int], str] | None = None,
+    terms: re.Pattern[str] = _blind.NO_TERMS,
 ) -> AuditOut:
-    details = _blind.audit_details(event.details, blind=blind)
+    details = _blind.audit_details(event.details, blind=blind, terms=terms)
     target = event.target_type.replace("_", " ")
     if event.target_id is not None:
         target = (targets or {}).get(
@@ -306,13 +317,18 @@ def audit_targets(db: Session, events: list[AuditEvent]) -> dict[tuple[str, int]
 
 def audit_rows(db: Session, events: list[AuditEvent], *, blind: bool) -> list[AuditOut]:
     targets = audit_targets(db, events)
-    return [audit_out(e, blind=blind, targets=targets) for e in events]
+    terms = _blind.terms_if(db, blind)
+    return [audit_out(e, blind=blind, targets=targets, terms=terms) for e in events]
 
 
 def flags_of(db: Session, study: Study, *, blind: bool) -> list[FlagOut]:
     """Every flag of the study with its state (open, resolved, excluded)."""
     assert study.id is not None
-    return [flag_out(f, blind=blind) for f in flags.flags_of_study(db=db, study_id=study.id)]
+    terms = _blind.terms_if(db, blind)
+    return [
+        flag_out(f, blind=blind, terms=terms)
+        for f in flags.flags_of_study(db=db, study_id=study.id)
+    ]
 
 
 def balance_rows(db: Session, study: Study, *, blind: bool) -> list[BalanceRowOut]:
@@ -622,7 +638,8 @@ def resolve_flag(
     """Resolve a flag with a note: looked at, the data stays (audited)."""
     flag = flags.resolve(db=db, key=body.key, note=body.note, actor=user.username)
     db.commit()
-    return flag_out(flag, blind=is_blind(request))
+    blind = is_blind(request)
+    return flag_out(flag, blind=blind, terms=_blind.terms_if(db, blind))
 
 
 @router.post("/flags/reopen", response_model=FlagOut)
@@ -630,7 +647,8 @@ def reopen_flag(body: FlagKeyIn, request: Request, db: DbDep, user: ApiExperimen
     """Open a resolved flag again (audited)."""
     flag = flags.reopen(db=db, key=body.key, actor=user.username)
     db.commit()
-    return flag_out(flag, blind=is_blind(request))
+    blind = is_blind(request)
+    return flag_out(flag, blind=blind, terms=_blind.terms_if(db, blind))
 
 
 @router.post("/participants/{participant_id}/withdraw", response_model=ParticipantOut)

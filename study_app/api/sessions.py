@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import asyncio
 import inspect
+import re
 import time
 from collections.abc import Callable
 from datetime import datetime
@@ -123,7 +124,11 @@ class FlagOut(BaseModel):
     reviewed_at: datetime | None
 
 
-def flag_out(flag: flag_service.Flag, *, blind: bool) -> FlagOut:
+def flag_out(
+    flag: flag_service.Flag, *, blind: bool, terms: re.Pattern[str] | None = None
+) -> FlagOut:
+    """A flag as this viewer may read it; ``terms``: the study's telling words (blind)."""
+    words = terms if terms is not None else _blind.NO_TERMS
     return FlagOut(
         key=flag.key,
         kind=flag.kind,
@@ -132,9 +137,9 @@ def flag_out(flag: flag_service.Flag, *, blind: bool) -> FlagOut:
         session_id=flag.session_id,
         position=flag.position,
         task_number=flag.task_number,
-        reason=_blind.reason(flag.reason, blind=blind) or "",
+        reason=_blind.reason(flag.reason, blind=blind, terms=words) or "",
         state=flag.state,
-        note=_blind.reason(flag.note, blind=blind),
+        note=_blind.reason(flag.note, blind=blind, terms=words),
         reviewed_by=flag.reviewed_by,
         reviewed_at=flag.reviewed_at,
     )
@@ -236,7 +241,7 @@ def task_out(task: Task, *, db: Session, blind: bool, samples: int) -> TaskOut:
         condition_shown=task.condition_shown,
         sensing_ok=check.get("sensing_ok"),
         flagged=bool(task.flag_reason),
-        flag_reason=_blind.reason(task.flag_reason, blind=blind),
+        flag_reason=_blind.reason(task.flag_reason, blind=blind, terms=_blind.terms_if(db, blind)),
         samples=samples,
     )
 
@@ -283,6 +288,7 @@ def session_state(
         session_facts.load_facts(db=db, session=session, robot_connected=link.connected)
     )
     step = the_plan.next
+    terms = _blind.terms_if(db, blind)
     return SessionStateOut(
         id=session.id,
         participant_id=participant.id,
@@ -300,7 +306,7 @@ def session_state(
         status=session.status,
         started_at=session.started_at,
         ended_at=session.ended_at,
-        flag_reason=_blind.reason(session.flag_reason, blind=blind),
+        flag_reason=_blind.reason(session.flag_reason, blind=blind, terms=terms),
         next=NextStepOut(
             action=step.action,
             waiting=step.waiting,
@@ -315,7 +321,7 @@ def session_state(
             for a in the_plan.allowed
         ],
         flags=[
-            flag_out(f, blind=blind)
+            flag_out(f, blind=blind, terms=terms)
             for f in flag_service.flags_of_session(db=db, session_id=session.id)
         ],
         tasks=[task_out(t, db=db, blind=blind, samples=counts.get(t.id or 0, 0)) for t in tasks],

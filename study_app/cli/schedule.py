@@ -93,20 +93,27 @@ def schedule(
     password_stdin: bool = typer.Option(
         False, "--password-stdin", help="With --as-admin: read the password from standard input."
     ),
-    as_json: bool = typer.Option(False, "--json", help='Print {"orders": [[label, ...], ...]}.'),
+    as_json: bool = typer.Option(
+        False,
+        "--json",
+        help='Print a JSON list, one {"participant": N, "group": {between factor: level}, '
+        '"order": [condition label, ...]} per participant (1-based; group {} without between '
+        "factors).",
+    ),
 ) -> None:
-    """Print each participant's order of conditions, as the study hands them out.
+    """Print each participant's group and order of conditions, as the study hands them out.
 
-    With the paper's protocol the scheme is a Williams balanced Latin square over the four
-    conditions R+S+, R+S-, R-S+, R-S- (R = rotation, S = slide; + on, - off): every block of
-    four participants sees every condition in every position, and every condition directly
-    after every other once. A study hands the four orders of each block out in a secret random
+    A condition label is the factor=level pairs of the within factors joined by commas, in
+    the protocol's order (rotation=on,slide=off). With the paper's protocol the scheme is a
+    Williams balanced Latin square over its four conditions: every block of four participants
+    sees every condition in every position, and every condition directly after every other
+    once. Between factors put each participant in one group; a block is every group with
+    every order once. A study hands the cells of each block out in a secret random
     permutation (its allocation seed), so the list is the study's own: the N-th participant
-    enrolled (nobody excluded) gets the N-th line. In a blind study it is refused unless an
-    admin reveals it (--as-admin NAME; audited).
+    enrolled (nobody excluded) gets the N-th line; --protocol FILE lists them in turn. In a
+    blind study it is refused unless an admin reveals it (--as-admin NAME; audited).
     """
-    from study_app.conditions import Design
-    from study_app.protocol import ProtocolError, load_protocol, parse_protocol
+    from study_app.design import Design, ProtocolError, load_protocol, parse_protocol
     from study_app.settings import get_settings
 
     settings = get_settings()
@@ -126,12 +133,18 @@ def schedule(
         except ProtocolError as exc:
             fail(str(exc))
         design, seed = Design.from_protocol(loaded.protocol), None
-    orders = design.schedule(participants, seed)
+    assignments = design.assignments(participants, seed)
     if as_json:
-        print_json({"orders": orders})
+        print_json(
+            [
+                {"participant": index, "group": a.group.as_dict(), "order": a.labels}
+                for index, a in enumerate(assignments, start=1)
+            ]
+        )
         return
-    for index, order in enumerate(orders, start=1):
-        typer.echo(f"P{index:02d}  " + "  ".join(order))
+    for index, assignment in enumerate(assignments, start=1):
+        group = f"[{assignment.group.label}]  " if assignment.group.levels else ""
+        typer.echo(f"P{index:02d}  {group}" + "  ".join(assignment.labels))
 
 
 def register(app: typer.Typer) -> None:

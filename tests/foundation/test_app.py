@@ -36,10 +36,45 @@ def test_healthz_reports_an_unreachable_database(tmp_path) -> None:  # type: ign
 def test_schedule_json_prints_williams_orders() -> None:
     result = CliRunner().invoke(app, ["schedule", "--participants", "6", "--json"])
     assert result.exit_code == 0, result.output
-    orders = json.loads(result.stdout)["orders"]
-    assert len(orders) == 6
+    rows = json.loads(result.stdout)
+    assert [row["participant"] for row in rows] == [1, 2, 3, 4, 5, 6]
+    assert all(row["group"] == {} for row in rows)
+    orders = [row["order"] for row in rows]
     assert orders[4] == orders[0]
-    assert all(sorted(o) == ["rotation=on,slide=on", "rotation=on,slide=off", "rotation=off,slide=on", "rotation=off,slide=off"] for o in orders)
+    paper = ["rotation=off,slide=off", "rotation=off,slide=on", "rotation=on,slide=off"]
+    assert all(sorted(o) == [*paper, "rotation=on,slide=on"] for o in orders)
+
+
+def test_schedule_json_gives_between_groups() -> None:
+    from study_app.resources import protocols_dir
+
+    between = protocols_dir() / "examples" / "step_distance_between.toml"
+    result = CliRunner().invoke(
+        app, ["schedule", "--protocol", str(between), "--participants", "4", "--json"]
+    )
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout) == [
+        {
+            "participant": 1,
+            "group": {"step_distance": "far"},
+            "order": ["rotation=on", "rotation=off"],
+        },
+        {
+            "participant": 2,
+            "group": {"step_distance": "near"},
+            "order": ["rotation=on", "rotation=off"],
+        },
+        {
+            "participant": 3,
+            "group": {"step_distance": "far"},
+            "order": ["rotation=off", "rotation=on"],
+        },
+        {
+            "participant": 4,
+            "group": {"step_distance": "near"},
+            "order": ["rotation=off", "rotation=on"],
+        },
+    ]
 
 
 def test_schedule_refuses_a_bad_protocol(tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -83,7 +118,7 @@ def test_schedule_is_the_studys_own_and_refused_in_blind_mode_without_an_admin( 
     try:
         shown = runner.invoke(app, ["schedule", "-n", "8", "--json"])
         assert shown.exit_code == 0, shown.output
-        assert json.loads(shown.stdout)["orders"] == enrolled
+        assert [row["order"] for row in json.loads(shown.stdout)] == enrolled
 
         monkeypatch.setenv("STUDY_APP_BLIND_MODE", "true")
         get_settings.cache_clear()
@@ -106,7 +141,7 @@ def test_schedule_is_the_studys_own_and_refused_in_blind_mode_without_an_admin( 
             input="boss-pass-123\n",
         )
         assert revealed.exit_code == 0, revealed.output
-        assert json.loads(revealed.stdout)["orders"] == enrolled
+        assert [row["order"] for row in json.loads(revealed.stdout)] == enrolled
         with Session(engine) as db:
             reveals = db.exec(select(AuditEvent).where(AuditEvent.action == "schedule.reveal"))
             assert [e.actor for e in reveals] == ["boss"]

@@ -9,6 +9,7 @@ from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse
 from sqlmodel import col, select
 
+from study_app.api import _blind
 from study_app.api._render import render
 from study_app.api.auth import PageUser, is_blind
 from study_app.api.deps import DbDep, StudyDep
@@ -35,8 +36,9 @@ def results_page(request: Request, db: DbDep, study: StudyDep, user: PageUser) -
         )
     )
     by_session: dict[int, list[Any]] = {}
+    terms = _blind.terms_if(db, blind)
     for flag in flags.flags_of_study(db=db, study_id=study.id):
-        by_session.setdefault(flag.session_id, []).append(flag_out(flag, blind=blind))
+        by_session.setdefault(flag.session_id, []).append(flag_out(flag, blind=blind, terms=terms))
     rows = []
     for session, participant in db.exec(statement):
         response = questionnaires.response_for_session(db=db, session_id=session.id or 0)
