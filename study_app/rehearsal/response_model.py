@@ -110,8 +110,13 @@ class ResponseModel:
         )
 
 
-def _contrast(effect: str, condition: Mapping[str, str]) -> float:
-    codes = [0.5 if condition[factor] == "on" else -0.5 for factor in effect.split(":")]
+def _contrast(effect: str, condition: Mapping[str, str]) -> float | None:
+    """The +-1/2 code of ``effect`` in ``condition``; None when the effect is not one of this
+    design's on/off factors (a design without that factor: the effect does not apply)."""
+    levels = [condition.get(factor) for factor in effect.split(":")]
+    if any(level not in ("on", "off") for level in levels):
+        return None
+    codes = [0.5 if level == "on" else -0.5 for level in levels]
     # A two-way interaction coded as 2 * (a * b) is +-1/2 too, so its effect is a difference of
     # differences over two, like the main effects.
     return float(np.prod(codes) * (2 ** (len(codes) - 1)))
@@ -132,7 +137,9 @@ class SimulatedRespondent:
             self._person[measure] = float(self.rng.normal(0.0, spec.person_sd))
         value = spec.mean + self._person[measure]
         for effect, size in spec.effects.items():
-            value += size * _contrast(effect, condition)
+            code = _contrast(effect, condition)
+            if code is not None:
+                value += size * code
         return value + float(self.rng.normal(0.0, spec.noise_sd))
 
     def answer(

@@ -27,12 +27,27 @@ from study_app.rehearsal.behaviour import (
 from study_app.rehearsal.response_model import ResponseModel, SimulatedRespondent
 
 # Short interview answers in the spirit of the paper's (Sec. 6.3), by what the robot did.
+# What the paper's participants said of its four robots (Sec. 6.3), by condition label; the
+# conditions of other designs get the plain answers.
 _DESCRIPTIONS = {
-    (True, True): ("It was kind.", "It was welcoming the customer.", "It was watching me."),
-    (True, False): ("It behaved like a human.", "It was monitoring.", "It did not disturb me."),
-    (False, True): ("It was rushing.", "It avoided me.", "It did not look at me."),
-    (False, False): ("It avoided me and stopped.", "An obstacle.", "It let me pick up the goods."),
+    "rotation=on,slide=on": (
+        "It was kind.",
+        "It was welcoming the customer.",
+        "It was watching me.",
+    ),
+    "rotation=on,slide=off": (
+        "It behaved like a human.",
+        "It was monitoring.",
+        "It did not disturb me.",
+    ),
+    "rotation=off,slide=on": ("It was rushing.", "It avoided me.", "It did not look at me."),
+    "rotation=off,slide=off": (
+        "It avoided me and stopped.",
+        "An obstacle.",
+        "It let me pick up the goods.",
+    ),
 }
+_PLAIN_DESCRIPTIONS = ("It let me pass.", "A robot in the aisle.", "It kept to its side.")
 _FINAL_INTERVIEW = (
     "Preferred the robots that turned towards me; the one that kept moving seemed in a hurry."
 )
@@ -267,8 +282,7 @@ def rehearse(
                 rng=rng,
                 seconds_per_item=config.seconds_per_item,
             )
-            levels = state["condition_levels"]
-            said = _DESCRIPTIONS[(levels["rotation"] == "on", levels["slide"] == "on")]
+            said = _DESCRIPTIONS.get(str(state.get("condition")), _PLAIN_DESCRIPTIONS)
             api.post(f"/api/sessions/{summary['id']}/finish", {"note": str(rng.choice(said))})
             if on_session_done is not None:
                 on_session_done(code, position)
