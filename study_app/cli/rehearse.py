@@ -93,7 +93,10 @@ def rehearse_command(
     ),
     fresh: bool = typer.Option(False, "--fresh", help="Delete an earlier rehearsal in --out."),
     protocol: Path | None = typer.Option(
-        None, "--protocol", help="Protocol TOML (default: the paper's, senft2020)."
+        None,
+        "--protocol",
+        help="Protocol TOML of the study to rehearse: its factors, conditions, groups and "
+        "orders (default: STUDY_APP_PROTOCOL_PATH, else the paper's senft2020).",
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the outcome as one JSON object."),
     perception: str = typer.Option(
@@ -118,7 +121,7 @@ def rehearse_command(
     from sqlmodel import Session
 
     from study_app.db import make_engine
-    from study_app.protocol import ProtocolError, load_protocol
+    from study_app.design import ProtocolError, load_protocol
     from study_app.questionnaires.instruments import select_items
     from study_app.rehearsal.response_model import ResponseModel
     from study_app.rehearsal.runner import RehearsalConfig, RehearsalError, StudyApi, rehearse
@@ -164,7 +167,7 @@ def rehearse_command(
         response_model=ResponseModel.from_eta_p2().scaled(effects_scale),
     )
     settings = Settings(database_url=url, protocol_path=protocol_path)
-    from study_app.conditions import Design
+    from study_app.design import Design
 
     sessions_per_participant = len(Design.from_protocol(loaded.protocol).conditions)
     try:
@@ -200,7 +203,7 @@ def rehearse_command(
         "robot_perception": perception,
     }
     try:
-        summary["analysis"] = _analyse(dataset, out=out, quiet=as_json)
+        summary["analysis"] = _analyse(dataset, protocol=loaded.protocol, out=out, quiet=as_json)
     except ValueError as exc:  # e.g. a one-participant smoke test: no ANOVA possible
         summary["analysis"] = None
         summary["analysis_skipped"] = str(exc)
@@ -223,8 +226,30 @@ def rehearse_command(
     )
 
 
-def _analyse(dataset: Any, *, out: Path, quiet: bool) -> dict[str, Any]:
-    """The repeated-measures ANOVA of the rehearsal, and the report in ``out`` if available."""
+def _analyse(dataset: Any, *, protocol: Any, out: Path, quiet: bool) -> dict[str, Any]:
+    """The ANOVA of the rehearsal for the protocol's design, and the report in ``out``."""
+    from analysis.design_spec import design_from_protocol
+
+    design = design_from_protocol(protocol)
+    # The paper's 2 x 2 keeps the analysis it always had; any other design: afex's ANOVA.
+    paper_like = design.is_paper_like()
+    payload = _paper_anova(dataset) if paper_like else _design_anova(dataset, design)
+    try:
+        from analysis.report import write_report
+
+        paths = write_report(dataset, out_dir=out / "report")
+    except ImportError:
+        return payload
+    except ValueError as exc:  # a design the report cannot draw yet: the ANOVA stands
+        typer.echo(f"study-app: report skipped: {exc}", err=True)
+        return payload
+    if not quiet:
+        html = next((path for path in paths.values() if str(path).endswith(".html")), None)
+        typer.echo(f"report: {html or out / 'report'}")
+    return payload
+
+
+def _paper_anova(dataset: Any) -> dict[str, Any]:
     from analysis.anova import rm_anova_by_measure
 
     results = rm_anova_by_measure(dataset.scores, within=dataset.factor_names)
@@ -233,14 +258,32 @@ def _analyse(dataset: Any, *, out: Path, quiet: bool) -> dict[str, Any]:
         payload.setdefault(str(record["measure"]), {})[str(record["effect"])] = {
             key: record[key] for key in ("F", "df1", "df2", "p", "eta_p2") if key in record
         }
-    try:
-        from analysis.report import write_report
-    except ImportError:
-        return payload
-    paths = write_report(dataset, out_dir=out / "report")
-    if not quiet:
-        html = next((path for path in paths.values() if str(path).endswith(".html")), None)
-        typer.echo(f"report: {html or out / 'report'}")
+    return payload
+
+
+_DESIGN_FIELDS = ("F", "df1", "df2", "p", "eta_p2", "eta_g2", "eps_gg", "p_gg", "eps_hf", "p_hf")
+
+
+def _design_anova(dataset: Any, design: Any) -> dict[str, Any]:
+    """Mixed / k-level ANOVA per measure (afex's names and fields); NaN fields left out."""
+    import math
+
+    from analysis.design_anova import design_anova
+
+    scores = dataset.scores
+    if scores["participant"].nunique() < 2:
+        raise ValueError("fewer than two participants: no ANOVA possible")
+    payload: dict[str, Any] = {}
+    for measure, rows in scores.groupby("measure", sort=False):
+        table = design_anova(rows, design=design, dv="score", label=str(measure))
+        payload[str(measure)] = {
+            str(record["effect"]): {
+                key: float(record[key])
+                for key in _DESIGN_FIELDS
+                if record.get(key) is not None and not math.isnan(float(record[key]))
+            }
+            for record in table.to_dict(orient="records")
+        }
     return payload
 
 

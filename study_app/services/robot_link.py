@@ -650,7 +650,7 @@ def task_context(*, db: Session, task_id: int) -> TaskContext | None:
     from study_app.models import Participant, Study, StudySession, Task
     from study_app.robot.types import Condition
     from study_app.robot.world import load_world
-    from study_app.services.studies import protocol_of
+    from study_app.services.studies import design_of, protocol_of
 
     task = db.get(Task, task_id)
     if task is None:
@@ -660,14 +660,17 @@ def task_context(*, db: Session, task_id: int) -> TaskContext | None:
     study = None if participant is None else db.get(Study, participant.study_id)
     if session is None or study is None:
         return None
-    levels = session.condition_levels or {}
-    if "rotation" not in levels or "slide" not in levels:
-        return None  # not the robot's 2 x 2: the robot's metrics are used as they are
+    levels = dict(session.condition_levels or {})
+    design = design_of(study)
+    try:
+        overrides = design.overrides_for(levels)
+    except ValueError:
+        return None  # levels the design does not know: the robot's metrics are used as they are
     robot = protocol_of(study).robot
     return TaskContext(
         world=load_world(robot.map),
         aisle=task.aisle,
-        condition=Condition(rotation=levels["rotation"] == "on", slide=levels["slide"] == "on"),
+        condition=Condition(label=design.full_label(levels), overrides=tuple(overrides.items())),
         robot_radius_m=robot.params().body.footprint_radius_m,
     )
 

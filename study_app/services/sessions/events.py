@@ -89,7 +89,7 @@ def recover_after_restart(link: RobotLink) -> list[int]:
             if not link.connected:
                 continue
             try:
-                condition = robot_condition(session)
+                condition = robot_condition(db, session)
                 send(
                     db=db,
                     link=link,
@@ -148,7 +148,7 @@ def complete_task(
     check: dict[str, Any]
     try:
         result = check_condition(
-            condition=robot_condition(session),
+            condition=robot_condition(db, session),
             metrics=Metrics.from_dict(metrics),
             samples=[Sample.from_dict(s) for s in samples],
         )

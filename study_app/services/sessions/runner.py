@@ -47,10 +47,9 @@ from study_app.services.sessions.facts import (
 )
 from study_app.services.sessions.machine import FailureCause
 from study_app.services.sessions.steps import StepName
-from study_app.services.studies import protocol_of
+from study_app.services.studies import design_of, protocol_of
 from study_app.statuses import ParticipantStatus, SessionStatus, TaskStatus
 
-ROBOT_FACTORS = ("rotation", "slide")
 T = TypeVar("T")
 
 
@@ -66,16 +65,17 @@ class StepInputs:
     seed: int | None = None
 
 
-def robot_condition(session: StudySession) -> Condition:
-    """The robot's switches for a session's condition levels."""
-    levels = session.condition_levels
-    missing = [f for f in ROBOT_FACTORS if f not in levels]
-    if missing:
-        raise StepRefusedError(
-            f"the session's condition {levels} does not name the robot's switches "
-            f"{', '.join(missing)}; the robot only knows rotation and slide"
-        )
-    return Condition(rotation=levels["rotation"] == "on", slide=levels["slide"] == "on")
+def robot_condition(db: Session, session: StudySession) -> Condition:
+    """What the robot runs in ``session``: the overrides its factor levels set (the protocol's
+    ``[factors.robot]``), labelled with every factor's ``factor=level``."""
+    participant = participant_of(db, session.participant_id)
+    design = design_of(study_of(db, participant))
+    levels = dict(session.condition_levels)
+    try:
+        overrides = design.overrides_for(levels)
+    except ValueError as exc:
+        raise StepRefusedError(f"the session's condition cannot go to the robot: {exc}") from exc
+    return Condition(label=design.full_label(levels), overrides=tuple(overrides.items()))
 
 
 def task_ref(task: Task) -> str:
@@ -141,7 +141,7 @@ def start_session(*, db: Session, link: RobotLink, session_id: int, actor: str) 
     session = session_of(db, session_id)
     check_allowed(db=db, link=link, session=session, step=StepName.START_SESSION)
     participant = participant_of(db, session.participant_id)
-    condition = robot_condition(session)
+    condition = robot_condition(db, session)
     command = send(
         db=db,
         link=link,
