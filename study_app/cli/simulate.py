@@ -47,6 +47,7 @@ _SCENARIO_OVERRIDES = {
     "perception": "perception",
 }
 _SCENARIO_REFUSED = (
+    "condition_label",
     "human_speed",
     "human_side",
     "map_ref",
@@ -88,6 +89,15 @@ def simulate(
     ),
     protocol: Path | None = typer.Option(
         None, "--protocol", help="Study protocol whose robot section (map, parameters) to use."
+    ),
+    condition_label: str | None = typer.Option(
+        None,
+        "--condition",
+        help="A condition of the protocol's design, as its label (speed=fast,rotation=on; "
+        "with between factors their levels too, any order): the robot runs with the "
+        "overrides its levels set. Replaces --rotation/--slide; the protocol is --protocol "
+        "or STUDY_APP_PROTOCOL_PATH (default: the paper's).",
+        metavar="LABEL",
     ),
     perception: PerceptionMode | None = typer.Option(
         None,
@@ -164,16 +174,18 @@ def simulate(
     from study_app.robot.types import Condition
     from study_app.robot.world import load_world
 
+    given = {
+        name
+        for name in ctx.params
+        if getattr(ctx.get_parameter_source(name), "name", None) == "COMMANDLINE"
+    }
+    if condition_label is not None and {"rotation", "slide"} & given:
+        fail("--condition gives the robot's overrides: --rotation/--slide cannot apply")
     if plot is not None and plot.suffix.lower() != ".png":
         fail(f"--plot must name a .png file, got {plot.name!r}")
     if animate is not None and animate.suffix.lower() not in (".gif", ".html"):
         fail(f"--animate must name a .gif or .html file, got {animate.name!r}")
     if scenario is not None:
-        given = {
-            name
-            for name in ctx.params
-            if getattr(ctx.get_parameter_source(name), "name", None) == "COMMANDLINE"
-        }
         refused = [name for name in _SCENARIO_REFUSED if name in given]
         if refused:
             flags = ", ".join(_flag(ctx, name) for name in refused)
@@ -194,13 +206,29 @@ def simulate(
         return
     params = RobotParams()
     world_ref: str | Path = "senft2020_store"
+    design_condition = None
+    if condition_label is not None and protocol is None:
+        from study_app.settings import get_settings
+
+        protocol = get_settings().protocol_path
     if protocol is not None:
-        from study_app.protocol import ProtocolError, load_protocol
+        from study_app.design import Design, ProtocolError, load_protocol
 
         try:
-            section = load_protocol(protocol).protocol.robot
+            loaded = load_protocol(protocol).protocol
         except ProtocolError as exc:
             fail(str(exc))
+        section = loaded.robot
+        if condition_label is not None:
+            design = Design.from_protocol(loaded)
+            try:
+                levels = design.levels_of_label(condition_label)
+            except ValueError as exc:
+                fail(f"--condition: {exc}")
+            design_condition = Condition(
+                label=design.full_label(levels),
+                overrides=tuple(design.overrides_for(levels).items()),
+            )
         params = RobotParams(
             body=section.body,
             planner=section.planner,
@@ -239,7 +267,9 @@ def simulate(
         fail("--sensor-fault dropout/delay/frozen/slip/occlusion need --perception lidar")
     if initial_pose is InitialPose.unknown and level != "lidar":
         fail("--initial-pose unknown needs --perception lidar")
-    condition = Condition(rotation=rotation is OnOff.on, slide=slide is OnOff.on)
+    condition = design_condition or Condition(
+        rotation=rotation is OnOff.on, slide=slide is OnOff.on
+    )
     result = sim_run.simulate(
         sim_run.SimRun(
             world=world,

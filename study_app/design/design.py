@@ -136,6 +136,36 @@ class Design:
             overrides.update(factor.robot.get(level, {}))
         return overrides
 
+    def levels_of_label(self, label: str) -> dict[str, str]:
+        """``"step_distance=near,rotation=on"`` -> every factor's level, in protocol order.
+
+        The pairs may come in any order; a design with between factors needs their levels
+        too. Raises `ValueError` naming the problem and what the design has.
+        """
+        known = {f.id: f for f in self.factors}
+        levels: dict[str, str] = {}
+        for pair in (p.strip() for p in label.split(",") if p.strip()):
+            factor, sep, level = pair.partition("=")
+            if not sep:
+                raise ValueError(f"'{pair}' is not factor=level (e.g. {self.conditions[0].label})")
+            factor, level = factor.strip(), level.strip()
+            if factor not in known:
+                raise ValueError(
+                    f"'{factor}' is not a factor of the design; its factors: {', '.join(known)}"
+                )
+            if factor in levels:
+                raise ValueError(f"factor '{factor}' is named twice in '{label}'")
+            if level not in known[factor].levels:
+                raise ValueError(
+                    f"'{level}' is not a level of '{factor}' {list(known[factor].levels)}"
+                )
+            levels[factor] = level
+        missing = [f for f in known if f not in levels]
+        if missing:
+            hints = ", ".join(f"{f}={'|'.join(known[f].levels)}" for f in missing)
+            raise ValueError(f"'{label}' does not give {', '.join(missing)} ({hints})")
+        return {f: levels[f] for f in known}
+
     def full_label(self, levels: Mapping[str, str]) -> str:
         """``factor=level`` pairs of every factor in ``levels``, in the protocol's order."""
         order = [f.id for f in self.factors if f.id in levels] or list(levels)

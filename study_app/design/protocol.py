@@ -90,10 +90,10 @@ class Factor(_Frozen):
         if unknown:
             raise ValueError(f"level_labels of '{self.id}' name unknown levels {sorted(unknown)}")
         if self.robot:
-            unknown = [level for level in self.robot if level not in self.levels]
-            if unknown:
+            strangers = [level for level in self.robot if level not in self.levels]
+            if strangers:
                 raise ValueError(
-                    f"factors.robot of '{self.id}' names unknown levels {unknown}; its levels: "
+                    f"factors.robot of '{self.id}' names unknown levels {strangers}; its levels: "
                     f"{list(self.levels)}"
                 )
             missing = [level for level in self.levels if level not in self.robot]

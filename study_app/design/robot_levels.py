@@ -39,11 +39,11 @@ def check_robot_levels(protocol: Protocol, text: str) -> None:
     base = protocol.robot.params()
     mapped = [f for f in protocol.factors if f.robot]
     for cell in itertools.product(*(f.levels for f in mapped)):
-        overrides: dict[str, object] = {}
+        combined: dict[str, object] = {}
         for factor, level in zip(mapped, cell, strict=True):
-            overrides.update(factor.robot[level])
+            combined.update(factor.robot[level])
         try:
-            apply_overrides(base, overrides)
+            apply_overrides(base, combined)
         except OverrideError as exc:
             named = ",".join(f"{f.id}={lvl}" for f, lvl in zip(mapped, cell, strict=True))
             index = next(

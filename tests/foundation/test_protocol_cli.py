@@ -15,7 +15,12 @@ def test_check_summarises_a_good_protocol() -> None:
     result = CliRunner().invoke(app, ["protocol", "check", str(DEFAULT_PROTOCOL_PATH), "--json"])
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
-    assert list(summary["conditions"]) == ["rotation=on,slide=on", "rotation=on,slide=off", "rotation=off,slide=on", "rotation=off,slide=off"]
+    assert list(summary["conditions"]) == [
+        "rotation=on,slide=on",
+        "rotation=on,slide=off",
+        "rotation=off,slide=on",
+        "rotation=off,slide=off",
+    ]
     assert summary["conditions"]["rotation=off,slide=on"] == {"rotation": "off", "slide": "on"}
     assert len(summary["orders"]) == 4
     assert [t["aisle"] for t in summary["tasks"]] == ["left", "right", "left"]
@@ -54,3 +59,46 @@ def test_schema_lists_the_robot_parameters_with_units() -> None:
     assert planner["t_cross_threshold_s"]["default"] == 1.8
     assert "1.8 s" in planner["t_cross_threshold_s"]["description"]
     assert schema["additionalProperties"] is False
+
+
+def test_check_shows_a_between_design_with_its_groups_and_overrides() -> None:
+    from study_app.resources import protocols_dir
+
+    path = protocols_dir() / "examples" / "step_distance_between.toml"
+    result = CliRunner().invoke(app, ["protocol", "check", str(path), "--json"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert [(f["id"], f["kind"]) for f in summary["design"]] == [
+        ("step_distance", "between"),
+        ("rotation", "within"),
+    ]
+    assert summary["groups"] == [
+        {
+            "label": "step_distance=far",
+            "levels": {"step_distance": "far"},
+            "overrides": {"planner.step_start_distance_m": 4.0},
+        },
+        {
+            "label": "step_distance=near",
+            "levels": {"step_distance": "near"},
+            "overrides": {"planner.step_start_distance_m": 2.5},
+        },
+    ]
+    assert summary["condition_overrides"]["rotation=off"] == {"planner.rotation_enabled": False}
+    assert summary["balanced_block"] == 4
+    text = CliRunner().invoke(app, ["protocol", "check", str(path)])
+    assert "groups     2 (one per participant)" in text.stdout
+
+
+def test_check_names_a_bad_override_with_its_line_and_exits_2(tmp_path: Path) -> None:
+    text = DEFAULT_PROTOCOL_PATH.read_text(encoding="utf-8")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        text.replace('"planner.slide_enabled" = false', '"planner.slid_enabled" = false')
+    )
+    result = CliRunner().invoke(app, ["protocol", "check", str(bad)])
+    assert result.exit_code == 2
+    line = next(
+        n for n, row in enumerate(bad.read_text().splitlines(), start=1) if "slid_enabled" in row
+    )
+    assert f"line {line}: factors[1].robot.off (slide=off): 'planner.slid_enabled'" in result.stderr
