@@ -1,8 +1,8 @@
 """Participants: enrol (with consent and their counterbalanced order), exclude, withdraw, delete.
 
 An excluded or withdrawn participant's order slot is free again: the next participant enrolled
-runs the order that was lost, in the group that lost it (``design.orders.next_slot``). A withdrawal keeps or deletes the data
-collected so far, as the participant chooses; a deletion removes the participant and all their
+runs the order that was lost, in the between group that lost it (``design.orders.next_slot``).
+A withdrawal keeps or deletes the data collected so far, as the participant chooses; a deletion removes the participant and all their
 data (e.g. enrolled by mistake, or an erasure request). Both are audited with the code only.
 """
 
@@ -13,6 +13,7 @@ import re
 from sqlmodel import Session, col, delete, select
 
 from study_app.design.orders import next_slot, order_balance
+from study_app.design.protocol import Protocol
 from study_app.models import (
     CrossingMetrics,
     FlagReview,
@@ -27,7 +28,6 @@ from study_app.models import (
     TelemetrySample,
     utcnow,
 )
-from study_app.design.protocol import Protocol
 from study_app.services import audit, codes
 from study_app.services.studies import design_of, protocol_of
 from study_app.statuses import ParticipantStatus, SessionStatus, WithdrawalData

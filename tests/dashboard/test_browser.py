@@ -149,7 +149,12 @@ def test_an_experimenter_runs_a_whole_session_in_the_browser(
     page.wait_for_url("**/participants/*")
     # One of the Williams square's orders (handed out in permuted blocks).
     enrolled = re.search(r"B01 enrolled: ((?:R[+-]S[+-](?: → )?){4})\.", page.inner_text("main"))
-    assert enrolled and sorted(enrolled.group(1).split(" → ")) == ["rotation=on,slide=on", "rotation=on,slide=off", "rotation=off,slide=on", "rotation=off,slide=off"]
+    assert enrolled and sorted(enrolled.group(1).split(" → ")) == [
+        "rotation=on,slide=on",
+        "rotation=on,slide=off",
+        "rotation=off,slide=on",
+        "rotation=off,slide=off",
+    ]
 
     # run session 1: condition to the robot, robot to the aisle, three tasks
     page.click("text=run →")
@@ -271,13 +276,23 @@ def test_blind_mode_in_the_browser_shows_session_numbers_only(
     for path in ["/", "/participants", "/live"]:
         page.goto(base_url + path)
         text = page.content()
-        for label in ("rotation=on,slide=on", "rotation=on,slide=off", "rotation=off,slide=on", "rotation=off,slide=off"):
+        for label in (
+            "rotation=on,slide=on",
+            "rotation=on,slide=off",
+            "rotation=off,slide=on",
+            "rotation=off,slide=off",
+        ):
             assert label not in text, (path, label)
     page.goto(f"{base_url}/participants")
     page.click("text=next session →")
     page.wait_for_url("**/sessions/*")
     assert page.inner_text("h1").startswith("Session 2 of 4")
-    for label in ("rotation=on,slide=on", "rotation=on,slide=off", "rotation=off,slide=on", "rotation=off,slide=off"):
+    for label in (
+        "rotation=on,slide=on",
+        "rotation=on,slide=off",
+        "rotation=off,slide=on",
+        "rotation=off,slide=off",
+    ):
         assert label not in page.content()
     page.screenshot(path=str(screenshot_dir() / "dashboard-session-blind.png"), full_page=True)
     context.close()

@@ -37,10 +37,30 @@ def test_a_whole_session_step_by_step(
     participant = enrol(fast_client, headers, "P01")
     # Orders come in permuted blocks (the study's allocation seed): one of the square's rows.
     assert participant["condition_order"] in (
-        ["rotation=on,slide=on", "rotation=on,slide=off", "rotation=off,slide=off", "rotation=off,slide=on"],
-        ["rotation=on,slide=off", "rotation=off,slide=on", "rotation=on,slide=on", "rotation=off,slide=off"],
-        ["rotation=off,slide=on", "rotation=off,slide=off", "rotation=on,slide=off", "rotation=on,slide=on"],
-        ["rotation=off,slide=off", "rotation=on,slide=on", "rotation=off,slide=on", "rotation=on,slide=off"],
+        [
+            "rotation=on,slide=on",
+            "rotation=on,slide=off",
+            "rotation=off,slide=off",
+            "rotation=off,slide=on",
+        ],
+        [
+            "rotation=on,slide=off",
+            "rotation=off,slide=on",
+            "rotation=on,slide=on",
+            "rotation=off,slide=off",
+        ],
+        [
+            "rotation=off,slide=on",
+            "rotation=off,slide=off",
+            "rotation=on,slide=off",
+            "rotation=on,slide=on",
+        ],
+        [
+            "rotation=off,slide=off",
+            "rotation=on,slide=on",
+            "rotation=off,slide=on",
+            "rotation=on,slide=off",
+        ],
     )
     first = participant["sessions"][0]
     assert first["title"] == "Session 1 of 4"

@@ -62,14 +62,16 @@ def test_any_number_of_participants_cycles_the_orders(n: int, n_participants: in
 
 def test_paper_design_has_four_conditions_and_four_orders() -> None:
     design = Design.from_protocol(load_protocol(DEFAULT_PROTOCOL_PATH).protocol)
-    assert [c.label for c in design.conditions] == ["rotation=on,slide=on", "rotation=on,slide=off", "rotation=off,slide=on", "rotation=off,slide=off"]
+    on_on, on_off = "rotation=on,slide=on", "rotation=on,slide=off"
+    off_on, off_off = "rotation=off,slide=on", "rotation=off,slide=off"
+    assert [c.label for c in design.conditions] == [on_on, on_off, off_on, off_off]
     assert design.condition("rotation=on,slide=off").as_dict() == {"rotation": "on", "slide": "off"}
     assert len(design.orders) == 4
     assert design.schedule(4) == [
-        ["rotation=on,slide=on", "rotation=on,slide=off", "rotation=off,slide=off", "rotation=off,slide=on"],
-        ["rotation=on,slide=off", "rotation=off,slide=on", "rotation=on,slide=on", "rotation=off,slide=off"],
-        ["rotation=off,slide=on", "rotation=off,slide=off", "rotation=on,slide=off", "rotation=on,slide=on"],
-        ["rotation=off,slide=off", "rotation=on,slide=on", "rotation=off,slide=on", "rotation=on,slide=off"],
+        [on_on, on_off, off_off, off_on],
+        [on_off, off_on, on_on, off_off],
+        [off_on, off_off, on_off, on_on],
+        [off_off, on_on, off_on, on_off],
     ]
 
 
