@@ -2,8 +2,9 @@
 
 An excluded or withdrawn participant's order slot is free again: the next participant enrolled
 runs the order that was lost, in the between group that lost it (``design.orders.next_slot``).
-A withdrawal keeps or deletes the data collected so far, as the participant chooses; a deletion removes the participant and all their
-data (e.g. enrolled by mistake, or an erasure request). Both are audited with the code only.
+A withdrawal keeps or deletes the data collected so far, as the participant chooses; a deletion
+removes the participant and all their data (e.g. enrolled by mistake, or an erasure request).
+Both are audited with the code only.
 """
 
 from __future__ import annotations
