@@ -211,6 +211,8 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
     protocol = protocol_of(study)
     points = protocol.questionnaire.scale_points
     factor_ids = [factor.id for factor in protocol.factors]
+    # The condition is the cell of the within factors; a between factor is a column of its own.
+    within_ids = [factor.id for factor in protocol.within_factors]
     items_by_id = item_index()
 
     participants = list(
@@ -271,7 +273,7 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
     for session in sessions:
         participant = included[session.participant_id]
         levels = {factor: session.condition_levels[factor] for factor in factor_ids}
-        label = condition_label(levels)
+        label = condition_label({factor: levels[factor] for factor in within_ids})
         # An aborted attempt's answers are not analysed: its rerun (a new attempt of the same
         # position and condition) is the one that counts.
         response = (
@@ -340,7 +342,7 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
     )
     position_of = {s.id: s.position for s in sessions}
     label_of = {
-        s.id or 0: condition_label({f: s.condition_levels[f] for f in factor_ids}) for s in sessions
+        s.id or 0: condition_label({f: s.condition_levels[f] for f in within_ids}) for s in sessions
     }
     for note in notes:
         session_ref: int | str = (
@@ -360,7 +362,8 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
     score_columns = ("participant", *factor_ids, "condition", "measure", "score")
     return StudyDataset(
         scores=_frame(score_rows, score_columns),
-        factors={factor.id: list(factor.levels) for factor in protocol.factors},
+        factors={factor.id: list(factor.levels) for factor in protocol.within_factors},
+        between={factor.id: list(factor.levels) for factor in protocol.between_factors},
         protocol_hash=study.protocol_sha256,
         protocol_name=study.name,
         scale_points=points,
@@ -371,7 +374,7 @@ def load_study_dataset(*, db: Session, study_id: int) -> StudyDataset:
         item_texts=_item_texts(study),
         measure_labels={"warmth": "Warmth (RoSAS)", "likeability": "Likeability (Godspeed)"},
         source=f"database study '{study.name}'",
-        sessions=_session_rows(db, sessions, included, factor_ids),
+        sessions=_session_rows(db, sessions, included, within_ids),
         roster=_roster(participants),
         flags=_flag_rows(db, study_id, label_of),
         predictions=tuple(protocol.predictions),
