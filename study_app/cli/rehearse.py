@@ -231,25 +231,9 @@ def _analyse(dataset: Any, *, protocol: Any, out: Path, quiet: bool) -> dict[str
     from analysis.design_spec import design_from_protocol
 
     design = design_from_protocol(protocol)
-    # The paper's 2 x 2 keeps the analysis it always had; any other design: afex's ANOVA.
-    paper_like = design.is_paper_like()
-    payload = _paper_anova(dataset) if paper_like else _design_anova(dataset, design)
-    try:
-        from analysis.report import write_report
-
-        paths = write_report(dataset, out_dir=out / "report")
-    except ImportError:
-        return payload
-    except ValueError as exc:  # a design the report cannot draw yet: the ANOVA stands
-        typer.echo(f"study-app: report skipped: {exc}", err=True)
-        return payload
-    if not quiet:
-        html = next((path for path in paths.values() if str(path).endswith(".html")), None)
-        typer.echo(f"report: {html or out / 'report'}")
-    return payload
-
-
-def _paper_anova(dataset: Any) -> dict[str, Any]:
+    if not design.is_paper_like():
+        return _design_analysis(dataset, design, out=out, quiet=quiet)
+    # The paper's 2 x 2 (and any within-only design of two factors) keeps its analysis.
     from analysis.anova import rm_anova_by_measure
 
     results = rm_anova_by_measure(dataset.scores, within=dataset.factor_names)
@@ -258,32 +242,31 @@ def _paper_anova(dataset: Any) -> dict[str, Any]:
         payload.setdefault(str(record["measure"]), {})[str(record["effect"])] = {
             key: record[key] for key in ("F", "df1", "df2", "p", "eta_p2") if key in record
         }
+    try:
+        from analysis.report import write_report
+    except ImportError:
+        return payload
+    paths = write_report(dataset, out_dir=out / "report")
+    if not quiet:
+        html = next((path for path in paths.values() if str(path).endswith(".html")), None)
+        typer.echo(f"report: {html or out / 'report'}")
     return payload
 
 
-_DESIGN_FIELDS = ("F", "df1", "df2", "p", "eta_p2", "eta_g2", "eps_gg", "p_gg", "eps_hf", "p_hf")
+def _design_analysis(dataset: Any, design: Any, *, out: Path, quiet: bool) -> dict[str, Any]:
+    """Any other design: the repeated-measures / mixed ANOVA as ``analyze --protocol`` gives
+    it (afex's effects, sphericity corrections, Holm pairs) and its report."""
+    from analysis.design_report import save_design_report
+    from analysis.design_results import analyse_design
+    from study_app.cli._analyze_design import design_json
 
-
-def _design_anova(dataset: Any, design: Any) -> dict[str, Any]:
-    """Mixed / k-level ANOVA per measure (afex's names and fields); NaN fields left out."""
-    import math
-
-    from analysis.design_anova import design_anova
-
-    scores = dataset.scores
-    if scores["participant"].nunique() < 2:
+    if dataset.scores["participant"].nunique() < 2:
         raise ValueError("fewer than two participants: no ANOVA possible")
-    payload: dict[str, Any] = {}
-    for measure, rows in scores.groupby("measure", sort=False):
-        table = design_anova(rows, design=design, dv="score", label=str(measure))
-        payload[str(measure)] = {
-            str(record["effect"]): {
-                key: float(record[key])
-                for key in _DESIGN_FIELDS
-                if record.get(key) is not None and not math.isnan(float(record[key]))
-            }
-            for record in table.to_dict(orient="records")
-        }
+    results = analyse_design(dataset, design)
+    payload = design_json(results)
+    paths = save_design_report(results, dataset, out_dir=out / "report", payload=payload)
+    if not quiet:
+        typer.echo(f"report: {paths[0]}")
     return payload
 
 
