@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import re
 from collections.abc import Iterator
@@ -162,6 +163,7 @@ class AuditOut(BaseModel):
 class BalanceRowOut(BaseModel):
     order_index: int
     order: list[str] | None = Field(description="null in blind mode")
+    group: str = Field("", description="between group label ('' without between factors)")
     assigned: int
     in_progress: int
     completed: int
@@ -340,12 +342,16 @@ def balance_rows(db: Session, study: Study, *, blind: bool) -> list[BalanceRowOu
     assert study.id is not None
     everyone = participants.list_participants(db=db, study_id=study.id)
     rows = []
-    for index, order in enumerate(design.orders):
-        members = [p for p in everyone if p.order_index == index]
+    # With between factors, every group has every order: a row per group and order.
+    for group, (index, order) in itertools.product(design.groups, enumerate(design.orders)):
+        members = [
+            p for p in everyone if p.order_index == index and p.group_levels == group.as_dict()
+        ]
         rows.append(
             BalanceRowOut(
                 order_index=index,
                 order=None if blind else [design.conditions[i].label for i in order],
+                group=group.label,
                 assigned=sum(1 for p in members if p.status != "excluded"),
                 in_progress=sum(1 for p in members if p.status == "active"),
                 completed=sum(1 for p in members if p.status == "completed"),

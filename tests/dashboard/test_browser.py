@@ -148,13 +148,16 @@ def test_an_experimenter_runs_a_whole_session_in_the_browser(
     page.click("form[action='/participants/enrol'] button[type=submit]")
     page.wait_for_url("**/participants/*")
     # One of the Williams square's orders (handed out in permuted blocks).
-    enrolled = re.search(r"B01 enrolled: ((?:R[+-]S[+-](?: → )?){4})\.", page.inner_text("main"))
-    assert enrolled and sorted(enrolled.group(1).split(" → ")) == [
-        "rotation=on,slide=on",
-        "rotation=on,slide=off",
-        "rotation=off,slide=on",
-        "rotation=off,slide=off",
-    ]
+    label = r"rotation=o(?:n|ff),slide=o(?:n|ff)"
+    enrolled = re.search(rf"B01 enrolled: ((?:{label}(?: → )?){{4}})\.", page.inner_text("main"))
+    assert enrolled and sorted(enrolled.group(1).split(" → ")) == sorted(
+        [
+            "rotation=on,slide=on",
+            "rotation=on,slide=off",
+            "rotation=off,slide=on",
+            "rotation=off,slide=off",
+        ]
+    )
 
     # run session 1: condition to the robot, robot to the aisle, three tasks
     page.click("text=run →")

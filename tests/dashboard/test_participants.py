@@ -10,12 +10,14 @@ from tests.dashboard.conftest import enrol, login
 def test_enrol_returns_the_order_and_refuses_a_used_code(fast_client: Any) -> None:
     headers = login(fast_client, "alice")
     first = enrol(fast_client, headers, "P01")
-    assert sorted(first["condition_order"]) == [
-        "rotation=on,slide=on",
-        "rotation=on,slide=off",
-        "rotation=off,slide=on",
-        "rotation=off,slide=off",
-    ]
+    assert sorted(first["condition_order"]) == sorted(
+        [
+            "rotation=on,slide=on",
+            "rotation=on,slide=off",
+            "rotation=off,slide=on",
+            "rotation=off,slide=off",
+        ]
+    )
     again = fast_client.post("/api/participants", json={"code": "P01"}, headers=headers)
     assert again.status_code == 409
     assert "already used" in again.json()["detail"]
