@@ -380,7 +380,9 @@ def check_condition(
         "crossing_std_s": metrics.crossing_std_s,
     }
     behaviour: list[str] = []
-    if metrics.condition != condition:
+    # What the robot ran is its overrides; the label is a name (a v1 robot names the paper's
+    # cells its own way), so labels may differ.
+    if metrics.condition.overrides != condition.overrides:
         behaviour.append(
             f"the robot ran with {_describe_condition(metrics.condition)} but the session's "
             f"condition is {_describe_condition(condition)}"

@@ -143,6 +143,19 @@ def any_backend_client(database_url: str) -> Iterator[tuple[Any, str]]:
         yield test_client, database_url
 
 
+def configured(label: str) -> dict[str, object]:
+    """What the app sends the robot for a session of the paper's study labelled ``label``:
+    the label and the planner switches its levels set (protocols/senft2020.toml)."""
+    on = switches(label)
+    return {
+        "label": label,
+        "overrides": {
+            "planner.rotation_enabled": on["rotation"],
+            "planner.slide_enabled": on["slide"],
+        },
+    }
+
+
 def switches(label: str) -> dict[str, bool]:
     """The paper's switches of a condition label: ``rotation=on,slide=off`` -> rotation on,
     slide off (orders come in permuted blocks, so a test reads its participant's conditions,

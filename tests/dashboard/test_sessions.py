@@ -21,6 +21,7 @@ from study_app.models import (
 from study_app.settings import Settings
 from tests.dashboard.conftest import (
     answer_questionnaire,
+    configured,
     enrol,
     login,
     run_tasks,
@@ -75,7 +76,7 @@ def test_a_whole_session_step_by_step(
     ).all()
     # the condition first, acknowledged, then the robot to the top of each task's aisle
     assert commands[0].kind == "configure"
-    assert commands[0].payload == {"condition": switches(first["condition"])}
+    assert commands[0].payload == {"condition": configured(first["condition"])}
     assert commands[0].ok and commands[0].acked_at is not None
     session_row = app_db.get(StudySession, first["id"])
     assert session_row is not None and session_row.robot_ack_at is not None
@@ -92,7 +93,9 @@ def test_a_whole_session_step_by_step(
         metrics = app_db.exec(
             select(CrossingMetrics).where(CrossingMetrics.task_id == task.id)
         ).one()
-        assert metrics.metrics["condition"] == switches(first["condition"])
+        # The robot's metrics name the condition it ran: the session's overrides.
+        ran = metrics.metrics["condition"]
+        assert ran["overrides"] == configured(first["condition"])["overrides"]
         assert task.check is not None and task.condition_shown is True, task.check
         assert task.flag_reason is None
 
