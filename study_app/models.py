@@ -230,6 +230,9 @@ class ItemAnswer(SQLModel, table=True):
     seq: int = Field(default=0, description="the response's answer sequence at the last change")
     client_id: str | None = Field(default=None, max_length=40, description="page that sent it")
     client_seq: int | None = Field(default=None, description="that page's own answer counter")
+    # The language the item was shown in when this value was chosen: a participant may switch
+    # languages mid-questionnaire, so the response's current language does not say it.
+    language: str | None = Field(default=None, max_length=8)
 
 
 class InterviewNote(SQLModel, table=True):
@@ -412,3 +415,26 @@ class ForwardedRequest(SQLModel, table=True):
         default_factory=list, sa_column=Column(JSON, nullable=False)
     )
     response_body: bytes = Field(default=b"", sa_column=Column(LargeBinary, nullable=False))
+
+
+# Tables whose ids name rows to people and to the audit log (links, bookmarks, audit targets,
+# exports): an id is never given to a second row. PostgreSQL's sequences never reuse one;
+# SQLite gives the highest deleted id to the next insert unless the table says AUTOINCREMENT
+# (migration 6e1a9c4b2f83). The audit log itself is left out: its rows cannot be deleted.
+NEVER_REUSED_IDS = (
+    "study",
+    "participant",
+    "study_session",
+    "task",
+    "robot_command",
+    "telemetry_sample",
+    "crossing_metrics",
+    "questionnaire_response",
+    "item_answer",
+    "interview_note",
+    "experimenter",
+    "observed_crossing",
+    "flag_review",
+)
+for _table_name in NEVER_REUSED_IDS:
+    SQLModel.metadata.tables[_table_name].dialect_options["sqlite"]["autoincrement"] = True

@@ -143,9 +143,10 @@ def any_backend_client(database_url: str) -> Iterator[tuple[Any, str]]:
         yield test_client, database_url
 
 
-def configured(label: str) -> dict[str, object]:
-    """What the app sends the robot for a session of the paper's study labelled ``label``:
-    the label and the planner switches its levels set (protocols/senft2020.toml)."""
+def robot_condition(label: str) -> dict[str, object]:
+    """The robot condition the app sends and stores for a session of the paper's study
+    labelled ``label``: the label and the planner switches its levels set
+    (protocols/senft2020.toml)."""
     on = switches(label)
     return {
         "label": label,
