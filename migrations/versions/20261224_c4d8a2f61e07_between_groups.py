@@ -1,7 +1,7 @@
 """between-participant factors: each participant's group; longer condition labels
 
 Revision ID: c4d8a2f61e07
-Revises: 9b4e2d6a1c70
+Revises: 6e1a9c4b2f83
 Create Date: 2026-12-24 18:20:00.000000
 
 A protocol's between factors put every participant in one group (``study_app.design``); the
@@ -17,7 +17,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "c4d8a2f61e07"
-down_revision: str | None = "9b4e2d6a1c70"
+down_revision: str | None = "6e1a9c4b2f83"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 

@@ -16,11 +16,7 @@ from study_app.design import Design, load_protocol
 from study_app.models import Participant, RobotCommand, StudySession
 from study_app.resources import protocols_dir
 
-# Unskipped when configure revision 2 (issue 24r, the wire) carries any override.
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skip(reason="needs configure revision 2 (the wire's overrides, issue 24r)"),
-]
+pytestmark = pytest.mark.slow
 
 EXAMPLES = protocols_dir() / "examples"
 

@@ -36,9 +36,6 @@ def between_client(sqlite_url: str) -> Iterator[tuple[Any, str]]:
         yield client, sqlite_url
 
 
-# Unskipped when configure revision 2 (issue 24r, the wire) carries any override; revision 1
-# carries only the rotation and slide switches and refuses this condition, naming the key.
-@pytest.mark.skip(reason="needs configure revision 2 (the wire's overrides, issue 24r)")
 @pytest.mark.slow
 def test_a_between_session_sends_its_group_and_condition_overrides(
     between_client: tuple[Any, str],
