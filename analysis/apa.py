@@ -279,9 +279,13 @@ def format_t_test(
 
 
 def format_bayes_factor(value: float) -> str:
-    """A Bayes factor: two decimals below 100, ``"> 100"`` above (as JASP), ``"n/a"``."""
+    """A Bayes factor: two decimals from 0.01 to 100, ``"> 100"`` above (as JASP) and
+    ``"< 0.01"`` below (a BF01 of 1/500 is not "0.00", which would read as no evidence at all),
+    ``"n/a"``."""
     if value is None or not math.isfinite(value):
         return "n/a"
     if value > 100:
         return "> 100"
+    if value < 0.005:  # would round to 0.00
+        return "< 0.01"
     return format_number(value)

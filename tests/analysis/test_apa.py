@@ -96,3 +96,12 @@ def test_the_papers_slide_numbers_need_f_in_a_narrow_window() -> None:
     assert printed(4.4581) == "F(1,22) = 4.46, p = .046, eta_p^2 = .168"
     assert printed(4.4583) == "F(1,22) = 4.46, p = .046, eta_p^2 = .169"
     assert printed(4.4631) == "F(1,22) = 4.46, p = .046, eta_p^2 = .169"
+
+
+@pytest.mark.parametrize(
+    ("value", "printed"),
+    [(250.0, "> 100"), (3.7, "3.70"), (0.006, "0.01"), (0.004, "< 0.01"), (1 / 500, "< 0.01")],
+)
+def test_a_bayes_factor_never_prints_as_zero(value: float, printed: str) -> None:
+    # BF01 = 1 / BF10: strong evidence for H1 shows as "< 0.01", never "0.00".
+    assert apa.format_bayes_factor(value) == printed
