@@ -6,6 +6,7 @@ from __future__ import annotations
 import html
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import pandas as pd
 
@@ -130,16 +131,23 @@ def _interval(low: float, high: float) -> str:
     return f"[{apa.format_number(low)}, {apa.format_number(high)}]"
 
 
+def _paired_test_cells(row: Any, alpha: float) -> list[str]:
+    """M_diff, its CI, t, df and p of one paired t test (a contrast or a simple effect)."""
+    return [
+        apa.format_number(row.mean_diff),
+        _interval(row.ci_low, row.ci_high),
+        apa.format_number(row.t) if math.isfinite(row.t) else "undefined",
+        apa.format_df(row.df),
+        _p_cell(row.p, alpha) if math.isfinite(row.p) else "n/a",
+    ]
+
+
 def contrast_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
     return [
         [
             effect_phrase(row.effect),
             row.contrast,
-            apa.format_number(row.mean_diff),
-            _interval(row.ci_low, row.ci_high),
-            apa.format_number(row.t) if math.isfinite(row.t) else "undefined",
-            apa.format_df(row.df),
-            _p_cell(row.p, alpha) if math.isfinite(row.p) else "n/a",
+            *_paired_test_cells(row, alpha),
             f"{apa.format_number(row.d_z)} {_interval(row.d_z_ci_low, row.d_z_ci_high)}"
             if math.isfinite(row.d_z)
             else "n/a",
@@ -157,11 +165,7 @@ def simple_rows(result: MeasureResult, *, alpha: float) -> list[list[str]]:
             row.effect,
             ", ".join(f"{f} {lv}" for f, lv in row.at.items()) or "-",
             row.contrast,
-            apa.format_number(row.mean_diff),
-            _interval(row.ci_low, row.ci_high),
-            apa.format_number(row.t) if math.isfinite(row.t) else "undefined",
-            apa.format_df(row.df),
-            _p_cell(row.p, alpha) if math.isfinite(row.p) else "n/a",
+            *_paired_test_cells(row, alpha),
             _p_cell(row.p_holm, alpha) if math.isfinite(row.p_holm) else "n/a",
             apa.format_number(row.d_z),
         ]
