@@ -122,18 +122,20 @@ PARTICIPANT_VARIABLES = {
     "age": ("age", "Age (years)"),
     "gender": ("gender", "Gender"),
 }
-# Their SPSS measurement level (the scores are "scale"; session positions "ordinal").
+# Their SPSS measurement level (the scores are "scale", session positions "ordinal").
 NOMINAL_WIDE = ("order", "condition_order", "group", "gender")
 
 
 def _participant_columns(
     dataset: StudyDataset, index: pd.Index
-) -> tuple[dict[str, pd.Series], dict[str, str]]:
+) -> tuple[dict[str, pd.Series], dict[str, str], dict[str, str]]:
     """Order, group and demographics (from the study's roster), then each condition's session
     position (1 = first; from the sessions or the item answers) for ``index``'s participants:
-    what an order or carry-over check in SPSS or jamovi needs next to the scores."""
+    what an order or carry-over check in SPSS or jamovi needs next to the scores. Also each
+    one's SPSS measurement level."""
     columns: dict[str, pd.Series] = {}
     labels: dict[str, str] = {}
+    levels_of: dict[str, str] = {}
     roster = dataset.roster
     if not roster.empty and "participant" in roster.columns:
         people = roster.assign(participant=roster["participant"].astype(str))
@@ -142,6 +144,7 @@ def _participant_columns(
             if source in people.columns:
                 columns[name] = _numeric_or_text(people[source].reindex(index))
                 labels[name] = label
+                levels_of[name] = "nominal" if name in NOMINAL_WIDE else "scale"
     order = dataset.session_order()
     if not order.empty:
         position = order.pivot(index="participant", columns="condition", values="session_position")
@@ -151,7 +154,8 @@ def _participant_columns(
             cell = position[condition] if condition in position.columns else pd.Series()
             columns[name] = cell.reindex(index).astype(float)
             labels[name] = f"Session position of {condition} (1 = first)"
-    return columns, labels
+            levels_of[name] = "ordinal"
+    return columns, labels, levels_of
 
 
 def _numeric_or_text(values: pd.Series) -> pd.Series:
@@ -169,7 +173,7 @@ def wide_scores(dataset: StudyDataset) -> tuple[pd.DataFrame, dict[str, str]]:
     condition's session position, then one column per measure x condition; and the labels."""
     factor_names = dataset.factor_names
     index = pd.Index(dataset.participants, name="participant")
-    columns, people_labels = _participant_columns(dataset, index)
+    columns, people_labels, spss_levels = _participant_columns(dataset, index)
     labels = {"participant": "Participant code", **people_labels}
     for measure in dataset.measures:
         rows = dataset.scores_of(measure)
@@ -186,6 +190,7 @@ def wide_scores(dataset: StudyDataset) -> tuple[pd.DataFrame, dict[str, str]]:
             labels[name] = f"{_measure_label(dataset, measure)}: {condition_label(levels)}"
     table = pd.DataFrame(columns, index=index).reset_index()
     table["participant"] = table["participant"].astype(str)
+    table.attrs["spss_levels"] = spss_levels  # the rest (the scores) are "scale"
     return table, labels
 
 
@@ -314,13 +319,7 @@ def export_dataset(dataset: StudyDataset, out_dir: str | Path) -> dict[str, Path
         out / "scores_wide.sav",
         labels=wide_labels,
         measure_levels={
-            c: "nominal"
-            if c in NOMINAL_WIDE
-            else "ordinal"
-            if c.startswith("session_")
-            else "scale"
-            for c in wide.columns
-            if c != "participant"
+            c: wide.attrs["spss_levels"].get(c, "scale") for c in wide.columns if c != "participant"
         },
     )
     written["scores_wide.sav"] = out / "scores_wide.sav"
@@ -434,8 +433,9 @@ def build_codebook(
             "variables": _variables(dataset.scores, common),
         },
         "scores_wide.csv": {
-            "description": "one row per participant, one column per measure x condition "
-            "(also scores_wide.sav)",
+            "description": "one row per participant: order, demographics and session "
+            "positions where known, then one column per measure x condition (also "
+            "scores_wide.sav)",
             "variables": [
                 {
                     "name": name,
