@@ -231,9 +231,12 @@ def _analyse(dataset: Any, *, protocol: Any, out: Path, quiet: bool) -> dict[str
     from analysis.design_spec import design_from_protocol
 
     design = design_from_protocol(protocol)
-    if not design.is_paper_like():
+    two_levels = all(len(levels) == 2 for levels in design.within.values())
+    if not (design.is_paper_like() and two_levels):
         return _design_analysis(dataset, design, out=out, quiet=quiet)
-    # The paper's 2 x 2 (and any within-only design of two factors) keeps its analysis.
+    # The paper's 2 x 2 (any within-only design of two-level factors) keeps its analysis;
+    # k-level factors go to the general ANOVA, whose sphericity figures are null (not an
+    # error) when a short rehearsal has too few participants for them.
     from analysis.anova import rm_anova_by_measure
 
     results = rm_anova_by_measure(dataset.scores, within=dataset.factor_names)
