@@ -129,13 +129,20 @@ NOMINAL_WIDE = ("order", "condition_order", "group", "gender")
 def _participant_columns(
     dataset: StudyDataset, index: pd.Index
 ) -> tuple[dict[str, pd.Series], dict[str, str], dict[str, str]]:
-    """Order, group and demographics (from the study's roster), then each condition's session
+    """The between-participants factors, order, group and demographics (from the study's
+    roster), then each condition's session
     position (1 = first; from the sessions or the item answers) for ``index``'s participants:
     what an order or carry-over check in SPSS or jamovi needs next to the scores. Also each
     one's SPSS measurement level."""
     columns: dict[str, pd.Series] = {}
     labels: dict[str, str] = {}
     levels_of: dict[str, str] = {}
+    if dataset.between:
+        groups = _between_levels(dataset)
+        for name, group_levels in dataset.between.items():
+            columns[name] = groups[name].reindex(index)
+            labels[name] = f"Between-participants factor {name} ({', '.join(group_levels)})"
+            levels_of[name] = "nominal"
     roster = dataset.roster
     if not roster.empty and "participant" in roster.columns:
         people = roster.assign(participant=roster["participant"].astype(str))
@@ -200,10 +207,23 @@ def _measure_label(dataset: StudyDataset, measure: str) -> str:
     return dataset.measure_labels.get(measure, measure)
 
 
+def _between_levels(dataset: StudyDataset) -> pd.DataFrame:
+    """Each participant's level of every between-participants factor (index: participant)."""
+    names = list(dataset.between)
+    table = dataset.scores[["participant", *names]].drop_duplicates("participant")
+    return table.astype(str).set_index("participant")
+
+
 def scores_by_condition(dataset: StudyDataset) -> pd.DataFrame:
-    """One row per participant x condition, one column per measure (the CSV input layout)."""
+    """One row per participant x condition, one column per measure (the CSV input layout),
+    with the between-participants factors after the within ones."""
     table = dataset.wide_by_measure()
     table["participant"] = table["participant"].astype(str)
+    if dataset.between:
+        groups = _between_levels(dataset)
+        position = 1 + len(dataset.factor_names)
+        for offset, name in enumerate(dataset.between):
+            table.insert(position + offset, name, table["participant"].map(groups[name]))
     return table
 
 
@@ -233,7 +253,9 @@ def _write_sav(
 
 
 def _factor_codes(dataset: StudyDataset) -> dict[str, dict[str, int]]:
-    return {factor: factor_level_codes(levels) for factor, levels in dataset.factors.items()}
+    """Numeric codes of the within and the between factors' levels."""
+    factors = {**dataset.factors, **dataset.between}
+    return {factor: factor_level_codes(levels) for factor, levels in factors.items()}
 
 
 def factor_level_codes(levels: Sequence[str]) -> dict[str, int]:
@@ -333,6 +355,7 @@ def export_dataset(dataset: StudyDataset, out_dir: str | Path) -> dict[str, Path
     condition_labels = {
         "participant": "Participant code",
         **{f: f"Factor {f}" for f in dataset.factor_names},
+        **{f: f"Between-participants factor {f}" for f in dataset.between},
         **{m: _measure_label(dataset, m) for m in dataset.measures},
     }
     _write_sav(
@@ -341,7 +364,7 @@ def export_dataset(dataset: StudyDataset, out_dir: str | Path) -> dict[str, Path
         labels=condition_labels,
         value_labels={f: {code: level for level, code in m.items()} for f, m in codes.items()},
         measure_levels={
-            **{f: "nominal" for f in dataset.factor_names},
+            **{f: "nominal" for f in [*dataset.factor_names, *dataset.between]},
             **{m: "scale" for m in dataset.measures},
         },
     )
@@ -404,7 +427,11 @@ def build_codebook(
     if wide is None or wide_labels is None:
         wide, wide_labels = wide_scores(dataset)
     factor_labels = {
-        f: f"within factor, levels {', '.join(ls)}" for f, ls in dataset.factors.items()
+        **{f: f"within factor, levels {', '.join(ls)}" for f, ls in dataset.factors.items()},
+        **{
+            f: f"between-participants factor, levels {', '.join(ls)}"
+            for f, ls in dataset.between.items()
+        },
     }
     common = {
         "participant": "Participant code",

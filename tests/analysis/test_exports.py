@@ -142,3 +142,26 @@ def test_scores_only_export_has_no_items_sav(paper_like: StudyDataset, tmp_path:
     written = export_dataset(paper_like, tmp_path)
     assert "items_wide.sav" not in written
     assert "No item texts" in written["codebook.md"].read_text()
+
+
+def test_a_between_factor_is_in_both_wide_files(paper_like: StudyDataset, tmp_path: Path) -> None:
+    # A between-participants study's wide file without its group column could not be analysed.
+    path = tmp_path / "between.csv"
+    table = paper_like.wide_by_measure()
+    table["group"] = ["young" if int(p[1:]) % 2 else "old" for p in table["participant"]]
+    table.to_csv(path, index=False)
+    dataset = StudyDataset.from_csv(path, between={"group": ["young", "old"]})
+    exported = export_dataset(dataset, tmp_path / "export")
+    wide, meta = pyreadstat.read_sav(str(exported["scores_wide.sav"]))
+    expected = {p: "young" if int(p[1:]) % 2 else "old" for p in wide["participant"]}
+    assert wide.columns[1] == "group"
+    assert dict(zip(wide["participant"], wide["group"], strict=True)) == expected
+    assert meta.variable_measure["group"] == "nominal"
+    coded, coded_meta = pyreadstat.read_sav(str(exported["scores_by_condition.sav"]))
+    assert coded_meta.variable_value_labels["group"] == {1.0: "young", 2.0: "old"}
+    back = coded["group"].map({1.0: "young", 2.0: "old"})
+    assert (back == coded["participant"].map(expected)).all() and len(coded) == 23 * 4
+    codebook = json.loads(exported["codebook.json"].read_text())
+    by_condition = codebook["files"]["scores_by_condition.csv"]["variables"]
+    group = next(v for v in by_condition if v["name"] == "group")
+    assert str(group["label"]).startswith("between-participants factor, levels young, old")
