@@ -122,18 +122,27 @@ PARTICIPANT_VARIABLES = {
     "age": ("age", "Age (years)"),
     "gender": ("gender", "Gender"),
 }
-# Their SPSS measurement level (the scores are "scale"; session positions "ordinal").
+# Their SPSS measurement level (the scores are "scale", session positions "ordinal").
 NOMINAL_WIDE = ("order", "condition_order", "group", "gender")
 
 
 def _participant_columns(
     dataset: StudyDataset, index: pd.Index
-) -> tuple[dict[str, pd.Series], dict[str, str]]:
-    """Order, group and demographics (from the study's roster), then each condition's session
+) -> tuple[dict[str, pd.Series], dict[str, str], dict[str, str]]:
+    """The between-participants factors, order, group and demographics (from the study's
+    roster), then each condition's session
     position (1 = first; from the sessions or the item answers) for ``index``'s participants:
-    what an order or carry-over check in SPSS or jamovi needs next to the scores."""
+    what an order or carry-over check in SPSS or jamovi needs next to the scores. Also each
+    one's SPSS measurement level."""
     columns: dict[str, pd.Series] = {}
     labels: dict[str, str] = {}
+    levels_of: dict[str, str] = {}
+    if dataset.between:
+        groups = _between_levels(dataset)
+        for name, group_levels in dataset.between.items():
+            columns[name] = groups[name].reindex(index)
+            labels[name] = f"Between-participants factor {name} ({', '.join(group_levels)})"
+            levels_of[name] = "nominal"
     roster = dataset.roster
     if not roster.empty and "participant" in roster.columns:
         people = roster.assign(participant=roster["participant"].astype(str))
@@ -142,6 +151,7 @@ def _participant_columns(
             if source in people.columns:
                 columns[name] = _numeric_or_text(people[source].reindex(index))
                 labels[name] = label
+                levels_of[name] = "nominal" if name in NOMINAL_WIDE else "scale"
     order = dataset.session_order()
     if not order.empty:
         position = order.pivot(index="participant", columns="condition", values="session_position")
@@ -151,7 +161,8 @@ def _participant_columns(
             cell = position[condition] if condition in position.columns else pd.Series()
             columns[name] = cell.reindex(index).astype(float)
             labels[name] = f"Session position of {condition} (1 = first)"
-    return columns, labels
+            levels_of[name] = "ordinal"
+    return columns, labels, levels_of
 
 
 def _numeric_or_text(values: pd.Series) -> pd.Series:
@@ -169,7 +180,7 @@ def wide_scores(dataset: StudyDataset) -> tuple[pd.DataFrame, dict[str, str]]:
     condition's session position, then one column per measure x condition; and the labels."""
     factor_names = dataset.factor_names
     index = pd.Index(dataset.participants, name="participant")
-    columns, people_labels = _participant_columns(dataset, index)
+    columns, people_labels, spss_levels = _participant_columns(dataset, index)
     labels = {"participant": "Participant code", **people_labels}
     for measure in dataset.measures:
         rows = dataset.scores_of(measure)
@@ -186,6 +197,7 @@ def wide_scores(dataset: StudyDataset) -> tuple[pd.DataFrame, dict[str, str]]:
             labels[name] = f"{_measure_label(dataset, measure)}: {condition_label(levels)}"
     table = pd.DataFrame(columns, index=index).reset_index()
     table["participant"] = table["participant"].astype(str)
+    table.attrs["spss_levels"] = spss_levels  # the rest (the scores) are "scale"
     return table, labels
 
 
@@ -195,10 +207,23 @@ def _measure_label(dataset: StudyDataset, measure: str) -> str:
     return dataset.measure_labels.get(measure, measure)
 
 
+def _between_levels(dataset: StudyDataset) -> pd.DataFrame:
+    """Each participant's level of every between-participants factor (index: participant)."""
+    names = list(dataset.between)
+    table = dataset.scores[["participant", *names]].drop_duplicates("participant")
+    return table.astype(str).set_index("participant")
+
+
 def scores_by_condition(dataset: StudyDataset) -> pd.DataFrame:
-    """One row per participant x condition, one column per measure (the CSV input layout)."""
+    """One row per participant x condition, one column per measure (the CSV input layout),
+    with the between-participants factors after the within ones."""
     table = dataset.wide_by_measure()
     table["participant"] = table["participant"].astype(str)
+    if dataset.between:
+        groups = _between_levels(dataset)
+        position = 1 + len(dataset.factor_names)
+        for offset, name in enumerate(dataset.between):
+            table.insert(position + offset, name, table["participant"].map(groups[name]))
     return table
 
 
@@ -228,7 +253,9 @@ def _write_sav(
 
 
 def _factor_codes(dataset: StudyDataset) -> dict[str, dict[str, int]]:
-    return {factor: factor_level_codes(levels) for factor, levels in dataset.factors.items()}
+    """Numeric codes of the within and the between factors' levels."""
+    factors = {**dataset.factors, **dataset.between}
+    return {factor: factor_level_codes(levels) for factor, levels in factors.items()}
 
 
 def factor_level_codes(levels: Sequence[str]) -> dict[str, int]:
@@ -314,13 +341,7 @@ def export_dataset(dataset: StudyDataset, out_dir: str | Path) -> dict[str, Path
         out / "scores_wide.sav",
         labels=wide_labels,
         measure_levels={
-            c: "nominal"
-            if c in NOMINAL_WIDE
-            else "ordinal"
-            if c.startswith("session_")
-            else "scale"
-            for c in wide.columns
-            if c != "participant"
+            c: wide.attrs["spss_levels"].get(c, "scale") for c in wide.columns if c != "participant"
         },
     )
     written["scores_wide.sav"] = out / "scores_wide.sav"
@@ -334,6 +355,7 @@ def export_dataset(dataset: StudyDataset, out_dir: str | Path) -> dict[str, Path
     condition_labels = {
         "participant": "Participant code",
         **{f: f"Factor {f}" for f in dataset.factor_names},
+        **{f: f"Between-participants factor {f}" for f in dataset.between},
         **{m: _measure_label(dataset, m) for m in dataset.measures},
     }
     _write_sav(
@@ -342,7 +364,7 @@ def export_dataset(dataset: StudyDataset, out_dir: str | Path) -> dict[str, Path
         labels=condition_labels,
         value_labels={f: {code: level for level, code in m.items()} for f, m in codes.items()},
         measure_levels={
-            **{f: "nominal" for f in dataset.factor_names},
+            **{f: "nominal" for f in [*dataset.factor_names, *dataset.between]},
             **{m: "scale" for m in dataset.measures},
         },
     )
@@ -405,7 +427,11 @@ def build_codebook(
     if wide is None or wide_labels is None:
         wide, wide_labels = wide_scores(dataset)
     factor_labels = {
-        f: f"within factor, levels {', '.join(ls)}" for f, ls in dataset.factors.items()
+        **{f: f"within factor, levels {', '.join(ls)}" for f, ls in dataset.factors.items()},
+        **{
+            f: f"between-participants factor, levels {', '.join(ls)}"
+            for f, ls in dataset.between.items()
+        },
     }
     common = {
         "participant": "Participant code",
@@ -434,8 +460,9 @@ def build_codebook(
             "variables": _variables(dataset.scores, common),
         },
         "scores_wide.csv": {
-            "description": "one row per participant, one column per measure x condition "
-            "(also scores_wide.sav)",
+            "description": "one row per participant: order, demographics and session "
+            "positions where known, then one column per measure x condition (also "
+            "scores_wide.sav)",
             "variables": [
                 {
                     "name": name,
