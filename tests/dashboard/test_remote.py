@@ -11,7 +11,7 @@ from sqlmodel import Session, select
 
 from study_app.models import RobotCommand, TelemetrySample
 from study_app.settings import Settings
-from tests.dashboard.conftest import enrol, login, run_tasks, switches, wait
+from tests.dashboard.conftest import enrol, login, robot_condition, run_tasks, wait
 from tests.robot_link._harness import RobotServerProcess
 
 pytestmark = pytest.mark.slow
@@ -95,7 +95,8 @@ def test_a_killed_robot_process_is_shown_flagged_and_recovered(
         _until(lambda: status() == "connected", timeout_s=15.0, what="reconnecting")
         # the client sent the condition again before anything else
         _until(
-            lambda: (link.last_state.get("condition") or {}) == switches(first["condition"]),
+            # a robot of revision 3: the label and the overrides, as sent
+            lambda: (link.last_state.get("condition") or {}) == robot_condition(first["condition"]),
             timeout_s=5.0,
             what="the controller reporting the condition",
         )

@@ -189,7 +189,7 @@ def test_the_app_restarting_mid_task_fails_the_task_and_resends_the_condition(
         state = client.get(f"/api/sessions/{session_id}").json()
         assert state["next"]["action"] == "retry_task"
         assert "restarted" in state["tasks"][0]["flag_reason"]
-        assert again.commands[0] == ("configure", switches(first["condition"]))
+        assert again.commands[0] == ("configure", robot_condition(first["condition"]))
 
 
 def test_four_sessions_then_the_final_interview(

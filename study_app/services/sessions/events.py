@@ -34,7 +34,9 @@ from study_app.services.sessions.errors import StepRefusedError
 from study_app.services.sessions.facts import (
     GO_TO,
     load_facts,
+    participant_of,
     session_of,
+    study_of,
     tasks_of,
 )
 from study_app.services.sessions.machine import FailureCause
@@ -47,6 +49,7 @@ from study_app.services.sessions.runner import (
     send_robot_for,
 )
 from study_app.services.sessions.steps import StepName
+from study_app.services.studies import protocol_of
 from study_app.statuses import SessionStatus, TaskStatus
 
 logger = logging.getLogger(__name__)
@@ -159,10 +162,14 @@ def complete_task(
     reasons: list[str] = []
     check: dict[str, Any]
     try:
+        study = study_of(db, participant_of(db, session.participant_id))
         result = check_condition(
             condition=robot_condition(db, session),
             metrics=Metrics.from_dict(metrics),
             samples=[Sample.from_dict(s) for s in samples],
+            # the protocol's robot: the condition's overrides apply to it (its rotation
+            # angle, its speed), not to the defaults
+            params=protocol_of(study).robot.params(),
         )
         check = result.to_dict()
         reasons = list(result.reasons)
