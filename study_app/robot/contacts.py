@@ -20,7 +20,7 @@ The simulated bodies are solid - a person never steps into the robot, they stop 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from study_app.robot.geometry import ellipse_circle_clearance
@@ -54,10 +54,22 @@ def body_gap_m(person: PersonState, x_m: float, y_m: float, radius_m: float) -> 
     )
 
 
+def truth_people(sample: TelemetrySample) -> tuple[tuple[int, PersonState], ...]:
+    """The simulated (or motion-captured) people of a sample, keyed by their order."""
+    return tuple(enumerate(sample.all_people()))
+
+
 def contact_events(
-    samples: Sequence[TelemetrySample], *, robot_radius_m: float
+    samples: Sequence[TelemetrySample],
+    *,
+    robot_radius_m: float,
+    people_of: Callable[[TelemetrySample], Sequence[tuple[int, PersonState]]] = truth_people,
 ) -> tuple[ContactEvent, ...]:
-    """Every contact of the task, in order of its start (see the module docstring)."""
+    """Every contact of the task, in order of its start (see the module docstring).
+
+    ``people_of`` gives each sample's people with a key that stays the same person's over the
+    task: the outside truth (default), or the robot's tracks where there is none
+    (``observed_person.sensed_people``)."""
     events: list[ContactEvent] = []
     open_: dict[int, ContactEvent] = {}
     reach = robot_radius_m + CONTACT_GAP_M
@@ -66,7 +78,7 @@ def contact_events(
         pose = sample.robot_pose
         speed = math.hypot(sample.robot_velocity.vx_mps, sample.robot_velocity.vy_mps)
         touching: set[int] = set()
-        for k, person in enumerate(sample.all_people()):
+        for k, person in people_of(sample):
             if person.behaviour in _OUT_OF_SCENE:
                 continue
             semi = max(person.breadth_m, person.depth_m) / 2

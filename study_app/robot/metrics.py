@@ -21,15 +21,15 @@ Definitions (times in seconds from the first sample):
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, TypeGuard
 
 import numpy as np
 
-from study_app.robot.contacts import contact_events
+from study_app.robot.contacts import contact_events, truth_people
 from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
-from study_app.robot.observed_person import judged_on, observed_person
+from study_app.robot.observed_person import judged_on, observed_person, sensed_people
 from study_app.robot.planner.phases import GOAL_OCCUPIED_NOTE
 from study_app.robot.types import (
     Condition,
@@ -264,7 +264,9 @@ def crossing_metrics(
     clearances = [p.min_clearance_m for p in per_person if p.min_clearance_m is not None]
     min_clearance = min(clearances) if clearances else base.min_clearance_m
     collision = base.collision or any(p.collision for p in per_person)
-    social = _social_metrics(samples, robot_radius_m, dt)
+    # contacts and the social measures: on everyone the robot tracked when there is no truth
+    people_of = truth_people if observed is None else sensed_people
+    social = _social_metrics(samples, robot_radius_m, dt, people_of)
     phases = [s.phase for s in samples]
     timed_out = max_s is not None and samples[-1].t_s - samples[0].t_s >= max_s - 1.5 * dt
     blocked_i = next((i for i, ph in enumerate(phases) if ph == "blocked"), None)
@@ -285,7 +287,7 @@ def crossing_metrics(
             short = sample.safety_reason.split(" in ")[0]
             if short not in reasons and len(reasons) < 10:
                 reasons.append(short)
-    touches = contact_events(samples, robot_radius_m=robot_radius_m)
+    touches = contact_events(samples, robot_radius_m=robot_radius_m, people_of=people_of)
     measured = replace(
         base,
         contacts=len(touches),
@@ -439,7 +441,10 @@ def _person_metrics(
 
 
 def _social_metrics(
-    samples: Sequence[TelemetrySample], radius_m: float, dt: float
+    samples: Sequence[TelemetrySample],
+    radius_m: float,
+    dt: float,
+    people_of: Callable[[TelemetrySample], Sequence[tuple[int, PersonState]]],
 ) -> dict[str, Any]:  # keyword arguments of CrossingMetrics (floats or None)
     """Path, smoothness, time to collision and proxemics of the robot over the task."""
     end = next((i for i, s in enumerate(samples) if i > 0 and s.phase == "idle"), len(samples))
@@ -469,7 +474,7 @@ def _social_metrics(
     for s in samples:
         r = s.robot_pose
         nearest = math.inf
-        for p in s.all_people():
+        for _, p in people_of(s):
             if not _in_scene(p):
                 continue
             rx, ry = p.x_m - r.x_m, p.y_m - r.y_m

@@ -347,6 +347,12 @@ class Navigator:
             limited = True
         return vx, vy, limited
 
+    def held_still(self) -> None:
+        """A zero command went out instead of this navigator's (the inputs went stale): the
+        next command starts from rest, within the acceleration limits, not from the speed
+        before (0 to 0.6 m/s in one tick after a 0.5 s stall)."""
+        self._vx = self._vy = self._lateral_v = self._omega = 0.0
+
     def apply_override(self, vx_mps: float, vy_mps: float, travel_heading_rad: float) -> None:
         """The safety layer changed the command: start the next tick from what was sent."""
         self._vx, self._vy = vx_mps, vy_mps

@@ -215,6 +215,18 @@ def _state(p: PersonEstimate, heading_rad: float) -> PersonState:
     )
 
 
+def sensed_people(sample: TelemetrySample) -> tuple[tuple[int, PersonState], ...]:
+    """Everyone a robot without outside truth knows of at one tick, keyed by track id: its
+    tracks with a detection in the last ``MAX_COAST_S``, as tracked bodies (a circle of
+    ``TRACKED_BODY_M``). What contacts and the social metrics are measured on without truth;
+    every track counts (a contact with a bystander is a contact too)."""
+    return tuple(
+        (p.track_id, _state(p, math.atan2(p.vy_mps, p.vx_mps)))
+        for p in sample.people
+        if p.time_since_detection_s <= MAX_COAST_S
+    )
+
+
 def _from_tracks(samples: Sequence[TelemetrySample], lane: Aisle) -> ObservedPerson:
     n = len(samples)
     tracks = _sightings(samples, lane)

@@ -9,6 +9,7 @@ the track is too thin the check says so instead of "no crossing".
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from collections.abc import Sequence
 from functools import cache
@@ -217,3 +218,35 @@ def test_outside_truth_is_used_when_present() -> None:
     verdict, metrics, _ = _judge(0, mocap)
     assert metrics.person_source == "truth" and metrics.crossing_undecided is None
     assert verdict == truth and metrics.crossing_s == pytest.approx(crossing_s)
+
+
+def test_contacts_and_the_social_measures_come_from_the_tracks_without_truth() -> None:
+    """Without truth a contact is still found: a bystander the robot tracked, standing where
+    the robot drives into them, is a moving contact; personal space is measured on the
+    tracks as on the truth (within a tick)."""
+    samples, _, _ = crossing(3)
+    _, truth, _ = _judge(3, samples)
+    tracked = without_truth(samples)
+    _, plain, _ = _judge(3, tracked)
+    assert plain.contacts == 0 and truth.contacts == 0
+    assert plain.personal_space_s == pytest.approx(truth.personal_space_s, abs=0.1 + 1e-9)
+    assert plain.intimate_space_s == pytest.approx(truth.intimate_space_s, abs=0.1 + 1e-9)
+    # a standing bystander (track 42) 0.36 m ahead of the robot for 0.5 s while it drives:
+    # centre to centre less than the robot (0.27 m) and a tracked body (0.125 m)
+    lane = STORE.aisle("left")
+    moving = [i for i, s in enumerate(tracked) if s.robot_velocity.speed_mps > 0.2]
+    touched = set(moving[5:10])
+    bumped = []
+    for i, s in enumerate(tracked):
+        people = s.people
+        if i in touched:
+            ahead = 0.36
+            x = s.robot_pose.x_m + ahead * math.cos(lane.heading_rad)
+            y = s.robot_pose.y_m + ahead * math.sin(lane.heading_rad)
+            people = (*people, PersonEstimate(42, x, y, 0.0, 0.0, 0.03))
+        bumped.append(dataclasses.replace(s, people=people))
+    _, m, _ = _judge(3, bumped)
+    assert m.person_source == "tracked"
+    assert m.contacts == 1 and m.moving_contacts == 1, m.contact_robot_speeds_mps
+    assert m.contact_robot_speeds_mps[0] > 0.2
+    assert m.intimate_space_s >= 0.5 - 1e-9

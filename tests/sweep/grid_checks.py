@@ -29,4 +29,8 @@ def verdicts(result: SimResult) -> dict[str, Any]:
         "tracked_crossing_undecided": from_tracks.crossing_undecided,
         "collision_agrees": from_tracks.collision == with_truth.collision,
         "crossing_gap_s": gap,
+        # contacts and proxemics are measured on the tracks without truth (issue 20)
+        "contacts_agree": (from_tracks.contacts, from_tracks.moving_contacts)
+        == (with_truth.contacts, with_truth.moving_contacts),
+        "personal_space_gap_s": abs(from_tracks.personal_space_s - with_truth.personal_space_s),
     }

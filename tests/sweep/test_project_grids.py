@@ -178,6 +178,9 @@ def assert_same_verdict_without_truth(m: dict[str, Any]) -> None:
     assert m["extra.collision_agrees"]
     # the crossing itself within a tick of the truth's (the tracker's error over the speed)
     assert m["extra.crossing_gap_s"] is not None and m["extra.crossing_gap_s"] < 0.1
+    # contacts and time in personal space from the tracks as from the truth (a tick apart)
+    assert m["extra.contacts_agree"]
+    assert m["extra.personal_space_gap_s"] <= 0.1 + 1e-9
 
 
 @pytest.mark.slow

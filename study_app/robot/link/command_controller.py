@@ -100,7 +100,10 @@ class CommandController:
         self._place: str | None = None  # last place reached
         self._goal_place: str | None = None
         self._task: TaskSpec | None = None
-        self._activity_started_s = 0.0
+        # the robot time of the activity's first sample (None until it comes): a timeout
+        # counts from there, not from the last sample of the one before, which may be long
+        # gone (the node idle for minutes, a /clock that starts at 1000 s)
+        self._activity_started_s: float | None = None
         self._last_sample: TelemetrySample | None = None
         self._seq = 0
         self._listeners: list[EventListener] = []
@@ -241,7 +244,7 @@ class CommandController:
         self._activity = "going_to"
         self._goal_place = command.place
         self._place = None
-        self._activity_started_s = self._telemetry_time_s()
+        self._activity_started_s = None
         self._wake.set()
         return m.ack(command.id, place=command.place)
 
@@ -269,7 +272,7 @@ class CommandController:
         self._task = task
         self._activity = "task"
         self._place = None
-        self._activity_started_s = self._telemetry_time_s()
+        self._activity_started_s = None
         self._emit(
             "task_started",
             {
@@ -299,9 +302,6 @@ class CommandController:
         return m.ack(command.id, state=self.state())
 
     # ------------------------------------------------------------------------------ loop
-    def _telemetry_time_s(self) -> float:
-        return 0.0 if self._last_sample is None else self._last_sample.t_s
-
     async def _run(self) -> None:
         loop = asyncio.get_running_loop()
         now = self._clock or loop.time
@@ -351,6 +351,8 @@ class CommandController:
             "telemetry",
             {"task_ref": self._task_ref(), "activity": self._activity, "sample": sample.to_dict()},
         )
+        if self._activity_started_s is None:
+            self._activity_started_s = sample.t_s
         elapsed_s = sample.t_s - self._activity_started_s
         if self._activity == "going_to":
             if not self._backend.busy:

@@ -293,6 +293,10 @@ class Ros2Backend:
             if external is not None and external is not self._external_applied:
                 perception.reset(map_pose=external, odom_pose=odom.pose)
                 self._external_applied = external
+                if self._preflight_at is not None:
+                    # the laser is checked where the outside localisation puts the robot
+                    # (AMCL's pose, not the --start-place it corrected)
+                    self._preflight_at = external
         result = perception.update(
             dt_s=self.dt_s,
             odom_pose=odom.pose,
@@ -341,6 +345,7 @@ class Ros2Backend:
             # no odometry, or no (fresh) scan: never drive without perception - hold still
             # and say so in the telemetry (the node logs why: a dead driver, frozen stamps)
             self.io.send_command(VelocityCommand())
+            self.controller.navigator.held_still()
             sample = TelemetrySample(
                 t_s=round(self.t_s, 6),
                 robot_pose=self._pose,

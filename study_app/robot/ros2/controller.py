@@ -53,7 +53,7 @@ class Ros2Controller(CommandController):
             None,
         )
         self._place = None
-        self._activity_started_s = self._telemetry_time_s()
+        self._activity_started_s = None
         self._wake.set()
 
     def set_pose(self, pose: Pose) -> None:
