@@ -16,6 +16,9 @@ study_app_controller:
     laser_x_m: 0.18
     laser_y_m: 0.0
     laser_yaw_rad: 0.0
+    # tf: the mount from TF (base_link -> base_laser on /tf_static) where tf2_ros is
+    # importable, falling back to the three above; parameters: always the three above
+    laser_mount_source: tf
     # topics: the driver's names on the left of a remap are yours; ours stay out of Nav2's way
     scan_topic: scan
     odom_topic: odom

@@ -140,6 +140,9 @@ class NodeSettings:
     laser_x_m: float = 0.0
     laser_y_m: float = 0.0
     laser_yaw_rad: float = 0.0
+    # "tf": the mount from TF (base_frame -> laser_frame, /tf_static) where tf2_ros is
+    # importable, the laser_* parameters otherwise; "parameters": always those
+    laser_mount_source: str = "tf"
     # cmd_vel as geometry_msgs/TwistStamped (Jazzy-era drivers) instead of Twist
     cmd_vel_stamped: bool = False
     # "internal" (our particle filter) or "external": the pose from external_pose_topic
@@ -184,6 +187,13 @@ class ControllerNode:
             float(node.declare_parameter("laser_y_m", settings.laser_y_m).value),
             float(node.declare_parameter("laser_yaw_rad", settings.laser_yaw_rad).value),
         )
+        self.laser_mount_source = str(
+            node.declare_parameter("laser_mount_source", settings.laser_mount_source).value
+        )
+        if self.laser_mount_source not in ("tf", "parameters"):
+            raise ValueError(
+                f"laser_mount_source must be tf or parameters, got {self.laser_mount_source!r}"
+            )
         self.topics = {
             name: str(node.declare_parameter(name, default).value)
             for name, default in TOPICS.items()
@@ -390,6 +400,7 @@ class ControllerNode:
                 "laser_x_m",
                 "laser_y_m",
                 "laser_yaw_rad",
+                "laser_mount_source",
                 "cmd_vel_stamped",
                 "localisation",
                 "external_pose_topic",
@@ -539,6 +550,39 @@ class ControllerNode:
         return out
 
 
+def _laser_mount(io: ControllerNode) -> Pose:
+    """The laser's mount: from TF where it can be read (``tf_mount.py``), else the laser_*
+    parameters; a TF mount that differs from parameters set by hand is said in the log."""
+    from study_app.robot.ros2.tf_mount import read_mount_from_tf
+
+    log = io.node.get_logger()
+    given = io.laser_mount
+    if io.laser_mount_source == "parameters":
+        return given
+    from_tf = read_mount_from_tf(
+        io.node,
+        base_frame=io.base_frame,
+        laser_frame=io.laser_frame,
+        timeout_s=3.0,
+        log=log.info,
+    )
+    if from_tf is None:
+        return given
+    log.info(
+        f"laser mount from TF {io.base_frame} -> {io.laser_frame}: x {from_tf.x_m:.3f} m, "
+        f"y {from_tf.y_m:.3f} m, yaw {from_tf.theta_rad:.3f} rad"
+    )
+    moved_m = math.hypot(from_tf.x_m - given.x_m, from_tf.y_m - given.y_m)
+    turned = abs(math.remainder(from_tf.theta_rad - given.theta_rad, 2 * math.pi))
+    if given != Pose(0.0, 0.0, 0.0) and (moved_m > 0.01 or turned > math.radians(1.0)):
+        log.warning(
+            f"the laser_* parameters (x {given.x_m:.3f}, y {given.y_m:.3f}, yaw "
+            f"{given.theta_rad:.3f}) differ from TF: TF is used (laser_mount_source:=parameters "
+            "to use them)"
+        )
+    return from_tf
+
+
 def spin_in_thread(node: Any) -> tuple[Any, threading.Thread]:
     """Spin ``node`` in a daemon thread; returns (executor, thread)."""
     from rclpy.executors import SingleThreadedExecutor
@@ -583,7 +627,7 @@ async def run_controller_node(
     # the asyncio loop handles SIGINT/SIGTERM (a clean stop sends a last zero command)
     rclpy.init(args=["study-app", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     io = ControllerNode(settings=settings, loop=loop)
-    perception = ScanPerception(world=world, params=params, laser_mount=io.laser_mount)
+    perception = ScanPerception(world=world, params=params, laser_mount=_laser_mount(io))
     # with use_sim_time the control loop and the controller's timers run on /clock: a
     # simulation at half speed gets its ticks at half the wall rate, and a turn its whole time
     sim_time = bool(io.node.get_parameter("use_sim_time").value)
