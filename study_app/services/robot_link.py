@@ -169,6 +169,7 @@ class RobotLink:
         self._last_event_at: float | None = None
         self._lost = False
         self._subscribers: set[asyncio.Queue[dict[str, Any]]] = set()
+        self._session_subscribers: set[asyncio.Queue[dict[str, Any]]] = set()
         self._tasks: list[asyncio.Task[None]] = []
         self._started = False
         # The controller instance last connected, and the last protocol problems (shown on the
@@ -258,8 +259,20 @@ class RobotLink:
         self._subscribers.add(queue)
         return queue
 
+    def subscribe_sessions(self) -> asyncio.Queue[dict[str, Any]]:
+        """A queue receiving only the "a session changed" messages (`notify_session`).
+
+        A long poll waits for these alone: fed every telemetry sample too, it woke for each
+        of a fast simulated robot's ~1000 samples a second and dropped session messages when
+        its queue overflowed. Unsubscribe with `unsubscribe`.
+        """
+        queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue(self.config.subscriber_queue_size)
+        self._session_subscribers.add(queue)
+        return queue
+
     def unsubscribe(self, queue: asyncio.Queue[dict[str, Any]]) -> None:
         self._subscribers.discard(queue)
+        self._session_subscribers.discard(queue)
 
     def broadcast(self, message: dict[str, Any]) -> None:
         """Send ``message`` to every subscriber; a slow one loses its oldest messages.
@@ -274,7 +287,10 @@ class RobotLink:
         self._broadcast_here(message)
 
     def _broadcast_here(self, message: dict[str, Any]) -> None:
-        for queue in list(self._subscribers):
+        queues = list(self._subscribers)
+        if message.get("type") == "session":
+            queues += self._session_subscribers
+        for queue in queues:
             if queue.full():
                 with contextlib.suppress(asyncio.QueueEmpty):
                     queue.get_nowait()
@@ -637,6 +653,9 @@ class TaskContext:
     aisle: str
     condition: Any  # study_app.robot.types.Condition (the session's)
     robot_radius_m: float
+    # study_app.robot.params.RobotParams: the protocol's robot, before the condition's
+    # overrides (None: the defaults); the rotation the metrics judge comes from it
+    params: Any = None
 
 
 def _task_id_of(ref: Any) -> int | None:
@@ -650,7 +669,7 @@ def task_context(*, db: Session, task_id: int) -> TaskContext | None:
     from study_app.models import Participant, Study, StudySession, Task
     from study_app.robot.types import Condition
     from study_app.robot.world import load_world
-    from study_app.services.studies import protocol_of
+    from study_app.services.studies import design_of, protocol_of
 
     task = db.get(Task, task_id)
     if task is None:
@@ -660,15 +679,19 @@ def task_context(*, db: Session, task_id: int) -> TaskContext | None:
     study = None if participant is None else db.get(Study, participant.study_id)
     if session is None or study is None:
         return None
-    levels = session.condition_levels or {}
-    if "rotation" not in levels or "slide" not in levels:
-        return None  # not the robot's 2 x 2: the robot's metrics are used as they are
+    levels = dict(session.condition_levels or {})
+    design = design_of(study)
+    try:
+        overrides = design.overrides_for(levels)
+    except ValueError:
+        return None  # levels the design does not know: the robot's metrics are used as they are
     robot = protocol_of(study).robot
     return TaskContext(
         world=load_world(robot.map),
         aisle=task.aisle,
-        condition=Condition(rotation=levels["rotation"] == "on", slide=levels["slide"] == "on"),
+        condition=Condition(label=design.full_label(levels), overrides=tuple(overrides.items())),
         robot_radius_m=robot.params().body.footprint_radius_m,
+        params=robot.params(),
     )
 
 
@@ -685,6 +708,7 @@ def normalise_task_done(
     """
     from study_app.robot.link.messages import METRIC_NAMES
     from study_app.robot.metrics import crossing_metrics
+    from study_app.robot.params import RobotParams
     from study_app.robot.types import TelemetrySample
 
     robot_metrics = event.metrics
@@ -698,12 +722,16 @@ def normalise_task_done(
         )
     condition = event.condition or context.condition
     try:
+        # the robot the condition made: its rotation (angle, on or off) is what is judged
+        planner = condition.params(context.params or RobotParams()).planner
         computed = crossing_metrics(
             [TelemetrySample.from_dict(s) for s in samples],
             world=context.world,
             aisle=event.aisle or context.aisle,
             condition=condition,
             robot_radius_m=context.robot_radius_m,
+            rotation_angle_deg=planner.rotation_angle_deg,
+            rotation_enabled=planner.rotation_enabled,
         )
     except (ValueError, KeyError) as exc:
         if complete:
@@ -766,7 +794,7 @@ def late_report_problem(
     if context is not None:
         if event.aisle is not None and event.aisle != context.aisle:
             return f"it names the {event.aisle} aisle; the task ran in the {context.aisle} aisle"
-        if event.condition is not None and event.condition != context.condition:
+        if event.condition is not None and not event.condition.same_robot_as(context.condition):
             return (
                 f"it ran the condition {event.condition.to_dict()}; the session's is "
                 f"{context.condition.to_dict()}"

@@ -23,7 +23,7 @@ from analysis.fail_soft import OmittedQuantityWarning, attempt, collecting, for_
 from analysis.report import build_report, compute, render_html, render_markdown, save_report
 from study_app.cli.main import app
 
-from .conftest import FIXTURES
+from .conftest import FIXTURES, assert_every_section_has_content
 
 PAPER_CSV = FIXTURES / "paper_like.csv"
 
@@ -97,11 +97,15 @@ def test_each_failing_quantity_alone_is_null_and_said(
     built = build_report(dataset, robustness=False)
     if name in FIGURES:  # drawn when the report is saved
         save_report(built, out_dir=tmp_path)
+        # report.md links only the figures that were written: no broken image.
+        links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", (tmp_path / "report.md").read_text())
+        assert links and all((tmp_path / link).is_file() for link in links), links
     for got, want in zip(_anova_numbers(built), expected, strict=True):
         pd.testing.assert_frame_equal(got, want)
     sentences = [o.sentence() for o in built.omitted]
     assert any(words in s and "RuntimeError: injected fault" in s for s in sentences), sentences
     assert words in render_markdown(built) and words in render_html(built)
+    assert_every_section_has_content(render_markdown(built))
 
 
 def test_a_nan_interval_is_null_in_the_tables(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -143,7 +143,23 @@ def any_backend_client(database_url: str) -> Iterator[tuple[Any, str]]:
         yield test_client, database_url
 
 
+def robot_condition(label: str) -> dict[str, object]:
+    """The robot condition the app sends and stores for a session of the paper's study
+    labelled ``label``: the label and the planner switches its levels set
+    (protocols/senft2020.toml)."""
+    on = switches(label)
+    return {
+        "label": label,
+        "overrides": {
+            "planner.rotation_enabled": on["rotation"],
+            "planner.slide_enabled": on["slide"],
+        },
+    }
+
+
 def switches(label: str) -> dict[str, bool]:
-    """The robot's switches of a condition label: ``R+S-`` -> rotation on, slide off (orders
-    come in permuted blocks, so a test reads its participant's conditions, never assumes them)."""
-    return {"rotation": label.startswith("R+"), "slide": label.endswith("S+")}
+    """The paper's switches of a condition label: ``rotation=on,slide=off`` -> rotation on,
+    slide off (orders come in permuted blocks, so a test reads its participant's conditions,
+    never assumes them)."""
+    levels = dict(pair.split("=") for pair in label.split(","))
+    return {factor: level == "on" for factor, level in levels.items()}
