@@ -418,7 +418,9 @@ class StudyDataset:
             Factor columns and their levels; the paper's rotation x slide (``off``/``on``) by
             default.
         measures : sequence of str, optional
-            Dependent-variable columns; every other column by default.
+            Dependent-variable columns; every other column by default. Given, the other columns
+            that hold one value per participant (age, gender) become the dataset's ``roster``,
+            and the exports carry them.
         protocol_name : str, optional
             Name shown in reports; the file name by default.
         scale_points : int, optional
@@ -474,6 +476,13 @@ class StudyDataset:
         sessions = _csv_sessions(table, factor_levels=factor_levels, file_name=path.name)
         if POSITION_COLUMN in table.columns:
             table = table.drop(columns=POSITION_COLUMN)
+        roster = (
+            _participant_variables(
+                table, skip=[SUBJECT_COLUMN, *factor_levels, *between_levels, *measures]
+            )
+            if measures is not None
+            else pd.DataFrame()
+        )
         scores = _validated_long_scores(
             table,
             factor_levels=factor_levels,
@@ -494,11 +503,33 @@ class StudyDataset:
             protocol_name=protocol_name or f"CSV file {path.name}",
             scale_points=scale_points if scale_points is not None else 7,
             source=str(path),
+            roster=roster,
         )
 
 
 class RenamedFactorWarning(UserWarning):
     """A CSV's factor was read under another name (it had one of the long table's own)."""
+
+
+def _name_the_measures(column: str) -> str:
+    return (
+        f"; if {column!r} is not a measure, name the measures "
+        "(study-app --measure NAME, repeated; from_csv(measures=...))"
+    )
+
+
+def _participant_variables(table: pd.DataFrame, *, skip: Sequence[str]) -> pd.DataFrame:
+    """The CSV's columns besides the design and the named measures that hold one value per
+    participant (age, gender, a group code): kept as the dataset's roster, so the exports carry
+    them. A column that changes within a participant is no participant variable: left out."""
+    others = [c for c in table.columns if c not in set(skip)]
+    constant = [
+        c for c in others if (table.groupby(SUBJECT_COLUMN, sort=False)[c].nunique() <= 1).all()
+    ]
+    if not constant:
+        return pd.DataFrame()
+    people = table[[SUBJECT_COLUMN, *constant]].drop_duplicates(SUBJECT_COLUMN)
+    return people.reset_index(drop=True)
 
 
 # Columns of the tidy long table itself: a factor of the same name would be overwritten by them.
@@ -599,6 +630,9 @@ def _validated_long_scores(
             f"{file_name}: missing column(s) {', '.join(repr(m) for m in missing)}; the file needs "
             f"{', '.join(required)} and one column per dependent variable"
         )
+    # Every other column is taken for a measure unless the caller names them: a refusal of such
+    # a column says how to name them (an "age" or "gender" column is no measure).
+    guessed = measures is None
     if measures is None:
         measures = [c for c in table.columns if c not in required]
     else:
@@ -654,7 +688,7 @@ def _validated_long_scores(
                 raise ValueError(
                     f"{file_name}: non-numeric score {text!r} in column {measure!r} for "
                     f"participant {row[SUBJECT_COLUMN]} ({where}), line {line_of[position]}"
-                    f"{hint}"
+                    f"{hint}{_name_the_measures(measure) if guessed else ''}"
                 )
             if scale_points is not None and not 1 <= value <= scale_points:
                 row = table.iloc[position]
@@ -663,6 +697,7 @@ def _validated_long_scores(
                     f"{file_name}: line {line_of[position]}: score {text} in column "
                     f"{measure!r} for participant {row[SUBJECT_COLUMN]} ({where}) is outside "
                     f"the 1-{scale_points} answer scale"
+                    f"{_name_the_measures(measure) if guessed else ''}"
                 )
             column[position] = value
         numeric[measure] = column

@@ -122,6 +122,12 @@ PARTICIPANT_VARIABLES = {
     "age": ("age", "Age (years)"),
     "gender": ("gender", "Gender"),
 }
+# The study database's roster columns about the enrolment itself, not the participant: not in
+# the wide file. Any other roster column (a CSV's own age, handedness, ...) is.
+ENROLMENT_COLUMNS = (
+    "participant", "status", "enrolled_at", "consent_version", "consented_at", "completed_at",
+    "excluded_at", "exclusion_reason", "withdrawn_at", "withdrawal_data",
+)  # fmt: skip
 # Their SPSS measurement level (the scores are "scale", session positions "ordinal").
 NOMINAL_WIDE = ("order", "condition_order", "group", "gender")
 
@@ -152,6 +158,16 @@ def _participant_columns(
                 columns[name] = _numeric_or_text(people[source].reindex(index))
                 labels[name] = label
                 levels_of[name] = "nominal" if name in NOMINAL_WIDE else "scale"
+        for source in people.columns:
+            if source in PARTICIPANT_VARIABLES or source in ENROLMENT_COLUMNS:
+                continue
+            name = column_name(str(source))
+            if name in columns:
+                continue
+            columns[name] = _numeric_or_text(people[source].reindex(index))
+            labels[name] = str(source)
+            numeric = pd.api.types.is_numeric_dtype(columns[name])
+            levels_of[name] = "scale" if numeric else "nominal"
     order = dataset.session_order()
     if not order.empty:
         position = order.pivot(index="participant", columns="condition", values="session_position")

@@ -40,6 +40,11 @@ SCALE_HELP = (
     "Points of the CSV's answer scale: scores outside 1..N are refused, naming the line; 0 for "
     "scores that are not answers on a scale (not checked)."
 )
+MEASURE_HELP = (
+    "A dependent-variable column of the CSV; repeat per measure (default: every column besides "
+    "participant and the factors). Named, the CSV's other columns with one value per "
+    "participant (age, gender) are kept as participant variables, in the exports' wide files."
+)
 
 
 def load_dataset(
@@ -51,6 +56,7 @@ def load_dataset(
     strict: bool = False,
     scale_points: int = 7,
     between: dict[str, list[str]] | None = None,
+    measures: list[str] | None = None,
 ) -> tuple[Any, list[Any] | None]:
     """The dataset (from the CSV, or the study in the database) and the protocol's predictions.
 
@@ -60,6 +66,8 @@ def load_dataset(
     from analysis.anova import IncompleteDataWarning
     from analysis.dataset import RenamedFactorWarning, StudyDataset
 
+    if measures and input_path is None:
+        fail("--measure names columns of a CSV: give --input FILE.csv")
     if input_path is not None:
         if not input_path.is_file():
             fail(f"no such file: {input_path}")
@@ -73,6 +81,7 @@ def load_dataset(
                     strict=strict,
                     scale_points=scale_points or None,
                     between=between,
+                    measures=measures or None,
                 )
             except ValueError as exc:
                 fail(str(exc))
@@ -247,6 +256,7 @@ def analyze_command(
     scale_points: int | None = typer.Option(
         None, "--scale-points", min=0, max=1000, help=SCALE_HELP + " Default: 7, or the protocol's."
     ),
+    measure: list[str] | None = typer.Option(None, "--measure", help=MEASURE_HELP, metavar="NAME"),
     protocol: Path | None = typer.Option(
         None,
         "--protocol",
@@ -281,6 +291,11 @@ def analyze_command(
             fail("--protocol needs --input FILE.csv (the database's study has its own protocol)")
         if factor:
             fail("--protocol and --factor exclude each other: the protocol names the factors")
+        if measure:
+            fail(
+                "--measure does not combine with --protocol: the protocol's analysis reads "
+                "every column besides participant and the factors"
+            )
         analyze_protocol(
             protocol_path=protocol,
             input_path=input_path,
@@ -301,6 +316,7 @@ def analyze_command(
         study_id=study_id,
         strict=strict,
         scale_points=scale_points,
+        measures=measure,
     )
     if dataset.between or len(dataset.factors) > 2:
         # A design the paper-style report does not cover (between factors: a database study of

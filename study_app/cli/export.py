@@ -8,6 +8,7 @@ import typer
 
 from study_app.cli._common import EXIT_FAILURE, fail, print_json
 from study_app.cli.analyze import (
+    MEASURE_HELP,
     SCALE_HELP,
     STRICT_HELP,
     help_text,
@@ -57,6 +58,7 @@ def export_command(
     ),
     strict: bool = typer.Option(False, "--strict", help=STRICT_HELP),
     scale_points: int = typer.Option(7, "--scale-points", min=0, max=1000, help=SCALE_HELP),
+    measure: list[str] | None = typer.Option(None, "--measure", help=MEASURE_HELP, metavar="NAME"),
 ) -> None:
     """Export the scores and every other table of the study, with a codebook.
 
@@ -83,6 +85,7 @@ def export_command(
         study_id=study_id,
         strict=strict,
         scale_points=scale_points,
+        measures=measure,
     )
     from study_app.services import manifest
 

@@ -165,3 +165,24 @@ def test_a_between_factor_is_in_both_wide_files(paper_like: StudyDataset, tmp_pa
     by_condition = codebook["files"]["scores_by_condition.csv"]["variables"]
     group = next(v for v in by_condition if v["name"] == "group")
     assert str(group["label"]).startswith("between-participants factor, levels young, old")
+
+
+def test_a_csvs_demographic_columns_are_kept_when_the_measures_are_named(
+    paper_like: StudyDataset, tmp_path: Path
+) -> None:
+    path = tmp_path / "with_demographics.csv"
+    table = paper_like.wide_by_measure()
+    table["age"] = [20 + int(p[1:]) for p in table["participant"]]
+    table["gender"] = ["female" if int(p[1:]) % 2 else "male" for p in table["participant"]]
+    table.to_csv(path, index=False)
+    # Taken for a measure by default, "age" is refused with the way out.
+    with pytest.raises(ValueError, match="if 'age' is not a measure, name the measures"):
+        StudyDataset.from_csv(path, scale_points=7)
+    dataset = StudyDataset.from_csv(path, measures=["warmth", "likeability"], scale_points=7)
+    assert dataset.measures == ["warmth", "likeability"]
+    exported = export_dataset(dataset, tmp_path / "export")
+    wide, meta = pyreadstat.read_sav(str(exported["scores_wide.sav"]))
+    assert list(wide.columns[:3]) == ["participant", "age", "gender"]
+    assert wide.set_index("participant").loc["P07", "age"] == 27
+    assert wide.set_index("participant").loc["P07", "gender"] == "female"
+    assert meta.variable_measure["age"] == "scale" and meta.variable_measure["gender"] == "nominal"
