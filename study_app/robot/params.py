@@ -391,6 +391,50 @@ class PlannerParams(_Params):
         gt=0,
         description="ours: no free spot beside the mouth: wait this far straight back",
     )
+    give_way_distance_m: float = Field(
+        2.5,
+        gt=0,
+        description=(
+            "ours: a walker still on a line that leaves no room this close (along the aisle), "
+            "kept for give_way_steady_line_m, is not going to move over (regular people move "
+            "over as soon as the robot steps aside, about 3 m out): the robot gives way"
+        ),
+    )
+    give_way_lateral_m: float = Field(
+        0.30,
+        gt=0,
+        description=(
+            "ours: a walker's line (a sidestep under way counted as done) closer than this to "
+            "the robot's centre leaves it no room: within 3 cm of the footprint, so even "
+            "sideways on (half-depth 0.12 m) they would touch it; regular people squeezing "
+            "past keep 0.37 m and more"
+        ),
+    )
+    give_way_steady_line_m: float = Field(
+        0.12,
+        gt=0,
+        description=(
+            "ours: a walker given way to has kept their line within this over "
+            "standing_window_s (tracking noise is a few cm; one who moved over to the "
+            "robot's side is reacting to it and is yielded to in place)"
+        ),
+    )
+    give_way_speed_mps: float = Field(
+        0.5,
+        gt=0,
+        description=(
+            "ours: reversing speed when giving way to someone who keeps coming (below the "
+            "0.6 m/s cruise, above back_out_speed_mps: they are walking at it)"
+        ),
+    )
+    give_way_time_margin_s: float = Field(
+        0.5,
+        ge=0,
+        description=(
+            "ours: back out only if out of the walker's line this long before they reach it "
+            "(the tracker's speed error, the base's 0.1-0.15 s lag); else stand at the wall"
+        ),
+    )
 
 
 class NavigatorParams(_Params):

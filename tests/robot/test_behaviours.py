@@ -206,3 +206,39 @@ def test_passive_safety_with_people_who_do_not_avoid_it(behaviour, rotation, sli
         m = run_scenario_text(parse_scenario(text)).metrics
         assert m.moving_contacts == 0, (seed, origin, profile, m.contact_robot_speeds_mps)
         assert m.reached_goal and not m.deadlock, (seed, origin, profile)
+
+
+@pytest.mark.parametrize(("rotation", "slide"), CONDITIONS)
+def test_the_robot_backs_out_of_the_way_of_someone_who_keeps_coming(rotation, slide) -> None:
+    """Issue 21: stepped aside, the robot was bumped standing by an impassive walker whose
+    line leaves it no room; where it can be out of the aisle before they arrive, it backs
+    out instead (a slow walker: the robot reverses faster than they close in)."""
+    for speed, offset in itertools.product((0.3, 0.45), (0.0, 0.12)):
+        result = run_scenario_text(
+            parse_scenario(
+                scenario("impassive", speed=speed, offset=offset, rotation=rotation, slide=slide)
+            )
+        )
+        m = result.metrics
+        label = f"{speed} m/s on {offset} m"
+        assert any((s.planner_note or "").startswith("giving way") for s in result.samples), label
+        assert "back_out" in {s.phase for s in result.samples}, label
+        assert m.contacts == 0, (label, m.contact_robot_speeds_mps)
+        # out of their way with room to spare, not just short of a touch
+        clearance = m.min_clearance_m
+        assert clearance is not None and clearance > 0.05, (label, clearance)
+        assert m.reached_goal and not m.deadlock, label
+
+
+@pytest.mark.parametrize(("rotation", "slide"), CONDITIONS)
+def test_people_who_move_over_are_not_given_way(rotation, slide) -> None:
+    # regular walkers squeeze past the robot at the wall (the paper's crossing): it must not
+    # take them for someone who keeps coming and back out of the aisle
+    for speed, offset in itertools.product((0.4, 1.2), (0.0, 0.12)):
+        result = run_scenario_text(
+            parse_scenario(
+                scenario("regular", speed=speed, offset=offset, rotation=rotation, slide=slide)
+            )
+        )
+        assert "back_out" not in {s.phase for s in result.samples}, (speed, offset)
+        assert result.metrics.contacts == 0, (speed, offset)

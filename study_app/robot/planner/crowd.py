@@ -44,6 +44,15 @@ def braking_distance_m(speed_mps: float, decel_mps2: float) -> float:
     return speed_mps * speed_mps / (2.0 * decel_mps2)
 
 
+def _trapezoid_s(distance_m: float, top_speed_mps: float, accel_mps2: float) -> float:
+    """Time to cover ``distance_m`` from rest to rest, at most ``top_speed_mps``."""
+    if distance_m <= 0.0:
+        return 0.0
+    if distance_m >= top_speed_mps * top_speed_mps / accel_mps2:
+        return distance_m / top_speed_mps + top_speed_mps / accel_mps2
+    return 2.0 * math.sqrt(distance_m / accel_mps2)
+
+
 class CrowdPolicy(PlannerState):
     """Decisions about people the paper's single crossing does not cover."""
 
@@ -99,6 +108,98 @@ class CrowdPolicy(PlannerState):
         self._set_phase(Phase.LET_PASS, t_s)
         return True
 
+    def _give_way(
+        self,
+        *,
+        t_s: float,
+        lane: LaneFrame,
+        person: PersonEstimate | None,
+        s_r: float,
+        l_r: float,
+        s_p: float,
+        l_p: float,
+    ) -> bool:
+        """Someone walking at the robot who does not move over: back out of their way.
+
+        Stepped aside, the robot leaves a walker room; a regular person takes it 2-2.5 m
+        out. An impassive or threatening one (HuNavSim) keeps a line within
+        ``give_way_lateral_m`` of the robot (a sidestep under way counted as done) closer than
+        ``give_way_distance_m``. Then the robot reverses out of the aisle to the spot beside
+        its mouth if it can be out of their line ``give_way_time_margin_s`` before they
+        reach it (:meth:`_give_way_time_s` against :meth:`_give_way_deadline_s`); if not,
+        it stands at the wall (the safety layer keeps it at rest: touched, if at all,
+        standing). ``True`` if it backs out.
+        """
+        planner = self.params.planner
+        if person is None or s_p <= s_r or self._is_standing(person):
+            return False
+        tx, ty = math.cos(lane.heading_rad), math.sin(lane.heading_rad)
+        approach = -(person.vx_mps * tx + person.vy_mps * ty)
+        lateral_v = -person.vx_mps * ty + person.vy_mps * tx
+        gap = s_p - s_r
+        if approach < planner.standing_speed_mps or gap > planner.give_way_distance_m:
+            return False
+        # credit a sidestep under way (moving away from the robot's line), never blame a
+        # drift towards it: that is the tracker's noise as often as not
+        away = 1.0 if l_p >= l_r else -1.0
+        l_at_robot = l_p + away * max(0.0, away * lateral_v) * gap / approach
+        if abs(l_at_robot - l_r) >= planner.give_way_lateral_m or not self._on_a_steady_line(
+            lane, person
+        ):
+            return False
+        if self._give_way_time_s(lane, s_r, l_r, l_p) + planner.give_way_time_margin_s > (
+            self._give_way_deadline_s(s_p, approach)
+        ):
+            return False  # they would catch it on the way: stand at the wall
+        self._primary_id = person.track_id
+        self._start_back_out(lane, then="yield", t_s=t_s)
+        self._back_out_speed_mps = planner.give_way_speed_mps
+        self.note = f"giving way: person {person.track_id} keeps coming on the robot's line"
+        return True
+
+    def _on_a_steady_line(self, lane: LaneFrame, person: PersonEstimate) -> bool:
+        """Walked a straight line over the last ``standing_window_s`` (lateral spread under
+        ``give_way_steady_line_m``): someone ignoring the robot. A person who moved over to
+        its side reacts to it (the paper's "same side" walker stops in front: the robot
+        yields in place, Sec. 6.1)."""
+        history = self._track_history.get(person.track_id)
+        if not history:
+            return False
+        laterals = [lane.to_frame(x, y)[1] for _, x, y in history]
+        return max(laterals) - min(laterals) < self.params.planner.give_way_steady_line_m
+
+    def _give_way_time_s(self, lane: LaneFrame, s_r: float, l_r: float, l_p: float) -> float:
+        """How long backing out of a walker's way takes: stop (from the current speed into
+        the aisle), reverse to the waiting spot's depth, then sideways until the walker's
+        line is a body's reach away (trapezoidal profiles at the body's acceleration)."""
+        planner = self.params.planner
+        accel = self.params.body.max_linear_accel_mps2
+        nav = self.params.navigator
+        forward = max(0.0, self._robot_along_mps)
+        spot_s, spot_l = lane.to_frame(*self._yield_spot(lane))
+        back_m = s_r + braking_distance_m(forward, accel) - spot_s
+        room = lane.aisle.width_m / 2 - self.params.body.footprint_radius_m
+        backing_l = max(-room, min(room, l_r)) * 0.5  # where _crowd_goal backs out
+        # towards the spot, past their line if it is on the way, until a reach from it
+        towards = 1.0 if spot_l >= backing_l else -1.0
+        sideways_m = max(0.0, self._reach_m() + towards * (l_p - backing_l))
+        return (
+            forward / accel
+            + _trapezoid_s(back_m, planner.give_way_speed_mps, accel)
+            + _trapezoid_s(sideways_m, nav.max_lateral_speed_mps, nav.max_lateral_accel_mps2)
+        )
+
+    def _give_way_deadline_s(self, s_p: float, approach_mps: float) -> float:
+        """When a walker coming at ``approach_mps`` reaches the robot's backing-out spot
+        (outside the aisle) to within a body's reach."""
+        planner = self.params.planner
+        spot_depth_m = self.params.body.footprint_radius_m + planner.yield_spot_back_m[0]
+        return (s_p + spot_depth_m - self._reach_m()) / approach_mps
+
+    def _reach_m(self) -> float:
+        """Centre distance at which a walker (turned to pass) touches the robot."""
+        return self.params.body.footprint_radius_m + self.params.safety.walking_person_radius_m
+
     # ------------------------------------------------------------------ decisions
     def _room_to_cross(self, lane: LaneFrame, person: PersonEstimate, l_p: float) -> bool:
         """Whether the robot and this person fit side by side in the aisle."""
@@ -147,6 +248,7 @@ class CrowdPolicy(PlannerState):
 
     def _start_back_out(self, lane: LaneFrame, *, then: str, t_s: float) -> None:
         self._after_back_out = then
+        self._back_out_speed_mps = self.params.planner.back_out_speed_mps
         self._back_out_target = (
             self._yield_spot(lane)
             if then == "yield"
@@ -315,7 +417,7 @@ class CrowdPolicy(PlannerState):
                 # diagonal would cut the shelf's corner); half-way to the middle, clear of
                 # the shelf ends
                 goal_xy = lane.from_frame(s_spot, max(-room, min(room, l_r)) * 0.5)
-            return goal_xy, True, planner.back_out_speed_mps
+            return goal_xy, True, self._back_out_speed_mps
         # BLOCKED
         if self._hold is None:
             self._hold = (x, y)

@@ -80,6 +80,21 @@ class PlannerState:
         self._make_way_spot = None
         self._arrived = False
 
+    def set_unreachable(self, goal: Pose, *, reason: str) -> None:
+        """A goal with no route (``routing.plan_route`` found none): the robot stays where it
+        is and reports itself blocked for ``reason`` from the start, rather than set off."""
+        self._route = []
+        self._final = goal
+        self._index = 1
+        self._reset_crossing()
+        self.phase = Phase.BLOCKED
+        self.blocked_reason = reason
+        self.note = reason
+        self._avoided_aisles = set()
+        self._goal_hold = None
+        self._make_way_spot = None
+        self._arrived = False
+
     def cancel(self) -> None:
         """Drop the goal; the robot stops (and stays: no making way after a cancel)."""
         self._final = None
@@ -118,6 +133,7 @@ class PlannerState:
         self._clear_since_s: float | None = None
         self._back_out_target: Point | None = None
         self._after_back_out: str = "yield"
+        self._back_out_speed_mps = self.params.planner.back_out_speed_mps
         self._scan: LaneScan | None = None
 
     def _set_phase(self, phase: Phase, t_s: float) -> None:

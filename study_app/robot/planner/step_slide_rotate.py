@@ -197,6 +197,8 @@ class StepSlideRotatePlanner(CrowdPolicy):
                 travel = math.atan2(spot[1] - pose.y_m, spot[0] - pose.x_m)
                 return Plan(Phase.IDLE, (pose, aside), planner.back_out_speed_mps, travel, True)
             return Plan(Phase.IDLE, (pose, pose), 0.0, pose.theta_rad, True)
+        if not self._route:  # no route to the goal (set_unreachable): stay, blocked
+            return Plan(self.phase, (pose, pose), 0.0, pose.theta_rad, True, note=self.note)
         x, y = pose.x_m, pose.y_m
         final = self._final
         # advance along the route
@@ -501,6 +503,10 @@ class StepSlideRotatePlanner(CrowdPolicy):
             # the person turned round: the avoidance ends at once, unless others are coming
             if not self._next_person(lane, s_r, t_s):
                 self._end_crossing(t_s)
+            return
+        if phase in (Phase.STEP, Phase.SLIDE, Phase.WAIT, Phase.YIELD) and self._give_way(
+            t_s=t_s, lane=lane, person=person, s_r=s_r, l_r=l_r, s_p=s_p, l_p=l_p
+        ):
             return
         if phase == Phase.SLOW_DOWN:
             if (

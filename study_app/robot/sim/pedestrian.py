@@ -42,7 +42,10 @@ Our own implementation, after these models (parameters and where they come from)
   most ``v0 * max(min_gap_speed_factor, ratio / 1.3)`` with ``min_gap_speed_factor = 0.6``
   (ours), from ``gap_slow_distance_m = 0.5`` before the gap on, and sideways-turned
   bodies at most ``sideways_speed_mps = 0.7`` m/s (ours: a crab-walk is slow; the old
-  model kept 81-87 % of its speed fully sideways).
+  model kept 81-87 % of its speed fully sideways). Squeezing past a robot that stepped
+  aside, the robot's push against their walk is capped at ``squeeze_push_share = 0.25`` of
+  their drive from rest (ours): Moussaid's force, made for walkers meeting, held a 0.3 m/s
+  walker still in front of a robot standing at the wall, each waiting for the other.
 - **Other people**: Helbing & Molnar 1995 repulsion ``(V0 / sigma) exp(-d / sigma)`` on the
   centre distance with ``person_force_v0_m2ps2 = 2.1``, ``person_force_sigma_m = 0.3``,
   weighted ``outside_view_weight = 0.5`` outside a ``field_of_view_deg = 200.0`` view; a
@@ -232,6 +235,16 @@ class PedestrianParams(BaseModel):
     gap_slow_distance_m: float = Field(
         0.5, gt=0, description="ours: the slow-down starts this far before the gap"
     )
+    squeeze_push_share: float = Field(
+        0.25,
+        ge=0,
+        le=1,
+        description=(
+            "ours: squeezing past a robot that stepped aside, its push against their walk is "
+            "at most this share of their drive from rest (it slows them, never holds them: a "
+            "0.3 m/s walker stood in its push for good)"
+        ),
+    )
     sideways_speed_mps: float = Field(
         0.7, gt=0, description="ours: fastest walk with the shoulders turned over 60 degrees"
     )
@@ -384,6 +397,7 @@ class Pedestrian:
         self._blocked_done = False
         self._elapsed_s = 0.0
         self._planned_turn = 0.0
+        self._squeezing = False  # passing a robot that stepped aside (set by _decide)
         self._wall_cache: tuple[float, float, float] | None = None
         self.waited_s = 0.0
         self._free_runs: dict[tuple[float, float, float], float] = {}
@@ -540,6 +554,7 @@ class Pedestrian:
         params = self.params
         ahead = s_p - s_r  # > 0 while the robot is still in front of them
         self._planned_turn = 0.0
+        self._squeezing = False
         long_half = math.hypot(
             self._a * math.sin(self.shoulder_turn_rad), self._b * math.cos(self.shoulder_turn_rad)
         )
@@ -614,6 +629,7 @@ class Pedestrian:
                     self._pass_side = 1 if left_w >= right_w else -1
             width, centre = (left_w, left_c) if self._pass_side > 0 else (right_w, right_c)
             self.behaviour = "pass" if robot_stepped else "walk"
+            self._squeezing = robot_stepped
             if robot_stepped or (ahead < 3.0 and width < spec.breadth_m + 2 * params.pass_margin_m):
                 target = centre
             time_to_robot = max(0.0, gap_to_robot) / max(self._speed, 0.1)
@@ -862,6 +878,11 @@ class Pedestrian:
             # it is for the robot to wait for them, not for them to make way)
             if not (waiting_for_robot or ignoring or self.seeks_robot or self.behaviour == "stand"):
                 rfx, rfy = self._robot_force(robot)
+                back = rfx * ux + rfy * uy  # > 0: against their walk (towards +s)
+                cap = params.squeeze_push_share * speed / params.relaxation_time_s
+                if self._squeezing and back > cap:
+                    rfx -= (back - cap) * ux
+                    rfy -= (back - cap) * uy
                 fx += rfx
                 fy += rfy
             if self.behaviour == "scared":
