@@ -52,10 +52,14 @@ class Controller:
         self._fused: Pose | None = None
         # the map's routing grid now (a distance field, once per world), not in the first
         # go_to: that runs in the robot's event loop and would hold up its 10 Hz ticks
-        prepare_routes(world, inflation_m=self._route_inflation_m())
+        prepare_routes(world, inflation_m=self._route_inflation_m(), fit_m=self._aisle_fit_m())
 
     def _route_inflation_m(self) -> float:
         return self.params.body.footprint_radius_m + self.params.planner.route_clearance_m
+
+    def _aisle_fit_m(self) -> float:
+        """Wall clearance at which the robot still fits on an aisle's centre line."""
+        return self.params.body.footprint_radius_m + self.params.planner.wall_clearance_m
 
     @property
     def condition(self) -> Condition:
@@ -72,6 +76,7 @@ class Controller:
             start=(start.x_m, start.y_m),
             goal=(goal.x_m, goal.y_m),
             inflation_m=self._route_inflation_m(),
+            fit_m=self._aisle_fit_m(),
         )
         self.planner.set_goal(goal, route=route)
         return route
@@ -86,6 +91,7 @@ class Controller:
             goal=goal,
             inflation_m=self._route_inflation_m(),
             avoid_aisles=avoid,
+            fit_m=self._aisle_fit_m(),
         )
 
     def cancel(self) -> None:

@@ -5,6 +5,15 @@ a store that goal must be reachable in a straight line, so a route to a named pl
 short list of waypoints: A* over the 5 cm grid (8-connected) with the walls inflated by the
 footprint radius plus a margin, then shortened by keeping only the waypoints that break the
 line of sight.
+
+The distance field counts the store's outer walls: the grid ends at the boundary, so it is
+padded with a closed border first (without it a corner cell read 1.78 m from any wall, and
+routes cut along the outer walls closer than the inflation). An aisle narrower than twice
+the inflation (a 0.60-0.70 m aisle beside an outer wall) would then have no route at all;
+its centre line is opened explicitly where the footprint still fits (``fit_m``: the
+footprint's radius and the planner's wall clearance), so a route through it follows the
+centre line, and an aisle too narrow for even that has none (the robot takes the other way
+or is told there is no route, instead of stalling at a wall).
 """
 
 from __future__ import annotations
@@ -68,50 +77,107 @@ class _RouteGrid:
         return (row + 1) * self.width + col + 1
 
 
-def prepare_routes(world: World, *, inflation_m: float) -> None:
+_AISLE_END_M = 0.4  # a route through an aisle runs from this far before it to this far after
+
+
+def prepare_routes(world: World, *, inflation_m: float, fit_m: float | None = None) -> None:
     """Build what routing needs of ``world`` now (the distance field, the free grid), so the
     first plan does not pay for it inside a control tick or a command handler. Idempotent;
     the grids with aisles closed are built on first use (a few milliseconds)."""
-    _route_grid(world, inflation_m)
+    _route_grid(world, inflation_m, fit_m=fit_m)
 
 
 def _route_grid(
-    world: World, inflation_m: float, avoid_aisles: frozenset[str] = frozenset()
+    world: World,
+    inflation_m: float,
+    avoid_aisles: frozenset[str] = frozenset(),
+    *,
+    fit_m: float | None = None,
 ) -> _RouteGrid:
     cache = world.__dict__.setdefault("_route_grids", {})
-    key = (round(inflation_m, 4), avoid_aisles)
+    key = (round(inflation_m, 4), _fit_key(inflation_m, fit_m), avoid_aisles)
     if key not in cache:
-        cache[key] = _RouteGrid.of(_free_mask(world, inflation_m, avoid_aisles))
+        cache[key] = _RouteGrid.of(_free_mask(world, inflation_m, avoid_aisles, fit_m=fit_m))
     grid: _RouteGrid = cache[key]
     return grid
 
 
+def _fit_key(inflation_m: float, fit_m: float | None) -> float:
+    return round(inflation_m if fit_m is None else min(fit_m, inflation_m), 4)
+
+
+def bordered_distance_field_m(world: World) -> np.ndarray:
+    """Distance from every cell centre to the nearest occupied cell centre, in metres,
+    with everything beyond the grid's edge occupied (the store's outer walls)."""
+    from scipy.ndimage import distance_transform_edt
+
+    cache = world.__dict__.setdefault("_route_masks", {})
+    distance = cache.get("distance_field")
+    if distance is None:
+        grid = world.grid
+        occupied = np.pad(grid.occupied, 1, constant_values=True)
+        field = np.asarray(distance_transform_edt(~occupied)) * grid.resolution_m
+        distance = cache["distance_field"] = field[1:-1, 1:-1]
+    result: np.ndarray = distance
+    return result
+
+
+def _aisle_frames(world: World, name: str, shape: tuple[int, ...]) -> tuple[np.ndarray, ...]:
+    """(along, lateral) of every cell centre in the named aisle's frame
+    (``Aisle.to_frame`` on all cells at once, the same arithmetic)."""
+    grid = world.grid
+    rows, cols = shape
+    xs = grid.origin_x_m + (np.arange(cols) + 0.5) * grid.resolution_m
+    ys = grid.origin_y_m + (np.arange(rows) + 0.5) * grid.resolution_m
+    gx, gy = np.meshgrid(xs, ys)
+    aisle = world.aisle(name)
+    ux, uy = aisle.direction
+    dx, dy = gx - aisle.top[0], gy - aisle.top[1]
+    return dx * ux + dy * uy, -dx * uy + dy * ux
+
+
+def _centre_line_fits(world: World, name: str, fit_m: float) -> bool:
+    """Does the aisle's centre line, from ``_AISLE_END_M`` before it to as far after, keep
+    ``fit_m`` from every wall? Exact wall distances every 2.5 cm (the grid's cells would
+    misjudge an aisle by up to half a cell)."""
+    aisle = world.aisle(name)
+    span_m = aisle.length_m + 2 * _AISLE_END_M
+    steps = max(1, math.ceil(span_m / 0.025))
+    return all(
+        world.wall_distance(*aisle.from_frame(-_AISLE_END_M + span_m * k / steps, 0.0)) >= fit_m
+        for k in range(steps + 1)
+    )
+
+
 def _free_mask(
-    world: World, inflation_m: float, avoid_aisles: frozenset[str] = frozenset()
+    world: World,
+    inflation_m: float,
+    avoid_aisles: frozenset[str] = frozenset(),
+    *,
+    fit_m: float | None = None,
 ) -> np.ndarray:
     cache = world.__dict__.setdefault("_route_masks", {})
-    key = (round(inflation_m, 4), avoid_aisles)
+    key = (round(inflation_m, 4), _fit_key(inflation_m, fit_m), avoid_aisles)
     if key not in cache:
-        distance = cache.get("distance_field")
-        if distance is None:
-            distance = cache["distance_field"] = world.grid.distance_field_m()
-        mask = distance >= inflation_m + world.grid.resolution_m * 0.5
-        if avoid_aisles:
-            grid = world.grid
-            rows, cols = mask.shape
-            xs = grid.origin_x_m + (np.arange(cols) + 0.5) * grid.resolution_m
-            ys = grid.origin_y_m + (np.arange(rows) + 0.5) * grid.resolution_m
-            gx, gy = np.meshgrid(xs, ys)
-            for name in sorted(avoid_aisles):
-                aisle = world.aisle(name)
+        half_cell = world.grid.resolution_m * 0.5
+        mask = bordered_distance_field_m(world) >= inflation_m + half_cell
+        fit = inflation_m if fit_m is None else min(fit_m, inflation_m)
+        for name in world.aisle_names:
+            aisle = world.aisle(name)
+            s, lateral = _aisle_frames(world, name, mask.shape)
+            if name in avoid_aisles:
                 # close the aisle's middle part (its ends stay open to reach places there)
-                # Aisle.to_frame, on every cell centre at once (same arithmetic)
-                ux, uy = aisle.direction
-                dx, dy = gx - aisle.top[0], gy - aisle.top[1]
-                s, lateral = dx * ux + dy * uy, -dx * uy + dy * ux
                 mask = mask & ~(
                     (s >= 0.5) & (s <= aisle.length_m - 0.5) & (np.abs(lateral) <= aisle.width_m)
                 )
+            elif fit < inflation_m and _centre_line_fits(world, name, fit):
+                # open its centre line, a cell either side of it
+                band = (
+                    (np.abs(lateral) <= world.grid.resolution_m)
+                    & (s >= -_AISLE_END_M - 2 * half_cell)
+                    & (s <= aisle.length_m + _AISLE_END_M + 2 * half_cell)
+                )
+                mask = mask | band
         cache[key] = mask
     result: np.ndarray = cache[key]
     return result
@@ -185,8 +251,10 @@ def plan_route(
     goal: Point,
     inflation_m: float,
     avoid_aisles: frozenset[str] = frozenset(),
+    fit_m: float | None = None,
 ) -> list[Point]:
-    """Waypoints from ``start`` to ``goal`` (both included) keeping ``inflation_m`` to walls.
+    """Waypoints from ``start`` to ``goal`` (both included) keeping ``inflation_m`` to walls
+    (the outer walls too), and ``fit_m`` on an aisle's centre line (``None``: ``inflation_m``).
 
     Where the route runs through an aisle it follows the aisle's centre line, from one end to
     the other (0.4 m beyond each end), as a shop robot should: a straight line cut across a
@@ -202,12 +270,20 @@ def plan_route(
     blocked.
     """
     raw = _grid_route(
-        world=world, start=start, goal=goal, inflation_m=inflation_m, avoid=avoid_aisles
+        world=world,
+        start=start,
+        goal=goal,
+        inflation_m=inflation_m,
+        avoid=avoid_aisles,
+        fit_m=fit_m,
     )
     keys = [start]
     for aisle_name, entry_top in _aisles_crossed(world, raw):
         aisle = world.aisle(aisle_name)
-        ends = [aisle.from_frame(-0.4, 0.0), aisle.from_frame(aisle.length_m + 0.4, 0.0)]
+        ends = [
+            aisle.from_frame(-_AISLE_END_M, 0.0),
+            aisle.from_frame(aisle.length_m + _AISLE_END_M, 0.0),
+        ]
         if not entry_top:
             ends.reverse()
         for point in ends:
@@ -219,7 +295,7 @@ def plan_route(
         keys[-1] = goal
     if len(keys) == 2:
         return raw
-    mask = _free_mask(world, inflation_m, avoid_aisles)
+    mask = _free_mask(world, inflation_m, avoid_aisles, fit_m=fit_m)
     route = [keys[0]]
     for a, b in zip(keys, keys[1:], strict=False):
         if _line_is_free(mask, world, a, b):
@@ -227,7 +303,12 @@ def plan_route(
         else:
             route.extend(
                 _grid_route(
-                    world=world, start=a, goal=b, inflation_m=inflation_m, avoid=avoid_aisles
+                    world=world,
+                    start=a,
+                    goal=b,
+                    inflation_m=inflation_m,
+                    avoid=avoid_aisles,
+                    fit_m=fit_m,
                 )[1:]
             )
     return route
@@ -279,8 +360,9 @@ def _grid_route(
     goal: Point,
     inflation_m: float,
     avoid: frozenset[str] = frozenset(),
+    fit_m: float | None = None,
 ) -> list[Point]:
-    route_grid = _route_grid(world, inflation_m, avoid)
+    route_grid = _route_grid(world, inflation_m, avoid, fit_m=fit_m)
     mask = route_grid.mask
     if _line_is_free(mask, world, start, goal):
         return [start, goal]

@@ -4,12 +4,12 @@ class of fault behind it."""
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 from typer.testing import CliRunner
 
 from study_app.cli.main import app
-from study_app.robot.params import RobotParams
 from study_app.robot.sim.scenario import ScenarioError, parse_scenario
 
 PERSON = "[[people]]\nspeed_mps = 1.0\n"
@@ -168,16 +168,27 @@ def test_a_slow_walker_is_not_taken_for_someone_standing(speed, rotation, slide)
 
 def test_a_robot_stuck_in_an_aisle_too_tight_for_it_says_so() -> None:
     # regression (issue 21): in a 0.60 m aisle the robot stalled 1.3 cm from a wall for 63 s
-    # without reporting blocked; any stall while heading for the goal is now reported
+    # without reporting blocked. With the outer walls in routing's distance field, an aisle
+    # the footprint and its wall clearance do not fit has no route: blocked at once, and
+    # the robot does not set off; one it fits (0.62 m) is driven down its centre line
     from study_app.robot.sim.run import scenario_run, simulate
 
     text = "aisle_width_m = 0.6\nmax_s = 40\n[[people]]\nspeed_mps = 1.0\nenter_s = 30\n"
     result = simulate(scenario_run(parse_scenario(text)))
     m = result.metrics
     assert m.blocked and m.blocked_reason is not None
-    assert "no progress" in m.blocked_reason
+    assert "no route" in m.blocked_reason
     first = next(s.t_s for s in result.samples if s.phase == "blocked")
-    assert first <= RobotParams().planner.patience_s + 3.0
+    assert first <= 0.5
+    start = result.samples[0].robot_pose
+    assert all(
+        math.hypot(s.robot_pose.x_m - start.x_m, s.robot_pose.y_m - start.y_m) < 0.05
+        for s in result.samples
+    )
+    text = text.replace("0.6", "0.62")
+    m = simulate(scenario_run(parse_scenario(text))).metrics
+    assert m.reached_goal and not m.blocked
+    assert m.min_wall_clearance_m is not None and m.min_wall_clearance_m >= 0.02
 
 
 @pytest.mark.parametrize("name", ["two_people", "three_people", "overtaking", "turning_back"])

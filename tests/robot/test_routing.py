@@ -65,7 +65,8 @@ def test_line_checks_agree_with_sampling_point_by_point(store: World) -> None:
         assert all(c for c, e in zip(coarse, expected, strict=True) if e)
         free_seen += sum(expected)
         blocked_seen += len(expected) - sum(expected)
-    assert free_seen > 50 and blocked_seen > 50  # both answers were exercised
+    # both answers were exercised (the outer walls' inflation leaves ~40 of 1600 free)
+    assert free_seen > 25 and blocked_seen > 50
 
 
 def test_closing_an_aisle_closes_exactly_its_middle(store: World) -> None:
@@ -154,3 +155,130 @@ def test_no_route_is_an_error_that_says_so(store: World) -> None:
             goal=_xy(store, "bottom_of_right_aisle"),
             inflation_m=5.0,
         )
+
+
+FIT_M = PARAMS.body.footprint_radius_m + PARAMS.planner.wall_clearance_m
+
+
+def test_the_distance_field_counts_the_outer_walls(store: World) -> None:
+    # regression (issue 21): the grid ends at the store's boundary, and without a closed
+    # border its corner cell read 1.78 m from any wall. Oracle: the exact distance from each
+    # cell centre to the map's wall segments (the field measures to occupied cell centres,
+    # half a cell inside a wall; the grid's staircase adds at most another cell)
+    field = routing.bordered_distance_field_m(store)
+    grid = store.grid
+    rng = random.Random(4)
+    rows, cols = field.shape
+    cells = [(0, 0), (rows - 1, cols - 1), (0, cols - 1), (rows - 1, 0)]
+    cells += [(rng.randrange(rows), rng.randrange(cols)) for _ in range(300)]
+    for row, col in cells:
+        if grid.occupied[row, col]:
+            continue
+        x, y = grid.centre_of(row, col)
+        exact = store.wall_distance(x, y)
+        assert abs(field[row, col] - (exact + grid.resolution_m / 2)) <= grid.resolution_m, (
+            row,
+            col,
+        )
+
+
+def _two_aisle_store(left_m: float, right_m: float) -> World:
+    from study_app.robot.sim.scenario import store_with_aisle_width
+    from study_app.robot.world import WorldSpec
+
+    spec = store_with_aisle_width(0.95).spec.model_dump()
+    block, total = 2.0, 2 * 0.95 + 2.0
+    # the central shelf between a left aisle left_m wide and a right one right_m wide
+    spec["name"] = f"aisles_{round(left_m * 100)}_{round(right_m * 100)}"
+    spec["boundary"]["points"] = [
+        [0.0, 0.0],
+        [left_m + block + right_m, 0.0],
+        [left_m + block + right_m, 9.0],
+        [0.0, 9.0],
+    ]
+    spec["shelves"][0]["points"] = [
+        [left_m, 1.5],
+        [left_m + block, 1.5],
+        [left_m + block, 7.5],
+        [left_m, 7.5],
+    ]
+    right_x = left_m + block + right_m / 2
+    spec["aisles"] = [
+        {"name": "left", "top": [left_m / 2, 7.5], "bottom": [left_m / 2, 1.5], "width_m": left_m},
+        {"name": "right", "top": [right_x, 7.5], "bottom": [right_x, 1.5], "width_m": right_m},
+    ]
+    for name, x in (("left", left_m / 2), ("right", right_x)):
+        spec["places"][f"top_of_{name}_aisle"]["x_m"] = x
+        spec["places"][f"bottom_of_{name}_aisle"]["x_m"] = x
+    assert total > 0
+    return World(WorldSpec.model_validate(spec))
+
+
+@pytest.mark.parametrize("width_m", [0.60, 0.62, 0.66, 0.70, 0.80])
+def test_a_narrow_aisle_has_a_route_on_its_centre_line_if_the_robot_fits(width_m) -> None:
+    # both aisles of the store width_m wide, each bounded by an outer wall: with the border
+    # closed they are narrower than twice the inflation; the centre line is open where the
+    # footprint and the planner's wall clearance fit (0.31 m each side), else no route
+    from study_app.robot.sim.scenario import store_with_aisle_width
+
+    world = store_with_aisle_width(width_m)
+    top, bottom = _xy(world, "top_of_left_aisle"), _xy(world, "bottom_of_left_aisle")
+    fits = width_m / 2 >= FIT_M
+    for avoid in (frozenset(), frozenset({"left"})):
+        if not fits:
+            with pytest.raises(ValueError, match="no route"):
+                routing.plan_route(
+                    world=world,
+                    start=top,
+                    goal=bottom,
+                    inflation_m=INFLATION_M,
+                    fit_m=FIT_M,
+                    avoid_aisles=avoid,
+                )
+            continue
+        route = routing.plan_route(
+            world=world,
+            start=top,
+            goal=bottom,
+            inflation_m=INFLATION_M,
+            fit_m=FIT_M,
+            avoid_aisles=avoid,
+        )
+        # every leg keeps the footprint and its clearance off every wall (exact distances)
+        for a, b in zip(route, route[1:], strict=False):
+            n = max(2, int(math.hypot(b[0] - a[0], b[1] - a[1]) / 0.02))
+            for k in range(n + 1):
+                x = a[0] + (b[0] - a[0]) * k / n
+                y = a[1] + (b[1] - a[1]) * k / n
+                assert world.wall_distance(x, y) >= FIT_M - 1e-6, (width_m, avoid, x, y)
+        if not avoid:
+            assert route == [top, bottom]  # straight down the centre line
+
+
+def test_a_loop_whose_other_aisle_is_too_narrow_has_no_way_round() -> None:
+    world = _two_aisle_store(0.95, 0.58)
+    top, bottom = _xy(world, "top_of_left_aisle"), _xy(world, "bottom_of_left_aisle")
+    assert routing.plan_route(
+        world=world, start=top, goal=bottom, inflation_m=INFLATION_M, fit_m=FIT_M
+    ) == [top, bottom]
+    with pytest.raises(ValueError, match="no route"):
+        routing.plan_route(
+            world=world,
+            start=top,
+            goal=bottom,
+            inflation_m=INFLATION_M,
+            fit_m=FIT_M,
+            avoid_aisles=frozenset({"left"}),
+        )
+    # a right aisle the robot fits: the way round goes down its centre line
+    wide = _two_aisle_store(0.95, 0.70)
+    route = routing.plan_route(
+        world=wide,
+        start=top,
+        goal=bottom,
+        inflation_m=INFLATION_M,
+        fit_m=FIT_M,
+        avoid_aisles=frozenset({"left"}),
+    )
+    right_x = 0.95 + 2.0 + 0.35
+    assert any(abs(x - right_x) < 1e-6 and y < 3.0 for x, y in route)

@@ -386,7 +386,12 @@ class StoreSimulation:
         self._delay_queue.clear()
         if self.lidar is not None:
             self.lidar.start_task(task.faults)
-        self.controller.set_goal(start=here, goal=goal)
+        try:
+            self.controller.set_goal(start=here, goal=goal)
+        except ValueError as exc:
+            # the map leaves the robot no way there (e.g. aisles too narrow for its
+            # footprint): the task runs and reports it blocked, it does not crash
+            self.controller.planner.set_unreachable(goal, reason=f"no route to the goal ({exc})")
         self._navigating = True
 
     def stop(self) -> None:
