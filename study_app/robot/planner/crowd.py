@@ -158,14 +158,15 @@ class CrowdPolicy(PlannerState):
         return True
 
     def _on_a_steady_line(self, lane: LaneFrame, person: PersonEstimate) -> bool:
-        """Walked a straight line over the last ``standing_window_s`` (lateral spread under
-        ``give_way_steady_line_m``): someone ignoring the robot. A person who moved over to
-        its side reacts to it (the paper's "same side" walker stops in front: the robot
-        yields in place, Sec. 6.1)."""
+        """Walked one line since first seen (lateral spread of that point and the last
+        ``standing_window_s`` under ``give_way_steady_line_m``): someone ignoring the robot.
+        A person who moved over to its side reacts to it (the paper's "same side" walker
+        stops in front: the robot yields in place, Sec. 6.1)."""
         history = self._track_history.get(person.track_id)
-        if not history:
+        origin = self._track_origin.get(person.track_id)
+        if not history or origin is None:
             return False
-        laterals = [lane.to_frame(x, y)[1] for _, x, y in history]
+        laterals = [lane.to_frame(x, y)[1] for x, y in (origin, *((x, y) for _, x, y in history))]
         return max(laterals) - min(laterals) < self.params.planner.give_way_steady_line_m
 
     def _give_way_time_s(self, lane: LaneFrame, s_r: float, l_r: float, l_p: float) -> float:

@@ -55,6 +55,8 @@ class PlannerState:
         self._progress: tuple[float, float, float] | None = None  # (t, x, y) last progress
         # each track's recent positions (t, x, y), to tell a slow walker from someone standing
         self._track_history: dict[int, deque[tuple[float, float, float]]] = {}
+        # where each track was first seen: whether someone has kept one line all along
+        self._track_origin: dict[int, tuple[float, float]] = {}
         self._reset_crossing()
         self.phase = Phase.IDLE
 
@@ -175,12 +177,14 @@ class PlannerState:
         seen = set()
         for person in people:
             seen.add(person.track_id)
+            self._track_origin.setdefault(person.track_id, (person.x_m, person.y_m))
             history = self._track_history.setdefault(person.track_id, deque())
             history.append((t_s, person.x_m, person.y_m))
             while history and history[0][0] < t_s - window:
                 history.popleft()
         for track_id in [k for k in self._track_history if k not in seen]:
             del self._track_history[track_id]
+            self._track_origin.pop(track_id, None)
 
     def _is_standing(self, person: PersonEstimate) -> bool:
         """Slower than ``standing_speed_mps`` now and, over the last ``standing_window_s``,
