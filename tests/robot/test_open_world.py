@@ -172,6 +172,28 @@ def test_a_slow_walker_is_not_taken_for_someone_standing(speed, rotation, slide)
         assert m.rotation_timing == "in time"
 
 
+@pytest.mark.parametrize(
+    ("rotation", "slide"), [("on", "on"), ("on", "off"), ("off", "on"), ("off", "off")]
+)
+def test_a_0_3_mps_walker_squeezes_past_and_is_not_looped_round(rotation, slide) -> None:
+    # regression (issue 21): the robot's social force held a 0.3 m/s walker still in front
+    # of the robot at the wall, each waiting for the other; the robot then backed out and
+    # looped the store (58 s)
+    from study_app.robot.sim.run import scenario_run, simulate
+
+    for offset in (0.1, 0.0):
+        text = (
+            f'rotation = "{rotation}"\nslide = "{slide}"\nmax_s = 90\n[[people]]\n'
+            f"speed_mps = 0.3\noffset_m = {offset}\n"
+        )
+        result = simulate(scenario_run(parse_scenario(text)))
+        m = result.metrics
+        phases = {s.phase for s in result.samples}
+        assert "back_out" not in phases and "yield_outside" not in phases, offset
+        assert m.reached_goal and m.time_to_goal_s is not None and m.time_to_goal_s < 35.0
+        assert m.contacts == 0 and all(p.got_past for p in m.people), offset
+
+
 def test_a_robot_stuck_in_an_aisle_too_tight_for_it_says_so() -> None:
     # regression (issue 21): in a 0.60 m aisle the robot stalled 1.3 cm from a wall for 63 s
     # without reporting blocked. With the outer walls in routing's distance field, an aisle
