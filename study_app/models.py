@@ -23,6 +23,7 @@ from sqlalchemy import (
     Text,
     UniqueConstraint,
     false,
+    text,
 )
 from sqlmodel import Field, SQLModel
 
@@ -82,6 +83,11 @@ class Participant(SQLModel, table=True):
     order_slot: int = Field(description="assignment slot; freed again by an exclusion")
     order_index: int = Field(description="row of the counterbalancing scheme")
     condition_order: list[str] = Field(sa_column=Column(JSON, nullable=False))
+    # The levels of the protocol's between factors this participant runs under ({}: none).
+    group_levels: dict[str, str] = Field(
+        default_factory=dict,
+        sa_column=Column(JSON, nullable=False, server_default=text("'{}'")),
+    )
     status: ParticipantStatus = Field(
         default=ParticipantStatus.ENROLLED, sa_type=StatusColumn(ParticipantStatus)
     )
@@ -120,7 +126,8 @@ class StudySession(SQLModel, table=True):
     rerun_of_id: int | None = Field(
         default=None, foreign_key="study_session.id", description="the aborted attempt it replaces"
     )
-    condition_label: str = Field(max_length=40)
+    condition_label: str = Field(max_length=300, description="the within condition's label")
+    # Every factor's level in this session: the condition's and the participant's group's.
     condition_levels: dict[str, str] = Field(sa_column=Column(JSON, nullable=False))
     status: SessionStatus = Field(
         default=SessionStatus.PENDING, sa_type=StatusColumn(SessionStatus)
@@ -223,6 +230,9 @@ class ItemAnswer(SQLModel, table=True):
     seq: int = Field(default=0, description="the response's answer sequence at the last change")
     client_id: str | None = Field(default=None, max_length=40, description="page that sent it")
     client_seq: int | None = Field(default=None, description="that page's own answer counter")
+    # The language the item was shown in when this value was chosen: a participant may switch
+    # languages mid-questionnaire, so the response's current language does not say it.
+    language: str | None = Field(default=None, max_length=8)
 
 
 class InterviewNote(SQLModel, table=True):
@@ -405,3 +415,26 @@ class ForwardedRequest(SQLModel, table=True):
         default_factory=list, sa_column=Column(JSON, nullable=False)
     )
     response_body: bytes = Field(default=b"", sa_column=Column(LargeBinary, nullable=False))
+
+
+# Tables whose ids name rows to people and to the audit log (links, bookmarks, audit targets,
+# exports): an id is never given to a second row. PostgreSQL's sequences never reuse one;
+# SQLite gives the highest deleted id to the next insert unless the table says AUTOINCREMENT
+# (migration 6e1a9c4b2f83). The audit log itself is left out: its rows cannot be deleted.
+NEVER_REUSED_IDS = (
+    "study",
+    "participant",
+    "study_session",
+    "task",
+    "robot_command",
+    "telemetry_sample",
+    "crossing_metrics",
+    "questionnaire_response",
+    "item_answer",
+    "interview_note",
+    "experimenter",
+    "observed_crossing",
+    "flag_review",
+)
+for _table_name in NEVER_REUSED_IDS:
+    SQLModel.metadata.tables[_table_name].dialect_options["sqlite"]["autoincrement"] = True

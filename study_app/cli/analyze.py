@@ -40,6 +40,11 @@ SCALE_HELP = (
     "Points of the CSV's answer scale: scores outside 1..N are refused, naming the line; 0 for "
     "scores that are not answers on a scale (not checked)."
 )
+MEASURE_HELP = (
+    "A dependent-variable column of the CSV; repeat per measure (default: every column besides "
+    "participant and the factors). Named, the CSV's other columns with one value per "
+    "participant (age, gender) are kept as participant variables, in the exports' wide files."
+)
 
 
 def load_dataset(
@@ -51,6 +56,7 @@ def load_dataset(
     strict: bool = False,
     scale_points: int = 7,
     between: dict[str, list[str]] | None = None,
+    measures: list[str] | None = None,
 ) -> tuple[Any, list[Any] | None]:
     """The dataset (from the CSV, or the study in the database) and the protocol's predictions.
 
@@ -58,13 +64,16 @@ def load_dataset(
     every condition are named on stderr (refused with ``strict``).
     """
     from analysis.anova import IncompleteDataWarning
-    from analysis.dataset import StudyDataset
+    from analysis.dataset import RenamedFactorWarning, StudyDataset
 
+    if measures and input_path is None:
+        fail("--measure names columns of a CSV: give --input FILE.csv")
     if input_path is not None:
         if not input_path.is_file():
             fail(f"no such file: {input_path}")
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", IncompleteDataWarning)
+            warnings.simplefilter("always", RenamedFactorWarning)
             try:
                 dataset = StudyDataset.from_csv(
                     input_path,
@@ -72,11 +81,12 @@ def load_dataset(
                     strict=strict,
                     scale_points=scale_points or None,
                     between=between,
+                    measures=measures or None,
                 )
             except ValueError as exc:
                 fail(str(exc))
         for warning in caught:
-            if issubclass(warning.category, IncompleteDataWarning):
+            if issubclass(warning.category, (IncompleteDataWarning, RenamedFactorWarning)):
                 typer.echo(f"study-app: warning: {warning.message}", err=True)
             else:
                 warnings.warn_explicit(
@@ -246,6 +256,7 @@ def analyze_command(
     scale_points: int | None = typer.Option(
         None, "--scale-points", min=0, max=1000, help=SCALE_HELP + " Default: 7, or the protocol's."
     ),
+    measure: list[str] | None = typer.Option(None, "--measure", help=MEASURE_HELP, metavar="NAME"),
     protocol: Path | None = typer.Option(
         None,
         "--protocol",
@@ -261,13 +272,15 @@ def analyze_command(
     """Repeated-measures ANOVA of every dependent variable, in the paper's style.
 
     Prints the report (sentences like "F(1,22) = 32.76, p < .001, eta_p^2 = .598", the results
-    table, descriptives with 95% CIs, predictions P1-P4 supported or not, assumption checks) as
-    Markdown, or the ANOVA numbers as JSON with --json. Participants missing a condition are
-    left out of that measure's ANOVA (listwise, as afex does) with a warning on stderr naming
-    them and the conditions (--strict refuses such a CSV instead); a CSV with a missing column,
-    a non-numeric score or a score outside the answer scale is refused naming the line (exit
-    code 2). A number that cannot be computed on these data (an effect size's CI, a Bayes
-    factor, a figure) is left out with a warning; the ANOVA table always comes out.
+    table, descriptives with 95% CIs, the protocol's predictions supported or not, assumption
+    checks) as Markdown, or the ANOVA numbers as JSON with --json. Predictions come from the
+    study's protocol only: a CSV alone registers none, and the report says so. Participants
+    missing a condition are left out of that measure's ANOVA (listwise, as afex does) with a
+    warning on stderr naming them and the conditions (--strict refuses such a CSV instead); a
+    CSV with a missing column, a non-numeric score or a score outside the answer scale is
+    refused naming the line (exit code 2). A number that cannot be computed on these data (an
+    effect size's CI, a Bayes factor, a figure) is left out with a warning; the ANOVA table
+    always comes out.
     """
     if ci not in CI_CHOICES:
         fail(f"--ci must be one of {', '.join(CI_CHOICES)}, got {ci!r}")
@@ -278,6 +291,11 @@ def analyze_command(
             fail("--protocol needs --input FILE.csv (the database's study has its own protocol)")
         if factor:
             fail("--protocol and --factor exclude each other: the protocol names the factors")
+        if measure:
+            fail(
+                "--measure does not combine with --protocol: the protocol's analysis reads "
+                "every column besides participant and the factors"
+            )
         analyze_protocol(
             protocol_path=protocol,
             input_path=input_path,
@@ -298,6 +316,7 @@ def analyze_command(
         study_id=study_id,
         strict=strict,
         scale_points=scale_points,
+        measures=measure,
     )
     if dataset.between or len(dataset.factors) > 2:
         # A design the paper-style report does not cover (between factors: a database study of
@@ -379,7 +398,11 @@ def paper_report(
         payload = anova_json(built)
         print_json(extend_json(payload) if extend_json is not None else payload)
     else:
-        typer.echo(render_markdown(built, figure_dir="figures" if report is not None else None))
+        typer.echo(
+            render_markdown(built, figure_dir="figures", written=set(paths))
+            if report is not None
+            else render_markdown(built, figure_dir=None)
+        )
     if report is not None:
         typer.echo(f"report written to {report}/ ({len(paths)} files)", err=True)
 

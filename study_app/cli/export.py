@@ -8,6 +8,7 @@ import typer
 
 from study_app.cli._common import EXIT_FAILURE, fail, print_json
 from study_app.cli.analyze import (
+    MEASURE_HELP,
     SCALE_HELP,
     STRICT_HELP,
     help_text,
@@ -57,12 +58,15 @@ def export_command(
     ),
     strict: bool = typer.Option(False, "--strict", help=STRICT_HELP),
     scale_points: int = typer.Option(7, "--scale-points", min=0, max=1000, help=SCALE_HELP),
+    measure: list[str] | None = typer.Option(None, "--measure", help=MEASURE_HELP, metavar="NAME"),
 ) -> None:
     """Export the scores and every other table of the study, with a codebook.
 
     Writes scores_long.csv (participant x condition x measure), scores_wide.csv and
-    scores_wide.sav (one row per participant, one column per measure x condition, as SPSS, JASP
-    and jamovi want for a repeated-measures ANOVA; the .sav with variable labels),
+    scores_wide.sav (one row per participant: order group, condition order, age and gender where
+    the study knows them, each condition's session position, then one column per measure x
+    condition, as SPSS, JASP and jamovi want for a repeated-measures ANOVA; the .sav with
+    variable labels and measurement levels),
     scores_by_condition.csv/.sav (factors coded 1..k with value labels), items.csv and
     items_wide.sav (item-level answers), crossings.csv (telemetry metrics per crossing),
     notes.csv (interview notes), excluded.csv, and codebook.json/.md (every variable, item
@@ -81,6 +85,7 @@ def export_command(
         study_id=study_id,
         strict=strict,
         scale_points=scale_points,
+        measures=measure,
     )
     from study_app.services import manifest
 

@@ -93,7 +93,10 @@ def rehearse_command(
     ),
     fresh: bool = typer.Option(False, "--fresh", help="Delete an earlier rehearsal in --out."),
     protocol: Path | None = typer.Option(
-        None, "--protocol", help="Protocol TOML (default: the paper's, senft2020)."
+        None,
+        "--protocol",
+        help="Protocol TOML of the study to rehearse: its factors, conditions, groups and "
+        "orders (default: STUDY_APP_PROTOCOL_PATH, else the paper's senft2020).",
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the outcome as one JSON object."),
     perception: str = typer.Option(
@@ -118,7 +121,7 @@ def rehearse_command(
     from sqlmodel import Session
 
     from study_app.db import make_engine
-    from study_app.protocol import ProtocolError, load_protocol
+    from study_app.design import ProtocolError, load_protocol
     from study_app.questionnaires.instruments import select_items
     from study_app.rehearsal.response_model import ResponseModel
     from study_app.rehearsal.runner import RehearsalConfig, RehearsalError, StudyApi, rehearse
@@ -164,7 +167,7 @@ def rehearse_command(
         response_model=ResponseModel.from_eta_p2().scaled(effects_scale),
     )
     settings = Settings(database_url=url, protocol_path=protocol_path)
-    from study_app.conditions import Design
+    from study_app.design import Design
 
     sessions_per_participant = len(Design.from_protocol(loaded.protocol).conditions)
     try:
@@ -200,7 +203,7 @@ def rehearse_command(
         "robot_perception": perception,
     }
     try:
-        summary["analysis"] = _analyse(dataset, out=out, quiet=as_json)
+        summary["analysis"] = _analyse(dataset, protocol=loaded.protocol, out=out, quiet=as_json)
     except ValueError as exc:  # e.g. a one-participant smoke test: no ANOVA possible
         summary["analysis"] = None
         summary["analysis_skipped"] = str(exc)
@@ -223,8 +226,17 @@ def rehearse_command(
     )
 
 
-def _analyse(dataset: Any, *, out: Path, quiet: bool) -> dict[str, Any]:
-    """The repeated-measures ANOVA of the rehearsal, and the report in ``out`` if available."""
+def _analyse(dataset: Any, *, protocol: Any, out: Path, quiet: bool) -> dict[str, Any]:
+    """The ANOVA of the rehearsal for the protocol's design, and the report in ``out``."""
+    from analysis.design_spec import design_from_protocol
+
+    design = design_from_protocol(protocol)
+    two_levels = all(len(levels) == 2 for levels in design.within.values())
+    if not (design.is_paper_like() and two_levels):
+        return _design_analysis(dataset, design, out=out, quiet=quiet)
+    # The paper's 2 x 2 (any within-only design of two-level factors) keeps its analysis;
+    # k-level factors go to the general ANOVA, whose sphericity figures are null (not an
+    # error) when a short rehearsal has too few participants for them.
     from analysis.anova import rm_anova_by_measure
 
     results = rm_anova_by_measure(dataset.scores, within=dataset.factor_names)
@@ -241,6 +253,23 @@ def _analyse(dataset: Any, *, out: Path, quiet: bool) -> dict[str, Any]:
     if not quiet:
         html = next((path for path in paths.values() if str(path).endswith(".html")), None)
         typer.echo(f"report: {html or out / 'report'}")
+    return payload
+
+
+def _design_analysis(dataset: Any, design: Any, *, out: Path, quiet: bool) -> dict[str, Any]:
+    """Any other design: the repeated-measures / mixed ANOVA as ``analyze --protocol`` gives
+    it (afex's effects, sphericity corrections, Holm pairs) and its report."""
+    from analysis.design_report import save_design_report
+    from analysis.design_results import analyse_design
+    from study_app.cli._analyze_design import design_json
+
+    if dataset.scores["participant"].nunique() < 2:
+        raise ValueError("fewer than two participants: no ANOVA possible")
+    results = analyse_design(dataset, design)
+    payload = design_json(results)
+    paths = save_design_report(results, dataset, out_dir=out / "report", payload=payload)
+    if not quiet:
+        typer.echo(f"report: {paths[0]}")
     return payload
 
 

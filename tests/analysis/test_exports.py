@@ -51,6 +51,13 @@ def test_wide_csv_and_sav_round_trip(
             )
     label = meta.column_names_to_labels["warmth_rotation_on_slide_off"]
     assert label == "Warmth (RoSAS): rotation on, slide off"
+    # Each condition's session position (here from the item answers), for an order check.
+    items = paper_like_with_items.items.drop_duplicates(["participant", "condition"])
+    for row in items.itertuples():
+        levels = dict(part.split(" ") for part in row.condition.split(", "))
+        column = f"session_rotation_{levels['rotation']}_slide_{levels['slide']}"
+        assert sav.set_index("participant").loc[row.participant, column] == row.session_position
+    assert meta.variable_measure["session_rotation_on_slide_off"] == "ordinal"
 
 
 def test_the_wide_export_gives_the_same_anova(
@@ -135,3 +142,47 @@ def test_scores_only_export_has_no_items_sav(paper_like: StudyDataset, tmp_path:
     written = export_dataset(paper_like, tmp_path)
     assert "items_wide.sav" not in written
     assert "No item texts" in written["codebook.md"].read_text()
+
+
+def test_a_between_factor_is_in_both_wide_files(paper_like: StudyDataset, tmp_path: Path) -> None:
+    # A between-participants study's wide file without its group column could not be analysed.
+    path = tmp_path / "between.csv"
+    table = paper_like.wide_by_measure()
+    table["group"] = ["young" if int(p[1:]) % 2 else "old" for p in table["participant"]]
+    table.to_csv(path, index=False)
+    dataset = StudyDataset.from_csv(path, between={"group": ["young", "old"]})
+    exported = export_dataset(dataset, tmp_path / "export")
+    wide, meta = pyreadstat.read_sav(str(exported["scores_wide.sav"]))
+    expected = {p: "young" if int(p[1:]) % 2 else "old" for p in wide["participant"]}
+    assert wide.columns[1] == "group"
+    assert dict(zip(wide["participant"], wide["group"], strict=True)) == expected
+    assert meta.variable_measure["group"] == "nominal"
+    coded, coded_meta = pyreadstat.read_sav(str(exported["scores_by_condition.sav"]))
+    assert coded_meta.variable_value_labels["group"] == {1.0: "young", 2.0: "old"}
+    back = coded["group"].map({1.0: "young", 2.0: "old"})
+    assert (back == coded["participant"].map(expected)).all() and len(coded) == 23 * 4
+    codebook = json.loads(exported["codebook.json"].read_text())
+    by_condition = codebook["files"]["scores_by_condition.csv"]["variables"]
+    group = next(v for v in by_condition if v["name"] == "group")
+    assert str(group["label"]).startswith("between-participants factor, levels young, old")
+
+
+def test_a_csvs_demographic_columns_are_kept_when_the_measures_are_named(
+    paper_like: StudyDataset, tmp_path: Path
+) -> None:
+    path = tmp_path / "with_demographics.csv"
+    table = paper_like.wide_by_measure()
+    table["age"] = [20 + int(p[1:]) for p in table["participant"]]
+    table["gender"] = ["female" if int(p[1:]) % 2 else "male" for p in table["participant"]]
+    table.to_csv(path, index=False)
+    # Taken for a measure by default, "age" is refused with the way out.
+    with pytest.raises(ValueError, match="if 'age' is not a measure, name the measures"):
+        StudyDataset.from_csv(path, scale_points=7)
+    dataset = StudyDataset.from_csv(path, measures=["warmth", "likeability"], scale_points=7)
+    assert dataset.measures == ["warmth", "likeability"]
+    exported = export_dataset(dataset, tmp_path / "export")
+    wide, meta = pyreadstat.read_sav(str(exported["scores_wide.sav"]))
+    assert list(wide.columns[:3]) == ["participant", "age", "gender"]
+    assert wide.set_index("participant").loc["P07", "age"] == 27
+    assert wide.set_index("participant").loc["P07", "gender"] == "female"
+    assert meta.variable_measure["age"] == "scale" and meta.variable_measure["gender"] == "nominal"
