@@ -195,7 +195,7 @@ def test_the_store_round_trips_through_a_map_server_map(lab_map: Path, store: Wo
     runs = {}
     for name, world in (("store", store), ("lab", lab)):
         sim = StoreSimulation(world=world, seed=1)
-        sim.set_condition(Condition(rotation=True, slide=True))
+        sim.set_condition(Condition.from_switches(rotation=True, slide=True))
         sim.start_task(aisle="left", pedestrian=PedestrianSpec(side="left"))
         run_until_idle(sim)
         runs[name] = crossing_metrics(
