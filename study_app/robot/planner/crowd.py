@@ -121,8 +121,8 @@ class CrowdPolicy(PlannerState):
     ) -> bool:
         """Someone walking at the robot who does not move over: back out of their way.
 
-        Stepped aside, the robot leaves a walker room; a regular person takes it 2-2.5 m
-        out. An impassive or threatening one (HuNavSim) keeps a line within
+        Stepped aside, the robot leaves a walker room; a regular person moves over as soon
+        as it steps, about 3 m out. An impassive or threatening one (HuNavSim) keeps a line within
         ``give_way_lateral_m`` of the robot (a sidestep under way counted as done) closer than
         ``give_way_distance_m``. Then the robot reverses out of the aisle to the spot beside
         its mouth if it can be out of their line ``give_way_time_margin_s`` before they
