@@ -19,6 +19,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from study_app.design.legacy import upgrade_format_1
+from study_app.robot.overrides import Scalar
 from study_app.robot.params import (
     NavigatorParams,
     PerceptionParams,
@@ -26,8 +27,6 @@ from study_app.robot.params import (
     RobotBodyParams,
     RobotParams,
 )
-
-Scalar = bool | int | float | str  # a robot parameter's value (study_app.robot.overrides)
 
 
 class ProtocolError(ValueError):
