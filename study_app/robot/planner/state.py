@@ -56,6 +56,8 @@ class PlannerState:
         self._progress: tuple[float, float, float] | None = None  # (t, x, y) last progress
         # each track's recent positions (t, x, y), to tell a slow walker from someone standing
         self._track_history: dict[int, deque[tuple[float, float, float]]] = {}
+        # where each track was first seen: whether someone has kept one line all along
+        self._track_origin: dict[int, tuple[float, float]] = {}
         self._reset_crossing()
         self.phase = Phase.IDLE
 
@@ -80,6 +82,21 @@ class PlannerState:
         self._avoided_aisles = set()
         self._goal_hold = None
         self._goal_free_since_s = None
+        self._make_way_spot = None
+        self._arrived = False
+
+    def set_unreachable(self, goal: Pose, *, reason: str) -> None:
+        """A goal with no route (``routing.plan_route`` found none): the robot stays where it
+        is and reports itself blocked for ``reason`` from the start, rather than set off."""
+        self._route = []
+        self._final = goal
+        self._index = 1
+        self._reset_crossing()
+        self.phase = Phase.BLOCKED
+        self.blocked_reason = reason
+        self.note = reason
+        self._avoided_aisles = set()
+        self._goal_hold = None
         self._make_way_spot = None
         self._arrived = False
 
@@ -121,6 +138,7 @@ class PlannerState:
         self._clear_since_s: float | None = None
         self._back_out_target: Point | None = None
         self._after_back_out: str = "yield"
+        self._back_out_speed_mps = self.params.planner.back_out_speed_mps
         self._scan: LaneScan | None = None
 
     def _set_phase(self, phase: Phase, t_s: float) -> None:
@@ -162,12 +180,14 @@ class PlannerState:
         seen = set()
         for person in people:
             seen.add(person.track_id)
+            self._track_origin.setdefault(person.track_id, (person.x_m, person.y_m))
             history = self._track_history.setdefault(person.track_id, deque())
             history.append((t_s, person.x_m, person.y_m))
             while history and history[0][0] < t_s - window:
                 history.popleft()
         for track_id in [k for k in self._track_history if k not in seen]:
             del self._track_history[track_id]
+            self._track_origin.pop(track_id, None)
 
     def _is_standing(self, person: PersonEstimate) -> bool:
         """Slower than ``standing_speed_mps`` now and, over the last ``standing_window_s``,
