@@ -8,6 +8,7 @@ interface (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
 from __future__ import annotations
 
 import itertools
+import math
 import os
 import select
 import signal
@@ -38,6 +39,16 @@ def ros_env(domain_id: int) -> dict[str, str]:
         "ROS_LOG_DIR": log_dir,
         "PYTHONUNBUFFERED": "1",
     }
+
+
+def pose_msg(msg_type: type, x_m: float, y_m: float, yaw_rad: float) -> Any:
+    """A map-frame pose message (PoseStamped, PoseWithCovarianceStamped) as RViz sends it."""
+    msg = msg_type()
+    msg.header.frame_id = "map"
+    pose = msg.pose.pose if hasattr(msg.pose, "pose") else msg.pose
+    pose.position.x, pose.position.y = x_m, y_m
+    pose.orientation.z, pose.orientation.w = math.sin(yaw_rad / 2), math.cos(yaw_rad / 2)
+    return msg
 
 
 class RosProcess:

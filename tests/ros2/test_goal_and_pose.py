@@ -10,18 +10,9 @@ from collections.abc import Callable
 import pytest
 
 from study_app.robot.world import load_world
-from tests.ros2._harness import RosGraph
+from tests.ros2._harness import RosGraph, pose_msg
 
 pytestmark = [pytest.mark.ros2, pytest.mark.slow]
-
-
-def _pose_msg(msg_type: type, x_m: float, y_m: float, yaw_rad: float) -> object:
-    msg = msg_type()
-    msg.header.frame_id = "map"
-    pose = msg.pose.pose if hasattr(msg.pose, "pose") else msg.pose
-    pose.position.x, pose.position.y = x_m, y_m
-    pose.orientation.z, pose.orientation.w = math.sin(yaw_rad / 2), math.cos(yaw_rad / 2)
-    return msg
 
 
 def _latest(graph: RosGraph, topic: str) -> dict:
@@ -48,7 +39,7 @@ def test_initial_pose_then_goal_pose_is_reached(ros_graph: Callable[..., RosGrap
         timeout_s=20.0,
         what="the controller subscribing /initialpose and /study_app/goal_pose",
     )
-    initial.publish(_pose_msg(PoseWithCovarianceStamped, start.x_m, start.y_m, start.theta_rad))
+    initial.publish(pose_msg(PoseWithCovarianceStamped, start.x_m, start.y_m, start.theta_rad))
     probe.wait_for(
         lambda: abs(_latest(graph, "/study_app/state")["pose"]["x_m"] - start.x_m) < 0.05,
         timeout_s=5.0,
@@ -56,7 +47,7 @@ def test_initial_pose_then_goal_pose_is_reached(ros_graph: Callable[..., RosGrap
     )
 
     target = (2.4, 8.25, math.pi)  # in the top corridor, facing west
-    goal.publish(_pose_msg(PoseStamped, *target))
+    goal.publish(pose_msg(PoseStamped, *target))
     probe.wait_for(
         lambda: _latest(graph, "/study_app/state")["activity"] != "idle",
         timeout_s=5.0,
@@ -87,7 +78,7 @@ def test_a_goal_in_another_frame_is_refused(ros_graph: Callable[..., RosGraph]) 
         timeout_s=20.0,
         what="the controller subscribing /study_app/goal_pose",
     )
-    msg = _pose_msg(PoseStamped, 2.4, 8.25, 0.0)
+    msg = pose_msg(PoseStamped, 2.4, 8.25, 0.0)
     msg.header.frame_id = "odom"  # type: ignore[attr-defined]
     goal.publish(msg)
     time.sleep(1.5)
@@ -113,7 +104,7 @@ def test_the_controller_stops_commanding_when_the_base_goes_silent(
         timeout_s=20.0,
         what="the controller subscribing /study_app/goal_pose",
     )
-    goal.publish(_pose_msg(PoseStamped, 0.475, 2.0, -math.pi / 2))  # down the left aisle
+    goal.publish(pose_msg(PoseStamped, 0.475, 2.0, -math.pi / 2))  # down the left aisle
 
     def moving() -> bool:
         return any(abs(c.linear.x) > 0.1 for _, c in probe.messages("/cmd_vel"))

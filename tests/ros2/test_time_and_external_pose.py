@@ -21,7 +21,7 @@ import pytest
 
 from study_app.robot.params import RobotParams
 from study_app.robot.world import load_world
-from tests.ros2._harness import Probe, RosGraph
+from tests.ros2._harness import Probe, RosGraph, pose_msg
 
 pytestmark = [pytest.mark.ros2, pytest.mark.slow]
 
@@ -30,15 +30,6 @@ BODY = RobotParams().body
 # times this (what the base gets, however late a command arrives)
 DT_S = 1.0 / RobotParams().planner.rate_hz
 MAX_STEP_MPS = BODY.max_linear_accel_mps2 * DT_S + 1e-6
-
-
-def _pose_msg(msg_type: type, x_m: float, y_m: float, yaw_rad: float) -> Any:
-    msg = msg_type()
-    msg.header.frame_id = "map"
-    pose = msg.pose.pose if hasattr(msg.pose, "pose") else msg.pose
-    pose.position.x, pose.position.y = x_m, y_m
-    pose.orientation.z, pose.orientation.w = math.sin(yaw_rad / 2), math.cos(yaw_rad / 2)
-    return msg
 
 
 def _latest(probe: Probe, topic: str) -> dict[str, Any]:
@@ -71,7 +62,7 @@ def _goal_publisher(probe: Probe) -> Any:
 def _drive(probe: Probe, goal: Any, target: tuple[float, float, float], timeout_s: float) -> None:
     from geometry_msgs.msg import PoseStamped
 
-    goal.publish(_pose_msg(PoseStamped, *target))
+    goal.publish(pose_msg(PoseStamped, *target))
     probe.wait_for(
         lambda: _latest(probe, "/study_app/state").get("activity") != "idle",
         timeout_s=5.0,
@@ -218,7 +209,7 @@ def test_the_pose_from_amcl_then_a_stall_without_a_burst(
         timeout_s=20.0,
         what="the controller subscribing /amcl_pose",
     )
-    amcl.publish(_pose_msg(PoseWithCovarianceStamped, start.x_m, start.y_m, start.theta_rad))
+    amcl.publish(pose_msg(PoseWithCovarianceStamped, start.x_m, start.y_m, start.theta_rad))
     probe.wait_for(
         lambda: abs(pose_x() - start.x_m) < 0.03, timeout_s=5.0, what="the pose set by /amcl_pose"
     )
@@ -230,7 +221,7 @@ def test_the_pose_from_amcl_then_a_stall_without_a_burst(
 
     # the stall: 3.5 m further down the aisle, frozen at speed
     probe.record(Twist, "/cmd_vel")
-    goal.publish(_pose_msg(PoseStamped, start.x_m, start.y_m - 4.5, start.theta_rad))
+    goal.publish(pose_msg(PoseStamped, start.x_m, start.y_m - 4.5, start.theta_rad))
     probe.wait_for(
         lambda: any(abs(c.linear.x) > 0.5 for _, c in probe.messages("/cmd_vel")),
         timeout_s=10.0,
