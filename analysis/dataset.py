@@ -281,8 +281,9 @@ class StudyDataset:
     measure_labels: Mapping[str, str] = field(default_factory=dict)
     source: str = ""
     sessions: pd.DataFrame = field(default_factory=empty_sessions)
-    # From the study database only (empty from a CSV): everybody enrolled with demographics,
-    # consent and status; every flag with its state. Written as participants.csv, flags.csv.
+    # From the study database: everybody enrolled with demographics, consent and status; every
+    # flag with its state. Written as participants.csv, flags.csv. From a CSV whose measures are
+    # named: its columns with one value per participant (age, gender); else empty.
     roster: pd.DataFrame = field(default_factory=pd.DataFrame)
     flags: pd.DataFrame = field(default_factory=pd.DataFrame)
     predictions: tuple[object, ...] | None = None
