@@ -31,6 +31,7 @@ from study_app.robot.contacts import contact_events, truth_people
 from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
 from study_app.robot.observed_person import judged_on, observed_person, sensed_people
 from study_app.robot.planner.phases import GOAL_OCCUPIED_NOTE
+from study_app.robot.planner.step_slide_rotate import turn_duration_s
 from study_app.robot.types import (
     Condition,
     CrossingMetrics,
@@ -322,6 +323,15 @@ TURN_60_DEG_S = 1.57  # time-optimal 60 degree turn at 1 rad/s, 2 rad/s^2 (docs/
 ROTATION_DONE_FRACTION = 0.95  # the rotation is done within 5 % of its angle
 
 
+def _turn_s(rotation_angle_deg: float) -> float:
+    """How long the turn takes: the paper's 60 degrees' 1.57 s, scaled by the time-optimal
+    profile of the same base for another angle (a condition may set it)."""
+    def profile(angle_deg: float) -> float:
+        return turn_duration_s(math.radians(angle_deg), max_speed_radps=1.0, accel_radps2=2.0)
+
+    return TURN_60_DEG_S * profile(rotation_angle_deg) / profile(60.0)
+
+
 def _rotation_timing(
     m: CrossingMetrics, rotation_enabled: bool, rotation_angle_deg: float
 ) -> str | None:
@@ -350,10 +360,11 @@ def _rotation_timing(
             f"{rotation_angle_deg:.0f} deg rotation"
         )
     left = m.crossing_s - m.rotation_start_s
-    if left < TURN_60_DEG_S:
+    turn_s = _turn_s(rotation_angle_deg)
+    if left < turn_s:
         return (
             f"late: the rotation could start only {left:.2f} s before the crossing (the turn "
-            f"takes about {TURN_60_DEG_S} s): the person was that close when the step ended"
+            f"takes about {turn_s:.2f} s): the person was that close when the step ended"
         )
     return "late: the person sped up after the rotation started"
 

@@ -201,3 +201,12 @@ def test_a_rotation_that_never_reached_its_angle_is_not_in_time(store, max_yaw_d
     assert any("rotation on" in r for r in check.reasons)
     full = crossing_metrics(synthetic(store), world=store, aisle="left", condition=condition)
     assert full.rotation_timing == "in time"
+
+
+def test_the_late_rotation_is_judged_against_the_conditions_angle() -> None:
+    from study_app.robot.metrics import TURN_60_DEG_S, _turn_s
+
+    assert _turn_s(60.0) == TURN_60_DEG_S  # the paper's figure, unchanged
+    # 1 rad/s, 2 rad/s^2: 30 deg is a triangular profile (2 sqrt(a / 2)), 90 deg trapezoidal
+    assert _turn_s(30.0) == pytest.approx(TURN_60_DEG_S * 1.0234 / 1.5472, rel=1e-3)
+    assert _turn_s(90.0) == pytest.approx(TURN_60_DEG_S * 2.0708 / 1.5472, rel=1e-3)
