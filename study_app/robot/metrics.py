@@ -326,6 +326,7 @@ ROTATION_DONE_FRACTION = 0.95  # the rotation is done within 5 % of its angle
 def _turn_s(rotation_angle_deg: float) -> float:
     """How long the turn takes: the paper's 60 degrees' 1.57 s, scaled by the time-optimal
     profile of the same base for another angle (a condition may set it)."""
+
     def profile(angle_deg: float) -> float:
         return turn_duration_s(math.radians(angle_deg), max_speed_radps=1.0, accel_radps2=2.0)
 
