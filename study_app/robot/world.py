@@ -556,18 +556,21 @@ def load_world_spec(ref: str | Path) -> WorldSpec:
 
 
 def load_world(ref: str | Path) -> World:
-    """Load a world from a bundled map name (e.g. ``"senft2020_store"``) or a TOML path.
+    """Load a world from a bundled map name (e.g. ``"senft2020_store"``) or a TOML path: a
+    map of polygons, or an aisles file over a ROS map_server map (``occupancy_map = ...``,
+    ``study_app.robot.grid_world``; docs/maps.md).
 
     The geometry is checked too: shelves inside the boundary, each aisle's ``width_m`` equal
-    (within 2 cm) to the free width the walls leave across its middle, places in free space.
+    (within 2 cm, or a cell of a grid map) to the free width the walls leave across its
+    middle, places in free space. ``study-app map check`` lists every problem at once.
 
     Raises
     ------
     ValueError
         With a message naming the offending key, e.g. ``aisles.left.width_m``.
     """
-    data = _read_map_toml(ref)
-    if "occupancy_map" in data[0]:
+    data, _ = _read_map_toml(ref)
+    if "occupancy_map" in data:
         # an aisles file over a ROS map_server map (a lab's SLAM map)
         from study_app.robot.grid_world import load_grid_world
 
