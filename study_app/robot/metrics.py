@@ -21,16 +21,17 @@ Definitions (times in seconds from the first sample):
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, TypeGuard
 
 import numpy as np
 
-from study_app.robot.contacts import contact_events
+from study_app.robot.contacts import contact_events, truth_people
 from study_app.robot.geometry import ellipse_circle_clearance, wrap_angle
-from study_app.robot.observed_person import judged_on, observed_person
+from study_app.robot.observed_person import judged_on, observed_person, sensed_people
 from study_app.robot.planner.phases import GOAL_OCCUPIED_NOTE
+from study_app.robot.planner.step_slide_rotate import turn_duration_s
 from study_app.robot.types import (
     Condition,
     CrossingMetrics,
@@ -267,7 +268,9 @@ def crossing_metrics(
     clearances = [p.min_clearance_m for p in per_person if p.min_clearance_m is not None]
     min_clearance = min(clearances) if clearances else base.min_clearance_m
     collision = base.collision or any(p.collision for p in per_person)
-    social = _social_metrics(samples, robot_radius_m, dt)
+    # contacts and the social measures: on everyone the robot tracked when there is no truth
+    people_of = truth_people if observed is None else sensed_people
+    social = _social_metrics(samples, robot_radius_m, dt, people_of)
     phases = [s.phase for s in samples]
     timed_out = max_s is not None and samples[-1].t_s - samples[0].t_s >= max_s - 1.5 * dt
     blocked_i = next((i for i, ph in enumerate(phases) if ph == "blocked"), None)
@@ -288,7 +291,7 @@ def crossing_metrics(
             short = sample.safety_reason.split(" in ")[0]
             if short not in reasons and len(reasons) < 10:
                 reasons.append(short)
-    touches = contact_events(samples, robot_radius_m=robot_radius_m)
+    touches = contact_events(samples, robot_radius_m=robot_radius_m, people_of=people_of)
     measured = replace(
         base,
         contacts=len(touches),
@@ -320,6 +323,16 @@ TURN_60_DEG_S = 1.57  # time-optimal 60 degree turn at 1 rad/s, 2 rad/s^2 (docs/
 ROTATION_DONE_FRACTION = 0.95  # the rotation is done within 5 % of its angle
 
 
+def _turn_s(rotation_angle_deg: float) -> float:
+    """How long the turn takes: the paper's 60 degrees' 1.57 s, scaled by the time-optimal
+    profile of the same base for another angle (a condition may set it)."""
+
+    def profile(angle_deg: float) -> float:
+        return turn_duration_s(math.radians(angle_deg), max_speed_radps=1.0, accel_radps2=2.0)
+
+    return TURN_60_DEG_S * profile(rotation_angle_deg) / profile(60.0)
+
+
 def _rotation_timing(
     m: CrossingMetrics, rotation_enabled: bool, rotation_angle_deg: float
 ) -> str | None:
@@ -348,10 +361,11 @@ def _rotation_timing(
             f"{rotation_angle_deg:.0f} deg rotation"
         )
     left = m.crossing_s - m.rotation_start_s
-    if left < TURN_60_DEG_S:
+    turn_s = _turn_s(rotation_angle_deg)
+    if left < turn_s:
         return (
             f"late: the rotation could start only {left:.2f} s before the crossing (the turn "
-            f"takes about {TURN_60_DEG_S} s): the person was that close when the step ended"
+            f"takes about {turn_s:.2f} s): the person was that close when the step ended"
         )
     return "late: the person sped up after the rotation started"
 
@@ -446,7 +460,10 @@ def _person_metrics(
 
 
 def _social_metrics(
-    samples: Sequence[TelemetrySample], radius_m: float, dt: float
+    samples: Sequence[TelemetrySample],
+    radius_m: float,
+    dt: float,
+    people_of: Callable[[TelemetrySample], Sequence[tuple[int, PersonState]]],
 ) -> dict[str, Any]:  # keyword arguments of CrossingMetrics (floats or None)
     """Path, smoothness, time to collision and proxemics of the robot over the task."""
     end = next((i for i, s in enumerate(samples) if i > 0 and s.phase == "idle"), len(samples))
@@ -476,7 +493,7 @@ def _social_metrics(
     for s in samples:
         r = s.robot_pose
         nearest = math.inf
-        for p in s.all_people():
+        for _, p in people_of(s):
             if not _in_scene(p):
                 continue
             rx, ry = p.x_m - r.x_m, p.y_m - r.y_m

@@ -38,10 +38,30 @@ def test_a_whole_session_step_by_step(
     participant = enrol(fast_client, headers, "P01")
     # Orders come in permuted blocks (the study's allocation seed): one of the square's rows.
     assert participant["condition_order"] in (
-        ["R+S+", "R+S-", "R-S-", "R-S+"],
-        ["R+S-", "R-S+", "R+S+", "R-S-"],
-        ["R-S+", "R-S-", "R+S-", "R+S+"],
-        ["R-S-", "R+S+", "R-S+", "R+S-"],
+        [
+            "rotation=on,slide=on",
+            "rotation=on,slide=off",
+            "rotation=off,slide=off",
+            "rotation=off,slide=on",
+        ],
+        [
+            "rotation=on,slide=off",
+            "rotation=off,slide=on",
+            "rotation=on,slide=on",
+            "rotation=off,slide=off",
+        ],
+        [
+            "rotation=off,slide=on",
+            "rotation=off,slide=off",
+            "rotation=on,slide=off",
+            "rotation=on,slide=on",
+        ],
+        [
+            "rotation=off,slide=off",
+            "rotation=on,slide=on",
+            "rotation=off,slide=on",
+            "rotation=on,slide=off",
+        ],
     )
     first = participant["sessions"][0]
     assert first["title"] == "Session 1 of 4"
@@ -169,7 +189,7 @@ def test_the_app_restarting_mid_task_fails_the_task_and_resends_the_condition(
         state = client.get(f"/api/sessions/{session_id}").json()
         assert state["next"]["action"] == "retry_task"
         assert "restarted" in state["tasks"][0]["flag_reason"]
-        assert again.commands[0] == ("configure", switches(first["condition"]))
+        assert again.commands[0] == ("configure", robot_condition(first["condition"]))
 
 
 def test_four_sessions_then_the_final_interview(
