@@ -20,8 +20,10 @@ from sqlalchemy import (
     Column,
     DateTime,
     LargeBinary,
+    Table,
     Text,
     UniqueConstraint,
+    event,
     false,
     text,
 )
@@ -438,3 +440,14 @@ NEVER_REUSED_IDS = (
 )
 for _table_name in NEVER_REUSED_IDS:
     SQLModel.metadata.tables[_table_name].dialect_options["sqlite"]["autoincrement"] = True
+
+
+@event.listens_for(Table, "before_create")
+def _ids_never_reused(table: Table, connection: Any, **_kw: Any) -> None:
+    """A migration's batch copy of one of these tables (``_alembic_tmp_<name>``, built from
+    the reflected table, which does not carry AUTOINCREMENT) stays AUTOINCREMENT on SQLite:
+    a later migration adding a column must not make SQLite reuse ids again (it did once).
+    The counter it had is put back by ``migrations/env.py``."""
+    name = table.name.removeprefix("_alembic_tmp_")
+    if connection.dialect.name == "sqlite" and name in NEVER_REUSED_IDS:
+        table.dialect_options["sqlite"]["autoincrement"] = True

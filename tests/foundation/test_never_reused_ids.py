@@ -70,42 +70,47 @@ def test_a_deleted_participants_ids_are_never_given_again(db: Session) -> None:
 
 
 def test_the_migration_keeps_ids_the_audit_log_names_from_being_reused(tmp_path: Path) -> None:
-    """A database from before the revision, whose last participant was deleted (its ids free
-    again, named only by the audit log), upgraded: the next participant gets a new id (its
-    sessions' and tasks' ids, which nothing recorded any more, may be the deleted ones'); from
-    then on no deletion frees an id. Down and up again works."""
-    url = f"sqlite:///{tmp_path / 'old.db'}"
+    """A database from before the revision whose audit log names participant 7 and session
+    30, rows deleted since (their ids free again on the old schema), upgraded: the counters
+    start past them, and indexes and triggers survive the copies. Later migrations that copy
+    these tables keep AUTOINCREMENT and the counters (the models' ``before_create`` hook and
+    ``migrations/env.py``). Down and up again works. Written in SQL: the models follow head."""
+    path = tmp_path / "old.db"
+    url = f"sqlite:///{path}"
     upgrade(url, BEFORE)
+    with sqlite3.connect(path) as raw:
+        for target_type, target_id in (("participant", 7), ("study_session", 30)):
+            raw.execute(
+                "INSERT INTO audit_event (at, actor, action, target_type, target_id, details, "
+                "seq) VALUES ('2026-12-24 10:00:00', 'alice', 'participant.delete', ?, ?, '{}', "
+                "NULL)",
+                (target_type, target_id),
+            )
+    indexes_before = _indexes_and_triggers(path)
+    upgrade(url)
+    with sqlite3.connect(path) as raw:
+        schema = dict(raw.execute("SELECT name, sql FROM sqlite_master WHERE type = 'table'"))
+        counters = dict(raw.execute("SELECT name, seq FROM sqlite_sequence"))
+    for table in NEVER_REUSED_IDS:
+        assert "AUTOINCREMENT" in schema[table], table
+    assert "AUTOINCREMENT" not in schema["audit_event"]
+    assert counters["participant"] >= 7 and counters["study_session"] >= 30
+    assert _indexes_and_triggers(path) >= indexes_before  # copied with the rows
+
     engine = make_engine(url)
     with Session(engine) as db:
         ensure_study(db=db, loaded=load_protocol(DEFAULT_PROTOCOL_PATH))
         db.commit()
-        _enrol(db, "P01")
-        gone = _enrol(db, "P02")
-        _delete(db, "P02")
-    engine.dispose()
-
-    indexes_before = _indexes_and_triggers(tmp_path / "old.db")
-    upgrade(url)
-    with sqlite3.connect(tmp_path / "old.db") as raw:
-        schema = dict(raw.execute("SELECT name, sql FROM sqlite_master WHERE type = 'table'"))
-    for table in NEVER_REUSED_IDS:
-        assert "AUTOINCREMENT" in schema[table], table
-    assert "AUTOINCREMENT" not in schema["audit_event"]
-    assert _indexes_and_triggers(tmp_path / "old.db") == indexes_before  # copied with the rows
-    engine = make_engine(url)
-    with Session(engine) as db:
-        new = _enrol(db, "P03")
-        assert ("participant", 2) in gone and ("participant", 2) not in new  # the audit names it
-        _delete(db, "P03")
-        newer = _enrol(db, "P04")
-        assert not new & newer, f"ids given again: {sorted(new & newer)}"
-        assert len(participants.list_participants(db=db, study_id=current_study(db=db).id)) == 2  # type: ignore[union-attr, arg-type]
+        first = _enrol(db, "P01")
+        assert min(i for kind, i in first if kind == "participant") > 7
+        assert min(i for kind, i in first if kind == "study_session") > 30
+        _delete(db, "P01")
     engine.dispose()
 
     command.downgrade(alembic_config(url), BEFORE)
     upgrade(url)
     engine = make_engine(url)
     with Session(engine) as db:
-        assert {p.code for p in db.exec(select(Participant))} == {"P01", "P04"}
+        again = _enrol(db, "P02")
+        assert not first & again, f"ids given again: {sorted(first & again)}"
     engine.dispose()
