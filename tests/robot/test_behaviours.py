@@ -242,3 +242,22 @@ def test_people_who_move_over_are_not_given_way(rotation, slide) -> None:
         )
         assert "back_out" not in {s.phase for s in result.samples}, (speed, offset)
         assert result.metrics.contacts == 0, (speed, offset)
+
+
+def test_giving_way_with_lidar_waits_until_the_walker_is_out_of_the_aisle() -> None:
+    # from beside the aisle's mouth the shelf hides the aisle: under the pessimistic profile
+    # the LiDAR lost the slow walker given way to, the robot took the aisle for free, went
+    # back in, met them nose to nose, waited 10 s and looped the store (goal not reached)
+    text = scenario(
+        "impassive",
+        speed=0.3,
+        offset=0.12,
+        rotation="on",
+        slide="on",
+        extra='perception = "lidar"\n[sensors]\nprofile = "pessimistic"',
+    )
+    result = run_scenario_text(parse_scenario(text))
+    m = result.metrics
+    assert any((s.planner_note or "").startswith("giving way") for s in result.samples)
+    assert "yield" not in {s.phase for s in result.samples}  # not back in front of them
+    assert m.contacts == 0 and m.reached_goal and not m.deadlock

@@ -154,6 +154,9 @@ class CrowdPolicy(PlannerState):
         self._primary_id = person.track_id
         self._start_back_out(lane, then="yield", t_s=t_s)
         self._back_out_speed_mps = planner.give_way_speed_mps
+        # when they will be out of the aisle, at their pace: from beside its mouth the shelf
+        # hides the aisle, so "nobody seen in it" does not mean they are out
+        self._given_way_until_s = t_s + (s_p + self._reach_m()) / approach
         self.note = f"giving way: person {person.track_id} keeps coming on the robot's line"
         return True
 
@@ -349,6 +352,8 @@ class CrowdPolicy(PlannerState):
                     and self._only_standing()
                 ):
                     self._reroute(lane, t_s)
+            elif t_s < self._given_way_until_s:
+                self._clear_since_s = None  # the walker given way to is not out yet
             else:
                 if self._clear_since_s is None:
                     self._clear_since_s = t_s

@@ -139,6 +139,7 @@ class PlannerState:
         self._back_out_target: Point | None = None
         self._after_back_out: str = "yield"
         self._back_out_speed_mps = self.params.planner.back_out_speed_mps
+        self._given_way_until_s = -math.inf  # a walker given way to is out of the aisle then
         self._scan: LaneScan | None = None
 
     def _set_phase(self, phase: Phase, t_s: float) -> None:
