@@ -101,3 +101,7 @@ class ManualRobot(RobotClient):
 
     def last(self, kind: str) -> Any:
         return [arg for k, arg in self.commands if k == kind][-1]
+
+    def configured(self) -> Condition:
+        """The condition of the last ``configure`` the app sent (read back from its wire form)."""
+        return Condition.from_dict(self.last("configure"))

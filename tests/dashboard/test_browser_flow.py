@@ -101,8 +101,8 @@ def test_stop_retry_send_again_ends_in_a_finished_task(
     robot.emit("arrived", {"place": "top_of_left_aisle"})  # the page updates by itself
     _click(page, "#btn-start-task")
     ref = robot.last("start_task")["task_ref"]
-    condition = robot.last("configure")
-    robot.cross(ref, rotation=condition["rotation"], slide=condition["slide"])
+    condition = robot.configured()
+    robot.cross(ref, rotation=condition.rotation, slide=condition.slide)
     page.locator("#task-1 .status-done").wait_for(timeout=TIMEOUT_MS)
     assert errors == []
 

@@ -64,12 +64,12 @@ class Day:
         self.robot.emit("arrived", {"place": self.robot.last("go_to")})
 
     def cross(self, number: int) -> None:
-        condition = self.robot.last("configure")
+        condition = self.robot.configured()
         self.robot.cross(
             self.robot.last("start_task")["task_ref"],
             aisle=AISLES[number],
-            rotation=condition["rotation"],
-            slide=condition["slide"],
+            rotation=condition.rotation,
+            slide=condition.slide,
         )
         self.page.locator(f"#task-{number} .status-done").wait_for(timeout=TIMEOUT_MS)
 

@@ -91,8 +91,8 @@ def test_stop_retry_then_the_task_finishes(manual: tuple[Any, ManualRobot]) -> N
     wait(client, session_id, "start_task", timeout_s=10)
     assert client.post(f"/api/sessions/{session_id}/tasks/1/start", headers=headers).is_success
     ref = robot.last("start_task")["task_ref"]
-    condition = robot.last("configure")
-    robot.cross(ref, rotation=condition["rotation"], slide=condition["slide"])
+    condition = robot.configured()
+    robot.cross(ref, rotation=condition.rotation, slide=condition.slide)
     deadline = time.monotonic() + 10
     while robot.last("go_to") != "top_of_right_aisle" and time.monotonic() < deadline:
         time.sleep(0.05)
