@@ -8,8 +8,7 @@ from collections.abc import Callable
 
 import pytest
 
-from tests.ros2._harness import RosGraph
-from tests.ros2.test_goal_and_pose import _pose_msg
+from tests.ros2._harness import RosGraph, pose_msg
 
 pytestmark = [pytest.mark.ros2, pytest.mark.slow]
 
@@ -38,7 +37,7 @@ def test_diagnostics_and_a_stamped_cmd_vel(ros_graph: Callable[..., RosGraph]) -
 
     goal = probe.publisher(PoseStamped, "/study_app/goal_pose")
     probe.wait_for(lambda: goal.get_subscription_count() > 0, timeout_s=20.0, what="the goal")
-    goal.publish(_pose_msg(PoseStamped, 1.5, 8.25, math.pi))
+    goal.publish(pose_msg(PoseStamped, 1.5, 8.25, math.pi))
     probe.wait_for(
         lambda: len(probe.messages("/cmd_vel")) >= 5, timeout_s=10.0, what="a TwistStamped"
     )
