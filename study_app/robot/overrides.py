@@ -165,13 +165,14 @@ def _validated(base: RobotParams, overrides: Mapping[str, object]) -> RobotParam
         return type(base).model_validate(data, strict=True)
     except ValidationError as error:
         first = error.errors()[0]
+        message = first["msg"].removeprefix("Value error, ")  # pydantic's prefix says nothing
         loc = ".".join(str(part) for part in first["loc"][:2])
         if loc in overrides:
-            raise OverrideError(loc, f"{first['msg']} (got {overrides[loc]!r})") from None
+            raise OverrideError(loc, f"{message} (got {overrides[loc]!r})") from None
         # a cross-field check of a section (or of the whole model): name what was overridden
         section = str(first["loc"][0]) if first["loc"] else ""
         involved = sorted(k for k in overrides if not section or k.startswith(section + "."))
-        raise OverrideError(", ".join(involved) or section, first["msg"]) from None
+        raise OverrideError(", ".join(involved) or section, message) from None
 
 
 def validate_overrides(

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
 class _Params(BaseModel):
@@ -826,3 +826,33 @@ class RobotParams(_Params):
     navigator: NavigatorParams = NavigatorParams()
     perception: PerceptionParams = PerceptionParams()
     safety: SafetyParams = SafetyParams()
+
+    @model_validator(mode="after")
+    def _drive_speeds_within_the_body(self) -> RobotParams:
+        """A speed the robot is told to drive at that its base cannot reach is refused: it is
+        a typo (0.8 written 80) the navigator would otherwise cap unseen, so a study's "fast"
+        level would quietly run at the base's limit."""
+        limit_mps = self.body.max_linear_speed_mps
+        for section, name in DRIVE_SPEEDS:
+            value_mps = getattr(getattr(self, section), name)
+            if value_mps > limit_mps:
+                raise ValueError(
+                    f"{section}.{name} = {value_mps:g} m/s is above the base's "
+                    f"body.max_linear_speed_mps = {limit_mps:g} m/s"
+                )
+        return self
+
+
+# The speeds the robot is commanded to drive at (not thresholds on people's speeds), each at
+# most the base's top speed.
+DRIVE_SPEEDS: tuple[tuple[str, str], ...] = (
+    ("planner", "cruise_speed_mps"),
+    ("planner", "slide_speed_mps"),
+    ("planner", "step_slowdown_speed_mps"),
+    ("planner", "step_speed_mps"),
+    ("planner", "corner_speed_mps"),
+    ("planner", "let_pass_speed_mps"),
+    ("planner", "back_out_speed_mps"),
+    ("planner", "give_way_speed_mps"),
+    ("navigator", "max_lateral_speed_mps"),
+)

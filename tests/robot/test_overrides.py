@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from pydantic import BaseModel, ValidationError, model_validator
+from pydantic import ValidationError, model_validator
 
 from study_app.robot.controller import Controller
 from study_app.robot.overrides import (
@@ -17,19 +17,12 @@ from study_app.robot.overrides import (
     override_keys,
     validate_overrides,
 )
-from study_app.robot.params import PlannerParams, RobotParams
+from study_app.robot.params import DRIVE_SPEEDS, PlannerParams, RobotParams
 from study_app.robot.types import Condition
 from study_app.robot.world import World
 
 KEYS = override_keys()
 FLOAT_KEYS = sorted(k for k, spec in KEYS.items() if spec.kind == "float")
-
-
-def _section_model(key: str) -> type[BaseModel]:
-    section = key.split(".", 1)[0]
-    model = RobotParams.model_fields[section].annotation
-    assert isinstance(model, type) and issubclass(model, BaseModel)
-    return model
 
 
 def test_the_keys_are_every_scalar_leaf_of_the_parameter_models() -> None:
@@ -103,6 +96,23 @@ def test_cross_field_validators_of_the_model_run() -> None:
     assert isinstance(ok, _CheckedParams) and ok.planner.slide_speed_mps == 0.5
 
 
+@pytest.mark.parametrize(("section", "name"), DRIVE_SPEEDS)
+def test_a_drive_speed_the_base_cannot_reach_is_refused_naming_both_limits(
+    section: str, name: str
+) -> None:
+    """ "fast = 80" for 0.80 m/s would otherwise run, capped unseen, at the base's 1.5 m/s."""
+    key = f"{section}.{name}"
+    with pytest.raises(OverrideError) as caught:
+        validate_overrides({key: 80.0})
+    assert caught.value.key == key
+    assert f"{key} = 80 m/s" in caught.value.problem
+    assert "body.max_linear_speed_mps = 1.5 m/s" in caught.value.problem
+    assert validate_overrides({key: 1.5}) == {key: 1.5}
+    # a slower lab base lowers the limit for the robot's own defaults too
+    with pytest.raises(ValidationError, match="max_linear_speed_mps = 0.2 m/s"):
+        RobotParams.model_validate({"body": {"max_linear_speed_mps": 0.2}})
+
+
 @settings(max_examples=150, deadline=None)
 @given(
     key=st.sampled_from(FLOAT_KEYS),
@@ -111,10 +121,11 @@ def test_cross_field_validators_of_the_model_run() -> None:
 def test_a_float_override_is_refused_exactly_when_the_model_refuses_it(
     key: str, value: float
 ) -> None:
-    # the oracle: the section's pydantic model itself, given the one value
-    name = key.split(".", 1)[1]
+    # the oracle: the pydantic models themselves (the section's field constraints and the
+    # whole model's cross-field checks), given the one value
+    section, name = key.split(".", 1)
     try:
-        _section_model(key)(**{name: value})
+        RobotParams.model_validate({section: {name: value}})
         model_ok = True
     except ValidationError:
         model_ok = False
