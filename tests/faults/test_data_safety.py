@@ -35,11 +35,19 @@ def _fresh_empty(database_url: str) -> str:
             connection.execute(text("DROP SCHEMA public CASCADE"))
             connection.execute(text("CREATE SCHEMA public"))
         else:
+            # SQLite's own tables (sqlite_sequence, kept for AUTOINCREMENT) cannot be dropped;
+            # the counters are emptied so the rebuilt tables start afresh.
             tables = connection.execute(
-                text("SELECT name FROM sqlite_master WHERE type='table'")
+                text(
+                    "SELECT name FROM sqlite_master WHERE type='table' AND name NOT LIKE 'sqlite_%'"
+                )
             ).scalars()
             for name in list(tables):
                 connection.execute(text(f'DROP TABLE "{name}"'))
+            if connection.execute(
+                text("SELECT count(*) FROM sqlite_master WHERE name = 'sqlite_sequence'")
+            ).scalar():
+                connection.execute(text("DELETE FROM sqlite_sequence"))
     engine.dispose()
     return database_url
 
