@@ -281,7 +281,9 @@ def test_frozen_controller_is_noticed_within_2_s(
             server.signal(signal.SIGCONT)
             restored = await next_event(events, "connection_restored", timeout_s=15)
             assert restored.payload["controller_restarted"] is False
-            assert restored.payload["condition_resent"] == {"rotation": False, "slide": True}
+            assert restored.payload["condition_resent"] == condition_wire(
+                Condition.from_switches(rotation=False, slide=True)
+            )
             assert (await robot.heartbeat())["state"]["connection"]["first_commands"][:2] == [
                 "configure",
                 "resume",
