@@ -47,6 +47,8 @@ def test_robot_check_passes_on_the_node_over_an_outside_base() -> None:
     report = json.loads(result.stdout)
     checks = {c["name"]: c for c in report["checks"]}
     failed = {n: (c["detail"], c.get("fix")) for n, c in checks.items() if not c["passed"]}
-    assert len(checks) == 14 and not failed, (failed, logs[-2000:])
+    assert len(checks) == 15 and not failed, (failed, logs[-2000:])
     assert result.returncode == 0
+    # wire revision 3: the node refuses bad overrides naming the key, keeping its condition
+    assert checks["overrides"]["passed"]
     assert "condition slide + rotation shown" in str(checks["crossing checked"]["detail"])
