@@ -34,7 +34,9 @@ def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
 @pytest.mark.parametrize(
     ("name", "participants", "effects"),
     [
-        ("speed_rotation.toml", 2, ["speed", "rotation", "speed:rotation"]),
+        # 3, not 2: one participant's flagged task (it happened once in CI) must still leave
+        # two complete participants for the ANOVA
+        ("speed_rotation.toml", 3, ["speed", "rotation", "speed:rotation"]),
         ("step_distance_between.toml", 4, ["step_distance", "rotation", "step_distance:rotation"]),
     ],
 )
@@ -55,6 +57,7 @@ def test_example_is_checked_and_rehearsed(
     n_tasks = len(load_protocol(path).protocol.session.tasks)
     assert len(summary["completed"]) == participants
     assert summary["tasks_run"] == participants * len(design.conditions) * n_tasks
+    assert summary["analysis"] is not None, (summary.get("analysis_skipped"), summary)
     for measure in ("warmth", "likeability"):
         analysis = summary["analysis"][measure]
         assert [e for e in effects if e in analysis] == effects
