@@ -45,9 +45,14 @@ from study_app.api import _blind
 from study_app.api.auth import ApiExperimenter, ApiUser, is_blind
 from study_app.api.deps import DbDep
 from study_app.api.roles import may_see_tokens
-from study_app.models import CrossingMetrics, Participant, StudySession, Task, TelemetrySample
+from study_app.models import (
+    CrossingMetrics,
+    RobotCommand,
+    StudySession,
+    Task,
+    TelemetrySample,
+)
 from study_app.services import flags as flag_service
-from study_app.services import participants
 from study_app.services import questionnaire as questionnaires
 from study_app.services.robot_link import RobotLink
 from study_app.services.sessions import facts as session_facts
@@ -222,9 +227,17 @@ def sample_counts(db: Session, task_ids: list[int]) -> dict[int, int]:
     return {int(task_id): int(n) for task_id, n in db.exec(statement)}
 
 
-def task_out(task: Task, *, db: Session, blind: bool, samples: int) -> TaskOut:
+def task_out(
+    task: Task,
+    *,
+    db: Session,
+    blind: bool,
+    samples: int,
+    command: RobotCommand | None,
+) -> TaskOut:
+    """One task as the session page shows it; ``command``: its latest accepted ``go_to``
+    (`facts.last_go_to`), None if the robot was never sent to its place."""
     assert task.id is not None
-    command = session_facts.last_go_to(db=db, task_id=task.id)
     check = task.check or {}
     place = (command.payload or {}).get("place") if command else None
     return TaskOut(
@@ -258,17 +271,20 @@ def session_state(
     """Everything the session page shows, blinded if asked; the questionnaire link (its token)
     only with ``show_link`` (`roles.may_see_tokens`: never for an analyst)."""
     assert session.id is not None
-    participant = db.get(Participant, session.participant_id)
-    assert participant is not None and participant.id is not None
-    attempts = participants.sessions_of(db=db, participant_id=participant.id)
-    n_sessions = len(participants.latest_attempts(attempts))
-    rerun = next((s for s in attempts if s.rerun_of_id == session.id), None)
-    tasks = session_facts.tasks_of(db=db, session_id=session.id)
+    rows = session_facts.read_rows(db=db, session=session)
+    participant = rows.participant
+    assert participant.id is not None
+    n_sessions = len(rows.siblings)
+    rerun = rows.rerun
+    tasks = rows.tasks
     counts = sample_counts(db, [t.id for t in tasks if t.id is not None])
-    response = questionnaires.response_for_session(db=db, session_id=session.id)
+    response = rows.response
     questionnaire = None
+    submitted = None  # its summary, once the questionnaire was submitted (for the flags)
     if response is not None:
         summary = questionnaires.summarize(db=db, response=response)
+        if response.status == ResponseStatus.SUBMITTED:
+            submitted = summary
         questionnaire = QuestionnaireOut(
             url=questionnaires.link_url(base_url=base_url, token=response.token)
             if show_link
@@ -285,7 +301,7 @@ def session_state(
         if n.session_id == session.id and n.kind == "session"
     ]
     the_plan = machine.plan(
-        session_facts.load_facts(db=db, session=session, robot_connected=link.connected)
+        session_facts.facts_of(db=db, rows=rows, robot_connected=link.connected)
     )
     step = the_plan.next
     terms = _blind.terms_if(db, blind)
@@ -322,9 +338,20 @@ def session_state(
         ],
         flags=[
             flag_out(f, blind=blind, terms=terms)
-            for f in flag_service.flags_of_session(db=db, session_id=session.id)
+            for f in flag_service.flags_of_read_session(
+                db=db, session=session, participant=participant, tasks=tasks, submitted=submitted
+            )
         ],
-        tasks=[task_out(t, db=db, blind=blind, samples=counts.get(t.id or 0, 0)) for t in tasks],
+        tasks=[
+            task_out(
+                t,
+                db=db,
+                blind=blind,
+                samples=counts.get(t.id or 0, 0),
+                command=rows.go_tos.get(t.id or 0),
+            )
+            for t in tasks
+        ],
         questionnaire=questionnaire,
         interview_note=notes[0].text if notes else None,
         robot=link.status(),
@@ -669,7 +696,13 @@ def get_task(task_id: int, request: Request, db: DbDep, _user: ApiUser) -> TaskD
     blind = is_blind(request)
     session = _load_session(db, task.session_id)
     metrics = db.exec(select(CrossingMetrics).where(CrossingMetrics.task_id == task_id)).first()
-    base = task_out(task, db=db, blind=blind, samples=sample_counts(db, [task_id]).get(task_id, 0))
+    base = task_out(
+        task,
+        db=db,
+        blind=blind,
+        samples=sample_counts(db, [task_id]).get(task_id, 0),
+        command=session_facts.last_go_to(db=db, task_id=task_id),
+    )
     return TaskDetailOut(
         **base.model_dump(),
         session_id=session.id or 0,

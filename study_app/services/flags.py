@@ -23,7 +23,14 @@ from datetime import datetime
 
 from sqlmodel import Session, col, select
 
-from study_app.models import FlagReview, Participant, StudySession, Task, utcnow
+from study_app.models import (
+    FlagReview,
+    Participant,
+    QuestionnaireResponse,
+    StudySession,
+    Task,
+    utcnow,
+)
 from study_app.services import audit
 from study_app.services import questionnaire as questionnaires
 from study_app.statuses import FlagState, ParticipantStatus, ResponseStatus, TaskStatus
@@ -78,9 +85,10 @@ def _task_number_of_line(line: str) -> int | None:
 
 
 def _raw_flags(
-    db: Session, session: StudySession, participant: Participant, tasks: list[Task]
+    session: StudySession, tasks: list[Task], summary: questionnaires.ResponseSummary | None
 ) -> list[tuple[str, str, int | None, str, str | None]]:
-    """(key, kind, task number, reason, system note) of one session, before reviews."""
+    """(key, kind, task number, reason, system note) of one session, before reviews;
+    ``summary``: its submitted questionnaire's, None if none was submitted."""
     assert session.id is not None
     found: list[tuple[str, str, int | None, str, str | None]] = []
     shown_by_tasks: set[str] = set()
@@ -110,32 +118,54 @@ def _raw_flags(
         # The flag names its task beside the reason: "task 2: " again would read "task 2: task 2:".
         reason = line.split(":", 1)[1].strip() if number is not None else line
         found.append((f"session:{session.id}:{_digest(line)}", "session", number, reason, note))
-    response = questionnaires.response_for_session(db=db, session_id=session.id)
-    if response is not None and response.status == ResponseStatus.SUBMITTED:
-        summary = questionnaires.summarize(db=db, response=response)
-        if summary.flagged:
-            pages = [p for p, f in summary.page_flags.items() if f.straightlined or f.too_fast]
-            found.append(
-                (
-                    f"questionnaire:{session.id}",
-                    "questionnaire",
-                    None,
-                    "questionnaire answered too fast or all the same on "
-                    + ", ".join(_instrument_name(page) for page in pages),
-                    None,
-                )
+    if summary is not None and summary.flagged:
+        pages = [p for p, f in summary.page_flags.items() if f.straightlined or f.too_fast]
+        found.append(
+            (
+                f"questionnaire:{session.id}",
+                "questionnaire",
+                None,
+                "questionnaire answered too fast or all the same on "
+                + ", ".join(_instrument_name(page) for page in pages),
+                None,
             )
+        )
     return found
 
 
-def _flags_of(db: Session, pairs: Iterable[tuple[StudySession, Participant]]) -> list[Flag]:
+def _submitted_summaries(
+    db: Session, session_ids: list[int | None]
+) -> dict[int, questionnaires.ResponseSummary]:
+    """Session id -> the summary of its submitted questionnaire (one query for the rows)."""
+    statement = select(QuestionnaireResponse).where(
+        col(QuestionnaireResponse.session_id).in_(session_ids),
+        QuestionnaireResponse.status == ResponseStatus.SUBMITTED,
+    )
+    return {
+        response.session_id: questionnaires.summarize(db=db, response=response)
+        for response in db.exec(statement)
+    }
+
+
+def _flags_of(
+    db: Session,
+    pairs: Iterable[tuple[StudySession, Participant]],
+    *,
+    tasks_by_session: dict[int, list[Task]] | None = None,
+    summaries: dict[int, questionnaires.ResponseSummary] | None = None,
+) -> list[Flag]:
+    """The flags of the sessions in ``pairs``; their tasks (by session id) and submitted
+    questionnaires' summaries are read here unless the caller already has them."""
     pairs = list(pairs)
     session_ids = [s.id for s, _p in pairs]
-    tasks_by_session: dict[int, list[Task]] = {}
-    for task in db.exec(
-        select(Task).where(col(Task.session_id).in_(session_ids)).order_by(col(Task.number))
-    ):
-        tasks_by_session.setdefault(task.session_id, []).append(task)
+    if tasks_by_session is None:
+        tasks_by_session = {}
+        for task in db.exec(
+            select(Task).where(col(Task.session_id).in_(session_ids)).order_by(col(Task.number))
+        ):
+            tasks_by_session.setdefault(task.session_id, []).append(task)
+    if summaries is None:
+        summaries = _submitted_summaries(db, session_ids)
     participant_ids = list({p.id for _s, p in pairs})
     reviews = {
         r.flag_key: r
@@ -145,7 +175,9 @@ def _flags_of(db: Session, pairs: Iterable[tuple[StudySession, Participant]]) ->
     }
     flags: list[Flag] = []
     for session, participant in pairs:
-        raw = _raw_flags(db, session, participant, tasks_by_session.get(session.id or 0, []))
+        raw = _raw_flags(
+            session, tasks_by_session.get(session.id or 0, []), summaries.get(session.id or 0)
+        )
         for key, kind, number, reason, system_note in raw:
             review = reviews.get(key)
             state, note, by, at = FlagState.OPEN, None, None, None
@@ -196,6 +228,25 @@ def flags_of_session(*, db: Session, session_id: int) -> list[Flag]:
     participant = db.get(Participant, session.participant_id)
     assert participant is not None
     return _flags_of(db, [(session, participant)])
+
+
+def flags_of_read_session(
+    *,
+    db: Session,
+    session: StudySession,
+    participant: Participant,
+    tasks: list[Task],
+    submitted: questionnaires.ResponseSummary | None,
+) -> list[Flag]:
+    """`flags_of_session` from rows the caller has read already (the session page's state):
+    its tasks, and the summary of its questionnaire if that was submitted."""
+    assert session.id is not None
+    return _flags_of(
+        db,
+        [(session, participant)],
+        tasks_by_session={session.id: tasks},
+        summaries={} if submitted is None else {session.id: submitted},
+    )
 
 
 def _find(db: Session, key: str) -> Flag:

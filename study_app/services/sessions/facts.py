@@ -3,11 +3,19 @@ steps share."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 from sqlmodel import Session, col, select
 
-from study_app.models import Participant, RobotCommand, Study, StudySession, Task
+from study_app.models import (
+    Participant,
+    QuestionnaireResponse,
+    RobotCommand,
+    Study,
+    StudySession,
+    Task,
+)
 from study_app.protocol import Protocol
 from study_app.services import participants
 from study_app.services import questionnaire as questionnaires
@@ -73,6 +81,27 @@ def last_go_to(*, db: Session, task_id: int) -> RobotCommand | None:
     return db.exec(statement).first()
 
 
+def last_go_tos(*, db: Session, task_ids: list[int]) -> dict[int, RobotCommand]:
+    """`last_go_to` of several tasks in one query: task id -> its latest accepted ``go_to``
+    (a task the robot was never sent to is missing)."""
+    if not task_ids:
+        return {}
+    statement = (
+        select(RobotCommand)
+        .where(
+            col(RobotCommand.task_id).in_(task_ids),
+            RobotCommand.kind == GO_TO,
+            col(RobotCommand.acked_at).is_not(None),
+        )
+        .order_by(col(RobotCommand.id).desc())
+    )
+    latest: dict[int, RobotCommand] = {}
+    for command in db.exec(statement):
+        if command.task_id is not None:
+            latest.setdefault(command.task_id, command)
+    return latest
+
+
 def leg_of(command: RobotCommand | None) -> RobotLeg:
     """Where the robot is on its way to a task's place, from that task's latest ``go_to``."""
     if command is None:
@@ -113,32 +142,81 @@ def running_session(*, db: Session, study_id: int) -> StudySession | None:
     return db.exec(statement).first()
 
 
-def load_facts(*, db: Session, session: StudySession, robot_connected: bool = True) -> SessionFacts:
-    """The state machine's view of ``session`` as stored now."""
+@dataclass(frozen=True)
+class SessionRows:
+    """The stored rows a session's state is made of, read once.
+
+    The state machine's facts and the session page both need them; read separately, one
+    look at a session ran each query two or three times (25 statements, ~14 ms, 65 times per
+    rehearsed participant).
+    """
+
+    session: StudySession
+    participant: Participant
+    protocol: Protocol
+    attempts: list[StudySession]  # every attempt of every position, in order
+    tasks: list[Task]  # in task order
+    go_tos: dict[int, RobotCommand]  # task id -> its latest accepted go_to
+    response: QuestionnaireResponse | None
+    running: StudySession | None  # the session that has the robot, if any
+
+    @property
+    def siblings(self) -> list[StudySession]:
+        """The participant's sessions, the latest attempt of each position."""
+        return participants.latest_attempts(self.attempts)
+
+    @property
+    def rerun(self) -> StudySession | None:
+        """The new attempt made of this session, if it was run again."""
+        return next((s for s in self.attempts if s.rerun_of_id == self.session.id), None)
+
+
+def read_rows(*, db: Session, session: StudySession) -> SessionRows:
+    """The rows of ``session`` as stored now (one query per table)."""
     assert session.id is not None
     participant = participant_of(db, session.participant_id)
-    protocol = protocol_of(study_of(db, participant))
-    attempts = participants.sessions_of(db=db, participant_id=participant.id or 0)
-    siblings = participants.latest_attempts(attempts)
-    rerun = next((s for s in attempts if s.rerun_of_id == session.id), None)
+    tasks = tasks_of(db=db, session_id=session.id)
+    return SessionRows(
+        session=session,
+        participant=participant,
+        protocol=protocol_of(study_of(db, participant)),
+        attempts=participants.sessions_of(db=db, participant_id=participant.id or 0),
+        tasks=tasks,
+        go_tos=last_go_tos(db=db, task_ids=[t.id for t in tasks if t.id is not None]),
+        response=questionnaires.response_for_session(db=db, session_id=session.id),
+        running=running_session(db=db, study_id=participant.study_id),
+    )
+
+
+def load_facts(*, db: Session, session: StudySession, robot_connected: bool = True) -> SessionFacts:
+    """The state machine's view of ``session`` as stored now."""
+    return facts_of(db=db, rows=read_rows(db=db, session=session), robot_connected=robot_connected)
+
+
+def facts_of(*, db: Session, rows: SessionRows, robot_connected: bool) -> SessionFacts:
+    """The state machine's view of the rows read by `read_rows` (``db`` only names the
+    participant whose session has the robot, when that is another one)."""
+    session, participant = rows.session, rows.participant
+    siblings = rows.siblings
+    rerun = rows.rerun
     tasks = tuple(
         TaskFacts(
             number=task.number,
             aisle=task.aisle,
-            place=place_of(protocol, task.number),
+            place=place_of(rows.protocol, task.number),
             status=task.status,
-            leg=leg_of(last_go_to(db=db, task_id=task.id or 0)),
+            leg=leg_of(rows.go_tos.get(task.id or 0)),
             flag_reason=task.flag_reason,
             failure=failure_of(task),
         )
-        for task in tasks_of(db=db, session_id=session.id)
+        for task in rows.tasks
     )
     busy: tuple[str, int] | None = None
-    running = running_session(db=db, study_id=participant.study_id)
+    running = rows.running
     if running is not None and running.id != session.id:
         owner = db.get(Participant, running.participant_id)
         busy = (owner.code if owner else "?", running.position)
-    response = questionnaires.response_for_session(db=db, session_id=session.id)
+    response = rows.response
     later = [s for s in siblings if s.position > session.position and s.status == "pending"]
     return SessionFacts(
         position=session.position,
