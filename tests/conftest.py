@@ -1,9 +1,12 @@
 """Shared fixtures: databases built by the migrations, on SQLite and PostgreSQL, and the app.
 
 Every database test gets a fresh database. SQLite databases are copies of one file migrated once
-per test run; PostgreSQL databases are created per test on the server named by
-``STUDY_APP_TEST_POSTGRES_URL`` (``.ci/run`` and ``scripts/start-postgres.sh`` start one). In CI a
-missing PostgreSQL server is an error, not a skip.
+per test run; PostgreSQL databases are copies (``CREATE DATABASE ... TEMPLATE``) of one database
+migrated once per test run on the server named by ``STUDY_APP_TEST_POSTGRES_URL`` (``.ci/run`` and
+``scripts/start-postgres.sh`` start one). In CI a missing PostgreSQL server is an error, not a skip.
+
+Passwords are hashed with argon2id at its cheapest parameters in the test process (see
+``_cheap_password_hashes``); processes the tests start use the production parameters.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import os
 import shutil
 import uuid
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -29,6 +33,29 @@ POSTGRES_ENV = "STUDY_APP_TEST_POSTGRES_URL"
 # Starlette's TestClient calls itself "testserver"; the app answers to that name only when
 # allowed, as here (a deployment that does not list it refuses it like any unknown host).
 os.environ.setdefault("STUDY_APP_ALLOWED_HOSTS", '["testserver"]')
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _cheap_password_hashes() -> Iterator[None]:
+    """argon2id at its cheapest parameters for the accounts made and checked in this process.
+
+    At the production parameters (RFC 9106: 64 MiB, 3 passes, 4 lanes) every hash and every
+    check costs ~0.2 s on the 2-core CI machine, and the tests make two accounts and log in at
+    least once per app test: minutes of the suite spent on hashing. The code path is the same
+    (argon2id through ``accounts``, re-hashed on login when the parameters change); the
+    production parameters and that re-hash are checked by
+    ``tests/foundation/test_password_hashing.py``. Servers the tests start as processes hash
+    at the production parameters (and re-hash these accounts on their first login).
+    """
+    from argon2 import PasswordHasher, profiles
+
+    from study_app.services import accounts
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(accounts, "_hasher", PasswordHasher.from_parameters(profiles.CHEAPEST))
+        accounts._dummy_hash.cache_clear()
+        yield
+    accounts._dummy_hash.cache_clear()
 
 
 @pytest.fixture(scope="session")
@@ -51,26 +78,90 @@ def sqlite_url(migrated_sqlite_template: Path, tmp_path: Path) -> str:
     return _fresh_sqlite(migrated_sqlite_template, tmp_path)
 
 
-@pytest.fixture
-def postgres_url() -> Iterator[str]:
-    """A fresh, migrated PostgreSQL database, dropped after the test."""
+def _postgres_admin_url() -> str:
+    """The server named by ``STUDY_APP_TEST_POSTGRES_URL``; a skip without it (in CI, a failure)."""
     admin_url = os.environ.get(POSTGRES_ENV)
     if not admin_url:
         if os.environ.get("CI"):
             pytest.fail(f"{POSTGRES_ENV} is not set; .ci/run must start PostgreSQL")
         pytest.skip(f"{POSTGRES_ENV} not set (run scripts/start-postgres.sh)")
-    name = f"study_test_{uuid.uuid4().hex[:12]}"
-    admin = create_engine(admin_url, isolation_level="AUTOCOMMIT")
-    with admin.connect() as connection:
-        connection.execute(text(f'CREATE DATABASE "{name}"'))
-    url = make_url(admin_url).set(database=name).render_as_string(hide_password=False)
+    return admin_url
+
+
+class PostgresTemplate:
+    """A database migrated once, copied for each test; the copies are dropped in the background.
+
+    A copy (``CREATE DATABASE ... TEMPLATE``) takes ~0.1 s where running the migrations into each
+    test's database took ~0.6 s. Dropping a database takes 0.3-1.5 s of the server's time: one
+    thread drops the copies while the next tests run, and the run waits for it at the end (a
+    drop that failed fails the run there). Names are random, so runs sharing the server (other
+    worktrees, CI) never touch each other's databases.
+    """
+
+    def __init__(self, admin_url: str) -> None:
+        self.admin_url = admin_url
+        self.name = f"study_template_{uuid.uuid4().hex[:12]}"
+        self._admin = create_engine(admin_url, isolation_level="AUTOCOMMIT")
+        self._dropper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="drop-test-db")
+        self._drops: list[Future[None]] = []
+        self._execute(f'CREATE DATABASE "{self.name}"')
+        try:
+            # the migrations dispose their engine (migrations/env.py): PostgreSQL copies a
+            # template only while nobody is connected to it
+            upgrade(self.url_of(self.name))
+        except BaseException:
+            self._drop(self.name)
+            self._admin.dispose()
+            raise
+
+    def url_of(self, name: str) -> str:
+        return make_url(self.admin_url).set(database=name).render_as_string(hide_password=False)
+
+    def copy(self) -> str:
+        """The name of a fresh copy of the migrated database."""
+        name = f"study_test_{uuid.uuid4().hex[:12]}"
+        self._execute(f'CREATE DATABASE "{name}" TEMPLATE "{self.name}"')
+        return name
+
+    def drop_later(self, name: str) -> None:
+        self._drops.append(self._dropper.submit(self._drop, name))
+
+    def close(self) -> None:
+        """Wait for the drops, drop the template; raise the first drop that failed."""
+        self._dropper.shutdown(wait=True)
+        try:
+            for drop in self._drops:
+                drop.result()
+        finally:
+            self._drop(self.name)
+            self._admin.dispose()
+
+    def _drop(self, name: str) -> None:
+        self._execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+    def _execute(self, statement: str) -> None:
+        with self._admin.connect() as connection:
+            connection.execute(text(statement))
+
+
+@pytest.fixture(scope="session")
+def migrated_postgres_template() -> Iterator[PostgresTemplate]:
+    """One PostgreSQL database migrated to head; tests get copies of it (``postgres_url``)."""
+    template = PostgresTemplate(_postgres_admin_url())
     try:
-        upgrade(url)
-        yield url
+        yield template
     finally:
-        with admin.connect() as connection:
-            connection.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-        admin.dispose()
+        template.close()
+
+
+@pytest.fixture
+def postgres_url(migrated_postgres_template: PostgresTemplate) -> Iterator[str]:
+    """A fresh, migrated PostgreSQL database (a copy of the template), dropped after the test."""
+    name = migrated_postgres_template.copy()
+    try:
+        yield migrated_postgres_template.url_of(name)
+    finally:
+        migrated_postgres_template.drop_later(name)
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
