@@ -56,6 +56,9 @@ class Misbehaviour:
     lose_events_once: int = 0  # ... and cannot replay them (missed in the resume ack)
     partial_metrics: bool = False  # send three metrics instead of null
     realtime: bool = False  # not a rule broken: ticks 0.1 s apart, as a real robot drives
+    # ... in the first task only, the later ones as fast as it can (for tests that need only
+    # the first crossing in real time: a retried task's repeat need not take 15 s)
+    realtime_first_task_only: bool = False
     # Not a rule broken either: what a real robot has (the document's "Putting a real robot
     # behind it"): person_truth null, people[] from a leg tracker - position noise with its
     # std, the track id changing now and then, a sighting missed for a few ticks, and nobody
@@ -495,7 +498,7 @@ class IndependentRobot:
             yaw += omega * TICK_S
             person["y"] += person["vy"] * TICK_S
             phase_t += TICK_S
-            if self.bad.realtime:
+            if self.bad.realtime and (first_task or not self.bad.realtime_first_task_only):
                 await asyncio.sleep(TICK_S)
             elif samples % 20 == 0:
                 await asyncio.sleep(0)

@@ -113,7 +113,10 @@ def test_after_a_retry_the_late_report_is_refused_and_the_retry_counts(
 ) -> None:
     # A short freeze early in a real-time crossing: the link is back while the robot still
     # drives the old crossing, and the experimenter repeats the task before it ends.
-    robot = robots(Misbehaviour(realtime=True, freeze_at=20, freeze_s=2.5))
+    # (the repeat need not run in real time: only what happens to the old crossing is timed)
+    robot = robots(
+        Misbehaviour(realtime=True, realtime_first_task_only=True, freeze_at=20, freeze_s=2.5)
+    )
     with _app(app_settings, robot.url) as client:
         headers = login(client, "alice")
         session_id = _start_first_task(client, headers)
@@ -193,8 +196,11 @@ def test_our_robot_frozen_mid_crossing_delivers_it_when_it_thaws(
         finally:
             time.sleep(1.0)
             server.signal(signal.SIGCONT)
-        state = wait(client, session_id, "start_task", timeout_s=90)
+        # the late report completed task 1 and sent the robot on to task 2's place (its drive
+        # there, ~15 s in real time, is not waited for: "stop" is offered while it drives)
+        state = wait(client, session_id, "start_task", "stop", timeout_s=90)
         assert state["next"]["task_number"] == 2, state["next"]
+        assert state["next"]["waiting"] in ("robot", None), state["next"]
         task = state["tasks"][0]
         assert task["status"] == "done" and task["condition_shown"] is True, task
         assert not task["flag_reason"], task
