@@ -47,6 +47,7 @@ import threading
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import anyio.to_thread
@@ -664,11 +665,35 @@ def _task_id_of(ref: Any) -> int | None:
     return None
 
 
+_worlds: dict[tuple[str, int | None], Any] = {}
+_worlds_lock = threading.Lock()
+
+
+def world_of(map_ref: str) -> Any:
+    """The loaded map ``map_ref`` (a `World`), built once per version of its file.
+
+    Building one (walls, lookup buckets, geometry checks) took ~25 ms, and every stored task
+    needs it; a world is only read after it is built. A map file changed on disk (its
+    modification time) is loaded again.
+    """
+    from study_app.robot.world import load_world
+
+    path = Path(map_ref)
+    stamp = path.stat().st_mtime_ns if path.is_file() else None
+    key = (map_ref, stamp)
+    with _worlds_lock:
+        world = _worlds.get(key)
+    if world is None:
+        world = load_world(map_ref)
+        with _worlds_lock:
+            _worlds[key] = world
+    return world
+
+
 def task_context(*, db: Session, task_id: int) -> TaskContext | None:
     """The map, aisle, condition and robot radius of a task (None if it is gone)."""
     from study_app.models import Participant, Study, StudySession, Task
     from study_app.robot.types import Condition
-    from study_app.robot.world import load_world
     from study_app.services.studies import design_of, protocol_of
 
     task = db.get(Task, task_id)
@@ -687,7 +712,7 @@ def task_context(*, db: Session, task_id: int) -> TaskContext | None:
         return None  # levels the design does not know: the robot's metrics are used as they are
     robot = protocol_of(study).robot
     return TaskContext(
-        world=load_world(robot.map),
+        world=world_of(robot.map),
         aisle=task.aisle,
         condition=Condition(label=design.full_label(levels), overrides=tuple(overrides.items())),
         robot_radius_m=robot.params().body.footprint_radius_m,
