@@ -3,8 +3,10 @@
 Runs the real command (``study-app rehearse --json``, the simulated robot in fast mode, the
 app under uvicorn, the analysis and report at the end) ``--runs`` times in a fresh folder each
 and reports the median wall time, the spread, the seconds per participant, the CPU seconds of
-the rehearsal process (the figure that others' load does not stretch) and the load average of
-the machine before and after (it is shared: read the wall times with it).
+all the rehearsal's processes (the figure that others' load does not stretch; split into the
+rehearse process and the child processes it started, as the command reports it), the wall
+time of the sessions and of the analysis, and the load average of the machine before and
+after (it is shared: read the wall times with it).
 
 Run: ``.venv/bin/python benchmarks/bench_rehearsal.py [--participants 24] [--runs 3] [--json]``.
 """
@@ -55,15 +57,27 @@ def run_once(participants: int, seed: int) -> dict[str, Any]:
         )
         wall_s = time.perf_counter() - started
         cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    # CPU seconds of the rehearsal process: unlike the wall time, not stretched by the others
-    # sharing the machine (it runs on one core: the app, the robot and the client share a GIL).
+    # CPU seconds of every process of the rehearsal - `study-app rehearse` and whatever it
+    # started and waited for (RUSAGE_CHILDREN counts the children's children once reaped):
+    # unlike the wall time, not stretched by the others sharing the machine.
     cpu_s = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
     if done.returncode != 0:
         raise SystemExit(f"rehearse failed ({done.returncode}):\n{done.stderr[-2000:]}")
     outcome = json.loads(done.stdout)
     if len(outcome["completed"]) != participants:
         raise SystemExit(f"only {len(outcome['completed'])} of {participants} completed")
-    return {"wall_s": wall_s, "cpu_s": cpu_s, "tasks_run": outcome["tasks_run"]}
+    timing = outcome.get("timing") or {}
+    return {
+        "wall_s": wall_s,
+        "cpu_s": cpu_s,
+        # the split the command reports itself: its own process (app, simulated robot and
+        # participants: one GIL, one core), the processes it started, and its phases' walls
+        "rehearse_process_cpu_s": timing.get("cpu_s"),
+        "child_processes_cpu_s": timing.get("children_cpu_s"),
+        "sessions_wall_s": timing.get("sessions_wall_s"),
+        "analysis_wall_s": timing.get("analysis_wall_s"),
+        "tasks_run": outcome["tasks_run"],
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,8 +92,13 @@ def main(argv: list[str] | None = None) -> int:
     for number in range(args.runs):
         runs.append(run_once(args.participants, args.seed + number))
         if not args.json:
+            run = runs[-1]
             print(
-                f"run {number + 1}: {runs[-1]['wall_s']:.1f} s, {runs[-1]['cpu_s']:.1f} s CPU",
+                f"run {number + 1}: {run['wall_s']:.1f} s ({run['sessions_wall_s']} s sessions, "
+                f"{run['analysis_wall_s']} s analysis), {run['cpu_s']:.1f} s CPU "
+                f"({run['rehearse_process_cpu_s']} s in the rehearse process, "
+                f"{run['child_processes_cpu_s']} s in its children); "
+                f"load average now {os.getloadavg()[0]:.1f}",
                 file=sys.stderr,
             )
     walls = [run["wall_s"] for run in runs]
@@ -95,6 +114,10 @@ def main(argv: list[str] | None = None) -> int:
         "median_s_per_participant": median_s / args.participants,
         "cpu_s": [run["cpu_s"] for run in runs],
         "median_cpu_s": median_cpu_s,
+        "rehearse_process_cpu_s": [run["rehearse_process_cpu_s"] for run in runs],
+        "child_processes_cpu_s": [run["child_processes_cpu_s"] for run in runs],
+        "sessions_wall_s": [run["sessions_wall_s"] for run in runs],
+        "analysis_wall_s": [run["analysis_wall_s"] for run in runs],
         "crossings_per_run": runs[0]["tasks_run"],
         "load_average_before": load_before,
         "load_average_after": os.getloadavg(),

@@ -58,6 +58,34 @@ class Progress:
             )
 
 
+class _Clock:
+    """Wall and CPU seconds of the rehearsal's phases, for ``--json`` (the benchmark reads
+    them): CPU of this process (the app, its simulated robot and the simulated participants)
+    and of the child processes it waited for."""
+
+    def __init__(self) -> None:
+        self._started_s = time.perf_counter()
+        self._last_s = self._started_s
+        self._phases: dict[str, float] = {}
+
+    def lap(self, phase: str) -> None:
+        now = time.perf_counter()
+        self._phases[f"{phase}_wall_s"] = round(now - self._last_s, 3)
+        self._last_s = now
+
+    def summary(self) -> dict[str, float]:
+        import resource
+
+        own = resource.getrusage(resource.RUSAGE_SELF)
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return {
+            "wall_s": round(time.perf_counter() - self._started_s, 3),
+            **self._phases,
+            "cpu_s": round(own.ru_utime + own.ru_stime, 3),
+            "children_cpu_s": round(children.ru_utime + children.ru_stime, 3),
+        }
+
+
 def _scores_table(scores: Any) -> str:
     table = scores.pivot_table(index="condition", columns="measure", values="score", aggfunc="mean")
     return str(table.round(2))
@@ -171,6 +199,7 @@ def rehearse_command(
     from study_app.design import Design
 
     sessions_per_participant = len(Design.from_protocol(loaded.protocol).conditions)
+    clock = _Clock()
     try:
         with (
             serve_in_background(settings, perception_level=perception) as base_url,
@@ -189,6 +218,7 @@ def rehearse_command(
     except RehearsalError as exc:
         fail(f"rehearsal stopped: {exc}", code=1)
 
+    clock.lap("sessions")
     with Session(engine) as db:
         assert study.id is not None
         dataset = load_study_dataset(db=db, study_id=study.id)
@@ -209,6 +239,8 @@ def rehearse_command(
         summary["analysis"] = None
         summary["analysis_skipped"] = str(exc)
         typer.echo(f"study-app: analysis skipped: {exc}", err=True)
+    clock.lap("analysis")
+    summary["timing"] = clock.summary()
     if as_json:
         print_json(summary)
         return
