@@ -38,7 +38,11 @@ def create_app(
     ``robot_client`` replaces the robot the settings name (tests: a simulator in fast mode).
     """
     settings = settings or get_settings()
-    engine = make_engine(settings.database_url, pool_size=settings.db_pool_size)
+    engine = make_engine(
+        settings.database_url,
+        pool_size=settings.db_pool_size,
+        sqlite_synchronous=settings.sqlite_synchronous,
+    )
 
     def make_link() -> RobotLink:
         client = robot_client or build_robot_client(settings=settings, engine=engine)

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import threading
 import weakref
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from functools import lru_cache
-from typing import Any
+from typing import Any, Literal
 
 from fastapi import Request
 from sqlalchemy import DateTime, event
@@ -18,13 +19,15 @@ from sqlmodel import Session, SQLModel, create_engine
 from study_app.settings import get_settings
 
 
-def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
+def _sqlite_pragmas(dbapi_connection: Any, _record: Any, *, synchronous: str = "FULL") -> None:
     # WAL lets the dashboard read while a task's telemetry is being written; SQLite leaves
-    # foreign keys off unless asked on every connection.
+    # foreign keys off unless asked on every connection. FULL: each commit waits for the disk
+    # (NORMAL, for a throwaway database, may lose the last commits in a power cut).
     cursor = dbapi_connection.cursor()
     cursor.execute("PRAGMA journal_mode=WAL")
     cursor.execute("PRAGMA foreign_keys=ON")
     cursor.execute("PRAGMA busy_timeout=5000")
+    cursor.execute(f"PRAGMA synchronous={synchronous}")
     cursor.close()
 
 
@@ -58,8 +61,11 @@ def make_engine(
     echo: bool = False,
     pool_size: int = DEFAULT_POOL_SIZE,
     max_overflow: int = DEFAULT_MAX_OVERFLOW,
+    sqlite_synchronous: Literal["full", "normal"] = "full",
 ) -> Engine:
     """An engine for ``database_url`` (SQLite in WAL mode with foreign keys on, or PostgreSQL).
+
+    ``sqlite_synchronous``: SQLite's ``synchronous`` pragma (`Settings.sqlite_synchronous`).
 
     PostgreSQL connections are checked before use (``pool_pre_ping``), so a restarted server
     costs the requests in flight a 503 and the next ones find fresh connections.
@@ -71,7 +77,12 @@ def make_engine(
         engine = create_engine(
             database_url, echo=echo, connect_args={"check_same_thread": False}, **pool
         )
-        event.listen(engine, "connect", _sqlite_pragmas)
+        if sqlite_synchronous not in ("full", "normal"):
+            raise ValueError(
+                f"sqlite_synchronous must be full or normal, got {sqlite_synchronous!r}"
+            )
+        pragmas = functools.partial(_sqlite_pragmas, synchronous=sqlite_synchronous.upper())
+        event.listen(engine, "connect", pragmas)
         return engine
     return create_engine(database_url, echo=echo, pool_pre_ping=True, **pool)
 

@@ -85,6 +85,12 @@ class Settings(BaseSettings):
         le=200,
         description="database connections each worker keeps open (PostgreSQL; SQLite too)",
     )
+    sqlite_synchronous: Literal["full", "normal"] = Field(
+        "full",
+        description="SQLite only: 'full' (default) waits for the disk at every commit; "
+        "'normal' does not (a power cut may lose the last commits, never corrupts the file): "
+        "for throwaway databases such as a rehearsal's, where the waits took ~3 ms a commit",
+    )
     host: str = "127.0.0.1"
     port: int = 8000
     public_base_url: str | None = Field(

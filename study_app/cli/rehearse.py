@@ -195,7 +195,9 @@ def rehearse_command(
         same_side_probability=same_side,
         response_model=ResponseModel.from_eta_p2().scaled(effects_scale),
     )
-    settings = Settings(database_url=url, protocol_path=protocol_path)
+    # A rehearsal's database is a scratch file: its commits need not wait for the disk (~100
+    # commits a participant, ~3 ms each on this machine's disk).
+    settings = Settings(database_url=url, protocol_path=protocol_path, sqlite_synchronous="normal")
     from study_app.design import Design
 
     sessions_per_participant = len(Design.from_protocol(loaded.protocol).conditions)
