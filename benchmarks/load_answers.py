@@ -20,7 +20,14 @@ The page carries its answers so far and does not ask for its state when it opens
 when it comes back into view, ``questionnaire.js``); ``--state-on-open`` adds that
 ``GET /api/q/{token}`` to every opening anyway, as this tool did before (a harsher load).
 
-Run: ``.venv/bin/python benchmarks/load_answers.py [--tablets 200] [--workers 2]
+Several rounds, interleaved (bare, app, bare, app, ...; ``--rounds``, 3 by default), each on
+fresh databases and servers: the figures are the rounds' medians with their lowest and highest
+round, the latencies (p50/p95/p99 per request kind) are over every round's requests, and the
+1-minute load average is read before and after every server's run (the machine may be shared:
+read the figures with it). Every round's database is checked; a progress line per round goes
+to stderr.
+
+Run: ``.venv/bin/python benchmarks/load_answers.py [--rounds 3] [--tablets 200] [--workers 2]
 [--databases sqlite,postgresql] [--state-on-open] [--json]``. PostgreSQL comes from
 ``STUDY_APP_TEST_POSTGRES_URL`` (``eval "$(scripts/start-postgres.sh)"``); a scratch database is
 made and dropped. The load generator shares the machine's cores with the server: figures are
@@ -211,7 +218,7 @@ def bare_app() -> Any:
     from study_app.db import make_engine
     from study_app.models import ItemAnswer
 
-    pool = (
+    pool: dict[str, Any] = (
         {"pool_size": int(os.environ["BENCH_BARE_POOL_SIZE"])}
         if "BENCH_BARE_POOL_SIZE" in os.environ
         else {}
@@ -495,7 +502,65 @@ def summarize(run: Run) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- main
 
 
-def bench_database(
+def _load_average() -> list[float]:
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+def _app_ok(
+    check: dict[str, int], app: dict[str, Any], expected_answers: int, tablets: int
+) -> bool:
+    return (
+        check["lost"] == check["duplicated"] == check["wrong_value"] == 0
+        and check["submits_lost"] == 0
+        and check["submits_acknowledged"] == tablets
+        and check["acknowledged"] == expected_answers
+        and app["n_failures"] == 0
+    )
+
+
+def _bare_ok(check: dict[str, int], bare: dict[str, Any], expected_answers: int) -> bool:
+    # The reference must really store what it acknowledges, or its figure means nothing
+    # (before issue 23 it answered 422 to every request and the tool said ok).
+    return (
+        check["acknowledged"] == check["stored"] == expected_answers
+        and check["lost"] == check["wrong_value"] == check["duplicated"] == 0
+        and bare["n_failures"] == 0
+    )
+
+
+def _one_run(
+    kind: str,
+    *,
+    bare: bool,
+    tablets: int,
+    workers: int,
+    work: Path,
+    seed: int,
+    state_on_open: bool,
+    pool_size: int | None,
+) -> tuple[Run, dict[str, int], int, dict[str, list[float]]]:
+    """One server (app or bare) on a fresh database: what the clients saw, the database check,
+    the answers expected and the load average before and after."""
+    load = {"before": _load_average()}
+    with scratch_database(kind, work) as url:
+        questionnaires = seed_questionnaires(url, tablets)
+        serve = bare_server if bare else app_server
+        with serve(url, workers, work, pool_size) as base_url:
+            run = asyncio.run(
+                drive(
+                    base_url,
+                    questionnaires,
+                    bare=bare,
+                    seed=seed,
+                    state_on_open=state_on_open and not bare,
+                )
+            )
+        check = check_database(url, questionnaires, run)
+    load["after"] = _load_average()
+    return run, check, sum(len(q.item_ids) for q in questionnaires), load
+
+
+def bench_round(
     kind: str,
     *,
     tablets: int,
@@ -505,94 +570,184 @@ def bench_database(
     state_on_open: bool = False,
     pool_size: int | None = None,
 ) -> dict[str, Any]:
-    load_before = os.getloadavg()  # the machine may be shared: read the figures with it
-    with scratch_database(kind, work) as url:
-        questionnaires = seed_questionnaires(url, tablets)
-        with app_server(url, workers, work, pool_size) as base_url:
-            app_run = asyncio.run(
-                drive(base_url, questionnaires, bare=False, seed=seed, state_on_open=state_on_open)
-            )
-        check = check_database(url, questionnaires, app_run)
-    with scratch_database(kind, work) as bare_url:
-        bare_questionnaires = seed_questionnaires(bare_url, tablets)
-        with bare_server(bare_url, workers, work, pool_size) as base_url:
-            bare_run = asyncio.run(drive(base_url, bare_questionnaires, bare=True, seed=seed))
-        bare_check = check_database(bare_url, bare_questionnaires, bare_run)
-    app, bare = summarize(app_run), summarize(bare_run)
-    ratio = app["answers_per_s"] / bare["answers_per_s"]
-    # The stricter figure: the app's window starts with its 200 page opens, the bare one has none.
-    ratio_with_opens = app["answers_per_s_with_opens"] / bare["answers_per_s_with_opens"]
-    expected_answers = sum(len(q.item_ids) for q in questionnaires)
-    return {
-        "database": kind,
+    """One round: the bare insert, then the app, each on a fresh database and server."""
+    common: dict[str, Any] = {
         "tablets": tablets,
         "workers": workers,
+        "work": work,
+        "seed": seed,
+        "state_on_open": state_on_open,
+        "pool_size": pool_size,
+    }
+    bare_run, bare_check, expected, bare_load = _one_run(kind, bare=True, **common)
+    app_run, check, _expected, app_load = _one_run(kind, bare=False, **common)
+    app, bare = summarize(app_run), summarize(bare_run)
+    return {
         "app": app,
         "database_check": check,
         "bare": bare,
         "bare_database_check": bare_check,
-        "ratio_to_bare": round(ratio, 2),
-        "ratio_to_bare_with_opens": round(ratio_with_opens, 2),
-        "ratio_goal": RATIO_GOAL,
-        "state_on_open": state_on_open,
-        "pool_size": pool_size,
-        "load_average_before": [round(x, 2) for x in load_before],
-        "load_average_after": [round(x, 2) for x in os.getloadavg()],
-        "ok": (
-            check["lost"] == check["duplicated"] == check["wrong_value"] == 0
-            and check["submits_lost"] == 0
-            and check["submits_acknowledged"] == tablets
-            and check["acknowledged"] == expected_answers
-            and app["n_failures"] == 0
+        "ratio_to_bare": round(app["answers_per_s"] / bare["answers_per_s"], 3),
+        # The stricter figure: the app's window starts with its page opens, the bare one has none.
+        "ratio_to_bare_with_opens": round(
+            app["answers_per_s_with_opens"] / bare["answers_per_s_with_opens"], 3
         ),
-        # The reference must really store what it acknowledges, or its figure means nothing
-        # (before issue 23 it answered 422 to every request and the tool said ok).
-        "bare_ok": (
-            bare_check["acknowledged"] == bare_check["stored"] == expected_answers
-            and bare_check["lost"] == bare_check["wrong_value"] == bare_check["duplicated"] == 0
-            and bare["n_failures"] == 0
-        ),
+        "load_average": {"bare": bare_load, "app": app_load},
+        "ok": _app_ok(check, app, expected, tablets),
+        "bare_ok": _bare_ok(bare_check, bare, expected),
+        # pooled over the rounds by `bench_database`; not in the JSON
+        "_latencies_s": {"app": app_run.latencies_s, "bare": bare_run.latencies_s},
     }
 
 
+def spread(values: list[float]) -> dict[str, Any]:
+    """Median, lowest and highest of one figure over the rounds."""
+    return {
+        "median": round(statistics.median(values), 3),
+        "min": round(min(values), 3),
+        "max": round(max(values), 3),
+        "values": values,
+    }
+
+
+def bench_database(
+    kind: str,
+    *,
+    rounds: int,
+    tablets: int,
+    workers: int,
+    work: Path,
+    seed: int,
+    state_on_open: bool = False,
+    pool_size: int | None = None,
+    progress: Any = None,
+) -> dict[str, Any]:
+    """``rounds`` interleaved rounds (bare, app, bare, app, ...): a machine that gets busier or
+    quieter during the run moves both sides alike, and one noisy round cannot make the figure."""
+    per_round = []
+    pooled: dict[str, dict[str, list[float]]] = {
+        "app": defaultdict(list),
+        "bare": defaultdict(list),
+    }
+    for number in range(1, rounds + 1):
+        result = bench_round(
+            kind,
+            tablets=tablets,
+            workers=workers,
+            work=work,
+            seed=seed + 1000 * (number - 1),
+            state_on_open=state_on_open,
+            pool_size=pool_size,
+        )
+        for side, latencies in result.pop("_latencies_s").items():
+            for request_kind, values in latencies.items():
+                pooled[side][request_kind].extend(values)
+        result["round"] = number
+        per_round.append(result)
+        if progress is not None:
+            progress(_round_line(kind, number, rounds, result))
+    ratios = [r["ratio_to_bare"] for r in per_round]
+    with_opens = [r["ratio_to_bare_with_opens"] for r in per_round]
+    loads = [
+        r["load_average"][side][when][0]
+        for r in per_round
+        for side in ("bare", "app")
+        for when in ("before", "after")
+    ]
+    median_with_opens = statistics.median(with_opens)
+    return {
+        "database": kind,
+        "tablets": tablets,
+        "workers": workers,
+        "rounds": rounds,
+        "ratio_goal": RATIO_GOAL,
+        "ratio_to_bare": spread(ratios),
+        "ratio_to_bare_with_opens": spread(with_opens),
+        "goal_met": median_with_opens >= RATIO_GOAL,
+        "answers_per_s": spread([r["app"]["answers_per_s"] for r in per_round]),
+        "answers_per_s_with_opens": spread(
+            [r["app"]["answers_per_s_with_opens"] for r in per_round]
+        ),
+        "bare_answers_per_s": spread([r["bare"]["answers_per_s"] for r in per_round]),
+        # every request of every round, per kind (page, open, answer, submit; bare: answer)
+        "latency_ms_by_kind": {
+            side: {k: _percentiles_ms(v) for k, v in sorted(pooled[side].items())}
+            for side in ("app", "bare")
+        },
+        "load_average_1min": spread(loads),
+        "state_on_open": state_on_open,
+        "pool_size": pool_size,
+        "ok": all(r["ok"] for r in per_round),
+        "bare_ok": all(r["bare_ok"] for r in per_round),
+        "per_round": per_round,
+    }
+
+
+def _round_line(kind: str, number: int, rounds: int, result: dict[str, Any]) -> str:
+    app, bare = result["app"], result["bare"]
+    check = result["database_check"]
+    load = result["load_average"]
+    return (
+        f"{kind} round {number}/{rounds}: app {app['answers_per_s']}/s "
+        f"({app['answers_per_s_with_opens']}/s with opens) vs bare {bare['answers_per_s']}/s: "
+        f"ratio {result['ratio_to_bare']:.2f}, "
+        f"with opens {result['ratio_to_bare_with_opens']:.2f}; "
+        f"stored {check['stored']}/{check['acknowledged']} acknowledged, "
+        f"lost {check['lost']}, bare {'ok' if result['bare_ok'] else 'NOT A VALID BASELINE'}; "
+        f"load {load['bare']['before'][0]} -> {load['app']['after'][0]}"
+    )
+
+
 def _print(result: dict[str, Any]) -> None:
-    app, bare, check = result["app"], result["bare"], result["database_check"]
-    lat = app["latency_ms"]
+    ratio, with_opens = result["ratio_to_bare"], result["ratio_to_bare_with_opens"]
+    load = result["load_average_1min"]
     print(
-        f"{result['database']:<10} {result['tablets']} tablets, {result['workers']} workers: "
-        f"{app['requests']} requests in {app['wall_s']} s = {app['req_per_s']} req/s; "
-        f"p50/p95/p99 {lat['p50']}/{lat['p95']}/{lat['p99']} ms; retries {app['retries']}"
-    )
-    for kind, cut in app["latency_ms_by_kind"].items():
-        print(f"    {kind:<7} p50/p95/p99 {cut['p50']}/{cut['p95']}/{cut['p99']} ms")
-    print(
-        f"    answers {app['answers_per_s']}/s vs bare insert {bare['answers_per_s']}/s "
-        f"(p50/p95/p99 {bare['latency_ms']['p50']}/{bare['latency_ms']['p95']}/"
-        f"{bare['latency_ms']['p99']} ms): ratio {result['ratio_to_bare']}; with the page "
-        f"opens in the window {app['answers_per_s_with_opens']}/s vs "
-        f"{bare['answers_per_s_with_opens']}/s: ratio {result['ratio_to_bare_with_opens']} "
-        f"(goal >= {RATIO_GOAL})"
-    )
-    bare_check = result["bare_database_check"]
-    print(
-        f"    bare: {bare_check['acknowledged']} acknowledged, {bare_check['stored']} stored, "
-        f"{bare['n_failures']} failures, statuses {bare['statuses'].get('answer')}: "
-        f"{'ok' if result['bare_ok'] else 'NOT A VALID BASELINE'}"
+        f"{result['database']:<10} {result['tablets']} tablets, {result['workers']} workers, "
+        f"{result['rounds']} rounds (1-min load average {load['min']}-{load['max']}, "
+        f"median {load['median']})"
     )
     print(
-        f"    database: {check['acknowledged']} answers acknowledged, {check['stored']} stored, "
-        f"lost {check['lost']}, wrong value {check['wrong_value']}, duplicated "
-        f"{check['duplicated']}; submits {check['submits_acknowledged']} acknowledged, "
-        f"{check['submits_lost']} lost"
+        f"    answers: app {result['answers_per_s']['median']}/s vs bare "
+        f"{result['bare_answers_per_s']['median']}/s (medians); ratio median "
+        f"{ratio['median']:.2f} (rounds {ratio['min']:.2f}-{ratio['max']:.2f})"
     )
-    if app["failures"]:
-        print("    failures:", *app["failures"], sep="\n      ")
+    print(
+        f"    with the page opens in the window: ratio median {with_opens['median']:.2f} "
+        f"(rounds {with_opens['min']:.2f}-{with_opens['max']:.2f}); goal >= {RATIO_GOAL}: "
+        f"{'met' if result['goal_met'] else 'NOT MET'}"
+    )
+    for side in ("app", "bare"):
+        for kind, cut in result["latency_ms_by_kind"][side].items():
+            print(f"    {side:<4} {kind:<7} p50/p95/p99 {cut['p50']}/{cut['p95']}/{cut['p99']} ms")
+    for r in result["per_round"]:
+        check, bare_check = r["database_check"], r["bare_database_check"]
+        print(
+            f"    round {r['round']}: app {check['acknowledged']} answers acknowledged, "
+            f"{check['stored']} stored, lost {check['lost']}, wrong value "
+            f"{check['wrong_value']}, duplicated {check['duplicated']}; submits "
+            f"{check['submits_acknowledged']} acknowledged, {check['submits_lost']} lost; "
+            f"retries {r['app']['retries']}; bare {bare_check['acknowledged']} acknowledged, "
+            f"{bare_check['stored']} stored: {'ok' if r['bare_ok'] else 'NOT A VALID BASELINE'}"
+        )
+        if r["app"]["failures"]:
+            print("      failures:", *r["app"]["failures"], sep="\n        ")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        epilog="Exit status: 0 when every round stored what it acknowledged (app and bare "
+        "alike), 1 otherwise. The ratio goal is reported, not enforced in the exit status.",
+    )
     parser.add_argument("--tablets", type=int, default=200, help="simulated tablets (200)")
     parser.add_argument("--workers", type=int, default=2, help="uvicorn workers (2)")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=3,
+        help="interleaved rounds (bare, app, bare, app, ...) per database; the figures are "
+        "their medians, with the lowest and highest round (3)",
+    )
     parser.add_argument(
         "--databases", default="sqlite,postgresql", help="comma-separated: sqlite,postgresql"
     )
@@ -613,32 +768,42 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     kinds = [k.strip() for k in args.databases.split(",") if k.strip()]
     bad = [k for k in kinds if k not in ("sqlite", "postgresql")]
-    if bad or args.tablets < 1 or args.workers < 1:
-        parser.error(f"bad --databases {bad} / --tablets / --workers")
+    if bad or not kinds:
+        parser.error(f"--databases: give sqlite and/or postgresql (not {bad or 'nothing'})")
+    for name in ("tablets", "workers", "rounds"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be at least 1")
     work = Path(tempfile.mkdtemp(prefix="load-answers-"))
     results = []
+
+    def progress(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
     try:
         for kind in kinds:
             result = bench_database(
                 kind,
+                rounds=args.rounds,
                 tablets=args.tablets,
                 workers=args.workers,
                 work=work,
                 seed=args.seed,
                 state_on_open=args.state_on_open,
                 pool_size=args.pool_size,
+                progress=progress,
             )
             results.append(result)
             if not args.json:
                 _print(result)
     finally:
-        if all(r["ok"] and r["bare_ok"] for r in results) and len(results) == len(kinds):
+        all_ok = len(results) == len(kinds) and all(r["ok"] and r["bare_ok"] for r in results)
+        if all_ok:
             shutil.rmtree(work, ignore_errors=True)
-        elif not args.json:
-            print(f"server logs kept in {work}")
+        else:
+            print(f"server logs kept in {work}", file=sys.stderr)
     if args.json:
         print(json.dumps({"results": results}, indent=2))
-    return 0 if all(r["ok"] and r["bare_ok"] for r in results) else 1
+    return 0 if all_ok else 1
 
 
 if __name__ == "__main__":
