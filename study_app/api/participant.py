@@ -335,19 +335,28 @@ class OpenedOut(BaseModel):
     opened_at: str | None
 
 
+# SQLite: each of the three writing routes below reads its response and checks its body first,
+# and takes this process's writer turn (`one_writer`) only for its writes and commit - so the
+# reading and checking of one tablet's request overlaps another's commit (its fsync) instead of
+# queueing behind it. The read runs outside any transaction (the driver begins one at the first
+# write), so the write never upgrades a stale read snapshot; every write still re-checks the
+# row it changes (the answer sequence's UPDATE reads the status; submit re-reads it).
+
+
 def _mark_opened(engine: Engine, token: str, data: Any) -> OpenedOut | None:
-    with one_writer(engine), Session(engine) as db:
+    with Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return None
         body: OpenIn = _parse(OpenIn, _required(data))
-        service.mark_opened(db=db, response=response, language=body.language)
-        out = OpenedOut(
-            status=response.status,
-            language=response.language,
-            opened_at=response.opened_at.isoformat() if response.opened_at else None,
-        )
-        db.commit()
+        with one_writer(engine):
+            service.mark_opened(db=db, response=response, language=body.language)
+            out = OpenedOut(
+                status=response.status,
+                language=response.language,
+                opened_at=response.opened_at.isoformat() if response.opened_at else None,
+            )
+            db.commit()
         return out
 
 
@@ -382,34 +391,34 @@ def _service_errors(db: Session, call: Callable[[], Any]) -> Any:
 
 def _save_answer(engine: Engine, token: str, data: Any) -> AnswerOut | None:
     # Runs in a worker thread: one short transaction, committed before the answer is sent.
-    with one_writer(engine), Session(engine) as db:
+    with Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return None  # before looking at the body: a made-up link learns nothing more
         body: AnswerIn = _parse(AnswerIn, _required(data))
-        saved: service.SavedAnswer = _service_errors(
-            db,
-            lambda: service.save_answer(
-                db=db,
-                response=response,
-                item_id=body.item_id,
-                value=body.value,
-                elapsed_ms=body.elapsed_ms,
-                body_token=body.token,
-                client_id=body.client_id,
-                client_seq=body.client_seq,
-                language=body.language,
-            ),
-        )
-        out = AnswerOut(
+        with one_writer(engine):
+            saved: service.SavedAnswer = _service_errors(
+                db,
+                lambda: service.save_answer(
+                    db=db,
+                    response=response,
+                    item_id=body.item_id,
+                    value=body.value,
+                    elapsed_ms=body.elapsed_ms,
+                    body_token=body.token,
+                    client_id=body.client_id,
+                    client_seq=body.client_seq,
+                    language=body.language,
+                ),
+            )
+            db.commit()
+        return AnswerOut(
             item_id=saved.answer.item_id,
             value=saved.answer.value,
             changes=saved.answer.changes,
             kept=saved.kept,
             seq=saved.answer.seq,
         )
-        db.commit()
-        return out
 
 
 @participant_router.post(
@@ -426,13 +435,16 @@ async def post_answer(token: str, request: Request) -> AnswerOut | JSONResponse:
 
 
 def _submit(engine: Engine, token: str, data: Any) -> bool:
-    with one_writer(engine), Session(engine) as db:
+    with Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return False
         body: SubmitIn = _parse(SubmitIn, _required(data))
-        _service_errors(db, lambda: service.submit(db=db, response=response, body_token=body.token))
-        db.commit()
+        with one_writer(engine):
+            _service_errors(
+                db, lambda: service.submit(db=db, response=response, body_token=body.token)
+            )
+            db.commit()
         return True
 
 

@@ -26,10 +26,12 @@ from __future__ import annotations
 import io
 import secrets
 from dataclasses import dataclass
+from datetime import UTC, datetime
+from functools import cached_property, lru_cache
 from typing import Any
 
 import numpy as np
-from sqlalchemy import DateTime, bindparam, text
+from sqlalchemy import DateTime, String, bindparam, text
 from sqlalchemy.orm.attributes import set_committed_value
 from sqlmodel import Session, col, select
 
@@ -38,6 +40,7 @@ from study_app.models import (
     ItemAnswer,
     Participant,
     QuestionnaireResponse,
+    Study,
     StudySession,
     utcnow,
 )
@@ -61,7 +64,7 @@ from study_app.questionnaires.scoring import (
     subscale_scores,
 )
 from study_app.services import audit
-from study_app.services.studies import protocol_of
+from study_app.services.studies import protocol_of, protocol_of_text
 from study_app.statuses import ResponseStatus, SessionStatus
 
 TOKEN_BYTES = 32  # 256 random bits; the brief asks for at least 128
@@ -119,15 +122,16 @@ class QuestionnairePlan:
     pages: tuple[QuestionnairePage, ...]
     min_seconds_per_item: float
 
-    @property
+    @cached_property
     def items(self) -> tuple[Item, ...]:
         return tuple(item for page in self.pages for item in page.items)
 
+    @cached_property
+    def _by_id(self) -> dict[str, Item]:
+        return {item.id: item for item in self.items}
+
     def item(self, item_id: str) -> Item | None:
-        for item in self.items:
-            if item.id == item_id:
-                return item
-        return None
+        return self._by_id.get(item_id)
 
 
 def plan_questionnaire(*, protocol: Protocol, seed: int) -> QuestionnairePlan:
@@ -165,21 +169,34 @@ def _context(db: Session, response: QuestionnaireResponse) -> tuple[StudySession
     return session, participant
 
 
-def _protocol_for(db: Session, participant: Participant) -> Protocol:
-    from study_app.models import Study
-
+def _study_for(db: Session, participant: Participant) -> Study:
     study = db.get(Study, participant.study_id)
     if study is None:
         raise QuestionnaireNotFoundError("questionnaire not found")
-    return protocol_of(study)
+    return study
+
+
+def _protocol_for(db: Session, participant: Participant) -> Protocol:
+    return protocol_of(_study_for(db, participant))
 
 
 def plan_of(*, db: Session, response: QuestionnaireResponse) -> QuestionnairePlan:
     """The questionnaire plan of a stored response."""
     _session, participant = _context(db, response)
-    return plan_questionnaire(
-        protocol=_protocol_for(db, participant), seed=response.item_order_seed
-    )
+    study = _study_for(db, participant)
+    return _plan_cached(study.protocol_text, response.item_order_seed)
+
+
+# Every answer, page and state request needs its response's plan; drawing it (the item order's
+# permutations, the instruments' item selection) was a good part of an answer's CPU. A plan is
+# a pure function of the protocol's text and the seed, and frozen: one per pair is kept (the
+# load benchmark's 200 tablets need 200).
+PLAN_CACHE_SIZE = 2048
+
+
+@lru_cache(maxsize=PLAN_CACHE_SIZE)
+def _plan_cached(protocol_text: str, seed: int) -> QuestionnairePlan:
+    return plan_questionnaire(protocol=protocol_of_text(protocol_text), seed=seed)
 
 
 # ----------------------------------------------------------------------------- links
@@ -273,18 +290,50 @@ def find_by_token(*, db: Session, token: str) -> QuestionnaireResponse:
 def mark_opened(
     *, db: Session, response: QuestionnaireResponse, language: str | None = None
 ) -> QuestionnaireResponse:
-    """Note the first opening and a language switch; neither uses the link up."""
-    changed = False
-    if response.opened_at is None:
-        response.opened_at = utcnow()
-        changed = True
-    if language in LANGUAGES and language != response.language and response.status == "open":
-        response.language = language
-        changed = True
-    if changed:
-        db.add(response)
-        db.flush()
+    """Note the first opening and a language switch; neither uses the link up.
+
+    ``response`` may have been read before another request changed its row (the routes read
+    before they take their writer turn): the first opening time stays the first one, and the
+    language changes only while the row itself says the questionnaire is open.
+    """
+    switch = language in LANGUAGES and language != response.language
+    if response.opened_at is not None and not (switch and response.status == "open"):
+        return response  # nothing to note: no write, no transaction
+    row = db.execute(
+        _MARK_OPENED,
+        {"id": response.id, "now": utcnow(), "language": language if switch else None},
+    ).one()
+    set_committed_value(response, "opened_at", _as_utc(row.opened_at))
+    set_committed_value(response, "language", row.language)
+    set_committed_value(response, "status", row.status)
     return response
+
+
+def _as_utc(value: datetime | None) -> datetime | None:
+    # SQLite keeps no time zone: every time is stored in UTC (as ``db._utc_on_load`` says).
+    if value is not None and value.tzinfo is None:
+        value = value.replace(tzinfo=UTC)
+    return value
+
+
+# One statement each, so a request that read its response before another changed it cannot
+# undo that change: the first opening time is kept (COALESCE), and a submit wins only over
+# an open row (two tablets, or two workers, submitting at once: one 200, one 409).
+_MARK_OPENED = (
+    text(
+        "UPDATE questionnaire_response SET opened_at = COALESCE(opened_at, :now), "
+        "language = COALESCE(CASE WHEN status = 'open' THEN CAST(:language AS VARCHAR) END, "
+        "language) WHERE id = :id RETURNING opened_at, language, status"
+    )
+    .bindparams(
+        bindparam("now", type_=DateTime(timezone=True)), bindparam("language", type_=String())
+    )
+    .columns(opened_at=DateTime(timezone=True), language=String(), status=String())
+)
+_SUBMIT = text(
+    "UPDATE questionnaire_response SET status = 'submitted', submitted_at = :now "
+    "WHERE id = :id AND status = 'open'"
+).bindparams(bindparam("now", type_=DateTime(timezone=True)))
 
 
 def link_path(token: str) -> str:
@@ -509,9 +558,11 @@ def submit(
     missing = [item.id for item in plan.items if item.id not in answered]
     if missing:
         raise AnswerRejectedError(f"unanswered item(s): {', '.join(missing)}")
-    response.status = ResponseStatus.SUBMITTED
-    response.submitted_at = utcnow()
-    db.add(response)
+    now = utcnow()
+    if db.execute(_SUBMIT, {"id": response.id, "now": now}).rowcount != 1:  # type: ignore[attr-defined]
+        raise QuestionnaireClosedError("this questionnaire was already submitted")
+    set_committed_value(response, "status", ResponseStatus.SUBMITTED)
+    set_committed_value(response, "submitted_at", now)
     session, participant = _context(db, response)
     if session.status == "questionnaire":
         session.status = SessionStatus.INTERVIEW

@@ -65,7 +65,12 @@ def _parse_cached(text: str) -> LoadedProtocol:
 
 def protocol_of(study: Study) -> Protocol:
     """The validated protocol stored with ``study`` (parsed once per distinct text)."""
-    return _parse_cached(study.protocol_text).protocol
+    return protocol_of_text(study.protocol_text)
+
+
+def protocol_of_text(text: str) -> Protocol:
+    """The validated protocol of a stored protocol text (parsed once per distinct text)."""
+    return _parse_cached(text).protocol
 
 
 def design_of(study: Study) -> Design:

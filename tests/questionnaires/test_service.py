@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from sqlmodel import Session
+from sqlmodel import Session, select
 
+from study_app.models import AuditEvent
 from study_app.services import participants
 from study_app.services import questionnaire as service
 from study_app.services.studies import current_study, protocol_of
@@ -90,3 +91,64 @@ def test_a_link_made_without_a_seed_is_stored_on_both_databases(db: Session) -> 
     db.commit()
     db.refresh(response)
     assert 0 <= response.item_order_seed < 2**31
+
+
+def _link_read_twice(db: Session, code: str) -> tuple[Session, str]:
+    """A link, and a second session on the same database that has not read it yet."""
+    session_id = _first_session(db, code)
+    token = service.create_link(db=db, session_id=session_id, seed=5).token
+    db.commit()
+    other = Session(db.get_bind())
+    return other, token
+
+
+def test_a_submit_read_before_another_request_submitted_is_refused(db: Session) -> None:
+    """The routes read the response before their writer turn: a second submit that read it
+    while it was still open must lose (409), not submit again over the first."""
+    other, token = _link_read_twice(db, "R01")
+    with other:
+        late = service.find_by_token(db=other, token=token)  # read while open
+        first = service.find_by_token(db=db, token=token)
+        for item in service.plan_of(db=db, response=first).items:
+            service.save_answer(db=db, response=first, item_id=item.id, value=4)
+        service.submit(db=db, response=first)
+        db.commit()
+        assert late.status == "open"  # what the late request saw
+        with pytest.raises(service.QuestionnaireClosedError):
+            service.submit(db=other, response=late)
+        other.rollback()
+    submits = db.exec(select(AuditEvent).where(AuditEvent.action == "questionnaire.submit"))
+    assert len(list(submits)) == 1
+
+
+def test_an_opening_read_before_another_one_keeps_the_first_time(db: Session) -> None:
+    other, token = _link_read_twice(db, "R02")
+    with other:
+        late = service.find_by_token(db=other, token=token)
+        assert late.opened_at is None
+        first = service.mark_opened(db=db, response=service.find_by_token(db=db, token=token))
+        db.commit()
+        assert first.opened_at is not None
+        service.mark_opened(db=other, response=late, language="en")
+        other.commit()
+        assert late.opened_at == first.opened_at  # the late request reports the stored time
+        assert late.language == "en"
+    db.expire_all()
+    stored = service.find_by_token(db=db, token=token)
+    assert stored.opened_at == first.opened_at and stored.language == "en"
+
+
+def test_a_language_switch_read_before_the_submit_leaves_the_language(db: Session) -> None:
+    other, token = _link_read_twice(db, "R03")
+    with other:
+        late = service.find_by_token(db=other, token=token)
+        language = late.language
+        switched = "en" if language == "ja" else "ja"
+        first = service.find_by_token(db=db, token=token)
+        for item in service.plan_of(db=db, response=first).items:
+            service.save_answer(db=db, response=first, item_id=item.id, value=2)
+        service.submit(db=db, response=first)
+        db.commit()
+        service.mark_opened(db=other, response=late, language=switched)
+        other.commit()
+        assert late.language == language and late.status == "submitted"
