@@ -134,9 +134,31 @@ def _free_port() -> int:
         return port
 
 
+@dataclass(frozen=True)
+class Server:
+    url: str
+    process_group: int
+
+    def cpu_s(self) -> float:
+        """CPU seconds (user + system) used so far by the server's processes (its workers)."""
+        return process_group_cpu_s(self.process_group)
+
+
+def process_group_cpu_s(group: int) -> float:
+    """CPU seconds of every live process in process group ``group`` (Linux ``/proc``)."""
+    ticks = 0
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError):
+            # the fields after the command's closing parenthesis; pgrp is the 3rd, utime 12th
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[2]) == group:
+                ticks += int(fields[11]) + int(fields[12])
+    return ticks / os.sysconf("SC_CLK_TCK")
+
+
 @contextlib.contextmanager
-def server(command: list[str], env: dict[str, str], log_path: Path) -> Iterator[str]:
-    """Run ``command`` (which must take ``--port``) until /healthz answers; its base URL."""
+def server(command: list[str], env: dict[str, str], log_path: Path) -> Iterator[Server]:
+    """Run ``command`` (which must take ``--port``) until /healthz answers."""
     port = _free_port()
     full_env = {k: v for k, v in os.environ.items() if not k.startswith("STUDY_APP_")}
     full_env.update(env, PYTHONPATH=str(ROOT))
@@ -159,7 +181,7 @@ def server(command: list[str], env: dict[str, str], log_path: Path) -> Iterator[
                 if httpx.get(url + "/healthz", timeout=2).status_code == 200:
                     break
             time.sleep(0.3)
-        yield url
+        yield Server(url=url, process_group=process.pid)  # the leader of its own session
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(process.pid, signal.SIGTERM)
@@ -172,7 +194,7 @@ def server(command: list[str], env: dict[str, str], log_path: Path) -> Iterator[
 
 def app_server(
     database_url: str, workers: int, log_dir: Path, pool_size: int | None = None
-) -> contextlib.AbstractContextManager[str]:
+) -> contextlib.AbstractContextManager[Server]:
     command = [sys.executable, "-m", "study_app.cli.main", "serve", "--workers", str(workers)]
     env = {
         "STUDY_APP_DATABASE_URL": database_url,
@@ -186,7 +208,7 @@ def app_server(
 
 def bare_server(
     database_url: str, workers: int, log_dir: Path, pool_size: int | None = None
-) -> contextlib.AbstractContextManager[str]:
+) -> contextlib.AbstractContextManager[Server]:
     command = [
         sys.executable,
         "-m",
@@ -292,6 +314,7 @@ class Run:
     answers_from: float = 0.0
     last_answer_at: float = 0.0
     opened: int = 0
+    server_cpu_s: float = 0.0  # the server's workers, while the tablets ran
 
     @property
     def requests(self) -> int:
@@ -490,6 +513,9 @@ def summarize(run: Run) -> dict[str, Any]:
         "answers_per_s": round(run.answer_posts / run.answer_phase_s, 1),
         "with_opens_s": round(run.with_opens_s, 2),
         "answers_per_s_with_opens": round(run.answer_posts / run.with_opens_s, 1),
+        "server_cpu_s": round(run.server_cpu_s, 2),
+        # every request of the run included (page opens, submits), per answer posted
+        "server_cpu_ms_per_answer": round(1000 * run.server_cpu_s / max(1, run.answer_posts), 2),
         "latency_ms": _percentiles_ms(every),
         "latency_ms_by_kind": {k: _percentiles_ms(v) for k, v in sorted(run.latencies_s.items())},
         "statuses": {k: {str(s): n for s, n in v.items()} for k, v in run.statuses.items()},
@@ -545,16 +571,18 @@ def _one_run(
     with scratch_database(kind, work) as url:
         questionnaires = seed_questionnaires(url, tablets)
         serve = bare_server if bare else app_server
-        with serve(url, workers, work, pool_size) as base_url:
+        with serve(url, workers, work, pool_size) as running:
+            cpu_before = running.cpu_s()
             run = asyncio.run(
                 drive(
-                    base_url,
+                    running.url,
                     questionnaires,
                     bare=bare,
                     seed=seed,
                     state_on_open=state_on_open and not bare,
                 )
             )
+            run.server_cpu_s = running.cpu_s() - cpu_before
         check = check_database(url, questionnaires, run)
     load["after"] = _load_average()
     return run, check, sum(len(q.item_ids) for q in questionnaires), load
@@ -669,6 +697,11 @@ def bench_database(
             [r["app"]["answers_per_s_with_opens"] for r in per_round]
         ),
         "bare_answers_per_s": spread([r["bare"]["answers_per_s"] for r in per_round]),
+        # the servers' own CPU, which a busy machine changes less than their throughput
+        "server_cpu_ms_per_answer": {
+            side: spread([r[side]["server_cpu_ms_per_answer"] for r in per_round])
+            for side in ("app", "bare")
+        },
         # every request of every round, per kind (page, open, answer, submit; bare: answer)
         "latency_ms_by_kind": {
             side: {k: _percentiles_ms(v) for k, v in sorted(pooled[side].items())}
@@ -694,6 +727,8 @@ def _round_line(kind: str, number: int, rounds: int, result: dict[str, Any]) -> 
         f"with opens {result['ratio_to_bare_with_opens']:.2f}; "
         f"stored {check['stored']}/{check['acknowledged']} acknowledged, "
         f"lost {check['lost']}, bare {'ok' if result['bare_ok'] else 'NOT A VALID BASELINE'}; "
+        f"server CPU/answer {app['server_cpu_ms_per_answer']} vs "
+        f"{bare['server_cpu_ms_per_answer']} ms; "
         f"load {load['bare']['before'][0]} -> {load['app']['after'][0]}"
     )
 
@@ -715,6 +750,11 @@ def _print(result: dict[str, Any]) -> None:
         f"    with the page opens in the window: ratio median {with_opens['median']:.2f} "
         f"(rounds {with_opens['min']:.2f}-{with_opens['max']:.2f}); goal >= {RATIO_GOAL}: "
         f"{'met' if result['goal_met'] else 'NOT MET'}"
+    )
+    cpu = result["server_cpu_ms_per_answer"]
+    print(
+        f"    server CPU per answer posted (all its requests included): app "
+        f"{cpu['app']['median']} ms, bare {cpu['bare']['median']} ms (medians)"
     )
     for side in ("app", "bare"):
         for kind, cut in result["latency_ms_by_kind"][side].items():

@@ -17,6 +17,7 @@ from study_app.api.auth import install_sessions
 from study_app.api.edge import EdgeMiddleware, allowed_hosts
 from study_app.api.errors import COMMON_ERROR_RESPONSES, install_error_handlers
 from study_app.api.forwarding import ForwardRobotSteps, Ownership
+from study_app.api.participant import warm_up as warm_up_participant_pages
 from study_app.db import make_engine
 from study_app.robot.link.interface import RobotClient
 from study_app.services.audit_chain import check_audit_log
@@ -58,6 +59,7 @@ def create_app(
         database_lock = await asyncio.to_thread(hold_for_server, settings.database_url)
         try:
             app.state.audit_log = await asyncio.to_thread(check_audit_log, engine)
+            await asyncio.to_thread(warm_up_participant_pages, engine)
             if several_workers:
                 # One worker holds the robot link; the others follow it (api/forwarding.py).
                 app.state.ownership = Ownership(app, engine=engine, make_link=make_link)

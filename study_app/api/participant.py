@@ -28,6 +28,7 @@ Experimenter side (logged in; changes need the experimenter role and the X-CSRF-
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
@@ -37,6 +38,7 @@ from fastapi.responses import HTMLResponse, JSONResponse, Response
 from fastapi.templating import Jinja2Templates
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError
 from sqlalchemy.engine import Engine
+from sqlalchemy.exc import SQLAlchemyError
 from sqlmodel import Session
 from starlette.concurrency import run_in_threadpool
 
@@ -48,7 +50,9 @@ from study_app.db import one_writer
 from study_app.models import Experimenter, InterviewNote, QuestionnaireResponse
 from study_app.questionnaires.instruments import LANGUAGES, Language, scale_labels
 from study_app.services import questionnaire as service
+from study_app.services.studies import current_study, protocol_of
 
+logger = logging.getLogger(__name__)
 TEMPLATES_DIR = Path(__file__).resolve().parent.parent / "web" / "templates"
 templates = Jinja2Templates(directory=TEMPLATES_DIR)
 
@@ -255,6 +259,29 @@ def _page_context(
         "config_json": json.dumps(config, ensure_ascii=False).replace("</", "<\\/"),
         "token": response.token,
     }
+
+
+def warm_up(engine: Engine) -> None:
+    """Before the first tablet: compile the participant templates, parse the study's protocol,
+    draw a plan and run the token look-up once.
+
+    Each worker would otherwise do this on its first requests - in every one of its threads at
+    once when a class of tablets opens its pages together (the load benchmark's first pages
+    waited behind it).
+    """
+    for name in ("participant/questionnaire.html", "participant/thanks.html"):
+        templates.get_template(name)
+    try:
+        with Session(engine) as db:
+            study = current_study(db=db)
+            if study is not None:
+                plan = service.plan_questionnaire(protocol=protocol_of(study), seed=0)
+                for language in plan.languages:
+                    for page in plan.pages:
+                        scale_labels(page.instrument, points=plan.points, language=language)
+            _find(db, "warm-up")
+    except SQLAlchemyError:  # only a head start: the requests will say what is wrong
+        logger.warning("could not warm up the participant pages", exc_info=True)
 
 
 @participant_router.get("/q/{token}", response_class=HTMLResponse, include_in_schema=False)

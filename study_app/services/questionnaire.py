@@ -385,8 +385,22 @@ def _check_token(response: QuestionnaireResponse, body_token: str | None) -> Non
 class SavedAnswer:
     """The stored answer after a save, and whether the request's value is the one kept."""
 
-    answer: ItemAnswer
+    answer: StoredAnswer
     kept: bool
+
+
+@dataclass(frozen=True)
+class StoredAnswer:
+    """The row of an item's answer as the save left it (a plain value: building an ORM object
+    for every answer's reply was a measurable part of the answer route's CPU)."""
+
+    id: int
+    response_id: int
+    item_id: str
+    value: int
+    changes: int
+    seq: int
+    language: str | None
 
 
 def _next_answer_seq(db: Session, response: QuestionnaireResponse) -> int:
@@ -472,17 +486,13 @@ def save_answer(
     if stored is None:  # not kept: the stored answer stays as it is
         stored = db.execute(_STORED_ANSWER, {"response_id": response.id, "item_id": item_id}).one()
     _expire_loaded_answer(db, response.id, item_id)
-    answer = ItemAnswer(
-        id=stored.id,
+    answer = StoredAnswer(
+        id=int(stored.id),
         response_id=response.id,
-        instrument_id=item.instrument_id,
-        subscale_id=item.subscale,
         item_id=item_id,
-        value=stored.value,
-        changes=stored.changes,
-        seq=stored.seq,
-        client_id=client_id,
-        client_seq=client_seq,
+        value=int(stored.value),
+        changes=int(stored.changes),
+        seq=int(stored.seq),
         language=stored.language,
     )
     return SavedAnswer(answer=answer, kept=kept or stored.value == value)
