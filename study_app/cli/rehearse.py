@@ -131,8 +131,9 @@ def rehearse_command(
         "model",
         "--perception",
         help="Sensing of the simulated robot: 'model' (default: truth plus noise, ~15x faster "
-        "than lidar; 24 participants took 121 s of CPU, 427 s on a shared 2-core machine at "
-        "load 7-10; 2 took 30 s; benchmarks/bench_rehearsal.py), "
+        "than lidar; 24 participants took 95 s of CPU, 325 s on a shared 2-core machine at "
+        "load 6-10 - it runs on one core, so on a quiet machine its wall time is about its "
+        "CPU time; 2 took 18 s of CPU; benchmarks/bench_rehearsal.py), "
         "'lidar' (simulated LiDAR through the real pipeline) or 'ground_truth'.",
     ),
 ) -> None:
