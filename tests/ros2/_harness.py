@@ -68,6 +68,10 @@ class RosProcess:
         self._log = tempfile.TemporaryFile(mode="a+")  # noqa: SIM115 - closed in stop()
 
     def start(self, timeout_s: float = 30.0) -> RosProcess:
+        return self.launch().wait_ready(timeout_s)
+
+    def launch(self) -> RosProcess:
+        """Start the process without waiting for it (see ``start_all``)."""
         self.proc = subprocess.Popen(
             [*self.command, *self.args],
             stdout=subprocess.PIPE,
@@ -75,7 +79,11 @@ class RosProcess:
             text=True,
             env=ros_env(self.domain_id),
         )
-        assert self.proc.stdout is not None
+        return self
+
+    def wait_ready(self, timeout_s: float = 30.0) -> RosProcess:
+        """Wait for the ready line of a launched process."""
+        assert self.proc is not None and self.proc.stdout is not None
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
@@ -96,10 +104,19 @@ class RosProcess:
 
     def stop(self) -> str:
         """Stop with SIGTERM (kill after 10 s); return its stderr. Safe to call twice."""
+        self.terminate()
+        return self.reap()
+
+    def terminate(self) -> None:
+        """Send SIGTERM without waiting (see ``stop_all``)."""
+        if not self._log.closed and self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+
+    def reap(self) -> str:
+        """Wait for a terminated process (kill after 10 s); return its stderr."""
         if self._log.closed:
             return self._final_log
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
+        if self.proc is not None:
             try:
                 self.proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
@@ -110,6 +127,27 @@ class RosProcess:
         self._final_log = self.log()
         self._log.close()
         return self._final_log
+
+
+def start_all(*processes: RosProcess, timeout_s: float = 30.0) -> None:
+    """Launch the processes together, then wait for each one's ready line: the base and the
+    controller each take 2-3 s to import rclpy and come up, and neither waits for the other
+    (the controller gets ready without /odom). If one fails, the others are stopped."""
+    try:
+        for process in processes:
+            process.launch()
+        for process in processes:
+            process.wait_ready(timeout_s)
+    except BaseException:
+        stop_all(*processes)
+        raise
+
+
+def stop_all(*processes: RosProcess) -> str:
+    """SIGTERM to all, then wait for each: they shut down in parallel; their stderr, joined."""
+    for process in processes:
+        process.terminate()
+    return "".join(process.reap() for process in processes)
 
 
 class Probe:
@@ -207,8 +245,7 @@ class RosGraph:
     def start(self) -> RosGraph:
         from std_msgs.msg import String
 
-        self.base.start()
-        self.robot.start()
+        start_all(self.base, self.robot)
         self.probe = Probe(self.domain_id)
         self.probe.record(String, "/study_app/state")
         self.probe.record(String, "/study_app/sim/people")
@@ -224,5 +261,4 @@ class RosGraph:
     def stop(self) -> str:
         if self.probe is not None:
             self.probe.close()
-        logs = self.robot.stop() + self.base.stop()
-        return logs
+        return stop_all(self.robot, self.base)

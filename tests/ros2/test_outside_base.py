@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from tests.robot_link._harness import study_app_command
-from tests.ros2._harness import RosProcess, fresh_domain_id, ros_env
+from tests.ros2._harness import RosProcess, fresh_domain_id, ros_env, start_all, stop_all
 
 pytestmark = [pytest.mark.ros2, pytest.mark.slow]
 
@@ -31,9 +31,8 @@ def test_robot_check_passes_on_the_node_over_an_outside_base() -> None:
         domain_id=domain,
         ready="listening on ws://",
     )
-    base.start()
+    start_all(base, robot)
     try:
-        robot.start()
         url = robot.ready_line.split("listening on ")[1].split()[0]
         result = subprocess.run(
             [*study_app_command(), "robot-check", url, "--json"],
@@ -43,7 +42,7 @@ def test_robot_check_passes_on_the_node_over_an_outside_base() -> None:
             env=ros_env(domain),
         )
     finally:
-        logs = robot.stop() + base.stop()
+        logs = stop_all(robot, base)
     report = json.loads(result.stdout)
     checks = {c["name"]: c for c in report["checks"]}
     failed = {n: (c["detail"], c.get("fix")) for n, c in checks.items() if not c["passed"]}

@@ -21,7 +21,7 @@ import pytest
 
 from study_app.robot.params import RobotParams
 from study_app.robot.world import load_world
-from tests.ros2._harness import Probe, RosGraph, pose_msg
+from tests.ros2._harness import Probe, RosGraph, pose_msg, start_all
 
 pytestmark = [pytest.mark.ros2, pytest.mark.slow]
 
@@ -120,8 +120,7 @@ def sim_time_graph() -> Iterator[tuple[RosGraph, HalfSpeedClock]]:
     graph = RosGraph(base_args=["--no-person", *sim_time], robot_args=sim_time)
     clock: HalfSpeedClock | None = None
     try:
-        graph.base.start()
-        graph.robot.start()
+        start_all(graph.base, graph.robot)
         graph.probe = probe = Probe(graph.domain_id)
         probe.record(String, "/study_app/state")
         probe.record(String, "/study_app/sim/people")
