@@ -1,7 +1,7 @@
 """Shared fixtures: databases built by the migrations, on SQLite and PostgreSQL, and the app.
 
 Every database test gets a fresh database. SQLite databases are copies of one file migrated once
-per test run; PostgreSQL databases are copies (``CREATE DATABASE ... TEMPLATE``) of one database
+per test run, in RAM where the machine has it (``/dev/shm``: see ``sqlite_scratch``); PostgreSQL databases are copies (``CREATE DATABASE ... TEMPLATE``) of one database
 migrated once per test run on the server named by ``STUDY_APP_TEST_POSTGRES_URL`` (``.ci/run`` and
 ``scripts/start-postgres.sh`` start one). In CI a missing PostgreSQL server is an error, not a skip.
 
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import tempfile
 import uuid
 from collections.abc import Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -58,24 +59,46 @@ def _cheap_password_hashes() -> Iterator[None]:
     accounts._dummy_hash.cache_clear()
 
 
+# RAM-backed where the machine has it: the app commits often (every step, every answer, the
+# telemetry), and in WAL mode each commit waits for an fsync - on the shared CI disk ~half of a
+# session test's time (the report test of 36 crossings: 49 s on disk, 27 s in RAM).
+RAM_DISK = Path("/dev/shm")
+
+
 @pytest.fixture(scope="session")
-def migrated_sqlite_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def sqlite_scratch(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """Where the SQLite test databases live: a folder of this run in RAM (``/dev/shm``), removed
+    at the end; on a machine without it, pytest's temporary folder."""
+    if not (RAM_DISK.is_dir() and os.access(RAM_DISK, os.W_OK)):
+        yield tmp_path_factory.mktemp("sqlite")
+        return
+    scratch = Path(tempfile.mkdtemp(prefix="study-app-tests-", dir=RAM_DISK))
+    try:
+        yield scratch
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def migrated_sqlite_template(sqlite_scratch: Path) -> Path:
     """One SQLite file migrated to head; tests get copies of it."""
-    path = tmp_path_factory.mktemp("template") / "template.db"
+    path = sqlite_scratch / "template.db"
     upgrade(f"sqlite:///{path}")
     return path
 
 
-def _fresh_sqlite(template: Path, directory: Path) -> str:
-    path = directory / f"study-{uuid.uuid4().hex[:8]}.db"
-    shutil.copyfile(template, path)
-    return f"sqlite:///{path}"
-
-
 @pytest.fixture
-def sqlite_url(migrated_sqlite_template: Path, tmp_path: Path) -> str:
-    """A fresh, migrated SQLite database."""
-    return _fresh_sqlite(migrated_sqlite_template, tmp_path)
+def sqlite_url(migrated_sqlite_template: Path, sqlite_scratch: Path) -> Iterator[str]:
+    """A fresh, migrated SQLite database, in a folder of its own (what the app writes next to
+    it - backups, a generated key file - goes there too), removed after the test."""
+    folder = sqlite_scratch / uuid.uuid4().hex[:12]
+    folder.mkdir()
+    path = folder / "study.db"
+    shutil.copyfile(migrated_sqlite_template, path)
+    try:
+        yield f"sqlite:///{path}"
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _postgres_admin_url() -> str:

@@ -2,12 +2,37 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
 
 from study_app.settings import Settings
 from tests.dashboard.conftest import answer_questionnaire, enrol, login, run_tasks
+
+
+@pytest.fixture
+def light_robot_client(app_settings: Settings, users: None) -> Iterator[Any]:
+    """``fast_client`` with the simulated robot on the light model of its perception
+    (``perception.level = "model"``): the report's test runs 36 crossings, and on the LiDAR
+    pipeline each took ~0.4 s of particle filter and ray casting to the model's ~0.07 s. What
+    it checks is the report of the stored data, not how the robot saw the person; the LiDAR
+    pipeline behind the app is run by the session tests (``test_sessions.py``)."""
+    from fastapi.testclient import TestClient
+
+    from study_app.app import create_app
+    from study_app.robot.link.client import InProcessRobot
+    from study_app.robot.params import PerceptionParams, RobotParams
+    from study_app.robot.world import load_world
+
+    robot = InProcessRobot(
+        world=load_world("senft2020_store"),
+        params=RobotParams(perception=PerceptionParams(level="model")),
+        realtime=False,
+        seed=0,
+    )
+    with TestClient(create_app(app_settings, robot_client=robot)) as test_client:
+        yield test_client
 
 
 def test_the_report_of_an_empty_study_says_so(fast_client: Any) -> None:
@@ -28,8 +53,9 @@ def test_blind_mode_keeps_the_report_and_the_exports_closed(fast_client: Any) ->
 
 @pytest.mark.slow
 def test_the_report_of_three_complete_participants(
-    fast_client: Any, app_settings: Settings
+    light_robot_client: Any, app_settings: Settings
 ) -> None:
+    fast_client = light_robot_client
     headers = login(fast_client, "alice")
     for code in ("P01", "P02", "P03"):
         participant = enrol(fast_client, headers, code)
