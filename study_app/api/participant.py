@@ -28,6 +28,7 @@ Experimenter side (logged in; changes need the experimenter role and the X-CSRF-
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
@@ -37,6 +38,7 @@ from fastapi.responses import HTMLResponse, JSONResponse, Response
 from fastapi.templating import Jinja2Templates
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError
 from sqlalchemy.engine import Engine
+from sqlalchemy.exc import SQLAlchemyError
 from sqlmodel import Session
 from starlette.concurrency import run_in_threadpool
 
@@ -48,7 +50,9 @@ from study_app.db import one_writer
 from study_app.models import Experimenter, InterviewNote, QuestionnaireResponse
 from study_app.questionnaires.instruments import LANGUAGES, Language, scale_labels
 from study_app.services import questionnaire as service
+from study_app.services.studies import current_study, protocol_of
 
+logger = logging.getLogger(__name__)
 TEMPLATES_DIR = Path(__file__).resolve().parent.parent / "web" / "templates"
 templates = Jinja2Templates(directory=TEMPLATES_DIR)
 
@@ -257,6 +261,29 @@ def _page_context(
     }
 
 
+def warm_up(engine: Engine) -> None:
+    """Before the first tablet: compile the participant templates, parse the study's protocol,
+    draw a plan and run the token look-up once.
+
+    Each worker would otherwise do this on its first requests - in every one of its threads at
+    once when a class of tablets opens its pages together (the load benchmark's first pages
+    waited behind it).
+    """
+    for name in ("participant/questionnaire.html", "participant/thanks.html"):
+        templates.get_template(name)
+    try:
+        with Session(engine) as db:
+            study = current_study(db=db)
+            if study is not None:
+                plan = service.plan_questionnaire(protocol=protocol_of(study), seed=0)
+                for language in plan.languages:
+                    for page in plan.pages:
+                        scale_labels(page.instrument, points=plan.points, language=language)
+            _find(db, "warm-up")
+    except SQLAlchemyError:  # only a head start: the requests will say what is wrong
+        logger.warning("could not warm up the participant pages", exc_info=True)
+
+
 @participant_router.get("/q/{token}", response_class=HTMLResponse, include_in_schema=False)
 def questionnaire_page(
     token: str,
@@ -335,19 +362,28 @@ class OpenedOut(BaseModel):
     opened_at: str | None
 
 
+# SQLite: each of the three writing routes below reads its response and checks its body first,
+# and takes this process's writer turn (`one_writer`) only for its writes and commit - so the
+# reading and checking of one tablet's request overlaps another's commit (its fsync) instead of
+# queueing behind it. The read runs outside any transaction (the driver begins one at the first
+# write), so the write never upgrades a stale read snapshot; every write still re-checks the
+# row it changes (the answer sequence's UPDATE reads the status; submit re-reads it).
+
+
 def _mark_opened(engine: Engine, token: str, data: Any) -> OpenedOut | None:
-    with one_writer(engine), Session(engine) as db:
+    with Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return None
         body: OpenIn = _parse(OpenIn, _required(data))
-        service.mark_opened(db=db, response=response, language=body.language)
-        out = OpenedOut(
-            status=response.status,
-            language=response.language,
-            opened_at=response.opened_at.isoformat() if response.opened_at else None,
-        )
-        db.commit()
+        with one_writer(engine):
+            service.mark_opened(db=db, response=response, language=body.language)
+            out = OpenedOut(
+                status=response.status,
+                language=response.language,
+                opened_at=response.opened_at.isoformat() if response.opened_at else None,
+            )
+            db.commit()
         return out
 
 
@@ -382,34 +418,34 @@ def _service_errors(db: Session, call: Callable[[], Any]) -> Any:
 
 def _save_answer(engine: Engine, token: str, data: Any) -> AnswerOut | None:
     # Runs in a worker thread: one short transaction, committed before the answer is sent.
-    with one_writer(engine), Session(engine) as db:
+    with Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return None  # before looking at the body: a made-up link learns nothing more
         body: AnswerIn = _parse(AnswerIn, _required(data))
-        saved: service.SavedAnswer = _service_errors(
-            db,
-            lambda: service.save_answer(
-                db=db,
-                response=response,
-                item_id=body.item_id,
-                value=body.value,
-                elapsed_ms=body.elapsed_ms,
-                body_token=body.token,
-                client_id=body.client_id,
-                client_seq=body.client_seq,
-                language=body.language,
-            ),
-        )
-        out = AnswerOut(
+        with one_writer(engine):
+            saved: service.SavedAnswer = _service_errors(
+                db,
+                lambda: service.save_answer(
+                    db=db,
+                    response=response,
+                    item_id=body.item_id,
+                    value=body.value,
+                    elapsed_ms=body.elapsed_ms,
+                    body_token=body.token,
+                    client_id=body.client_id,
+                    client_seq=body.client_seq,
+                    language=body.language,
+                ),
+            )
+            db.commit()
+        return AnswerOut(
             item_id=saved.answer.item_id,
             value=saved.answer.value,
             changes=saved.answer.changes,
             kept=saved.kept,
             seq=saved.answer.seq,
         )
-        db.commit()
-        return out
 
 
 @participant_router.post(
@@ -426,13 +462,16 @@ async def post_answer(token: str, request: Request) -> AnswerOut | JSONResponse:
 
 
 def _submit(engine: Engine, token: str, data: Any) -> bool:
-    with one_writer(engine), Session(engine) as db:
+    with Session(engine) as db:
         response = _find(db, token)
         if response is None:
             return False
         body: SubmitIn = _parse(SubmitIn, _required(data))
-        _service_errors(db, lambda: service.submit(db=db, response=response, body_token=body.token))
-        db.commit()
+        with one_writer(engine):
+            _service_errors(
+                db, lambda: service.submit(db=db, response=response, body_token=body.token)
+            )
+            db.commit()
         return True
 
 
