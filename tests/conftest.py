@@ -1,9 +1,11 @@
 """Shared fixtures: databases built by the migrations, on SQLite and PostgreSQL, and the app.
 
 Every database test gets a fresh database. SQLite databases are copies of one file migrated once
-per test run, in RAM where the machine has it (``/dev/shm``: see ``sqlite_scratch``); PostgreSQL databases are copies (``CREATE DATABASE ... TEMPLATE``) of one database
-migrated once per test run on the server named by ``STUDY_APP_TEST_POSTGRES_URL`` (``.ci/run`` and
-``scripts/start-postgres.sh`` start one). In CI a missing PostgreSQL server is an error, not a skip.
+per test run, in RAM where the machine has it (``/dev/shm``: see ``sqlite_scratch``). PostgreSQL
+databases are copies (``CREATE DATABASE ... TEMPLATE``) of one database migrated once per test
+run on the server named by ``STUDY_APP_TEST_POSTGRES_URL`` (``.ci/run`` and
+``scripts/start-postgres.sh`` start one). In CI a missing PostgreSQL server is an error, not a
+skip.
 
 Passwords are hashed with argon2id at its cheapest parameters in the test process (see
 ``_cheap_password_hashes``); processes the tests start use the production parameters.
