@@ -12,7 +12,7 @@ from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
 from study_app import __version__
-from study_app.api import api_router
+from study_app.api import api_router, log_redaction
 from study_app.api.auth import install_sessions
 from study_app.api.edge import EdgeMiddleware, allowed_hosts
 from study_app.api.errors import COMMON_ERROR_RESPONSES, install_error_handlers
@@ -96,6 +96,7 @@ def create_app(
         lifespan=lifespan,
     )
     app.state.settings = settings
+    log_redaction.install()  # uvicorn's access log names every path, tokens included
     app.state.engine = engine
     install_error_handlers(app)
     if several_workers:  # inside the login cookie, so that only logged-in steps are forwarded

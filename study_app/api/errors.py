@@ -22,6 +22,7 @@ from sqlalchemy import exc as sa_exc
 from sqlalchemy.exc import DataError, IntegrityError, StatementError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from study_app.api.log_redaction import redacted
 from study_app.services import flags, participants
 from study_app.services import questionnaire as questionnaires
 from study_app.services.robot_link import RobotUnavailableError
@@ -138,7 +139,7 @@ def _unavailable(request: Request, error: Exception) -> JSONResponse:
     log.warning(
         "database unavailable during %s %s: %s",
         request.method,
-        request.url.path,
+        redacted(request.url.path),  # a questionnaire's path carries its token
         type(error).__name__,
     )
     return JSONResponse(
