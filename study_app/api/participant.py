@@ -27,12 +27,16 @@ Experimenter side (logged in; changes need the experimenter role and the X-CSRF-
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
+import weakref
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
+import anyio
+import anyio.to_thread
 from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from fastapi.templating import Jinja2Templates
@@ -52,6 +56,7 @@ from study_app.questionnaires.instruments import LANGUAGES, Language, scale_labe
 from study_app.services import questionnaire as service
 from study_app.services.studies import current_study, protocol_of
 
+T = TypeVar("T")
 logger = logging.getLogger(__name__)
 TEMPLATES_DIR = Path(__file__).resolve().parent.parent / "web" / "templates"
 templates = Jinja2Templates(directory=TEMPLATES_DIR)
@@ -362,6 +367,31 @@ class OpenedOut(BaseModel):
     opened_at: str | None
 
 
+# SQLite writes one transaction at a time (and `one_writer` queues this process's), so a
+# burst of tablets' writes - 200 pages opening report their opening at once - used to fill
+# every one of the worker's 40 threads with a request waiting for its turn, and the page GETs
+# of the same burst waited for a free thread (page p50 several seconds in the load benchmark).
+# The writing routes take at most this many threads per worker on SQLite: enough that the
+# next ones read and check their request while one commits; the waiting ones wait in the
+# event loop, holding no thread. PostgreSQL writes in parallel: the default limiter.
+SQLITE_WRITE_THREADS = 4
+_SQLITE_WRITE_LIMITERS: weakref.WeakKeyDictionary[
+    asyncio.AbstractEventLoop, anyio.CapacityLimiter
+] = weakref.WeakKeyDictionary()
+
+
+async def _in_write_thread(engine: Engine, write: Callable[..., T], *args: Any) -> T:
+    """Run a writing route's ``write(*args)`` in a worker thread (see above)."""
+    if engine.dialect.name != "sqlite":
+        return await anyio.to_thread.run_sync(write, *args)
+    # one limiter per event loop: a limiter waits on its loop (tests run several loops)
+    loop = asyncio.get_running_loop()
+    limiter = _SQLITE_WRITE_LIMITERS.get(loop)
+    if limiter is None:
+        limiter = _SQLITE_WRITE_LIMITERS[loop] = anyio.CapacityLimiter(SQLITE_WRITE_THREADS)
+    return await anyio.to_thread.run_sync(write, *args, limiter=limiter)
+
+
 # SQLite: each of the three writing routes below reads its response and checks its body first,
 # and takes this process's writer turn (`one_writer`) only for its writes and commit - so the
 # reading and checking of one tablet's request overlaps another's commit (its fsync) instead of
@@ -397,7 +427,9 @@ async def post_opened(token: str, request: Request) -> OpenedOut | JSONResponse:
     """The page reports that it was opened (the first time sets ``opened_at``) and in which
     language it is shown (kept while the questionnaire is open)."""
     data = parsed_json(request.scope.get("state"))
-    out = await run_in_threadpool(_mark_opened, request.app.state.engine, token, data)
+    out = await _in_write_thread(
+        request.app.state.engine, _mark_opened, request.app.state.engine, token, data
+    )
     return _not_found() if out is None else out
 
 
@@ -457,7 +489,9 @@ def _save_answer(engine: Engine, token: str, data: Any) -> AnswerOut | None:
 async def post_answer(token: str, request: Request) -> AnswerOut | JSONResponse:
     """Save one answer the moment it is chosen."""
     data = parsed_json(request.scope.get("state"))
-    out = await run_in_threadpool(_save_answer, request.app.state.engine, token, data)
+    out = await _in_write_thread(
+        request.app.state.engine, _save_answer, request.app.state.engine, token, data
+    )
     return _not_found() if out is None else out
 
 
@@ -488,7 +522,9 @@ class SubmittedOut(BaseModel):
 async def post_submit(token: str, request: Request) -> SubmittedOut | JSONResponse:
     """Final submit; a second one changes nothing and gets 409."""
     data = parsed_json(request.scope.get("state"))
-    found = await run_in_threadpool(_submit, request.app.state.engine, token, data)
+    found = await _in_write_thread(
+        request.app.state.engine, _submit, request.app.state.engine, token, data
+    )
     return SubmittedOut(status="submitted") if found else _not_found()
 
 

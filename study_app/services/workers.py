@@ -49,6 +49,7 @@ ROBOT_LEASE = "robot"
 LEASE_S = 3.0  # a holder silent this long is replaced
 RENEW_EVERY_S = 1.0
 MIRROR_EVERY_S = 0.1  # status row written / read at 10 Hz
+HEARTBEAT_S = 1.0  # ...and rewritten unchanged at least this often (well within HOLDER_SILENT_S)
 HOLDER_SILENT_S = 3.0  # a status row older than this: the holder is gone
 FORWARD_POLL_S = 0.05  # the first polls of a forwarded step's answer; then slower
 FORWARD_POLL_MAX_S = 0.5  # a long step costs the database at most 2 reads a second
@@ -127,9 +128,24 @@ def _write_status(
             db.rollback()
 
 
+def _same_status(a: dict[str, Any] | None, b: dict[str, Any] | None) -> bool:
+    """Equal but for the age of the last robot event, which changes on every read."""
+    if a is None or b is None:
+        return a is b
+    return {**a, "last_event_age_s": None} == {**b, "last_event_age_s": None}
+
+
 async def publish_status(link: RobotLink, *, engine: Engine, holder: str) -> None:
-    """Holder side: mirror the link's live messages into the status row, at most 10 Hz."""
+    """Holder side: mirror the link's live messages into the status row, at most 10 Hz.
+
+    An interval with no sample, no session change and the same status (but for the last
+    event's age) writes nothing, unless the row is `HEARTBEAT_S` old: an idle holder wrote
+    the row 10 times a second, a write transaction that on SQLite every tablet's answer had
+    to wait for (the load benchmark: an idle two-worker server used 27 % of a core).
+    """
     queue = link.subscribe()
+    written: dict[str, Any] | None = None
+    written_at = -HEARTBEAT_S
     try:
         while True:
             status: dict[str, Any] | None = link.status()
@@ -148,6 +164,13 @@ async def publish_status(link: RobotLink, *, engine: Engine, holder: str) -> Non
                     sample = message  # only the newest sample of the interval
                 elif kind == "session":
                     sessions.append(message.get("session_id"))
+            if (
+                sample is None
+                and not sessions
+                and _same_status(status, written)
+                and time.monotonic() - written_at < HEARTBEAT_S
+            ):
+                continue
             try:
                 write = functools.partial(
                     _write_status,
@@ -158,6 +181,7 @@ async def publish_status(link: RobotLink, *, engine: Engine, holder: str) -> Non
                     sessions=sessions,
                 )
                 await anyio.to_thread.run_sync(write)
+                written, written_at = status, time.monotonic()
             except Exception:  # a database outage: try again next interval
                 logger.warning("could not write the robot status row", exc_info=True)
                 await asyncio.sleep(MIRROR_EVERY_S)
@@ -362,15 +386,27 @@ def _holds_lease(db: Session, holder: str | None, name: str = ROBOT_LEASE) -> bo
     )
 
 
+PURGE_EVERY_S = 5.0
+_last_purge: dict[int, float] = {}  # by engine: when stale forwarded requests were last deleted
+
+
 def claim_next(*, engine: Engine, holder: str) -> ForwardedRequest | None:
     """Holder side: the oldest waiting request, marked taken (None when there is none)."""
     with Session(engine) as db:
         stale = time.time() - FORWARD_TIMEOUT_S
-        db.exec(delete(ForwardedRequest).where(col(ForwardedRequest.created_at_s) < stale))
-        db.commit()
+        # The holder asks 20 times a second: purging on every call was a write transaction
+        # each time (on SQLite, one the tablets' answers waited for). Stale requests (their
+        # worker has answered 503) are never claimed; they are deleted every PURGE_EVERY_S.
+        if time.monotonic() - _last_purge.get(id(engine), -PURGE_EVERY_S) >= PURGE_EVERY_S:
+            db.exec(delete(ForwardedRequest).where(col(ForwardedRequest.created_at_s) < stale))
+            db.commit()
+            _last_purge[id(engine)] = time.monotonic()
         row = db.exec(
             select(ForwardedRequest)
-            .where(col(ForwardedRequest.state) == "pending")
+            .where(
+                col(ForwardedRequest.state) == "pending",
+                col(ForwardedRequest.created_at_s) >= stale,
+            )
             .order_by(col(ForwardedRequest.id))
             .limit(1)
         ).first()

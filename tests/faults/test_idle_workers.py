@@ -1,0 +1,88 @@
+"""An idle pair of workers leaves the database alone: no status write without news but the
+heartbeat, and no purge on every poll (each was a write transaction the tablets waited for)."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from typing import Any
+
+import pytest
+from sqlmodel import Session
+
+from study_app.db import make_engine
+from study_app.models import ForwardedRequest
+from study_app.services import workers
+
+
+class _QuietLink:
+    """What `publish_status` reads of a robot link: a status whose event age keeps growing."""
+
+    def __init__(self) -> None:
+        self.queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue()
+        self.started = time.monotonic()
+
+    def status(self) -> dict[str, Any]:
+        age = round(time.monotonic() - self.started, 2)
+        return {"type": "status", "state": "connected", "last_event_age_s": age}
+
+    def subscribe(self) -> asyncio.Queue[dict[str, Any]]:
+        return self.queue
+
+    def unsubscribe(self, _queue: object) -> None:
+        pass
+
+
+def test_an_idle_holder_rewrites_its_status_row_only_as_a_heartbeat(
+    sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    engine = make_engine(sqlite_url)
+    writes: list[dict[str, Any] | None] = []
+    real_write = workers._write_status
+
+    def counted(*args: Any, **kwargs: Any) -> None:
+        writes.append(kwargs["status"])
+        real_write(*args, **kwargs)
+
+    monkeypatch.setattr(workers, "_write_status", counted)
+    link = _QuietLink()
+
+    async def run() -> None:
+        task = asyncio.create_task(
+            workers.publish_status(link, engine=engine, holder="h")  # type: ignore[arg-type]
+        )
+        await asyncio.sleep(1.5)  # 15 intervals of 0.1 s
+        quiet = len(writes)
+        link.queue.put_nowait({"type": "status", "state": "stale", "last_event_age_s": 9.0})
+        await asyncio.sleep(0.3)
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+        assert 1 <= quiet <= 3, f"{quiet} writes in 1.5 s of an idle holder"
+        assert any(w is not None and w["state"] == "stale" for w in writes[quiet:])
+
+    asyncio.run(run())
+    engine.dispose()
+
+
+def test_a_stale_forwarded_step_is_never_claimed(sqlite_url: str) -> None:
+    engine = make_engine(sqlite_url)
+    with Session(engine) as db:
+        db.add(
+            ForwardedRequest(
+                method="POST",
+                path="/api/sessions/1/start",
+                headers=[],
+                body=b"",
+                created_at_s=time.time() - workers.FORWARD_TIMEOUT_S - 1,
+            )
+        )
+        db.commit()
+    workers._last_purge[id(engine)] = time.monotonic()  # as if purged a moment ago
+    assert workers.claim_next(engine=engine, holder="h") is None
+    fresh = workers.enqueue_request(
+        engine=engine, method="POST", path="/api/sessions/1/start", query="", headers=[], body=b""
+    )
+    claimed = workers.claim_next(engine=engine, holder="h")
+    assert claimed is not None and claimed.id == fresh
+    engine.dispose()
