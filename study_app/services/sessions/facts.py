@@ -147,7 +147,7 @@ class SessionRows:
     """The stored rows a session's state is made of, read once.
 
     The state machine's facts and the session page both need them; read separately, one
-    look at a session ran each query two or three times (25 statements, ~14 ms, 65 times per
+    look at a session ran each query two or three times (24 statements, ~14 ms, 65 times per
     rehearsed participant).
     """
 
