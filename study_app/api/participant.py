@@ -397,7 +397,8 @@ async def _in_write_thread(engine: Engine, write: Callable[..., T], *args: Any) 
 # reading and checking of one tablet's request overlaps another's commit (its fsync) instead of
 # queueing behind it. The read runs outside any transaction (the driver begins one at the first
 # write), so the write never upgrades a stale read snapshot; every write still re-checks the
-# row it changes (the answer sequence's UPDATE reads the status; submit re-reads it).
+# row it changes (the answer sequence's UPDATE reads the status; opening and submitting are
+# conditional UPDATEs, see `service.mark_opened` and `service.submit`).
 
 
 def _mark_opened(engine: Engine, token: str, data: Any) -> OpenedOut | None:
