@@ -127,6 +127,9 @@ class Ownership:
 
     # ------------------------------------------------------------------ forwarded steps
     async def _execute_forwarded(self) -> None:
+        # Quick polls while steps come (a session's steps come in runs), slower ones when none
+        # came for a while: the idle holder's 20 reads a second were half an idle server's CPU.
+        last_step_at = time.monotonic()
         while True:
             try:
                 row = await anyio.to_thread.run_sync(
@@ -136,8 +139,12 @@ class Ownership:
                 logger.warning("reading forwarded steps failed", exc_info=True)
                 row = None
             if row is None:
-                await asyncio.sleep(workers.FORWARD_POLL_S)
+                recent = time.monotonic() - last_step_at < workers.FORWARD_BUSY_S
+                await asyncio.sleep(
+                    workers.FORWARD_POLL_S if recent else workers.FORWARD_IDLE_POLL_S
+                )
                 continue
+            last_step_at = time.monotonic()
             assert row.id is not None
             try:
                 status, headers, body = await self._replay(row)

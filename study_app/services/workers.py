@@ -53,6 +53,10 @@ HEARTBEAT_S = 1.0  # ...and rewritten unchanged at least this often (well within
 HOLDER_SILENT_S = 3.0  # a status row older than this: the holder is gone
 FORWARD_POLL_S = 0.05  # the first polls of a forwarded step's answer; then slower
 FORWARD_POLL_MAX_S = 0.5  # a long step costs the database at most 2 reads a second
+# The holder looks for forwarded steps every FORWARD_POLL_S while steps came within the last
+# FORWARD_BUSY_S, else every FORWARD_IDLE_POLL_S (a first click after a pause waits <= 0.25 s).
+FORWARD_BUSY_S = 10.0
+FORWARD_IDLE_POLL_S = 0.25
 FORWARD_TIMEOUT_S = 30.0
 
 

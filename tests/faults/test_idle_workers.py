@@ -86,3 +86,33 @@ def test_a_stale_forwarded_step_is_never_claimed(sqlite_url: str) -> None:
     claimed = workers.claim_next(engine=engine, holder="h")
     assert claimed is not None and claimed.id == fresh
     engine.dispose()
+
+
+def test_an_idle_holder_looks_for_forwarded_steps_less_often(
+    sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from study_app.api.forwarding import Ownership
+
+    engine = make_engine(sqlite_url)
+    polls: list[float] = []
+
+    def claim_none(**_kwargs: Any) -> None:
+        polls.append(time.monotonic())
+
+    monkeypatch.setattr(workers, "claim_next", claim_none)
+    monkeypatch.setattr(workers, "FORWARD_BUSY_S", 0.2)  # quick polls for 0.2 s, then idle
+    ownership = Ownership(object(), engine=engine, make_link=lambda: None)  # type: ignore[arg-type, return-value]
+
+    async def run() -> None:
+        task = asyncio.create_task(ownership._execute_forwarded())
+        await asyncio.sleep(1.2)
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+
+    asyncio.run(run())
+    engine.dispose()
+    # 20 a second before; now ~4 in the first 0.2 s, then 4 a second
+    assert 3 <= len(polls) <= 12, len(polls)
+    idle = [b - a for a, b in zip(polls, polls[1:], strict=False) if a - polls[0] > 0.3]
+    assert idle and min(idle) >= workers.FORWARD_IDLE_POLL_S * 0.9
