@@ -117,7 +117,17 @@ class Day:
         hand: then open them again, as a person would."""
         for _attempt in range(5):
             self.page.click("text=Abort this session")
-            assert "Run this session again" in self.page.inner_text("#abort-warning")
+            # a swap between the click and the read closes the details again: the warning
+            # then reads empty, so open them once more (seen at load 11)
+            warning = self.page.locator("#abort-warning")
+            try:
+                warning.wait_for(state="visible", timeout=2000)
+            except PlaywrightTimeout:
+                continue
+            text = warning.inner_text()
+            if not text:
+                continue
+            assert "Run this session again" in text
             field = self.page.locator("form[action$='/action/abort_session'] input[name=reason]")
             try:
                 field.fill(reason, timeout=2000)
