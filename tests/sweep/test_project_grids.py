@@ -178,9 +178,11 @@ def assert_same_verdict_without_truth(m: dict[str, Any]) -> None:
     assert m["extra.collision_agrees"]
     # the crossing itself within a tick of the truth's (the tracker's error over the speed)
     assert m["extra.crossing_gap_s"] is not None and m["extra.crossing_gap_s"] < 0.1
-    # contacts and time in personal space from the tracks as from the truth (a tick apart)
+    # contacts as from the truth; time in personal space a tick apart at each of its two
+    # ends (entering and leaving the 1.2 m circle): a track a few mm off the truth counts a
+    # tick more at each end where the truth is 2-3 mm outside (issue 21, 0.8 m/s right seed 1)
     assert m["extra.contacts_agree"]
-    assert m["extra.personal_space_gap_s"] <= 0.1 + 1e-9
+    assert m["extra.personal_space_gap_s"] <= 0.2 + 1e-9
 
 
 @pytest.mark.slow
