@@ -131,9 +131,9 @@ def rehearse_command(
         "model",
         "--perception",
         help="Sensing of the simulated robot: 'model' (default: truth plus noise, ~15x faster "
-        "than lidar; 24 participants took 85 s of CPU, 184 s on a shared 2-core machine at "
-        "load 6-12 - it runs on one core, so on a quiet machine its wall time is about its "
-        "CPU time; 2 took 18 s of CPU; benchmarks/bench_rehearsal.py), "
+        "than lidar; 24 participants took 78 s, 81 s of CPU, on a quiet 2-core machine, median "
+        "of 3 runs at load 1.3; it runs on one core, so under others' load its wall time "
+        "grows (184 s at load 6-12); 2 took 18 s of CPU; benchmarks/bench_rehearsal.py), "
         "'lidar' (simulated LiDAR through the real pipeline) or 'ground_truth'.",
     ),
 ) -> None:

@@ -178,4 +178,4 @@ def test_the_rehearsals_help_states_a_measured_time() -> None:
     from study_app.cli.main import app
 
     text = CliRunner().invoke(app, ["rehearse", "--help"], terminal_width=200).output
-    assert "took 85 s of CPU" in " ".join(text.split()) and "a minute" not in text
+    assert "24 participants took 78 s" in " ".join(text.split()) and "a minute" not in text
