@@ -381,15 +381,15 @@ _SQLITE_WRITE_LIMITERS: weakref.WeakKeyDictionary[
 
 
 async def _in_write_thread(engine: Engine, write: Callable[..., T], *args: Any) -> T:
-    """Run a writing route's ``write(*args)`` in a worker thread (see above)."""
+    """Run a writing route's ``write(engine, *args)`` in a worker thread (see above)."""
     if engine.dialect.name != "sqlite":
-        return await anyio.to_thread.run_sync(write, *args)
+        return await anyio.to_thread.run_sync(write, engine, *args)
     # one limiter per event loop: a limiter waits on its loop (tests run several loops)
     loop = asyncio.get_running_loop()
     limiter = _SQLITE_WRITE_LIMITERS.get(loop)
     if limiter is None:
         limiter = _SQLITE_WRITE_LIMITERS[loop] = anyio.CapacityLimiter(SQLITE_WRITE_THREADS)
-    return await anyio.to_thread.run_sync(write, *args, limiter=limiter)
+    return await anyio.to_thread.run_sync(write, engine, *args, limiter=limiter)
 
 
 # SQLite: each of the three writing routes below reads its response and checks its body first,
@@ -428,9 +428,7 @@ async def post_opened(token: str, request: Request) -> OpenedOut | JSONResponse:
     """The page reports that it was opened (the first time sets ``opened_at``) and in which
     language it is shown (kept while the questionnaire is open)."""
     data = parsed_json(request.scope.get("state"))
-    out = await _in_write_thread(
-        request.app.state.engine, _mark_opened, request.app.state.engine, token, data
-    )
+    out = await _in_write_thread(request.app.state.engine, _mark_opened, token, data)
     return _not_found() if out is None else out
 
 
@@ -490,9 +488,7 @@ def _save_answer(engine: Engine, token: str, data: Any) -> AnswerOut | None:
 async def post_answer(token: str, request: Request) -> AnswerOut | JSONResponse:
     """Save one answer the moment it is chosen."""
     data = parsed_json(request.scope.get("state"))
-    out = await _in_write_thread(
-        request.app.state.engine, _save_answer, request.app.state.engine, token, data
-    )
+    out = await _in_write_thread(request.app.state.engine, _save_answer, token, data)
     return _not_found() if out is None else out
 
 
@@ -523,9 +519,7 @@ class SubmittedOut(BaseModel):
 async def post_submit(token: str, request: Request) -> SubmittedOut | JSONResponse:
     """Final submit; a second one changes nothing and gets 409."""
     data = parsed_json(request.scope.get("state"))
-    found = await _in_write_thread(
-        request.app.state.engine, _submit, request.app.state.engine, token, data
-    )
+    found = await _in_write_thread(request.app.state.engine, _submit, token, data)
     return SubmittedOut(status="submitted") if found else _not_found()
 
 
