@@ -398,6 +398,9 @@ class Pedestrian:
         self._elapsed_s = 0.0
         self._planned_turn = 0.0
         self._squeezing = False  # passing a robot that stepped aside (set by _decide)
+        # the gait's own limit this tick (an aperture, set by _decide): a desired speed the
+        # walker slows to through the driving force, not a wall their velocity hits
+        self._gait_speed_mps = math.inf
         self._wall_cache: tuple[float, float, float] | None = None
         self.waited_s = 0.0
         self._free_runs: dict[tuple[float, float, float], float] = {}
@@ -555,6 +558,7 @@ class Pedestrian:
         ahead = s_p - s_r  # > 0 while the robot is still in front of them
         self._planned_turn = 0.0
         self._squeezing = False
+        self._gait_speed_mps = math.inf
         long_half = math.hypot(
             self._a * math.sin(self.shoulder_turn_rad), self._b * math.cos(self.shoulder_turn_rad)
         )
@@ -641,7 +645,7 @@ class Pedestrian:
             ):
                 # Warren & Whang 1987: slower through an aperture narrower than 1.3 x the body
                 factor = max(params.min_gap_speed_factor, ratio / params.critical_aperture_ratio)
-                speed = min(speed, self._speed * factor)
+                self._gait_speed_mps = self._speed * factor
             if width < spec.breadth_m + 2 * params.pass_margin_m:
                 needed = min(
                     self._max_turn_rad,
@@ -836,8 +840,14 @@ class Pedestrian:
             if others:
                 target_l, speed, meet_turn = self._mind_others(s_p, l_p, target_l, speed, seen)
                 turn_target = max(turn_target, meet_turn)
-            if self.shoulder_turn_rad > _SIDEWAYS_TURN_RAD:
-                speed = min(speed, params.sideways_speed_mps)
+            # the gait's limits (an aperture, a crab-walk) are speeds the walker slows to in
+            # the relaxation time, as to any desired speed (Helbing & Molnar 1995); they start
+            # slowing as they start turning. Applied as a hard cap, a turn past 60 degrees
+            # took 0.76 m/s off a 1.5 m/s walker in one tick (7.6 m/s^2), which no walker
+            # does and no tracker can follow.
+            gait_speed = self._gait_speed_mps
+            if max(self.shoulder_turn_rad, turn_target) > _SIDEWAYS_TURN_RAD:
+                gait_speed = min(gait_speed, params.sideways_speed_mps)
             # shoulder turn, rate limited
             delta = turn_target - self.shoulder_turn_rad
             self.shoulder_turn_rad += max(-max_turn, min(max_turn, delta))
@@ -866,7 +876,8 @@ class Pedestrian:
             want_lat = max(
                 -params.max_lateral_speed_mps, min(params.max_lateral_speed_mps, want_lat)
             )
-            f_along = (speed - v_along) / params.relaxation_time_s
+            desired = min(speed, gait_speed)
+            f_along = (desired - v_along) / params.relaxation_time_s
             f_lat = (want_lat - v_lat) / params.lateral_relaxation_time_s
             fx = -f_along * ux + f_lat * nx
             fy = -f_along * uy + f_lat * ny
@@ -879,7 +890,7 @@ class Pedestrian:
             if not (waiting_for_robot or ignoring or self.seeks_robot or self.behaviour == "stand"):
                 rfx, rfy = self._robot_force(robot)
                 back = rfx * ux + rfy * uy  # > 0: against their walk (towards +s)
-                cap = params.squeeze_push_share * speed / params.relaxation_time_s
+                cap = params.squeeze_push_share * desired / params.relaxation_time_s
                 if self._squeezing and back > cap:
                     rfx -= (back - cap) * ux
                     rfy -= (back - cap) * uy
@@ -929,7 +940,8 @@ class Pedestrian:
                 along_v = vx * ux + vy * uy
                 vx -= along_v * ux
                 vy -= along_v * uy
-            # speed caps: overall (1.3 v0) and along the walk (the free-distance rule)
+            # speed caps: overall (1.3 v0) and along the walk (the free-distance rule: what
+            # keeps them off the robot and the person ahead; the gait's limits are not caps)
             v = math.hypot(vx, vy)
             if v > v_cap:
                 vx *= v_cap / v
