@@ -5,9 +5,12 @@ Our own implementation, after these models (parameters and where they come from)
 - **Driving force** towards a desired velocity, ``(v0 - v) / tau`` along the walk with the
   relaxation time ``relaxation_time_s = 0.5`` and a speed cap ``max_speed_factor = 1.3``
   times ``v0`` (Helbing & Molnar 1995); across it towards the lateral line the person wants,
-  ``lateral_gain_per_s = 2.0`` per metre off it, relaxed in
-  ``lateral_relaxation_time_s = 0.25`` and capped at ``max_lateral_speed_mps = 0.6`` (ours:
-  that is how people line up with a gap in a narrow aisle).
+  ``lateral_gain_per_s = 2.0`` per metre off it, relaxed in the same
+  ``lateral_relaxation_time_s = 0.5`` and capped at ``max_lateral_speed_mps = 0.6`` (ours:
+  that is how people line up with a gap in a narrow aisle). The gait's own speed limits (an
+  aperture, a crab-walk below) are desired speeds reached in that relaxation time too, not
+  caps on the velocity: a person's velocity changes smoothly, as a tracker sees it (cut off
+  in one tick, a 1.5 m/s walker lost 0.76 m/s turning sideways, 7.6 m/s^2).
 - **Robot interaction**: the Moussaid et al. 2009 form used by lightsfm / HuNavSim,
   ``f = -A exp(-d/B) [exp(-(n' B theta)^2) t + exp(-(n B theta)^2) n]`` with the interaction
   vector ``D = lambda (v_i - v_j) + e_ij``, ``t = D/|D|``, ``B = gamma |D|``,
@@ -212,7 +215,12 @@ class PedestrianParams(BaseModel):
         2.0, gt=0, description="ours: wanted side-step speed per metre off the wanted line"
     )
     lateral_relaxation_time_s: float = Field(
-        0.25, gt=0, description="ours: side-steps respond faster than walking speed"
+        0.5,
+        gt=0,
+        description=(
+            "Helbing & Molnar 1995's relaxation time, across the walk as along it (ours was "
+            "0.25: sidesteps at 2.4 m/s^2 from a standing start within a tick)"
+        ),
     )
     max_lateral_speed_mps: float = Field(0.6, gt=0, description="ours")
     pass_margin_m: float = Field(
