@@ -5,12 +5,17 @@ Our own implementation, after these models (parameters and where they come from)
 - **Driving force** towards a desired velocity, ``(v0 - v) / tau`` along the walk with the
   relaxation time ``relaxation_time_s = 0.5`` and a speed cap ``max_speed_factor = 1.3``
   times ``v0`` (Helbing & Molnar 1995); across it towards the lateral line the person wants,
-  ``lateral_gain_per_s = 2.0`` per metre off it, relaxed in the same
-  ``lateral_relaxation_time_s = 0.5`` and capped at ``max_lateral_speed_mps = 0.6`` (ours:
-  that is how people line up with a gap in a narrow aisle). The gait's own speed limits (an
-  aperture, a crab-walk below) are desired speeds reached in that relaxation time too, not
-  caps on the velocity: a person's velocity changes smoothly, as a tracker sees it (cut off
-  in one tick, a 1.5 m/s walker lost 0.76 m/s turning sideways, 7.6 m/s^2).
+  ``lateral_gain_per_s = 2.0`` per metre off it, relaxed in
+  ``lateral_relaxation_time_s = 0.25`` and capped at ``max_lateral_speed_mps = 0.6`` (ours:
+  that is how people line up with a gap in a narrow aisle).
+- **A velocity that changes smoothly**, as a real walker's does (and as a tracker sees it):
+  the sidestep speed they intend builds up over about one step
+  (``sidestep_ramp_mps2 = 1.0``: 0.6 m/s in 0.6 s, ours) - a new line to walk on used to
+  start a 2.4 m/s^2 sidestep within one tick, a jump in acceleration no walker makes (they
+  move over by placing their next foot); and the gait's own speed limits (an aperture, a
+  crab-walk, below) are desired speeds reached in the relaxation time, not caps on the
+  velocity - cut off in one tick, a 1.5 m/s walker lost 0.76 m/s turning sideways
+  (7.6 m/s^2). Only the rules that keep bodies apart (the free-distance rule below) cap it.
 - **Robot interaction**: the Moussaid et al. 2009 form used by lightsfm / HuNavSim,
   ``f = -A exp(-d/B) [exp(-(n' B theta)^2) t + exp(-(n B theta)^2) n]`` with the interaction
   vector ``D = lambda (v_i - v_j) + e_ij``, ``t = D/|D|``, ``B = gamma |D|``,
@@ -215,14 +220,17 @@ class PedestrianParams(BaseModel):
         2.0, gt=0, description="ours: wanted side-step speed per metre off the wanted line"
     )
     lateral_relaxation_time_s: float = Field(
-        0.5,
-        gt=0,
-        description=(
-            "Helbing & Molnar 1995's relaxation time, across the walk as along it (ours was "
-            "0.25: sidesteps at 2.4 m/s^2 from a standing start within a tick)"
-        ),
+        0.25, gt=0, description="ours: side-steps respond faster than walking speed"
     )
     max_lateral_speed_mps: float = Field(0.6, gt=0, description="ours")
+    sidestep_ramp_mps2: float = Field(
+        1.0,
+        gt=0,
+        description=(
+            "ours: the sidestep speed a walker intends builds up at most this fast (0.6 m/s "
+            "in 0.6 s, about one step of normal walking, ~110 steps/min)"
+        ),
+    )
     pass_margin_m: float = Field(
         0.06, ge=0, description="ours: gap kept on each side when squeezing past"
     )
@@ -406,6 +414,7 @@ class Pedestrian:
         self._elapsed_s = 0.0
         self._planned_turn = 0.0
         self._squeezing = False  # passing a robot that stepped aside (set by _decide)
+        self._want_lat = 0.0  # the sidestep speed they intend (aisle frame, + = left)
         # the gait's own limit this tick (an aperture, set by _decide): a desired speed the
         # walker slows to through the driving force, not a wall their velocity hits
         self._gait_speed_mps = math.inf
@@ -776,6 +785,7 @@ class Pedestrian:
         # the shoulders keep their turn (an ellipse turned by pi is the same body); they
         # square up at the usual rate
         self._wall_cache = None
+        self._want_lat = -self._want_lat  # the lateral axis flips with the frame
 
     def step(
         self,
@@ -884,6 +894,10 @@ class Pedestrian:
             want_lat = max(
                 -params.max_lateral_speed_mps, min(params.max_lateral_speed_mps, want_lat)
             )
+            # the sidestep they intend builds up over a step, it does not jump
+            ramp = params.sidestep_ramp_mps2 * h
+            want_lat = max(self._want_lat - ramp, min(self._want_lat + ramp, want_lat))
+            self._want_lat = want_lat
             desired = min(speed, gait_speed)
             f_along = (desired - v_along) / params.relaxation_time_s
             f_lat = (want_lat - v_lat) / params.lateral_relaxation_time_s
