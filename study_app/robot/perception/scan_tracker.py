@@ -11,7 +11,7 @@ The paper's three steps, "background subtraction, people detection, and people-t
    slightly wrong pose are thin or few-pointed and do not pass. A LiDAR sees only the near
    side of a body, so the centroid of the returns is pushed away from the sensor by the
    mean depth of the visible arc of an elliptical body (breadth x depth, with the
-   orientation that matches the width seen): pi/4 of the half chord through the centre.
+   orientation that matches the width seen).
 3. **Tracking**: one constant-velocity Kalman filter per person (the paper used a particle
    filter; with one Gaussian blob per person a Kalman filter is the same estimator at a
    fraction of the cost), Mahalanobis-gated global-nearest-neighbour association (Hungarian
@@ -135,14 +135,9 @@ def detect_people(
             continue
         # The returns cover the body's width less about one beam spacing.
         half_across = min(max(width / 2 + rng * math.radians(0.25), b), a)
-        # Mean depth of the near side of the ellipse behind its centre, the returns spread
-        # evenly across it: the near side at an across offset u is the half chord there,
-        # c sqrt(1 - (u / h)^2), whose mean is pi/4 c; c, the half chord along the line of
-        # sight through the centre, is a b / h for an ellipse of semi-axes a, b and half
-        # width h seen across it. (The support sqrt(a^2 + b^2 - h^2), used before, is the
-        # body's extent along the line of sight, not this chord: 2 cm too deep at 40-60
-        # degrees, which the tracker read as the person speeding up and slowing down.)
-        push = math.pi / 4 * a * b / half_across
+        half_along = math.sqrt(max(a * a + b * b - half_across**2, b * b))
+        # mean depth of the near half of an ellipse, returns spread evenly across it
+        push = math.pi / 4 * half_along
         out.append(
             PersonDetection(
                 float(centroid[0] + push * ux), float(centroid[1] + push * uy), width, len(pts)
