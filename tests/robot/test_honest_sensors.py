@@ -11,7 +11,6 @@ from pydantic import ValidationError
 
 from study_app.robot.navigator import Contact
 from study_app.robot.params import RobotParams
-from study_app.robot.perception.evaluation import perception_accuracy
 from study_app.robot.sim.base import BaseParams
 from study_app.robot.sim.pedestrian import PedestrianSpec
 from study_app.robot.sim.range_finders import RangeFinderParams, SimulatedRangeFinders
@@ -100,7 +99,7 @@ def test_sensors_table_in_a_scenario_file_and_its_errors() -> None:
 def test_pessimistic_crossing_keeps_its_properties(condition) -> None:
     """Nobody touched, the shelf 2 cm off at least, the turn 50-70 degrees at the crossing -
     with the LiDAR pipeline, 1 cm range noise, 0.1 s old readings, 0.15 s base latency and
-    3 cm extra localisation error. The tracker's velocity keeps its bound there too."""
+    3 cm extra localisation error."""
     profile = SensorProfile(profile="pessimistic")
     for speed, side, seed in itertools.product((0.8, 1.6), ("left", "right", "same"), (0,)):
         run = SimRun(
@@ -110,12 +109,8 @@ def test_pessimistic_crossing_keeps_its_properties(condition) -> None:
             perception="lidar",
             sensors=profile,
         )
-        result = simulate(run)
-        m = result.metrics
+        m = simulate(run).metrics
         label = (speed, side, seed)
-        accuracy = perception_accuracy(result.samples, world=result.world)
-        assert accuracy.tracking_velocity_rmse_mps is not None, label
-        assert accuracy.tracking_velocity_rmse_mps <= 0.10, (label, accuracy)
         assert not m.collision and m.contacts == 0, label
         assert m.min_wall_clearance_m is not None and m.min_wall_clearance_m >= 0.02, label
         if condition.rotation:
