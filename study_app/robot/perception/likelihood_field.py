@@ -142,6 +142,11 @@ class LikelihoodField:
         d = self.distance_m.ravel()[flat]
         return np.where(inside, d, self.max_distance_m)
 
+    def blocked_at(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """Whether each point is in an obstacle, an unknown cell or off the grid."""
+        flat, inside = self._flat_index(np.asarray(xs, float), np.asarray(ys, float))
+        return ~inside | ~self.free.ravel()[flat]
+
     def log_likelihood_table(self, *, sigma_m: float, z_hit: float) -> np.ndarray:
         """Per-cell log p of a beam ending there: z_hit N(d; 0, sigma) + (1 - z_hit) uniform.
 

@@ -12,6 +12,10 @@ The paper's three steps, "background subtraction, people detection, and people-t
    side of a body, so the centroid of the returns is pushed away from the sensor by the
    mean depth of the visible arc of an elliptical body (breadth x depth, with the
    orientation that matches the width seen): pi/4 of the half chord through the centre.
+   A cluster that background subtraction cut off at one end (a shoulder within the margin
+   of a shelf: the next beam returned from the same surface, but as map) would pull that
+   centroid off the shelf; it is placed by its uncut end and the body's size instead
+   (:mod:`.body_fit`).
 3. **Tracking**: one constant-velocity Kalman filter per person (the paper used a particle
    filter; with one Gaussian blob per person a Kalman filter is the same estimator at a
    fraction of the cost), Mahalanobis-gated global-nearest-neighbour association (Hungarian
@@ -31,6 +35,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from study_app.robot.params import PerceptionParams
+from study_app.robot.perception.body_fit import centre_from_uncut_end
 from study_app.robot.perception.likelihood_field import LikelihoodField
 from study_app.robot.perception.scan import LaserScan
 from study_app.robot.types import PersonEstimate, Pose
@@ -63,16 +68,53 @@ def foreground_points(
     scan: LaserScan, sensor: Pose, field_: LikelihoodField, params: PerceptionParams
 ) -> tuple[np.ndarray, np.ndarray]:
     """World points (N, 2) of the returns the map does not explain, and their beam indices."""
+    returns = _scan_returns(scan, sensor, field_, params)
+    keep = returns.foreground
+    return returns.points[keep], returns.beams[keep]
+
+
+@dataclass(frozen=True, slots=True)
+class _Returns:
+    """Every return of a scan in the world frame, and which of them the map does not explain."""
+
+    points: np.ndarray  # (N, 2)
+    beams: np.ndarray  # beam index of each
+    foreground: np.ndarray  # bool
+
+
+def _scan_returns(
+    scan: LaserScan, sensor: Pose, field_: LikelihoodField, params: PerceptionParams
+) -> _Returns:
     sx, sy, idx = scan.points_sensor()
     if len(idx) == 0:
-        return np.zeros((0, 2)), idx
+        return _Returns(np.zeros((0, 2)), idx, np.zeros(0, dtype=bool))
     c, s = math.cos(sensor.theta_rad), math.sin(sensor.theta_rad)
     wx = sensor.x_m + c * sx - s * sy
     wy = sensor.y_m + s * sx + c * sy
     ranges = scan.ranges_m[idx]
     margin = params.scan_background_m + params.scan_background_per_m * ranges
     keep = field_.distance_at(wx, wy) > margin
-    return np.column_stack((wx[keep], wy[keep])), idx[keep]
+    return _Returns(np.column_stack((wx, wy)), idx, keep)
+
+
+def _cut_ends(
+    returns: _Returns, groups: list[np.ndarray], beams: int, gap_m: float
+) -> list[tuple[bool, bool]]:
+    """For each cluster of foreground returns: whether its first and its last end were cut
+    off by background subtraction - the next beam beyond that end returned from the same
+    surface (within ``gap_m``) but that return was dropped as map (a body beside a shelf)."""
+    by_beam = np.full(beams, -1)
+    by_beam[returns.beams] = np.arange(len(returns.beams))
+    fg_index = np.flatnonzero(returns.foreground)
+
+    def cut(end: int, step: int) -> bool:
+        i = int(fg_index[end])
+        j = int(by_beam[(int(returns.beams[i]) + step) % beams])
+        if j < 0 or returns.foreground[j]:
+            return False
+        return bool(np.hypot(*(returns.points[j] - returns.points[i])) <= gap_m)
+
+    return [(cut(int(g[0]), -1), cut(int(g[-1]), 1)) for g in groups]
 
 
 def cluster_points(
@@ -113,12 +155,25 @@ def detect_people(
     groups: list[np.ndarray],
     sensor: Pose,
     params: PerceptionParams,
+    *,
+    cut: list[tuple[bool, bool]] | None = None,
+    beam_rad: float | None = None,
+    field: LikelihoodField | None = None,
 ) -> list[PersonDetection]:
-    """Human-size clusters, each with its body centre estimated from the visible arc."""
+    """Human-size clusters, each with its body centre estimated from the visible arc.
+
+    ``cut`` (from :func:`_cut_ends`): which ends of each cluster background subtraction cut
+    off; a cluster cut at one end is placed by its uncut end and the body's size
+    (:mod:`.body_fit`), not by its centroid, which the cut pulls off the shelf.
+    ``beam_rad``: the scan's angle between beams (default: ``lidar_beams`` over a turn);
+    ``field``: the map, where a cut-off body cannot stand.
+    """
     a = params.scan_person_breadth_m / 2
     b = params.scan_person_depth_m / 2
+    if beam_rad is None:
+        beam_rad = 2 * math.pi / params.lidar_beams
     out = []
-    for g in groups:
+    for k, g in enumerate(groups):
         pts = points[g]
         centroid = pts.mean(axis=0)
         dx, dy = centroid[0] - sensor.x_m, centroid[1] - sensor.y_m
@@ -132,6 +187,19 @@ def detect_people(
         if len(pts) < min_points:
             continue
         if not (params.scan_person_min_width_m <= width <= params.scan_person_max_width_m):
+            continue
+        cut_first, cut_last = cut[k] if cut is not None else (False, False)
+        if cut_first != cut_last:
+            x, y = centre_from_uncut_end(
+                pts,
+                (sensor.x_m, sensor.y_m),
+                uncut_is_first=cut_last,
+                beam_rad=beam_rad,
+                a=a,
+                b=b,
+                in_obstacle=None if field is None else field.blocked_at,
+            )
+            out.append(PersonDetection(x, y, width, len(pts)))
             continue
         # The returns cover the body's width less about one beam spacing.
         half_across = min(max(width / 2 + rng * math.radians(0.25), b), a)
@@ -149,6 +217,27 @@ def detect_people(
             )
         )
     return out
+
+
+def detect_in_scan(
+    scan: LaserScan, sensor: Pose, field: LikelihoodField, params: PerceptionParams
+) -> list[PersonDetection]:
+    """The people of one scan taken from ``sensor`` (world pose): subtract the map, cluster,
+    detect (a cluster the map's margin cut off placed by its uncut end)."""
+    returns = _scan_returns(scan, sensor, field, params)
+    pts = returns.points[returns.foreground]
+    beam_idx = returns.beams[returns.foreground]
+    beams, gap_m = len(scan.ranges_m), params.scan_cluster_gap_m
+    groups = cluster_points(pts, beam_idx, beams, gap_m, scan.ranges_m[beam_idx])
+    return detect_people(
+        pts,
+        groups,
+        sensor,
+        params,
+        cut=_cut_ends(returns, groups, beams, gap_m),
+        beam_rad=scan.angle_increment_rad,
+        field=field,
+    )
 
 
 _RECEDING_NEAR_M = 2.0
@@ -234,15 +323,7 @@ class ScanPeopleTracker:
         predicted to ``t_s`` (default: the scan's time; later when the scan arrived late).
         ``suppress`` drops the scan's detections (an injected tracking dropout).
         """
-        pts, beam_idx = foreground_points(scan, sensor, field, self.params)
-        groups = cluster_points(
-            pts,
-            beam_idx,
-            len(scan.ranges_m),
-            self.params.scan_cluster_gap_m,
-            scan.ranges_m[beam_idx],
-        )
-        detections = [] if suppress else detect_people(pts, groups, sensor, self.params)
+        detections = [] if suppress else detect_in_scan(scan, sensor, field, self.params)
         self.last_detections = detections
         return self.step(
             detections=detections, scan_t_s=scan.t_s, sensor=sensor, t_s=t_s, field=field
