@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from study_app.robot.params import PerceptionParams
-from study_app.robot.perception.scan_tracker import detect_people
+from study_app.robot.perception.likelihood_field import LikelihoodField
+from study_app.robot.perception.scan import LaserScan
+from study_app.robot.perception.scan_tracker import detect_in_scan, detect_people
 from study_app.robot.types import Pose
 
 
@@ -67,3 +69,124 @@ def test_the_body_centre_is_found_behind_the_visible_arc(
     depth_m = ex * ux + ey * uy
     assert abs(depth_m) < (0.01 if range_m >= 2.5 else 0.02), f"{100 * depth_m:+.1f} cm deep"
     assert math.hypot(ex, ey) < 0.02
+
+
+# --------------------------------------------------------------------------- beside a shelf
+SHELF_FIELD_RES_M = 0.02
+# the sensor in the aisle, this far off the shelf's face (the robot in a 1.1 m aisle)
+SENSOR_OFF_SHELF_M = 0.55
+
+
+def _shelf_field() -> LikelihoodField:
+    """The map: a shelf whose face is the line y = 0 (the shelf at y < 0), the aisle's other
+    side at y = 1.1 m and an end wall at x = 11.5 m."""
+    res = SHELF_FIELD_RES_M
+    xs = np.arange(-1.0, 12.0, res) + res / 2
+    ys = np.arange(-1.0, 2.0, res) + res / 2
+    gx, gy = np.meshgrid(xs, ys)
+    occupied = (gy < 0.0) | (gy > 1.1) | (gx > 11.5)
+    return LikelihoodField.from_occupancy(
+        occupied=occupied, resolution_m=res, origin_x_m=-1.0, origin_y_m=-1.0
+    )
+
+
+def _scan_beside_shelf(
+    sensor: tuple[float, float],
+    centre: tuple[float, float],
+    angle_rad: float,
+    a: float,
+    b: float,
+    beams: int,
+    noise_m: float,
+    rng: np.random.Generator,
+) -> LaserScan:
+    """A whole scan from ``sensor`` of that map and an elliptical body: every beam's first
+    hit of the shelf face, the far side, the end wall or the body, plus range noise."""
+    inc = 2 * math.pi / beams
+    bearings = -math.pi + np.arange(beams) * inc
+    dx, dy = np.cos(bearings), np.sin(bearings)
+    sx, sy = sensor
+    with np.errstate(divide="ignore", invalid="ignore"):
+        hits = np.minimum.reduce(
+            [
+                np.where(dy < 0, -sy / dy, np.inf),
+                np.where(dy > 0, (1.1 - sy) / dy, np.inf),
+                np.where(dx > 0, (11.5 - sx) / dx, np.inf),
+            ]
+        )
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    u0, v0 = (
+        (sx - centre[0]) * c + (sy - centre[1]) * s,
+        -(sx - centre[0]) * s + (sy - centre[1]) * c,
+    )
+    du, dv = dx * c + dy * s, -dx * s + dy * c
+    qa = (du / a) ** 2 + (dv / b) ** 2
+    qb = 2 * (u0 * du / a**2 + v0 * dv / b**2)
+    qc = (u0 / a) ** 2 + (v0 / b) ** 2 - 1
+    disc = qb * qb - 4 * qa * qc
+    body = np.where(disc >= 0, (-qb - np.sqrt(np.maximum(disc, 0.0))) / (2 * qa), np.inf)
+    ranges = np.minimum(hits, np.where(body > 0, body, np.inf))
+    ranges = ranges + rng.normal(0.0, noise_m, beams)
+    return LaserScan(ranges_m=ranges, angle_min_rad=-math.pi, angle_increment_rad=inc)
+
+
+def _off_shelf_errors(
+    range_m: float, noise_m: float, gaps_m: tuple[float, ...]
+) -> tuple[list[float], int]:
+    """The detected centre's errors away from the shelf (m; + = towards the aisle's middle,
+    where the robot is) for a person walking along it, their shelf-side edge ``gap`` off
+    its face, at every shoulder turn 0-90 degrees; and how many scans found nobody there."""
+    params = PerceptionParams()
+    a, b = params.scan_person_breadth_m / 2, params.scan_person_depth_m / 2
+    field = _shelf_field()
+    rng = np.random.default_rng(21)
+    sensor = (0.0, SENSOR_OFF_SHELF_M)
+    errors, missed = [], 0
+    for turn_deg in range(0, 91, 15):
+        # walking along x: the shoulder line across the aisle, turned by turn_deg
+        angle = math.pi / 2 + math.radians(turn_deg)
+        half_across_y = math.hypot(a * math.sin(angle), b * math.cos(angle))
+        for gap in gaps_m:
+            centre = (range_m, gap + half_across_y)
+            for _ in range(4 if noise_m > 0 else 1):
+                scan = _scan_beside_shelf(
+                    sensor, centre, angle, a, b, params.lidar_beams, noise_m, rng
+                )
+                found = detect_in_scan(scan, Pose(*sensor, 0.0), field, params)
+                near = [d for d in found if math.hypot(d.x_m - centre[0], d.y_m - centre[1]) < 0.5]
+                assert len(near) <= 1, found
+                if near:
+                    errors.append(near[0].y_m - centre[1])
+                else:
+                    missed += 1
+    return errors, missed
+
+
+@pytest.mark.parametrize("noise_m", [0.0, 0.015], ids=["exact", "noise_1.5cm"])
+@pytest.mark.parametrize("range_m", [1.5, 2.5, 4.0])
+def test_a_person_beside_a_shelf_is_not_pulled_off_it(range_m: float, noise_m: float) -> None:
+    """A shoulder 0-10 cm off the shelf is within its background margin (12 cm + 1.5 cm per
+    m) and those returns are dropped as map; the centroid of the rest was up to 6 cm (at
+    2.5 m; 8 cm at 4 m) off the shelf, towards the robot's lane, 3 cm on average (3.5 cm in
+    issue 21's crossing where the robot then stopped for a person not in its lane). Placed
+    by the uncut end: no bias, and no shoulder angle far off (a short arc fits several
+    angles nearly as well: that, and the beams' spacing, is the spread left)."""
+    errors, missed = _off_shelf_errors(range_m, noise_m, (0.0, 0.03, 0.06, 0.10))
+    bias_m = float(np.mean(errors))
+    assert abs(bias_m) < 0.005, f"{100 * bias_m:+.1f} cm"
+    # the beams' spacing (3.5 cm at 4 m) moves the grazing ray, and with it the centre
+    assert float(np.mean(np.abs(errors))) < (0.01 if range_m < 3.0 else 0.015)
+    worst_m = float(np.max(np.abs(errors)))
+    assert worst_m < (0.02 if range_m < 2.0 else 0.045), f"{100 * worst_m:.1f} cm"
+    # at 4 m, turned sideways against the shelf, only 7 cm of the body is outside the
+    # margin's 18 cm: narrower than the narrowest person cluster (8 cm); nowhere else
+    assert missed <= (2 * (4 if noise_m else 1) if range_m >= 4.0 else 0)
+
+
+def test_a_person_clear_of_the_shelf_is_found_as_in_open_space() -> None:
+    """20 cm off the shelf nothing of the body is dropped: the cut-off rule changes nothing
+    there: within 1.5 cm, and 2 cm at 4 m where the beams are 3.5 cm apart."""
+    for range_m in (1.5, 2.5, 4.0):
+        errors, missed = _off_shelf_errors(range_m, 0.0, (0.2,))
+        assert missed == 0
+        assert max(abs(e) for e in errors) < (0.015 if range_m < 3.0 else 0.02), errors

@@ -35,6 +35,8 @@ _SLIDE_ITERATIONS = 3
 _OUTLINE_POINTS = 16
 _OUTLINE_SLACK_M = 0.025
 _IN_SHELF_PENALTY_M2 = 1.0
+# The returns' range noise the fit expects (a LiDAR's 1-2 cm).
+_RANGE_STD_M = 0.015
 
 
 def _near_side_ranges(
@@ -111,8 +113,12 @@ def centre_from_uncut_end(
     cost = np.mean(residual**2, axis=1)
     if in_obstacle is not None:
         cost = cost + _IN_SHELF_PENALTY_M2 * _stands_in_obstacle(centres, a, b, in_obstacle)
-    best = int(np.argmin(cost))
-    return float(centres[best, 0]), float(centres[best, 1])
+    # the angles' centres weighed by how well each fits (a likelihood with the returns'
+    # range noise): a short arc fits several angles nearly as well, and averaging them
+    # does not jump between them
+    weight = np.exp(-0.5 * len(ranges) * (cost - cost.min()) / _RANGE_STD_M**2)
+    centre = weight @ centres / weight.sum()
+    return float(centre[0]), float(centre[1])
 
 
 def _stands_in_obstacle(

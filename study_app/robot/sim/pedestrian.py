@@ -506,6 +506,15 @@ class Pedestrian:
             self.behaviour if self.entered_at_s is not None else "absent",
         )
 
+    def _turns_into(self, robot: RobotObstacle, turn_rad: float, near_range_m: float) -> bool:
+        """Whether turning the shoulders to ``turn_rad`` where they stand closes their gap to
+        the robot below touching."""
+        if math.hypot(self.x_m - robot.x_m, self.y_m - robot.y_m) >= near_range_m:
+            return False
+        angle = wrap_angle(self._heading + math.pi / 2 + turn_rad)
+        new_gap = self._gap_to(robot, self.x_m, self.y_m, angle)
+        return new_gap < _TOUCH_GAP_M and new_gap < self.clearance_to(robot)
+
     def _gap_to(self, robot: RobotObstacle, x_m: float, y_m: float, angle_rad: float) -> float:
         """Gap between this body at (x, y), its shoulders at ``angle_rad``, and the robot."""
         return ellipse_circle_clearance(
@@ -868,7 +877,12 @@ class Pedestrian:
                 gait_speed = min(gait_speed, params.sideways_speed_mps)
             # shoulder turn, rate limited
             delta = turn_target - self.shoulder_turn_rad
-            self.shoulder_turn_rad += max(-max_turn, min(max_turn, delta))
+            turned = self.shoulder_turn_rad + max(-max_turn, min(max_turn, delta))
+            if turned != self.shoulder_turn_rad and self._turns_into(robot, turned, near_range_m):
+                # bodies are solid to a turn too: a shoulder does not swing into the robot
+                # (touching it, they step aside first; the sidestep builds up over a step)
+                turned = self.shoulder_turn_rad
+            self.shoulder_turn_rad = turned
             # hard speed limit: free distance to the robot along the walking direction
             # the body they will have: someone about to turn their shoulders for a gap walks
             # on at speed towards it rather than braking for their square body
