@@ -55,12 +55,19 @@ def test_heavy_beam_dropout_is_seen_by_the_check(store, seed) -> None:
 
 
 def test_heavy_beam_dropout_can_make_the_robot_miss_its_rotation(store) -> None:
-    result, check = crossing(store, SensorFaults(beam_dropout_probability=0.97), seed=1)
-    m = result.metrics
-    # with 3% of the beams the person is seen late and patchily: the turn does not happen
-    assert m.heading_at_crossing_deg is not None and m.heading_at_crossing_deg < 50.0
-    assert not check.shown
-    assert any("turned only" in r for r in check.reasons)
+    # with 3% of the beams the person is seen late and patchily: the turn mostly does not
+    # happen (which seeds miss it moves with the walker's model: 2 of these 3 since issue 21)
+    missed = 0
+    for seed in (0, 1, 2):
+        result, check = crossing(store, SensorFaults(beam_dropout_probability=0.97), seed=seed)
+        heading = result.metrics.heading_at_crossing_deg
+        if heading is not None and heading >= 50.0:
+            continue
+        missed += 1
+        # and the condition check says so
+        assert not check.shown
+        assert any("turned only" in r for r in check.reasons), check.reasons
+    assert missed >= 2
 
 
 def test_frozen_scan_is_seen_as_lost_tracking(store) -> None:

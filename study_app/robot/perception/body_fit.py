@@ -37,6 +37,9 @@ _OUTLINE_SLACK_M = 0.025
 _IN_SHELF_PENALTY_M2 = 1.0
 # The returns' range noise the fit expects (a LiDAR's 1-2 cm).
 _RANGE_STD_M = 0.015
+# A return past the cut this much beyond the body's near side is not one it hides (twice
+# the range noise).
+_VISIBILITY_SLACK_M = 2 * _RANGE_STD_M
 
 
 def _near_side_ranges(
@@ -70,6 +73,7 @@ def centre_from_uncut_end(
     *,
     uncut_is_first: bool,
     beam_rad: float,
+    beyond_cut: np.ndarray | None = None,
     a: float,
     b: float,
     in_obstacle: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
@@ -78,6 +82,8 @@ def centre_from_uncut_end(
 
     ``uncut_is_first``: the cluster's first return (lowest beam angle) is at the body's
     silhouette; the last one is where background subtraction cut the body off.
+    ``beyond_cut``: the returns of the beams past the cut (M, 2), dropped as map - the rest
+    of the body or the shelf behind it; either way no part of the body is in front of them.
     ``a``, ``b``: the body's semi-axes (half breadth, half depth). ``in_obstacle(xs, ys)``
     (the map): placements whose body would stand in a shelf or wall are not taken.
     """
@@ -111,6 +117,8 @@ def centre_from_uncut_end(
     near = _near_side_ranges(sensor, directions, centres, _ANGLES_RAD, a, b)
     residual = np.where(np.isnan(near), _MISS_PENALTY_M, ranges[None, :] - near)
     cost = np.mean(residual**2, axis=1)
+    if beyond_cut is not None and len(beyond_cut):
+        cost = cost + _occludes(beyond_cut, sensor, centres, a, b) / len(ranges)
     if in_obstacle is not None:
         cost = cost + _IN_SHELF_PENALTY_M2 * _stands_in_obstacle(centres, a, b, in_obstacle)
     # the angles' centres weighed by how well each fits (a likelihood with the returns'
@@ -119,6 +127,18 @@ def centre_from_uncut_end(
     weight = np.exp(-0.5 * len(ranges) * (cost - cost.min()) / _RANGE_STD_M**2)
     centre = weight @ centres / weight.sum()
     return float(centre[0]), float(centre[1])
+
+
+def _occludes(
+    returns: np.ndarray, sensor: np.ndarray, centres: np.ndarray, a: float, b: float
+) -> np.ndarray:
+    """How far each placed ellipse stands in front of returns it would have hidden (sum of
+    squares beyond the range noise, m^2): a beam that returned from there passed the body."""
+    rel = returns - sensor
+    ranges = np.hypot(rel[:, 0], rel[:, 1])
+    near = _near_side_ranges(sensor, rel / ranges[:, None], centres, _ANGLES_RAD, a, b)
+    hidden = np.maximum(0.0, ranges[None, :] - _VISIBILITY_SLACK_M - near)
+    return np.sum(np.nan_to_num(hidden) ** 2, axis=1)
 
 
 def _stands_in_obstacle(

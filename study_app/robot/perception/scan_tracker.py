@@ -79,6 +79,7 @@ class _Returns:
 
     points: np.ndarray  # (N, 2)
     beams: np.ndarray  # beam index of each
+    ranges: np.ndarray  # its range (m)
     foreground: np.ndarray  # bool
 
 
@@ -87,22 +88,36 @@ def _scan_returns(
 ) -> _Returns:
     sx, sy, idx = scan.points_sensor()
     if len(idx) == 0:
-        return _Returns(np.zeros((0, 2)), idx, np.zeros(0, dtype=bool))
+        return _Returns(np.zeros((0, 2)), idx, np.zeros(0), np.zeros(0, dtype=bool))
     c, s = math.cos(sensor.theta_rad), math.sin(sensor.theta_rad)
     wx = sensor.x_m + c * sx - s * sy
     wy = sensor.y_m + s * sx + c * sy
     ranges = scan.ranges_m[idx]
     margin = params.scan_background_m + params.scan_background_per_m * ranges
     keep = field_.distance_at(wx, wy) > margin
-    return _Returns(np.column_stack((wx, wy)), idx, keep)
+    return _Returns(np.column_stack((wx, wy)), idx, ranges, keep)
+
+
+@dataclass(frozen=True, slots=True)
+class ClusterCut:
+    """Which ends of a cluster background subtraction cut off, and the returns past the cut
+    (the next beams', dropped as map: the rest of the body, or the shelf behind it)."""
+
+    first: bool
+    last: bool
+    beyond: np.ndarray  # (M, 2) world points
+
+
+_NOT_CUT = ClusterCut(False, False, np.zeros((0, 2)))
 
 
 def _cut_ends(
-    returns: _Returns, groups: list[np.ndarray], beams: int, gap_m: float
-) -> list[tuple[bool, bool]]:
+    returns: _Returns, groups: list[np.ndarray], beams: int, gap_m: float, reach_m: float
+) -> list[ClusterCut]:
     """For each cluster of foreground returns: whether its first and its last end were cut
     off by background subtraction - the next beam beyond that end returned from the same
-    surface (within ``gap_m``) but that return was dropped as map (a body beside a shelf)."""
+    surface (within ``gap_m``) but that return was dropped as map (a body beside a shelf) -
+    and the returns of the beams past a cut end, as far as a body ``reach_m`` wide spans."""
     by_beam = np.full(beams, -1)
     by_beam[returns.beams] = np.arange(len(returns.beams))
     fg_index = np.flatnonzero(returns.foreground)
@@ -114,7 +129,22 @@ def _cut_ends(
             return False
         return bool(np.hypot(*(returns.points[j] - returns.points[i])) <= gap_m)
 
-    return [(cut(int(g[0]), -1), cut(int(g[-1]), 1)) for g in groups]
+    def beyond(end: int, step: int, sensor_range_m: float) -> np.ndarray:
+        start = int(returns.beams[int(fg_index[end])])
+        count = math.ceil(reach_m / max(sensor_range_m, 1e-3) / (2 * math.pi / beams)) + 1
+        js = by_beam[(start + step * np.arange(1, count + 1)) % beams]
+        return returns.points[js[js >= 0]]
+
+    out = []
+    for g in groups:
+        first, last = cut(int(g[0]), -1), cut(int(g[-1]), 1)
+        if first == last:
+            out.append(ClusterCut(first, last, _NOT_CUT.beyond))
+            continue
+        end, step = (int(g[0]), -1) if first else (int(g[-1]), 1)
+        rng = float(returns.ranges[int(fg_index[end])])
+        out.append(ClusterCut(first, last, beyond(end, step, rng)))
+    return out
 
 
 def cluster_points(
@@ -156,7 +186,7 @@ def detect_people(
     sensor: Pose,
     params: PerceptionParams,
     *,
-    cut: list[tuple[bool, bool]] | None = None,
+    cut: list[ClusterCut] | None = None,
     beam_rad: float | None = None,
     field: LikelihoodField | None = None,
 ) -> list[PersonDetection]:
@@ -188,12 +218,13 @@ def detect_people(
             continue
         if not (params.scan_person_min_width_m <= width <= params.scan_person_max_width_m):
             continue
-        cut_first, cut_last = cut[k] if cut is not None else (False, False)
-        if cut_first != cut_last:
+        ends = cut[k] if cut is not None else _NOT_CUT
+        if ends.first != ends.last:
             x, y = centre_from_uncut_end(
                 pts,
                 (sensor.x_m, sensor.y_m),
-                uncut_is_first=cut_last,
+                uncut_is_first=ends.last,
+                beyond_cut=ends.beyond,
                 beam_rad=beam_rad,
                 a=a,
                 b=b,
@@ -234,7 +265,7 @@ def detect_in_scan(
         groups,
         sensor,
         params,
-        cut=_cut_ends(returns, groups, beams, gap_m),
+        cut=_cut_ends(returns, groups, beams, gap_m, params.scan_person_breadth_m),
         beam_rad=scan.angle_increment_rad,
         field=field,
     )
