@@ -345,6 +345,12 @@ class StepSlideRotatePlanner(CrowdPolicy):
                     brake_m = braking_distance_m(speed, self.params.body.max_linear_accel_mps2)
                     hold_l = lane_l if phase == Phase.WAIT else l_r
                     self._hold = lane.from_frame(s_r + brake_m, hold_l)
+                else:
+                    hold_s, hold_l = lane.to_frame(*self._hold)
+                    if s_r > hold_s:
+                        # the base's lag carried it past the hold: it stops where it is and
+                        # does not drive back (it reversed 1 cm, at 0.06 m/s, in one crossing)
+                        self._hold = lane.from_frame(s_r, hold_l)
                 goal_xy = self._hold
                 stop = True
                 speed_limit = planner.slide_speed_mps
