@@ -21,7 +21,7 @@ from study_app.robot.navigator import Contact, Navigator, NavigatorOutput
 from study_app.robot.params import RobotParams
 from study_app.robot.planner import Plan, StepSlideRotatePlanner
 from study_app.robot.robot_model import world_to_body
-from study_app.robot.routing import plan_route, prepare_routes
+from study_app.robot.routing import NoRouteError, plan_route, prepare_routes
 from study_app.robot.safety import SafetyLayer
 from study_app.robot.types import Condition, PersonEstimate, Pose, Twist
 from study_app.robot.world import World
@@ -77,14 +77,22 @@ class Controller:
         self.safety.params = params
 
     def set_goal(self, *, start: Pose, goal: Pose) -> list[tuple[float, float]]:
-        """Route from ``start`` to ``goal`` through the map and drive it; returns the route."""
-        route = plan_route(
-            world=self.world,
-            start=(start.x_m, start.y_m),
-            goal=(goal.x_m, goal.y_m),
-            inflation_m=self._route_inflation_m(),
-            fit_m=self._aisle_fit_m(),
-        )
+        """Route from ``start`` to ``goal`` through the map and drive it; returns the route.
+
+        A goal the map leaves no way to (e.g. aisles too narrow for the footprint) is not an
+        error of the caller's: the robot stays where it is and reports itself blocked with the
+        reason (``planner.gave_up``), on a real robot as in the simulator; the route is empty."""
+        try:
+            route = plan_route(
+                world=self.world,
+                start=(start.x_m, start.y_m),
+                goal=(goal.x_m, goal.y_m),
+                inflation_m=self._route_inflation_m(),
+                fit_m=self._aisle_fit_m(),
+            )
+        except NoRouteError as exc:
+            self.planner.set_unreachable(goal, reason=f"no route to the goal ({exc})")
+            return []
         self.planner.set_goal(goal, route=route)
         return route
 

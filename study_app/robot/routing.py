@@ -32,6 +32,11 @@ _MOVES = [(-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0)] + [
 ]
 
 
+class NoRouteError(ValueError):
+    """The map leaves the robot's footprint no way from the start to the goal (or no free
+    space at all): a fact about the map and the robot, not a bad argument."""
+
+
 @dataclass(frozen=True)
 class _RouteGrid:
     """One free mask of a world (an inflation, some aisles closed) and A*'s view of it.
@@ -374,13 +379,13 @@ def _grid_route(
         if not (0 <= row < rows and 0 <= col < cols and mask[row, col]):
             nearest = _nearest_free_cell(route_grid, row, col)
             if nearest is None:
-                raise ValueError(f"no free space in map {world.name!r} for a route")
+                raise NoRouteError(f"no free space in map {world.name!r} for a route")
             row, col = nearest
         cells.append((row, col))
     (sr, sc), (gr, gc) = cells
     chain = _cached_astar(route_grid, (sr, sc), (gr, gc))
     if chain is None:
-        raise ValueError(f"no route from {start} to {goal} in map {world.name!r}")
+        raise NoRouteError(f"no route from {start} to {goal} in map {world.name!r}")
     points = [start] + [grid.centre_of(r, c) for r, c in chain] + [goal]
     # keep only the waypoints that break the line of sight: from each kept point the furthest
     # one in sight. Every candidate's line is first checked on every 8th of its samples, all

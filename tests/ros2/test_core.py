@@ -347,3 +347,34 @@ def test_the_backends_time_is_its_clocks_not_its_tick_count() -> None:
         base.step()
     times = [s.t_s for s in backend.task_samples()]
     assert times == pytest.approx(list(np.cumsum(gaps_s)))
+
+
+def test_a_task_with_no_route_ends_at_once_and_says_blocked_on_a_robot_too() -> None:
+    """A real robot's backend in an aisle too narrow for its footprint (0.60 m): the task is
+    taken, not refused with an exception, the robot does not move, and the task ends on its
+    first tick reporting blocked with the reason - what the simulator's task reports
+    (tests/robot/test_open_world.py), not a 60 s wait for the task timeout."""
+    from study_app.robot.sim.scenario import store_with_aisle_width
+
+    world = store_with_aisle_width(0.60)
+    params = RobotParams()
+    start = world.place("top_of_left_aisle").pose
+    base = SimulatedBase(world=world, params=params, start_pose=start, people=False)
+    io = InMemoryIO(base)
+    backend = Ros2Backend(world=world, params=params, io=io, start_pose=start)
+    base.step()
+    backend.idle_tick()
+    backend.start_task(aisle="left")
+    for _ in range(20):
+        if backend.task_done:
+            break
+        backend.step()
+        base.step()
+    assert backend.task_done and not backend.busy
+    samples = backend.task_samples()
+    assert len(samples) == 2
+    m = crossing_metrics(samples, world=world, aisle="left", condition=Condition())
+    assert m.blocked and m.blocked_reason is not None and "no route" in m.blocked_reason
+    assert all(c == VelocityCommand() for c in io.commands)
+    moved_m = math.hypot(base.state.pose.x_m - start.x_m, base.state.pose.y_m - start.y_m)
+    assert moved_m < 0.01

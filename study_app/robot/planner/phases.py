@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import TypedDict
 
 from study_app.robot.types import Pose
 
@@ -82,6 +83,17 @@ class RotationState(StrEnum):
     UNWINDING = "unwinding"
 
 
+class PlanTelemetry(TypedDict):
+    """The fields of a ``TelemetrySample`` that come from the plan."""
+
+    phase: str
+    rotation_state: str
+    goal: Pose
+    t_cross_s: float | None
+    step_side: str | None
+    planner_note: str | None
+
+
 @dataclass(frozen=True, slots=True)
 class Plan:
     """One planner output.
@@ -104,3 +116,16 @@ class Plan:
     @property
     def goal(self) -> Pose:
         return self.path[1] if len(self.path) > 1 else self.path[0]
+
+    def telemetry_fields(self) -> PlanTelemetry:
+        """What a telemetry sample records of this plan: the same fields from the simulator
+        and a real robot's backend, so the condition check and the metrics (``blocked_reason``,
+        ``goal_occupied``) read a real robot's telemetry as they read the simulator's."""
+        return PlanTelemetry(
+            phase=str(self.phase),
+            rotation_state=str(self.rotation_state),
+            goal=self.goal,
+            t_cross_s=self.t_cross_s,
+            step_side=self.step_side,
+            planner_note=self.note,
+        )

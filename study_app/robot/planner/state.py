@@ -118,6 +118,12 @@ class PlannerState:
         """The robot stopped for good: no room in the aisle and no other route."""
         return self.phase == Phase.BLOCKED
 
+    @property
+    def unreachable(self) -> bool:
+        """The goal has no route at all (``set_unreachable``): nothing the robot waits for
+        can change that, unlike a blocked aisle that may clear."""
+        return self._final is not None and not self._route
+
     # ------------------------------------------------------------------ bookkeeping
     def _reset_crossing(self) -> None:
         self.step_side: str | None = None

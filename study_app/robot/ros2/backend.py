@@ -459,11 +459,7 @@ class Ros2Backend:
             robot_pose=robot_pose,
             robot_velocity=robot_velocity,
             command=navigation.command,
-            phase=str(plan.phase),
-            rotation_state=str(plan.rotation_state),
-            goal=plan.goal,
-            t_cross_s=plan.t_cross_s,
-            step_side=plan.step_side,
+            **plan.telemetry_fields(),
             people=result.people,
             person_truth=person,
             people_truth=people_truth,
@@ -482,7 +478,10 @@ class Ros2Backend:
         if task is None or task.finished:
             return
         elapsed_s = self.t_s - task.start_s
-        if elapsed_s > self.config.task_timeout_s:
+        # a goal with no route ends the task at once (nothing it could wait for changes the
+        # map), once its telemetry has a start and an end: two blocked samples, 0.1 s
+        unroutable = self.controller.planner.unreachable and len(self.task_samples()) >= 2
+        if elapsed_s > self.config.task_timeout_s or unroutable:
             self._end_task()
             return
         if self._navigating:

@@ -408,12 +408,8 @@ class StoreSimulation:
         self._delay_queue.clear()
         if self.lidar is not None:
             self.lidar.start_task(task.faults)
-        try:
-            self.controller.set_goal(start=here, goal=goal)
-        except ValueError as exc:
-            # the map leaves the robot no way there (e.g. aisles too narrow for its
-            # footprint): the task runs and reports it blocked, it does not crash
-            self.controller.planner.set_unreachable(goal, reason=f"no route to the goal ({exc})")
+        # a goal the map leaves no way to: the task runs and reports it blocked (set_goal)
+        self.controller.set_goal(start=here, goal=goal)
         self._navigating = True
 
     def stop(self) -> None:
@@ -586,11 +582,7 @@ class StoreSimulation:
             robot_pose=truth.pose,
             robot_velocity=truth.velocity,
             command=out.navigation.command,
-            phase=str(plan.phase),
-            rotation_state=str(plan.rotation_state),
-            goal=plan.goal,
-            t_cross_s=plan.t_cross_s,
-            step_side=plan.step_side,
+            **plan.telemetry_fields(),
             people=people,
             person_truth=first_truth,
             people_truth=people_truth,
@@ -602,7 +594,6 @@ class StoreSimulation:
             safety_stop=out.navigation.safety_stop,
             faults_active=tuple(faults_active),
             safety_reason=out.navigation.safety_reason,
-            planner_note=plan.note,
         )
         self.samples.append(sample)
         # physics
