@@ -22,6 +22,7 @@ from study_app.services.studies import current_study, ensure_study
 from study_app.settings import DEFAULT_PROTOCOL_PATH
 
 BEFORE = "3c8f5a2e9d47"  # the revision before AUTOINCREMENT
+REPAIR_BEFORE = "c4d8a2f61e07"  # the revision before the repair of damaged tables
 
 
 def _ids_of(db: Session, participant_id: int) -> set[tuple[str, int]]:
@@ -114,3 +115,82 @@ def test_the_migration_keeps_ids_the_audit_log_names_from_being_reused(tmp_path:
         again = _enrol(db, "P02")
         assert not first & again, f"ids given again: {sorted(first & again)}"
     engine.dispose()
+
+
+DAMAGED = ("participant", "study_session")  # what the between-groups copy dropped, 2026-12-24
+
+
+def _strip_autoincrement(path: Path, tables: tuple[str, ...]) -> None:
+    """Make ``tables`` what the between-groups revision's copy left for a few minutes on the
+    24th: the same table without AUTOINCREMENT and without a counter."""
+    with sqlite3.connect(path) as raw:
+        raw.execute("PRAGMA writable_schema = ON")
+        for table in tables:
+            raw.execute(
+                "UPDATE sqlite_master SET sql = replace(sql, ' AUTOINCREMENT', '') "
+                "WHERE type = 'table' AND name = ?",
+                (table,),
+            )
+            raw.execute("DELETE FROM sqlite_sequence WHERE name = ?", (table,))
+        raw.execute("PRAGMA writable_schema = OFF")
+    with sqlite3.connect(path) as raw:  # a fresh connection reads the edited schema
+        assert raw.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+
+
+def _schema(path: Path) -> dict[str, str]:
+    with sqlite3.connect(path) as raw:
+        return dict(raw.execute("SELECT name, sql FROM sqlite_master WHERE type = 'table'"))
+
+
+def test_the_repair_revision_gives_damaged_tables_autoincrement_back(tmp_path: Path) -> None:
+    """A database whose participant and session tables lost AUTOINCREMENT (upgraded on the
+    24th while the between-groups copy dropped it) reuses a deleted participant's ids - the
+    damage is real - until it is upgraded: then no id the audit log names is given again, a
+    deletion frees no id from then on, and indexes and triggers survive the copies."""
+    path = tmp_path / "damaged.db"
+    url = f"sqlite:///{path}"
+    upgrade(url, REPAIR_BEFORE)
+    engine = make_engine(url)
+    with Session(engine) as db:
+        ensure_study(db=db, loaded=load_protocol(DEFAULT_PROTOCOL_PATH))
+        db.commit()
+        _enrol(db, "P01")
+    engine.dispose()
+    _strip_autoincrement(path, DAMAGED)
+    engine = make_engine(url)
+    with Session(engine) as db:
+        gone = _enrol(db, "P02")
+        _delete(db, "P02")  # the audit log names P02's participant id
+        reused = _enrol(db, "P03")
+        assert gone & reused, "the stripped schema should reuse ids (the damage the repair fixes)"
+        _delete(db, "P03")
+    engine.dispose()
+    indexes_before = _indexes_and_triggers(path)
+
+    upgrade(url)
+    schema = _schema(path)
+    for table in NEVER_REUSED_IDS:
+        assert "AUTOINCREMENT" in schema[table], table
+    assert _indexes_and_triggers(path) >= indexes_before
+    engine = make_engine(url)
+    with Session(engine) as db:
+        after = _enrol(db, "P04")
+        # the deleted participants' ids the audit log names are not given again (their
+        # sessions' ids, deleted while the table was damaged and named nowhere, may be:
+        # the limit the revision states)
+        named = {i for kind, i in gone | reused if kind == "participant"}
+        assert not named & {i for kind, i in after if kind == "participant"}
+        # and from now on a deletion frees no id at all
+        _delete(db, "P04")
+        again = _enrol(db, "P05")
+    engine.dispose()
+    assert not after & again, f"ids given again after the repair: {sorted(after & again)}"
+
+
+def test_the_repair_revision_leaves_an_undamaged_database_as_it_was(tmp_path: Path) -> None:
+    path = tmp_path / "sound.db"
+    url = f"sqlite:///{path}"
+    upgrade(url, REPAIR_BEFORE)
+    before = _schema(path)
+    upgrade(url)
+    assert _schema(path) == before
