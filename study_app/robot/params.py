@@ -690,7 +690,15 @@ class PerceptionParams(_Params):
         0.25, gt=0, description="ours: body model of the centre correction: chest depth"
     )
     scan_tracker_measurement_std_m: float = Field(
-        0.03, gt=0, description="ours: std of a person's centre from one scan"
+        0.025,
+        gt=0,
+        description=(
+            "ours: std of a person's centre from one scan (a ray-cast body at 1.5-4 m, beside "
+            "a shelf too: 1-1.5 cm mean error). With the filter's 2.5 m/s^2 it sets how fast "
+            "the velocity follows a manoeuvre: at 3 cm (before the cut-off body fix) 1.6 m/s "
+            "walkers under the pessimistic profile read up to 0.106 m/s RMS; 2 cm followed "
+            "noise: late (0.3 s) scans predicted a walker into the robot's lane"
+        ),
     )
     scan_tracker_accel_noise_mps2: float = Field(
         2.5,
@@ -803,8 +811,9 @@ class SafetyParams(_Params):
         0.03,
         ge=0,
         description=(
-            "added to every person's contact margin: the tracker's position error (1 std of "
-            "scan_tracker_measurement_std_m, 3 cm)"
+            "added to every person's contact margin: the tracker's position error (1.2-1.9 cm "
+            "RMS over crossings: 3 cm is about two of them; scan_tracker_measurement_std_m is "
+            "2.5 cm)"
         ),
     )
     sensor_age_s: float = Field(

@@ -56,17 +56,18 @@ def test_heavy_beam_dropout_is_seen_by_the_check(store, seed) -> None:
 
 def test_heavy_beam_dropout_can_make_the_robot_miss_its_rotation(store) -> None:
     # with 3% of the beams the person is seen late and patchily: the turn mostly does not
-    # happen (which seeds miss it moves with the walker's model: 2 of these 3 since issue 21)
+    # happen (which seeds miss it moves with the walker's and the tracker's models: 3 of
+    # these 4 in issue 21), and the condition check says so every time
     missed = 0
-    for seed in (0, 1, 2):
+    for seed in (0, 1, 2, 3):
         result, check = crossing(store, SensorFaults(beam_dropout_probability=0.97), seed=seed)
         heading = result.metrics.heading_at_crossing_deg
         if heading is not None and heading >= 50.0:
             continue
         missed += 1
-        # and the condition check says so
         assert not check.shown
-        assert any("turned only" in r for r in check.reasons), check.reasons
+        if heading is not None:  # a crossing that happened without the turn
+            assert any("turned only" in r for r in check.reasons), check.reasons
     assert missed >= 2
 
 
