@@ -11,8 +11,9 @@ Participant side (the token in the URL is the only credential):
   the questionnaire's current language); it is stored with the answer
 * ``POST /api/q/{token}/submit``    the final submit ``{"token"?}``
 
-The database work of these routes runs in a worker thread, each in one short transaction of
-its own, so the event loop never waits on the database.
+The database work of these routes runs off the event loop, so it never waits on the database:
+the writes on SQLite in a worker's group commit (``api/group_commit.py``), the rest in worker
+threads, each in one short transaction.
 
 A made-up or withdrawn token is answered 404 ``{"detail": "Not Found"}``, exactly like a route
 that does not exist. Bad input gets 400 (not JSON), 403 (token of another link), 409 (already
@@ -27,10 +28,8 @@ Experimenter side (logged in; changes need the experimenter role and the X-CSRF-
 
 from __future__ import annotations
 
-import asyncio
 import json
 import logging
-import weakref
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -49,8 +48,8 @@ from starlette.concurrency import run_in_threadpool
 from study_app.api.auth import ApiExperimenter, ApiUser
 from study_app.api.deps import DbDep, HandlerDbDep, SettingsDep
 from study_app.api.edge import NO_BODY, parsed_json
+from study_app.api.group_commit import committer_of
 from study_app.api.roles import may_see_tokens
-from study_app.db import one_writer
 from study_app.models import Experimenter, InterviewNote, QuestionnaireResponse
 from study_app.questionnaires.instruments import LANGUAGES, Language, scale_labels
 from study_app.services import questionnaire as service
@@ -367,55 +366,43 @@ class OpenedOut(BaseModel):
     opened_at: str | None
 
 
-# SQLite writes one transaction at a time (and `one_writer` queues this process's), so a
-# burst of tablets' writes - 200 pages opening report their opening at once - used to fill
-# every one of the worker's 40 threads with a request waiting for its turn, and the page GETs
-# of the same burst waited for a free thread (page p50 several seconds in the load benchmark).
-# The writing routes take at most this many threads per worker on SQLite: enough that the
-# next ones read and check their request while one commits; the waiting ones wait in the
-# event loop, holding no thread. PostgreSQL writes in parallel: the default limiter.
-SQLITE_WRITE_THREADS = 4
-_SQLITE_WRITE_LIMITERS: weakref.WeakKeyDictionary[
-    asyncio.AbstractEventLoop, anyio.CapacityLimiter
-] = weakref.WeakKeyDictionary()
+# The three writing routes: each request's write is a function of a session that reads its
+# response, checks the body and writes, raising its error (nothing of it is kept then). On
+# SQLite the writes of a worker's waiting requests are committed together, each in a savepoint
+# of its own (`api/group_commit.py`); PostgreSQL writes in parallel, one transaction per
+# request in a worker thread. Either way a request is answered after the commit holding its
+# write. The writes still re-check the row they change (the answer sequence's UPDATE reads the
+# status; opening and submitting are conditional UPDATEs, see `service.mark_opened` and
+# `service.submit`), as a request on another worker may have changed it since it was read.
 
 
-async def _in_write_thread(engine: Engine, write: Callable[..., T], *args: Any) -> T:
-    """Run a writing route's ``write(engine, *args)`` in a worker thread (see above)."""
-    if engine.dialect.name != "sqlite":
-        return await anyio.to_thread.run_sync(write, engine, *args)
-    # one limiter per event loop: a limiter waits on its loop (tests run several loops)
-    loop = asyncio.get_running_loop()
-    limiter = _SQLITE_WRITE_LIMITERS.get(loop)
-    if limiter is None:
-        limiter = _SQLITE_WRITE_LIMITERS[loop] = anyio.CapacityLimiter(SQLITE_WRITE_THREADS)
-    return await anyio.to_thread.run_sync(write, engine, *args, limiter=limiter)
+async def _write(request: Request, write: Callable[..., T], *args: Any) -> T:
+    """Run ``write(db, *args)`` and commit it, off the event loop (see above)."""
+    engine: Engine = request.app.state.engine
+    if engine.dialect.name == "sqlite":
+        result: T = await committer_of(engine).run(write, *args)
+        return result
+    return await anyio.to_thread.run_sync(_in_own_transaction, engine, write, *args)
 
 
-# SQLite: each of the three writing routes below reads its response and checks its body first,
-# and takes this process's writer turn (`one_writer`) only for its writes and commit - so the
-# reading and checking of one tablet's request overlaps another's commit (its fsync) instead of
-# queueing behind it. The read runs outside any transaction (the driver begins one at the first
-# write), so the write never upgrades a stale read snapshot; every write still re-checks the
-# row it changes (the answer sequence's UPDATE reads the status; opening and submitting are
-# conditional UPDATEs, see `service.mark_opened` and `service.submit`).
+def _in_own_transaction(engine: Engine, write: Callable[..., T], *args: Any) -> T:
+    with Session(engine) as db:  # closing it without a commit rolls back
+        result = write(db, *args)
+        db.commit()
+        return result
 
 
-def _mark_opened(engine: Engine, token: str, data: Any) -> OpenedOut | None:
-    with Session(engine) as db:
-        response = _find(db, token)
-        if response is None:
-            return None
-        body: OpenIn = _parse(OpenIn, _required(data))
-        with one_writer(engine):
-            service.mark_opened(db=db, response=response, language=body.language)
-            out = OpenedOut(
-                status=response.status,
-                language=response.language,
-                opened_at=response.opened_at.isoformat() if response.opened_at else None,
-            )
-            db.commit()
-        return out
+def _mark_opened(db: Session, token: str, data: Any) -> OpenedOut | None:
+    response = _find(db, token)
+    if response is None:
+        return None
+    body: OpenIn = _parse(OpenIn, _required(data))
+    service.mark_opened(db=db, response=response, language=body.language)
+    return OpenedOut(
+        status=response.status,
+        language=response.language,
+        opened_at=response.opened_at.isoformat() if response.opened_at else None,
+    )
 
 
 @participant_router.post(
@@ -428,55 +415,48 @@ async def post_opened(token: str, request: Request) -> OpenedOut | JSONResponse:
     """The page reports that it was opened (the first time sets ``opened_at``) and in which
     language it is shown (kept while the questionnaire is open)."""
     data = parsed_json(request.scope.get("state"))
-    out = await _in_write_thread(request.app.state.engine, _mark_opened, token, data)
+    out = await _write(request, _mark_opened, token, data)
     return _not_found() if out is None else out
 
 
-def _service_errors(db: Session, call: Callable[[], Any]) -> Any:
-    """Run a participant service call; its errors as HTTP answers (nothing kept)."""
+def _service_errors(call: Callable[[], T]) -> T:
+    """Run a participant service call; its errors as HTTP answers (the caller undoes its
+    writes: `_write`)."""
     try:
         return call()
     except service.TokenMismatchError as error:
-        db.rollback()
         raise HTTPException(status_code=403, detail=str(error)) from error
     except service.QuestionnaireClosedError as error:
-        db.rollback()
         raise HTTPException(status_code=409, detail=str(error)) from error
     except service.AnswerRejectedError as error:
-        db.rollback()
         raise HTTPException(status_code=422, detail=str(error)) from error
 
 
-def _save_answer(engine: Engine, token: str, data: Any) -> AnswerOut | None:
-    # Runs in a worker thread: one short transaction, committed before the answer is sent.
-    with Session(engine) as db:
-        response = _find(db, token)
-        if response is None:
-            return None  # before looking at the body: a made-up link learns nothing more
-        body: AnswerIn = _parse(AnswerIn, _required(data))
-        with one_writer(engine):
-            saved: service.SavedAnswer = _service_errors(
-                db,
-                lambda: service.save_answer(
-                    db=db,
-                    response=response,
-                    item_id=body.item_id,
-                    value=body.value,
-                    elapsed_ms=body.elapsed_ms,
-                    body_token=body.token,
-                    client_id=body.client_id,
-                    client_seq=body.client_seq,
-                    language=body.language,
-                ),
-            )
-            db.commit()
-        return AnswerOut(
-            item_id=saved.answer.item_id,
-            value=saved.answer.value,
-            changes=saved.answer.changes,
-            kept=saved.kept,
-            seq=saved.answer.seq,
+def _save_answer(db: Session, token: str, data: Any) -> AnswerOut | None:
+    response = _find(db, token)
+    if response is None:
+        return None  # before looking at the body: a made-up link learns nothing more
+    body: AnswerIn = _parse(AnswerIn, _required(data))
+    saved = _service_errors(
+        lambda: service.save_answer(
+            db=db,
+            response=response,
+            item_id=body.item_id,
+            value=body.value,
+            elapsed_ms=body.elapsed_ms,
+            body_token=body.token,
+            client_id=body.client_id,
+            client_seq=body.client_seq,
+            language=body.language,
         )
+    )
+    return AnswerOut(
+        item_id=saved.answer.item_id,
+        value=saved.answer.value,
+        changes=saved.answer.changes,
+        kept=saved.kept,
+        seq=saved.answer.seq,
+    )
 
 
 @participant_router.post(
@@ -488,22 +468,17 @@ def _save_answer(engine: Engine, token: str, data: Any) -> AnswerOut | None:
 async def post_answer(token: str, request: Request) -> AnswerOut | JSONResponse:
     """Save one answer the moment it is chosen."""
     data = parsed_json(request.scope.get("state"))
-    out = await _in_write_thread(request.app.state.engine, _save_answer, token, data)
+    out = await _write(request, _save_answer, token, data)
     return _not_found() if out is None else out
 
 
-def _submit(engine: Engine, token: str, data: Any) -> bool:
-    with Session(engine) as db:
-        response = _find(db, token)
-        if response is None:
-            return False
-        body: SubmitIn = _parse(SubmitIn, _required(data))
-        with one_writer(engine):
-            _service_errors(
-                db, lambda: service.submit(db=db, response=response, body_token=body.token)
-            )
-            db.commit()
-        return True
+def _submit(db: Session, token: str, data: Any) -> bool:
+    response = _find(db, token)
+    if response is None:
+        return False
+    body: SubmitIn = _parse(SubmitIn, _required(data))
+    _service_errors(lambda: service.submit(db=db, response=response, body_token=body.token))
+    return True
 
 
 class SubmittedOut(BaseModel):
@@ -519,7 +494,7 @@ class SubmittedOut(BaseModel):
 async def post_submit(token: str, request: Request) -> SubmittedOut | JSONResponse:
     """Final submit; a second one changes nothing and gets 409."""
     data = parsed_json(request.scope.get("state"))
-    found = await _in_write_thread(request.app.state.engine, _submit, token, data)
+    found = await _write(request, _submit, token, data)
     return SubmittedOut(status="submitted") if found else _not_found()
 
 
