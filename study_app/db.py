@@ -31,6 +31,15 @@ def _sqlite_pragmas(dbapi_connection: Any, _record: Any, *, synchronous: str = "
     cursor.close()
 
 
+def _sqlite_end_open_transaction(dbapi_connection: Any, _record: Any, _state: Any) -> None:
+    # A COMMIT that fails (a deferred foreign key, a full disk) leaves SQLite's transaction
+    # open, but SQLAlchemy counts it as ended and skips its rollback when the connection goes
+    # back to the pool: the next request on that connection would see - and could commit - the
+    # failed one's writes, and the open transaction would hold the write lock meanwhile.
+    if dbapi_connection.in_transaction:
+        dbapi_connection.rollback()
+
+
 def _utc_on_load(target: Any, *_args: Any) -> None:
     # SQLite keeps no time zone: a timezone-aware column comes back naive. Every time is stored
     # in UTC, so say so on load; the API then writes "...+00:00" as its OpenAPI spec promises.
@@ -83,6 +92,7 @@ def make_engine(
             )
         pragmas = functools.partial(_sqlite_pragmas, synchronous=sqlite_synchronous.upper())
         event.listen(engine, "connect", pragmas)
+        event.listen(engine, "reset", _sqlite_end_open_transaction)
         return engine
     return create_engine(database_url, echo=echo, pool_pre_ping=True, **pool)
 

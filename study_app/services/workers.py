@@ -51,6 +51,12 @@ RENEW_EVERY_S = 1.0
 MIRROR_EVERY_S = 0.1  # status row written / read at 10 Hz
 HEARTBEAT_S = 1.0  # ...and rewritten unchanged at least this often (well within HOLDER_SILENT_S)
 HOLDER_SILENT_S = 3.0  # a status row older than this: the holder is gone
+# A follower reads the status row at 10 Hz only while someone looks: a live view or long poll
+# subscribed, or its status asked for within FOLLOWER_WATCHED_S; else every
+# FOLLOWER_IDLE_READ_S (its 10 reads a second were a good part of an idle server's CPU, taken
+# from the tablets under load). The status a first look finds is at most that old.
+FOLLOWER_WATCHED_S = 10.0
+FOLLOWER_IDLE_READ_S = 0.5
 FORWARD_POLL_S = 0.05  # the first polls of a forwarded step's answer; then slower
 FORWARD_POLL_MAX_S = 0.5  # a long step costs the database at most 2 reads a second
 # The holder looks for forwarded steps every FORWARD_POLL_S while steps came within the last
@@ -242,6 +248,7 @@ class FollowerLink(RobotLink):
         self._row_age_s: float | None = None
         self._sample_seq = -1
         self._session_seq = -1
+        self._asked_at = float("-inf")  # when `status` was last asked for (monotonic)
 
     async def start(self) -> None:
         if self._started:
@@ -255,6 +262,10 @@ class FollowerLink(RobotLink):
         return bool(self.status()["connected"])
 
     def status(self) -> dict[str, Any]:
+        self._asked_at = time.monotonic()  # someone looks: read the row at 10 Hz for a while
+        return self._mirrored_status()
+
+    def _mirrored_status(self) -> dict[str, Any]:
         silent = self._row_age_s is None or self._row_age_s > HOLDER_SILENT_S
         if silent:
             return {
@@ -284,11 +295,24 @@ class FollowerLink(RobotLink):
                 db.expunge(row)
             return row
 
+    def watched(self) -> bool:
+        """Someone looks at the robot through this worker (see `FOLLOWER_WATCHED_S`)."""
+        return (
+            bool(self._subscribers or self._session_subscribers)
+            or time.monotonic() - self._asked_at < FOLLOWER_WATCHED_S
+        )
+
     async def _follow(self) -> None:
         ticks = 0
+        read_at = float("-inf")
         while True:
             await asyncio.sleep(MIRROR_EVERY_S)
             ticks += 1
+            if not self.watched() and time.monotonic() - read_at < FOLLOWER_IDLE_READ_S:
+                if self._row_age_s is not None:
+                    self._row_age_s += MIRROR_EVERY_S
+                continue
+            read_at = time.monotonic()
             try:
                 row = await anyio.to_thread.run_sync(self._read)
             except Exception:  # a database outage: the status shows the holder silent
@@ -310,7 +334,7 @@ class FollowerLink(RobotLink):
             elif self._row_age_s is not None:
                 self._row_age_s += MIRROR_EVERY_S
             if ticks % 5 == 0:  # twice a second, like the holder's status ticker
-                self.broadcast(self.status())
+                self.broadcast(self._mirrored_status())
 
 
 # ----------------------------------------------------------------------------- forwarded steps

@@ -116,3 +116,39 @@ def test_an_idle_holder_looks_for_forwarded_steps_less_often(
     assert 3 <= len(polls) <= 12, len(polls)
     idle = [b - a for a, b in zip(polls, polls[1:], strict=False) if a - polls[0] > 0.3]
     assert idle and min(idle) >= workers.FORWARD_IDLE_POLL_S * 0.9
+
+
+def test_a_follower_reads_the_status_row_often_only_while_someone_looks(
+    sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    engine = make_engine(sqlite_url)
+    follower = workers.FollowerLink(engine=engine)
+    reads: list[float] = []
+    real_read = follower._read
+
+    def counted() -> Any:
+        reads.append(time.monotonic())
+        return real_read()
+
+    monkeypatch.setattr(follower, "_read", counted)
+
+    async def run() -> tuple[int, int, int]:
+        await follower.start()
+        await asyncio.sleep(1.5)  # nobody looks
+        idle = len(reads)
+        follower.status()  # a dashboard page asks
+        await asyncio.sleep(1.0)
+        asked = len(reads) - idle
+        monkeypatch.setattr(workers, "FOLLOWER_WATCHED_S", 0.0)  # the look is over...
+        queue = follower.subscribe()  # ...but a live view stays open
+        await asyncio.sleep(1.0)
+        live = len(reads) - idle - asked
+        follower.unsubscribe(queue)
+        await follower.close()
+        return idle, asked, live
+
+    idle, asked, live = asyncio.run(run())
+    engine.dispose()
+    # 10 reads a second before, whether anyone looked or not
+    assert idle <= 1.5 / workers.FOLLOWER_IDLE_READ_S + 1, f"{idle} reads in 1.5 s unwatched"
+    assert asked >= 7 and live >= 7, (asked, live)
