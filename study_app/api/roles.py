@@ -25,6 +25,7 @@ from urllib.parse import quote
 
 from fastapi import HTTPException
 from sqlmodel import Session
+from starlette.concurrency import run_in_threadpool
 from starlette.requests import HTTPConnection
 
 from study_app.models import Experimenter
@@ -170,13 +171,22 @@ def _route_path(request: HTTPConnection) -> str:
     return str(getattr(route, "path", request.url.path))
 
 
-def authorize(request: HTTPConnection) -> None:
-    """The API router's dependency: refuse a caller the table does not admit to this route."""
+async def authorize(request: HTTPConnection) -> None:
+    """The API router's dependency: refuse a caller the table does not admit to this route.
+
+    Async, so that a public route (the tablets' answers) costs no hop to a worker thread and
+    back - a sync dependency runs in one on every request, and the two of the API router were
+    about a tenth of the server's CPU under the load benchmark; the login look-up runs in one.
+    """
     if request.scope["type"] != "http":
         return  # the live WebSocket checks its login (and Origin) itself, as the table says
     access = access_of(request.scope["method"], _route_path(request))
     if access is PUBLIC:
         return  # no database read: the tablets' answers stay one short transaction
+    await run_in_threadpool(_authorize_login, request, access)
+
+
+def _authorize_login(request: HTTPConnection, access: Access) -> None:
     from study_app.api.auth import SESSION_KEY, user_of_connection
 
     with Session(request.app.state.engine) as db:

@@ -16,6 +16,7 @@ from typing import Any
 from fastapi import HTTPException
 from sqlalchemy import select
 from sqlmodel import Session
+from starlette.concurrency import run_in_threadpool
 from starlette.requests import HTTPConnection
 
 from study_app.models import ObservedCrossing, Participant, StudySession, Task
@@ -56,8 +57,20 @@ def _study_of(db: Session, name: str, row_id: int) -> int | None:
     return None if found is None else int(found)
 
 
-def in_current_study(connection: HTTPConnection) -> None:
-    """404 for a path id of another study's row (see the module docstring)."""
+async def in_current_study(connection: HTTPConnection) -> None:
+    """404 for a path id of another study's row (see the module docstring).
+
+    Async, so that a route without ids (the tablets') costs no hop to a worker thread (as
+    `roles.authorize`); the look-up runs in one.
+    """
+    ids = _path_ids(connection)
+    if ids:
+        await run_in_threadpool(_check_study_of, connection, ids)
+
+
+def _path_ids(connection: HTTPConnection) -> dict[str, int]:
+    """The path's ids to check (none: the tablets' routes and lists, or a non-number the
+    route's own validation answers)."""
     ids = {}
     for name in _WHAT:
         raw = connection.path_params.get(name)
@@ -65,9 +78,11 @@ def in_current_study(connection: HTTPConnection) -> None:
             try:
                 ids[name] = int(raw)
             except (TypeError, ValueError):
-                return  # not an id: the route's own validation answers
-    if not ids:
-        return  # the tablets' routes and lists: no query at all
+                return {}
+    return ids
+
+
+def _check_study_of(connection: HTTPConnection, ids: dict[str, int]) -> None:
     with Session(connection.app.state.engine) as db:
         study = current_study(db=db)
         if study is None:
