@@ -8,6 +8,14 @@ Our own implementation, after these models (parameters and where they come from)
   ``lateral_gain_per_s = 2.0`` per metre off it, relaxed in
   ``lateral_relaxation_time_s = 0.25`` and capped at ``max_lateral_speed_mps = 0.6`` (ours:
   that is how people line up with a gap in a narrow aisle).
+- **A velocity that changes smoothly**, as a real walker's does (and as a tracker sees it):
+  the sidestep speed they intend builds up over about one step
+  (``sidestep_ramp_mps2 = 1.0``: 0.6 m/s in 0.6 s, ours) - a new line to walk on used to
+  start a 2.4 m/s^2 sidestep within one tick, a jump in acceleration no walker makes (they
+  move over by placing their next foot); and the gait's own speed limits (an aperture, a
+  crab-walk, below) are desired speeds reached in the relaxation time, not caps on the
+  velocity - cut off in one tick, a 1.5 m/s walker lost 0.76 m/s turning sideways
+  (7.6 m/s^2). Only the rules that keep bodies apart (the free-distance rule below) cap it.
 - **Robot interaction**: the Moussaid et al. 2009 form used by lightsfm / HuNavSim,
   ``f = -A exp(-d/B) [exp(-(n' B theta)^2) t + exp(-(n B theta)^2) n]`` with the interaction
   vector ``D = lambda (v_i - v_j) + e_ij``, ``t = D/|D|``, ``B = gamma |D|``,
@@ -215,6 +223,14 @@ class PedestrianParams(BaseModel):
         0.25, gt=0, description="ours: side-steps respond faster than walking speed"
     )
     max_lateral_speed_mps: float = Field(0.6, gt=0, description="ours")
+    sidestep_ramp_mps2: float = Field(
+        1.0,
+        gt=0,
+        description=(
+            "ours: the sidestep speed a walker intends builds up at most this fast (0.6 m/s "
+            "in 0.6 s, about one step of normal walking, ~110 steps/min)"
+        ),
+    )
     pass_margin_m: float = Field(
         0.06, ge=0, description="ours: gap kept on each side when squeezing past"
     )
@@ -398,6 +414,10 @@ class Pedestrian:
         self._elapsed_s = 0.0
         self._planned_turn = 0.0
         self._squeezing = False  # passing a robot that stepped aside (set by _decide)
+        self._want_lat = 0.0  # the sidestep speed they intend (aisle frame, + = left)
+        # the gait's own limit this tick (an aperture, set by _decide): a desired speed the
+        # walker slows to through the driving force, not a wall their velocity hits
+        self._gait_speed_mps = math.inf
         self._wall_cache: tuple[float, float, float] | None = None
         self.waited_s = 0.0
         self._free_runs: dict[tuple[float, float, float], float] = {}
@@ -486,6 +506,15 @@ class Pedestrian:
             self.behaviour if self.entered_at_s is not None else "absent",
         )
 
+    def _turns_into(self, robot: RobotObstacle, turn_rad: float, near_range_m: float) -> bool:
+        """Whether turning the shoulders to ``turn_rad`` where they stand closes their gap to
+        the robot below touching."""
+        if math.hypot(self.x_m - robot.x_m, self.y_m - robot.y_m) >= near_range_m:
+            return False
+        angle = wrap_angle(self._heading + math.pi / 2 + turn_rad)
+        new_gap = self._gap_to(robot, self.x_m, self.y_m, angle)
+        return new_gap < _TOUCH_GAP_M and new_gap < self.clearance_to(robot)
+
     def _gap_to(self, robot: RobotObstacle, x_m: float, y_m: float, angle_rad: float) -> float:
         """Gap between this body at (x, y), its shoulders at ``angle_rad``, and the robot."""
         return ellipse_circle_clearance(
@@ -555,6 +584,7 @@ class Pedestrian:
         ahead = s_p - s_r  # > 0 while the robot is still in front of them
         self._planned_turn = 0.0
         self._squeezing = False
+        self._gait_speed_mps = math.inf
         long_half = math.hypot(
             self._a * math.sin(self.shoulder_turn_rad), self._b * math.cos(self.shoulder_turn_rad)
         )
@@ -641,7 +671,7 @@ class Pedestrian:
             ):
                 # Warren & Whang 1987: slower through an aperture narrower than 1.3 x the body
                 factor = max(params.min_gap_speed_factor, ratio / params.critical_aperture_ratio)
-                speed = min(speed, self._speed * factor)
+                self._gait_speed_mps = self._speed * factor
             if width < spec.breadth_m + 2 * params.pass_margin_m:
                 needed = min(
                     self._max_turn_rad,
@@ -764,6 +794,7 @@ class Pedestrian:
         # the shoulders keep their turn (an ellipse turned by pi is the same body); they
         # square up at the usual rate
         self._wall_cache = None
+        self._want_lat = -self._want_lat  # the lateral axis flips with the frame
 
     def step(
         self,
@@ -836,11 +867,22 @@ class Pedestrian:
             if others:
                 target_l, speed, meet_turn = self._mind_others(s_p, l_p, target_l, speed, seen)
                 turn_target = max(turn_target, meet_turn)
-            if self.shoulder_turn_rad > _SIDEWAYS_TURN_RAD:
-                speed = min(speed, params.sideways_speed_mps)
+            # the gait's limits (an aperture, a crab-walk) are speeds the walker slows to in
+            # the relaxation time, as to any desired speed (Helbing & Molnar 1995); they start
+            # slowing as they start turning. Applied as a hard cap, a turn past 60 degrees
+            # took 0.76 m/s off a 1.5 m/s walker in one tick (7.6 m/s^2), which no walker
+            # does and no tracker can follow.
+            gait_speed = self._gait_speed_mps
+            if max(self.shoulder_turn_rad, turn_target) > _SIDEWAYS_TURN_RAD:
+                gait_speed = min(gait_speed, params.sideways_speed_mps)
             # shoulder turn, rate limited
             delta = turn_target - self.shoulder_turn_rad
-            self.shoulder_turn_rad += max(-max_turn, min(max_turn, delta))
+            turned = self.shoulder_turn_rad + max(-max_turn, min(max_turn, delta))
+            if turned != self.shoulder_turn_rad and self._turns_into(robot, turned, near_range_m):
+                # bodies are solid to a turn too: a shoulder does not swing into the robot
+                # (touching it, they step aside first; the sidestep builds up over a step)
+                turned = self.shoulder_turn_rad
+            self.shoulder_turn_rad = turned
             # hard speed limit: free distance to the robot along the walking direction
             # the body they will have: someone about to turn their shoulders for a gap walks
             # on at speed towards it rather than braking for their square body
@@ -866,7 +908,12 @@ class Pedestrian:
             want_lat = max(
                 -params.max_lateral_speed_mps, min(params.max_lateral_speed_mps, want_lat)
             )
-            f_along = (speed - v_along) / params.relaxation_time_s
+            # the sidestep they intend builds up over a step, it does not jump
+            ramp = params.sidestep_ramp_mps2 * h
+            want_lat = max(self._want_lat - ramp, min(self._want_lat + ramp, want_lat))
+            self._want_lat = want_lat
+            desired = min(speed, gait_speed)
+            f_along = (desired - v_along) / params.relaxation_time_s
             f_lat = (want_lat - v_lat) / params.lateral_relaxation_time_s
             fx = -f_along * ux + f_lat * nx
             fy = -f_along * uy + f_lat * ny
@@ -879,7 +926,7 @@ class Pedestrian:
             if not (waiting_for_robot or ignoring or self.seeks_robot or self.behaviour == "stand"):
                 rfx, rfy = self._robot_force(robot)
                 back = rfx * ux + rfy * uy  # > 0: against their walk (towards +s)
-                cap = params.squeeze_push_share * speed / params.relaxation_time_s
+                cap = params.squeeze_push_share * desired / params.relaxation_time_s
                 if self._squeezing and back > cap:
                     rfx -= (back - cap) * ux
                     rfy -= (back - cap) * uy
@@ -929,7 +976,8 @@ class Pedestrian:
                 along_v = vx * ux + vy * uy
                 vx -= along_v * ux
                 vy -= along_v * uy
-            # speed caps: overall (1.3 v0) and along the walk (the free-distance rule)
+            # speed caps: overall (1.3 v0) and along the walk (the free-distance rule: what
+            # keeps them off the robot and the person ahead; the gait's limits are not caps)
             v = math.hypot(vx, vy)
             if v > v_cap:
                 vx *= v_cap / v
