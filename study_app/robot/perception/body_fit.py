@@ -10,9 +10,10 @@ What is still known is the body's size and the end of the cluster that was *not*
 beam just past it misses the person, so it grazes the body's silhouette. For each shoulder
 angle (a grid over half a turn), the elliptical body (breadth x depth) is placed tangent to
 that grazing ray, on the cluster's side of it, and slid along the ray until the near side
-of the ellipse meets the returns in range; the angle whose near side fits the returns best
-gives the centre. The cut end is not used at all, so a cut anywhere - 0 to 10 cm from the
-shelf - gives the same centre.
+of the ellipse meets the returns in range. Placements that would hide a return past the cut
+(that beam went past the body, to the shelf) or stand in the map do not fit; the centre is
+the angles' centres weighed by how well each fits the returns. Where along the body the
+cut fell - 0 to 10 cm from the shelf - does not matter.
 """
 
 from __future__ import annotations
@@ -25,10 +26,11 @@ import numpy as np
 # Shoulder angles tried, over half a turn (an ellipse is symmetric): 5 degrees apart,
 # 1.5 cm at most at a shoulder tip between two of them.
 _ANGLES_RAD = np.linspace(0.0, math.pi, 36, endpoint=False)
+_COS, _SIN = np.cos(_ANGLES_RAD)[:, None], np.sin(_ANGLES_RAD)[:, None]
 # A return whose beam misses the placed ellipse counts this far off it (a body too narrow
 # there to be the person): the angle does not fit.
 _MISS_PENALTY_M = 0.10
-_SLIDE_ITERATIONS = 3
+_SLIDE_ITERATIONS = 2
 # Points round each placed ellipse checked against the map: a body does not stand in the
 # shelf that cut it off. The ellipse is shrunk by this much first: the map's cells are 2 cm
 # and a shoulder may touch the shelf.
@@ -42,29 +44,29 @@ _RANGE_STD_M = 0.015
 _VISIBILITY_SLACK_M = 2 * _RANGE_STD_M
 
 
-def _near_side_ranges(
-    sensor: np.ndarray,
-    directions: np.ndarray,
-    centres: np.ndarray,
-    angles: np.ndarray,
-    a: float,
-    b: float,
-) -> np.ndarray:
-    """Range along each beam (n, 2) to the near side of each ellipse (k centres, k angles):
-    (k, n), ``nan`` where the beam misses."""
-    c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
-    wx = sensor[0] - centres[:, 0:1]
-    wy = sensor[1] - centres[:, 1:2]
-    # the sensor and the beams in each ellipse's own frame
-    wu, wv = wx * c + wy * s, -wx * s + wy * c
-    du = directions[None, :, 0] * c + directions[None, :, 1] * s
-    dv = -directions[None, :, 0] * s + directions[None, :, 1] * c
-    qa = (du / a) ** 2 + (dv / b) ** 2
-    qb = 2 * (wu * du / a**2 + wv * dv / b**2)
-    qc = (wu / a) ** 2 + (wv / b) ** 2 - 1
-    disc = qb * qb - 4 * qa * qc
-    with np.errstate(invalid="ignore"):
-        return np.where(disc >= 0, (-qb - np.sqrt(np.maximum(disc, 0.0))) / (2 * qa), np.nan)
+class _Rays:
+    """Beams from the sensor seen from every angle's ellipse frame (what does not change
+    while the ellipses slide): the quadratic of a ray meeting an ellipse of semi-axes a, b."""
+
+    def __init__(self, sensor: np.ndarray, directions: np.ndarray, a: float, b: float) -> None:
+        self.sensor = sensor
+        du = directions[None, :, 0] * _COS + directions[None, :, 1] * _SIN
+        dv = -directions[None, :, 0] * _SIN + directions[None, :, 1] * _COS
+        self.du_a2, self.dv_b2 = du / a**2, dv / b**2
+        self.qa = du * self.du_a2 + dv * self.dv_b2
+        self.a2, self.b2 = a * a, b * b
+
+    def near_side(self, centres: np.ndarray) -> np.ndarray:
+        """Range along each beam to the near side of each angle's ellipse placed at its
+        centre (k, 2): (k, n), ``nan`` where the beam misses."""
+        wx = self.sensor[0] - centres[:, 0:1]
+        wy = self.sensor[1] - centres[:, 1:2]
+        wu, wv = wx * _COS + wy * _SIN, -wx * _SIN + wy * _COS
+        qb = 2 * (wu * self.du_a2 + wv * self.dv_b2)
+        qc = wu * wu / self.a2 + wv * wv / self.b2 - 1
+        disc = qb * qb - 4 * self.qa * qc
+        with np.errstate(invalid="ignore"):
+            return (-qb - np.sqrt(disc)) / (2 * self.qa)  # nan where disc < 0
 
 
 def centre_from_uncut_end(
@@ -100,23 +102,26 @@ def centre_from_uncut_end(
     # the normal of the grazing ray pointing away from the body
     n = outward * np.array([-d[1], d[0]])
     # each angle's support in that normal: how far the centre sits inside the ray
-    e1 = np.column_stack((np.cos(_ANGLES_RAD), np.sin(_ANGLES_RAD)))
-    e2 = np.column_stack((-e1[:, 1], e1[:, 0]))
-    support = np.sqrt(a**2 * (e1 @ n) ** 2 + b**2 * (e2 @ n) ** 2)
+    support = np.sqrt(
+        a**2 * (_COS[:, 0] * n[0] + _SIN[:, 0] * n[1]) ** 2
+        + b**2 * (-_SIN[:, 0] * n[0] + _COS[:, 0] * n[1]) ** 2
+    )
+    inside = sensor - support[:, None] * n  # each centre's line, parallel to the ray
+    rays = _Rays(sensor, directions, a, b)
     # first place: the centre a half depth behind the returns' mean range
     along = np.full(len(_ANGLES_RAD), float(ranges.mean()) + b)
-    cos_to_ray = directions @ d
+    # sliding the centre along the ray by t moves each near-side range by ~ t cos
+    per_m = 1.0 / float((directions @ d).mean())
     for _ in range(_SLIDE_ITERATIONS):
-        centres = sensor + along[:, None] * d - support[:, None] * n
-        near = _near_side_ranges(sensor, directions, centres, _ANGLES_RAD, a, b)
-        residual = ranges[None, :] - near
-        # sliding the centre along the ray by t moves each near-side range by ~ t cos
-        step = np.nanmean(residual, axis=1) / float(cos_to_ray.mean())
-        along = along + np.nan_to_num(step)
-    centres = sensor + along[:, None] * d - support[:, None] * n
-    near = _near_side_ranges(sensor, directions, centres, _ANGLES_RAD, a, b)
-    residual = np.where(np.isnan(near), _MISS_PENALTY_M, ranges[None, :] - near)
-    cost = np.mean(residual**2, axis=1)
+        residual = ranges - rays.near_side(inside + along[:, None] * d)
+        hit = ~np.isnan(residual)
+        hits = hit.sum(axis=1)
+        step = np.where(hit, residual, 0.0).sum(axis=1) / np.maximum(hits, 1) * per_m
+        along = along + np.where(hits > 0, step, 0.0)
+    centres = inside + along[:, None] * d
+    residual = ranges - rays.near_side(centres)
+    residual = np.where(np.isnan(residual), _MISS_PENALTY_M, residual)
+    cost = (residual * residual).mean(axis=1)
     if beyond_cut is not None and len(beyond_cut):
         cost = cost + _occludes(beyond_cut, sensor, centres, a, b) / len(ranges)
     if in_obstacle is not None:
@@ -136,9 +141,12 @@ def _occludes(
     squares beyond the range noise, m^2): a beam that returned from there passed the body."""
     rel = returns - sensor
     ranges = np.hypot(rel[:, 0], rel[:, 1])
-    near = _near_side_ranges(sensor, rel / ranges[:, None], centres, _ANGLES_RAD, a, b)
-    hidden = np.maximum(0.0, ranges[None, :] - _VISIBILITY_SLACK_M - near)
-    return np.sum(np.nan_to_num(hidden) ** 2, axis=1)
+    near = _Rays(sensor, rel / ranges[:, None], a, b).near_side(centres)
+    hidden = np.maximum(0.0, ranges - _VISIBILITY_SLACK_M - near)  # nan (a miss) stays nan
+    return np.where(np.isnan(hidden), 0.0, hidden * hidden).sum(axis=1)
+
+
+_OUTLINES: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
 
 
 def _stands_in_obstacle(
@@ -148,11 +156,12 @@ def _stands_in_obstacle(
     in_obstacle: Callable[[np.ndarray, np.ndarray], np.ndarray],
 ) -> np.ndarray:
     """Whether each placed ellipse (one per angle of the grid) reaches into the map."""
-    phi = np.linspace(0.0, 2 * math.pi, _OUTLINE_POINTS, endpoint=False)
-    u = (a - _OUTLINE_SLACK_M) * np.cos(phi)
-    v = (b - _OUTLINE_SLACK_M) * np.sin(phi)
-    c, s = np.cos(_ANGLES_RAD)[:, None], np.sin(_ANGLES_RAD)[:, None]
-    xs = centres[:, 0:1] + u[None, :] * c - v[None, :] * s
-    ys = centres[:, 1:2] + u[None, :] * s + v[None, :] * c
+    if (a, b) not in _OUTLINES:
+        phi = np.linspace(0.0, 2 * math.pi, _OUTLINE_POINTS, endpoint=False)
+        u = (a - _OUTLINE_SLACK_M) * np.cos(phi)[None, :]
+        v = (b - _OUTLINE_SLACK_M) * np.sin(phi)[None, :]
+        _OUTLINES[a, b] = (u * _COS - v * _SIN, u * _SIN + v * _COS)
+    dx, dy = _OUTLINES[a, b]
+    xs, ys = centres[:, 0:1] + dx, centres[:, 1:2] + dy
     inside = in_obstacle(xs.ravel(), ys.ravel()).reshape(xs.shape)
     return np.asarray(inside.any(axis=1), dtype=float)

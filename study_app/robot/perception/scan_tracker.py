@@ -301,6 +301,7 @@ class ScanPeopleTracker:
         self._dropped_at_s: float | None = None
         self._t_s: float | None = None
         self.last_detections: list[PersonDetection] = []
+        self._transitions: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
     def tracking_lost(self) -> bool:
@@ -330,14 +331,27 @@ class ScanPeopleTracker:
         self._t_s = None
 
     def _predict(self, track: _Track, dt: float) -> None:
-        f = np.eye(4)
-        f[0, 2] = f[1, 3] = dt
-        q = self.params.scan_tracker_accel_noise_mps2**2
-        # white-acceleration noise of the constant-velocity model, per axis
-        q11, q12, q22 = q * dt**4 / 4, q * dt**3 / 2, q * dt * dt
-        noise = np.array([[q11, 0, q12, 0], [0, q11, 0, q12], [q12, 0, q22, 0], [0, q12, 0, q22]])
+        f, noise = self._transition(dt)
         track.x = f @ track.x
         track.p = f @ track.p @ f.T + noise
+
+    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The constant-velocity model's transition and noise over ``dt`` (kept per dt: the
+        scans come at one rate)."""
+        cached = self._transitions.get(dt)
+        if cached is None:
+            f = np.eye(4)
+            f[0, 2] = f[1, 3] = dt
+            q = self.params.scan_tracker_accel_noise_mps2**2
+            # white-acceleration noise of the constant-velocity model, per axis
+            q11, q12, q22 = q * dt**4 / 4, q * dt**3 / 2, q * dt * dt
+            noise = np.array(
+                [[q11, 0, q12, 0], [0, q11, 0, q12], [q12, 0, q22, 0], [0, q12, 0, q22]]
+            )
+            if len(self._transitions) > 64:
+                self._transitions.clear()
+            cached = self._transitions[dt] = (f, noise)
+        return cached
 
     def update(
         self,
@@ -466,8 +480,11 @@ class ScanPeopleTracker:
             return
         h = np.zeros((2, 4))
         h[0, 0] = h[1, 1] = 1.0
-        s = track.p[:2, :2] + r * np.eye(2)
-        k = track.p[:, :2] @ np.linalg.inv(s)
+        # the innovation covariance S = P_xy + R and its inverse in closed form (2 x 2)
+        sa, sb = track.p[0, 0] + r, track.p[0, 1]
+        sc, sd = track.p[1, 0], track.p[1, 1] + r
+        s_inv = np.array([[sd, -sb], [-sc, sa]]) / (sa * sd - sb * sc)
+        k = track.p[:, :2] @ s_inv
         innov = np.array([det.x_m - track.x[0], det.y_m - track.x[1]])
         track.x = track.x + k @ innov
         track.p = (np.eye(4) - k @ h) @ track.p
