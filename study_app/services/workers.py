@@ -33,7 +33,7 @@ from collections.abc import AsyncIterator, Awaitable, Callable
 from typing import Any
 
 import anyio.to_thread
-from sqlalchemy import delete, or_, update
+from sqlalchemy import delete, or_, text, update
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError
 from sqlmodel import Session, col, select
@@ -416,6 +416,10 @@ def _holds_lease(db: Session, holder: str | None, name: str = ROBOT_LEASE) -> bo
 
 PURGE_EVERY_S = 5.0
 _last_purge: dict[int, float] = {}  # by engine: when stale forwarded requests were last deleted
+_OLDEST_PENDING = text(
+    f"SELECT id FROM {ForwardedRequest.__tablename__} "
+    "WHERE state = 'pending' AND created_at_s >= :stale ORDER BY id LIMIT 1"
+)
 
 
 def claim_next(*, engine: Engine, holder: str) -> ForwardedRequest | None:
@@ -429,16 +433,13 @@ def claim_next(*, engine: Engine, holder: str) -> ForwardedRequest | None:
             db.exec(delete(ForwardedRequest).where(col(ForwardedRequest.created_at_s) < stale))
             db.commit()
             _last_purge[id(engine)] = time.monotonic()
-        row = db.exec(
-            select(ForwardedRequest)
-            .where(
-                col(ForwardedRequest.state) == "pending",
-                col(ForwardedRequest.created_at_s) >= stale,
-            )
-            .order_by(col(ForwardedRequest.id))
-            .limit(1)
-        ).first()
-        if row is None:
+        # Nearly every poll finds nothing: one prepared statement says so, without building an
+        # ORM query (that was most of an idle holder's CPU, taken from the tablets under load).
+        found = db.execute(_OLDEST_PENDING, {"stale": stale}).first()
+        if found is None:
+            return None
+        row = db.get(ForwardedRequest, int(found[0]))
+        if row is None:  # purged in between
             return None
         taken = db.exec(
             update(ForwardedRequest)
