@@ -407,6 +407,13 @@ class CrowdPolicy(PlannerState):
             if self._hold is None:
                 brake_m = braking_distance_m(speed, decel)
                 self._hold = lane.from_frame(s_r + max(brake_m, planner.step_lookahead_m), lane_l)
+            else:
+                hold_s, hold_l = lane.to_frame(*self._hold)
+                if s_r > hold_s:
+                    # the base's lag carried it past the spot: it stands where it is. Driving
+                    # back is driving at the person overtaking from behind (it reversed 6 cm
+                    # at 0.1 m/s towards one, who stepped back out of its way: 1-2 s lost)
+                    self._hold = lane.from_frame(s_r, hold_l)
             return self._hold, True, max(planner.let_pass_speed_mps, planner.step_speed_mps)
         if phase == Phase.WAIT_STANDING:
             if self._hold is None:

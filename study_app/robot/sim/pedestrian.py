@@ -412,6 +412,7 @@ class Pedestrian:
         self._wait_since_s: float | None = None
         self._blocked_done = False
         self._elapsed_s = 0.0
+        self._robot_away_mps = 0.0  # the robot's speed away from them along their walk (move)
         self._planned_turn = 0.0
         self._squeezing = False  # passing a robot that stepped aside (set by _decide)
         self._want_lat = 0.0  # the sidestep speed they intend (aisle frame, + = left)
@@ -662,7 +663,11 @@ class Pedestrian:
             self._squeezing = robot_stepped
             if robot_stepped or (ahead < 3.0 and width < spec.breadth_m + 2 * params.pass_margin_m):
                 target = centre
-            time_to_robot = max(0.0, gap_to_robot) / max(self._speed, 0.1)
+            # (behind a robot going their way they reach it at their speed less its: one
+            # overtaking it turned sideways 1.3 m behind and crab-walked there at 0.7 m/s,
+            # too slow to be seen overtaking a 0.6 m/s robot)
+            closing_mps = self._speed - self._robot_away_mps
+            time_to_robot = max(0.0, gap_to_robot) / max(closing_mps, 0.1)
             ratio = width / spec.breadth_m
             if (
                 robot_stepped
@@ -846,6 +851,8 @@ class Pedestrian:
             and math.cos(wrap_angle(robot.theta_rad - self._heading)) > -_FACING_COS
         )
         h = dt_s / params.substeps
+        # the robot walking away ahead of them (same way): they close in only by the difference
+        self._robot_away_mps = max(0.0, -(robot.vx_mps * ux + robot.vy_mps * uy))
         robot_standing = robot.speed_mps < 0.05
         # the others stand still during the tick (their states at its start): their aisle
         # frame once, not per sub-step
