@@ -74,6 +74,7 @@ class GroupCommitter:
         self._jobs: queue.SimpleQueue[_Job] = queue.SimpleQueue()
         self._guard = threading.Lock()
         self._running = False
+        self.thread: threading.Thread | None = None  # the writer thread serving now, or last
         self.batches = 0  # committed or failed transactions, for the tests and the curious
 
     async def run(self, write: Write, *args: Any) -> Any:
@@ -84,9 +85,10 @@ class GroupCommitter:
         with self._guard:
             if not self._running:
                 self._running = True
-                threading.Thread(
+                self.thread = threading.Thread(
                     target=self._serve, name="sqlite-group-commit", daemon=True
-                ).start()
+                )
+                self.thread.start()
         return await future
 
     def _serve(self) -> None:

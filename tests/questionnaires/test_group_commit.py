@@ -10,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import sqlite3
-import threading
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -144,17 +143,15 @@ def test_the_thread_ends_when_idle_and_comes_back(
 ) -> None:
     monkeypatch.setattr(group_commit, "IDLE_EXIT_S", 0.1)
     committer = GroupCommitter(engine)
-
-    def threads() -> int:
-        return sum(t.name == "sqlite-group-commit" for t in threading.enumerate())
-
-    before = threads()
+    # this committer's own thread: other tests' committers (other engines) may be ending
+    # theirs meanwhile, so a count of all writer threads is not this one's (it flaked in CI)
     assert asyncio.run(committer.run(put, "a", 1)) == 1
-    deadline = time.monotonic() + 5
-    while threads() > before and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert threads() == before  # an idle app keeps no writer thread
+    first = committer.thread
+    assert first is not None
+    first.join(timeout=5)
+    assert not first.is_alive()  # an idle app keeps no writer thread
     assert asyncio.run(committer.run(put, "b", 2)) == 2
+    assert committer.thread is not first  # the next write started a new one
     assert stored(engine) == {"a": 1, "b": 2}
 
 
